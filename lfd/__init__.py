@@ -1,0 +1,1 @@
+"""Learning from demonstration over arrays of named signals: GMM/EM, GMR, impedance learning, SEDS."""

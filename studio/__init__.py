@@ -1,0 +1,1 @@
+"""Rehab Studio: what people touch (CLI, editor, sessions, AR, biomechanics reports)."""

@@ -1,0 +1,1 @@
+"""One module per `rehab-studio` subcommand; each defines `register(subparsers)`."""
