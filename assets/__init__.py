@@ -1,8 +1,14 @@
 """The asset library of therapy items: geometry (trimesh), physical parameters with units and ranges,
-affordances, MuJoCo bodies, thumbnails, and import of a user's own mesh."""
+affordances, MuJoCo bodies, thumbnails, and import of a user's own mesh.
+
+Importing `assets` registers every built-in item (`assets.all_assets()`, `assets.get(id)`).
+"""
 
 from assets.base import CATEGORIES, Affordance, Asset, ParamError, ParamSpec
 from assets.registry import UnknownAssetError, all_assets, get, register
+from assets.layout import SITE_KINDS, LayoutAsset, site_name
+from assets.export import export, scene
+import assets.items  # noqa: F401,E402  (registers the built-in items)
 
-__all__ = ["CATEGORIES", "Affordance", "Asset", "ParamError", "ParamSpec", "UnknownAssetError",
-           "all_assets", "get", "register"]
+__all__ = ["CATEGORIES", "SITE_KINDS", "Affordance", "Asset", "LayoutAsset", "ParamError", "ParamSpec",
+           "UnknownAssetError", "all_assets", "export", "get", "register", "scene", "site_name"]

@@ -3,6 +3,18 @@ the geometry and MuJoCo bodies it builds. Items are registered by id in `assets.
 
 Poses are position (m) + quaternion `wxyz`, in the item's own frame (origin on the floor/support
 surface under the item, z up) unless a field says otherwise.
+
+Frame conventions used by every item:
+- Placed items: origin on the floor (or the support surface) under the item's centre, z up, and the
+  item's front (the side the patient and the robot work at: drawer opening, paintable face, shelf
+  openings) faces +x. Width runs along y, depth along x.
+- Tools (`is_tool=True`) are built in the robot flange frame: origin at the flange face, +z the
+  approach direction out of the flange.
+- Affordance frames: grasp z = the approach direction of the hand/tool (into the item); paintable and
+  contact z = the outward normal, x along the face's width, y up the face; support z = up.
+- `build(spec, body, params, prefix)` names everything `{prefix}...`: geoms and joints by part/joint
+  name (e.g. `{prefix}paint_face`, `{prefix}roller`, `{prefix}slide`), child bodies by link name, and
+  one site per placed affordance, `{prefix}{kind}/{name}` (`assets.layout.site_name`).
 """
 
 from __future__ import annotations

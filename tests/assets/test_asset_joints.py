@@ -1,0 +1,132 @@
+"""Joints, springs and masses of the articulated items, checked in the compiled MuJoCo model."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+import assets
+from assets import ParamError
+
+
+def compiled(asset_id, params=None, prefix="it/", free=False):
+    asset = assets.get(asset_id)
+    spec = mujoco.MjSpec()
+    body = spec.worldbody.add_body(name=f"{prefix}root")
+    if free:
+        body.add_freejoint()
+    asset.build(spec, body, asset.resolve(params), prefix)
+    return spec.compile()
+
+
+def joint(model, name):
+    return model.joint(name)
+
+
+def test_drawer_joint_has_the_range_spring_and_friction_asked_for():
+    params = {"travel_m": 0.25, "return_spring_n_per_m": 180.0, "return_spring_preload_m": 0.05,
+              "rail_friction_n": 3.5, "damping_n_s_per_m": 12.0}
+    model = compiled("drawer_cabinet", params)
+    j = joint(model, "it/slide")
+    np.testing.assert_allclose(j.range, [0.0, 0.25])
+    assert model.jnt_limited[j.id] == 1
+    assert model.jnt_stiffness[j.id] == pytest.approx(180.0)
+    assert model.qpos_spring[j.qposadr[0]] == pytest.approx(-0.05)
+    assert model.dof_frictionloss[j.dofadr[0]] == pytest.approx(3.5)
+    assert model.dof_damping[j.dofadr[0]] == pytest.approx(12.0)
+    np.testing.assert_allclose(model.jnt_axis[j.id], [1, 0, 0])  # opens towards the front (+x)
+
+
+def test_drawer_passive_force_is_return_spring_plus_patient_spring():
+    k, kp, rest = 150.0, 150.0, 0.2
+    model = compiled("drawer_cabinet", {"return_spring_n_per_m": k, "patient_spring_n_per_m": kp,
+                                        "patient_spring_rest_m": rest, "rail_friction_n": 0.0,
+                                        "damping_n_s_per_m": 0.0})
+    data = mujoco.MjData(model)
+    dof = joint(model, "it/slide").dofadr[0]
+    for q in (0.0, 0.07, 0.2, 0.29):
+        data.qpos[:] = q
+        data.qvel[:] = 0
+        mujoco.mj_forward(model, data)
+        assert data.qfrc_passive[dof] == pytest.approx(-k * q + kp * (rest - q), abs=1e-9)
+
+
+def test_drawer_with_equal_patient_spring_settles_half_way_to_its_rest_length():
+    """Thesis ch. 5: equal springs, the patient's relaxed before fully open, so alone the drawer stops
+    at the midpoint of the two rest positions and cannot be completed."""
+    rest = 0.2
+    model = compiled("drawer_cabinet", {"return_spring_n_per_m": 200.0, "patient_spring_n_per_m": 200.0,
+                                        "patient_spring_rest_m": rest, "rail_friction_n": 0.0,
+                                        "damping_n_s_per_m": 40.0})
+    data = mujoco.MjData(model)
+    for _ in range(int(4.0 / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+    assert data.qpos[joint(model, "it/slide").qposadr[0]] == pytest.approx(rest / 2, abs=2e-3)
+
+
+def test_drawer_travel_must_fit_the_cabinet():
+    with pytest.raises(ParamError, match=r"^travel_m: must be at most depth_m"):
+        assets.get("drawer_cabinet").resolve({"depth_m": 0.3, "travel_m": 0.3})
+    with pytest.raises(ParamError, match=r"^patient_spring_rest_m: must be at most travel_m"):
+        assets.get("drawer_cabinet").resolve({"travel_m": 0.2, "patient_spring_rest_m": 0.25})
+
+
+def test_drawer_load_adds_to_the_moving_mass():
+    model = compiled("drawer_cabinet", {"drawer_mass_kg": 2.0, "load_mass_kg": 3.0})
+    assert model.body("it/drawer").mass[0] == pytest.approx(5.0)
+
+
+def test_roller_spins_freely_about_the_flange_x_axis():
+    model = compiled("paint_roller")
+    j = joint(model, "it/roller_spin")
+    assert model.jnt_limited[j.id] == 0
+    np.testing.assert_allclose(model.jnt_axis[j.id], [1, 0, 0])
+    assert model.geom("it/roller").type == mujoco.mjtGeom.mjGEOM_CYLINDER
+    assert model.body_subtreemass[model.body("it/root").id] == pytest.approx(0.4)
+    fixed = compiled("paint_roller", {"spins": False})
+    assert fixed.njnt == 0
+
+
+def test_roller_arm_must_clear_the_roller():
+    with pytest.raises(ParamError, match=r"^arm_length_m: must be at least roller_radius_m"):
+        assets.get("paint_roller").resolve({"arm_length_m": 0.05, "roller_radius_m": 0.05})
+
+
+def test_wall_paint_face_is_a_thin_contact_box_with_the_asked_size():
+    model = compiled("wall_panel", {"width_m": 0.7, "height_m": 0.9})
+    geom = model.geom("it/paint_face")
+    assert geom.type == mujoco.mjtGeom.mjGEOM_BOX
+    np.testing.assert_allclose(2 * geom.size[1:], [0.7, 0.9])
+    assert 2 * geom.size[0] < 0.01
+    assert model.geom_contype[geom.id] and model.geom_conaffinity[geom.id]
+
+
+def test_roller_touches_the_paint_face():
+    """A roller on a flange pushed against the wall makes contact between the two named geoms."""
+    wall, roller = assets.get("wall_panel"), assets.get("paint_roller")
+    spec = mujoco.MjSpec()
+    wall_body = spec.worldbody.add_body(name="wall")
+    wall.build(spec, wall_body, wall.resolve(), "wall/")
+    p = roller.resolve()
+    reach = p["arm_length_m"] + p["roller_radius_m"]
+    face_x = wall.affordances(wall.resolve())[0].pos[0]
+    # flange facing -x (tool +z along world -x), roller pressed 2 mm into the face
+    flange = spec.worldbody.add_body(name="flange", pos=[face_x + reach - 0.002, 0, 0.5],
+                                     quat=[np.sqrt(0.5), 0, -np.sqrt(0.5), 0])
+    roller.build(spec, flange, p, "tool/")
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    pairs = {frozenset((model.geom(c.geom1).name, model.geom(c.geom2).name)) for c in data.contact[:data.ncon]}
+    assert frozenset(("wall/paint_face", "tool/roller")) in pairs
+
+
+def test_table_top_is_at_its_height():
+    model = compiled("table", {"height_m": 0.8})
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    top = model.geom("it/top")
+    assert data.geom_xpos[top.id][2] + top.size[2] == pytest.approx(0.8)
+    support = assets.get("table").affordances(assets.get("table").resolve({"height_m": 0.8}))[0]
+    assert support.kind == "support" and support.pos[2] == pytest.approx(0.8)
