@@ -1,0 +1,126 @@
+"""The thesis's significance look-up for the 3-D Fasano-Franceschini test (kstest3dSL).
+
+Appendix E transcribes Fasano and Franceschini's Monte Carlo tables: the critical Zn at
+significance levels 30..99 % for effective sample sizes n = 10..500 and correlations
+cc = 0..0.9. kstest3dSL interpolates the table at (n, cc) with a tensor-product cubic spline
+(MATLAB/Octave ``interp3(..., 'spline')``: not-a-knot, extrapolating) and then inverts
+Zn -> level with ``interp1(Znq, SL, Zn, 'spline', 'extrap')`` (x sorted first when it is not
+monotonic, as interp1 does). The tables are reproduced as printed, including the thesis's
+odd entries (0.642 at n = 10, 40 %, cc = 0.8; the repeated 1.32 at n = 200, cc = 0.8).
+
+The result is a significance level in percent as the thesis uses it (the thesis calls a
+cluster similar when it is below 95 %, i.e. p > 0.05). It is flagged when n lies outside the
+tables' 10..500 or the level falls outside 0..100 %: extrapolated values are not trustworthy;
+use a permutation p-value instead.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+SIGNIFICANCE_LEVELS = np.array([30, 40, 50, 60, 70, 80, 90, 95, 99], dtype=float)
+N_VALUES = np.array([10, 20, 50, 100, 200, 500], dtype=float)
+CORRELATIONS = np.array([0, 0.5, 0.6, 0.7, 0.8, 0.9])
+
+# ZN_TABLE[n index, level index, correlation index], as printed in Appendix E.
+ZN_TABLE = np.stack([
+    np.array([[0.992, 1.05, 1.10, 1.16, 1.22, 1.3, 1.42, 1.53, 1.75],
+              [1.02, 1.07, 1.13, 1.19, 1.26, 1.34, 1.47, 1.57, 1.8],
+              [1.06, 1.12, 1.18, 1.24, 1.31, 1.39, 1.52, 1.63, 1.84],
+              [1.12, 1.17, 1.23, 1.29, 1.36, 1.44, 1.56, 1.68, 1.88],
+              [1.15, 1.21, 1.27, 1.33, 1.41, 1.48, 1.6, 1.71, 1.88],
+              [1.22, 1.28, 1.33, 1.39, 1.46, 1.54, 1.66, 1.76, 1.95]]),
+    np.array([[0.96, 1.01, 1.07, 1.12, 1.19, 1.27, 1.39, 1.51, 1.74],
+              [0.98, 1.03, 1.09, 1.15, 1.22, 1.30, 1.43, 1.55, 1.78],
+              [1.02, 1.08, 1.14, 1.2, 1.27, 1.37, 1.5, 1.61, 1.86],
+              [1.07, 1.12, 1.18, 1.24, 1.32, 1.41, 1.54, 1.67, 1.9],
+              [1.11, 1.17, 1.22, 1.29, 1.36, 1.45, 1.58, 1.7, 1.93],
+              [1.17, 1.24, 1.29, 1.36, 1.42, 1.5, 1.62, 1.72, 1.94]]),
+    np.array([[0.94, 0.99, 1.05, 1.11, 1.17, 1.26, 1.38, 1.49, 1.72],
+              [0.96, 1.01, 1.07, 1.13, 1.2, 1.29, 1.42, 1.53, 1.78],
+              [1, 1.06, 1.12, 1.18, 1.25, 1.34, 1.47, 1.58, 1.83],
+              [1.04, 1.1, 1.16, 1.22, 1.3, 1.38, 1.52, 1.63, 1.86],
+              [1.09, 1.15, 1.2, 1.26, 1.33, 1.42, 1.56, 1.66, 1.91],
+              [1.15, 1.20, 1.26, 1.32, 1.39, 1.47, 1.61, 1.72, 1.91]]),
+    np.array([[0.914, 0.97, 1.02, 1.09, 1.15, 1.24, 1.36, 1.48, 1.72],
+              [0.927, 0.985, 1.04, 1.1, 1.17, 1.26, 1.39, 1.51, 1.76],
+              [0.97, 1.02, 1.08, 1.14, 1.22, 1.31, 1.44, 1.55, 1.8],
+              [1.01, 1.06, 1.12, 1.19, 1.25, 1.34, 1.48, 1.59, 1.83],
+              [1.05, 1.1, 1.16, 1.22, 1.29, 1.37, 1.52, 1.62, 1.86],
+              [1.11, 1.16, 1.21, 1.27, 1.33, 1.42, 1.54, 1.64, 1.9]]),
+    np.array([[0.89, 0.642, 1, 1.06, 1.12, 1.21, 1.33, 1.45, 1.66],
+              [0.893, 0.946, 1, 1.06, 1.13, 1.22, 1.36, 1.48, 1.74],
+              [0.929, 0.982, 1.04, 1.1, 1.17, 1.26, 1.4, 1.52, 1.79],
+              [0.96, 1.01, 1.07, 1.13, 1.2, 1.29, 1.43, 1.56, 1.83],
+              [0.99, 1.05, 1.16, 1.23, 1.32, 1.32, 1.46, 1.59, 1.83],
+              [1.06, 1.11, 1.16, 1.22, 1.29, 1.37, 1.48, 1.6, 1.85]]),
+    np.array([[0.846, 0.895, 0.953, 1.01, 1.08, 1.16, 1.3, 1.41, 1.63],
+              [0.844, 0.896, 0.947, 1.01, 1.08, 1.17, 1.31, 1.44, 1.7],
+              [0.867, 0.917, 0.968, 1.03, 1.1, 1.19, 1.33, 1.47, 1.75],
+              [0.89, 0.943, 0.997, 1.06, 1.13, 1.22, 1.37, 1.51, 1.77],
+              [0.926, 0.974, 1.03, 1.09, 1.15, 1.24, 1.4, 1.52, 1.83],
+              [0.958, 1.01, 1.07, 1.13, 1.19, 1.28, 1.41, 1.53, 1.84]]),
+], axis=2)
+
+
+class ThesisTableWarning(UserWarning):
+    """The table look-up extrapolated: n outside 10..500 or a level outside 0..100 %."""
+
+
+@dataclass(frozen=True)
+class TableSignificance:
+    percent: float
+    flagged: bool
+    reasons: tuple[str, ...]
+
+
+def critical_zn(n: float, cc: float) -> np.ndarray:
+    """Critical Zn at each of SIGNIFICANCE_LEVELS for effective size n and correlation cc."""
+    along_n = CubicSpline(N_VALUES, ZN_TABLE, axis=0, bc_type="not-a-knot")(n)  # (levels, cc)
+    return CubicSpline(CORRELATIONS, along_n, axis=1, bc_type="not-a-knot")(cc)
+
+
+def _interp1_spline(x: np.ndarray, y: np.ndarray, xi: float) -> float:
+    """interp1(x, y, xi, 'spline', 'extrap'): sort x unless monotonic, not-a-knot spline."""
+    diffs = np.diff(x)
+    if np.all(diffs < 0):
+        x, y = x[::-1], y[::-1]
+    elif not np.all(diffs > 0):
+        order = np.argsort(x, kind="stable")
+        x, y = x[order], y[order]
+    if np.any(np.diff(x) == 0):
+        return math.nan  # repeated critical values: the inverse is undefined
+    return float(CubicSpline(x, y, bc_type="not-a-knot", extrapolate=True)(xi))
+
+
+def thesis_table_lookup(n: float, zn: float, cc: float) -> TableSignificance:
+    """kstest3dSL(n, zn, cc) with the reasons it should not be trusted, if any."""
+    for name, value in (("n", n), ("zn", zn), ("cc", cc)):
+        if not isinstance(value, (int, float, np.floating, np.integer)):
+            raise ValueError(f"{name}: must be a number, got {type(value).__name__}")
+    reasons = []
+    if not math.isfinite(cc) or not math.isfinite(zn) or not math.isfinite(n):
+        return TableSignificance(math.nan, True, ("non-finite input",))
+    if not 10 <= n <= 500:
+        reasons.append(f"n = {n:g} outside the tables' 10..500")
+    percent = _interp1_spline(critical_zn(float(n), float(cc)), SIGNIFICANCE_LEVELS, float(zn))
+    if not 0 <= percent <= 100:
+        reasons.append(f"level {percent:g} % outside 0..100 %")
+    return TableSignificance(percent, bool(reasons), tuple(reasons))
+
+
+def thesis_table_significance(n: float, zn: float, cc: float) -> float:
+    """Significance level in percent from the thesis's tables (kstest3dSL).
+
+    Warns with `ThesisTableWarning` when the value is extrapolated (see the module notes).
+    """
+    result = thesis_table_lookup(n, zn, cc)
+    if result.flagged:
+        warnings.warn("thesis_table_significance: " + "; ".join(result.reasons),
+                      ThesisTableWarning, stacklevel=2)
+    return result.percent
