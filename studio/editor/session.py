@@ -1,0 +1,238 @@
+"""The editor's state without the browser: one task under edit (a `tasks.TaskEditor`, which owns the
+document, its validation and the undo history), the selection, snapping settings, and the file it
+belongs to in the server-side task folder.
+
+Every method takes the session lock: viser runs GUI callbacks on a thread pool, and several browser
+tabs edit the same session. Refused edits raise `tasks.editing.EditError` (a ValueError whose
+`path` and `rule` the page shows); nothing is changed then.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+from typing import Any, Callable
+
+import assets
+import tasks
+from tasks.editing import EditError, TaskEditor
+
+from studio.editor import snapping
+from studio.editor.storage import Autosaver, TaskFolder, safe_name
+
+# Where a new item from the palette is put: in front of the robot, stepping sideways so that
+# items added one after another do not land inside each other (m).
+DROP_POINT_M = (0.7, 0.0, 0.0)
+DROP_STEP_M = 0.35
+MAX_UPLOAD_BYTES = 5 * 1024 * 1024
+
+
+class EditorSession:
+    """One task being edited. `listen(fn)` gets every `tasks.editing.Change` plus session-level
+    changes (selection, file, snapping) as `fn(kind, detail)`."""
+
+    def __init__(self, folder: TaskFolder, task: tasks.Task | None = None, file_name: str | None = None,
+                 autosave_delay_s: float | None = 2.0):
+        self.folder = folder
+        self.lock = threading.RLock()
+        self.editor = TaskEditor(task if task is not None else tasks.Task(tasks.new_task_data()))
+        self.file_name = safe_name(file_name) if file_name else None
+        self.selection: str | None = None
+        self.snap = snapping.SnapSettings()
+        self._listeners: list[Callable[[str, Any], None]] = []
+        self.editor.subscribe(self._on_change)
+        self._autosaver = Autosaver(self.autosave, autosave_delay_s) if autosave_delay_s else None
+
+    # -- observing ------------------------------------------------------------------------------
+
+    def listen(self, listener: Callable[[str, Any], None]) -> None:
+        self._listeners.append(listener)
+
+    def _emit(self, kind: str, detail: Any = None) -> None:
+        for listener in list(self._listeners):
+            listener(kind, detail)
+
+    def _on_change(self, change) -> None:
+        if self.selection is not None and self.selection not in self.task.object_ids():
+            self.selection = None
+        if self._autosaver is not None:
+            self._autosaver.touch()
+        self._emit("task", change)
+
+    @property
+    def task(self) -> tasks.Task:
+        return self.editor.task
+
+    # -- selection and snapping -----------------------------------------------------------------
+
+    def select(self, object_id: str | None) -> None:
+        with self.lock:
+            if object_id is not None and object_id not in self.task.object_ids():
+                raise EditError("objects", f"no object with id {object_id!r}")
+            if object_id != self.selection:
+                self.selection = object_id
+                self._emit("selection", object_id)
+
+    def set_snap(self, **fields) -> None:
+        with self.lock:
+            self.snap = snapping.SnapSettings(**{**self.snap.__dict__, **fields})
+            self._emit("snap", self.snap)
+
+    def surfaces(self, exclude: str | None = None) -> list[snapping.Surface]:
+        """Support surfaces of every object except `exclude`, in world coordinates."""
+        result = []
+        for obj in self.task.objects:
+            if obj["id"] == exclude:
+                continue
+            item = assets.get(obj["asset"])
+            supports = item.affordances(item.resolve(self.task.object_params(obj["id"])))
+            for surface in snapping.surfaces_of(obj["pose"]["pos"], obj["pose"]["quat"], supports):
+                result.append(snapping.Surface(f"{obj['id']}/{surface.name}", surface.center,
+                                               surface.yaw_rad, surface.size))
+        return result
+
+    # -- editing --------------------------------------------------------------------------------
+
+    def add_from_palette(self, asset_id: str) -> str | None:
+        """Add a library item: a tool goes on the robot's flange (returns None), anything else is
+        placed at a free spot in front of the robot, dropped onto the surface under it, and
+        selected (returns its id)."""
+        with self.lock:
+            item = assets.get(asset_id)
+            if item.is_tool:
+                self.editor.set_tool(asset_id)
+                return None
+            pos = self._free_spot()
+            height, _ = snapping.drop_height((*pos[:2], 2.0), self.surfaces())
+            object_id = self.editor.add_object(asset_id, pose=((pos[0], pos[1], height), (1, 0, 0, 0)))
+            self.select(object_id)
+            return object_id
+
+    def _free_spot(self) -> tuple[float, float, float]:
+        taken = [obj["pose"]["pos"] for obj in self.task.objects]
+        x, y, z = DROP_POINT_M
+        for step in range(200):
+            offset = ((step + 1) // 2) * DROP_STEP_M * (1 if step % 2 else -1)
+            candidate = (x, y + offset, z)
+            if all(abs(p[0] - candidate[0]) + abs(p[1] - candidate[1]) > DROP_STEP_M / 2 for p in taken):
+                return candidate
+        return DROP_POINT_M
+
+    def move(self, object_id: str, pos, quat=None, snap: bool = True) -> dict:
+        """Move an object; with `snap`, the pose is snapped (grid, angles, onto a surface) first.
+        Returns the pose stored."""
+        with self.lock:
+            current = self.task.object(object_id)["pose"]
+            quat = current["quat"] if quat is None else quat
+            if snap:
+                pos, quat, _ = snapping.snap_pose(pos, quat, self.surfaces(exclude=object_id), self.snap)
+            self.editor.move_object(object_id, pos, quat)
+            return self.task.object(object_id)["pose"]
+
+    def set_params(self, object_id: str, values: dict[str, Any]) -> list[str]:
+        """Set several parameters as one undo step (all or none). Values equal to the current
+        effective value are skipped. Returns the names changed."""
+        with self.lock:
+            item = assets.get(self.task.object(object_id)["asset"])
+            current = item.resolve(self.task.object(object_id)["params"])
+            changed = [name for name, value in values.items() if current.get(name) != value]
+            if changed:
+                with self.editor.batch(f"set {object_id} " + ", ".join(changed)):
+                    for name in changed:
+                        self.editor.set_param(object_id, name, values[name])
+            return changed
+
+    def reset_params(self, object_id: str) -> None:
+        with self.lock:
+            names = list(self.task.object(object_id)["params"])
+            if names:
+                with self.editor.batch(f"defaults for {object_id}"):
+                    for name in names:
+                        self.editor.set_param(object_id, name, None)
+
+    def duplicate_selected(self) -> str | None:
+        with self.lock:
+            if self.selection is None:
+                return None
+            new_id = self.editor.duplicate_object(self.selection)
+            self.select(new_id)
+            return new_id
+
+    def delete_selected(self) -> str | None:
+        with self.lock:
+            removed = self.selection
+            if removed is not None:
+                self.editor.remove_object(removed)
+            return removed
+
+    def undo(self) -> bool:
+        with self.lock:
+            return self.editor.undo()
+
+    def redo(self) -> bool:
+        with self.lock:
+            return self.editor.redo()
+
+    def apply_template(self, name: str) -> None:
+        with self.lock:
+            self.editor.apply_template(name)
+
+    def new_empty(self) -> None:
+        with self.lock:
+            self.editor.replace(tasks.Task(tasks.new_task_data()), "new task")
+            self._set_file(None)
+
+    # -- files ----------------------------------------------------------------------------------
+
+    def _set_file(self, name: str | None) -> None:
+        self.file_name = safe_name(name) if name else None
+        self._emit("file", self.file_name)
+
+    def save(self, name: str | None = None) -> Path:
+        """Validate and write the task to the folder (as `name`, else its current file name)."""
+        with self.lock:
+            name = name or self.file_name
+            if not name:
+                raise EditError("file", "give the task a file name before saving")
+            path = tasks.save(self.task, self.folder.path(name))
+            self.editor.mark_saved()
+            self._set_file(name)
+            return path
+
+    def load(self, name: str) -> None:
+        """Open a task file from the folder (validated) in place of the current one, undoably."""
+        with self.lock:
+            task = tasks.load(self.folder.path(name))
+            self._replace(task, f"open {safe_name(name)}", name)
+
+    def upload(self, name: str, content: bytes) -> None:
+        """Open an uploaded task (validated; nothing changes when it is refused)."""
+        with self.lock:
+            if len(content) > MAX_UPLOAD_BYTES:
+                raise EditError("upload", f"file larger than {MAX_UPLOAD_BYTES // 1024 // 1024} MB")
+            task = tasks.loads(content)
+            self._replace(task, f"upload {name}", name)
+
+    def _replace(self, task: tasks.Task, label: str, name: str | None) -> None:
+        self.selection = None
+        self.editor.replace(task, label)
+        self.editor.mark_saved()
+        self._set_file(name)
+
+    def download(self) -> tuple[str, bytes]:
+        """The task as a file name and the bytes `tasks.save` would write."""
+        with self.lock:
+            return (self.file_name or "task.json"), tasks.dumps(self.task).encode("utf-8")
+
+    def autosave(self) -> Path:
+        """Write the current state, valid or not, to the folder's `.autosave/` (never the file)."""
+        with self.lock:
+            path = self.folder.autosave_path(self.file_name or "untitled")
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(tasks.dumps(self.task), encoding="utf-8")
+            tmp.replace(path)
+            return path
+
+    def close(self) -> None:
+        if self._autosaver is not None:
+            self._autosaver.stop()
