@@ -81,8 +81,9 @@ class TableSignificance:
 
 def critical_zn(n: float, cc: float) -> np.ndarray:
     """Critical Zn at each of SIGNIFICANCE_LEVELS for effective size n and correlation cc."""
-    along_n = CubicSpline(N_VALUES, ZN_TABLE, axis=0, bc_type="not-a-knot")(n)  # (levels, cc)
-    return CubicSpline(CORRELATIONS, along_n, axis=1, bc_type="not-a-knot")(cc)
+    # Octave's __splinen__ order: the correlation axis first, then n.
+    along_cc = CubicSpline(CORRELATIONS, ZN_TABLE, axis=2, bc_type="not-a-knot")(cc)  # (n, levels)
+    return CubicSpline(N_VALUES, along_cc, axis=0, bc_type="not-a-knot")(n)
 
 
 def _interp1_spline(x: np.ndarray, y: np.ndarray, xi: float) -> float:
@@ -109,7 +110,9 @@ def thesis_table_lookup(n: float, zn: float, cc: float) -> TableSignificance:
     if not 10 <= n <= 500:
         reasons.append(f"n = {n:g} outside the tables' 10..500")
     percent = _interp1_spline(critical_zn(float(n), float(cc)), SIGNIFICANCE_LEVELS, float(zn))
-    if not 0 <= percent <= 100:
+    if math.isnan(percent):
+        reasons.append("repeated critical values at this (n, cc): no inverse (Octave errors)")
+    elif not 0 <= percent <= 100:
         reasons.append(f"level {percent:g} % outside 0..100 %")
     return TableSignificance(percent, bool(reasons), tuple(reasons))
 
