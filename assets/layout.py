@@ -276,7 +276,7 @@ def _add_geom(spec, body, part: Part, prefix: str, mass_kg: float) -> None:
     if not part.contact:
         kwargs.update(contype=0, conaffinity=0, group=1)
     if part.surface_velocity is not None:
-        kwargs.update(surfacevel=list(part.surface_velocity))
+        kwargs.update(surfacevel=[*part.surface_velocity, 0.0, 0.0, 0.0])  # linear, angular
     if part.friction is not None:
         kwargs.update(friction=[part.friction, 0.005, 0.0001])
     body.add_geom(**kwargs)

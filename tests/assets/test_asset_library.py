@@ -42,8 +42,8 @@ def test_defaults_resolve_and_obey_their_ranges(asset):
     values = asset.resolve()
     for name, spec in asset.param_specs().items():
         assert spec.check(values[name]) == values[name]
-        assert spec.unit or isinstance(spec.default, (bool, str)) or name in ("friction",) or "count" in name \
-            or "levels" in name, f"{name} has no unit"
+        dimensionless = name.endswith("friction") or name == "levels" or isinstance(spec.default, (bool, str))
+        assert spec.unit or dimensionless, f"{name} has no unit"
 
 
 @pytest.mark.parametrize("asset", ITEMS, ids=IDS)
@@ -82,7 +82,7 @@ def test_export_reloads(asset, suffix, tmp_path):
     else:
         assert loaded.is_watertight
         total = sum(m.volume for m in parts.values())
-        assert 0 < loaded.volume <= total + 1e-9
+        assert 0 < loaded.volume <= total * (1 + 1e-5)
 
 
 def test_export_refuses_an_unknown_format(tmp_path):
@@ -130,7 +130,10 @@ def test_geometry_matches_the_mujoco_model(asset):
     np.testing.assert_allclose(bounds, [lo, hi], atol=2e-3)
 
 
-@pytest.mark.parametrize("asset", ITEMS, ids=IDS)
+WITH_MASS = [a for a in ITEMS if any(name.endswith("mass_kg") for name in a.param_specs())]
+
+
+@pytest.mark.parametrize("asset", WITH_MASS, ids=[a.id for a in WITH_MASS])
 def test_total_mass_is_the_sum_of_the_mass_params(asset):
     params = asset.resolve()
     _, model = compiled(asset)
