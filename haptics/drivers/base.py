@@ -1,0 +1,74 @@
+"""The driver interface every robot backend implements, and the state/command records it trades.
+
+A driver is stepped by the session on one clock: `advance_to(t)` (the sim integrates physics up
+to t; a network driver takes in what has arrived), `read()` the newest `RobotState`, `send()` a
+`Command`. Joint order is the arm's (S, L, E, U, R, B, T). Cartesian quantities are of the
+flange, in the arm's base frame: twist = (linear m/s, angular rad/s).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+MODES = ("hold", "joint_velocity", "joint_position", "cartesian_velocity")
+MODE_SIZES = {"hold": 0, "joint_velocity": 7, "joint_position": 7, "cartesian_velocity": 6}
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the robot should do until the next command. `hold`: stop and hold position."""
+
+    mode: str
+    values: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self):
+        if self.mode not in MODE_SIZES:
+            raise ValueError(f"command.mode: must be one of {', '.join(MODES)}")
+        values = np.asarray(self.values, dtype=float).reshape(-1)
+        if values.shape != (MODE_SIZES[self.mode],):
+            raise ValueError(f"command.values: {self.mode} needs {MODE_SIZES[self.mode]} numbers, got {values.size}")
+        object.__setattr__(self, "values", values)
+
+    @classmethod
+    def hold(cls) -> "Command":
+        return cls("hold")
+
+    @classmethod
+    def cartesian_velocity(cls, twist) -> "Command":
+        return cls("cartesian_velocity", twist)
+
+    @classmethod
+    def joint_velocity(cls, dq) -> "Command":
+        return cls("joint_velocity", dq)
+
+    @classmethod
+    def joint_position(cls, q) -> "Command":
+        return cls("joint_position", q)
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """One sample of the robot. `wrench_sensor`: force (N) and torque (N m) measured by the wrist
+    F/T sensor in the sensor frame, MuJoCo's sign (what the wrist exerts on the tool side).
+    `stamp` increases with every new sample (a watchdog sees a repeated stamp as a missed tick)."""
+
+    time: float
+    q: np.ndarray
+    dq: np.ndarray
+    wrench_sensor: np.ndarray
+    flange_pos: np.ndarray
+    flange_quat: np.ndarray
+    flange_twist: np.ndarray
+    stamp: int = 0
+    status: int = 0
+
+
+class Driver(Protocol):
+    def advance_to(self, t: float) -> None: ...
+    def read(self) -> RobotState: ...
+    def send(self, command: Command) -> None: ...
+    @property
+    def time(self) -> float: ...
+    def close(self) -> None: ...

@@ -1,0 +1,197 @@
+"""The safety monitor: the last thing between the controller and every robot command.
+
+It fails safe: any tripped rule latches, and from then on every command becomes `hold` (zero
+velocity, hold position) until `reset()` and a new `enable()`. Rules (all SI):
+
+- force:        |F| at the hand above `max_force_n` (default 100 N, well below 140 N)
+- torque:       |tau| at the hand above `max_torque_nm`
+- tool_speed:   measured tool speed above `max_tool_speed_m_s * speed_trip_factor`
+                (commands are also clamped to `max_tool_speed_m_s`, default 0.25 m/s)
+- workspace:    tool position outside the box [workspace_min, workspace_max]
+- joint_limit:  a joint inside `joint_margin_rad` of a limit and still moving toward it, or a
+                position command inside the margin
+- command_rate: commands closer together than 1 / max_command_rate_hz
+- stale_sensor: the sensor stamp unchanged for `watchdog_ticks` consecutive checks
+- nan:          any NaN/inf in the state, wrench or command
+- estop:        `estop()` was called
+After `enable(t)` velocity commands ramp linearly from 0 to full over `ramp_time_s`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .drivers.base import Command
+
+RULES = ("force", "torque", "tool_speed", "workspace", "joint_limit", "command_rate", "stale_sensor", "nan", "estop")
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    max_force_n: float = 100.0
+    max_torque_nm: float = 15.0
+    max_tool_speed_m_s: float = 0.25
+    max_angular_speed_rad_s: float = 1.0
+    speed_trip_factor: float = 1.2
+    workspace_min: tuple[float, float, float] = (-1.0, -1.0, -0.2)
+    workspace_max: tuple[float, float, float] = (1.0, 1.0, 1.6)
+    joint_lower: tuple[float, ...] | None = None
+    joint_upper: tuple[float, ...] | None = None
+    joint_margin_rad: float = 0.05
+    max_command_rate_hz: float = 1000.0
+    watchdog_ticks: int = 3
+    ramp_time_s: float = 0.5
+
+    def __post_init__(self):
+        for name in ("max_force_n", "max_torque_nm", "max_tool_speed_m_s", "max_angular_speed_rad_s",
+                     "max_command_rate_hz"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"safety.{name}: must be a finite number > 0")
+        if self.speed_trip_factor < 1:
+            raise ValueError("safety.speed_trip_factor: must be >= 1")
+        if self.ramp_time_s < 0 or self.joint_margin_rad < 0:
+            raise ValueError("safety.ramp_time_s and joint_margin_rad: must be >= 0")
+        if int(self.watchdog_ticks) != self.watchdog_ticks or self.watchdog_ticks < 1:
+            raise ValueError("safety.watchdog_ticks: must be a whole number >= 1")
+        if np.any(np.asarray(self.workspace_min) >= np.asarray(self.workspace_max)):
+            raise ValueError("safety.workspace_min: must be below workspace_max on every axis")
+        if (self.joint_lower is None) != (self.joint_upper is None):
+            raise ValueError("safety.joint_lower: give both joint_lower and joint_upper, or neither")
+
+    @classmethod
+    def for_arm(cls, arm, **overrides) -> "SafetyLimits":
+        """Limits with the joint ranges of an `ArmDescription` (e.g. `haptics.robot.SIA5`)."""
+        return cls(joint_lower=tuple(arm.lower), joint_upper=tuple(arm.upper), **overrides)
+
+
+@dataclass(frozen=True)
+class SafetyInput:
+    """What the monitor looks at each tick (base frame): the hand wrench (6,), tool position (3,)
+    and twist (6,), joint positions/velocities (7,), and the sensor sample's stamp."""
+
+    wrench: np.ndarray
+    tool_position: np.ndarray
+    tool_twist: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    stamp: int
+
+
+@dataclass
+class SafetyStatus:
+    enabled: bool = False
+    tripped: str | None = None
+    trip_time: float | None = None
+    trips: dict = field(default_factory=lambda: {rule: 0 for rule in RULES})
+    ramp: float = 0.0
+
+
+class SafetyMonitor:
+    """`check(t, command, inputs) -> Command`, the command to send (possibly clamped, ramped or hold)."""
+
+    def __init__(self, limits: SafetyLimits = SafetyLimits()):
+        self.limits = limits
+        self._lo, self._hi = np.asarray(limits.workspace_min, float), np.asarray(limits.workspace_max, float)
+        self._jlo = None if limits.joint_lower is None else np.asarray(limits.joint_lower, float)
+        self._jhi = None if limits.joint_upper is None else np.asarray(limits.joint_upper, float)
+        self.status = SafetyStatus()
+        self._enable_time = None
+        self._last_stamp = None
+        self._missed = 0
+        self._last_command_time = None
+
+    # --- operator actions ----------------------------------------------------------------------
+    def enable(self, t: float) -> None:
+        """Allow motion from time t (ramping up). Refused while a trip is latched."""
+        if self.status.tripped is not None:
+            raise RuntimeError(f"safety: tripped by {self.status.tripped}; reset() before enable()")
+        self.status.enabled, self._enable_time = True, float(t)
+
+    def estop(self, t: float | None = None) -> None:
+        self._trip("estop", t)
+
+    def reset(self) -> None:
+        """Clear a latched trip (including the e-stop). Motion needs a new `enable()`."""
+        self.status.tripped, self.status.trip_time, self.status.enabled = None, None, False
+        self._enable_time, self._missed, self._last_stamp, self._last_command_time = None, 0, None, None
+
+    @property
+    def tripped(self) -> str | None:
+        return self.status.tripped
+
+    # --- the check -----------------------------------------------------------------------------
+    def check(self, t: float, command: Command, inputs: SafetyInput) -> Command:
+        if self.status.tripped is None:
+            reason = self._violation(t, command, inputs)
+            if reason is not None:
+                self._trip(reason, t)
+        self._last_command_time = t
+        if self.status.tripped is not None or not self.status.enabled or command.mode == "hold":
+            self.status.ramp = 0.0
+            return Command.hold()
+        return self._shape(t, command)
+
+    def _violation(self, t, command: Command, s: SafetyInput) -> str | None:
+        lim = self.limits
+        arrays = (s.wrench, s.tool_position, s.tool_twist, s.q, s.dq, command.values)
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            return "nan"
+        if self._stale(s.stamp):
+            return "stale_sensor"
+        if self._last_command_time is not None and t - self._last_command_time < 1.0 / lim.max_command_rate_hz - 1e-9:
+            return "command_rate"
+        if np.linalg.norm(s.wrench[:3]) > lim.max_force_n:
+            return "force"
+        if np.linalg.norm(s.wrench[3:]) > lim.max_torque_nm:
+            return "torque"
+        if np.linalg.norm(s.tool_twist[:3]) > lim.max_tool_speed_m_s * lim.speed_trip_factor:
+            return "tool_speed"
+        if np.any(s.tool_position < self._lo) or np.any(s.tool_position > self._hi):
+            return "workspace"
+        if self._near_joint_limit(command, s):
+            return "joint_limit"
+        return None
+
+    def _stale(self, stamp: int) -> bool:
+        if self._last_stamp is not None and stamp == self._last_stamp:
+            self._missed += 1
+        else:
+            self._missed = 0
+        self._last_stamp = stamp
+        return self._missed >= self.limits.watchdog_ticks
+
+    def _near_joint_limit(self, command: Command, s: SafetyInput) -> bool:
+        if self._jlo is None:
+            return False
+        m = self.limits.joint_margin_rad
+        low, high = s.q < self._jlo + m, s.q > self._jhi - m
+        if np.any((low & (s.dq < -1e-3)) | (high & (s.dq > 1e-3))):
+            return True
+        if command.mode == "joint_position":
+            target = command.values
+            return bool(np.any(target < self._jlo + m) or np.any(target > self._jhi - m))
+        if command.mode == "joint_velocity":
+            return bool(np.any((low & (command.values < 0)) | (high & (command.values > 0))))
+        return False
+
+    def _shape(self, t: float, command: Command) -> Command:
+        lim = self.limits
+        ramp = 1.0 if lim.ramp_time_s == 0 else min(1.0, max(0.0, (t - self._enable_time) / lim.ramp_time_s))
+        self.status.ramp = ramp
+        if command.mode == "cartesian_velocity":
+            v = command.values.copy()
+            v[:3] *= min(1.0, lim.max_tool_speed_m_s / max(np.linalg.norm(v[:3]), 1e-12))
+            v[3:] *= min(1.0, lim.max_angular_speed_rad_s / max(np.linalg.norm(v[3:]), 1e-12))
+            return Command.cartesian_velocity(ramp * v)
+        if command.mode == "joint_velocity":
+            return Command.joint_velocity(ramp * command.values)
+        return command  # a position target is checked against the joint margins, not scaled
+
+    def _trip(self, reason: str, t) -> None:
+        if self.status.tripped is None:
+            self.status.tripped, self.status.trip_time = reason, t
+        self.status.trips[reason] += 1
+        self.status.enabled = False
