@@ -86,7 +86,8 @@ def test_ft_sensor_measures_the_load_of_a_tool_built_on_the_flange():
     flange = add_arm(spec, spec.worldbody)
     mass, com = 1.5, np.array([0.02, -0.01, 0.08])
     tool = flange.add_body(name="tool", pos=[0, 0, 0])
-    tool.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.03, 0, 0], pos=list(com), mass=mass)
+    tool.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.03, 0, 0], pos=list(com), mass=mass,
+                  contype=0, conaffinity=0)  # no contact: statics only
     model = spec.compile()
     data = mujoco.MjData(model)
     data.qpos[:] = _random_configs(1, seed=3)[0]

@@ -1,0 +1,287 @@
+"""Force/torque processing for the wrist sensor, one sample at a time (1 kHz).
+
+Wrench layout: (fx, fy, fz, tx, ty, tz) in N and N m. The raw input is the LOAD on the sensor: the
+wrench that the tool side applies to the sensor, in the sensor frame (the convention of ATI-style
+sensors: a hanging tool of mass m reads m g along gravity). MuJoCo's `force`/`torque` sensors report
+the opposite (what the wrist exerts on the tool); `load_from_mujoco` converts.
+
+Per sample, `WrenchProcessor.step`:
+  NaN/Inf check -> minus bias -> minus tool gravity load -> sensor-to-base rotation -> saturation
+  (norm clipping) -> low-pass filter -> deadband.
+The output is the external wrench applied to the tool by the person/environment, about the sensor
+origin, in base axes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+GRAVITY_BASE = (0.0, 0.0, -9.81)
+
+
+class SensorFault(ValueError):
+    """A sample that cannot be used (NaN or infinite values)."""
+
+
+def load_from_mujoco(force, torque) -> np.ndarray:
+    """The sensor load (6,) from MuJoCo's `force`/`torque` sensor readings at the F/T site."""
+    return -np.concatenate([np.asarray(force, dtype=float), np.asarray(torque, dtype=float)])
+
+
+def sensor_rotation(model, data, q) -> np.ndarray:
+    """Rotation (3, 3) of the sensor frame in the robot base frame, from the arm's forward
+    kinematics (the F/T site coincides with the flange frame)."""
+    from .robot.kinematics import flange_pose, rotation_from_wxyz
+
+    return rotation_from_wxyz(flange_pose(model, data, q)[1])
+
+
+class FirstOrderLowPass:
+    """y' = wc (x - y), discretised exactly for a held input: y += (1 - exp(-wc dt)) (x - y)."""
+
+    def __init__(self, cutoff_hz: float, dt: float, channels: int = 6):
+        _positive(cutoff_hz, "cutoff_hz")
+        _positive(dt, "dt")
+        self.alpha = 1.0 - np.exp(-2.0 * np.pi * cutoff_hz * dt)
+        self._y = np.zeros(channels)
+        self._primed = False
+
+    def reset(self) -> None:
+        self._y[:] = 0.0
+        self._primed = False
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        if not self._primed:  # start at the first sample instead of ramping up from zero
+            self._y[:] = x
+            self._primed = True
+        else:
+            self._y += self.alpha * (x - self._y)
+        return self._y.copy()
+
+
+class ButterworthLowPass:
+    """Butterworth low-pass (scipy.signal.butter, second-order sections) with per-sample state:
+    transposed direct form II per section, as scipy.signal.sosfilt computes it."""
+
+    def __init__(self, cutoff_hz: float, dt: float, order: int = 2, channels: int = 6):
+        _positive(cutoff_hz, "cutoff_hz")
+        _positive(dt, "dt")
+        if not (isinstance(order, int) and 1 <= order <= 8):
+            raise ValueError("order: must be an integer from 1 to 8")
+        if cutoff_hz >= 0.5 / dt:
+            raise ValueError(f"cutoff_hz: must be below the Nyquist frequency {0.5 / dt:g} Hz")
+        self.sos = signal.butter(order, cutoff_hz, btype="low", fs=1.0 / dt, output="sos")
+        self._b = self.sos[:, :3].copy()
+        self._a = self.sos[:, 4:].copy()
+        self._z = np.zeros((len(self.sos), 2, channels))
+        self._zi_unit = signal.sosfilt_zi(self.sos)  # steady state for a unit input
+        self._primed = False
+
+    def reset(self) -> None:
+        self._z[:] = 0.0
+        self._primed = False
+
+    def prime(self, x: np.ndarray) -> None:
+        """Set the state to the steady state for a constant input x (no start-up transient)."""
+        self._z[:] = self._zi_unit[:, :, None] * np.asarray(x, dtype=float)[None, None, :]
+        self._primed = True
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        if not self._primed:
+            self.prime(x)
+        y = x
+        for (b0, b1, b2), (a1, a2), z in zip(self._b, self._a, self._z):
+            out = b0 * y + z[0]
+            z[0] = b1 * y - a1 * out + z[1]
+            z[1] = b2 * y - a2 * out
+            y = out
+        return np.array(y, dtype=float)
+
+
+@dataclass(frozen=True)
+class ToolLoad:
+    """The tool on the sensor: mass and centre of gravity in the sensor frame."""
+
+    mass_kg: float = 0.0
+    com_sensor_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def wrench_sensor(self, rotation_base_sensor: np.ndarray, gravity_base: np.ndarray) -> np.ndarray:
+        """The load (6,) the tool's weight puts on the sensor, in the sensor frame."""
+        force = self.mass_kg * (rotation_base_sensor.T @ gravity_base)
+        return np.concatenate([force, np.cross(self.com_sensor_m, force)])
+
+
+@dataclass(frozen=True)
+class WrenchProcessing:
+    """Settings of `WrenchProcessor` (SI units).
+
+    filter: "none", "first_order" or "butterworth" (order `filter_order`) at `cutoff_hz`.
+    deadband_n / deadband_nm: norms below these read as zero; above, the norm is reduced by the
+    deadband (continuous, no jump). saturation_n / saturation_nm: norms clipped to these (None: off).
+    on_nan: "raise" (SensorFault) or "flag" (the sample reads zero and `fault_count` goes up).
+    """
+
+    tool: ToolLoad = ToolLoad()
+    gravity_base: tuple[float, float, float] = GRAVITY_BASE
+    filter: str = "butterworth"
+    cutoff_hz: float = 30.0
+    filter_order: int = 2
+    deadband_n: float = 0.0
+    deadband_nm: float = 0.0
+    saturation_n: float | None = None
+    saturation_nm: float | None = None
+    on_nan: str = "raise"
+    dt: float = 0.001
+
+
+class WrenchProcessor:
+    """Stateful per-sample processing of the wrist F/T signal; see the module docstring."""
+
+    def __init__(self, settings: WrenchProcessing = WrenchProcessing()):
+        _validate(settings)
+        self.settings = settings
+        self._gravity = np.asarray(settings.gravity_base, dtype=float)
+        self._bias = np.zeros(6)
+        self._filter = _make_filter(settings)
+        self._saturation = (_inf_if_none(settings.saturation_n), _inf_if_none(settings.saturation_nm))
+        self._deadband = (float(settings.deadband_n), float(settings.deadband_nm))
+        self._rotate = np.zeros((6, 6))
+        self.fault_count = 0
+        self.saturated = False
+        self.last_fault = ""
+
+    @property
+    def bias(self) -> np.ndarray:
+        return self._bias.copy()
+
+    @property
+    def tool(self) -> ToolLoad:
+        return self.settings.tool
+
+    def reset(self) -> None:
+        """Forget bias, filter state and fault counts."""
+        self._bias[:] = 0.0
+        if self._filter is not None:
+            self._filter.reset()
+        self.fault_count = 0
+        self.saturated = False
+        self.last_fault = ""
+
+    def tare(self, raw_load, rotation_base_sensor) -> None:
+        """Zero the sensor with nothing but the tool on it: bias = reading - tool gravity load.
+        Pass an average of a few hundred samples for a low-noise tare."""
+        raw = self._checked(raw_load)
+        if raw is None:
+            raise SensorFault("raw_load: cannot tare on NaN or infinite values")
+        rot = _rotation(rotation_base_sensor)
+        self._bias = raw - self.settings.tool.wrench_sensor(rot, self._gravity)
+        if self._filter is not None:
+            self._filter.reset()
+
+    def set_tool(self, tool: ToolLoad, raw_load=None, rotation_base_sensor=None) -> None:
+        """Change the tool model; with a reading given, re-tare with the new tool at once."""
+        _validate_tool(tool)
+        self.settings = _replace(self.settings, tool=tool)
+        if raw_load is not None:
+            self.tare(raw_load, rotation_base_sensor)
+
+    def step(self, raw_load, rotation_base_sensor) -> np.ndarray:
+        """The external wrench (6,) on the tool, in base axes, from one raw sample (6,) and the
+        sensor's orientation in the base frame (3, 3)."""
+        raw = self._checked(raw_load)
+        if raw is None:
+            return np.zeros(6)
+        rot = np.asarray(rotation_base_sensor, dtype=float)
+        external_sensor = raw - self._bias - self.settings.tool.wrench_sensor(rot, self._gravity)
+        self._rotate[:3, :3] = rot
+        self._rotate[3:, 3:] = rot
+        wrench = self._rotate @ external_sensor
+        self.saturated = _clip_norm(wrench[:3], self._saturation[0]) | _clip_norm(wrench[3:], self._saturation[1])
+        if self._filter is not None:
+            wrench = self._filter.step(wrench)
+        _deadband(wrench[:3], self._deadband[0])
+        _deadband(wrench[3:], self._deadband[1])
+        return wrench
+
+    def _checked(self, raw_load) -> np.ndarray | None:
+        raw = np.asarray(raw_load, dtype=float)
+        if raw.shape != (6,):
+            raise ValueError("raw_load: must be 6 numbers (fx, fy, fz, tx, ty, tz)")
+        if np.isfinite(raw).all():
+            return raw
+        self.fault_count += 1
+        self.last_fault = "nan"
+        if self.settings.on_nan == "raise":
+            raise SensorFault("raw_load: NaN or infinite value from the F/T sensor")
+        return None
+
+
+def _make_filter(s: WrenchProcessing):
+    if s.filter == "none":
+        return None
+    if s.filter == "first_order":
+        return FirstOrderLowPass(s.cutoff_hz, s.dt)
+    return ButterworthLowPass(s.cutoff_hz, s.dt, s.filter_order)
+
+
+def _clip_norm(v: np.ndarray, limit: float) -> bool:
+    norm = np.sqrt(v @ v)
+    if norm > limit:
+        v *= limit / norm
+        return True
+    return False
+
+
+def _deadband(v: np.ndarray, width: float) -> None:
+    if width <= 0.0:
+        return
+    norm = np.sqrt(v @ v)
+    v *= 0.0 if norm <= width else (1.0 - width / norm)
+
+
+def _rotation(r) -> np.ndarray:
+    rot = np.asarray(r, dtype=float)
+    if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6):
+        raise ValueError("rotation_base_sensor: must be a 3x3 rotation matrix")
+    return rot
+
+
+def _inf_if_none(x):
+    return np.inf if x is None else float(x)
+
+
+def _positive(x, field):
+    if not (np.isfinite(x) and x > 0):
+        raise ValueError(f"{field}: must be a positive number")
+
+
+def _validate_tool(tool: ToolLoad) -> None:
+    if not (np.isfinite(tool.mass_kg) and tool.mass_kg >= 0):
+        raise ValueError("tool.mass_kg: must be >= 0")
+    com = np.asarray(tool.com_sensor_m, dtype=float)
+    if com.shape != (3,) or not np.isfinite(com).all():
+        raise ValueError("tool.com_sensor_m: must be 3 finite numbers (m)")
+
+
+def _validate(s: WrenchProcessing) -> None:
+    _validate_tool(s.tool)
+    _positive(s.dt, "dt")
+    if s.filter not in ("none", "first_order", "butterworth"):
+        raise ValueError("filter: must be 'none', 'first_order' or 'butterworth'")
+    if s.on_nan not in ("raise", "flag"):
+        raise ValueError("on_nan: must be 'raise' or 'flag'")
+    for field in ("deadband_n", "deadband_nm"):
+        if not getattr(s, field) >= 0:
+            raise ValueError(f"{field}: must be >= 0")
+    for field in ("saturation_n", "saturation_nm"):
+        value = getattr(s, field)
+        if value is not None and not value > 0:
+            raise ValueError(f"{field}: must be > 0 or None")
+
+
+def _replace(settings: WrenchProcessing, **changes) -> WrenchProcessing:
+    import dataclasses
+
+    return dataclasses.replace(settings, **changes)
