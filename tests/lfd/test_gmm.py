@@ -1,0 +1,90 @@
+import numpy as np
+import pytest
+from scipy.special import logsumexp
+from scipy.stats import multivariate_normal
+from sklearn.mixture import GaussianMixture as SklearnMixture
+
+import lfd
+
+
+def trajectory_data(rng, n=3000):
+    t = np.linspace(0, 4 * np.pi, n)
+    return np.c_[np.sin(t), np.cos(0.5 * t), t / 10] * 100.0 + rng.standard_normal((n, 3))
+
+
+def blob_data(rng, k=6, n_per=400):
+    centres = rng.uniform(-20, 20, (k, 3))
+    return np.vstack([c + rng.standard_normal((n_per, 3)) @ rng.standard_normal((3, 3)) for c in centres])
+
+
+def test_score_samples_match_scipy(random_mixture):
+    rng = np.random.default_rng(0)
+    mixture = random_mixture(rng, 4, 3)
+    X = rng.standard_normal((50, 3)) * 3
+    expected = logsumexp([np.log(p) + multivariate_normal(m, c).logpdf(X)
+                          for p, m, c in zip(mixture.priors, mixture.means, mixture.covariances)], axis=0)
+    np.testing.assert_allclose(mixture.score_samples(X), expected, rtol=1e-12)
+    np.testing.assert_allclose(mixture.responsibilities(X).sum(axis=1), 1.0, rtol=1e-12)
+
+
+@pytest.mark.parametrize("make_data, k", [(trajectory_data, 12), (blob_data, 6)])
+def test_fit_reaches_sklearn_log_likelihood(make_data, k):
+    rng = np.random.default_rng(1)
+    X = make_data(rng)
+    ours = lfd.fit_gmm(X, k).log_likelihood(X)
+    reference = SklearnMixture(k, reg_covar=1e-4, tol=1e-6, max_iter=500, random_state=0).fit(X).score(X)
+    assert ours >= reference - 0.01 * abs(reference)  # as good as scikit-learn, or better
+
+
+def test_fit_is_seeded_and_respects_iteration_limits():
+    rng = np.random.default_rng(2)
+    X = trajectory_data(rng, 1000)
+    a, report = lfd.fit_gmm(X, 5, seed=3, report=True)
+    b = lfd.fit_gmm(X, 5, seed=3)
+    np.testing.assert_array_equal(a.means, b.means)
+    assert 5 <= report.n_iter <= 100
+    _, capped = lfd.fit_gmm(X, 5, max_iter=7, min_iter=7, tol=0.0, report=True)
+    assert capped.n_iter == 7 and not capped.converged
+
+
+def test_regularisation_floors_covariances():
+    X = np.repeat(np.array([[0.0, 0.0], [1.0, 1.0]]), 50, axis=0)  # two points, zero spread
+    mixture = lfd.fit_gmm(X, 2, reg=1e-3)
+    eigenvalues = np.linalg.eigvalsh(mixture.covariances)
+    assert np.all(eigenvalues >= 1e-3 * (1 - 1e-9))
+
+
+def test_bic_sweep_finds_the_number_of_blobs():
+    rng = np.random.default_rng(4)
+    centres = np.array([[0, 0], [10, 0], [0, 10], [10, 10]], dtype=float)
+    X = np.vstack([c + rng.standard_normal((300, 2)) for c in centres])
+    best, rows = lfd.select_n_components(X, range(1, 8), progress=False)
+    assert best.n_components == 4
+    assert [r.n_components for r in rows] == list(range(1, 8))
+    n = X.shape[0]
+    row = rows[3]
+    assert row.bic == pytest.approx(-2 * row.log_likelihood * n + best.n_parameters * np.log(n))
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"X": np.ones(5), "n_components": 1}, "X"),
+    ({"X": np.full((5, 2), np.nan), "n_components": 1}, "X"),
+    ({"X": np.ones((5, 2)), "n_components": 0}, "n_components"),
+    ({"X": np.ones((2, 2)), "n_components": 3}, "X"),
+    ({"X": np.ones((5, 2)), "n_components": 1, "reg": 0.0}, "reg"),
+    ({"X": np.ones((5, 2)), "n_components": 1, "min_iter": 9, "max_iter": 3}, "min_iter"),
+])
+def test_fit_rejects_bad_arguments(kwargs, field):
+    with pytest.raises(lfd.LfdInputError, match=field):
+        lfd.fit_gmm(**kwargs)
+
+
+def test_mixture_rejects_invalid_parameters():
+    good = dict(priors=[0.5, 0.5], means=[[0.0], [1.0]], covariances=[[[1.0]], [[1.0]]])
+    lfd.GaussianMixture(**good)
+    with pytest.raises(ValueError, match="priors"):
+        lfd.GaussianMixture(**{**good, "priors": [0.7, 0.7]})
+    with pytest.raises(ValueError, match=r"covariances\[1\]: must be positive definite"):
+        lfd.GaussianMixture(**{**good, "covariances": [[[1.0]], [[-1.0]]]})
+    with pytest.raises(ValueError, match="means"):
+        lfd.GaussianMixture(**{**good, "means": [[0.0, 1.0]]})
