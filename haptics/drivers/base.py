@@ -50,8 +50,9 @@ class Command:
 
 @dataclass(frozen=True)
 class RobotState:
-    """One sample of the robot. `wrench_sensor`: force (N) and torque (N m) measured by the wrist
-    F/T sensor in the sensor frame, MuJoCo's sign (what the wrist exerts on the tool side).
+    """One sample of the robot. `wrench_sensor`: the load on the wrist F/T sensor, force (N) and
+    torque (N m) in the sensor frame, the ATI convention `haptics.forces` takes (a hanging tool of
+    mass m reads m g along gravity; the sim driver converts MuJoCo's opposite sign).
     `stamp` increases with every new sample (a watchdog sees a repeated stamp as a missed tick)."""
 
     time: float

@@ -1,0 +1,194 @@
+"""One clock for the haptic session: a multi-rate scheduler and the 1 kHz haptic chain.
+
+`Scheduler` runs tasks on a base tick (1 kHz by default). Time is explicit and exact: tick n is
+t = n / base_rate, computed from the integer tick count (no accumulated floating-point drift), so a
+run on simulated time is deterministic. A task at rate r runs on the first base tick at or after
+each k / r; tasks due on the same tick run in the order they were added. `run(..., realtime=True)`
+paces the same ticks against the wall clock and reports how late each tick started.
+
+`HapticLoop` is the chain of DESIGN.md on that clock:
+sensor read -> wrench processing -> + contact wrench -> admittance -> safety -> robot command,
+the haptic part at 1 kHz and the command stream at the controller's rate (125 Hz - 1 kHz).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .drivers.base import Command, Driver, RobotState
+from .passivity import PassivityObserver
+from .safety import SafetyInput, SafetyMonitor
+
+
+@dataclass(frozen=True)
+class LatenessReport:
+    """How late the real-time ticks started (s): median, 99th percentile, worst; and how many
+    started more than one base period late."""
+
+    ticks: int
+    p50_s: float
+    p99_s: float
+    max_s: float
+    overruns: int
+
+    def __str__(self) -> str:
+        return (f"{self.ticks} ticks, lateness p50 {self.p50_s * 1e6:.0f} us, p99 {self.p99_s * 1e6:.0f} us, "
+                f"max {self.max_s * 1e6:.0f} us, {self.overruns} overruns")
+
+
+@dataclass
+class _Task:
+    name: str
+    rate_hz: float
+    fn: Callable[[float], None]
+    start_tick: int
+    runs: int = 0
+    next_tick: int = 0
+
+
+class Scheduler:
+    def __init__(self, base_rate_hz: float = 1000.0):
+        if not (math.isfinite(base_rate_hz) and base_rate_hz > 0):
+            raise ValueError("base_rate_hz: must be a finite number > 0")
+        self.base_rate_hz = float(base_rate_hz)
+        self.tick = 0
+        self._tasks: list[_Task] = []
+
+    @property
+    def time(self) -> float:
+        return self.tick / self.base_rate_hz
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.base_rate_hz
+
+    def add(self, name: str, rate_hz: float, fn: Callable[[float], None]) -> None:
+        """Run `fn(t)` at `rate_hz` (<= the base rate), starting on the current tick."""
+        if not (math.isfinite(rate_hz) and 0 < rate_hz <= self.base_rate_hz):
+            raise ValueError(f"tasks[{name}].rate_hz: must be > 0 and <= the base rate {self.base_rate_hz:g} Hz")
+        if any(t.name == name for t in self._tasks):
+            raise ValueError(f"tasks[{name}]: a task of that name is already scheduled")
+        self._tasks.append(_Task(name, float(rate_hz), fn, start_tick=self.tick, next_tick=self.tick))
+
+    def runs(self, name: str) -> int:
+        return next(t.runs for t in self._tasks if t.name == name)
+
+    def step(self) -> float:
+        """Run the tasks due on the current tick, then advance one tick. Returns the tick's time."""
+        t = self.time
+        for task in self._tasks:
+            if task.next_tick <= self.tick:
+                task.fn(t)
+                task.runs += 1
+                # the k-th run is due at k / rate: the first base tick at or after it
+                task.next_tick = task.start_tick + math.ceil(task.runs * self.base_rate_hz / task.rate_hz - 1e-9)
+        self.tick += 1
+        return t
+
+    def run(self, duration_s: float, realtime: bool = False) -> LatenessReport | None:
+        """Run for `duration_s` of (simulated or real) time; in real time return the lateness."""
+        n = int(round(duration_s * self.base_rate_hz))
+        if not realtime:
+            for _ in range(n):
+                self.step()
+            return None
+        lateness = np.empty(n)
+        start, dt = time.perf_counter(), self.dt
+        for i in range(n):
+            target = start + i * dt
+            _wait_until(target)
+            lateness[i] = time.perf_counter() - target
+            self.step()
+        return LatenessReport(n, float(np.percentile(lateness, 50)), float(np.percentile(lateness, 99)),
+                              float(lateness.max()), int(np.sum(lateness > dt)))
+
+
+def _wait_until(target: float) -> None:
+    """Sleep most of the way (the OS wakes us late by tens of microseconds), then spin."""
+    remaining = target - time.perf_counter()
+    if remaining > 3e-4:
+        time.sleep(remaining - 2e-4)
+    while time.perf_counter() < target:
+        pass
+
+
+class HapticLoop:
+    """The haptic chain on a `Scheduler`.
+
+    driver: any `haptics.drivers` driver. admittance: an object with `.step(wrench (6,)) -> (6,)`
+    (`haptics.Admittance`; with `output="position"` the displacement is differenced into a velocity).
+    wrench_processor: turns the raw sensor load into the hand wrench in base axes
+    (`haptics.WrenchProcessor`, `.step(raw_load, rotation_base_sensor)`); its default is a
+    `WrenchProcessor()`, tared on the first sample. renderer: a `haptics.contact.ContactRenderer`
+    or None. The safety monitor is applied on every command tick, last before `driver.send`.
+    Passivity observers: `contact_observer` at the virtual environment's port (force the tool
+    exerts on it, tool velocity), `hand_observer` at the person's port (hand wrench force, velocity).
+    """
+
+    def __init__(self, driver: Driver, admittance, safety: SafetyMonitor, renderer=None, wrench_processor=None,
+                 haptic_rate_hz: float = 1000.0, command_rate_hz: float = 1000.0):
+        if not 125.0 <= command_rate_hz <= haptic_rate_hz:
+            raise ValueError(f"command_rate_hz: must be between 125 Hz and the haptic rate {haptic_rate_hz:g} Hz")
+        self.driver, self.admittance, self.safety, self.renderer = driver, admittance, safety, renderer
+        if wrench_processor is None:
+            from .forces import WrenchProcessor
+
+            wrench_processor = WrenchProcessor()
+        self.wrench_processor = wrench_processor
+        self._tare_pending = hasattr(wrench_processor, "tare")
+        self.scheduler = Scheduler(haptic_rate_hz)
+        self.dt = self.scheduler.dt
+        self._position_output = getattr(admittance, "output", "velocity") == "position"
+        self._last_displacement = None
+        self.contact_observer = PassivityObserver(self.dt)
+        self.hand_observer = PassivityObserver(self.dt)
+        self.state: RobotState | None = None
+        self.hand_wrench = np.zeros(6)
+        self.contact_wrench = np.zeros(6)
+        self.velocity_command = np.zeros(6)
+        self.sent: Command = Command.hold()
+        self.scheduler.add("haptic", haptic_rate_hz, self.haptic_tick)
+        self.scheduler.add("command", command_rate_hz, self.command_tick)
+
+    def haptic_tick(self, t: float) -> None:
+        self.driver.advance_to(t)
+        state = self.driver.read()
+        self.state = state
+        rotation = _rotation(state.flange_quat)
+        if self._tare_pending:
+            self.wrench_processor.tare(state.wrench_sensor, rotation)
+            self._tare_pending = False
+        try:
+            self.hand_wrench = np.asarray(self.wrench_processor.step(state.wrench_sensor, rotation), dtype=float)
+        except ValueError:  # a faulty sample: NaN reaches safety, which trips and holds
+            self.hand_wrench = np.full(6, np.nan)
+        contact = np.zeros(6)
+        if self.renderer is not None:
+            contact = self.renderer.render(state.flange_pos, state.flange_quat, state.flange_twist)
+            self.contact_observer.update(-contact[:3], self.renderer.tool_state.velocity)
+        self.contact_wrench = contact
+        self.hand_observer.update(self.hand_wrench[:3], state.flange_twist[:3])
+        out = np.asarray(self.admittance.step(self.hand_wrench + contact), dtype=float)
+        if self._position_output:
+            last = out if self._last_displacement is None else self._last_displacement
+            self._last_displacement, out = out, (out - last) / self.dt
+        self.velocity_command = out
+
+    def command_tick(self, t: float) -> None:
+        state = self.state
+        inputs = SafetyInput(self.hand_wrench, state.flange_pos, state.flange_twist, state.q, state.dq, state.stamp)
+        self.sent = self.safety.check(t, Command.cartesian_velocity(self.velocity_command), inputs)
+        self.driver.send(self.sent)
+
+    def run(self, duration_s: float, realtime: bool = False) -> LatenessReport | None:
+        return self.scheduler.run(duration_s, realtime)
+
+
+def _rotation(quat_wxyz) -> np.ndarray:
+    from .contact import rotation_matrix
+
+    return rotation_matrix(quat_wxyz)

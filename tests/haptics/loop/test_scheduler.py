@@ -1,0 +1,61 @@
+"""The multi-rate scheduler: exact explicit time, deterministic, real-time lateness report."""
+import math
+from fractions import Fraction
+
+import pytest
+
+from haptics.loop import LatenessReport, Scheduler
+
+
+@pytest.mark.parametrize("command_rate", [125.0, 250.0, 500.0, 1000.0])
+def test_rates_and_times_are_exact_on_simulated_time(command_rate):
+    sched = Scheduler(1000.0)
+    log = {"haptic": [], "command": [], "tracker": [], "ar": []}
+    for name, rate in (("haptic", 1000.0), ("command", command_rate), ("tracker", 30.0), ("ar", 60.0)):
+        sched.add(name, rate, lambda t, name=name: log[name].append(t))
+    sched.run(2.0)
+    assert len(log["haptic"]) == 2000 and log["haptic"][1234] == 1.234
+    assert len(log["command"]) == 2.0 * command_rate
+    period_ticks = int(1000 / command_rate)
+    assert log["command"][:3] == [0.0, period_ticks / 1000, 2 * period_ticks / 1000]
+    # 30 Hz on a 1 kHz grid: each run on the first tick at or after k/30 (exact rationals).
+    expected = [math.ceil(Fraction(1000 * k, 30)) / 1000 for k in range(60)]
+    assert log["tracker"] == expected
+    assert len(log["ar"]) == 120
+
+
+def test_same_tick_tasks_run_in_the_order_added_and_runs_are_deterministic():
+    def trace():
+        sched, order = Scheduler(1000.0), []
+        sched.add("a", 1000.0, lambda t: order.append(("a", t)))
+        sched.add("b", 125.0, lambda t: order.append(("b", t)))
+        sched.run(0.05)
+        return order
+    first = trace()
+    assert first[:3] == [("a", 0.0), ("b", 0.0), ("a", 0.001)]
+    assert first == trace()
+
+
+def test_tasks_added_later_start_on_the_current_tick():
+    sched, seen = Scheduler(1000.0), []
+    sched.run(0.010)
+    sched.add("late", 500.0, seen.append)
+    sched.run(0.004)
+    assert seen == [0.010, 0.012]
+
+
+def test_bad_rates_are_refused():
+    sched = Scheduler(1000.0)
+    with pytest.raises(ValueError, match=r"tasks\[x\].rate_hz"):
+        sched.add("x", 2000.0, print)
+    with pytest.raises(ValueError, match="base_rate_hz"):
+        Scheduler(0)
+
+
+def test_realtime_mode_runs_every_tick_and_reports_lateness():
+    sched, count = Scheduler(1000.0), []
+    sched.add("haptic", 1000.0, count.append)
+    report = sched.run(0.2, realtime=True)
+    assert isinstance(report, LatenessReport) and report.ticks == 200 == len(count)
+    assert 0 <= report.p50_s <= report.p99_s <= report.max_s
+    assert count[-1] == pytest.approx(0.199)
