@@ -12,3 +12,7 @@ import assets.items  # noqa: F401,E402  (registers the built-in items)
 
 __all__ = ["CATEGORIES", "SITE_KINDS", "Affordance", "Asset", "LayoutAsset", "ParamError", "ParamSpec",
            "UnknownAssetError", "all_assets", "export", "get", "register", "scene", "site_name"]
+from assets.mesh_import import CustomMeshAsset, MeshImportError, MeshReport, import_mesh  # noqa: E402
+from assets.thumbnails import thumbnail  # noqa: E402
+
+__all__ += ["CustomMeshAsset", "MeshImportError", "MeshReport", "import_mesh", "thumbnail"]

@@ -79,6 +79,7 @@ class Part:
     friction: float | None = None  # sliding friction coefficient; MuJoCo's default when None
     mass_kg: float | None = None  # a fixed share of the link's mass; the rest is spread by volume
     surface_velocity: Vec3 | None = None  # a moving surface, e.g. a treadmill belt (m/s, link frame)
+    shown: bool = True  # False: a collision-only shape, left out of `meshes` and hidden in MuJoCo (group 3)
     mesh: trimesh.Trimesh | None = field(default=None, compare=False)  # for shape "mesh"
 
     def trimesh(self) -> trimesh.Trimesh:
@@ -200,6 +201,8 @@ class LayoutAsset(Asset):
         out: dict[str, trimesh.Trimesh] = {}
         for link, pose in self.layout(params).walk():
             for part in link.parts:
+                if not part.shown:
+                    continue
                 mesh = part.trimesh()
                 mesh.apply_transform(pose)
                 out[part.name] = mesh
@@ -270,11 +273,15 @@ def _add_geom(spec, body, part: Part, prefix: str, mass_kg: float) -> None:
         kwargs.update(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[part.size[0], 0.0, 0.0])
     else:
         mesh_name = f"{name}_mesh"
-        spec.add_mesh(name=mesh_name, uservert=part.mesh.vertices.ravel().tolist(),
-                      userface=part.mesh.faces.ravel().tolist())
+        asset = spec.add_mesh(name=mesh_name, uservert=part.mesh.vertices.ravel().tolist(),
+                              userface=part.mesh.faces.ravel().tolist())
+        if not part.mesh.is_watertight:  # an open surface has no volume; MuJoCo weighs it as a shell
+            asset.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
         kwargs.update(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh_name)
     if not part.contact:
         kwargs.update(contype=0, conaffinity=0, group=1)
+    if not part.shown:
+        kwargs.update(group=3)
     if part.surface_velocity is not None:
         kwargs.update(surfacevel=[*part.surface_velocity, 0.0, 0.0, 0.0])  # linear, angular
     if part.friction is not None:
