@@ -19,7 +19,7 @@ class HandleGrip(LayoutAsset):
     params = (
         ParamSpec("grip_diameter_m", 0.035, "m", 0.02, 0.06, "diameter of the grip bar"),
         ParamSpec("grip_length_m", 0.12, "m", 0.08, 0.25, "length of the grip bar"),
-        ParamSpec("standoff_m", 0.08, "m", 0.04, 0.3, "flange face to the grip bar's axis"),
+        ParamSpec("standoff_m", 0.08, "m", 0.05, 0.3, "flange face to the grip bar's axis"),
         ParamSpec("mass_kg", 0.3, "kg", 0.05, 2.0, "mass of the tool"),
     )
 

@@ -21,7 +21,7 @@ class PaintRoller(LayoutAsset):
     params = (
         ParamSpec("roller_radius_m", 0.035, "m", 0.015, 0.08, "radius of the foam roller"),
         ParamSpec("roller_width_m", 0.18, "m", 0.05, 0.35, "length of the foam roller"),
-        ParamSpec("arm_length_m", 0.15, "m", 0.03, 0.5, "flange face to roller axis, along +z"),
+        ParamSpec("arm_length_m", 0.15, "m", 0.05, 0.5, "flange face to roller axis, along +z"),
         ParamSpec("mass_kg", 0.4, "kg", 0.05, 3.0, "mass of the whole tool"),
         ParamSpec("spins", True, "", description="the roller turns freely about its axis"),
         ParamSpec("friction", 0.8, "", 0.05, 2.0, "sliding friction of the foam"),
