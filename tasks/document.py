@@ -287,7 +287,7 @@ def new_task_data(name: str = "Untitled task", purpose: str = "ADL", author: str
     }
 
 
-DEFAULT_TOOL = "handle_tool"
+DEFAULT_TOOL = "handle_grip"
 
 
 def default_admittance() -> dict:

@@ -1,0 +1,473 @@
+"""Compile a task into a MuJoCo scene with `mujoco.MjSpec` (no XML templates).
+
+The scene: a floor, lights, the robot at its base pose (`haptics.robot.add_arm`, on a pedestal when
+raised), the tool built on the flange by its asset (names `tool/...`), every object built by its
+asset in a body named by its id at its pose (inner names `{object_id}/...`), the patient's stance
+marker, with the active difficulty level's overrides applied. The same task always gives the same
+MJCF text.
+
+Also here, for the editor's live checks: `reachability(task)` (grasp and contact targets of the
+objects, as flange poses, through `haptics.robot.reachability`) and `collisions(task)` (pairs of
+objects whose geometry overlaps at their initial poses, via `mujoco.mj_geomDistance`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import assets
+from assets.layout import site_name
+from tasks.document import Task
+from tasks.validation import TaskValidationError
+
+TIMESTEP_S = 0.002
+FLOOR_HALF_SIZE_M = 4.0
+TOOL_PREFIX = "tool/"
+ROBOT_PREFIX = "robot/"
+STANCE_ASSET = "stance_marker"
+
+
+@dataclass
+class GoalTargets:
+    """MuJoCo names a goal is scored on."""
+
+    object_body: str | None = None
+    geoms: list[str] = field(default_factory=list)
+    sites: list[str] = field(default_factory=list)
+    joints: list[str] = field(default_factory=list)
+
+
+@dataclass
+class CompiledScene:
+    """A task compiled for MuJoCo. `model` is compiled from `spec`; `xml` is `spec.to_xml()`.
+
+    bodies: object id -> body name; params: object id -> resolved parameters (difficulty applied);
+    goals: goal id -> GoalTargets; tool_geoms: geoms of the tool (for contact scoring)."""
+
+    task: Task
+    spec: Any
+    model: Any
+    xml: str
+    bodies: dict[str, str]
+    params: dict[str, dict]
+    tool_params: dict
+    goals: dict[str, GoalTargets]
+    tool_geoms: list[str]
+    has_robot: bool = True
+
+    def make_data(self):
+        """A fresh `mujoco.MjData` at the initial state, forward kinematics done."""
+        import mujoco
+
+        data = mujoco.MjData(self.model)
+        if self.has_robot:
+            home = self.model.key("home").id if _has_key(self.model, "home") else -1
+            if home >= 0:
+                mujoco.mj_resetDataKeyframe(self.model, data, home)
+        mujoco.mj_forward(self.model, data)
+        return data
+
+
+def _has_key(model, name: str) -> bool:
+    return any(model.key(i).name == name for i in range(model.nkey))
+
+
+def resolved_params(task: Task) -> dict[str, dict]:
+    """object id -> the object's parameters with the active difficulty level applied, each resolved
+    through its asset (raises TaskValidationError naming the path when a combination is invalid)."""
+    out = {}
+    overrides = task.active_overrides()
+    for i, obj in enumerate(task.objects):
+        asset = assets.get(obj["asset"])
+        params = {**obj.get("params", {}), **overrides.get(obj["id"], {})}
+        try:
+            out[obj["id"]] = asset.resolve(params)
+        except assets.ParamError as exc:
+            raise TaskValidationError([(f"objects[{i}].params.{exc.path}", exc.rule)]) from None
+    return out
+
+
+def compile_task(task: Task, *, robot: bool = True, tool: bool = True) -> CompiledScene:
+    """Build the scene of `task` (validated first). `robot=False` leaves out the arm and its tool
+    (e.g. for object-only collision checks)."""
+    import mujoco
+
+    task.validate()
+    params = resolved_params(task)
+    spec = mujoco.MjSpec()
+    spec.modelname = _model_name(task)
+    spec.compiler.degree = False
+    spec.option.timestep = TIMESTEP_S
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    _add_room(spec)
+    tool_params: dict = {}
+    tool_geoms: list[str] = []
+    if robot:
+        tool_params, tool_geoms = _add_robot(spec, task, tool)
+    bodies = {}
+    loose = loose_objects(task)
+    for obj in task.objects:
+        asset = assets.get(obj["asset"])
+        body = spec.worldbody.add_body(name=obj["id"], pos=list(obj["pose"]["pos"]), quat=list(obj["pose"]["quat"]))
+        if obj["id"] in loose:
+            body.add_freejoint(name=f"{obj['id']}/free")
+        asset.build(spec, body, params[obj["id"]], f"{obj['id']}/")
+        bodies[obj["id"]] = obj["id"]
+    _add_stance(spec, task)
+    goals = {g["id"]: _goal_targets(g, task, params) for g in task.goals}
+    try:
+        model = spec.compile()
+    except ValueError as exc:  # MuJoCo's compiler reports a bad combination as ValueError
+        raise RuntimeError(f"MuJoCo could not compile the scene: {exc}") from exc
+    if robot:
+        _add_home_key(spec, model)
+        model = spec.compile()
+    return CompiledScene(task, spec, model, spec.to_xml(), bodies, params, tool_params, goals, tool_geoms, robot)
+
+
+def loose_objects(task: Task) -> set[str]:
+    """Objects that move freely in the room (a free joint): those a goal carries between levels.
+    Everything else stands where it is placed."""
+    return {g["object"] for g in task.goals if g["type"] == "crate_transfer"}
+
+
+def _model_name(task: Task) -> str:
+    name = "".join(c if c.isalnum() else "_" for c in task.name.lower()).strip("_")
+    return name or "task"
+
+
+def _add_room(spec) -> None:
+    import mujoco
+
+    spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                            size=[FLOOR_HALF_SIZE_M, FLOOR_HALF_SIZE_M, 0.05], rgba=[0.82, 0.83, 0.85, 1.0])
+    spec.worldbody.add_light(name="key_light", pos=[1.5, -1.5, 3.0], dir=[-0.4, 0.4, -0.8], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                             diffuse=[0.6, 0.6, 0.6], castshadow=False)
+    spec.worldbody.add_light(name="fill_light", pos=[-1.5, 1.5, 3.0], dir=[0.4, -0.4, -0.8], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                             diffuse=[0.3, 0.3, 0.3], castshadow=False)
+
+
+def _add_robot(spec, task: Task, with_tool: bool) -> tuple[dict, list[str]]:
+    import mujoco
+
+    from haptics.robot import SIA5, add_arm
+
+    base = task.data["robot"]["base"]
+    mount = spec.worldbody.add_body(name=f"{ROBOT_PREFIX}mount", pos=list(base["pos"]), quat=list(base["quat"]))
+    if base["pos"][2] > 0.01:  # a pedestal carries a raised arm down to the floor
+        spec.worldbody.add_geom(name=f"{ROBOT_PREFIX}pedestal", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                                fromto=[base["pos"][0], base["pos"][1], 0.0, *base["pos"]],
+                                size=[SIA5.base_radius_m * 1.2, 0, 0], rgba=[0.35, 0.36, 0.4, 1.0],
+                                contype=0, conaffinity=0)
+    flange = add_arm(spec, mount, SIA5, prefix=ROBOT_PREFIX)
+    if not with_tool:
+        return {}, []
+    tool = task.data["robot"]["tool"]
+    asset = assets.get(tool["asset"])
+    try:
+        tool_params = asset.resolve(tool.get("params", {}))
+    except assets.ParamError as exc:
+        raise TaskValidationError([(f"robot.tool.params.{exc.path}", exc.rule)]) from None
+    before = {g.name for g in spec.geoms}
+    asset.build(spec, flange, tool_params, TOOL_PREFIX)
+    return tool_params, sorted(g.name for g in spec.geoms if g.name not in before)
+
+
+def _add_home_key(spec, model) -> None:
+    """A keyframe 'home' whose arm joints and actuator targets are the middle of the joint ranges
+    clipped to 0 where 0 is allowed (the arm upright), everything else at its model default."""
+    qpos = model.qpos0.copy()
+    ctrl = np.zeros(model.nu)
+    for i in range(model.nu):
+        joint_id = model.actuator_trnid[i, 0]
+        adr = model.jnt_qposadr[joint_id]
+        lo, hi = model.jnt_range[joint_id]
+        value = float(np.clip(0.0, lo, hi))
+        qpos[adr] = value
+        ctrl[i] = value
+    spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist())
+
+
+def _add_stance(spec, task: Task) -> None:
+    import mujoco
+
+    stance = task.data["patient"]["stance"]
+    body = spec.worldbody.add_body(name="patient/stance", pos=list(stance["pos"]), quat=list(stance["quat"]))
+    try:
+        marker = assets.get(STANCE_ASSET)
+    except ValueError:
+        marker = None
+    if marker is not None:
+        marker.build(spec, body, marker.resolve({}), "patient/")
+        return
+    for side, y in (("left", 0.12), ("right", -0.12)):  # two footprints, visual only
+        body.add_geom(name=f"patient/foot_{side}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.0, y, 0.001],
+                      size=[0.13, 0.05, 0.001], rgba=[0.2, 0.6, 0.9, 0.6], contype=0, conaffinity=0, group=1)
+
+
+def _goal_targets(goal: dict, task: Task, params: dict[str, dict]) -> GoalTargets:
+    targets = GoalTargets()
+    oid = goal.get("object")
+    if oid is None:
+        return targets
+    targets.object_body = oid
+    asset = assets.get(task.object(oid)["asset"])
+    prefix = f"{oid}/"
+    for aff in asset.affordances(params[oid]):
+        if goal["type"] == "paint_coverage" and aff.name == goal["face"] and aff.kind == "paintable":
+            targets.sites.append(site_name(prefix, aff))
+            if aff.data.get("geom"):
+                targets.geoms.append(prefix + aff.data["geom"])
+        elif aff.kind == "joint" and aff.joint and goal["type"] in ("drawer_open", "bar_hold", "gait_steps"):
+            targets.joints.append(prefix + aff.joint)
+        elif aff.kind in ("grasp", "support") and goal["type"] == "crate_transfer":
+            targets.sites.append(site_name(prefix, aff))
+    return targets
+
+
+# ---------------------------------------------------------------- poses
+
+def quat_to_matrix(quat) -> np.ndarray:
+    w, x, y, z = np.asarray(quat, float) / np.linalg.norm(quat)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quat(rot: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot, dtype=float).ravel())
+    return quat
+
+
+def pose_matrix(pos, quat) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = quat_to_matrix(quat)
+    out[:3, 3] = pos
+    return out
+
+
+FLIP_ABOUT_X = np.diag([1.0, -1.0, -1.0, 1.0])  # a face frame turned to look into the face
+
+
+def tool_point(task: Task) -> tuple[np.ndarray, str]:
+    """The tool's working point in the flange frame (4x4, axes = the flange's, so +z is the approach)
+    and its name: the tool's contact affordance, else its grasp, else the flange itself."""
+    tool = task.data["robot"]["tool"]
+    asset = assets.get(tool["asset"])
+    affs = asset.affordances(asset.resolve(tool.get("params", {})))
+    for kind in ("contact", "grasp"):
+        for aff in affs:
+            if aff.kind == kind:
+                out = np.eye(4)
+                out[:3, 3] = aff.pos
+                return out, aff.name
+    return np.eye(4), "flange"
+
+
+def contact_targets(task: Task, params: dict[str, dict] | None = None) -> list[tuple[str, np.ndarray]]:
+    """World frames (4x4) the tool's working point must reach, z pointing into the item: each frame
+    where the robot holds an item (its mounts, else its grasps), and the centre and four inset corners of each paintable face (inset by the tool's footprint)."""
+    params = params or resolved_params(task)
+    tool_asset = assets.get(task.data["robot"]["tool"]["asset"])
+    tool_affs = tool_asset.affordances(tool_asset.resolve(task.data["robot"]["tool"].get("params", {})))
+    footprint = next((a.size for a in tool_affs if a.kind == "contact" and len(a.size) >= 2), (0.0, 0.0))
+    targets = []
+    for obj in task.objects:
+        world = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"])
+        affs = assets.get(obj["asset"]).affordances(params[obj["id"]])
+        # where an item has mounts, the robot holds it there (its grasps are the patient's); a carried
+        # item is held by one grasp
+        held = "mount" if any(a.kind == "mount" for a in affs) else "grasp"
+        carried = held_grasp(task, obj["id"], params) if obj["id"] in loose_objects(task) else None
+        for aff in affs:
+            frame = world @ pose_matrix(aff.pos, aff.quat)
+            name = site_name(f"{obj['id']}/", aff)
+            if aff.kind == held and (carried is None or aff == carried):
+                targets.append((name, frame))
+            elif aff.kind == "paintable" and len(aff.size) >= 2:
+                inward = frame @ FLIP_ABOUT_X
+                hw = max(aff.size[0] / 2 - footprint[0] / 2, 0.0)
+                hh = max(aff.size[1] / 2 - footprint[1] / 2, 0.0)
+                for label, (u, v) in {"centre": (0, 0), "top_left": (-hw, hh), "top_right": (hw, hh),
+                                      "bottom_left": (-hw, -hh), "bottom_right": (hw, -hh)}.items():
+                    offset = np.eye(4)
+                    offset[:3, 3] = [u, -v, 0.0]  # flipped frame: its y runs down the face
+                    targets.append((f"{name}/{label}", inward @ offset))
+    targets += _placement_targets(task, params)
+    return targets
+
+
+def support_frames(task: Task, params: dict[str, dict] | None = None) -> dict[str, np.ndarray]:
+    """Level name ("table/top", and "table" for an item's first support) -> world frame (4x4) of the
+    support surface's centre; "floor" is the world origin."""
+    params = params or resolved_params(task)
+    frames = {"floor": np.eye(4)}
+    for obj in task.objects:
+        world = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"])
+        for aff in assets.get(obj["asset"]).affordances(params[obj["id"]]):
+            if aff.kind == "support":
+                frame = world @ pose_matrix(aff.pos, aff.quat)
+                frames.setdefault(obj["id"], frame)
+                frames[f"{obj['id']}/{aff.name}"] = frame
+    return frames
+
+
+def _placement_targets(task: Task, params: dict[str, dict]) -> list[tuple[str, np.ndarray]]:
+    """For each carried object: the grasp the robot holds it by (the one nearest the robot) at the
+    point of the goal's destination support nearest the robot."""
+    levels = support_frames(task, params)
+    sizes = _support_sizes(task, params)
+    base = np.asarray(task.data["robot"]["base"]["pos"], float)
+    out = []
+    for goal in task.goals:
+        if goal["type"] != "crate_transfer" or goal["to_level"] not in levels:
+            continue
+        obj = task.object(goal["object"])
+        grasp = held_grasp(task, obj["id"], params)
+        if grasp is None:
+            continue
+        dest = levels[goal["to_level"]]
+        half = np.maximum(np.asarray(sizes.get(goal["to_level"], (0.0, 0.0)), float) / 2 - PLACEMENT_INSET_M, 0.0)
+        local = np.linalg.inv(dest) @ np.append(base, 1.0)
+        placed = np.eye(4)
+        placed[:3, :3] = quat_to_matrix(obj["pose"]["quat"])
+        placed[:3, 3] = (dest @ np.array([*np.clip(local[:2], -half, half), 0.0, 1.0]))[:3]
+        out.append((f"{site_name(obj['id'] + '/', grasp)}@{goal['to_level']}", placed @ pose_matrix(grasp.pos, grasp.quat)))
+    return out
+
+
+PLACEMENT_INSET_M = 0.2
+
+
+def _support_sizes(task: Task, params: dict[str, dict]) -> dict[str, tuple]:
+    sizes = {}
+    for obj in task.objects:
+        for aff in assets.get(obj["asset"]).affordances(params[obj["id"]]):
+            if aff.kind == "support" and len(aff.size) >= 2:
+                sizes.setdefault(obj["id"], aff.size[:2])
+                sizes[f"{obj['id']}/{aff.name}"] = aff.size[:2]
+    return sizes
+
+
+def held_grasp(task: Task, object_id: str, params: dict[str, dict] | None = None):
+    """The grasp affordance the robot holds a carried object by: the one nearest the robot's base."""
+    params = params or resolved_params(task)
+    obj = task.object(object_id)
+    world = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"])
+    base = np.asarray(task.data["robot"]["base"]["pos"], float)
+    grasps = [a for a in assets.get(obj["asset"]).affordances(params[object_id]) if a.kind == "grasp"]
+    if not grasps:
+        return None
+    return min(grasps, key=lambda a: float(np.linalg.norm((world @ np.append(a.pos, 1.0))[:3] - base)))
+
+
+def flange_pose_for(task: Task, tool_frame_world: np.ndarray) -> np.ndarray:
+    """The flange pose (4x4, world) that puts the tool's working frame at `tool_frame_world`."""
+    tcp, _ = tool_point(task)
+    return tool_frame_world @ np.linalg.inv(tcp)
+
+
+def reachability(task: Task, approach_turns: int = 4) -> list:
+    """Which of the task's grasp and contact targets the arm reaches with its tool, within joint limits:
+    `haptics.robot.ReachResult`s named by target (`wall/paintable/paint_face/top_left`, ...). The tool
+    may turn about the approach axis: each target is tried at `approach_turns` turns before giving up."""
+    from haptics.robot import reachability as robot_reach
+
+    base = task.data["robot"]["base"]
+    results = []
+    for name, frame in contact_targets(task):
+        best = None
+        for k in range(max(1, approach_turns)):
+            turn = pose_matrix([0, 0, 0], [math.cos(math.pi * k / approach_turns), 0, 0,
+                                           math.sin(math.pi * k / approach_turns)])
+            flange = flange_pose_for(task, frame @ turn)
+            res = robot_reach([(name, flange[:3, 3], matrix_to_quat(flange[:3, :3]))],
+                              base_pos=base["pos"], base_quat=base["quat"])[0]
+            if best is None or res.reachable or res.position_error_m < best.position_error_m:
+                best = res
+            if res.reachable or res.reason.startswith("out of reach"):
+                break
+        results.append(best)
+    return results
+
+
+# ---------------------------------------------------------------- collisions
+
+@dataclass(frozen=True)
+class Collision:
+    a: str
+    b: str
+    depth_m: float  # how far the two objects' geometry overlaps
+
+
+def collisions(task: Task, tolerance_m: float = 1e-3) -> list[Collision]:
+    """Pairs of objects (by id; "robot" for the arm at home) whose geometry overlaps by more than
+    `tolerance_m` at their initial poses. Touching (resting on a table) is not a collision."""
+    import mujoco
+
+    scene = compile_task(task, robot=True, tool=False)
+    model, data = scene.model, scene.make_data()
+    owner = _geom_owners(model, scene.bodies)
+    boxes = _world_aabbs(model, data)
+    pairs: dict[tuple[str, str], float] = {}
+    fromto = np.zeros(6)
+    ids = [g for g in range(model.ngeom) if owner[g] is not None and model.geom_contype[g] | model.geom_conaffinity[g]]
+    for i_pos, g1 in enumerate(ids):
+        for g2 in ids[i_pos + 1:]:
+            a, b = owner[g1], owner[g2]
+            if a == b or not _overlap(boxes[g1], boxes[g2], tolerance_m):
+                continue
+            dist = mujoco.mj_geomDistance(model, data, g1, g2, tolerance_m, fromto)
+            if dist < -tolerance_m:
+                key = tuple(sorted((a, b)))
+                pairs[key] = max(pairs.get(key, 0.0), -dist)
+    return [Collision(a, b, depth) for (a, b), depth in sorted(pairs.items())]
+
+
+def _geom_owners(model, bodies: dict[str, str]) -> list[str | None]:
+    import mujoco
+
+    root_of = {}
+    for object_id, body in bodies.items():
+        root_of[model.body(body).id] = object_id
+    owners = []
+    for g in range(model.ngeom):
+        body = model.geom_bodyid[g]
+        while body not in root_of and body != 0:
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or ""
+            if name.startswith(ROBOT_PREFIX):
+                break
+            body = model.body_parentid[body]
+        if body in root_of:
+            owners.append(root_of[body])
+        elif body != 0:
+            owners.append("robot")
+        else:
+            owners.append(None)  # floor and other world geoms
+    return owners
+
+
+def _world_aabbs(model, data) -> np.ndarray:
+    """(ngeom, 2, 3) world-aligned bounding boxes from MuJoCo's local geom AABBs."""
+    out = np.zeros((model.ngeom, 2, 3))
+    for g in range(model.ngeom):
+        centre, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+        rot = data.geom_xmat[g].reshape(3, 3)
+        world_centre = data.geom_xpos[g] + rot @ centre
+        world_half = np.abs(rot) @ half
+        out[g] = world_centre - world_half, world_centre + world_half
+    return out
+
+
+def _overlap(a: np.ndarray, b: np.ndarray, margin: float) -> bool:
+    return bool(np.all(a[0] <= b[1] + margin) and np.all(b[0] <= a[1] + margin))
