@@ -290,3 +290,28 @@ def _permutation_maxima(counter, n_all, labels, convention, progress) -> np.ndar
             bar.update(1)
     bar.close()
     return out
+
+
+class PreparedSample:
+    """A pooled sample whose geometry is counted once; `zn(is_one)` scores any relabelling.
+
+    Used where the same points are relabelled many times (voxel-wise joint permutations).
+    """
+
+    def __init__(self, pooled: np.ndarray, convention: str = "r", method: str = "auto"):
+        if convention not in CONVENTIONS:
+            raise ValueError(f"convention: must be one of {CONVENTIONS}, got {convention!r}")
+        self.convention = convention
+        self.counter = OrthantCounter(as_sample(pooled, "pooled"), method)
+        self.n_all = self.counter.counts(np.ones(len(pooled), dtype=np.int64))
+
+    def zn(self, is_one: np.ndarray) -> float:
+        is_one = np.asarray(is_one, dtype=bool)
+        n1 = int(is_one.sum())
+        n2 = len(is_one) - n1
+        if min(n1, n2) < (2 if self.convention == "thesis" else 1):
+            return math.nan
+        n_one = self.counter.counts(is_one.astype(np.int64))
+        k1, k2 = _orthant.max_scaled_differences(self.n_all, n_one, is_one,
+                                                 *_coefficients(n1, n2, self.convention))
+        return math.sqrt(float(_zn_squared(k1, k2, n1, n2, self.convention)))

@@ -86,6 +86,29 @@ def critical_zn(n: float, cc: float) -> np.ndarray:
     return CubicSpline(N_VALUES, along_cc, axis=0, bc_type="not-a-knot")(n)
 
 
+def table_critical_zn(n: float, cc: float, level_percent: float = 95.0) -> float:
+    """Critical Zn at `level_percent` (30..99) interpolated along the levels by spline."""
+    if not SIGNIFICANCE_LEVELS[0] <= level_percent <= SIGNIFICANCE_LEVELS[-1]:
+        raise ValueError(f"level_percent: must be within 30..99, got {level_percent}")
+    znq = critical_zn(float(n), float(cc))
+    return float(CubicSpline(SIGNIFICANCE_LEVELS, znq, bc_type="not-a-knot")(level_percent))
+
+
+def table_says_similar(n: float, zn: float, cc: float, alpha: float = 0.05) -> bool:
+    """The thesis's verdict (level below 100 (1 - alpha) %), robust to extrapolation.
+
+    Within the tables this is kstest3dSL(n, zn, cc) < 95 (for alpha = 0.05). When the look-up
+    leaves 0..100 % (the spline inverse extrapolates, and for large Zn can even turn negative)
+    the verdict compares zn with the tabulated critical value instead.
+    """
+    look = thesis_table_lookup(n, zn, cc)
+    if look.percent == look.percent and 0 <= look.percent <= 100:
+        return look.percent < 100 * (1 - alpha)
+    if not math.isfinite(cc):
+        return False
+    return zn < table_critical_zn(n, cc, 100 * (1 - alpha))
+
+
 def _interp1_spline(x: np.ndarray, y: np.ndarray, xi: float) -> float:
     """interp1(x, y, xi, 'spline', 'extrap'): sort x unless monotonic, not-a-knot spline."""
     diffs = np.diff(x)

@@ -1,0 +1,123 @@
+"""Gait curves (thesis ch. 4): toe clearance, cycle segmentation, normalisation, summaries.
+
+Toe clearance is the height of the toe marker above the treadmill surface, the surface being the
+least-squares plane through the treadmill markers. Cycles start at toe-off (the clearance rising
+through a threshold), so each normalised cycle shows swing first and stance second, as in
+Fig. 4.4. Each cycle is resampled to `n_samples` points (thesis: 5000) with a cubic spline.
+Lengths are metres inside; `max_clearance_table` reports millimetres like Table 4.1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+THESIS_SAMPLES = 5000
+
+
+def _positions(values, name: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 3 or len(arr) == 0:
+        raise ValueError(f"{name}: must be an (N, 3) array of positions, got shape {arr.shape}")
+    return arr
+
+
+def treadmill_plane(treadmill_markers, up=(0.0, 0.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
+    """(point, unit normal) of the least-squares plane through markers (M, 3) or (T, M, 3).
+
+    With fewer than 3 distinct markers the plane is horizontal (normal `up`) through their
+    mean. The normal is oriented to have a positive component along `up`.
+    """
+    pts = np.asarray(treadmill_markers, dtype=float).reshape(-1, 3)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) == 0:
+        raise ValueError("treadmill_markers: no finite marker positions")
+    up = np.asarray(up, dtype=float) / np.linalg.norm(up)
+    centre = pts.mean(axis=0)
+    if len(np.unique(np.round(pts, 9), axis=0)) < 3:
+        return centre, up
+    _, _, vt = np.linalg.svd(pts - centre)
+    normal = vt[-1]
+    if normal @ up < 0:
+        normal = -normal
+    return centre, normal
+
+
+def toe_clearance(toe, treadmill_markers, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Height (m) of each toe position (T, 3) above the treadmill plane."""
+    toe = _positions(toe, "toe")
+    centre, normal = treadmill_plane(treadmill_markers, up)
+    return (toe - centre) @ normal
+
+
+def segment_cycles(clearance, *, threshold: float | None = None,
+                   min_length: int = 10) -> list[tuple[int, int]]:
+    """Gait cycles as (start, stop) index pairs between consecutive toe-offs.
+
+    A toe-off is where the clearance rises through `threshold` (default: 20 % of the way from
+    its 5th to its 95th percentile); cycles shorter than `min_length` samples are merged away.
+    """
+    c = np.asarray(clearance, dtype=float).ravel()
+    if c.size < 2 * min_length:
+        raise ValueError(f"clearance: too short for gait cycles ({c.size} samples)")
+    if threshold is None:
+        lo, hi = np.nanpercentile(c, [5, 95])
+        threshold = lo + 0.2 * (hi - lo)
+    above = c > threshold
+    rises = np.flatnonzero(~above[:-1] & above[1:]) + 1
+    starts = []
+    for r in rises:
+        if not starts or r - starts[-1] >= min_length:
+            starts.append(int(r))
+    return list(zip(starts[:-1], starts[1:]))
+
+
+def normalize_cycle(signal, n_samples: int = THESIS_SAMPLES) -> np.ndarray:
+    """Resample one cycle (T,) or (T, k) to n_samples points over 0..100 % by cubic spline."""
+    y = np.asarray(signal, dtype=float)
+    if len(y) < 4:
+        raise ValueError(f"signal: a cycle needs at least 4 samples, got {len(y)}")
+    t = np.linspace(0.0, 1.0, len(y))
+    return CubicSpline(t, y, axis=0)(np.linspace(0.0, 1.0, n_samples))
+
+
+def normalize_cycles(signal, cycles, n_samples: int = THESIS_SAMPLES) -> np.ndarray:
+    """(n_cycles, n_samples[, k]) array of the normalised cycles of `signal`."""
+    y = np.asarray(signal, dtype=float)
+    if not cycles:
+        raise ValueError("cycles: no gait cycles to normalise")
+    return np.stack([normalize_cycle(y[start:stop + 1], n_samples) for start, stop in cycles])
+
+
+@dataclass(frozen=True)
+class CurveSummary:
+    mean: np.ndarray
+    sd: np.ndarray
+    n_cycles: int
+
+
+def mean_sd(curves) -> CurveSummary:
+    """Mean and sample standard deviation (n - 1, like MATLAB's std) across cycles."""
+    c = np.asarray(curves, dtype=float)
+    return CurveSummary(c.mean(axis=0), c.std(axis=0, ddof=1) if len(c) > 1 else np.zeros(c.shape[1:]),
+                        len(c))
+
+
+def max_clearance_table(curves_by_condition: dict[str, np.ndarray]) -> list[dict]:
+    """Rows of Table 4.1: mean and SD (mm) of each cycle's maximum clearance per condition."""
+    rows = []
+    for name, curves in curves_by_condition.items():
+        peaks = np.max(np.asarray(curves, dtype=float), axis=1) * 1000.0
+        sd = float(np.std(peaks, ddof=1)) if len(peaks) > 1 else 0.0
+        rows.append({"condition": name, "mean_mm": float(np.mean(peaks)), "sd_mm": sd,
+                     "n_cycles": int(len(peaks))})
+    return rows
+
+
+def clearance_curves(toe, treadmill_markers, *, n_samples: int = THESIS_SAMPLES,
+                     up=(0.0, 0.0, 1.0), threshold: float | None = None) -> np.ndarray:
+    """Toe clearance, segmented into cycles and normalised: (n_cycles, n_samples), metres."""
+    clearance = toe_clearance(toe, treadmill_markers, up)
+    return normalize_cycles(clearance, segment_cycles(clearance, threshold=threshold), n_samples)

@@ -1,0 +1,252 @@
+"""`rehab-studio compare`: biomechanics comparisons (Fasano-Franceschini, arm posture, gait).
+
+  compare ff A.csv B.csv [--permutations B] [--seed S] [--convention r|thesis] [--json]
+  compare arm --real REAL... --robot ROBOT... [--voxel 0.025] -o REPORT_DIR [--json]
+  compare gait --a FILE... --b FILE... --toe MARKER --treadmill M1,M2,M3 -o REPORT_DIR [--json]
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from studio.commands._output import add_json_flag, emit
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("compare", help="compare movement between two conditions",
+                                   description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="compare_command", metavar="KIND")
+    sub.required = True
+    _register_ff(sub)
+    _register_arm(sub)
+    _register_gait(sub)
+
+
+# ---------------------------------------------------------------- ff
+
+def _register_ff(sub) -> None:
+    p = sub.add_parser("ff", help="Fasano-Franceschini test of two point samples (CSV)")
+    p.add_argument("a", help="CSV of sample A: one point per row, all columns numeric")
+    p.add_argument("b", help="CSV of sample B, same columns")
+    p.add_argument("--permutations", type=int, default=0, metavar="B",
+                   help="permutations for a p-value (default 0: statistic only)")
+    p.add_argument("--seed", type=int, default=None, help="seed for reproducible p-values")
+    p.add_argument("--convention", choices=("r", "thesis"), default="r",
+                   help="'r': the R package 2.2.x (integer statistic); 'thesis': Appendix E")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
+    add_json_flag(p)
+    p.set_defaults(run=run_ff)
+
+
+def run_ff(args) -> int:
+    from studio.biomech import fasano_franceschini
+    from studio.biomech.io import read_points_csv
+    from studio.biomech.significance import thesis_table_lookup
+
+    a, b = read_points_csv(args.a), read_points_csv(args.b)
+    if a.shape[1] != b.shape[1]:
+        raise ValueError(f"{args.b}: has {b.shape[1]} columns, {args.a} has {a.shape[1]}")
+    r = fasano_franceschini(a, b, permutations=args.permutations, seed=args.seed,
+                            convention=args.convention, progress=args.progress)
+    out = r.to_dict()
+    if a.shape[1] == 3:
+        look = thesis_table_lookup(r.n, r.Zn, r.correlation)
+        out["table_significance_percent"] = look.percent if look.percent == look.percent else None
+        out["table_flagged"] = look.flagged
+        out["table_notes"] = list(look.reasons)
+    emit(args, out, _ff_text)
+    return 0
+
+
+def _ff_text(d: dict) -> str:
+    lines = [f"Fasano-Franceschini ({d['convention']}): statistic {d['statistic']}, "
+             f"D {d['D']:.6g}, Zn {d['Zn']:.6g}, n1 {d['n1']}, n2 {d['n2']}"]
+    if d.get("p_value") is not None:
+        lines.append(f"p = {d['p_value']:.4g} ({d['permutations']} permutations)")
+    if "table_significance_percent" in d:
+        sl = d["table_significance_percent"]
+        flag = " (flagged: " + "; ".join(d["table_notes"]) + ")" if d["table_flagged"] else ""
+        lines.append(f"thesis table significance: {sl if sl is None else f'{sl:.2f} %'}{flag}")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- arm
+
+def _register_arm(sub) -> None:
+    p = sub.add_parser("arm", help="arm posture, real task vs robot-AR task (thesis ch. 7)")
+    p.add_argument("--real", nargs="+", required=True, metavar="FILE",
+                   help="real-world recordings: CSV (hand_x..shoulder_z, optional trial) or "
+                        "one TRC/C3D per trial")
+    p.add_argument("--robot", nargs="+", required=True, metavar="FILE",
+                   help="robot-AR recordings, same formats")
+    p.add_argument("--markers", default="hand,elbow,shoulder",
+                   help="TRC/C3D marker names for hand, elbow, shoulder")
+    p.add_argument("--unit", default="m", choices=("m", "cm", "mm"), help="CSV length unit")
+    p.add_argument("--voxel", type=float, default=0.025, help="voxel size in m (default 0.025)")
+    p.add_argument("--convention", choices=("r", "thesis"), default="thesis")
+    p.add_argument("--max-points", type=int, default=1000,
+                   help="whole-dataset test: robot points kept, evenly per trial")
+    p.add_argument("--permutations", type=int, default=0,
+                   help="voxel permutations (0: the thesis's table look-up)")
+    p.add_argument("--permute-by", choices=("trial", "frame"), default="trial")
+    p.add_argument("--correction", choices=("none", "fwer", "fdr"), default="none")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--progress", action="store_true")
+    p.add_argument("-o", "--output", required=True, metavar="REPORT_DIR")
+    add_json_flag(p)
+    p.set_defaults(run=run_arm)
+
+
+def _load_arm(paths, markers: str, unit: str):
+    import numpy as np
+
+    from studio.biomech.arm import ArmRecording
+    from studio.biomech.io import BiomechInputError, read_arm_csv, read_markers
+
+    names = [m.strip() for m in markers.split(",")]
+    if len(names) != 3:
+        raise ValueError(f"--markers: need three names (hand,elbow,shoulder), got {markers!r}")
+    parts = []
+    for k, path in enumerate(paths):
+        if Path(path).suffix.lower() == ".csv":
+            rec = read_arm_csv(path, unit)
+            trial = np.array([f"{k}:{t}" for t in rec.trial])
+            parts.append(ArmRecording(rec.hand, rec.elbow, rec.shoulder, trial))
+            continue
+        data, _ = read_markers(path)
+        missing = [n for n in names if n not in data]
+        if missing:
+            raise BiomechInputError(f"{path}: no marker(s) {', '.join(missing)} "
+                                    f"(have {', '.join(data)})")
+        joints = [data[n] for n in names]
+        ok = np.all(np.isfinite(np.hstack(joints)), axis=1)
+        parts.append(ArmRecording(*(j[ok] for j in joints), np.full(ok.sum(), str(k))))
+    return ArmRecording(*(np.vstack([getattr(p, f) for p in parts])
+                          for f in ("hand", "elbow", "shoulder")),
+                        np.concatenate([p.trial for p in parts]))
+
+
+def run_arm(args) -> int:
+    from studio.biomech import arm, io, report
+
+    real = _load_arm(args.real, args.markers, args.unit)
+    robot = _load_arm(args.robot, args.markers, args.unit)
+    whole = arm.whole_dataset_test(real, robot, max_points=args.max_points,
+                                   convention=args.convention, seed=args.seed)
+    voxels = arm.voxel_analysis(real, robot, voxel=args.voxel, convention=args.convention,
+                                permutations=args.permutations, permute_by=args.permute_by,
+                                correction=args.correction, seed=args.seed,
+                                progress=args.progress)
+    out_dir = Path(args.output)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary = {"whole_dataset": whole, "voxels": voxels.summary()}
+    io.write_json(out_dir / "summary.json", summary)
+    io.write_json(out_dir / "voxels.json", voxels.to_dict())
+    io.write_rows_csv(out_dir / "voxels.csv", voxels.rows())
+    png = report.figure_png(report.voxel_map_figure(voxels, "Voxel-wise 3-D KS"))
+    (out_dir / "voxel_map.png").write_bytes(png)
+    whole_rows = [{"displacement": w, "Zn": whole[w]["Zn"], "D": whole[w]["D"],
+                   "correlation": whole[w]["correlation"],
+                   "significance_percent": whole[w]["significance_percent"],
+                   "similar": whole[w]["similar"]} for w in arm.DISPLACEMENTS]
+    s = voxels.summary()
+    report.write_report(out_dir, "Arm posture: real task vs robot-AR task", [
+        ("Whole dataset (nearest-neighbour matched)", [whole_rows]),
+        ("Voxel analysis", [f"{s['n_measurable']} of {s['n_voxels']} clusters measurable; "
+                            f"similar: H2E {s['percent_similar_h2e']} %, "
+                            f"E2S {s['percent_similar_e2s']} %", png, voxels.rows()]),
+    ])
+    emit(args, io.to_jsonable(summary | {"report": str(out_dir / "report.html")}),
+         lambda d: f"H2E similar {s['percent_similar_h2e']} %, E2S similar "
+                   f"{s['percent_similar_e2s']} % of {s['n_measurable']} measurable clusters; "
+                   f"report: {out_dir / 'report.html'}")
+    return 0
+
+
+# ---------------------------------------------------------------- gait
+
+def _register_gait(sub) -> None:
+    p = sub.add_parser("gait", help="toe-clearance curves of two conditions (thesis ch. 4)")
+    p.add_argument("--a", nargs="+", required=True, metavar="FILE", help="condition A recordings")
+    p.add_argument("--b", nargs="+", required=True, metavar="FILE", help="condition B recordings")
+    p.add_argument("--label-a", default="A")
+    p.add_argument("--label-b", default="B")
+    p.add_argument("--toe", required=True, help="toe marker name")
+    p.add_argument("--treadmill", required=True, help="treadmill marker names, comma separated")
+    p.add_argument("--samples", type=int, default=5000, help="samples per normalised cycle")
+    p.add_argument("--alpha", type=float, default=0.05)
+    p.add_argument("--spm-permutations", type=int, default=0,
+                   help="SPM{t} permutation inference (0: random field theory)")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("-o", "--output", required=True, metavar="REPORT_DIR")
+    add_json_flag(p)
+    p.set_defaults(run=run_gait)
+
+
+def _clearance_curves(paths, toe: str, treadmill: list[str], samples: int):
+    import numpy as np
+
+    from studio.biomech import gait
+    from studio.biomech.io import BiomechInputError, read_markers
+
+    curves = []
+    for path in paths:
+        data, _ = read_markers(path)
+        missing = [n for n in [toe, *treadmill] if n not in data]
+        if missing:
+            raise BiomechInputError(f"{path}: no marker(s) {', '.join(missing)} "
+                                    f"(have {', '.join(data)})")
+        tm = np.stack([data[n] for n in treadmill], axis=1)
+        ok = np.all(np.isfinite(data[toe]), axis=1)
+        try:
+            curves.append(gait.clearance_curves(data[toe][ok], tm, n_samples=samples))
+        except ValueError as exc:
+            raise BiomechInputError(f"{path}: {exc}") from None
+    return np.concatenate(curves)
+
+
+def run_gait(args) -> int:
+    from studio.biomech import gait, io, report, stats
+
+    treadmill = [m.strip() for m in args.treadmill.split(",") if m.strip()]
+    curves = {args.label_a: _clearance_curves(args.a, args.toe, treadmill, args.samples),
+              args.label_b: _clearance_curves(args.b, args.toe, treadmill, args.samples)}
+    a, b = curves[args.label_a], curves[args.label_b]
+    table = gait.max_clearance_table(curves)
+    ks = stats.per_index_ks(a, b, alpha=args.alpha)
+    spm = stats.spm_two_sample(a, b, alpha=args.alpha, permutations=args.spm_permutations,
+                               seed=args.seed)
+    out_dir = Path(args.output)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary = {"max_clearance": table, "ks_similar_fraction": ks.similar_fraction(),
+               "spm": {"name": spm.name, "critical": spm.critical, "p_value": spm.p_value,
+                       "inference": spm.inference,
+                       "fraction_suprathreshold": float(spm.h.mean())},
+               "n_samples": args.samples}
+    io.write_json(out_dir / "summary.json", summary)
+    rows = []
+    ma, mb = gait.mean_sd(a), gait.mean_sd(b)
+    for k in range(a.shape[1]):
+        rows.append({"percent": 100 * k / (a.shape[1] - 1),
+                     f"{args.label_a}_mean_m": ma.mean[k], f"{args.label_a}_sd_m": ma.sd[k],
+                     f"{args.label_b}_mean_m": mb.mean[k], f"{args.label_b}_sd_m": mb.sd[k],
+                     "ks_statistic": ks.statistic[k], "ks_p": ks.p_value[k], "ks_h": ks.h[k],
+                     "spm_z": spm.z[k], "spm_h": spm.h[k]})
+    io.write_rows_csv(out_dir / "curves.csv", rows)
+    fig1 = report.figure_png(report.mean_sd_figure(curves, "Toe clearance"))
+    fig2 = report.figure_png(report.ks_map_figure(
+        {f"KS {args.label_a} vs {args.label_b}": ks.h, spm.name: spm.h}, "Per-index tests"))
+    (out_dir / "mean_sd.png").write_bytes(fig1)
+    (out_dir / "per_index.png").write_bytes(fig2)
+    report.write_report(out_dir, "Gait: toe clearance", [
+        ("Maximum toe clearance (Table 4.1 style)", [table]),
+        ("Mean +- SD", [fig1]),
+        ("Per-index Kolmogorov-Smirnov and SPM", [
+            f"KS similar at {100 * ks.similar_fraction():.1f} % of the cycle; "
+            f"{spm.name} ({spm.inference}) p = {spm.p_value:.4g}", fig2]),
+    ])
+    emit(args, io.to_jsonable(summary | {"report": str(out_dir / "report.html")}),
+         lambda d: "\n".join(f"{r['condition']}: max clearance {r['mean_mm']:.2f} +- "
+                             f"{r['sd_mm']:.2f} mm ({r['n_cycles']} cycles)" for r in table)
+         + f"\nreport: {out_dir / 'report.html'}")
+    return 0
