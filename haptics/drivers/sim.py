@@ -1,0 +1,165 @@
+"""The `sim` driver: the arm in a MuJoCo scene, stepped on simulated time.
+
+Takes any compiled `MjModel` that contains the arm as `haptics.robot.add_arm` builds it (hinge
+joints and position actuators `{prefix}S..T`, body `{prefix}base`, sites `{prefix}flange` and
+`{prefix}ft_site`, sensors `{prefix}ft_force`/`{prefix}ft_torque`) plus whatever scene. It plays the
+robot controller: velocity commands are integrated into the position actuators' targets (Cartesian
+ones through a damped least-squares inverse of MuJoCo's flange Jacobian), and the controller's
+model-based gravity/bias compensation is applied as joint forces. A virtual patient pushes on the
+handle through `xfrc_applied`. All reported poses and twists are in the arm's base frame.
+"""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from .base import Command, RobotState
+
+JOINTS = ("S", "L", "E", "U", "R", "B", "T")
+
+
+def _id(model, kind, name: str) -> int:
+    i = mujoco.mj_name2id(model, kind, name)
+    if i < 0:
+        raise ValueError(f"model: no {kind.name[6:].lower()} named {name!r} (is the arm added with this prefix?)")
+    return i
+
+
+class SimDriver:
+    """Driver over (model, data). `handle_site`: where the virtual patient's force acts
+    (default `{prefix}flange`). `dls_damping`: damping (m) of the least-squares Jacobian inverse."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None = None, prefix: str = "robot/",
+                 handle_site: str | None = None, gravity_compensation: bool = True, dls_damping: float = 0.01):
+        self.model = model
+        self.data = data if data is not None else mujoco.MjData(model)
+        obj = mujoco.mjtObj
+        joints = [_id(model, obj.mjOBJ_JOINT, f"{prefix}{j}") for j in JOINTS]
+        self._qadr = np.array([model.jnt_qposadr[j] for j in joints])
+        self._dadr = np.array([model.jnt_dofadr[j] for j in joints])
+        self._act = np.array([_id(model, obj.mjOBJ_ACTUATOR, f"{prefix}{j}") for j in JOINTS])
+        self._ctrl_lo, self._ctrl_hi = model.actuator_ctrlrange[self._act].T
+        self._base = _id(model, obj.mjOBJ_BODY, f"{prefix}base")
+        self._flange = _id(model, obj.mjOBJ_SITE, f"{prefix}flange")
+        self._handle = _id(model, obj.mjOBJ_SITE, handle_site or f"{prefix}flange")
+        self._handle_body = model.site_bodyid[self._handle]
+        force = _id(model, obj.mjOBJ_SENSOR, f"{prefix}ft_force")
+        torque = _id(model, obj.mjOBJ_SENSOR, f"{prefix}ft_torque")
+        self._force_adr = model.sensor_adr[force]
+        self._torque_adr = model.sensor_adr[torque]
+        self.gravity_compensation, self.dls_damping = gravity_compensation, float(dls_damping)
+        self._jacp, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        self.patient_wrench_world = np.zeros(6)
+        self.stamp = 0
+        mujoco.mj_forward(model, self.data)
+        self._servo_damping = self._critical_damping()
+        self._sample_q, self._sample_dq = self.data.qpos[self._qadr].copy(), self.data.qvel[self._dadr].copy()
+        self._target = self.data.qpos[self._qadr].copy()
+        self.data.ctrl[self._act] = self._target
+        self._command = Command.hold()
+
+    # --- clock -----------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def advance_to(self, t: float) -> None:
+        """Integrate physics until simulated time reaches `t` (in whole timesteps)."""
+        h = self.model.opt.timestep
+        stepped = False
+        while self.data.time < t - 0.5 * h:
+            self._physics_step()
+            stepped = True
+        if stepped:
+            self.stamp += 1
+
+    def _physics_step(self) -> None:
+        m, d, h = self.model, self.data, self.model.opt.timestep
+        mode, values = self._command.mode, self._command.values
+        rate = np.zeros(len(self._dadr))
+        if mode == "joint_velocity":
+            rate = values
+        elif mode == "cartesian_velocity":
+            rate = self._joint_rates(values)
+        elif mode == "joint_position":
+            self._target = values.copy()
+        self._target = np.clip(self._target + rate * h, self._ctrl_lo, self._ctrl_hi)
+        d.ctrl[self._act] = self._target
+        # The controller's velocity loop (with the commanded rate fed forward) and its gravity model.
+        servo = self._servo_damping * (rate - d.qvel[self._dadr])
+        d.qfrc_applied[self._dadr] = servo + (d.qfrc_bias[self._dadr] if self.gravity_compensation else 0.0)
+        self._apply_patient()
+        self._sample_q, self._sample_dq = d.qpos[self._qadr].copy(), d.qvel[self._dadr].copy()
+        mujoco.mj_step(m, d)
+
+    def _critical_damping(self) -> np.ndarray:
+        """Per-joint velocity gain that critically damps each position servo (kp from the actuator)
+        about the current pose's joint-space inertia."""
+        full = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, self.data, full)
+        inertia = full[self._dadr, self._dadr]
+        kp = self.model.actuator_gainprm[self._act, 0]
+        return 2.0 * np.sqrt(kp * inertia)
+
+    def _joint_rates(self, twist_base: np.ndarray) -> np.ndarray:
+        rot = self.data.xmat[self._base].reshape(3, 3)
+        v_world = np.concatenate([rot @ twist_base[:3], rot @ twist_base[3:]])
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self._flange)
+        jac = np.vstack([self._jacp[:, self._dadr], self._jacr[:, self._dadr]])
+        lam2 = self.dls_damping ** 2
+        return jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(6), v_world)
+
+    def _apply_patient(self) -> None:
+        d, b = self.data, self._handle_body
+        f, tau = self.patient_wrench_world[:3], self.patient_wrench_world[3:]
+        lever = d.site_xpos[self._handle] - d.xipos[b]  # xfrc_applied acts at the body's centre of mass
+        d.xfrc_applied[b, :3] = f
+        d.xfrc_applied[b, 3:] = tau + np.cross(lever, f)
+
+    # --- patient -----------------------------------------------------------------------------------
+    def set_patient_wrench(self, wrench_world) -> None:
+        """The virtual patient's force (N) and torque (N m), world axes, applied at the handle site."""
+        w = np.asarray(wrench_world, dtype=float).reshape(-1)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise ValueError("patient_wrench: must be 6 finite numbers (force N, torque N m, world axes)")
+        self.patient_wrench_world = w
+
+    # --- state and commands ---------------------------------------------------------------------------
+    def read(self) -> RobotState:
+        """The newest sample. MuJoCo's poses, velocities and sensors after `mj_step` belong to the
+        state at the start of that step, so the joint values reported are that state's too (a
+        consistent sample one physics step old, as a real sensor's is)."""
+        d = self.data
+        rot_wb, pos_wb = d.xmat[self._base].reshape(3, 3), d.xpos[self._base]
+        rot_bf = rot_wb.T @ d.site_xmat[self._flange].reshape(3, 3)
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, rot_bf.reshape(-1))
+        vel = np.empty(6)  # [angular, linear] in world axes
+        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self._flange, vel, 0)
+        force = d.sensordata[self._force_adr:self._force_adr + 3]
+        torque = d.sensordata[self._torque_adr:self._torque_adr + 3]
+        return RobotState(
+            time=float(d.time), q=self._sample_q.copy(), dq=self._sample_dq.copy(),
+            wrench_sensor=-np.concatenate([force, torque]),  # MuJoCo reports the opposite of the load
+            flange_pos=rot_wb.T @ (d.site_xpos[self._flange] - pos_wb), flange_quat=quat,
+            flange_twist=np.concatenate([rot_wb.T @ vel[3:], rot_wb.T @ vel[:3]]), stamp=self.stamp,
+        )
+
+    def send(self, command: Command) -> None:
+        if command.mode == "hold" and self._command.mode != "hold":
+            self._target = self.data.qpos[self._qadr].copy()  # hold where the arm is now
+        self._command = command
+
+    def set_joint_positions(self, q) -> None:
+        """Place the arm at `q` at rest (for setting a scene up) and hold there."""
+        q = np.asarray(q, dtype=float)
+        self.data.qpos[self._qadr] = q
+        self.data.qvel[self._dadr] = 0.0
+        self._target = q.copy()
+        self.data.ctrl[self._act] = q
+        self._command = Command.hold()
+        mujoco.mj_forward(self.model, self.data)
+        self._sample_q, self._sample_dq = q.copy(), np.zeros(len(q))
+
+    def close(self) -> None:
+        pass

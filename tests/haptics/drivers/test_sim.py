@@ -1,0 +1,88 @@
+"""The MuJoCo sim driver: base-frame state, wrist sensor, patient force, commands, determinism."""
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from haptics.contact import rotation_matrix
+from haptics.drivers.base import Command
+from haptics.drivers.sim import SimDriver
+from haptics.robot import build_pinocchio, flange_jacobian, flange_pose
+
+
+Q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])  # as in conftest.arm_scene's fixture `arm`
+
+
+def make(scene):
+    driver = SimDriver(scene, handle_site="handle")
+    driver.set_joint_positions(Q0)
+    return driver
+
+
+def run(driver, seconds, start=None):
+    t0 = driver.time if start is None else start
+    for k in range(1, int(round(seconds * 1000)) + 1):
+        driver.advance_to(t0 + k * 0.001)
+
+
+def test_flange_pose_and_twist_in_the_base_frame_match_pinocchio(scene):
+    driver = make(scene)
+    driver.send(Command.joint_velocity([0.1, -0.05, 0.2, 0.1, -0.1, 0.05, 0.3]))
+    run(driver, 0.3)
+    state = driver.read()
+    model = build_pinocchio()
+    data = model.createData()
+    pos, quat = flange_pose(model, data, state.q)
+    assert np.allclose(state.flange_pos, pos, atol=1e-9)
+    assert abs(np.dot(state.flange_quat, quat)) == pytest.approx(1.0, abs=1e-9)
+    assert np.allclose(state.flange_twist, flange_jacobian(model, data, state.q) @ state.dq, atol=1e-9)
+
+
+def test_wrist_sensor_reads_patient_force_plus_tool_weight(scene, arm):
+    driver = make(scene)
+    push_world = np.array([10.0, 0.0, 0.0])
+    driver.set_patient_wrench([*push_world, 0, 0, 0])
+    run(driver, 2.0)
+    state = driver.read()
+    load_base = rotation_matrix(state.flange_quat) @ state.wrench_sensor[:3]
+    expected_world = push_world + arm.TOOL_MASS * np.array([0, 0, -9.81])
+    assert np.allclose(load_base, rotation_matrix(arm.STAND_QUAT).T @ expected_world, atol=0.05)
+
+
+def test_cartesian_velocity_moves_the_flange_and_hold_stops_it(scene):
+    driver = make(scene)
+    start = driver.read().flange_pos
+    driver.send(Command.cartesian_velocity([0.05, 0, -0.02, 0, 0, 0]))
+    run(driver, 0.5)
+    moved = driver.read().flange_pos - start
+    assert np.allclose(moved, [0.025, 0, -0.01], atol=1e-3)
+    driver.send(Command.hold())
+    run(driver, 0.3)
+    held = driver.read()
+    assert np.linalg.norm(held.flange_twist[:3]) < 1e-3
+    assert np.linalg.norm(held.flange_pos - start - moved) < 2e-3
+
+
+def test_stamps_advance_per_tick_and_runs_are_deterministic(scene):
+    def trace():
+        driver = make(scene)
+        driver.set_patient_wrench([0, 5, 0, 0, 0, 0])
+        out = []
+        for k in range(1, 101):
+            driver.advance_to(k * 0.001)
+            out.append(driver.read())
+        return out
+    a, b = trace(), trace()
+    assert [s.stamp for s in a] == list(range(1, 101))
+    assert all(np.array_equal(x.q, y.q) and np.array_equal(x.wrench_sensor, y.wrench_sensor) for x, y in zip(a, b))
+    driver = make(scene)
+    driver.advance_to(0.0)  # no time passed: no new sample
+    assert driver.read().stamp == 0
+
+
+def test_a_model_without_the_arm_is_rejected():
+    import mujoco
+
+    spec = mujoco.MjSpec()
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1])
+    with pytest.raises(ValueError, match="robot/S"):
+        SimDriver(spec.compile())
