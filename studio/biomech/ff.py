@@ -219,9 +219,9 @@ def fasano_franceschini(a, b, *, permutations: int = 0, seed: int | None = None,
     observed = _zn_squared(k1, k2, n1, n2, convention)
     perm = _permutation_maxima(counter, n_all, labels, convention, progress)
     z = [_zn_squared(k1p, k2p, n1p, len(pooled) - n1p, convention) for n1p, k1p, k2p in perm]
-    greater = sum(v > observed for v in z)
-    equal = sum(v == observed for v in z)
-    u = rng.random()
+    greater = int(sum(v > observed for v in z))
+    equal = int(sum(v == observed for v in z))
+    u = float(rng.random())
     return FFResult(**fields, permutations=permutations, n_greater=greater, n_equal=equal,
                     p_value=(greater + (1 + equal) * u) / (1 + permutations),
                     p_value_conservative=(1 + greater + equal) / (1 + permutations),

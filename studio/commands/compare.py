@@ -40,7 +40,7 @@ def _register_ff(sub) -> None:
 
 def run_ff(args) -> int:
     from studio.biomech import fasano_franceschini
-    from studio.biomech.io import read_points_csv
+    from studio.biomech.io import read_points_csv, to_jsonable
     from studio.biomech.significance import thesis_table_lookup
 
     a, b = read_points_csv(args.a), read_points_csv(args.b)
@@ -54,7 +54,7 @@ def run_ff(args) -> int:
         out["table_significance_percent"] = look.percent if look.percent == look.percent else None
         out["table_flagged"] = look.flagged
         out["table_notes"] = list(look.reasons)
-    emit(args, out, _ff_text)
+    emit(args, to_jsonable(out), _ff_text)
     return 0
 
 
