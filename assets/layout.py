@@ -236,12 +236,16 @@ def _build_link(spec, body, link: Link, prefix: str, bodies: dict, is_root: bool
     if not is_root:
         body = body.add_body(name=f"{prefix}{link.name}", pos=list(link.pos), quat=list(link.quat))
         bodies[link.name] = body
+    # hinge angles are radians here; MjSpec reads them in the spec's compiler unit (degrees by default)
+    angle = math.degrees(1.0) if spec.compiler.degree else 1.0
     for joint in link.joints:
-        kind = mujoco.mjtJoint.mjJNT_SLIDE if joint.type == "slide" else mujoco.mjtJoint.mjJNT_HINGE
+        hinge = joint.type == "hinge"
+        kind = mujoco.mjtJoint.mjJNT_HINGE if hinge else mujoco.mjtJoint.mjJNT_SLIDE
+        scale = angle if hinge else 1.0
         body.add_joint(name=f"{prefix}{joint.name}", type=kind, axis=list(joint.axis), pos=list(joint.pos),
-                       range=list(joint.range),
+                       range=[joint.range[0] * scale, joint.range[1] * scale],
                        limited=mujoco.mjtLimited.mjLIMITED_TRUE if joint.limited else mujoco.mjtLimited.mjLIMITED_FALSE,
-                       stiffness=[joint.stiffness, 0.0, 0.0], springref=joint.springref,
+                       stiffness=[joint.stiffness, 0.0, 0.0], springref=joint.springref * scale,
                        damping=[joint.damping, 0.0, 0.0],
                        frictionloss=joint.frictionloss, armature=joint.armature)
     for part, mass in zip(link.parts, part_masses(link)):

@@ -130,3 +130,138 @@ def test_table_top_is_at_its_height():
     assert data.geom_xpos[top.id][2] + top.size[2] == pytest.approx(0.8)
     support = assets.get("table").affordances(assets.get("table").resolve({"height_m": 0.8}))[0]
     assert support.kind == "support" and support.pos[2] == pytest.approx(0.8)
+
+
+@pytest.mark.parametrize("mass", [0.5, 5.0, 12.5, 25.0])
+def test_crate_body_mass_equals_its_param(mass):
+    model = compiled("crate", {"mass_kg": mass}, free=True)
+    assert model.body("it/root").mass[0] == pytest.approx(mass)
+    with pytest.raises(ParamError, match=r"^mass_kg: must be between 0.5 and 25$"):
+        assets.get("crate").resolve({"mass_kg": 25.5})
+
+
+def test_crate_handles_are_at_the_two_ends_facing_inwards():
+    crate = assets.get("crate")
+    p = crate.resolve()
+    grasps = {a.name: a for a in crate.affordances(p) if a.kind == "grasp"}
+    assert set(grasps) == {"left", "right"}
+    for name, sign in (("left", 1), ("right", -1)):
+        a = grasps[name]
+        assert np.sign(a.pos[1]) == sign and abs(a.pos[1]) > p["length_m"] / 2
+        approach = np.zeros(9)
+        mujoco.mju_quat2Mat(approach, np.asarray(a.quat))
+        np.testing.assert_allclose(approach.reshape(3, 3)[:, 2], [0, -sign, 0], atol=1e-12)  # z into the crate
+
+
+def test_door_spring_closes_it_from_open():
+    model = compiled("self_closing_door", {"spring_n_m_per_rad": 10.0, "spring_preload_rad": 0.3,
+                                           "max_open_rad": 1.5})
+    j = joint(model, "it/hinge")
+    np.testing.assert_allclose(j.range, [0.0, 1.5])
+    assert model.jnt_stiffness[j.id] == pytest.approx(10.0)
+    data = mujoco.MjData(model)
+    data.qpos[j.qposadr[0]] = 1.2
+    mujoco.mj_forward(model, data)
+    assert data.qfrc_passive[j.dofadr[0]] == pytest.approx(-10.0 * (1.2 + 0.3), abs=0.5)  # + damping 0 at rest
+    for _ in range(int(6.0 / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+    assert data.qpos[j.qposadr[0]] < 0.02  # shut against its stop
+
+
+def test_door_opens_towards_the_front():
+    model = compiled("self_closing_door")
+    data = mujoco.MjData(model)
+    handle = model.site("it/grasp/handle").id
+    mujoco.mj_forward(model, data)
+    closed = data.site_xpos[handle].copy()
+    data.qpos[0] = 0.5
+    mujoco.mj_forward(model, data)
+    assert data.site_xpos[handle][0] > closed[0] + 0.2
+
+
+@pytest.mark.parametrize("tilt_deg", [-60.0, -20.0, 0.0, 30.0, 75.0])
+def test_bar_slider_equilibrium_is_proportional_to_the_tilt(tilt_deg):
+    """Thesis ch. 3: two springs k hold the sliding mass m; tilted by theta it rests where
+    2 k x = -m g sin(theta) (a positive tilt lowers the patient's end, at -y)."""
+    k, m = 60.0, 0.8
+    model = compiled("cooperative_bar", {"spring_n_per_m": k, "sliding_mass_kg": m})
+    data = mujoco.MjData(model)
+    tilt, slide = joint(model, "it/tilt"), joint(model, "it/slide")
+    theta = np.radians(tilt_deg)
+    x = -m * 9.81 * np.sin(theta) / (2 * k)
+    data.qpos[tilt.qposadr[0]], data.qpos[slide.qposadr[0]] = theta, x
+    mujoco.mj_forward(model, data)
+    dof = slide.dofadr[0]
+    assert data.qfrc_passive[dof] - data.qfrc_bias[dof] == pytest.approx(0.0, abs=1e-9)
+    assert model.opt.gravity[2] == pytest.approx(-9.81)
+
+
+def test_bar_turns_within_plus_minus_ninety_degrees():
+    model = compiled("cooperative_bar")
+    np.testing.assert_allclose(joint(model, "it/tilt").range, [-np.pi / 2, np.pi / 2])
+    assert model.jnt_stiffness[joint(model, "it/slide").id] == pytest.approx(2 * 50.0)
+
+
+def test_treadmill_harness_hoists_vertically_and_the_belt_carries_things_back():
+    model = compiled("treadmill_harness", {"hoist_travel_m": 0.2, "belt_speed_m_per_s": 1.0})
+    hoist = joint(model, "it/hoist")
+    assert model.jnt_type[hoist.id] == mujoco.mjtJoint.mjJNT_SLIDE
+    np.testing.assert_allclose(model.jnt_axis[hoist.id], [0, 0, 1])
+    np.testing.assert_allclose(hoist.range, [0.0, 0.2])
+    # a box dropped on the belt is carried towards -x
+    spec = mujoco.MjSpec()
+    tread = assets.get("treadmill_harness")
+    tread.build(spec, spec.worldbody.add_body(name="tm"), tread.resolve({"belt_speed_m_per_s": 1.0}), "tm/")
+    box = spec.worldbody.add_body(name="box", pos=[0.3, 0, 0.26])
+    box.add_freejoint()
+    box.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.05, 0.05, 0.05], mass=1.0)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    for _ in range(int(0.5 / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+    assert data.qvel[model.body("box").dofadr[0]] < -0.5
+
+
+def test_shelf_levels_are_support_surfaces_at_their_heights():
+    shelf = assets.get("shelf")
+    p = shelf.resolve({"levels": 4, "first_level_m": 0.1, "level_spacing_m": 0.4})
+    model = compiled("shelf", p)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    supports = [a for a in shelf.affordances(p) if a.kind == "support"]
+    assert [a.pos[2] for a in supports] == pytest.approx([0.1, 0.5, 0.9, 1.3])
+    for a in supports:
+        geom = model.geom(f"it/{a.data['geom']}")
+        assert data.geom_xpos[geom.id][2] + geom.size[2] == pytest.approx(a.pos[2])
+    with pytest.raises(ParamError, match=r"^level_spacing_m: puts the top level at 3\.1 m"):
+        shelf.resolve({"levels": 8, "first_level_m": 0.3, "level_spacing_m": 0.4})
+
+
+def test_tools_start_at_the_flange_face_and_point_along_z():
+    for asset in assets.all_assets():
+        if not asset.is_tool:
+            continue
+        bounds = np.array(trimesh_bounds(asset))
+        assert bounds[0][2] == pytest.approx(0.0, abs=1e-9), asset.id  # nothing behind the flange face
+        assert bounds[1][2] > 0.01
+        mounts = [a for a in asset.affordances(asset.resolve()) if a.kind == "mount" and a.name == "flange"]
+        assert mounts and mounts[0].pos == (0.0, 0.0, 0.0)
+
+
+def trimesh_bounds(asset):
+    import trimesh
+
+    return trimesh.Scene(list(asset.meshes(asset.resolve()).values())).bounds
+
+
+@pytest.mark.parametrize("degree", [True, False])
+def test_hinge_limits_are_radians_whatever_the_spec_angle_unit(degree):
+    door = assets.get("self_closing_door")
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = degree
+    door.build(spec, spec.worldbody.add_body(name="d"), door.resolve({"max_open_rad": 1.2,
+                                                                      "spring_preload_rad": 0.4}), "d/")
+    model = spec.compile()
+    j = model.joint("d/hinge")
+    np.testing.assert_allclose(j.range, [0.0, 1.2])
+    assert model.qpos_spring[j.qposadr[0]] == pytest.approx(-0.4)
