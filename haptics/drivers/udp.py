@@ -1,0 +1,84 @@
+"""The `udp` driver: talks to a robot controller over UDP with the packet format of PROTOCOL.md.
+
+State packets from the controller are filtered (malformed, bad checksum or version, duplicated,
+out-of-order and stale packets are rejected and counted in `counts`); `read()` returns the newest
+accepted state, whose `stamp` is its sequence number, so a silent or garbled link shows up to the
+safety monitor's watchdog as a repeated stamp. `send()` sends one command packet.
+"""
+from __future__ import annotations
+
+import socket
+import time
+from typing import Callable
+
+from .base import Command, RobotState
+from .protocol import TYPE_COMMAND, TYPE_STATE, ReceiveFilter, command_fields, encode, state_from
+
+
+class UdpDriver:
+    def __init__(self, controller: tuple[str, int], bind: tuple[str, int] = ("127.0.0.1", 0),
+                 max_age_s: float = 0.05, clock: Callable[[], float] = time.monotonic):
+        self.controller = (controller[0], int(controller[1]))
+        self.clock = clock
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.filter = ReceiveFilter(max_age_s)
+        self._state: RobotState | None = None
+        self._sequence = 0
+        self.controller_rejected = 0  # bad command packets the controller has counted
+        self._t0 = clock()
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    @property
+    def counts(self) -> dict:
+        return self.filter.counts
+
+    @property
+    def time(self) -> float:
+        return self.clock() - self._t0
+
+    def poll(self) -> int:
+        """Take in every datagram waiting on the socket; return how many were accepted."""
+        accepted = 0
+        while True:
+            try:
+                raw = self.sock.recv(2048)
+            except (BlockingIOError, InterruptedError):
+                return accepted
+            packet = self.filter.admit(raw, self.clock(), TYPE_STATE)
+            if packet is not None:
+                self._state = state_from(packet)
+                self.controller_rejected = packet.fields[34]
+                accepted += 1
+
+    def advance_to(self, t: float) -> None:
+        """Real hardware keeps its own time: take in what has arrived."""
+        self.poll()
+
+    def wait_for_state(self, timeout_s: float = 5.0) -> RobotState:
+        """Block until a first valid state arrives (sending hold commands so the controller knows us)."""
+        deadline = time.monotonic() + timeout_s
+        while self._state is None:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"udp: no valid state from {self.controller} within {timeout_s:g} s")
+            self.send(Command.hold())
+            time.sleep(0.002)
+            self.poll()
+        return self._state
+
+    def read(self) -> RobotState:
+        if self._state is None:
+            raise RuntimeError("udp: no state received yet (call wait_for_state first)")
+        return self._state
+
+    def send(self, command: Command) -> None:
+        self._sequence = (self._sequence + 1) & 0xFFFFFFFF
+        self.sock.sendto(encode(TYPE_COMMAND, self._sequence, self.clock(), command_fields(command)), self.controller)
+
+    def close(self) -> None:
+        self.sock.close()

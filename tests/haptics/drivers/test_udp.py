@@ -1,0 +1,215 @@
+"""The udp packet format, the receive filter (each kind of bad packet sent as raw bytes), and the
+loopback controller process."""
+import socket
+import struct
+import subprocess
+import sys
+import time
+import zlib
+
+import numpy as np
+import pytest
+
+from haptics.drivers.base import Command, RobotState
+from haptics.drivers.protocol import (
+    CRC, HEADER, STATUS_COMMAND_STALE, TYPE_COMMAND, TYPE_STATE, ProtocolError, command_fields, command_from, decode,
+    encode, state_fields, state_from,
+)
+from haptics.drivers.udp import UdpDriver
+from haptics.loop import HapticLoop
+from haptics.safety import SafetyLimits, SafetyMonitor
+
+
+def a_state(seq=1):
+    rng = np.random.default_rng(seq)
+    return RobotState(0.0, rng.normal(size=7), rng.normal(size=7), rng.normal(size=6), np.array([0.4, 0.0, 0.5]),
+                      np.array([1.0, 0, 0, 0]), np.zeros(6), seq, 0)
+
+
+def state_packet(seq, timestamp, state=None):
+    return encode(TYPE_STATE, seq, timestamp, state_fields(state or a_state(seq)))
+
+
+def test_state_and_command_round_trip_exactly():
+    s = a_state(7)
+    p = decode(encode(TYPE_STATE, 7, 12.5, state_fields(s, rejected=3)))
+    back = state_from(p)
+    assert p.sequence == 7 and p.timestamp == 12.5 and p.fields[-1] == 3
+    for name in ("q", "dq", "wrench_sensor", "flange_pos", "flange_quat", "flange_twist"):
+        assert np.array_equal(getattr(back, name), getattr(s, name))
+    for cmd in (Command.hold(), Command.cartesian_velocity([0.1, -0.2, 0.3, 0, 0.01, 0]),
+                Command.joint_position(np.arange(7) * 0.1)):
+        got = command_from(decode(encode(TYPE_COMMAND, 1, 0.0, command_fields(cmd))))
+        assert got.mode == cmd.mode and np.array_equal(got.values, cmd.values)
+
+
+def test_header_layout_is_as_documented():
+    raw = encode(TYPE_COMMAND, 0x01020304, 1.0, command_fields(Command.hold()))
+    assert raw[:4] == b"RSHP" and raw[4] == 1 and raw[5] == TYPE_COMMAND
+    assert struct.unpack_from("<H", raw, 6)[0] == len(raw) - HEADER.size - CRC.size == 60
+    assert struct.unpack_from("<I", raw, 8)[0] == 0x01020304 and struct.unpack_from("<d", raw, 12)[0] == 1.0
+    assert struct.unpack_from("<I", raw, len(raw) - 4)[0] == zlib.crc32(raw[:-4])
+    assert HEADER.size == 20 and len(state_packet(1, 0.0)) == 20 + 272 + 4
+
+
+def test_every_single_bit_flip_is_rejected():
+    raw = bytearray(state_packet(5, 1.0))
+    for bit in range(len(raw) * 8):
+        bad = bytearray(raw)
+        bad[bit // 8] ^= 1 << (bit % 8)
+        with pytest.raises(ProtocolError):
+            decode(bytes(bad))
+
+
+class FakeController:
+    """A plain socket sending crafted bytes to the driver."""
+
+    def __init__(self, driver):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.driver = driver
+
+    def send(self, raw):
+        self.sock.sendto(raw, self.driver.address)
+
+    def deliver(self, *raws):
+        for raw in raws:
+            self.send(raw)
+        time.sleep(0.01)
+        return self.driver.poll()
+
+
+@pytest.fixture
+def driver_and_controller():
+    now = [100.0]
+    driver = UdpDriver(("127.0.0.1", 9), max_age_s=0.05, clock=lambda: now[0])
+    fake = FakeController(driver)
+    yield driver, fake, now
+    driver.close()
+    fake.sock.close()
+
+
+def test_each_kind_of_bad_packet_is_rejected_and_counted(driver_and_controller):
+    driver, fake, now = driver_and_controller
+    good = state_packet(10, 100.0)
+    assert fake.deliver(good) == 1 and driver.read().stamp == 10
+    header_only = good[:HEADER.size]
+    bad_magic = b"XXXX" + good[4:]
+    bad_crc = good[:-1] + bytes([good[-1] ^ 0xFF])
+    v2 = bytearray(state_packet(11, 100.0))
+    v2[4] = 2
+    v2 = bytes(v2[:-4]) + CRC.pack(zlib.crc32(bytes(v2[:-4])))
+    wrong_length = encode(TYPE_STATE, 12, 100.0, state_fields(a_state()))[:-40]
+    wrong_length = wrong_length + CRC.pack(zlib.crc32(wrong_length))
+    command_not_state = encode(TYPE_COMMAND, 13, 100.0, command_fields(Command.hold()))
+    assert fake.deliver(b"", b"\x00" * 7, header_only, bad_magic, wrong_length, command_not_state) == 0
+    assert fake.deliver(bad_crc) == 0 and fake.deliver(v2) == 0
+    assert fake.deliver(good) == 0  # duplicate
+    assert fake.deliver(state_packet(20, 100.01)) == 1
+    assert fake.deliver(state_packet(15, 100.005)) == 0  # out of order
+    now[0] = 100.2
+    assert fake.deliver(state_packet(21, 100.02)) == 0  # 180 ms old: stale
+    assert fake.deliver(state_packet(22, 100.19)) == 1
+    assert driver.counts == {"malformed": 6, "bad_checksum": 1, "bad_version": 1, "duplicate": 1,
+                             "out_of_order": 1, "stale": 1}
+    assert driver.read().stamp == 22
+
+
+def test_sequence_numbers_may_wrap(driver_and_controller):
+    driver, fake, now = driver_and_controller
+    assert fake.deliver(state_packet(0xFFFFFFFE, 100.0)) == 1
+    assert fake.deliver(state_packet(0xFFFFFFFF, 100.0), state_packet(0, 100.0), state_packet(1, 100.0)) == 3
+    assert fake.deliver(state_packet(0xFFFFFFFF, 100.0)) == 0 and driver.counts["duplicate"] == 1
+
+
+def test_ten_thousand_malformed_packets_no_crash_all_counted_then_safety_stops_on_stale_data(driver_and_controller):
+    driver, fake, now = driver_and_controller
+    rng = np.random.default_rng(0)
+    good = state_packet(1, 100.0)
+    assert fake.deliver(good) == 1
+    kinds = 0
+    for batch in range(200):
+        junk = []
+        for i in range(50):
+            n = int(rng.integers(0, 400))
+            raw = bytes(rng.integers(0, 256, n, dtype=np.uint8))
+            if i % 2:  # garbled valid packets, not just noise
+                raw = bytearray(state_packet(2 + batch, 100.0))
+                raw[int(rng.integers(0, len(raw)))] ^= int(rng.integers(1, 256))
+                raw = bytes(raw)
+            junk.append(raw)
+        assert fake.deliver(*junk) == 0
+        kinds += len(junk)
+    assert kinds == 10_000 and driver.filter.rejected == 10_000 and driver.filter.accepted == 1
+    # The link now carries nothing valid: the haptic loop's watchdog stops and holds the robot.
+    sent = []
+    driver.send = sent.append
+
+    class Still:
+        def step(self, wrench):
+            return np.array([0.05, 0, 0, 0, 0, 0])
+
+    class Identity:
+        def step(self, raw, rotation):
+            return np.zeros(6)
+
+    safety = SafetyMonitor(SafetyLimits(ramp_time_s=0.0))
+    loop = HapticLoop(driver, Still(), safety, wrench_processor=Identity())
+    safety.enable(0.0)
+    for _ in range(6):
+        fake.deliver(b"\x01\x02")
+        loop.scheduler.step()
+    assert [c.mode for c in sent] == ["cartesian_velocity", "cartesian_velocity", "cartesian_velocity", "hold", "hold", "hold"]
+    assert safety.tripped == "stale_sensor"
+
+
+# --- the loopback controller process -------------------------------------------------------------
+
+@pytest.fixture
+def loopback():
+    proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--port", "0"],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("loopback: listening on 127.0.0.1:"), line
+        yield int(line.rsplit(":", 1)[1])
+    finally:
+        proc.terminate()
+        assert proc.wait(timeout=10) == 0
+
+
+def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback):
+    driver = UdpDriver(("127.0.0.1", loopback))
+    try:
+        start = driver.wait_for_state(timeout_s=20.0)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 0.4:
+            driver.send(Command.cartesian_velocity([0.05, 0, 0, 0, 0, 0]))
+            time.sleep(0.002)
+            driver.poll()
+        moving = driver.read()
+        assert moving.status & STATUS_COMMAND_STALE == 0
+        assert moving.flange_twist[0] == pytest.approx(0.05, abs=0.01)
+        assert moving.flange_pos[0] - start.flange_pos[0] > 0.01
+        # Commands stop: the controller's own watchdog holds the arm.
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end:
+            time.sleep(0.01)
+            driver.poll()
+            s = driver.read()
+            if s.status & STATUS_COMMAND_STALE and np.linalg.norm(s.flange_twist[:3]) < 1e-3:
+                break
+        assert s.status & STATUS_COMMAND_STALE and np.linalg.norm(s.flange_twist[:3]) < 1e-3
+        # Bad commands sent to the controller are rejected and counted in its state packets.
+        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        nan_cmd = encode(TYPE_COMMAND, 10**6, time.monotonic(), (3, np.nan, 0, 0, 0, 0, 0, 0))
+        for junk in (b"junk", nan_cmd, b"RSHP" + bytes(40)):
+            raw.sendto(junk, ("127.0.0.1", loopback))
+        raw.close()
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end and driver.controller_rejected < 3:
+            driver.send(Command.hold())
+            time.sleep(0.005)
+            driver.poll()
+        assert driver.controller_rejected == 3
+    finally:
+        driver.close()
