@@ -59,7 +59,7 @@ class PaintRoller(LayoutAsset):
         aff = [
             Affordance("mount", "flange", (0.0, 0.0, 0.0), IDENTITY, data={"mass_kg": p["mass_kg"]}),
             Affordance("contact", "roller", (0.0, 0.0, arm + r), frame_quat((1, 0, 0), (0, 0, 1)), (w, 2 * r),
-                       data={"geom": "roller", "radius_m": r, "width_m": w, "link": "roller_body"}),
+                       data={"geom": "roller", "radius_m": r, "width_m": w}),  # on the frame: it does not spin
         ]
         if p["spins"]:
             aff.append(Affordance("joint", "roller_spin", joint="roller_spin",

@@ -36,7 +36,7 @@ class Shelf(LayoutAsset):
     @staticmethod
     def level_heights(p) -> list[float]:
         """Floor to the top of each board, lowest first (m)."""
-        return [p["first_level_m"] + i * p["level_spacing_m"] for i in range(p["levels"])]
+        return [p["first_level_m"] + i * p["level_spacing_m"] for i in range(int(p["levels"]))]
 
     def layout(self, p) -> Link:
         w, d = p["width_m"], p["depth_m"]

@@ -265,3 +265,23 @@ def test_hinge_limits_are_radians_whatever_the_spec_angle_unit(degree):
     j = model.joint("d/hinge")
     np.testing.assert_allclose(j.range, [0.0, 1.2])
     assert model.qpos_spring[j.qposadr[0]] == pytest.approx(-0.4)
+
+
+def test_a_whole_float_level_count_is_accepted():
+    shelf = assets.get("shelf")
+    assert len([a for a in shelf.affordances(shelf.resolve({"levels": 2.0})) if a.kind == "support"]) == 2
+    with pytest.raises(ParamError, match=r"^levels: must be a whole number$"):
+        shelf.resolve({"levels": 2.5})
+
+
+def test_roller_contact_site_stays_put_while_the_roller_spins():
+    model = compiled("paint_roller")
+    data = mujoco.MjData(model)
+    site = model.site("it/contact/roller").id
+    mujoco.mj_forward(model, data)
+    before = data.site_xpos[site].copy()
+    data.qpos[joint(model, "it/roller_spin").qposadr[0]] = 1.3
+    mujoco.mj_forward(model, data)
+    np.testing.assert_allclose(data.site_xpos[site], before, atol=1e-12)
+    p = assets.get("paint_roller").resolve()
+    assert before[2] == pytest.approx(p["arm_length_m"] + p["roller_radius_m"])
