@@ -12,3 +12,11 @@ from .forces import (
     WrenchProcessor,
     load_from_mujoco,
 )
+from .impedance import (
+    IMPEDANCE_PRESETS,
+    ImpedanceParams,
+    PinocchioArm,
+    Planar2DOFRobot,
+    TDEImpedance,
+    planar_2dof_dynamics,
+)
