@@ -60,6 +60,7 @@ class JointDescription:
     armature_kg_m2: float = 0.05  # estimate: reflected rotor inertia
     damping_nm_s_per_rad: float = 2.0  # estimate: viscous joint friction
     position_kp: float = 2000.0  # default servo stiffness of the simulated position actuator
+    position_kv: float = 50.0  # its damping, about critical for the estimated inertia at the joint
 
 
 @dataclass(frozen=True)
@@ -160,26 +161,26 @@ SIA5 = ArmDescription(
     joints=(
         JointDescription("S", (0.0, 0.0, 0.31), (0, 0, 1), -180, 180, 200, 300,
                          _link(6.0, (0, 0, -0.08), (0, 0, 0.08), 0.075), 0.075, None,
-                         armature_kg_m2=0.5, damping_nm_s_per_rad=8.0, position_kp=4000.0),
+                         armature_kg_m2=0.5, damping_nm_s_per_rad=8.0, position_kp=4000.0, position_kv=150.0),
         JointDescription("L", (0.0, 0.0, 0.0), (0, 1, 0), -110, 110, 200, 300,
                          _link(5.0, (0, 0, 0), (0, 0, 0.27), 0.065), 0.065, (0.0, 0.0, 0.27),
-                         armature_kg_m2=0.5, damping_nm_s_per_rad=8.0, position_kp=4000.0),
+                         armature_kg_m2=0.5, damping_nm_s_per_rad=8.0, position_kp=4000.0, position_kv=150.0),
         JointDescription("E", (0.0, 0.0, 0.27), (0, 0, 1), -170, 170, 220, 150,
                          _link(4.0, (0, 0, -0.05), (0.085, 0, 0), 0.06), 0.06, (0.085, 0.0, 0.0),
-                         armature_kg_m2=0.25, damping_nm_s_per_rad=5.0, position_kp=2500.0),
+                         armature_kg_m2=0.25, damping_nm_s_per_rad=5.0, position_kp=2500.0, position_kv=70.0),
         JointDescription("U", (0.085, 0.0, 0.0), (0, -1, 0), -90, 115, 200, 150,
                          _link(3.5, (0, 0, 0), (0.27, 0, 0.06), 0.055), 0.055, (0.27, 0.0, 0.06),
-                         armature_kg_m2=0.25, damping_nm_s_per_rad=5.0, position_kp=2500.0),
+                         armature_kg_m2=0.25, damping_nm_s_per_rad=5.0, position_kp=2500.0, position_kv=60.0),
         JointDescription("R", (0.27, 0.0, 0.06), (-1, 0, 0), -90, 90, 350, 40,
                          _link(2.5, (-0.08, 0, 0), (0, 0, 0), 0.05), 0.05, None,
-                         armature_kg_m2=0.05, damping_nm_s_per_rad=2.0, position_kp=800.0),
+                         armature_kg_m2=0.05, damping_nm_s_per_rad=2.0, position_kp=800.0, position_kv=14.0),
         JointDescription("B", (0.0, 0.0, 0.0), (0, -1, 0), -110, 110, 350, 40,
                          _link(1.5, (0, 0, 0), (0.134, 0, 0), 0.045), 0.045, (0.134, 0.0, 0.0),
-                         armature_kg_m2=0.05, damping_nm_s_per_rad=2.0, position_kp=800.0),
+                         armature_kg_m2=0.05, damping_nm_s_per_rad=2.0, position_kp=800.0, position_kv=14.0),
         # T link includes the F/T sensor body (ATI Gamma class, ~0.25 kg estimate) on the robot side.
         JointDescription("T", (0.134, 0.0, 0.0), (-1, 0, 0), -90, 90, 350, 20,
                          _link(0.5, (0, 0, 0), (0.011, 0, 0), 0.04, extra_mass=0.25), 0.04, (0.011, 0.0, 0.0),
-                         armature_kg_m2=0.02, damping_nm_s_per_rad=1.0, position_kp=400.0),
+                         armature_kg_m2=0.02, damping_nm_s_per_rad=1.0, position_kp=400.0, position_kv=6.0),
     ),
     flange_origin_m=(0.011, 0.0, 0.0),
     # Rotation of +90 deg about y: flange +z = T frame +x (the approach direction).

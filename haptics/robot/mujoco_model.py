@@ -21,12 +21,13 @@ def add_arm(
     arm: ArmDescription = SIA5,
     prefix: str = "robot/",
     kp: float | np.ndarray | None = None,
+    kv: float | np.ndarray | None = None,
 ) -> mujoco.MjsBody:
     """Add the arm under `parent` and return its flange body.
 
     Creates bodies `{prefix}base`, `{prefix}<joint>_link`, `{prefix}flange`; hinge joints and position
-    actuators named `{prefix}<joint>` (ctrlrange = joint range, gain `kp` per joint or the
-    description's default); sites `{prefix}flange` and `{prefix}ft_site`; sensors
+    actuators named `{prefix}<joint>` (ctrlrange = joint range, stiffness `kp` and damping `kv` per
+    joint, scalars or (nq,), default the description's); sites `{prefix}flange` and `{prefix}ft_site`; sensors
     `{prefix}ft_force` and `{prefix}ft_torque`.
 
     The flange body's frame is the flange: origin on the flange face, +z the approach direction.
@@ -36,6 +37,7 @@ def add_arm(
     the tool side (a hanging tool of mass m reads +m g upwards); `haptics.forces` converts it.
     """
     gains = _per_joint(kp, [j.position_kp for j in arm.joints], "kp", arm.nq)
+    dampings = _per_joint(kv, [j.position_kv for j in arm.joints], "kv", arm.nq)
     angle_scale = 180.0 / math.pi if spec.compiler.degree else 1.0  # the spec's angle unit
     base = parent.add_body(name=f"{prefix}base")
     base.add_geom(
@@ -44,8 +46,8 @@ def add_arm(
         size=[arm.base_radius_m, 0, 0], rgba=_ARM_RGBA, density=0, contype=_ARM_CONTYPE, conaffinity=_ARM_CONAFFINITY,
     )
     body = base
-    for joint, gain, lower, upper in zip(arm.joints, gains, arm.lower, arm.upper):
-        body = _add_link(spec, body, joint, prefix, gain, lower, upper, angle_scale)
+    for joint, gain, damping, lower, upper in zip(arm.joints, gains, dampings, arm.lower, arm.upper):
+        body = _add_link(spec, body, joint, prefix, (gain, damping), lower, upper, angle_scale)
     flange = body.add_body(name=f"{prefix}flange", pos=list(arm.flange_origin_m), quat=list(arm.flange_quat_wxyz))
     flange.add_site(name=f"{prefix}flange", size=[0.005, 0, 0], rgba=[1, 0, 0, 1])
     flange.add_site(name=f"{prefix}ft_site", size=[0.004, 0, 0], rgba=[0, 1, 0, 1])
@@ -55,7 +57,7 @@ def add_arm(
     return flange
 
 
-def _add_link(spec, parent, joint: JointDescription, prefix, kp, lower, upper, angle_scale):
+def _add_link(spec, parent, joint: JointDescription, prefix, gains, lower, upper, angle_scale):
     body = parent.add_body(name=f"{prefix}{joint.name}_link", pos=list(joint.origin_m))
     body.explicitinertial = True
     body.mass = joint.link.mass_kg
@@ -72,7 +74,7 @@ def _add_link(spec, parent, joint: JointDescription, prefix, kp, lower, upper, a
         ctrlrange=[lower, upper], ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
         forcerange=[-joint.torque_limit_nm, joint.torque_limit_nm], forcelimited=mujoco.mjtLimited.mjLIMITED_TRUE,
     )
-    actuator.set_to_position(kp=float(kp))
+    actuator.set_to_position(kp=float(gains[0]), kv=float(gains[1]))
     return body
 
 

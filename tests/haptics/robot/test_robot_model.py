@@ -46,10 +46,13 @@ def test_mujoco_joint_limits_and_actuators_equal_the_description(degree):
 
 def test_actuator_gain_is_settable():
     spec = mujoco.MjSpec()
-    add_arm(spec, spec.worldbody, kp=123.0)
+    add_arm(spec, spec.worldbody, kp=123.0, kv=np.arange(1.0, 8.0))
     model = spec.compile()
     np.testing.assert_allclose(model.actuator_gainprm[:, 0], 123.0)
     np.testing.assert_allclose(model.actuator_biasprm[:, 1], -123.0)
+    np.testing.assert_allclose(model.actuator_biasprm[:, 2], -np.arange(1.0, 8.0))
+    with pytest.raises(ValueError, match="kp"):
+        add_arm(spec, spec.worldbody, prefix="other/", kp=-1.0)
 
 
 def test_pinocchio_flange_pose_equals_mujoco_site_for_random_configurations():
@@ -79,6 +82,22 @@ def test_returned_body_is_the_flange_frame():
     np.testing.assert_allclose(data.xmat[body.id].reshape(3, 3)[:, 2], [1, 0, 0], atol=1e-12)
     np.testing.assert_allclose(data.xpos[body.id], data.site_xpos[model.site("robot/flange").id], atol=1e-12)
     assert model.body_mass[body.id] == 0.0
+
+
+def test_position_servos_hold_a_pose_against_gravity():
+    spec = mujoco.MjSpec()
+    add_arm(spec, spec.worldbody)
+    spec.option.timestep = 0.001
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    q = _random_configs(1, seed=11)[0] * 0.5
+    data.qpos[:] = q
+    data.ctrl[:] = q
+    for _ in range(2000):
+        mujoco.mj_step(model, data)
+    assert np.all(np.isfinite(data.qpos))
+    assert np.max(np.abs(data.qvel)) < 1e-3  # damped servos settle
+    assert np.max(np.abs(data.qpos - q)) < 0.05  # within a gravity sag of the command
 
 
 def test_ft_sensor_measures_the_load_of_a_tool_built_on_the_flange():
