@@ -55,6 +55,15 @@ def test_out_of_range_values_are_refused_with_the_rule(asset):
         if spec.minimum is not None:
             with pytest.raises(ParamError, match=rf"^{name}: must be between {spec.minimum:g} and"):
                 asset.resolve({name: spec.minimum - 1})
+        if spec.choices:
+            with pytest.raises(ParamError, match=rf"^{name}: must be one of {', '.join(spec.choices)}$"):
+                asset.resolve({name: "sideways"})
+        elif isinstance(spec.default, bool):
+            with pytest.raises(ParamError, match=rf"^{name}: must be true or false$"):
+                asset.resolve({name: 1})
+        else:
+            with pytest.raises(ParamError, match=rf"^{name}: must be a number$"):
+                asset.resolve({name: "1.0"})
     with pytest.raises(ParamError, match="unknown parameter"):
         asset.resolve({"no_such_param": 1})
 
@@ -139,3 +148,11 @@ def test_total_mass_is_the_sum_of_the_mass_params(asset):
     _, model = compiled(asset)
     expected = sum(v for k, v in params.items() if k.endswith("mass_kg"))
     assert math.isclose(model.body_subtreemass[0], expected, rel_tol=1e-9)
+
+
+@pytest.mark.parametrize("asset", ITEMS, ids=IDS)
+def test_mjcf_is_deterministic_and_reloads(asset):
+    texts = [compiled(asset)[0].to_xml() for _ in range(2)]
+    assert texts[0] == texts[1]
+    reloaded = mujoco.MjModel.from_xml_string(texts[0])
+    assert reloaded.ngeom == compiled(asset)[1].ngeom
