@@ -269,21 +269,29 @@ class MeshSurface:
 # Surfaces from a compiled MuJoCo model
 # ----------------------------------------------------------------------------------------------
 
-def surfaces_from_model(model, data, prefix: str = "") -> list[Surface]:
-    """World-frame surfaces of every geom of `model` whose name starts with `prefix`, posed as in
-    `data` (call `mujoco.mj_forward` first). Planes, boxes, spheres, capsules, cylinders and meshes;
-    any other geom type selected by the prefix is rejected with a ValueError naming it."""
+def surfaces_from_model(model, data, prefix: str = "", frame_body: str | None = None) -> list[Surface]:
+    """Surfaces of every geom of `model` whose name starts with `prefix`, posed as in `data` (call
+    `mujoco.mj_forward` first), in world coordinates or, with `frame_body` (e.g. "robot/base"), in
+    that body's frame. Planes, boxes, spheres, capsules, cylinders and meshes; any other geom type
+    selected by the prefix is rejected with a ValueError naming it."""
     import mujoco
 
     g = mujoco.mjtGeom
+    frame_pos, frame_rot = np.zeros(3), np.eye(3)
+    if frame_body is not None:
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, frame_body)
+        if bid < 0:
+            raise ValueError(f"frame_body: no body named {frame_body!r}")
+        frame_pos, frame_rot = data.xpos[bid].copy(), data.xmat[bid].reshape(3, 3).copy()
     surfaces: list[Surface] = []
     for gid in range(model.ngeom):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, gid) or ""
         if not name.startswith(prefix) or (prefix == "" and not name):
             continue
-        pos, rot, size = data.geom_xpos[gid].copy(), data.geom_xmat[gid].reshape(3, 3), model.geom_size[gid]
+        pos = frame_rot.T @ (data.geom_xpos[gid] - frame_pos)
+        rot, size = frame_rot.T @ data.geom_xmat[gid].reshape(3, 3), model.geom_size[gid]
         quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, data.geom_xmat[gid])
+        mujoco.mju_mat2Quat(quat, rot.reshape(-1).copy())
         kind = model.geom_type[gid]
         if kind == g.mjGEOM_PLANE:
             surfaces.append(Plane(pos, rot[:, 2], name=name))
@@ -670,9 +678,11 @@ class ContactRenderer:
 
     @classmethod
     def from_model(cls, model, data, prefix: str, material: ContactMaterial, dt: float, device_damping: float,
-                   tool: Tool = Tool()) -> "ContactRenderer":
-        """Render the surfaces of the geoms of a compiled MuJoCo model whose names start with `prefix`."""
-        return cls.for_surfaces(surfaces_from_model(model, data, prefix), material, dt, device_damping, tool)
+                   tool: Tool = Tool(), frame_body: str | None = "robot/base") -> "ContactRenderer":
+        """Render the surfaces of the geoms of a compiled MuJoCo model whose names start with
+        `prefix`, expressed in the arm's base frame (`frame_body`) as the driver's state is."""
+        surfaces = surfaces_from_model(model, data, prefix, frame_body)
+        return cls.for_surfaces(surfaces, material, dt, device_damping, tool)
 
     def reset(self) -> None:
         for el in self.elements:

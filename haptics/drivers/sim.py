@@ -51,7 +51,7 @@ class SimDriver:
         self._jacp, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         self.patient_wrench_world = np.zeros(6)
         self.stamp = 0
-        mujoco.mj_forward(model, self.data)
+        self._forward_holding()
         self._servo_damping = self._critical_damping()
         self._sample_q, self._sample_dq = self.data.qpos[self._qadr].copy(), self.data.qvel[self._dadr].copy()
         self._target = self.data.qpos[self._qadr].copy()
@@ -158,8 +158,16 @@ class SimDriver:
         self._target = q.copy()
         self.data.ctrl[self._act] = q
         self._command = Command.hold()
-        mujoco.mj_forward(self.model, self.data)
+        self._forward_holding()
         self._sample_q, self._sample_dq = q.copy(), np.zeros(len(q))
+
+    def _forward_holding(self) -> None:
+        """Forward dynamics with the controller's gravity compensation already applied, so the first
+        sample's sensors read a held arm (not one starting to fall)."""
+        mujoco.mj_forward(self.model, self.data)
+        if self.gravity_compensation:
+            self.data.qfrc_applied[self._dadr] = self.data.qfrc_bias[self._dadr]
+            mujoco.mj_forward(self.model, self.data)
 
     def close(self) -> None:
         pass
