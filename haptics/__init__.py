@@ -20,3 +20,26 @@ from .impedance import (
     TDEImpedance,
     planar_2dof_dynamics,
 )
+
+# Contact rendering, passivity, safety, drivers and the loop.
+from .contact import (
+    Box,
+    Capsule,
+    ContactMaterial,
+    ContactRenderer,
+    Coupling,
+    Cylinder,
+    HingeObject,
+    MeshSurface,
+    OneDofParams,
+    Plane,
+    PrismaticObject,
+    Sphere,
+    SurfaceContact,
+    Tool,
+    surfaces_from_model,
+)
+from .drivers import Command, RobotState
+from .loop import HapticLoop, LatenessReport, Scheduler
+from .passivity import PassivityError, PassivityObserver, passivity_margin
+from .safety import SafetyInput, SafetyLimits, SafetyMonitor
