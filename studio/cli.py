@@ -47,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
     try:
         return int(args.run(args) or EXIT_OK)
+    except BrokenPipeError:  # output piped into `head` and closed early: not an error of ours
+        sys.stderr.close()
+        return EXIT_OK
     except (ValueError, OSError, UnicodeDecodeError) as exc:
         print(f"rehab-studio {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_INVALID
