@@ -39,6 +39,8 @@ class GoalTargets:
     geoms: list[str] = field(default_factory=list)
     sites: list[str] = field(default_factory=list)
     joints: list[str] = field(default_factory=list)
+    attach: str | None = None  # an inactive connect equality: the tool's working point to the held site
+    held_site: str | None = None  # the object's site the robot holds for this goal
 
 
 @dataclass
@@ -119,6 +121,8 @@ def compile_task(task: Task, *, robot: bool = True, tool: bool = True) -> Compil
         bodies[obj["id"]] = obj["id"]
     _add_stance(spec, task)
     goals = {g["id"]: _goal_targets(g, task, params) for g in task.goals}
+    if robot and tool:
+        _add_attachments(spec, task, goals, params)
     try:
         model = spec.compile()
     except ValueError as exc:  # MuJoCo's compiler reports a bad combination as ValueError
@@ -228,6 +232,70 @@ def _goal_targets(goal: dict, task: Task, params: dict[str, dict]) -> GoalTarget
         elif aff.kind in ("grasp", "support") and goal["type"] == "crate_transfer":
             targets.sites.append(site_name(prefix, aff))
     return targets
+
+
+def tool_site(task: Task) -> str | None:
+    """The site of the tool's working point (its contact, else its grasp affordance)."""
+    tool = task.data["robot"]["tool"]
+    asset = assets.get(tool["asset"])
+    affs = asset.affordances(asset.resolve(tool.get("params", {})))
+    for kind in ("contact", "grasp"):
+        for aff in affs:
+            if aff.kind == kind:
+                return site_name(TOOL_PREFIX, aff)
+    return None
+
+
+def held_affordance(task: Task, object_id: str, params: dict[str, dict]):
+    """Where the robot holds an object: its first mount, else the grasp nearest the robot."""
+    affs = assets.get(task.object(object_id)["asset"]).affordances(params[object_id])
+    mounts = [a for a in affs if a.kind == "mount"]
+    return mounts[0] if mounts else held_grasp(task, object_id, params)
+
+
+def _add_attachments(spec, task: Task, goals: dict[str, GoalTargets], params: dict[str, dict]) -> None:
+    """For goals the robot works by holding the object (drawer, crate, hoist), an inactive equality
+    between the tool and the held object: a connect of the tool's working point to the held site, or
+    for a carried object a weld of the flange to it (`activate_weld` sets its relative pose). A
+    session or the scripted virtual patient activates it once the tool is there."""
+    import mujoco
+
+    tcp = tool_site(task)
+    if tcp is None:
+        return
+    for goal in task.goals:
+        if goal["type"] not in ("drawer_open", "crate_transfer", "gait_steps") or "object" not in goal:
+            continue
+        aff = held_affordance(task, goal["object"], params)
+        if aff is None:
+            continue
+        held = site_name(f"{goal['object']}/", aff)
+        name = f"attach/{goal['id']}"
+        if goal["type"] == "crate_transfer":  # a carried object is held rigidly (weld set on activation)
+            spec.add_equality(name=name, type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
+                              name1=f"{ROBOT_PREFIX}flange", name2=goal["object"], active=False)
+        else:  # a drawer handle or a rope end is held at a point
+            spec.add_equality(name=name, type=mujoco.mjtEq.mjEQ_CONNECT, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                              name1=tcp, name2=held, active=False)
+        goals[goal["id"]].attach, goals[goal["id"]].held_site = name, held
+
+
+def activate_attachment(model, data, equality: str) -> None:
+    """Switch an attachment on; a weld first takes the bodies' current relative pose."""
+    import mujoco
+
+    eq = model.equality(equality).id
+    if model.eq_type[eq] == mujoco.mjtEq.mjEQ_WELD:
+        b1, b2 = model.eq_obj1id[eq], model.eq_obj2id[eq]
+        rot1 = data.xmat[b1].reshape(3, 3)
+        neg, rel = np.zeros(4), np.zeros(4)
+        mujoco.mju_negQuat(neg, data.xquat[b1])
+        mujoco.mju_mulQuat(rel, neg, data.xquat[b2])
+        model.eq_data[eq, 0:3] = 0.0
+        model.eq_data[eq, 3:6] = rot1.T @ (data.xpos[b2] - data.xpos[b1])
+        model.eq_data[eq, 6:10] = rel
+        model.eq_data[eq, 10] = 1.0
+    data.eq_active[eq] = 1
 
 
 # ---------------------------------------------------------------- poses
