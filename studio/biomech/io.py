@@ -151,8 +151,8 @@ def read_trc(path) -> tuple[dict[str, np.ndarray], float]:
         for c in range(3 * n_markers):
             cell = cells[2 + c].strip()
             column = f"{names[c // 3]}.{'XYZ'[c % 3]}"
-            row.append(math.nan if cell == "" else _number(cell, path, line_no, column)
-                       if cell.lower() != "nan" else math.nan)
+            missing = cell == "" or cell.lower() == "nan"  # occluded marker
+            row.append(math.nan if missing else _number(cell, path, line_no, column))
         data.append(row)
     arr = np.array(data, dtype=float).reshape(len(data), n_markers, 3) * scale
     return {name: arr[:, k] for k, name in enumerate(names)}, rate

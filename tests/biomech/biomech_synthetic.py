@@ -33,8 +33,9 @@ def gait_markers(rng, *, cycles=8, rate=100.0, peak=0.10, peak_at=0.25, period=1
     heights = peak * (1 + 0.1 * rng.standard_normal(int(cycles) + 2))
     cycle = np.floor(t / period).astype(int)
     swing = phase < 0.45
-    bump = np.where(swing, np.sin(np.pi * np.clip(phase / 0.45, 0, 1)) ** 2, 0.0)
-    bump = np.where(swing, np.sin(np.pi * (phase / 0.45) ** (np.log(0.5) / np.log(peak_at / 0.45))) ** 2, 0.0)
+    # sin^2 bump over the swing, its time warped so the peak falls at `peak_at`
+    warp = np.log(0.5) / np.log(peak_at / 0.45)
+    bump = np.where(swing, np.sin(np.pi * np.clip(phase / 0.45, 0, 1) ** warp) ** 2, 0.0)
     z = 0.02 + heights[cycle] * bump + 0.001 * rng.standard_normal(len(t))
     toe = np.column_stack([0.3 * np.sin(2 * np.pi * phase), 0.1 + 0 * t, z])
     treadmill = {f"tm{k}": np.tile(p, (len(t), 1)) + 0.0005 * rng.standard_normal((len(t), 3))
