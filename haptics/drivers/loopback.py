@@ -51,6 +51,7 @@ class LoopbackController:
         self.client = None
         self.last_command_time = -np.inf
         self.sequence = 0
+        self.ack = 0
         self.running = True
 
     @property
@@ -67,6 +68,7 @@ class LoopbackController:
             if packet is None:
                 continue
             self.sim.send(command_from(packet))
+            self.ack = packet.sequence
             self.client, self.last_command_time = sender, now
 
     def tick(self, now: float, sim_time: float) -> None:
@@ -78,8 +80,8 @@ class LoopbackController:
         if self.client is not None:
             state = self.sim.read()
             status = STATUS_COMMAND_STALE if stale else 0
-            fields = state_fields(state, self.filter.rejected)
-            fields = (*fields[:33], status, fields[34])
+            fields = state_fields(state, self.filter.rejected, self.ack)
+            fields = (*fields[:33], status, *fields[34:])
             self.sequence += 1
             self.sock.sendto(encode(TYPE_STATE, self.sequence, now, fields), self.client)
 

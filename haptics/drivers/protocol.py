@@ -22,8 +22,9 @@ TYPE_COMMAND = 2
 
 HEADER = struct.Struct("<4sBBHId")
 CRC = struct.Struct("<I")
-# q(7) dq(7) wrench_sensor(6) flange_pos(3) flange_quat(4) flange_twist(6), status, rejected count
-STATE = struct.Struct("<33dII")
+# q(7) dq(7) wrench_sensor(6) flange_pos(3) flange_quat(4) flange_twist(6), status, rejected count,
+# ack (sequence number of the newest accepted command)
+STATE = struct.Struct("<33dIII")
 # mode code, 3 pad bytes, 7 values (joint: all 7; cartesian: first 6, the 7th is 0; hold: zeros)
 COMMAND = struct.Struct("<B3x7d")
 PAYLOAD = {TYPE_STATE: STATE, TYPE_COMMAND: COMMAND}
@@ -78,9 +79,9 @@ def decode(raw: bytes) -> Packet:
     return Packet(kind, sequence, timestamp, PAYLOAD[kind].unpack(body))
 
 
-def state_fields(state: RobotState, rejected: int = 0) -> tuple:
+def state_fields(state: RobotState, rejected: int = 0, ack: int = 0) -> tuple:
     return (*state.q, *state.dq, *state.wrench_sensor, *state.flange_pos, *state.flange_quat, *state.flange_twist,
-            int(state.status), int(rejected))
+            int(state.status), int(rejected), int(ack) & 0xFFFFFFFF)
 
 
 def state_from(packet: Packet) -> RobotState:

@@ -28,6 +28,7 @@ class UdpDriver:
         self._state: RobotState | None = None
         self._sequence = 0
         self.controller_rejected = 0  # bad command packets the controller has counted
+        self.controller_ack = 0  # sequence number of the newest command the controller accepted
         self._t0 = clock()
 
     @property
@@ -53,7 +54,7 @@ class UdpDriver:
             packet = self.filter.admit(raw, self.clock(), TYPE_STATE)
             if packet is not None:
                 self._state = state_from(packet)
-                self.controller_rejected = packet.fields[34]
+                self.controller_rejected, self.controller_ack = packet.fields[34], packet.fields[35]
                 accepted += 1
 
     def advance_to(self, t: float) -> None:

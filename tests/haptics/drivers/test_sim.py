@@ -53,8 +53,11 @@ def test_cartesian_velocity_moves_the_flange_and_hold_stops_it(scene):
     start = driver.read().flange_pos
     driver.send(Command.cartesian_velocity([0.05, 0, -0.02, 0, 0, 0]))
     run(driver, 0.5)
-    moved = driver.read().flange_pos - start
-    assert np.allclose(moved, [0.025, 0, -0.01], atol=1e-3)
+    moving = driver.read()
+    moved = moving.flange_pos - start
+    assert np.allclose(moving.flange_twist[:3], [0.05, 0, -0.02], atol=1e-3)
+    # The servo lags the integrated target by about v * 2/omega (~1.5 mm here).
+    assert np.allclose(moved, [0.025, 0, -0.01], atol=2.5e-3)
     driver.send(Command.hold())
     run(driver, 0.3)
     held = driver.read()

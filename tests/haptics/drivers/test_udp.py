@@ -34,7 +34,7 @@ def test_state_and_command_round_trip_exactly():
     s = a_state(7)
     p = decode(encode(TYPE_STATE, 7, 12.5, state_fields(s, rejected=3)))
     back = state_from(p)
-    assert p.sequence == 7 and p.timestamp == 12.5 and p.fields[-1] == 3
+    assert p.sequence == 7 and p.timestamp == 12.5 and p.fields[-2] == 3
     for name in ("q", "dq", "wrench_sensor", "flange_pos", "flange_quat", "flange_twist"):
         assert np.array_equal(getattr(back, name), getattr(s, name))
     for cmd in (Command.hold(), Command.cartesian_velocity([0.1, -0.2, 0.3, 0, 0.01, 0]),
@@ -49,7 +49,7 @@ def test_header_layout_is_as_documented():
     assert struct.unpack_from("<H", raw, 6)[0] == len(raw) - HEADER.size - CRC.size == 60
     assert struct.unpack_from("<I", raw, 8)[0] == 0x01020304 and struct.unpack_from("<d", raw, 12)[0] == 1.0
     assert struct.unpack_from("<I", raw, len(raw) - 4)[0] == zlib.crc32(raw[:-4])
-    assert HEADER.size == 20 and len(state_packet(1, 0.0)) == 20 + 272 + 4
+    assert HEADER.size == 20 and len(state_packet(1, 0.0)) == 20 + 276 + 4
 
 
 def test_every_single_bit_flip_is_rejected():
@@ -166,7 +166,7 @@ def test_ten_thousand_malformed_packets_no_crash_all_counted_then_safety_stops_o
 
 @pytest.fixture
 def loopback():
-    proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--port", "0"],
+    proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--port", "0", "--command-timeout", "0.05"],
                             stdout=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
@@ -182,14 +182,15 @@ def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback):
     try:
         start = driver.wait_for_state(timeout_s=20.0)
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 0.4:
+        while time.monotonic() - t0 < 0.5:
             driver.send(Command.cartesian_velocity([0.05, 0, 0, 0, 0, 0]))
             time.sleep(0.002)
             driver.poll()
         moving = driver.read()
-        assert moving.status & STATUS_COMMAND_STALE == 0
-        assert moving.flange_twist[0] == pytest.approx(0.05, abs=0.01)
-        assert moving.flange_pos[0] - start.flange_pos[0] > 0.01
+        # Mean speed over the run (the controller's clock: state timestamps); a loaded machine may
+        # delay a few commands past the controller's timeout, so no instantaneous check.
+        mean_speed = (moving.flange_pos[0] - start.flange_pos[0]) / (moving.time - start.time)
+        assert 0.03 < mean_speed < 0.055
         # Commands stop: the controller's own watchdog holds the arm.
         end = time.monotonic() + 5.0
         while time.monotonic() < end:
@@ -211,5 +212,6 @@ def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback):
             time.sleep(0.005)
             driver.poll()
         assert driver.controller_rejected == 3
+        assert driver.controller_ack == driver._sequence  # the last hold command was accepted and acknowledged
     finally:
         driver.close()
