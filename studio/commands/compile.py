@@ -1,0 +1,34 @@
+"""`rehab-studio compile FILE -o scene.xml`: compile a task into a MuJoCo scene (MJCF)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from studio.commands._output import add_json_flag, emit
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("compile", help="compile a task file to MuJoCo MJCF",
+                                   description="Build the task's MuJoCo scene (robot, tool, objects, stance) "
+                                               "with MjSpec and write its MJCF. The same task always gives "
+                                               "the same MJCF.")
+    parser.add_argument("file", help="task file (.json)")
+    parser.add_argument("-o", "--output", required=True, help="MJCF file to write (.xml)")
+    add_json_flag(parser)
+    parser.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from tasks.compile import compile_task
+
+    from studio.commands.validate import load_task
+
+    scene = compile_task(load_task(args.file))
+    path = Path(args.output)
+    path.write_text(scene.xml, encoding="utf-8")
+    model = scene.model
+    emit(args, {"file": args.file, "output": str(path), "bodies": model.nbody, "geoms": model.ngeom,
+                "joints": model.njnt, "actuators": model.nu, "objects": scene.bodies,
+                "goals": {k: vars(v) for k, v in scene.goals.items()}},
+         lambda d: f"wrote {d['output']} ({d['bodies']} bodies, {d['geoms']} geoms, {d['actuators']} actuators)")
+    return 0

@@ -1,0 +1,49 @@
+"""`rehab-studio simulate FILE | --template NAME --seconds S`: a headless MuJoCo run of a task."""
+
+from __future__ import annotations
+
+import math
+
+from studio.commands._output import add_json_flag, emit
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("simulate", help="run a task headless in MuJoCo",
+                                   description="Simulate a task for some seconds: a scripted virtual patient "
+                                               "moving the tool through the task (default), or an idle robot. "
+                                               "Prints steps, simulated time, speed and goal progress.")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("file", nargs="?", help="task file (.json)")
+    source.add_argument("--template", help="a built-in template instead of a file")
+    parser.add_argument("--seconds", type=float, default=2.0, help="simulated seconds (default 2)")
+    parser.add_argument("--mode", choices=("scripted", "idle"), default="scripted",
+                        help="scripted virtual patient or an idle robot (default scripted)")
+    add_json_flag(parser)
+    parser.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from tasks import templates
+    from tasks.simulate import simulate
+
+    from studio.commands.validate import load_task
+
+    if not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
+        raise ValueError(f"--seconds: must be between 0 and 3600 (got {args.seconds:g})")
+    task = templates.make(args.template) if args.template else load_task(args.file)
+    summary = simulate(task, args.seconds, args.mode)
+    emit(args, summary.to_json(), as_text)
+    return 1 if summary.nan else 0
+
+
+def as_text(d: dict) -> str:
+    lines = [f"{d['task']}: {d['mode']}, {d['steps']} steps, {d['simulated_s']:g} s simulated in "
+             f"{d['wall_s']:.2f} s ({d['speed']:.1f}x real time)" if d["speed"] else "",
+             "state: " + ("NaN!" if d["nan"] else "finite")]
+    for goal_id, g in d["goals"].items():
+        extra = ", ".join(f"{k}={v}" for k, v in g.items() if k not in ("type", "progress", "done"))
+        lines.append(f"  {goal_id} ({g['type']}): {100 * g['progress']:.0f}%{' done' if g['done'] else ''}"
+                     f"{'  ' + extra if extra else ''}")
+    if d["warnings"]:
+        lines.append("warnings: " + "; ".join(d["warnings"]))
+    return "\n".join(line for line in lines if line)
