@@ -217,8 +217,9 @@ def fit_gmm(X, n_components: int, *, reg: float = 1e-4, tol: float = 1e-4, min_i
     centred = np.ascontiguousarray(X - offset)  # shift-invariant EM, less round-off far from 0
     priors, means, covariances = kmeans_init(centred, int(n_components), reg, seed)
     previous, converged, it = -np.inf, False, 0
+    em_step = _kernels.em_step_for(X.shape[1])
     for it in range(1, max_iter + 1):
-        total = _kernels.em_step(centred, priors, means, covariances, reg)
+        total = em_step(centred, priors, means, covariances, reg)
         if not math.isfinite(total):
             raise LfdInputError("X: EM lost positive-definite covariances; increase reg or lower n_components")
         average = total / X.shape[0]

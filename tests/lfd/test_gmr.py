@@ -70,3 +70,12 @@ def test_rejects_bad_queries_and_index_sets(random_mixture):
         lfd.GMR(mixture, [0, 1], [1])
     with pytest.raises(lfd.LfdInputError, match="outputs"):
         lfd.GMR(mixture, [0], [5])
+
+
+def test_output_and_input_order_is_respected(random_mixture):
+    mixture = random_mixture(np.random.default_rng(8), 5, 4)
+    x = np.array([0.2, -0.7])
+    mean, cov = lfd.GMR(mixture, [0, 3], [1, 2]).predict(x)
+    swapped_mean, swapped_cov = lfd.GMR(mixture, [3, 0], [2, 1]).predict(x[::-1])
+    np.testing.assert_allclose(swapped_mean, mean[::-1], atol=1e-13)
+    np.testing.assert_allclose(swapped_cov, cov[::-1, ::-1], atol=1e-13)
