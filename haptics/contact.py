@@ -53,6 +53,13 @@ def _positive(value: float, field: str, allow_zero: bool = False) -> float:
     return x
 
 
+def cross(a, b) -> np.ndarray:
+    """3-vector cross product; numpy's general `np.cross` costs tens of microseconds per call."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def rotation_matrix(quat_wxyz) -> np.ndarray:
     """3x3 rotation of a unit quaternion wxyz."""
     w, x, y, z = np.asarray(quat_wxyz, dtype=float) / np.linalg.norm(quat_wxyz)
@@ -448,7 +455,7 @@ class SurfaceContact:
         if c == 0 or tool.roller_axis is None:
             return np.zeros(3)
         n = self.normal
-        roll_dir = np.cross(n, tool.roller_axis)
+        roll_dir = cross(n, tool.roller_axis)
         if np.linalg.norm(roll_dir) < 1e-6:
             return np.zeros(3)
         roll_dir /= np.linalg.norm(roll_dir)
@@ -627,10 +634,10 @@ class HingeObject(_GraspedObject):
         return self.hinge + self._arm()
 
     def handle_velocity(self):
-        return np.cross(self.axis * self.dynamics.v, self._arm())
+        return cross(self.axis * self.dynamics.v, self._arm())
 
     def _generalized(self, force_on_handle):
-        return float(np.dot(np.cross(self._arm(), force_on_handle), self.axis))
+        return float(np.dot(cross(self._arm(), force_on_handle), self.axis))
 
 
 def _axis_angle(axis, angle):
@@ -693,7 +700,7 @@ class ContactRenderer:
         r = rot @ self._offset
         twist = np.asarray(flange_twist, dtype=float)
         pos = np.asarray(flange_pos, dtype=float) + r
-        vel = twist[:3] + np.cross(twist[3:], r)
+        vel = twist[:3] + cross(twist[3:], r)
         axis = None if self._roller is None else rot @ self._roller
         return ToolState(pos, vel, axis)
 
@@ -706,7 +713,7 @@ class ContactRenderer:
         for el in self.elements:
             force += el.render(tool)
         r = tool.position - np.asarray(flange_pos, dtype=float)
-        return np.concatenate([force, np.cross(r, force)])
+        return np.concatenate([force, cross(r, force)])
 
     @property
     def in_contact(self) -> bool:

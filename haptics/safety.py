@@ -136,8 +136,8 @@ class SafetyMonitor:
 
     def _violation(self, t, command: Command, s: SafetyInput) -> str | None:
         lim = self.limits
-        arrays = (s.wrench, s.tool_position, s.tool_twist, s.q, s.dq, command.values)
-        if not all(np.all(np.isfinite(a)) for a in arrays):
+        every = np.concatenate((s.wrench, s.tool_position, s.tool_twist, s.q, s.dq, command.values))
+        if not np.isfinite(every).all():
             return "nan"
         if self._stale(s.stamp):
             return "stale_sensor"

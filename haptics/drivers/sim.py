@@ -13,6 +13,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from ..contact import cross
 from .base import Command, RobotState
 
 JOINTS = ("S", "L", "E", "U", "R", "B", "T")
@@ -114,7 +115,7 @@ class SimDriver:
         f, tau = self.patient_wrench_world[:3], self.patient_wrench_world[3:]
         lever = d.site_xpos[self._handle] - d.xipos[b]  # xfrc_applied acts at the body's centre of mass
         d.xfrc_applied[b, :3] = f
-        d.xfrc_applied[b, 3:] = tau + np.cross(lever, f)
+        d.xfrc_applied[b, 3:] = tau + cross(lever, f)
 
     # --- patient -----------------------------------------------------------------------------------
     def set_patient_wrench(self, wrench_world) -> None:
