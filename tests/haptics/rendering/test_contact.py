@@ -204,3 +204,24 @@ def test_surfaces_from_a_compiled_model_agree_with_mujocos_geom_distance():
             assert surface.closest(p)[2] == pytest.approx(d_mj, abs=2e-5)
     with pytest.raises(ValueError, match=r"scenery/lamp.*ELLIPSOID"):
         surfaces_from_model(model, data, "scenery/")
+
+
+def test_model_surfaces_in_another_bodys_frame_keep_their_distances():
+    spec = mujoco.MjSpec()
+    base = spec.worldbody.add_body(name="robot/base", pos=[0.3, -0.2, 0.1], quat=[0.8, 0.0, 0.0, 0.6])
+    base.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01, 0, 0])
+    spec.worldbody.add_geom(name="task/board", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.2, 0.1, 0.02],
+                            pos=[0.5, 0.1, 0.4], quat=[0.9, 0.3, 0.1, 0.3])
+    spec.worldbody.add_geom(name="task/wall", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1], pos=[1, 0, 0],
+                            quat=[0.7071068, 0, -0.7071068, 0])
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    world = surfaces_from_model(model, data, "task/")
+    local = surfaces_from_model(model, data, "task/", frame_body="robot/base")
+    rot, origin = data.xmat[1].reshape(3, 3), data.xpos[1]
+    for p in np.random.default_rng(5).uniform(-0.5, 1.0, size=(30, 3)):
+        for w, b in zip(world, local):
+            assert b.closest(rot.T @ (p - origin))[2] == pytest.approx(w.closest(p)[2], abs=1e-12)
+    with pytest.raises(ValueError, match="frame_body"):
+        surfaces_from_model(model, data, "task/", frame_body="nope")

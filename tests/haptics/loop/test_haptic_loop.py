@@ -1,0 +1,106 @@
+"""The haptic chain on the scheduler: command rate, safety last before the driver, position output,
+and a grasped drawer rendered through the arm."""
+import mujoco
+import numpy as np
+import pytest
+
+from haptics.admittance import Admittance
+from haptics.contact import ContactRenderer, Coupling, PrismaticObject, Tool
+from haptics.drivers.base import Command
+from haptics.drivers.sim import SimDriver
+from haptics.forces import ToolLoad, WrenchProcessing, WrenchProcessor
+from haptics.loop import HapticLoop
+from haptics.robot import SIA5, add_arm
+from haptics.safety import SafetyLimits, SafetyMonitor
+
+Q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
+HANDLE = (0.0, 0.0, 0.05)
+
+
+class Recording:
+    """Wraps a driver and keeps every command it is sent, with the time."""
+
+    def __init__(self, driver):
+        self.inner, self.sent = driver, []
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def send(self, command):
+        self.sent.append((self.inner.time, command))
+        self.inner.send(command)
+
+
+def arm_with_handle():
+    spec = mujoco.MjSpec()
+    spec.option.timestep = 0.001
+    flange = add_arm(spec, spec.worldbody)
+    handle = flange.add_body(name="handle", pos=list(HANDLE))
+    handle.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], mass=0.3, contype=0, conaffinity=0)
+    handle.add_site(name="handle")
+    driver = SimDriver(spec.compile(), handle_site="handle")
+    driver.set_joint_positions(Q0)
+    return driver
+
+
+def make_loop(driver, admittance, renderer=None, command_rate_hz=1000.0, **limits):
+    safety = SafetyMonitor(SafetyLimits.for_arm(SIA5, ramp_time_s=0.0, **limits))
+    processor = WrenchProcessor(WrenchProcessing(tool=ToolLoad(0.3, HANDLE)))
+    loop = HapticLoop(driver, admittance, safety, renderer, processor, command_rate_hz=command_rate_hz)
+    safety.enable(0.0)
+    return loop
+
+
+@pytest.mark.parametrize("rate", [125.0, 500.0])
+def test_commands_go_out_at_the_command_rate_through_safety(rate):
+    driver = Recording(arm_with_handle())
+    driver.set_patient_wrench([3.0, 0, 0, 0, 0, 0])
+    loop = make_loop(driver, Admittance(1.0, 30.0, axes=[1, 1, 1, 0, 0, 0]), command_rate_hz=rate,
+                     max_command_rate_hz=rate)
+    loop.run(0.4)
+    times = [t for t, _ in driver.sent]
+    assert len(times) == 0.4 * rate
+    assert np.allclose(np.diff(times), 1.0 / rate)
+    assert loop.safety.tripped is None
+    # Free motion under a 3 N push: the admittance's steady velocity F/B = 0.1 m/s.
+    assert loop.state.flange_twist[0] == pytest.approx(3.0 / 30.0, rel=0.1)
+
+
+def test_a_push_above_the_force_limit_stops_and_holds_the_arm():
+    driver = Recording(arm_with_handle())
+    loop = make_loop(driver, Admittance(1.0, 300.0, axes=[1, 1, 1, 0, 0, 0]))
+    driver.set_patient_wrench([20.0, 0, 0, 0, 0, 0])
+    loop.run(0.3)
+    assert loop.safety.tripped is None
+    driver.set_patient_wrench([150.0, 0, 0, 0, 0, 0])
+    loop.run(0.3)
+    assert loop.safety.tripped == "force"
+    assert driver.sent[-1][1].mode == "hold"
+    assert np.linalg.norm(loop.state.flange_twist[:3]) < 0.01  # held against the push
+
+
+def test_position_output_admittance_is_differenced_into_a_velocity():
+    driver = arm_with_handle()
+    driver.set_patient_wrench([2.0, 0, 0, 0, 0, 0])
+    k = 100.0  # a spring so the displacement settles at F/k = 20 mm
+    loop = make_loop(driver, Admittance(0.0, 20.0, stiffness=k, output="position", axes=[1, 1, 1, 0, 0, 0]))
+    start = driver.read().flange_pos.copy()
+    loop.run(1.5)
+    assert driver.read().flange_pos[0] - start[0] == pytest.approx(2.0 / k, rel=0.05)
+
+
+def test_pulling_a_drawer_through_the_arm_feels_its_spring():
+    driver = arm_with_handle()
+    start = driver.read()
+    tool = Tool(offset_m=HANDLE)
+    handle_pos = ContactRenderer([], 0.001, 30.0, tool).tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
+    drawer = PrismaticObject.drawer(handle_pos, (-1, 0, 0), mass_kg=1.0, spring_n_per_m=50.0, friction_n=1.0,
+                                    coupling=Coupling(1000.0, 10.0))
+    renderer = ContactRenderer([drawer], 0.001, 30.0, tool)
+    loop = make_loop(driver, Admittance(1.0, 30.0, axes=[1, 1, 1, 0, 0, 0]), renderer)
+    driver.set_patient_wrench([-4.0, 0, 0, 0, 0, 0])  # the hand pulls the drawer open with 4 N
+    loop.run(3.0)
+    opened = drawer.dynamics.s
+    # Static balance: hand = spring +- friction (4 N = 50 N/m * s +- 1 N).
+    assert 3.0 / 50.0 - 1e-3 <= opened <= 5.0 / 50.0 + 1e-3
+    assert abs(loop.state.flange_twist[0]) < 2e-3
