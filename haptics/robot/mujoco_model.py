@@ -46,8 +46,9 @@ def add_arm(
         size=[arm.base_radius_m, 0, 0], rgba=_ARM_RGBA, density=0, contype=_ARM_CONTYPE, conaffinity=_ARM_CONAFFINITY,
     )
     body = base
-    for joint, gain, damping, lower, upper in zip(arm.joints, gains, dampings, arm.lower, arm.upper):
-        body = _add_link(spec, body, joint, prefix, (gain, damping), lower, upper, angle_scale)
+    for i, (joint, gain, damping, lower, upper) in enumerate(zip(arm.joints, gains, dampings, arm.lower, arm.upper)):
+        face = arm.flange_origin_m if i == arm.nq - 1 else None
+        body = _add_link(spec, body, joint, prefix, (gain, damping), lower, upper, angle_scale, face)
     flange = body.add_body(name=f"{prefix}flange", pos=list(arm.flange_origin_m), quat=list(arm.flange_quat_wxyz))
     flange.add_site(name=f"{prefix}flange", size=[0.005, 0, 0], rgba=[1, 0, 0, 1])
     flange.add_site(name=f"{prefix}ft_site", size=[0.004, 0, 0], rgba=[0, 1, 0, 1])
@@ -57,7 +58,7 @@ def add_arm(
     return flange
 
 
-def _add_link(spec, parent, joint: JointDescription, prefix, gains, lower, upper, angle_scale):
+def _add_link(spec, parent, joint: JointDescription, prefix, gains, lower, upper, angle_scale, face=None):
     body = parent.add_body(name=f"{prefix}{joint.name}_link", pos=list(joint.origin_m))
     body.explicitinertial = True
     body.mass = joint.link.mass_kg
@@ -68,7 +69,7 @@ def _add_link(spec, parent, joint: JointDescription, prefix, gains, lower, upper
         range=[lower * angle_scale, upper * angle_scale], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
         armature=joint.armature_kg_m2, damping=joint.damping_nm_s_per_rad,
     )
-    _add_link_geoms(body, joint, prefix)
+    _add_link_geoms(body, joint, prefix, face)
     actuator = spec.add_actuator(
         name=f"{prefix}{joint.name}", target=f"{prefix}{joint.name}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
         ctrlrange=[lower, upper], ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
@@ -78,14 +79,19 @@ def _add_link(spec, parent, joint: JointDescription, prefix, gains, lower, upper
     return body
 
 
-def _add_link_geoms(body, joint: JointDescription, prefix: str) -> None:
+def _add_link_geoms(body, joint: JointDescription, prefix: str, face=None) -> None:
     """A short joint housing along the axis and a capsule along the link; geoms carry no mass
-    (the body's explicit inertia is the one shared with pinocchio)."""
+    (the body's explicit inertia is the one shared with pinocchio). The last joint's housing ends
+    flush with the flange face (`face`) so nothing of the arm sticks out past the flange."""
     r = joint.link_radius_m
     axis = np.asarray(joint.axis, dtype=float) * r
+    start, end = -axis, axis
+    if face is not None:
+        end = np.asarray(face, dtype=float)
+        start = end - 2 * r * end / np.linalg.norm(end)
     body.add_geom(
         name=f"{prefix}{joint.name}_housing", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-        fromto=[*(-axis), *axis], size=[r * 1.05, 0, 0], rgba=_JOINT_RGBA, density=0,
+        fromto=[*start, *end], size=[r * 1.05, 0, 0], rgba=_JOINT_RGBA, density=0,
         contype=_ARM_CONTYPE, conaffinity=_ARM_CONAFFINITY,
     )
     if joint.link_end_m is not None and np.linalg.norm(joint.link_end_m) > 1e-9:
