@@ -20,6 +20,7 @@ from .impedance import (
     TDEImpedance,
     planar_2dof_dynamics,
 )
+from .teleop import DifferentialIK, HapticMaster, MasterDevice, ScriptedHand, Teleoperation, TeleopScaling
 
 # Contact rendering, passivity, safety, drivers and the loop.
 from .contact import (
