@@ -147,10 +147,14 @@ class WrenchProcessor:
         self._filter = _make_filter(settings)
         self._saturation = (_inf_if_none(settings.saturation_n), _inf_if_none(settings.saturation_nm))
         self._deadband = (float(settings.deadband_n), float(settings.deadband_nm))
-        self._rotate = np.zeros((6, 6))
+        self._set_tool_constants()
         self.fault_count = 0
         self.saturated = False
         self.last_fault = ""
+
+    def _set_tool_constants(self) -> None:
+        self._weight_base = self.settings.tool.mass_kg * self._gravity
+        self._com = tuple(float(c) for c in self.settings.tool.com_sensor_m)
 
     @property
     def bias(self) -> np.ndarray:
@@ -184,6 +188,7 @@ class WrenchProcessor:
         """Change the tool model; with a reading given, re-tare with the new tool at once."""
         _validate_tool(tool)
         self.settings = _replace(self.settings, tool=tool)
+        self._set_tool_constants()
         if raw_load is not None:
             self.tare(raw_load, rotation_base_sensor)
 
@@ -194,10 +199,15 @@ class WrenchProcessor:
         if raw is None:
             return np.zeros(6)
         rot = np.asarray(rotation_base_sensor, dtype=float)
-        external_sensor = raw - self._bias - self.settings.tool.wrench_sensor(rot, self._gravity)
-        self._rotate[:3, :3] = rot
-        self._rotate[3:, 3:] = rot
-        wrench = self._rotate @ external_sensor
+        external_sensor = raw - self._bias
+        weight = rot.T @ self._weight_base  # tool weight in the sensor frame
+        cx, cy, cz = self._com
+        wx, wy, wz = weight
+        external_sensor[:3] -= weight
+        external_sensor[3:] -= (cy * wz - cz * wy, cz * wx - cx * wz, cx * wy - cy * wx)
+        wrench = np.empty(6)
+        wrench[:3] = rot @ external_sensor[:3]
+        wrench[3:] = rot @ external_sensor[3:]
         self.saturated = _clip_norm(wrench[:3], self._saturation[0]) | _clip_norm(wrench[3:], self._saturation[1])
         if self._filter is not None:
             wrench = self._filter.step(wrench)
@@ -227,6 +237,8 @@ def _make_filter(s: WrenchProcessing):
 
 
 def _clip_norm(v: np.ndarray, limit: float) -> bool:
+    if limit == np.inf:
+        return False
     norm = np.sqrt(v @ v)
     if norm > limit:
         v *= limit / norm
