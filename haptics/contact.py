@@ -447,7 +447,11 @@ class SurfaceContact:
         if k * slip_len > self.material.static_friction * fn:  # outside the cone: slide to its edge
             keep = self.material.kinetic_friction * fn / k
             self.proxy = goal - slip * (keep / slip_len)  # |goal - proxy| = keep: on the cone's edge
-        q, n_new, _ = self.surface.closest(self.proxy - self.tool_radius * n)
+        # Back onto the surface: from the proxy (the tool sphere's centre) while it is clearly
+        # outside, which gives an unambiguous normal at edges; else from its contact point.
+        q, n_new, sd = self.surface.closest(self.proxy)
+        if not (self.tool_radius > 0 and sd > 0.5 * self.tool_radius):
+            q, n_new, _ = self.surface.closest(self.proxy - self.tool_radius * n)
         self.proxy, self.normal = q + n_new * self.tool_radius, n_new
 
     def _rolling_drag(self, tool: ToolState, depth: float) -> np.ndarray:

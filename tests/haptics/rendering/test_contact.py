@@ -225,3 +225,19 @@ def test_model_surfaces_in_another_bodys_frame_keep_their_distances():
             assert b.closest(rot.T @ (p - origin))[2] == pytest.approx(w.closest(p)[2], abs=1e-12)
     with pytest.raises(ValueError, match="frame_body"):
         surfaces_from_model(model, data, "task/", frame_body="nope")
+
+
+def test_proxy_on_a_mesh_box_renders_like_the_analytic_box():
+    """The same god-object path against a box given analytically and as a trimesh mesh."""
+    box = Box((0, 0, 0), (0.1, 0.1, 0.05))
+    mesh = trimesh.creation.box((0.2, 0.2, 0.1))
+    material = ContactMaterial(K, damping_n_s_per_m=5.0, static_friction=0.4, kinetic_friction=0.3)
+    analytic, meshed = SurfaceContact(box, material, 0.01), SurfaceContact(_mesh_surface(mesh), material, 0.01)
+    t = np.linspace(0, 1, 200)
+    path = np.stack([-0.15 + 0.25 * t, 0.02 * np.sin(6 * t), 0.065 - 0.02 * np.sin(np.pi * t)], axis=1)
+    touched = 0
+    for p, v in zip(path, np.gradient(path, axis=0) / 0.001):
+        fa, fm = analytic.render(tool_at(p, v)), meshed.render(tool_at(p, v))
+        assert np.allclose(fa, fm, atol=1e-6)
+        touched += analytic.in_contact
+    assert touched > 50
