@@ -193,6 +193,11 @@ def param_errors(asset, params: Any, path: str) -> list[Error]:
             asset.resolve({name: value})
         except ParamError as exc:
             errors.append((f"{path}.{exc.path}", exc.rule))
+    if not errors:  # each value is fine alone; rules that tie parameters together
+        try:
+            asset.resolve(params)
+        except ParamError as exc:
+            errors.append((f"{path}.{exc.path}", exc.rule))
     return errors
 
 
@@ -344,7 +349,13 @@ def _difficulty_errors(difficulty: Any, objects: dict) -> list[Error]:
             if oid not in objects:
                 errors.append((path, f"no object with id {oid!r}"))
             elif objects[oid][0] is not None:
-                errors += param_errors(objects[oid][0], params, path)
+                level_errors = param_errors(objects[oid][0], params, path)
+                if not level_errors and isinstance(params, dict):  # the level on top of the object's own
+                    own = objects[oid][1].get("params")
+                    combined = {**(own if isinstance(own, dict) else {}), **params}
+                    level_errors = [e for e in param_errors(objects[oid][0], combined, path)
+                                    if not param_errors(objects[oid][0], own, "")]
+                errors += level_errors
     return errors
 
 
