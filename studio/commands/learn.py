@@ -27,6 +27,9 @@ def register(subparsers) -> None:
     parser.add_argument("--samples", type=int, default=100, help="samples per demonstration after resampling")
     parser.add_argument("--reg", type=float, default=1e-4, help="covariance regularisation, SI units^2 (1e-4)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the k-means initialisation")
+    parser.add_argument("--cross-validate", action="store_true",
+                        help="also report leave-one-out mean absolute error per demonstration (thesis Table 3.1)")
+    parser.add_argument("--labels", help="comma-separated behaviour label per DEMO, to average errors by behaviour")
     add_json_flag(parser)
     parser.set_defaults(run=run)
 
@@ -76,11 +79,34 @@ def run(args) -> int:
               "n_demonstrations": len(demos), "n_samples": int(X.shape[0])}
     if sweep is not None:
         result["sweep"] = sweep
+    if args.cross_validate:
+        result["cross_validation"] = _cross_validate(args, X, mapping, len(demos), mixture.n_components)
     emit(args, result, _text)
     return 0
 
 
+def _cross_validate(args, X, mapping, n_demos: int, k: int) -> dict:
+    import lfd
+
+    labels = [s.strip() for s in args.labels.split(",")] if args.labels else [str(p) for p in args.demos]
+    if len(labels) != n_demos:
+        raise ValueError(f"--labels: need one label per DEMO ({n_demos}), got {len(labels)}")
+    per_demo = [X[i * args.samples:(i + 1) * args.samples] for i in range(n_demos)]
+    result = lfd.leave_one_out(per_demo, mapping.input_indices, mapping.output_indices, k,
+                               labels=labels, reg=args.reg, seed=args.seed)
+    return {"folds": [{"left_out": str(args.demos[f.left_out]), "label": f.label,
+                       "mae": dict(zip(mapping.outputs, f.mae.tolist()))} for f in result.folds],
+            "by_label": {label: dict(zip(mapping.outputs, mae.tolist())) for label, mae in result.by_label().items()}}
+
+
 def _text(result: dict) -> str:
+    text = _summary(result)
+    for label, mae in result.get("cross_validation", {}).get("by_label", {}).items():
+        text += f"\n  leave-one-out MAE {label}: " + ", ".join(f"{k} {v:.4g}" for k, v in mae.items())
+    return text
+
+
+def _summary(result: dict) -> str:
     return (f"wrote {result['model']}: K={result['n_components']} Gaussians over "
             f"{', '.join(result['columns']['inputs'])} -> {', '.join(result['columns']['outputs'])} "
             f"from {result['n_demonstrations']} demonstrations ({result['n_samples']} samples), "

@@ -50,6 +50,18 @@ def test_learn_then_reproduce(tmp_path, demos, capsys):
     assert "variance mean" in capsys.readouterr().out
 
 
+def test_learn_with_cross_validation(tmp_path, demos, capsys):
+    args = ["learn", *map(str, demos), "--inputs", "patient.position,patient.position.dot", "--outputs",
+            "therapist.position", "-k", "6", "-o", str(tmp_path / "m.json"), "--cross-validate"]
+    assert main(args + ["--labels", "slow,mid,fast", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)["cross_validation"]
+    assert [f["label"] for f in result["folds"]] == ["slow", "mid", "fast"]
+    assert 0 < result["by_label"]["mid"]["therapist.position"] < 0.02  # interpolating between speeds
+    assert main(args) == 0
+    assert "leave-one-out MAE" in capsys.readouterr().out
+    assert main(args + ["--labels", "a,b"]) == 2
+
+
 def test_learn_auto_k(tmp_path, demos, capsys):
     model = tmp_path / "m.json"
     assert main(["learn", *map(str, demos), "--inputs", "patient.position", "--outputs", "therapist.position",
