@@ -272,9 +272,24 @@ class SignalMapping:
         return np.hstack(blocks)
 
 
+def with_derivatives(demonstration: Demonstration, columns: Iterable[str]) -> Demonstration:
+    """Add the `NAME.dot` signals that `columns` need, differentiating at the recorded rate."""
+    for column in columns:
+        match = _COLUMN.match(column.strip())
+        name = match["name"] if match else column
+        if name not in demonstration and name.endswith(".dot") and name[:-4] in demonstration:
+            demonstration = demonstration.with_derivative(name[:-4], as_name=name)
+    return demonstration
+
+
 def stack(demonstrations: Iterable[Demonstration], mapping: SignalMapping, n_samples: int | None = 100) -> np.ndarray:
-    """Resample every demonstration to n_samples (None: use as is) and stack their matrices (sum N, D)."""
-    blocks = [mapping.matrix(d.resample(n_samples) if n_samples else d) for d in demonstrations]
+    """Resample every demonstration to n_samples (None: use as is) and stack their matrices (sum N, D).
+
+    Derivatives are taken before resampling, on the signals as recorded."""
+    blocks = []
+    for demo in demonstrations:
+        demo = with_derivatives(demo, mapping.columns)
+        blocks.append(mapping.matrix(demo.resample(n_samples) if n_samples else demo))
     if not blocks:
         raise LfdInputError("demonstrations: need at least one")
     return np.vstack(blocks)

@@ -77,7 +77,9 @@ class ImpedanceModel:
     def weights(self, x) -> np.ndarray:
         """Activation weights w_i for one position (D,) -> (K,) or positions (N, D) -> (N, K)."""
         x = np.asarray(x, dtype=np.float64)
-        return self.mixture.responsibilities(x[None] if x.ndim == 1 else x)[0 if x.ndim == 1 else slice(None)]
+        if x.ndim == 1:
+            return self.mixture.responsibilities(x[None])[0]
+        return self.mixture.responsibilities(x)
 
     def force(self, x) -> np.ndarray:
         """Therapist force f_T at position x (D,) -> (D,), or for positions (N, D) -> (N, D), in N."""

@@ -37,7 +37,7 @@ def test_mapping_expands_vector_signals_and_derivatives():
     assert mapping.columns == ("patient.position[1]", "patient.position.dot[1]", "therapist.position")
     assert mapping.units == ("m", "m/s", "m")
     assert X.shape == (40, 3)
-    np.testing.assert_allclose(X[:20, 1], 2.0, atol=1e-6)  # derivative of 2t
+    np.testing.assert_allclose(X[:20, 1], 2.0, rtol=2e-3)  # derivative of 2t (filter edges)
     _, whole = lfd.simultaneous([demo], ["patient.position"], ["therapist.position"])
     assert whole.inputs == ("patient.position[0]", "patient.position[1]", "patient.position[2]")
     assert whole.output_indices == [3]
