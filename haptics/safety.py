@@ -7,7 +7,7 @@ velocity, hold position) until `reset()` and a new `enable()`. Rules (all SI):
 - torque:       |tau| at the hand above `max_torque_nm`
 - tool_speed:   measured tool speed above `max_tool_speed_m_s * speed_trip_factor`
                 (commands are also clamped to `max_tool_speed_m_s`, default 0.25 m/s)
-- workspace:    tool position outside the box [workspace_min, workspace_max]
+- workspace:    tool position (or a Cartesian position target) outside [workspace_min, workspace_max]
 - joint_limit:  a joint inside `joint_margin_rad` of a limit and still moving toward it, or a
                 position command inside the margin
 - command_rate: commands closer together than 1 / max_command_rate_hz
@@ -149,7 +149,7 @@ class SafetyMonitor:
             return "torque"
         if np.linalg.norm(s.tool_twist[:3]) > lim.max_tool_speed_m_s * lim.speed_trip_factor:
             return "tool_speed"
-        if np.any(s.tool_position < self._lo) or np.any(s.tool_position > self._hi):
+        if np.any(s.tool_position < self._lo) or np.any(s.tool_position > self._hi) or self._target_outside(command):
             return "workspace"
         if self._near_joint_limit(command, s):
             return "joint_limit"
@@ -176,6 +176,12 @@ class SafetyMonitor:
         if command.mode == "joint_velocity":
             return bool(np.any((low & (command.values < 0)) | (high & (command.values > 0))))
         return False
+
+    def _target_outside(self, command: Command) -> bool:
+        if command.mode != "cartesian_position":
+            return False
+        target = command.values[:3]
+        return bool(np.any(target < self._lo) or np.any(target > self._hi))
 
     def _shape(self, t: float, command: Command) -> Command:
         lim = self.limits

@@ -12,8 +12,9 @@ from typing import Protocol
 
 import numpy as np
 
-MODES = ("hold", "joint_velocity", "joint_position", "cartesian_velocity")
-MODE_SIZES = {"hold": 0, "joint_velocity": 7, "joint_position": 7, "cartesian_velocity": 6}
+MODES = ("hold", "joint_velocity", "joint_position", "cartesian_velocity", "cartesian_position")
+# cartesian_position: flange position (3, m) + orientation quaternion wxyz (4), base frame
+MODE_SIZES = {"hold": 0, "joint_velocity": 7, "joint_position": 7, "cartesian_velocity": 6, "cartesian_position": 7}
 
 
 @dataclass(frozen=True)
@@ -46,6 +47,10 @@ class Command:
     @classmethod
     def joint_position(cls, q) -> "Command":
         return cls("joint_position", q)
+
+    @classmethod
+    def cartesian_position(cls, position, quat_wxyz) -> "Command":
+        return cls("cartesian_position", [*position, *quat_wxyz])
 
 
 @dataclass(frozen=True)

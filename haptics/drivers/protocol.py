@@ -28,7 +28,7 @@ STATE = struct.Struct("<33dIII")
 # mode code, 3 pad bytes, 7 values (joint: all 7; cartesian: first 6, the 7th is 0; hold: zeros)
 COMMAND = struct.Struct("<B3x7d")
 PAYLOAD = {TYPE_STATE: STATE, TYPE_COMMAND: COMMAND}
-MODE_CODES = {"hold": 0, "joint_velocity": 1, "joint_position": 2, "cartesian_velocity": 3}
+MODE_CODES = {"hold": 0, "joint_velocity": 1, "joint_position": 2, "cartesian_velocity": 3, "cartesian_position": 4}
 MODES_BY_CODE = {v: k for k, v in MODE_CODES.items()}
 
 STATUS_COMMAND_STALE = 1  # the controller is holding: no fresh command within its timeout

@@ -4,7 +4,8 @@ Takes any compiled `MjModel` that contains the arm as `haptics.robot.add_arm` bu
 joints and position actuators `{prefix}S..T`, body `{prefix}base`, sites `{prefix}flange` and
 `{prefix}ft_site`, sensors `{prefix}ft_force`/`{prefix}ft_torque`) plus whatever scene. It plays the
 robot controller: velocity commands are integrated into the position actuators' targets (Cartesian
-ones through a damped least-squares inverse of MuJoCo's flange Jacobian), and the controller's
+ones through a damped least-squares inverse of MuJoCo's flange Jacobian; a Cartesian pose target
+is servoed as a twist proportional to the pose error, capped in speed), and the controller's
 model-based gravity/bias compensation is applied as joint forces. A virtual patient pushes on the
 handle through `xfrc_applied`. All reported poses and twists are in the arm's base frame.
 """
@@ -49,6 +50,7 @@ class SimDriver:
         self._force_adr = model.sensor_adr[force]
         self._torque_adr = model.sensor_adr[torque]
         self.gravity_compensation, self.dls_damping = gravity_compensation, float(dls_damping)
+        self.pose_time_constant_s, self.pose_max_speed = 0.05, 0.25
         self._jacp, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
         self.patient_wrench_world = np.zeros(6)
         self.stamp = 0
@@ -84,6 +86,8 @@ class SimDriver:
             rate = self._joint_rates(values)
         elif mode == "joint_position":
             self._target = values.copy()
+        elif mode == "cartesian_position":
+            rate = self._joint_rates(self._pose_servo_twist(values))
         self._target = np.clip(self._target + rate * h, self._ctrl_lo, self._ctrl_hi)
         d.ctrl[self._act] = self._target
         # The controller's velocity loop (with the commanded rate fed forward) and its gravity model.
@@ -101,6 +105,29 @@ class SimDriver:
         inertia = full[self._dadr, self._dadr]
         kp = self.model.actuator_gainprm[self._act, 0]
         return 2.0 * np.sqrt(kp * inertia)
+
+    def _pose_servo_twist(self, pose_base: np.ndarray) -> np.ndarray:
+        """Base-frame twist that closes the pose error with time constant `pose_time_constant_s`,
+        capped at `pose_max_speed` (m/s, rad/s)."""
+        d = self.data
+        rot_wb, pos_wb = d.xmat[self._base].reshape(3, 3), d.xpos[self._base]
+        pos = rot_wb.T @ (d.site_xpos[self._flange] - pos_wb)
+        current = np.empty(4)
+        mujoco.mju_mat2Quat(current, (rot_wb.T @ d.site_xmat[self._flange].reshape(3, 3)).reshape(-1))
+        target = pose_base[3:] / np.linalg.norm(pose_base[3:])
+        conj = current * np.array([1.0, -1.0, -1.0, -1.0])
+        err = np.empty(4)
+        mujoco.mju_mulQuat(err, target, conj)  # rotation from current to target, base axes
+        if err[0] < 0:
+            err = -err
+        vec_norm = np.linalg.norm(err[1:])
+        rotvec = 2.0 * np.arctan2(vec_norm, err[0]) * err[1:] / vec_norm if vec_norm > 1e-12 else np.zeros(3)
+        twist = np.concatenate([pose_base[:3] - pos, rotvec]) / self.pose_time_constant_s
+        for part in (slice(0, 3), slice(3, 6)):
+            norm = np.linalg.norm(twist[part])
+            if norm > self.pose_max_speed:
+                twist[part] *= self.pose_max_speed / norm
+        return twist
 
     def _joint_rates(self, twist_base: np.ndarray) -> np.ndarray:
         rot = self.data.xmat[self._base].reshape(3, 3)

@@ -89,3 +89,19 @@ def test_a_model_without_the_arm_is_rejected():
     spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1])
     with pytest.raises(ValueError, match="robot/S"):
         SimDriver(spec.compile())
+
+
+def test_cartesian_position_command_servos_the_flange_to_the_pose(scene):
+    driver = make(scene)
+    start = driver.read()
+    goal = start.flange_pos + np.array([0.03, -0.02, 0.02])
+    half_turn_z = np.array([np.cos(0.1), 0, 0, np.sin(0.1)])  # +0.2 rad about base z
+    w1, x1, y1, z1 = half_turn_z
+    w2, x2, y2, z2 = start.flange_quat
+    goal_quat = np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                          w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    driver.send(Command.cartesian_position(goal, goal_quat))
+    run(driver, 1.0)
+    end = driver.read()
+    assert np.allclose(end.flange_pos, goal, atol=1e-3)
+    assert abs(np.dot(end.flange_quat, goal_quat)) == pytest.approx(1.0, abs=1e-5)

@@ -38,7 +38,7 @@ def test_state_and_command_round_trip_exactly():
     for name in ("q", "dq", "wrench_sensor", "flange_pos", "flange_quat", "flange_twist"):
         assert np.array_equal(getattr(back, name), getattr(s, name))
     for cmd in (Command.hold(), Command.cartesian_velocity([0.1, -0.2, 0.3, 0, 0.01, 0]),
-                Command.joint_position(np.arange(7) * 0.1)):
+                Command.joint_position(np.arange(7) * 0.1), Command.cartesian_position([0.4, 0, 0.5], [0, 1, 0, 0])):
         got = command_from(decode(encode(TYPE_COMMAND, 1, 0.0, command_fields(cmd))))
         assert got.mode == cmd.mode and np.array_equal(got.values, cmd.values)
 

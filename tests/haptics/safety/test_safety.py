@@ -114,3 +114,11 @@ def test_bad_limits_are_rejected_with_the_field_name():
         SafetyLimits(max_force_n=0)
     with pytest.raises(ValueError, match="safety.workspace_min"):
         SafetyLimits(workspace_min=(0, 0, 2))
+
+
+def test_a_cartesian_target_outside_the_workspace_trips():
+    monitor = running_monitor()
+    inside = Command.cartesian_position([0.5, 0.0, 0.5], [1, 0, 0, 0])
+    assert monitor.check(DT, inside, calm(1)).mode == "cartesian_position"
+    assert monitor.check(2 * DT, Command.cartesian_position([0.5, 0.0, 1.7], [1, 0, 0, 0]), calm(2)).mode == "hold"
+    assert monitor.tripped == "workspace"
