@@ -3,6 +3,7 @@
     python benchmarks/haptics_loop.py [--seconds 3]
 
 Prints:
+- compute of wrench processing + contact + admittance + safety alone (the issue's p99 <= 100 us goal);
 - per-tick compute of the chain (sensor read from MuJoCo, wrench processing, contact rendering
   against a wall, admittance, safety, command), physics excluded, p50/p99/max, in simulated mode;
 - the same tick with the MuJoCo physics step included, and the sim's real-time factor;
@@ -80,6 +81,29 @@ def chain_compute(seconds: float) -> None:
     print(f"  wall contact reached: {loop.renderer.in_contact}, safety: {loop.safety.tripped or 'ok'}")
 
 
+def compute_only(seconds: float) -> None:
+    """The issue's figure: wrench processing + contact + admittance + safety on recorded states."""
+    from haptics import SafetyInput
+    from haptics.contact import rotation_matrix
+
+    loop, driver = wall_session()
+    states = []
+    for i in range(int(seconds * 1000)):
+        loop.scheduler.step()
+        states.append(driver.read())
+    loop, _ = wall_session()
+    times = np.empty(len(states))
+    for i, s in enumerate(states):
+        t = i * 0.001
+        start = time.perf_counter()
+        hand = loop.wrench_processor.step(s.wrench_sensor, rotation_matrix(s.flange_quat))
+        contact = loop.renderer.render(s.flange_pos, s.flange_quat, s.flange_twist)
+        v = loop.admittance.step(hand + contact)
+        loop.safety.check(t, Command.cartesian_velocity(v), SafetyInput(hand, s.flange_pos, s.flange_twist, s.q, s.dq, s.stamp))
+        times[i] = time.perf_counter() - start
+    print(f"compute only (wrench processing+contact+admittance+safety):     {percentiles_us(times)}  (goal p99 <= 100 us)")
+
+
 def with_physics(seconds: float) -> None:
     loop, _ = wall_session()
     n = int(seconds * 1000)
@@ -126,6 +150,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=3.0)
     args = parser.parse_args()
+    compute_only(args.seconds)
     chain_compute(args.seconds)
     with_physics(args.seconds)
     realtime(args.seconds)

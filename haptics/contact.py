@@ -62,7 +62,9 @@ def cross(a, b) -> np.ndarray:
 
 def rotation_matrix(quat_wxyz) -> np.ndarray:
     """3x3 rotation of a unit quaternion wxyz."""
-    w, x, y, z = np.asarray(quat_wxyz, dtype=float) / np.linalg.norm(quat_wxyz)
+    w, x, y, z = (float(c) for c in quat_wxyz)
+    scale = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w * scale, x * scale, y * scale, z * scale
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
