@@ -9,6 +9,7 @@ tabs edit the same session. Refused edits raise `tasks.editing.EditError` (a Val
 
 from __future__ import annotations
 
+import math
 import threading
 from pathlib import Path
 from typing import Any, Callable
@@ -104,7 +105,8 @@ class EditorSession:
                 return None
             pos = self._free_spot()
             height, _ = snapping.drop_height((*pos[:2], 2.0), self.surfaces())
-            object_id = self.editor.add_object(asset_id, pose=((pos[0], pos[1], height), (1, 0, 0, 0)))
+            quat = self._facing_robot(pos)
+            object_id = self.editor.add_object(asset_id, pose=((pos[0], pos[1], height), quat))
             self.select(object_id)
             return object_id
 
@@ -117,6 +119,13 @@ class EditorSession:
             if all(abs(p[0] - candidate[0]) + abs(p[1] - candidate[1]) > DROP_STEP_M / 2 for p in taken):
                 return candidate
         return DROP_POINT_M
+
+    def _facing_robot(self, pos) -> tuple[float, float, float, float]:
+        """Yaw that turns an item's front (+x: paintable faces, handles) towards the robot's base."""
+        base = self.task.data["robot"]["base"]["pos"]
+        yaw = math.atan2(base[1] - pos[1], base[0] - pos[0])
+        quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        return snapping.snap_angles(quat, self.snap.angle_deg)
 
     def move(self, object_id: str, pos, quat=None, snap: bool = True) -> dict:
         """Move an object; with `snap`, the pose is snapped (grid, angles, onto a surface) first.

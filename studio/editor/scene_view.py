@@ -1,0 +1,162 @@
+"""The 3-D scene of the editor: the room, the robot at its base pose with its tool, the patient's
+stance, and one clickable node per task object, kept in step with the task document.
+
+Objects are drawn from `asset.meshes(params)`, parts of one colour merged into one mesh (fewer
+scene nodes), cached by (asset, parameters) so 200 copies of an item cost one mesh build. Updates
+are incremental: a move sends one pose, a parameter change re-sends one object's meshes, and each
+batch goes out in one `server.atomic()` block.
+"""
+
+from __future__ import annotations
+
+import json
+from functools import lru_cache
+from typing import Callable
+
+import numpy as np
+import trimesh
+
+import assets
+
+SELECTED_RGB = (255, 150, 30)
+PROBLEM_RGB = (230, 40, 40)
+FLOOR_RGB = (214, 214, 208)
+WALL_RGB = (236, 234, 228)
+STANCE_RGB = (60, 130, 220)
+ROOM_HALF_M = 2.5
+
+
+@lru_cache(maxsize=512)
+def _object_meshes(asset_id: str, params_json: str) -> tuple[tuple[tuple[int, int, int], np.ndarray, np.ndarray], ...]:
+    """(rgb, vertices, faces) per colour of the item built with `params_json` (a JSON dict)."""
+    item = assets.get(asset_id)
+    parts = item.meshes(item.resolve(json.loads(params_json)))
+    by_colour: dict[tuple[int, int, int], list[trimesh.Trimesh]] = {}
+    for mesh in parts.values():
+        rgb = tuple(int(c) for c in np.asarray(mesh.visual.main_color)[:3])
+        by_colour.setdefault(rgb, []).append(mesh)
+    result = []
+    for rgb, meshes in sorted(by_colour.items()):
+        merged = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+        result.append((rgb, np.asarray(merged.vertices, np.float32), np.asarray(merged.faces, np.uint32)))
+    return tuple(result)
+
+
+def _tint(rgb, target, amount: float) -> tuple[int, int, int]:
+    return tuple(int(round((1 - amount) * c + amount * t)) for c, t in zip(rgb, target))
+
+
+class ObjectNode:
+    """One task object in the scene: a frame at its pose holding one mesh per colour."""
+
+    def __init__(self, scene, object_id: str, asset_id: str, params: dict, pose: dict,
+                 on_click: Callable[[str, object], None]):
+        self.scene, self.object_id = scene, object_id
+        self.key = (asset_id, json.dumps(params, sort_keys=True))
+        self.frame = scene.add_frame(f"/objects/{object_id}", show_axes=False,
+                                     position=tuple(pose["pos"]), wxyz=tuple(pose["quat"]))
+        self.frame.on_click(lambda event: on_click(object_id, event))
+        self.meshes = []
+        self.base_colours = []
+        for i, (rgb, vertices, faces) in enumerate(_object_meshes(*self.key)):
+            self.meshes.append(scene.add_mesh_simple(f"/objects/{object_id}/part{i}", vertices, faces, color=rgb))
+            self.base_colours.append(rgb)
+        self.state = "normal"
+        self.outline = None
+
+    def set_pose(self, pose: dict) -> None:
+        self.frame.position = tuple(pose["pos"])
+        self.frame.wxyz = tuple(pose["quat"])
+
+    def set_state(self, state: str) -> None:
+        """'normal', 'selected' or 'problem' (collides / unreachable): the colour says which."""
+        if state == self.state:
+            return
+        self.state = state
+        if state == "selected" and self.outline is None:
+            self.outline = self._add_outline()
+        elif state != "selected" and self.outline is not None:
+            self.outline.remove()
+            self.outline = None
+        for mesh, rgb in zip(self.meshes, self.base_colours):
+            if state == "selected":
+                mesh.color = _tint(rgb, SELECTED_RGB, 0.6)
+            elif state == "problem":
+                mesh.color = _tint(rgb, PROBLEM_RGB, 0.6)
+            else:
+                mesh.color = rgb
+
+    def _add_outline(self):
+        """A wireframe box around the item: the selection stays visible against any colour."""
+        vertices = np.concatenate([v for _, v, _ in _object_meshes(*self.key)])
+        lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+        margin = 0.01
+        return self.scene.add_box(f"/objects/{self.object_id}/outline", color=SELECTED_RGB,
+                                  dimensions=tuple(float(d) for d in hi - lo + 2 * margin),
+                                  position=tuple(float(c) for c in (lo + hi) / 2), wireframe=True,
+                                  cast_shadow=False, receive_shadow=False)
+
+    def remove(self) -> None:
+        self.frame.remove()
+
+
+def add_room(scene) -> None:
+    """Floor, two walls and a 10 cm grid: a sense of scale around the robot (z up, m)."""
+    scene.set_up_direction("+z")
+    scene.add_box("/room/floor", color=FLOOR_RGB, dimensions=(2 * ROOM_HALF_M, 2 * ROOM_HALF_M, 0.01),
+                  position=(0.0, 0.0, -0.006), cast_shadow=False)
+    scene.add_box("/room/wall_back", color=WALL_RGB, dimensions=(0.02, 2 * ROOM_HALF_M, 2.4),
+                  position=(ROOM_HALF_M, 0.0, 1.2), cast_shadow=False)
+    scene.add_box("/room/wall_side", color=WALL_RGB, dimensions=(2 * ROOM_HALF_M, 0.02, 2.4),
+                  position=(0.0, ROOM_HALF_M, 1.2), cast_shadow=False)
+    scene.add_grid("/room/grid", width=2 * ROOM_HALF_M, height=2 * ROOM_HALF_M, cell_size=0.1,
+                   section_size=0.5, position=(0.0, 0.0, 0.001))
+
+
+def add_stance(scene, pose: dict):
+    """The patient's stance: two footprints and a translucent standing figure, facing the stance's x."""
+    frame = scene.add_frame("/patient", show_axes=False, position=tuple(pose["pos"]), wxyz=tuple(pose["quat"]))
+    for side, y in (("left", 0.11), ("right", -0.11)):
+        scene.add_box(f"/patient/foot_{side}", color=STANCE_RGB, dimensions=(0.26, 0.1, 0.01),
+                      position=(0.03, y, 0.005))
+    body = trimesh.creation.capsule(height=1.2, radius=0.16, count=[16, 16])
+    scene.add_mesh_simple("/patient/figure", body.vertices, body.faces, color=STANCE_RGB, opacity=0.18,
+                          position=(0.0, 0.0, 0.16 + 0.6 + 0.05), cast_shadow=False)
+    scene.add_label("/patient/label", "patient", position=(0.0, 0.0, 1.95))
+    return frame
+
+
+class RobotView:
+    """The arm at its base pose (all joints zero) with the task's tool on the flange, drawn from a
+    MuJoCo model built with `haptics.robot.add_arm` and the tool asset's own `build`."""
+
+    def __init__(self, scene):
+        self.scene = scene
+        self.view = None
+        self.key = None
+
+    def show(self, robot: dict) -> None:
+        key = json.dumps(robot["base"], sort_keys=True) + json.dumps(robot["tool"], sort_keys=True)
+        if key == self.key:
+            return
+        import mujoco
+        from haptics.robot import add_arm
+
+        from studio.editor.mjgeom import ModelView
+
+        spec = mujoco.MjSpec()
+        mount = spec.worldbody.add_body(name="robot_mount", pos=robot["base"]["pos"], quat=robot["base"]["quat"])
+        flange = add_arm(spec, mount)
+        try:
+            tool = assets.get(robot["tool"]["asset"])
+            tool.build(spec, flange, tool.resolve(robot["tool"]["params"]), "tool/")
+        except ValueError:
+            pass  # an unknown or invalid tool is a validation error shown elsewhere; draw the bare arm
+        model = spec.compile()
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        if self.view is not None:
+            self.view.remove()
+        self.view = ModelView(self.scene, "/robot", model)
+        self.view.update(data)
+        self.key = key

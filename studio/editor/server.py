@@ -1,0 +1,64 @@
+"""Serving the editor: viser on 127.0.0.1, or, for any other interface, viser on a private loopback
+port behind the token gate (`studio.editor.auth`), whose URL with the token is printed at start.
+
+    server = EditorServer(session, host="127.0.0.1", port=8080).start()
+    print(server.url)
+    ...
+    server.stop()
+"""
+
+from __future__ import annotations
+
+from studio.editor.auth import TokenGate, is_loopback, new_token
+from studio.editor.session import EditorSession
+
+
+class EditorServer:
+    def __init__(self, session: EditorSession, host: str = "127.0.0.1", port: int = 8080,
+                 token: str | None = None, verbose: bool = False):
+        self.session, self.host, self.requested_port, self.verbose = session, host, port, verbose
+        self.gated = not is_loopback(host)
+        self.token = (token or new_token()) if self.gated else None
+        self.viser = None
+        self.app = None
+        self.gate: TokenGate | None = None
+
+    def start(self) -> "EditorServer":
+        import viser
+
+        from studio.editor.app import EditorApp
+
+        if self.gated:
+            # viser gets a private loopback port; only the gate listens where the user asked.
+            self.viser = viser.ViserServer(host="127.0.0.1", port=0, verbose=self.verbose,
+                                           label="Rehab Studio editor")
+            self.gate = TokenGate(self.host, self.requested_port, self.viser.get_port(), self.token)
+            try:
+                self.gate.start()
+            except OSError:
+                self.viser.stop()
+                raise
+        else:
+            self.viser = viser.ViserServer(host=self.host, port=self.requested_port, verbose=self.verbose,
+                                           label="Rehab Studio editor")
+        self.app = EditorApp(self.viser, self.session)
+        return self
+
+    @property
+    def port(self) -> int:
+        return self.gate.port if self.gate is not None else self.viser.get_port()
+
+    @property
+    def url(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        base = f"http://{host}:{self.port}/"
+        return base + f"?token={self.token}" if self.gated else base
+
+    def stop(self) -> None:
+        if self.app is not None:
+            self.app.close()
+        if self.gate is not None:
+            self.gate.stop()
+        if self.viser is not None:
+            self.viser.stop()
+        self.session.close()

@@ -1,0 +1,130 @@
+"""Browser-test harness: Debian's Chromium driven by Playwright (no `playwright install`), and the
+editor served in-process on a free 127.0.0.1 port for each test."""
+
+import os
+import re
+import time
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = os.environ.get("REHAB_STUDIO_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
+TIMEOUT_MS = 20_000
+
+
+@pytest.fixture(scope="session")
+def chromium():
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"no Chromium at {CHROMIUM} (scripts/setup --dev installs Debian's chromium)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture
+def editor_server(tmp_path):
+    """A function starting an editor (session kwargs: task=, file_name=; server kwargs: host=, ...)."""
+    from studio.editor.server import EditorServer
+    from studio.editor.session import EditorSession
+    from studio.editor.storage import TaskFolder
+
+    started = []
+
+    def start(task=None, file_name=None, host="127.0.0.1", autosave_delay_s=None):
+        session = EditorSession(TaskFolder(tmp_path / "tasks"), task, file_name, autosave_delay_s=autosave_delay_s)
+        server = EditorServer(session, host=host, port=0).start()
+        started.append(server)
+        return server
+
+    yield start
+    for server in started:
+        server.stop()
+
+
+class EditorPage:
+    """A browser tab on the editor, driven through what a therapist sees: labels and buttons."""
+
+    def __init__(self, page, server):
+        self.page, self.server = page, server
+
+    def open(self, url=None):
+        self.page.goto(url or self.server.url)
+        self.page.get_by_text("Rehab Studio").first.wait_for(timeout=TIMEOUT_MS)
+        self.page.get_by_role("tab", name="Library").wait_for(timeout=TIMEOUT_MS)
+        return self
+
+    def tab(self, name):
+        self.page.get_by_role("tab", name=name).click()
+
+    def button(self, label):
+        return self.page.get_by_role("button", name=label, exact=True)
+
+    def click(self, label):
+        self.button(label).click()
+
+    def field(self, label):
+        """The input next to the label (viser's text inputs are not tied to their label by id)."""
+        exact = re.compile(f"^{re.escape(label)}$")
+        row = self.page.locator("label", has_text=exact).locator("xpath=ancestor::*[.//input][1]")
+        return row.locator("input").first
+
+    def fill(self, label, value):
+        field = self.field(label)
+        field.fill(str(value))
+
+    def expect_text(self, text):
+        self.page.get_by_text(text).first.wait_for(timeout=TIMEOUT_MS)
+
+    def shortcut(self, keys):
+        """Press a key chord with no text field focused (a field would take Ctrl+Z for itself)."""
+        self.page.evaluate("document.activeElement && document.activeElement.blur()")
+        self.page.keyboard.press(keys)
+
+
+def wait_until(predicate, timeout_s=15.0, message="condition"):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {message}")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if report.when == "call":
+        item.rep_call = report
+
+
+@pytest.fixture
+def open_page(chromium, request, tmp_path):
+    """A function opening a new tab (own browser context) on an editor server. When the test fails,
+    each tab's screenshot is left in the test's tmp_path for a look."""
+    contexts = []
+
+    def open_(server, url=None):
+        context = chromium.new_context(viewport={"width": 1100, "height": 760})
+        context.set_default_timeout(TIMEOUT_MS)
+        contexts.append(context)
+        return EditorPage(context.new_page(), server).open(url)
+
+    yield open_
+    failed = getattr(request.node, "rep_call", None) is not None and request.node.rep_call.failed
+    for i, context in enumerate(contexts):
+        if failed:
+            for j, page in enumerate(context.pages):
+                page.screenshot(path=str(tmp_path / f"failure-{i}-{j}.png"))
+                print(f"screenshot: {tmp_path / f'failure-{i}-{j}.png'}")
+        context.close()
+
+
+@pytest.fixture
+def until():
+    return wait_until

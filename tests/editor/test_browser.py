@@ -1,0 +1,83 @@
+"""The editor in headless Chromium, driven through the page like a therapist would."""
+
+import numpy as np
+import pytest
+
+import tasks
+
+pytestmark = pytest.mark.browser
+
+
+def _wall(server):
+    objects = [o for o in server.session.task.objects if o["asset"] == "wall_panel"]
+    return objects[0] if objects else None
+
+
+def test_build_painting_task_from_empty_scene(editor_server, open_page, until):
+    server = editor_server()
+    page = open_page(server)
+
+    # Palette: the wall and the roller.
+    page.click("Add Wall panel")
+    wall = until(lambda: _wall(server), message="wall added")
+    page.click("Add Paint roller")
+    until(lambda: server.session.task.data["robot"]["tool"]["asset"] == "paint_roller", message="roller on flange")
+    page.expect_text(f"selected {wall['id']}")
+
+    # Move the wall (inspector position) and set a parameter.
+    page.tab("Object")
+    page.fill("x [m]", "0.9")
+    page.click("Apply position")
+    until(lambda: _wall(server)["pose"]["pos"][0] == pytest.approx(0.9), message="wall moved")
+    page.fill("height_m [m]", "1.2")
+    page.click("Apply parameters")
+    until(lambda: _wall(server)["params"].get("height_m") == pytest.approx(1.2), message="parameter set")
+    page.expect_text("unsaved changes")
+
+    # Save into the server-side folder.
+    page.tab("Files")
+    page.fill("File name", "painting")
+    page.click("Save")
+    path = server.session.folder.root / "painting.json"
+    until(path.exists, message="file saved")
+    page.expect_text("painting.json")
+    saved = tasks.load(path)  # validates
+    scene = tasks.compile_task(saved)
+    assert scene.model.nbody > 1
+    (saved_wall,) = [o for o in saved.objects if o["asset"] == "wall_panel"]
+    assert saved_wall["pose"]["pos"][0] == pytest.approx(0.9)
+    assert saved_wall["params"]["height_m"] == pytest.approx(1.2)
+    assert saved.data["robot"]["tool"]["asset"] == "paint_roller"
+    assert not server.session.editor.modified
+
+    # A reload shows the same scene: the same object, pose and parameter in the page.
+    page.page.reload()
+    page.open()
+    page.expect_text("painting.json")
+    page.tab("Scene")
+    page.button(wall["id"]).wait_for()
+    page.tab("Object")
+    assert float(page.field("x [m]").input_value()) == pytest.approx(0.9)
+    assert float(page.field("height_m [m]").input_value()) == pytest.approx(1.2)
+
+    # Undo (keyboard) restores the state before the parameter change, then before the move.
+    page.shortcut("Control+z")
+    until(lambda: "height_m" not in _wall(server)["params"], message="undo of the parameter")
+    until(lambda: page.field("height_m [m]").input_value() == "0.85", message="page shows the default again")
+    page.expect_text("unsaved changes")
+    page.click(f"Undo move {wall['id']}")
+    until(lambda: _wall(server)["pose"]["pos"][0] == pytest.approx(wall["pose"]["pos"][0]), message="undo of the move")
+
+
+def test_out_of_range_parameter_refused_with_rule(editor_server, open_page, until):
+    server = editor_server()
+    page = open_page(server)
+    page.click("Add Wall panel")
+    wall = until(lambda: _wall(server), message="wall added")
+    page.tab("Object")
+    page.fill("mass_kg [kg]", "500")
+    page.click("Apply parameters")
+    page.expect_text("must be between 0.5 and 100")
+    assert _wall(server)["params"] == {}  # nothing changed
+    until(lambda: page.field("mass_kg [kg]").input_value() == "8", message="field back at the stored value")
+    assert server.session.editor.undo_label() == f"add {wall['id']}"
