@@ -149,9 +149,10 @@ def non_finite_numbers(data: Any, path: tuple = ()) -> Iterator[Error]:
 
 
 def quaternion_error(quat: Any) -> str | None:
-    """The rule a quaternion breaks, or None if it is a unit quaternion (4 finite numbers)."""
+    """The rule a quaternion of 4 numbers breaks, or None if it is a unit quaternion (or not 4 numbers:
+    the schema reports that)."""
     if not isinstance(quat, (list, tuple)) or len(quat) != 4 or not all(_is_number(q) for q in quat):
-        return "must be 4 numbers (w, x, y, z)"
+        return None  # the shape is the schema's to report
     if not all(math.isfinite(q) for q in quat):
         return "must be finite numbers"
     norm = math.sqrt(sum(q * q for q in quat))
@@ -219,17 +220,31 @@ def _known_assets() -> str:
     return ", ".join(a.id for a in assets.all_assets()) or "none registered"
 
 
-def semantic_errors(data: dict) -> list[Error]:
+def semantic_errors(data: dict, structure_ok: bool = True) -> list[Error]:
+    """The rules beyond the schema. With `structure_ok=False` (the schema found errors) a section
+    whose shape is broken is skipped: the schema has already named what is wrong there."""
     errors: list[Error] = list(non_finite_numbers(data))
-    for path, pose in _poses(data):
-        if isinstance(pose, dict) and "quat" in pose:
-            rule = quaternion_error(pose["quat"])
-            if rule:
-                errors.append((f"{path}.quat", rule))
-    errors += _tool_errors(data.get("robot"))
-    objects = _object_table(data.get("objects"), errors)
-    errors += _goal_errors(data.get("goals"), objects)
-    errors += _difficulty_errors(data.get("difficulty"), objects)
+    objects: dict = {}
+
+    def guarded(check) -> None:
+        try:
+            check()
+        except (TypeError, KeyError, AttributeError, IndexError):
+            if structure_ok:
+                raise
+
+    def poses():
+        for path, pose in _poses(data):
+            if isinstance(pose, dict) and "quat" in pose:
+                rule = quaternion_error(pose["quat"])
+                if rule:
+                    errors.append((f"{path}.quat", rule))
+
+    guarded(poses)
+    guarded(lambda: errors.extend(_tool_errors(data.get("robot"))))
+    guarded(lambda: objects.update(_object_table(data.get("objects"), errors)))
+    guarded(lambda: errors.extend(_goal_errors(data.get("goals"), objects)))
+    guarded(lambda: errors.extend(_difficulty_errors(data.get("difficulty"), objects)))
     return errors
 
 
@@ -364,7 +379,7 @@ def validation_errors(data: Any) -> list[Error]:
     if not isinstance(data, dict):
         return [("", f"a task document must be a JSON object, not {_TYPE_WORDS.get(_json_type(data), 'that')}")]
     errors = schema_errors(data)
-    errors += [e for e in semantic_errors(data) if e not in errors]
+    errors += [e for e in semantic_errors(data, structure_ok=not errors) if e not in errors]
     return errors
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-
 from studio.commands._output import add_json_flag, emit
 
 
@@ -40,9 +38,9 @@ def run(args) -> int:
         if args.json:
             emit(args, {"file": args.file, "valid": False,
                         "errors": [{"path": p, "rule": r} for p, r in exc.errors]})
-        else:
-            for path, rule in exc.errors[1:]:
-                print(f"  {path}: {rule}" if path else f"  {rule}", file=sys.stderr)
+        else:  # every error on stdout; the one-line message on stderr
+            for path, rule in exc.errors:
+                print(f"{path}: {rule}" if path else rule)
         raise InvalidTaskFile(f"{args.file}: {exc}") from exc
     except ValueError as exc:
         if args.json:
