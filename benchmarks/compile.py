@@ -1,0 +1,53 @@
+"""Compile time of a 50-object task (goal: <= 200 ms), and of each template.
+
+    python benchmarks/compile.py
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import tasks
+from tasks.compile import compile_task
+from tasks.editing import TaskEditor
+
+ASSETS = ("crate", "table", "shelf", "drawer_cabinet", "wall_panel", "lift_bar", "self_closing_door")
+
+
+def fifty_object_task() -> tasks.Task:
+    editor = TaskEditor(tasks.templates.make("painting_wall"))
+    k = 0
+    while len(editor.task.objects) < 50:
+        row, col = divmod(k, 8)
+        editor.add_object(ASSETS[k % len(ASSETS)], pose=([2.0 + 1.6 * col, -6.0 + 1.6 * row, 0.0], [1, 0, 0, 0]))
+        k += 1
+    return editor.task
+
+
+def timed(func, repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        func()
+        out.append(time.perf_counter() - start)
+    return out
+
+
+def main() -> None:
+    task = fifty_object_task()
+    compile_task(task)  # warm-up: imports, JIT of nothing, caches of the schema validator
+    times = timed(lambda: compile_task(task), 10)
+    validate = timed(lambda: tasks.validate(task.data), 10)
+    scene = compile_task(task)
+    print(f"50-object task ({scene.model.nbody} bodies, {scene.model.ngeom} geoms): compile median "
+          f"{1000 * statistics.median(times):.1f} ms, min {1000 * min(times):.1f} ms (goal <= 200 ms); "
+          f"of which validation {1000 * statistics.median(validate):.1f} ms")
+    for name in tasks.templates.names():
+        template = tasks.templates.make(name)
+        times = timed(lambda: compile_task(template), 5)
+        print(f"{name:<15} compile median {1000 * statistics.median(times):.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
