@@ -1,6 +1,6 @@
 """Speed of the 1 kHz haptic chain.
 
-    python benchmarks/haptics_loop.py [--seconds 3]
+    python benchmarks/haptic_tick.py [--seconds 3]
 
 Prints:
 - compute of wrench processing + contact + admittance + safety alone (the issue's p99 <= 100 us goal);
