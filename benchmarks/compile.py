@@ -1,4 +1,5 @@
-"""Compile time of a 50-object task (goal: <= 200 ms), and of each template.
+"""Compile time of a 50-object task (goal: <= 200 ms), its collision and reachability checks (the
+editor's live checks), and the compile time of each template.
 
     python benchmarks/compile.py
 """
@@ -9,7 +10,7 @@ import statistics
 import time
 
 import tasks
-from tasks.compile import compile_task
+from tasks.compile import collisions, compile_task, reachability
 from tasks.editing import TaskEditor
 
 ASSETS = ("crate", "table", "shelf", "drawer_cabinet", "wall_panel", "lift_bar", "self_closing_door")
@@ -43,6 +44,10 @@ def main() -> None:
     print(f"50-object task ({scene.model.nbody} bodies, {scene.model.ngeom} geoms): compile median "
           f"{1000 * statistics.median(times):.1f} ms, min {1000 * min(times):.1f} ms (goal <= 200 ms); "
           f"of which validation {1000 * statistics.median(validate):.1f} ms")
+    collide = timed(lambda: collisions(task), 5)
+    reach = timed(lambda: reachability(task), 3)
+    print(f"50-object task: collision check median {1000 * statistics.median(collide):.1f} ms, "
+          f"reachability of its {len(reachability(task))} targets median {1000 * statistics.median(reach):.1f} ms")
     for name in tasks.templates.names():
         template = tasks.templates.make(name)
         times = timed(lambda: compile_task(template), 5)

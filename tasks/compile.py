@@ -486,19 +486,24 @@ def collisions(task: Task, tolerance_m: float = 1e-3) -> list[Collision]:
     scene = compile_task(task, robot=True, tool=False)
     model, data = scene.model, scene.make_data()
     owner = _geom_owners(model, scene.bodies)
-    boxes = _world_aabbs(model, data)
+    ids = np.array([g for g in range(model.ngeom)
+                    if owner[g] is not None and model.geom_contype[g] | model.geom_conaffinity[g]], dtype=int)
+    if len(ids) < 2:
+        return []
+    lo, hi = _world_aabbs(model, data, ids)
+    # broad phase: world boxes that overlap, of geoms owned by different objects (upper triangle)
+    overlap = np.all((lo[:, None, :] <= hi[None, :, :] + tolerance_m) & (lo[None, :, :] <= hi[:, None, :] + tolerance_m),
+                     axis=2)
+    owners = np.array([owner[g] for g in ids], dtype=object)
+    overlap &= owners[:, None] != owners[None, :]
     pairs: dict[tuple[str, str], float] = {}
     fromto = np.zeros(6)
-    ids = [g for g in range(model.ngeom) if owner[g] is not None and model.geom_contype[g] | model.geom_conaffinity[g]]
-    for i_pos, g1 in enumerate(ids):
-        for g2 in ids[i_pos + 1:]:
-            a, b = owner[g1], owner[g2]
-            if a == b or not _overlap(boxes[g1], boxes[g2], tolerance_m):
-                continue
-            dist = mujoco.mj_geomDistance(model, data, g1, g2, tolerance_m, fromto)
-            if dist < -tolerance_m:
-                key = tuple(sorted((a, b)))
-                pairs[key] = max(pairs.get(key, 0.0), -dist)
+    for i, j in zip(*np.nonzero(np.triu(overlap, 1))):
+        g1, g2 = int(ids[i]), int(ids[j])
+        dist = mujoco.mj_geomDistance(model, data, g1, g2, tolerance_m, fromto)
+        if dist < -tolerance_m:
+            key = tuple(sorted((owner[g1], owner[g2])))
+            pairs[key] = max(pairs.get(key, 0.0), -dist)
     return [Collision(a, b, depth) for (a, b), depth in sorted(pairs.items())]
 
 
@@ -525,17 +530,11 @@ def _geom_owners(model, bodies: dict[str, str]) -> list[str | None]:
     return owners
 
 
-def _world_aabbs(model, data) -> np.ndarray:
-    """(ngeom, 2, 3) world-aligned bounding boxes from MuJoCo's local geom AABBs."""
-    out = np.zeros((model.ngeom, 2, 3))
-    for g in range(model.ngeom):
-        centre, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
-        rot = data.geom_xmat[g].reshape(3, 3)
-        world_centre = data.geom_xpos[g] + rot @ centre
-        world_half = np.abs(rot) @ half
-        out[g] = world_centre - world_half, world_centre + world_half
-    return out
-
-
-def _overlap(a: np.ndarray, b: np.ndarray, margin: float) -> bool:
-    return bool(np.all(a[0] <= b[1] + margin) and np.all(b[0] <= a[1] + margin))
+def _world_aabbs(model, data, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World-aligned bounding boxes (lower, upper corners; (n, 3) each) of geoms `ids`, from
+    MuJoCo's local geom AABBs."""
+    centre, half = model.geom_aabb[ids, :3], model.geom_aabb[ids, 3:]
+    rot = data.geom_xmat[ids].reshape(-1, 3, 3)
+    world_centre = data.geom_xpos[ids] + np.einsum("nij,nj->ni", rot, centre)
+    world_half = np.einsum("nij,nj->ni", np.abs(rot), half)
+    return world_centre - world_half, world_centre + world_half

@@ -604,7 +604,12 @@ def simulate(scene: CompiledScene | Task, seconds: float, mode: str = "scripted"
         score = last.scores[goal["id"]]
         goals[goal["id"]] = {"type": goal["type"], **score.to_json()}
     warnings = _warnings(scene.model, data)
-    return SimulationSummary(scene.task.name, mode, last.step, last.time, wall, goals, not finite, warnings)
+    import mujoco
+
+    # MuJoCo resets a diverging state itself (warning BADQACC): that counts as a NaN too
+    diverged = data.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number > 0
+    return SimulationSummary(scene.task.name, mode, last.step, last.time, wall, goals, not finite or diverged,
+                             warnings)
 
 
 def _warnings(model, data) -> list[str]:
