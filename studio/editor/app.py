@@ -271,7 +271,8 @@ class EditorApp:
     def _build_templates(self) -> None:
         with self.gui.add_folder("Start from a template"):
             names = list(tasks.templates.names())
-            self.template_choice = self.gui.add_dropdown("Template", names, initial_value=names[0])
+            first = "painting_wall" if "painting_wall" in names else names[0]
+            self.template_choice = self.gui.add_dropdown("Template", names, initial_value=first)
             button = self.gui.add_button("Use template", hint="Replaces the scene (undo brings it back)")
         button.on_click(lambda e: self._guarded(
             e.client, lambda: self.session.apply_template(self.template_choice.value)))
@@ -456,6 +457,8 @@ class EditorApp:
         store.on_click(lambda e: self._guarded(e.client, self._store_level_overrides))
 
     def _on_level_choice(self, event) -> None:
+        if event.client is None:
+            return  # the server set it (showing the document's level), not a therapist
         level = self.level_choice.value
         if level != self.session.task.data["difficulty"]["active"]:
             self._guarded(event.client, lambda: self.session.editor.set_active_difficulty(level))

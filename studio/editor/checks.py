@@ -133,7 +133,7 @@ class CheckRunner:
         with self._cond:
             self._stopped = True
             self._cond.notify()
-        self._thread.join(timeout=5.0)
+        self._thread.join(timeout=1.0)  # a check in progress finishes on its own (daemon)
 
     def _run(self) -> None:
         while True:
@@ -146,7 +146,7 @@ class CheckRunner:
                 self._pending = None
             report = run_checks(task, counter)
             with self._cond:
-                stale = self._pending is not None
+                stale = self._pending is not None or self._stopped
             if not stale:
                 self._on_report(report)
                 self.reports += 1

@@ -1,10 +1,175 @@
-"""Preview run (filled in when tasks.simulate lands)."""
+"""Preview: the task under edit compiled and run in MuJoCo with a scripted virtual patient
+(`tasks.simulate.frames`), shown in the editor's own scene as it runs: the compiled bodies move,
+the painted cells of a coverage goal appear on the face, and each goal's progress is listed.
+
+The run happens on a background thread at most as fast as real time (so it can be watched); the
+edit scene is hidden meanwhile and comes back with "Back to editing" (or when a new run starts).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Callable
+
+import numpy as np
+
+import tasks
+
+PAINT_RGB = (40, 110, 220)
+FRAMES_PER_S = 20
+DEFAULT_SECONDS = 8.0
+
+
+def painted_points(tracker, data) -> np.ndarray:
+    """World positions (N, 3) of the painted cells of a paint tracker's coverage grid, 3 mm in front
+    of the face (the grid's u runs along the face's x axis, v along its y axis, from its centre)."""
+    grid = tracker.grid
+    rows, cols = np.nonzero(grid.painted)
+    if not len(rows):
+        return np.zeros((0, 3), np.float32)
+    width, height = grid.size
+    u = (cols + 0.5) * (width / grid.nx) - width / 2
+    v = (rows + 0.5) * (height / grid.ny) - height / 2
+    rotation = data.site_xmat[tracker.site_id].reshape(3, 3)
+    origin = data.site_xpos[tracker.site_id]
+    local = np.column_stack([u, v, np.full_like(u, 0.003)])
+    return (local @ rotation.T + origin).astype(np.float32)
+
+
+def progress_markdown(frame, task: tasks.Task, seconds: float, done: bool) -> str:
+    lines = [f"**{'Finished' if done else 'Running'}**: {frame.time:.1f} s of {seconds:.1f} s simulated"]
+    for goal in task.goals:
+        score = frame.scores.get(goal["id"])
+        if score is None:
+            continue
+        details = ", ".join(f"{k} {v:.3g}" for k, v in score.details.items() if isinstance(v, (int, float)))
+        mark = "✓" if score.done else "…"
+        lines.append(f"- {mark} **{goal['id']}** ({goal['type']}): {100 * score.progress:.0f} %"
+                     + (f" ({details})" if details else ""))
+    if not task.goals:
+        lines.append("- the task has no goals: the robot holds its pose")
+    return "\n".join(lines)
 
 
 class PreviewPanel:
-    def __init__(self, server, session, show_edit_scene):
-        self.server = server
-        server.gui.add_markdown("Preview: coming")
+    """The Preview tab's widgets (built in the current GUI container) and the run they start."""
 
-    def stop(self):
-        pass
+    def __init__(self, server, session, show_edit_scene: Callable[[bool], None]):
+        self.server, self.session, self.show_edit_scene = server, session, show_edit_scene
+        gui = server.gui
+        gui.add_markdown("Runs the task in MuJoCo with a scripted virtual patient moving the tool "
+                         "through it (e.g. painting strokes), right here in the scene.")
+        self.seconds = gui.add_number("Seconds", DEFAULT_SECONDS, min=0.5, max=120.0, step=0.5)
+        self.mode = gui.add_dropdown("Patient", ("scripted", "idle"), initial_value="scripted",
+                                     hint="scripted: a virtual patient does the task; idle: nobody moves")
+        self.run_button = gui.add_button("Run preview", icon="player-play")
+        self.stop_button = gui.add_button("Stop preview", icon="player-stop", disabled=True)
+        self.back_button = gui.add_button("Back to editing", visible=False)
+        self.progress = gui.add_progress_bar(0.0, animated=False)
+        self.report = gui.add_markdown("")
+        self.run_button.on_click(lambda e: self.start(e.client))
+        self.stop_button.on_click(lambda e: self.request_stop())
+        self.back_button.on_click(lambda e: self.back())
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._view = None
+        self._paint: dict[str, object] = {}
+        self.last_frame = None
+        self.runs = 0
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def start(self, client=None) -> None:
+        if self.running:
+            return
+        with self.session.lock:
+            task = self.session.task.copy()
+        try:
+            scene = tasks.compile_task(task)
+        except (ValueError, RuntimeError) as exc:
+            self.report.content = f"**Cannot preview:** `{' '.join(str(exc).split())}`"
+            if client is not None:
+                client.add_notification("Cannot preview", " ".join(str(exc).split()), color="red",
+                                        auto_close_seconds=6.0)
+            return
+        self._clear_view()
+        self._stop.clear()
+        seconds, mode = float(self.seconds.value), self.mode.value
+        self._thread = threading.Thread(target=self._run, args=(scene, seconds, mode),
+                                        name="editor-preview", daemon=True)
+        self.run_button.disabled, self.stop_button.disabled, self.back_button.visible = True, False, False
+        self._thread.start()
+
+    def _run(self, scene, seconds: float, mode: str) -> None:
+        from tasks import simulate
+
+        from studio.editor.mjgeom import ModelView
+
+        model = scene.model
+        every = max(1, int(round(1.0 / (FRAMES_PER_S * model.opt.timestep))))
+        with self.server.atomic():
+            self.show_edit_scene(False)
+            # Body 0 holds the room's floor, which the editor already draws.
+            self._view = ModelView(self.server.scene, "/preview", model, body_ids=range(1, model.nbody))
+        started = time.perf_counter()
+        frame = None
+        try:
+            for frame in simulate.frames(scene, seconds, mode, every=every):
+                ahead = frame.time - (time.perf_counter() - started)
+                if ahead > 0:
+                    time.sleep(ahead)  # no faster than real time: the therapist is watching
+                self._show(frame, scene, seconds, done=False)
+                if self._stop.is_set():
+                    break
+        except (ValueError, RuntimeError) as exc:
+            self.report.content = f"**Preview stopped:** `{' '.join(str(exc).split())}`"
+        finally:
+            if frame is not None:
+                self._show(frame, scene, seconds, done=True)
+            self.last_frame = frame
+            self.runs += 1
+            self.run_button.disabled, self.stop_button.disabled, self.back_button.visible = False, True, True
+
+    def _show(self, frame, scene, seconds: float, done: bool) -> None:
+        from tasks.simulate import PaintTracker
+
+        with self.server.atomic():
+            self._view.update(frame.data)
+            for goal_id, tracker in frame.trackers.items():
+                if isinstance(tracker, PaintTracker):
+                    points = painted_points(tracker, frame.data)
+                    if len(points):
+                        self._paint[goal_id] = self.server.scene.add_point_cloud(f"/preview/paint_{goal_id}", points, colors=PAINT_RGB,
+                                                          point_size=0.012, point_shape="square")
+            self.progress.value = min(100.0, 100.0 * frame.time / seconds)
+            self.report.content = progress_markdown(frame, scene.task, seconds, done)
+
+    def request_stop(self) -> None:
+        self._stop.set()
+
+    def _clear_view(self) -> None:
+        if self._view is not None:
+            self._view.remove()
+            self._view = None
+        for handle in self._paint.values():
+            handle.remove()
+        self._paint.clear()
+
+    def back(self) -> None:
+        """Leave the preview: remove its bodies and paint, show the edit scene again."""
+        self.request_stop()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        with self.server.atomic():
+            self._clear_view()
+            self.show_edit_scene(True)
+        self.back_button.visible = False
+        self.progress.value = 0.0
+
+    def stop(self) -> None:
+        self.request_stop()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)

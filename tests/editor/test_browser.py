@@ -81,3 +81,63 @@ def test_out_of_range_parameter_refused_with_rule(editor_server, open_page, unti
     assert _wall(server)["params"] == {}  # nothing changed
     until(lambda: page.field("mass_kg [kg]").input_value() == "8", message="field back at the stored value")
     assert server.session.editor.undo_label() == f"add {wall['id']}"
+
+
+def test_template_then_preview_shows_coverage_growing(editor_server, open_page, until):
+    import re
+
+    server = editor_server()
+    page = open_page(server)
+    page.click("Use template")  # the picker starts on painting_wall
+    until(lambda: server.session.task.name == "Painting wall", message="template applied")
+    page.tab("Preview")
+    page.fill("Seconds", "3")
+    page.click("Run preview")
+    seen = []
+    pattern = re.compile(r"paint \(paint_coverage\): (\d+) %")
+
+    def finished():
+        text = page.page.locator("body").inner_text()
+        match = pattern.search(text)
+        if match:
+            seen.append(int(match.group(1)))
+        return "Finished" in text
+
+    until(finished, timeout_s=60, message="preview finished")
+    assert seen[-1] > 0 and len(set(seen)) >= 2  # coverage grew while we watched
+    assert server.app.preview.last_frame.scores["paint"].progress == pytest.approx(seen[-1] / 100, abs=0.01)
+    page.click("Back to editing")
+    until(lambda: not server.app.preview.back_button.visible, message="back to editing")
+
+
+def test_two_tabs_share_state_and_shortcuts(editor_server, open_page, until):
+    server = editor_server()
+    first, second = open_page(server), open_page(server)
+    first.click("Add Table")
+    table = until(lambda: server.session.task.object_ids(), message="table added")[0]
+    second.tab("Scene")
+    second.button(table).wait_for()  # the other tab's outliner shows it
+    second.shortcut("Control+d")  # duplicate the selection
+    until(lambda: len(server.session.task.objects) == 2, message="duplicated")
+    copy = server.session.selection
+    first.tab("Scene")
+    first.button(copy).wait_for()
+    first.shortcut("Delete")
+    until(lambda: server.session.task.object_ids() == [table], message="deleted")
+    second.page.get_by_role("button", name=copy, exact=True).wait_for(state="detached")
+    second.shortcut("Control+z")
+    until(lambda: len(server.session.task.objects) == 2, message="delete undone")
+
+
+def test_remote_binding_requires_token(editor_server, open_page, until, chromium):
+    server = editor_server(host="0.0.0.0")
+    assert server.gated and server.token and "token=" in server.url
+    local = f"http://127.0.0.1:{server.port}/"
+    context = chromium.new_context()
+    refused = context.new_page()
+    response = refused.goto(local)
+    assert response.status == 401 and "token" in refused.locator("body").inner_text()
+    context.close()
+    page = open_page(server, url=local + f"?token={server.token}")
+    page.click("Add Table")
+    until(lambda: server.session.task.objects, message="edit through the gate")
