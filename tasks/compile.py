@@ -207,7 +207,13 @@ def _add_stance(spec, task: Task) -> None:
     except ValueError:
         marker = None
     if marker is not None:
-        marker.build(spec, body, marker.resolve({}), "patient/")
+        side = task.data["patient"]["affected_side"]
+        wanted = {"affected_side": side} if "affected_side" in marker.param_specs() else {}
+        try:
+            params = marker.resolve(wanted)
+        except assets.ParamError:
+            params = marker.resolve({})
+        marker.build(spec, body, params, "patient/")
         return
     for side, y in (("left", 0.12), ("right", -0.12)):  # two footprints, visual only
         body.add_geom(name=f"patient/foot_{side}", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0.0, y, 0.001],
