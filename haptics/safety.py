@@ -94,9 +94,12 @@ class SafetyMonitor:
 
     def __init__(self, limits: SafetyLimits = SafetyLimits()):
         self.limits = limits
-        self._lo, self._hi = np.asarray(limits.workspace_min, float), np.asarray(limits.workspace_max, float)
-        self._jlo = None if limits.joint_lower is None else np.asarray(limits.joint_lower, float)
-        self._jhi = None if limits.joint_upper is None else np.asarray(limits.joint_upper, float)
+        self._lo, self._hi = _floats(limits.workspace_min), _floats(limits.workspace_max)
+        self._jlo = None if limits.joint_lower is None else _floats(limits.joint_lower)
+        self._jhi = None if limits.joint_upper is None else _floats(limits.joint_upper)
+        if self._jlo is not None:  # the joint range shrunk by the margin
+            m = limits.joint_margin_rad
+            self._jlo_margin, self._jhi_margin = [lo + m for lo in self._jlo], [hi - m for hi in self._jhi]
         self.status = SafetyStatus()
         self._enable_time = None
         self._last_stamp = None
@@ -134,24 +137,26 @@ class SafetyMonitor:
             return Command.hold()
         return self._shape(t, command)
 
+    # Plain float math on lists: on these 3- to 7-vectors each numpy call costs more than the work.
     def _violation(self, t, command: Command, s: SafetyInput) -> str | None:
         lim = self.limits
-        every = np.concatenate((s.wrench, s.tool_position, s.tool_twist, s.q, s.dq, command.values))
-        if not np.isfinite(every).all():
+        wrench, position, twist = _floats(s.wrench), _floats(s.tool_position), _floats(s.tool_twist)
+        q, dq, values = _floats(s.q), _floats(s.dq), _floats(command.values)
+        if not all(map(math.isfinite, wrench + position + twist + q + dq + values)):
             return "nan"
         if self._stale(s.stamp):
             return "stale_sensor"
         if self._last_command_time is not None and t - self._last_command_time < 1.0 / lim.max_command_rate_hz - 1e-9:
             return "command_rate"
-        if np.linalg.norm(s.wrench[:3]) > lim.max_force_n:
+        if _norm3(wrench, 0) > lim.max_force_n:
             return "force"
-        if np.linalg.norm(s.wrench[3:]) > lim.max_torque_nm:
+        if _norm3(wrench, 3) > lim.max_torque_nm:
             return "torque"
-        if np.linalg.norm(s.tool_twist[:3]) > lim.max_tool_speed_m_s * lim.speed_trip_factor:
+        if _norm3(twist, 0) > lim.max_tool_speed_m_s * lim.speed_trip_factor:
             return "tool_speed"
-        if np.any(s.tool_position < self._lo) or np.any(s.tool_position > self._hi) or self._target_outside(command):
+        if self._outside_workspace(position) or (command.mode == "cartesian_position" and self._outside_workspace(values)):
             return "workspace"
-        if self._near_joint_limit(command, s):
+        if self._near_joint_limit(command.mode, values, q, dq):
             return "joint_limit"
         return None
 
@@ -163,35 +168,32 @@ class SafetyMonitor:
         self._last_stamp = stamp
         return self._missed >= self.limits.watchdog_ticks
 
-    def _near_joint_limit(self, command: Command, s: SafetyInput) -> bool:
+    def _outside_workspace(self, position: list) -> bool:
+        """Whether the first three numbers of `position` leave the workspace box."""
+        return any(p < lo or p > hi for p, lo, hi in zip(position[:3], self._lo, self._hi))
+
+    def _near_joint_limit(self, mode: str, values: list, q: list, dq: list) -> bool:
         if self._jlo is None:
             return False
-        m = self.limits.joint_margin_rad
-        low, high = s.q < self._jlo + m, s.q > self._jhi - m
-        if np.any((low & (s.dq < -1e-3)) | (high & (s.dq > 1e-3))):
+        low = [qi < lo for qi, lo in zip(q, self._jlo_margin)]
+        high = [qi > hi for qi, hi in zip(q, self._jhi_margin)]
+        if any((lo and v < -1e-3) or (hi and v > 1e-3) for lo, hi, v in zip(low, high, dq)):
             return True
-        if command.mode == "joint_position":
-            target = command.values
-            return bool(np.any(target < self._jlo + m) or np.any(target > self._jhi - m))
-        if command.mode == "joint_velocity":
-            return bool(np.any((low & (command.values < 0)) | (high & (command.values > 0))))
+        if mode == "joint_position":
+            return any(v < lo or v > hi for v, lo, hi in zip(values, self._jlo_margin, self._jhi_margin))
+        if mode == "joint_velocity":
+            return any((lo and v < 0) or (hi and v > 0) for lo, hi, v in zip(low, high, values))
         return False
-
-    def _target_outside(self, command: Command) -> bool:
-        if command.mode != "cartesian_position":
-            return False
-        target = command.values[:3]
-        return bool(np.any(target < self._lo) or np.any(target > self._hi))
 
     def _shape(self, t: float, command: Command) -> Command:
         lim = self.limits
         ramp = 1.0 if lim.ramp_time_s == 0 else min(1.0, max(0.0, (t - self._enable_time) / lim.ramp_time_s))
         self.status.ramp = ramp
         if command.mode == "cartesian_velocity":
-            v = command.values.copy()
-            v[:3] *= min(1.0, lim.max_tool_speed_m_s / max(np.linalg.norm(v[:3]), 1e-12))
-            v[3:] *= min(1.0, lim.max_angular_speed_rad_s / max(np.linalg.norm(v[3:]), 1e-12))
-            return Command.cartesian_velocity(ramp * v)
+            v = command.values.tolist()
+            linear = min(1.0, lim.max_tool_speed_m_s / max(_norm3(v, 0), 1e-12))
+            angular = min(1.0, lim.max_angular_speed_rad_s / max(_norm3(v, 3), 1e-12))
+            return Command.cartesian_velocity([ramp * (x * linear) for x in v[:3]] + [ramp * (x * angular) for x in v[3:]])
         if command.mode == "joint_velocity":
             return Command.joint_velocity(ramp * command.values)
         return command  # a position target is checked against the joint margins, not scaled
@@ -201,3 +203,16 @@ class SafetyMonitor:
             self.status.tripped, self.status.trip_time = reason, t
         self.status.trips[reason] += 1
         self.status.enabled = False
+
+
+def _floats(values) -> list:
+    """The numbers of a vector as a list of Python floats."""
+    if type(values) is np.ndarray and values.dtype == np.float64:
+        return values.ravel().tolist()
+    return np.asarray(values, dtype=float).ravel().tolist()
+
+
+def _norm3(v: list, start: int) -> float:
+    """Euclidean norm of v[start:start + 3]."""
+    x, y, z = v[start], v[start + 1], v[start + 2]
+    return math.sqrt(x * x + y * y + z * z)
