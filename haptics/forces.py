@@ -5,6 +5,9 @@ wrench that the tool side applies to the sensor, in the sensor frame (the conven
 sensors: a hanging tool of mass m reads m g along gravity). MuJoCo's `force`/`torque` sensors report
 the opposite (what the wrist exerts on the tool); `load_from_mujoco` converts.
 
+Per-sample work is plain float math on lists (`step_floats` of the filters): on 3- and 6-vectors a
+numpy call costs more than the arithmetic it does.
+
 Per sample, `WrenchProcessor.step`:
   NaN/Inf check -> minus bias -> minus tool gravity load -> sensor-to-base rotation -> saturation
   (norm clipping) -> low-pass filter -> deadband.
@@ -13,6 +16,7 @@ origin, in base axes.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,20 +49,25 @@ class FirstOrderLowPass:
         _positive(cutoff_hz, "cutoff_hz")
         _positive(dt, "dt")
         self.alpha = 1.0 - np.exp(-2.0 * np.pi * cutoff_hz * dt)
-        self._y = np.zeros(channels)
+        self._y = [0.0] * channels
         self._primed = False
 
     def reset(self) -> None:
-        self._y[:] = 0.0
+        self._y = [0.0] * len(self._y)
         self._primed = False
 
-    def step(self, x: np.ndarray) -> np.ndarray:
+    def step(self, x) -> np.ndarray:
+        return np.array(self.step_floats(_float_list(x, len(self._y), "x")))
+
+    def step_floats(self, x: list) -> list:
+        """`step` on a list of floats, returning a new list."""
         if not self._primed:  # start at the first sample instead of ramping up from zero
-            self._y[:] = x
+            self._y = list(x)
             self._primed = True
         else:
-            self._y += self.alpha * (x - self._y)
-        return self._y.copy()
+            alpha = self.alpha
+            self._y = [y + alpha * (xi - y) for xi, y in zip(x, self._y)]
+        return list(self._y)
 
 
 class ButterworthLowPass:
@@ -73,31 +82,36 @@ class ButterworthLowPass:
         if cutoff_hz >= 0.5 / dt:
             raise ValueError(f"cutoff_hz: must be below the Nyquist frequency {0.5 / dt:g} Hz")
         self.sos = signal.butter(order, cutoff_hz, btype="low", fs=1.0 / dt, output="sos")
-        self._b = self.sos[:, :3].copy()
-        self._a = self.sos[:, 4:].copy()
-        self._z = np.zeros((len(self.sos), 2, channels))
+        # per section (b0, b1, b2, a1, a2) as floats; state z0, z1 per section: lists over channels
+        self._sections = [tuple(float(c) for c in (*row[:3], *row[4:])) for row in self.sos]
         self._zi_unit = signal.sosfilt_zi(self.sos)  # steady state for a unit input
-        self._primed = False
+        self._channels = channels
+        self.reset()
 
     def reset(self) -> None:
-        self._z[:] = 0.0
+        self._z = [([0.0] * self._channels, [0.0] * self._channels) for _ in self._sections]
         self._primed = False
 
-    def prime(self, x: np.ndarray) -> None:
+    def prime(self, x) -> None:
         """Set the state to the steady state for a constant input x (no start-up transient)."""
-        self._z[:] = self._zi_unit[:, :, None] * np.asarray(x, dtype=float)[None, None, :]
+        x = _float_list(x, self._channels, "x")
+        self._z = [([zi0 * xi for xi in x], [zi1 * xi for xi in x]) for zi0, zi1 in self._zi_unit.tolist()]
         self._primed = True
 
-    def step(self, x: np.ndarray) -> np.ndarray:
+    def step(self, x) -> np.ndarray:
+        return np.array(self.step_floats(_float_list(x, self._channels, "x")))
+
+    def step_floats(self, x: list) -> list:
+        """`step` on a list of floats, returning a new list."""
         if not self._primed:
             self.prime(x)
         y = x
-        for (b0, b1, b2), (a1, a2), z in zip(self._b, self._a, self._z):
-            out = b0 * y + z[0]
-            z[0] = b1 * y - a1 * out + z[1]
-            z[1] = b2 * y - a2 * out
+        for (b0, b1, b2, a1, a2), (z0, z1) in zip(self._sections, self._z):
+            out = [b0 * yi + zi for yi, zi in zip(y, z0)]
+            z0[:] = [b1 * yi - a1 * oi + zi for yi, oi, zi in zip(y, out, z1)]
+            z1[:] = [b2 * yi - a2 * oi for yi, oi in zip(y, out)]
             y = out
-        return np.array(y, dtype=float)
+        return y
 
 
 @dataclass(frozen=True)
@@ -153,7 +167,7 @@ class WrenchProcessor:
         self.last_fault = ""
 
     def _set_tool_constants(self) -> None:
-        self._weight_base = self.settings.tool.mass_kg * self._gravity
+        self._weight_base = (self.settings.tool.mass_kg * self._gravity).tolist()
         self._com = tuple(float(c) for c in self.settings.tool.com_sensor_m)
 
     @property
@@ -180,7 +194,7 @@ class WrenchProcessor:
         if raw is None:
             raise SensorFault("raw_load: cannot tare on NaN or infinite values")
         rot = _rotation(rotation_base_sensor)
-        self._bias = raw - self.settings.tool.wrench_sensor(rot, self._gravity)
+        self._bias = np.array(raw) - self.settings.tool.wrench_sensor(rot, self._gravity)
         if self._filter is not None:
             self._filter.reset()
 
@@ -198,28 +212,26 @@ class WrenchProcessor:
         raw = self._checked(raw_load)
         if raw is None:
             return np.zeros(6)
-        rot = np.asarray(rotation_base_sensor, dtype=float)
-        external_sensor = raw - self._bias
-        weight = rot.T @ self._weight_base  # tool weight in the sensor frame
-        cx, cy, cz = self._com
-        wx, wy, wz = weight
-        external_sensor[:3] -= weight
-        external_sensor[3:] -= (cy * wz - cz * wy, cz * wx - cx * wz, cx * wy - cy * wx)
-        wrench = np.empty(6)
-        wrench[:3] = rot @ external_sensor[:3]
-        wrench[3:] = rot @ external_sensor[3:]
-        self.saturated = _clip_norm(wrench[:3], self._saturation[0]) | _clip_norm(wrench[3:], self._saturation[1])
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(rotation_base_sensor, dtype=float).tolist()
+        f0, f1, f2, t0, t1, t2 = (r - b for r, b in zip(raw, self._bias.tolist()))
+        gx, gy, gz = self._weight_base
+        wx, wy, wz = r00 * gx + r10 * gy + r20 * gz, r01 * gx + r11 * gy + r21 * gz, r02 * gx + r12 * gy + r22 * gz
+        cx, cy, cz = self._com  # minus the tool's weight and its moment about the sensor, sensor frame
+        f0, f1, f2 = f0 - wx, f1 - wy, f2 - wz
+        t0, t1, t2 = t0 - (cy * wz - cz * wy), t1 - (cz * wx - cx * wz), t2 - (cx * wy - cy * wx)
+        force = [r00 * f0 + r01 * f1 + r02 * f2, r10 * f0 + r11 * f1 + r12 * f2, r20 * f0 + r21 * f1 + r22 * f2]
+        torque = [r00 * t0 + r01 * t1 + r02 * t2, r10 * t0 + r11 * t1 + r12 * t2, r20 * t0 + r21 * t1 + r22 * t2]
+        clipped_force, clipped_torque = _clip_norm(force, self._saturation[0]), _clip_norm(torque, self._saturation[1])
+        self.saturated = clipped_force | clipped_torque
+        wrench = force + torque
         if self._filter is not None:
-            wrench = self._filter.step(wrench)
-        _deadband(wrench[:3], self._deadband[0])
-        _deadband(wrench[3:], self._deadband[1])
-        return wrench
+            wrench = self._filter.step_floats(wrench)
+        return np.array(_deadband(wrench[:3], self._deadband[0]) + _deadband(wrench[3:], self._deadband[1]))
 
-    def _checked(self, raw_load) -> np.ndarray | None:
-        raw = np.asarray(raw_load, dtype=float)
-        if raw.shape != (6,):
-            raise ValueError("raw_load: must be 6 numbers (fx, fy, fz, tx, ty, tz)")
-        if np.isfinite(raw).all():
+    def _checked(self, raw_load) -> list | None:
+        """The sample as 6 floats, or None for a NaN/infinite one (counted; raises if so set)."""
+        raw = _float_list(raw_load, 6, "raw_load", "fx, fy, fz, tx, ty, tz")
+        if all(map(math.isfinite, raw)):
             return raw
         self.fault_count += 1
         self.last_fault = "nan"
@@ -236,21 +248,37 @@ def _make_filter(s: WrenchProcessing):
     return ButterworthLowPass(s.cutoff_hz, s.dt, s.filter_order)
 
 
-def _clip_norm(v: np.ndarray, limit: float) -> bool:
-    if limit == np.inf:
+def _float_list(values, n: int, field: str, names: str = "") -> list:
+    arr = np.asarray(values, dtype=float)
+    if arr.shape != (n,):
+        raise ValueError(f"{field}: must be {n} numbers" + (f" ({names})" if names else ""))
+    return arr.tolist()
+
+
+def _norm(v: list) -> float:
+    x, y, z = v
+    return math.sqrt(x * x + y * y + z * z)
+
+
+def _clip_norm(v: list, limit: float) -> bool:
+    """Scale the 3-vector v in place down to norm `limit`; True if it was longer."""
+    if limit == math.inf:
         return False
-    norm = np.sqrt(v @ v)
+    norm = _norm(v)
     if norm > limit:
-        v *= limit / norm
+        scale = limit / norm
+        v[:] = [c * scale for c in v]
         return True
     return False
 
 
-def _deadband(v: np.ndarray, width: float) -> None:
+def _deadband(v: list, width: float) -> list:
+    """The 3-vector v with its norm reduced by `width` (zero inside the band)."""
     if width <= 0.0:
-        return
-    norm = np.sqrt(v @ v)
-    v *= 0.0 if norm <= width else (1.0 - width / norm)
+        return v
+    norm = _norm(v)
+    scale = 0.0 if norm <= width else (1.0 - width / norm)
+    return [c * scale for c in v]
 
 
 def _rotation(r) -> np.ndarray:
