@@ -9,8 +9,10 @@ tabs edit the same session. Refused edits raise `tasks.editing.EditError` (a Val
 
 from __future__ import annotations
 
+import json
 import math
 import threading
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable
 
@@ -26,6 +28,18 @@ from studio.editor.storage import Autosaver, TaskFolder, safe_name
 DROP_POINT_M = (0.7, 0.0, 0.0)
 DROP_STEP_M = 0.35
 MAX_UPLOAD_BYTES = 5 * 1024 * 1024
+
+
+@lru_cache(maxsize=1024)
+def _supports(asset_id: str, params_json: str) -> tuple:
+    """The item's support affordances (item frame) for these parameters; cached because every
+    snapped move looks at every other object's surfaces."""
+    item = assets.get(asset_id)
+    try:
+        affordances = item.affordances(item.resolve(json.loads(params_json)))
+    except ValueError:
+        return ()  # invalid parameters: a validation error, shown elsewhere; nothing to stand on
+    return tuple(a for a in affordances if a.kind == "support")
 
 
 class EditorSession:
@@ -85,8 +99,7 @@ class EditorSession:
         for obj in self.task.objects:
             if obj["id"] == exclude:
                 continue
-            item = assets.get(obj["asset"])
-            supports = item.affordances(item.resolve(self.task.object_params(obj["id"])))
+            supports = _supports(obj["asset"], json.dumps(self.task.object_params(obj["id"]), sort_keys=True))
             for surface in snapping.surfaces_of(obj["pose"]["pos"], obj["pose"]["quat"], supports):
                 result.append(snapping.Surface(f"{obj['id']}/{surface.name}", surface.center,
                                                surface.yaw_rad, surface.size))

@@ -72,16 +72,27 @@ def yaw_of(quat_wxyz) -> float:
     return float(np.arctan2(x_axis[1], x_axis[0]))
 
 
+def _matrix(quat_wxyz) -> np.ndarray:
+    # Plain numpy: this runs for every object on every snapped move, where scipy's per-call
+    # overhead would dominate.
+    w, x, y, z = np.asarray(quat_wxyz, float) / np.linalg.norm(quat_wxyz)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
 def surfaces_of(pos, quat_wxyz, supports) -> list[Surface]:
     """World-frame surfaces of an item placed at (pos, quat) from its `support` affordances
     (`assets.Affordance` with pose in the item frame and `size` = (x, y) extent)."""
-    rotation = _rotation(quat_wxyz)
+    supports = [a for a in supports if a.kind == "support" and len(a.size) >= 2]
+    if not supports:
+        return []
+    rotation = _matrix(quat_wxyz)
     result = []
     for affordance in supports:
-        if affordance.kind != "support" or len(affordance.size) < 2:
-            continue
-        center = rotation.apply(affordance.pos) + np.asarray(pos, float)
-        yaw = yaw_of(_wxyz(rotation * _rotation(affordance.quat)))
+        center = rotation @ np.asarray(affordance.pos, float) + np.asarray(pos, float)
+        x_axis = (rotation @ _matrix(affordance.quat))[:, 0]
+        yaw = float(np.arctan2(x_axis[1], x_axis[0]))
         result.append(Surface(affordance.name, tuple(float(v) for v in center), yaw,
                               (float(affordance.size[0]), float(affordance.size[1]))))
     return result
