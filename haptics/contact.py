@@ -60,16 +60,36 @@ def cross(a, b) -> np.ndarray:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
-def rotation_matrix(quat_wxyz) -> np.ndarray:
-    """3x3 rotation of a unit quaternion wxyz."""
-    w, x, y, z = (float(c) for c in quat_wxyz)
+def rotation_rows(quat_wxyz) -> tuple:
+    """The rows of the 3x3 rotation of a unit quaternion wxyz, as tuples of floats."""
+    w, x, y, z = np.asarray(quat_wxyz, dtype=float).tolist()
     scale = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w * scale, x * scale, y * scale, z * scale
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
+def rotation_matrix(quat_wxyz) -> np.ndarray:
+    """3x3 rotation of a unit quaternion wxyz."""
+    return np.array(rotation_rows(quat_wxyz))
+
+
+# Float math on 3-lists for the per-tick proxy updates (numpy calls on 3-vectors cost more than the work).
+def _dot3(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _norm3(a) -> float:
+    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+
+
+def _cross3(a, b) -> list:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _matvec3(rows, v) -> list:
+    return [r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in rows]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -396,78 +416,102 @@ class SurfaceContact:
 
     def reset(self) -> None:
         self.in_contact = False
-        self.proxy = None
-        self.normal = None
+        self._proxy = None  # lists of 3 floats while in contact
+        self._normal = None
         self.force = np.zeros(3)
+
+    @property
+    def proxy(self) -> np.ndarray | None:
+        """The proxy (the tool sphere's centre held on the surface), base frame; None out of contact."""
+        return None if self._proxy is None else np.array(self._proxy)
+
+    @property
+    def normal(self) -> np.ndarray | None:
+        """The outward surface normal at the proxy; None out of contact."""
+        return None if self._normal is None else np.array(self._normal)
 
     def render(self, tool: ToolState) -> np.ndarray:
         """Force (3,) on the tool from this surface."""
         x = tool.position
         if not self._may_touch(x):
-            return self._release(x)
+            return self._release()
         q, n, sd = self.surface.closest(x)
         if sd - self.tool_radius >= 0:
-            return self._release(x)
+            return self._release()
+        x = np.asarray(x, dtype=float).tolist()
         if not self.in_contact:
-            self.in_contact, self.proxy, self.normal = True, q + n * self.tool_radius, n
+            self.in_contact, self._normal = True, np.asarray(n, dtype=float).tolist()
+            self._proxy = [qi + ni * self.tool_radius for qi, ni in zip(q.tolist(), self._normal)]
         else:
             self._slide_proxy(x, tool.roller_axis)
-        depth = float(np.dot(self.proxy - x, self.normal))
+        p, n = self._proxy, self._normal
+        spring = [pi - xi for pi, xi in zip(p, x)]
+        depth = _dot3(spring, n)
         if depth <= 0:
-            return self._release(x)
-        force = self.stiffness * (self.proxy - x) - self.damping * np.dot(tool.velocity, self.normal) * self.normal
-        force += self._rolling_drag(tool, depth)
-        fn = float(np.dot(force, self.normal))
+            return self._release()
+        k, damping = self.stiffness, self.damping * _dot3(np.asarray(tool.velocity, dtype=float).tolist(), n)
+        force = [k * si - damping * ni for si, ni in zip(spring, n)]
+        drag = self._rolling_drag(tool, depth)
+        if drag is not None:
+            force = [f + d for f, d in zip(force, drag)]
+        fn = _dot3(force, n)
         if fn < 0:  # a surface pushes, never pulls
-            force -= fn * self.normal
-        self.force = force
-        return force
+            force = [f - fn * ni for f, ni in zip(force, n)]
+        self.force = np.array(force)
+        return self.force
 
     def _may_touch(self, x) -> bool:
         reach = self.surface.bounding_radius + self.tool_radius
         return math.isinf(reach) or np.linalg.norm(x - self.surface.center) <= reach
 
-    def _release(self, x) -> np.ndarray:
-        self.in_contact, self.proxy, self.normal = False, None, None
+    def _release(self) -> np.ndarray:
+        self.in_contact, self._proxy, self._normal = False, None, None
         self.force = np.zeros(3)
         return self.force
 
-    def _slide_proxy(self, x, roller_axis) -> None:
-        n = self.normal
-        depth = float(np.dot(self.proxy - x, n))
-        goal = x + n * depth  # the tool moved onto the proxy's tangent plane
-        slip = goal - self.proxy
+    def _slide_proxy(self, x: list, roller_axis) -> None:
+        n, proxy = self._normal, self._proxy
+        depth = _dot3([pi - xi for pi, xi in zip(proxy, x)], n)
+        goal = [xi + ni * depth for xi, ni in zip(x, n)]  # the tool moved onto the proxy's tangent plane
+        slip = [gi - pi for gi, pi in zip(goal, proxy)]
         if roller_axis is not None:  # the roller rolls freely across its axis: only the axial part sticks
-            axial = roller_axis - np.dot(roller_axis, n) * n
-            if np.linalg.norm(axial) > 1e-6:
-                axial /= np.linalg.norm(axial)
-                across = slip - np.dot(slip, axial) * axial
-                self.proxy = self.proxy + across
-                slip = np.dot(slip, axial) * axial
+            axis = np.asarray(roller_axis, dtype=float).tolist()
+            along_n = _dot3(axis, n)
+            axial = [ai - along_n * ni for ai, ni in zip(axis, n)]
+            if _norm3(axial) > 1e-6:
+                length = _norm3(axial)
+                axial = [ai / length for ai in axial]
+                along = _dot3(slip, axial)
+                proxy = [pi + (si - along * ai) for pi, si, ai in zip(proxy, slip, axial)]
+                slip = [along * ai for ai in axial]
         k, fn = self.stiffness, self.stiffness * max(depth, 0.0)
-        slip_len = float(np.linalg.norm(slip))
+        slip_len = _norm3(slip)
         if k * slip_len > self.material.static_friction * fn:  # outside the cone: slide to its edge
             keep = self.material.kinetic_friction * fn / k
-            self.proxy = goal - slip * (keep / slip_len)  # |goal - proxy| = keep: on the cone's edge
+            proxy = [gi - si * (keep / slip_len) for gi, si in zip(goal, slip)]  # |goal - proxy| = keep
         # Back onto the surface: from the proxy (the tool sphere's centre) while it is clearly
         # outside, which gives an unambiguous normal at edges; else from its contact point.
-        q, n_new, sd = self.surface.closest(self.proxy)
-        if not (self.tool_radius > 0 and sd > 0.5 * self.tool_radius):
-            q, n_new, _ = self.surface.closest(self.proxy - self.tool_radius * n)
-        self.proxy, self.normal = q + n_new * self.tool_radius, n_new
+        r = self.tool_radius
+        q, n_new, sd = self.surface.closest(np.array(proxy))
+        if not (r > 0 and sd > 0.5 * r):
+            q, n_new, _ = self.surface.closest(np.array([pi - r * ni for pi, ni in zip(proxy, n)]))
+        n_new = np.asarray(n_new, dtype=float).tolist()
+        self._proxy, self._normal = [qi + ni * r for qi, ni in zip(q.tolist(), n_new)], n_new
 
-    def _rolling_drag(self, tool: ToolState, depth: float) -> np.ndarray:
+    def _rolling_drag(self, tool: ToolState, depth: float) -> list | None:
+        """The roller's rolling resistance (3,), or None without one."""
         c = self.material.rolling_resistance
         if c == 0 or tool.roller_axis is None:
-            return np.zeros(3)
-        n = self.normal
-        roll_dir = cross(n, tool.roller_axis)
-        if np.linalg.norm(roll_dir) < 1e-6:
-            return np.zeros(3)
-        roll_dir /= np.linalg.norm(roll_dir)
-        v_roll = float(np.dot(tool.velocity, roll_dir))
+            return None
+        roll_dir = _cross3(self._normal, np.asarray(tool.roller_axis, dtype=float).tolist())
+        length = _norm3(roll_dir)
+        if length < 1e-6:
+            return None
+        roll_dir = [r / length for r in roll_dir]
+        v_roll = _dot3(np.asarray(tool.velocity, dtype=float).tolist(), roll_dir)
         # Coulomb rolling resistance, regularised over +-1 mm/s so it does not chatter at rest.
-        return -c * self.stiffness * depth * np.clip(v_roll / 1e-3, -1.0, 1.0) * roll_dir
+        scale = -c * self.stiffness * depth * min(max(v_roll / 1e-3, -1.0), 1.0)
+        return [scale * r for r in roll_dir]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -681,6 +725,7 @@ class ContactRenderer:
         for i, el in enumerate(self.elements):
             require_passive(el.stiffness, el.damping, self.dt, self.device_damping, where=f"contacts[{i}] ({el.name})")
         self._offset = np.asarray(tool.offset_m, dtype=float)
+        self._offset_floats = self._offset.tolist()
         self._roller = None if tool.roller_axis is None else _unit(tool.roller_axis, "tool.roller_axis")
         self.tool_state = ToolState(np.zeros(3), np.zeros(3))
 
@@ -702,24 +747,24 @@ class ContactRenderer:
             el.reset()
 
     def tool_point(self, flange_pos, flange_quat, flange_twist) -> ToolState:
-        rot = rotation_matrix(flange_quat)
-        r = rot @ self._offset
-        twist = np.asarray(flange_twist, dtype=float)
-        pos = np.asarray(flange_pos, dtype=float) + r
-        vel = twist[:3] + cross(twist[3:], r)
-        axis = None if self._roller is None else rot @ self._roller
-        return ToolState(pos, vel, axis)
+        rot = rotation_rows(flange_quat)
+        r = _matvec3(rot, self._offset_floats)
+        twist = np.asarray(flange_twist, dtype=float).tolist()
+        pos = [p + ri for p, ri in zip(np.asarray(flange_pos, dtype=float).tolist(), r)]
+        vel = [v + w for v, w in zip(twist[:3], _cross3(twist[3:], r))]
+        axis = None if self._roller is None else np.array(_matvec3(rot, self._roller.tolist()))
+        return ToolState(np.array(pos), np.array(vel), axis)
 
     def render(self, flange_pos, flange_quat, flange_twist) -> np.ndarray:
         """Wrench (6,) on the tool: force (N) and torque (N m) about the flange origin, base axes.
         flange_twist: (6,) linear (m/s) then angular (rad/s) velocity of the flange, base axes."""
         tool = self.tool_point(flange_pos, flange_quat, flange_twist)
         self.tool_state = tool
-        force = np.zeros(3)
+        force = [0.0, 0.0, 0.0]
         for el in self.elements:
-            force += el.render(tool)
-        r = tool.position - np.asarray(flange_pos, dtype=float)
-        return np.concatenate([force, cross(r, force)])
+            force = [f + e for f, e in zip(force, el.render(tool).tolist())]
+        r = [p - f for p, f in zip(tool.position.tolist(), np.asarray(flange_pos, dtype=float).tolist())]
+        return np.array(force + _cross3(r, force))
 
     @property
     def in_contact(self) -> bool:
