@@ -20,7 +20,17 @@ from .impedance import (
     TDEImpedance,
     planar_2dof_dynamics,
 )
-from .teleop import DifferentialIK, HapticMaster, MasterDevice, ScriptedHand, Teleoperation, TeleopScaling
+from .teleop import (
+    DifferentialIK,
+    HapticMaster,
+    MasterDevice,
+    PassivityControl,
+    ScriptedHand,
+    SlaveCompliance,
+    TeleopCommand,
+    Teleoperation,
+    TeleopScaling,
+)
 
 # Contact rendering, passivity, safety, drivers and the loop.
 from .contact import (
