@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .admittance import Admittance
+from .passivity import PassivityObserver
 from .robot.kinematics import FLANGE_FRAME, rotation_from_wxyz
 
 
@@ -95,44 +97,145 @@ class TeleopScaling:
     rotation_slave_master: tuple = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
-class Teleoperation:
-    """The coupling: anchored at the poses both sides have when `engage` is called."""
+@dataclass(frozen=True)
+class SlaveCompliance:
+    """The slave-side admittance of thesis ch. 6 (eq. 6.2 with the master's motion as x_{r,d}):
+    M e'' + B e' + K e = F_e, the slave commanded at x_d + e, where x_d is the master-mapped pose and
+    F_e the measured contact wrench on the slave tool (base axes). Without it a stiff position
+    servo against a stiff wall turns every master motion into a force spike and the loop
+    limit-cycles. Per axis (x, y, z, rx, ry, rz) in SI units; `axes` selects which axes are compliant
+    (the others follow the master rigidly). Compliant axes need K > 0: the master feels the force
+    in that spring, K e, which is the contact wrench low-pass filtered by K/(M s^2 + B s + K) (unit
+    gain at rest, so the steady contact force is felt in full). Values are OUR choices (0.5 N/mm,
+    damped far past critical so an impact's impulse barely bounces the slave off), not thesis numbers."""
 
-    def __init__(self, scaling: TeleopScaling = TeleopScaling()):
+    mass: tuple = (1.0,) * 3 + (0.005,) * 3
+    damping: tuple = (600.0,) * 3 + (3.0,) * 3
+    stiffness: tuple = (500.0,) * 3 + (5.0,) * 3
+    axes: tuple = (True, True, True, False, False, False)
+
+
+@dataclass(frozen=True)
+class PassivityControl:
+    """Hannaford & Ryu (2002) time-domain passivity at the master's force-feedback port: the observer
+    sums the energy the therapist's hand puts into the teleoperator through the master; whenever the
+    sum would go negative (the teleoperator giving back energy it never received) a damper of just
+    enough gain, at most `max_damping` (N s/m; N m s/rad on the rotations scaled by
+    `rotational_ratio`), is added to the feedback to dissipate it."""
+
+    max_damping_n_s_per_m: float = 300.0
+    rotational_ratio: float = 0.01
+
+
+@dataclass(frozen=True)
+class TeleopCommand:
+    """One tick's outputs: the slave's target pose and the wrench for the master's motors."""
+
+    slave_position: np.ndarray
+    slave_rotation: np.ndarray
+    feedback_wrench: np.ndarray  # master axes, force (N) and torque (N m)
+    passivity_damping: float = 0.0  # the passivity controller's damper this tick (N s/m), 0 when idle
+
+
+class Teleoperation:
+    """The coupling: anchored at the poses both sides have when `engage` is called.
+
+    Per tick (`step`): the slave's measured contact wrench drives the slave compliance; the spring
+    force of the compliance (compliant axes) or the measured wrench (rigid axes) is force-scaled into
+    the master's axes, limited to `feedback_limits` (force N, torque N m), and passed through the
+    passivity controller; the slave's target is the position-scaled master pose moved by the
+    compliance's displacement."""
+
+    def __init__(self, scaling: TeleopScaling = TeleopScaling(), compliance: SlaveCompliance | None = SlaveCompliance(),
+                 passivity: PassivityControl | None = PassivityControl(), dt: float = 0.001,
+                 feedback_limits: tuple[float, float] | None = None):
         if not (scaling.position_scale > 0 and scaling.force_scale >= 0):
             raise ValueError("scaling: position_scale must be > 0 and force_scale >= 0")
         self.scaling = scaling
         self._r = np.asarray(scaling.rotation_slave_master, dtype=float)
         if self._r.shape != (3, 3) or not np.allclose(self._r @ self._r.T, np.eye(3), atol=1e-9):
             raise ValueError("scaling.rotation_slave_master: must be a 3x3 rotation matrix")
+        self.compliance = compliance
+        self._admittance = _compliance_admittance(compliance, dt) if compliance is not None else None
+        self.passivity = passivity
+        if passivity is not None and not (passivity.max_damping_n_s_per_m >= 0 and passivity.rotational_ratio >= 0):
+            raise ValueError("passivity: max_damping_n_s_per_m and rotational_ratio must be >= 0")
+        self.observer = PassivityObserver(dt)
+        self.feedback_limits = feedback_limits
+        self.offset = np.zeros(6)  # the compliance's displacement of the slave target (base axes)
         self._anchors = None
 
     def engage(self, master_pos, master_rot, slave_pos, slave_rot) -> None:
         """Clutch in: from now on, master displacements from here move the slave from its pose."""
         self._anchors = (np.array(master_pos, float), np.array(master_rot, float),
                          np.array(slave_pos, float), np.array(slave_rot, float))
+        self.offset = np.zeros(6)
+        if self._admittance is not None:
+            self._admittance.reset()
+        self.observer.reset()
+
+    def step(self, master_pos, master_rot, master_twist, slave_wrench_base) -> TeleopCommand:
+        """One tick. master_twist (6,): the master's linear and angular velocity (master axes);
+        slave_wrench_base (6,): the environment's wrench on the slave tool (base axes)."""
+        wrench = np.asarray(slave_wrench_base, dtype=float)
+        felt = wrench.copy()
+        if self._admittance is not None:
+            self.offset = self._admittance.step(wrench)
+            compliant = self._admittance.axes
+            felt[compliant] = self._admittance.stiffness[compliant] * self.offset[compliant]
+        feedback = self.feedback(felt)
+        if self.feedback_limits is not None:
+            _clip_norm(feedback[:3], self.feedback_limits[0])
+            _clip_norm(feedback[3:], self.feedback_limits[1])
+        feedback, alpha = self._passivate(feedback, np.asarray(master_twist, dtype=float))
+        position, rotation = self.slave_target(master_pos, master_rot)
+        return TeleopCommand(position, rotation, feedback, alpha)
 
     def slave_target(self, master_pos, master_rot) -> tuple[np.ndarray, np.ndarray]:
-        """Position forward: the slave's target position (3,) and rotation (3, 3)."""
+        """Position forward: the slave's target position (3,) and rotation (3, 3), including the
+        compliance's current displacement."""
         if self._anchors is None:
             raise RuntimeError("engage() the teleoperation before asking for a slave target")
         m_pos, m_rot, s_pos, s_rot = self._anchors
         position = s_pos + self.scaling.position_scale * (self._r @ (np.asarray(master_pos) - m_pos))
         relative = self._r @ (np.asarray(master_rot) @ m_rot.T) @ self._r.T  # master's rotation since engage
-        return position, relative @ s_rot
+        return position + self.offset[:3], pin.exp3(self.offset[3:]) @ relative @ s_rot
 
     def feedback(self, slave_wrench_base) -> np.ndarray:
-        """Force feedback: the environment's wrench on the slave tool, scaled into master axes."""
+        """Force feedback mapping: a wrench on the slave tool, scaled into master axes."""
         w = np.asarray(slave_wrench_base, dtype=float)
         return self.scaling.force_scale * np.concatenate([self._r.T @ w[:3], self._r.T @ w[3:]])
+
+    def _passivate(self, feedback: np.ndarray, twist: np.ndarray) -> tuple[np.ndarray, float]:
+        """Hannaford-Ryu observer/controller on (-feedback, master twist): the hand's energy into
+        the teleoperator; a damper dissipates whatever would make it negative."""
+        alpha = 0.0
+        if self.passivity is not None:
+            predicted = self.observer.energy - self.observer.dt * float(feedback @ twist)
+            weights = np.array([1.0] * 3 + [self.passivity.rotational_ratio] * 3)
+            dissipation = self.observer.dt * float(twist @ (weights * twist))  # per unit damping gain
+            if predicted < 0 and dissipation > 0:
+                alpha = min(-predicted / dissipation, self.passivity.max_damping_n_s_per_m)
+                feedback = feedback - alpha * weights * twist
+        self.observer.update(-feedback, twist)
+        return feedback, alpha
+
+
+def _compliance_admittance(c: SlaveCompliance, dt: float) -> Admittance:
+    admittance = Admittance(c.mass, c.damping, c.stiffness, dt=dt, output="position", axes=c.axes)
+    if np.any(admittance.stiffness[admittance.axes] <= 0):
+        raise ValueError("compliance.stiffness: must be > 0 on every compliant axis (the master feels that spring)")
+    return admittance
 
 
 class DifferentialIK:
     """Joint position commands that bring a pinocchio arm's flange to a target pose, one tick at a
     time: q_cmd += dt * J^+ (gain * error), the error taken at q_cmd (so the command converges to
-    the target however the servos lag or sag), clipped to joint speed and position limits."""
+    the target however the servos lag or sag), clipped to joint speed and position limits. The
+    command is a first-order lag of the target (time constant 1/gain, 5 ms by default): any lag
+    here adds to the slave's in the teleoperation loop, so it is kept short of the servo's."""
 
-    def __init__(self, model: pin.Model, q0, dt: float = 0.001, gain: float = 50.0,
+    def __init__(self, model: pin.Model, q0, dt: float = 0.001, gain: float = 200.0,
                  damping_lambda: float = 1e-2, orientation_weight: float = 1.0):
         self.model, self.data = model, model.createData()
         self.fid = model.getFrameId(FLANGE_FRAME)
