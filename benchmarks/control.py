@@ -8,7 +8,18 @@ import time
 
 import numpy as np
 
-from haptics import Admittance, PinocchioArm, TDEImpedance, ToolLoad, WrenchProcessing, WrenchProcessor
+from haptics import (
+    Admittance,
+    DifferentialIK,
+    HapticMaster,
+    PinocchioArm,
+    ScriptedHand,
+    TDEImpedance,
+    Teleoperation,
+    ToolLoad,
+    WrenchProcessing,
+    WrenchProcessor,
+)
 from haptics.robot import SIA5, build_pinocchio, flange_pose, inverse_kinematics
 
 
@@ -51,11 +62,40 @@ def main() -> None:
     _report("TDEImpedance.step (7-DOF, 6-D task)",
             _time_calls(lambda i: tde6.step(qs[i], dqs[i], wrenches[i], (pos, quat)), 5_000))
 
+    _report("teleoperation tick (coupling + master + IK)", _teleop_ticks(model, q0, pos, quat, wrenches))
+    teleop = _engaged_teleop(HapticMaster(), pos, quat)
+    _report("Teleoperation.step (compliance + passivity)",
+            _time_calls(lambda i: teleop.step(np.zeros(3), np.eye(3), np.zeros(6), wrenches[i]), 20_000))
+
     targets = [flange_pose(model, model.createData(), q) for q in rng.uniform(SIA5.lower, SIA5.upper, size=(40, 7))]
     results = []
     ik_us = _time_calls(lambda i: results.append(inverse_kinematics(model, *targets[i], seed=i)), len(targets))
     _report("inverse_kinematics (full pose, restarts)", ik_us)
     print(f"{'':<44} solved {sum(r.success for r in results)}/{len(results)} random reachable poses")
+
+
+def _engaged_teleop(master: HapticMaster, pos, quat) -> Teleoperation:
+    from haptics.robot.kinematics import rotation_from_wxyz
+
+    teleop = Teleoperation(feedback_limits=(20.0, 1.0))
+    teleop.engage(master.position, master.rotation, pos, rotation_from_wxyz(quat))
+    return teleop
+
+
+def _teleop_ticks(model, q0, pos, quat, wrenches) -> np.ndarray:
+    """One haptic tick of teleoperation without the physics: the coupling (slave compliance, force
+    scaling, passivity controller), the master's step under the scripted hand, and the slave's IK."""
+    master = HapticMaster()
+    hand = ScriptedHand(lambda t: (np.array([0.02 * np.sin(t), 0.0, 0.0]), (1.0, 0.0, 0.0, 0.0)))
+    teleop, ik = _engaged_teleop(master, pos, quat), DifferentialIK(model, q0)
+    small = 0.05 * wrenches
+
+    def tick(i: int) -> None:
+        out = teleop.step(master.position, master.rotation, master.velocity, small[i])
+        master.step(hand.wrench(i * 0.001, master), out.feedback_wrench, 0.001)
+        ik.command(out.slave_position, out.slave_rotation)
+
+    return _time_calls(tick, 5_000)
 
 
 if __name__ == "__main__":
