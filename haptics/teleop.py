@@ -2,6 +2,12 @@
 the slave arm at the patient. Position forward (master pose -> slave target pose, with workspace
 scaling) and force feedback (the slave's measured contact wrench -> master, with force scaling).
 
+Contact is made stable by two layers: a compliance on the slave (thesis ch. 6: the slave is
+commanded at the master-mapped pose moved by a mass-damper-spring driven by the measured contact
+wrench; the master feels that spring's force) and a time-domain passivity observer/controller on
+the force-feedback port (Hannaford & Ryu 2002). Either alone still oscillates against a stiff,
+position-servoed slave at a stiff wall (tests/haptics/control/test_teleop.py shows both).
+
 In simulation both sides exist: the master is a small rigid handle with its own mass and damping,
 driven by a scripted therapist hand (a spring-damper pulling the handle along a path), and the slave
 follows its target through differential inverse kinematics into joint position commands.
@@ -121,7 +127,9 @@ class PassivityControl:
     sums the energy the therapist's hand puts into the teleoperator through the master; whenever the
     sum would go negative (the teleoperator giving back energy it never received) a damper of just
     enough gain, at most `max_damping` (N s/m; N m s/rad on the rotations scaled by
-    `rotational_ratio`), is added to the feedback to dissipate it."""
+    `rotational_ratio`), is added to the feedback to dissipate it. Keep max_damping * dt / handle mass
+    below 1, or the damper itself reverses the handle (300 N s/m on the 0.4 kg master at 1 kHz: 0.75).
+    The observer samples force and velocity at the tick, as the paper's does."""
 
     max_damping_n_s_per_m: float = 300.0
     rotational_ratio: float = 0.01
