@@ -1,13 +1,16 @@
-"""Speed of the 1 kHz haptic chain.
+"""Speed of the 1 kHz haptic tick (issue 3's acceptance figure).
 
-    python benchmarks/haptic_tick.py [--seconds 3]
+    python benchmarks/haptic_tick.py [--seconds 3] [--repeats 5]
 
-Prints:
-- compute of wrench processing + contact + admittance + safety alone (the issue's p99 <= 100 us goal);
-- per-tick compute of the chain (sensor read from MuJoCo, wrench processing, contact rendering
-  against a wall, admittance, safety, command), physics excluded, p50/p99/max, in simulated mode;
+Prints, each as p50/p99/max per tick, the median over `--repeats` runs (and the spread of the p99
+across runs, so noise from other processes on the shared machine shows as such):
+- compute of wrench processing + contact + admittance + safety on recorded robot states, the issue's
+  goal p99 <= 100 us; wall time and the thread's CPU time (time.thread_time_ns): a wall p99 far above
+  the CPU p99 means the tick was preempted, not that the work is slow;
+- the p50 of each stage of that compute;
+- the chain on the sim driver (sensor read, the compute, command), physics excluded;
 - the same tick with the MuJoCo physics step included, and the sim's real-time factor;
-- real-time mode: lateness of the 1 kHz ticks p50/p99/max over a few seconds;
+- real-time mode: how late the 1 kHz ticks start, p50/p99/max;
 - UDP round trip to the loopback controller process (command sent -> first state acknowledging it).
 """
 from __future__ import annotations
@@ -20,11 +23,15 @@ import time
 import mujoco
 import numpy as np
 
-from haptics import (Admittance, Command, ContactMaterial, ContactRenderer, HapticLoop, SafetyLimits, SafetyMonitor,
-                     Tool, ToolLoad, WrenchProcessing, WrenchProcessor)
+from haptics import (Admittance, Command, ContactMaterial, ContactRenderer, HapticLoop, SafetyInput, SafetyLimits,
+                     SafetyMonitor, Tool, ToolLoad, WrenchProcessing, WrenchProcessor)
+from haptics.contact import rotation_matrix
 from haptics.drivers.sim import SimDriver
 from haptics.drivers.udp import UdpDriver
 from haptics.robot import SIA5, add_arm
+
+GOAL_P99_US = 100.0
+STAGES = ("rotation", "wrench", "contact", "admittance", "safety")
 
 Q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
 HANDLE = (0.0, 0.0, 0.05)
@@ -63,64 +70,126 @@ def percentiles_us(samples) -> str:
     return f"p50 {np.percentile(a, 50):7.1f} us  p99 {np.percentile(a, 99):7.1f} us  max {a.max():8.1f} us"
 
 
-def chain_compute(seconds: float) -> None:
-    """Time the chain alone: physics is stepped outside the timed region."""
+def summary(runs_ns: list[np.ndarray]) -> str:
+    """p50/p99/max (us) per run, their medians over the runs, and the range of the run p99s."""
+    stats = np.array([[np.percentile(r, 50), np.percentile(r, 99), r.max()] for r in runs_ns]) / 1e3
+    p50, p99, worst = np.median(stats, axis=0)
+    return (f"p50 {p50:6.1f} us  p99 {p99:6.1f} us  max {worst:7.1f} us"
+            f"   (p99 over {len(runs_ns)} runs: {stats[:, 1].min():.1f} .. {stats[:, 1].max():.1f} us)")
+
+
+def recorded_states(seconds: float):
+    """Robot states of a session pushing into the wall, to replay through the compute alone."""
     loop, driver = wall_session()
-    sched = loop.scheduler
-    n = int(seconds * 1000)
-    times = np.empty(n)
-    for i in range(n):
-        t = sched.time
-        driver.advance_to(t)  # physics, not timed
-        start = time.perf_counter()
-        loop.haptic_tick(t)  # (its advance_to is now a no-op) read, process, render, admittance
-        loop.command_tick(t)  # safety, command
-        times[i] = time.perf_counter() - start
-        sched.tick += 1
-    print(f"chain per tick (read+wrench+contact+admittance+safety+command): {percentiles_us(times)}")
+    states = []
+    for _ in range(int(seconds * 1000)):
+        loop.scheduler.step()
+        states.append(driver.read())
+    return states
+
+
+def compute_tick(loop, s, t: float) -> None:
+    """The issue's compute: wrench processing + contact + admittance + safety, for one state."""
+    hand = loop.wrench_processor.step(s.wrench_sensor, rotation_matrix(s.flange_quat))
+    contact = loop.renderer.render(s.flange_pos, s.flange_quat, s.flange_twist)
+    v = loop.admittance.step(hand + contact)
+    loop.safety.check(t, Command.cartesian_velocity(v), SafetyInput(hand, s.flange_pos, s.flange_twist, s.q, s.dq,
+                                                                     s.stamp))
+
+
+def compute_only(states, repeats: int) -> None:
+    wall_runs, cpu_runs = [], []
+    for _ in range(repeats):
+        loop, _ = wall_session()
+        wall, cpu = np.empty(len(states)), np.empty(len(states))
+        for i, s in enumerate(states):
+            c0, w0 = time.thread_time_ns(), time.perf_counter_ns()
+            compute_tick(loop, s, i * 0.001)
+            w1, c1 = time.perf_counter_ns(), time.thread_time_ns()
+            wall[i], cpu[i] = w1 - w0, c1 - c0
+        wall_runs.append(wall)
+        cpu_runs.append(cpu)
+    p99 = np.median([np.percentile(r, 99) for r in wall_runs]) / 1e3
+    verdict = "meets" if p99 <= GOAL_P99_US else "MISSES"
+    print(f"compute (wrench processing + contact + admittance + safety), {len(states)} ticks x {repeats} runs:")
+    print(f"  wall time  {summary(wall_runs)}")
+    print(f"  CPU time   {summary(cpu_runs)}")
+    print(f"  goal p99 <= {GOAL_P99_US:.0f} us: {verdict} it (median wall p99 {p99:.1f} us)")
     print(f"  wall contact reached: {loop.renderer.in_contact}, safety: {loop.safety.tripped or 'ok'}")
 
 
-def compute_only(seconds: float) -> None:
-    """The issue's figure: wrench processing + contact + admittance + safety on recorded states."""
-    from haptics import SafetyInput
-    from haptics.contact import rotation_matrix
+def stage_medians(states) -> None:
+    """Each stage timed on its own (timer overhead of ~0.1 us per stage included)."""
+    from haptics.contact import rotation_matrix as rotation
 
-    loop, driver = wall_session()
-    states = []
-    for i in range(int(seconds * 1000)):
-        loop.scheduler.step()
-        states.append(driver.read())
     loop, _ = wall_session()
-    times = np.empty(len(states))
+    clock = time.perf_counter_ns
+    times = np.empty((len(states), len(STAGES)))
     for i, s in enumerate(states):
-        t = i * 0.001
-        start = time.perf_counter()
-        hand = loop.wrench_processor.step(s.wrench_sensor, rotation_matrix(s.flange_quat))
+        t0 = clock()
+        rot = rotation(s.flange_quat)
+        t1 = clock()
+        hand = loop.wrench_processor.step(s.wrench_sensor, rot)
+        t2 = clock()
         contact = loop.renderer.render(s.flange_pos, s.flange_quat, s.flange_twist)
+        t3 = clock()
         v = loop.admittance.step(hand + contact)
-        loop.safety.check(t, Command.cartesian_velocity(v), SafetyInput(hand, s.flange_pos, s.flange_twist, s.q, s.dq, s.stamp))
-        times[i] = time.perf_counter() - start
-    print(f"compute only (wrench processing+contact+admittance+safety):     {percentiles_us(times)}  (goal p99 <= 100 us)")
+        t4 = clock()
+        loop.safety.check(i * 0.001, Command.cartesian_velocity(v),
+                          SafetyInput(hand, s.flange_pos, s.flange_twist, s.q, s.dq, s.stamp))
+        t5 = clock()
+        times[i] = t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4
+    medians = np.median(times, axis=0) / 1e3
+    print("  per stage p50: " + ", ".join(f"{name} {m:.1f} us" for name, m in zip(STAGES, medians))
+          + "  (safety includes building its Command and SafetyInput)")
 
 
-def with_physics(seconds: float) -> None:
-    loop, _ = wall_session()
-    n = int(seconds * 1000)
-    times = np.empty(n)
-    for i in range(n):
-        start = time.perf_counter()
-        loop.scheduler.step()
-        times[i] = time.perf_counter() - start
-    print(f"tick incl. MuJoCo physics (1 ms step):                             {percentiles_us(times)}")
-    print(f"sim real-time factor: {seconds / times.sum():.1f}x ({seconds:g} s simulated in {times.sum():.2f} s)")
+def chain_compute(seconds: float, repeats: int) -> None:
+    """The chain on the sim driver, physics stepped outside the timed region."""
+    runs = []
+    for _ in range(repeats):
+        loop, driver = wall_session()
+        sched = loop.scheduler
+        times = np.empty(int(seconds * 1000))
+        for i in range(len(times)):
+            t = sched.time
+            driver.advance_to(t)  # physics, not timed
+            start = time.perf_counter_ns()
+            loop.haptic_tick(t)  # (its advance_to is now a no-op) read, process, render, admittance
+            loop.command_tick(t)  # safety, command
+            times[i] = time.perf_counter_ns() - start
+            sched.tick += 1
+        runs.append(times)
+    print(f"chain on the sim driver (read + compute + passivity observers + command), physics excluded:")
+    print(f"  wall time  {summary(runs)}")
 
 
-def realtime(seconds: float) -> None:
-    loop, _ = wall_session()
-    report = loop.run(seconds, realtime=True)
-    print(f"real-time mode, {seconds:g} s at 1 kHz: lateness p50 {report.p50_s * 1e6:.0f} us, "
-          f"p99 {report.p99_s * 1e6:.0f} us, max {report.max_s * 1e6:.0f} us, {report.overruns} ticks > 1 ms late")
+def with_physics(seconds: float, repeats: int) -> None:
+    runs = []
+    for _ in range(repeats):
+        loop, _ = wall_session()
+        times = np.empty(int(seconds * 1000))
+        for i in range(len(times)):
+            start = time.perf_counter_ns()
+            loop.scheduler.step()
+            times[i] = time.perf_counter_ns() - start
+        runs.append(times)
+    total = np.median([r.sum() for r in runs]) / 1e9
+    print("full tick incl. MuJoCo physics (1 ms step):")
+    print(f"  wall time  {summary(runs)}")
+    print(f"  sim real-time factor {seconds / total:.1f}x ({seconds:g} s simulated in {total:.2f} s, median run)")
+
+
+def realtime(seconds: float, repeats: int) -> None:
+    reports = []
+    for _ in range(repeats):
+        loop, _ = wall_session()
+        reports.append(loop.run(seconds, realtime=True))
+    p50, p99, worst = (np.median([getattr(r, f) for r in reports]) * 1e6 for f in ("p50_s", "p99_s", "max_s"))
+    print(f"real-time mode, {seconds:g} s at 1 kHz x {repeats} runs: lateness p50 {p50:.0f} us, p99 {p99:.0f} us, "
+          f"max {worst:.0f} us (medians over runs)")
+    print("  per run: " + "; ".join(f"p99 {r.p99_s * 1e6:.0f} us, max {r.max_s * 1e6:.0f} us, {r.overruns} ticks "
+                                  f"> 1 ms late" for r in reports))
 
 
 def udp_round_trip(samples: int) -> None:
@@ -148,12 +217,15 @@ def udp_round_trip(samples: int) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=3.0)
+    parser.add_argument("--seconds", type=float, default=3.0, help="simulated seconds (ticks / 1000) per run")
+    parser.add_argument("--repeats", type=int, default=5, help="runs per figure; medians over runs are printed")
     args = parser.parse_args()
-    compute_only(args.seconds)
-    chain_compute(args.seconds)
-    with_physics(args.seconds)
-    realtime(args.seconds)
+    states = recorded_states(args.seconds)
+    compute_only(states, args.repeats)
+    stage_medians(states)
+    chain_compute(args.seconds, args.repeats)
+    with_physics(args.seconds, args.repeats)
+    realtime(args.seconds, max(1, args.repeats // 2))
     udp_round_trip(1000)
 
 
