@@ -115,6 +115,7 @@ class Plane:
     def __post_init__(self):
         object.__setattr__(self, "point", _vec(self.point, 3, f"{self.name}.point"))
         object.__setattr__(self, "normal", _unit(self.normal, f"{self.name}.normal"))
+        object.__setattr__(self, "_floats", (*self.point.tolist(), *self.normal.tolist()))
 
     @property
     def center(self) -> np.ndarray:
@@ -123,8 +124,10 @@ class Plane:
     bounding_radius = math.inf
 
     def closest(self, x):
-        d = float(np.dot(x - self.point, self.normal))
-        return x - d * self.normal, self.normal, d
+        x0, x1, x2 = np.asarray(x, dtype=float).tolist()
+        p0, p1, p2, n0, n1, n2 = self._floats
+        d = (x0 - p0) * n0 + (x1 - p1) * n1 + (x2 - p2) * n2
+        return np.array([x0 - d * n0, x1 - d * n1, x2 - d * n2]), self.normal, d
 
 
 @dataclass(frozen=True)
@@ -444,20 +447,21 @@ class SurfaceContact:
             self._proxy = [qi + ni * self.tool_radius for qi, ni in zip(q.tolist(), self._normal)]
         else:
             self._slide_proxy(x, tool.roller_axis)
-        p, n = self._proxy, self._normal
-        spring = [pi - xi for pi, xi in zip(p, x)]
-        depth = _dot3(spring, n)
+        (p0, p1, p2), (n0, n1, n2), (x0, x1, x2) = self._proxy, self._normal, x
+        s0, s1, s2 = p0 - x0, p1 - x1, p2 - x2  # spring from the tool to the proxy
+        depth = s0 * n0 + s1 * n1 + s2 * n2
         if depth <= 0:
             return self._release()
-        k, damping = self.stiffness, self.damping * _dot3(np.asarray(tool.velocity, dtype=float).tolist(), n)
-        force = [k * si - damping * ni for si, ni in zip(spring, n)]
+        v0, v1, v2 = np.asarray(tool.velocity, dtype=float).tolist()
+        k, damping = self.material.stiffness_n_per_m, self.material.damping_n_s_per_m * (v0 * n0 + v1 * n1 + v2 * n2)
+        f0, f1, f2 = k * s0 - damping * n0, k * s1 - damping * n1, k * s2 - damping * n2
         drag = self._rolling_drag(tool, depth)
         if drag is not None:
-            force = [f + d for f, d in zip(force, drag)]
-        fn = _dot3(force, n)
+            f0, f1, f2 = f0 + drag[0], f1 + drag[1], f2 + drag[2]
+        fn = f0 * n0 + f1 * n1 + f2 * n2
         if fn < 0:  # a surface pushes, never pulls
-            force = [f - fn * ni for f, ni in zip(force, n)]
-        self.force = np.array(force)
+            f0, f1, f2 = f0 - fn * n0, f1 - fn * n1, f2 - fn * n2
+        self.force = np.array([f0, f1, f2])
         return self.force
 
     def _may_touch(self, x) -> bool:
@@ -470,21 +474,22 @@ class SurfaceContact:
         return self.force
 
     def _slide_proxy(self, x: list, roller_axis) -> None:
-        n, proxy = self._normal, self._proxy
-        depth = _dot3([pi - xi for pi, xi in zip(proxy, x)], n)
-        goal = [xi + ni * depth for xi, ni in zip(x, n)]  # the tool moved onto the proxy's tangent plane
-        slip = [gi - pi for gi, pi in zip(goal, proxy)]
+        (n0, n1, n2), (p0, p1, p2), (x0, x1, x2) = self._normal, self._proxy, x
+        depth = (p0 - x0) * n0 + (p1 - x1) * n1 + (p2 - x2) * n2
+        goal = [x0 + n0 * depth, x1 + n1 * depth, x2 + n2 * depth]  # the tool moved onto the proxy's tangent plane
+        slip = [goal[0] - p0, goal[1] - p1, goal[2] - p2]
+        proxy = [p0, p1, p2]
         if roller_axis is not None:  # the roller rolls freely across its axis: only the axial part sticks
             axis = np.asarray(roller_axis, dtype=float).tolist()
-            along_n = _dot3(axis, n)
-            axial = [ai - along_n * ni for ai, ni in zip(axis, n)]
+            along_n = _dot3(axis, self._normal)
+            axial = [ai - along_n * ni for ai, ni in zip(axis, self._normal)]
             if _norm3(axial) > 1e-6:
                 length = _norm3(axial)
                 axial = [ai / length for ai in axial]
                 along = _dot3(slip, axial)
                 proxy = [pi + (si - along * ai) for pi, si, ai in zip(proxy, slip, axial)]
                 slip = [along * ai for ai in axial]
-        k, fn = self.stiffness, self.stiffness * max(depth, 0.0)
+        k, fn = self.material.stiffness_n_per_m, self.material.stiffness_n_per_m * max(depth, 0.0)
         slip_len = _norm3(slip)
         if k * slip_len > self.material.static_friction * fn:  # outside the cone: slide to its edge
             keep = self.material.kinetic_friction * fn / k
@@ -494,9 +499,9 @@ class SurfaceContact:
         r = self.tool_radius
         q, n_new, sd = self.surface.closest(np.array(proxy))
         if not (r > 0 and sd > 0.5 * r):
-            q, n_new, _ = self.surface.closest(np.array([pi - r * ni for pi, ni in zip(proxy, n)]))
-        n_new = np.asarray(n_new, dtype=float).tolist()
-        self._proxy, self._normal = [qi + ni * r for qi, ni in zip(q.tolist(), n_new)], n_new
+            q, n_new, _ = self.surface.closest(np.array([proxy[0] - r * n0, proxy[1] - r * n1, proxy[2] - r * n2]))
+        (q0, q1, q2), (m0, m1, m2) = q.tolist(), np.asarray(n_new, dtype=float).tolist()
+        self._proxy, self._normal = [q0 + m0 * r, q1 + m1 * r, q2 + m2 * r], [m0, m1, m2]
 
     def _rolling_drag(self, tool: ToolState, depth: float) -> list | None:
         """The roller's rolling resistance (3,), or None without one."""
@@ -748,23 +753,26 @@ class ContactRenderer:
 
     def tool_point(self, flange_pos, flange_quat, flange_twist) -> ToolState:
         rot = rotation_rows(flange_quat)
-        r = _matvec3(rot, self._offset_floats)
-        twist = np.asarray(flange_twist, dtype=float).tolist()
-        pos = [p + ri for p, ri in zip(np.asarray(flange_pos, dtype=float).tolist(), r)]
-        vel = [v + w for v, w in zip(twist[:3], _cross3(twist[3:], r))]
+        r0, r1, r2 = _matvec3(rot, self._offset_floats)
+        p0, p1, p2 = np.asarray(flange_pos, dtype=float).tolist()
+        v0, v1, v2, w0, w1, w2 = np.asarray(flange_twist, dtype=float).tolist()
+        pos = np.array([p0 + r0, p1 + r1, p2 + r2])
+        vel = np.array([v0 + (w1 * r2 - w2 * r1), v1 + (w2 * r0 - w0 * r2), v2 + (w0 * r1 - w1 * r0)])
         axis = None if self._roller is None else np.array(_matvec3(rot, self._roller.tolist()))
-        return ToolState(np.array(pos), np.array(vel), axis)
+        return ToolState(pos, vel, axis)
 
     def render(self, flange_pos, flange_quat, flange_twist) -> np.ndarray:
         """Wrench (6,) on the tool: force (N) and torque (N m) about the flange origin, base axes.
         flange_twist: (6,) linear (m/s) then angular (rad/s) velocity of the flange, base axes."""
         tool = self.tool_point(flange_pos, flange_quat, flange_twist)
         self.tool_state = tool
-        force = [0.0, 0.0, 0.0]
+        f0 = f1 = f2 = 0.0
         for el in self.elements:
-            force = [f + e for f, e in zip(force, el.render(tool).tolist())]
-        r = [p - f for p, f in zip(tool.position.tolist(), np.asarray(flange_pos, dtype=float).tolist())]
-        return np.array(force + _cross3(r, force))
+            e0, e1, e2 = el.render(tool).tolist()
+            f0, f1, f2 = f0 + e0, f1 + e1, f2 + e2
+        (t0, t1, t2), (p0, p1, p2) = tool.position.tolist(), np.asarray(flange_pos, dtype=float).tolist()
+        r0, r1, r2 = t0 - p0, t1 - p1, t2 - p2  # lever from the flange origin
+        return np.array([f0, f1, f2, r1 * f2 - r2 * f1, r2 * f0 - r0 * f2, r0 * f1 - r1 * f0])
 
     @property
     def in_contact(self) -> bool:
