@@ -170,19 +170,22 @@ class SafetyMonitor:
 
     def _outside_workspace(self, position: list) -> bool:
         """Whether the first three numbers of `position` leave the workspace box."""
-        return any(p < lo or p > hi for p, lo, hi in zip(position[:3], self._lo, self._hi))
+        for p, lo, hi in zip(position[:3], self._lo, self._hi):
+            if p < lo or p > hi:
+                return True
+        return False
 
     def _near_joint_limit(self, mode: str, values: list, q: list, dq: list) -> bool:
         if self._jlo is None:
             return False
-        low = [qi < lo for qi, lo in zip(q, self._jlo_margin)]
-        high = [qi > hi for qi, hi in zip(q, self._jhi_margin)]
-        if any((lo and v < -1e-3) or (hi and v > 1e-3) for lo, hi, v in zip(low, high, dq)):
-            return True
+        lows, highs = self._jlo_margin, self._jhi_margin
+        for qi, lo, hi, v in zip(q, lows, highs, dq):  # inside a margin and still moving into it
+            if (qi < lo and v < -1e-3) or (qi > hi and v > 1e-3):
+                return True
         if mode == "joint_position":
-            return any(v < lo or v > hi for v, lo, hi in zip(values, self._jlo_margin, self._jhi_margin))
+            return any(v < lo or v > hi for v, lo, hi in zip(values, lows, highs))
         if mode == "joint_velocity":
-            return any((lo and v < 0) or (hi and v > 0) for lo, hi, v in zip(low, high, values))
+            return any((qi < lo and v < 0) or (qi > hi and v > 0) for qi, lo, hi, v in zip(q, lows, highs, values))
         return False
 
     def _shape(self, t: float, command: Command) -> Command:
