@@ -60,6 +60,7 @@ class CompiledScene:
     goals: dict[str, GoalTargets]
     tool_geoms: list[str]
     has_robot: bool = True
+    home: Any = None  # tasks.home.HomeConfiguration: the arm's start and why it was chosen
 
     def make_data(self):
         """A fresh `mujoco.MjData` at the initial state, forward kinematics done."""
@@ -127,10 +128,15 @@ def compile_task(task: Task, *, robot: bool = True, tool: bool = True) -> Compil
         model = spec.compile()
     except ValueError as exc:  # MuJoCo's compiler reports a bad combination as ValueError
         raise RuntimeError(f"MuJoCo could not compile the scene: {exc}") from exc
+    home = None
     if robot:
-        _add_home_key(spec, model)
+        from tasks.home import home_configuration
+
+        home = home_configuration(task, params, model)
+        _add_home_key(spec, model, home.q)
         model = spec.compile()
-    return CompiledScene(task, spec, model, spec.to_xml(), bodies, params, tool_params, goals, tool_geoms, robot)
+    return CompiledScene(task, spec, model, spec.to_xml(), bodies, params, tool_params, goals, tool_geoms, robot,
+                         home)
 
 
 def loose_objects(task: Task) -> set[str]:
@@ -182,16 +188,20 @@ def _add_robot(spec, task: Task, with_tool: bool) -> tuple[dict, list[str]]:
     return tool_params, sorted(g.name for g in spec.geoms if g.name not in before)
 
 
-def _add_home_key(spec, model) -> None:
-    """A keyframe 'home' whose arm joints and actuator targets are the middle of the joint ranges
-    clipped to 0 where 0 is allowed (the arm upright), everything else at its model default."""
+def _add_home_key(spec, model, arm_q) -> None:
+    """A keyframe 'home': the arm's joints and their position actuators' targets at `arm_q` (the
+    task's start, `tasks.home`), so an idle run holds it; other actuated joints at 0 clipped to their
+    range, everything else at its model default."""
+    from haptics.robot import SIA5
+
+    start = {f"{ROBOT_PREFIX}{name}": float(v) for name, v in zip(SIA5.joint_names, arm_q)}
     qpos = model.qpos0.copy()
     ctrl = np.zeros(model.nu)
     for i in range(model.nu):
         joint_id = model.actuator_trnid[i, 0]
         adr = model.jnt_qposadr[joint_id]
         lo, hi = model.jnt_range[joint_id]
-        value = float(np.clip(0.0, lo, hi))
+        value = float(np.clip(start.get(model.joint(joint_id).name, 0.0), lo, hi))
         qpos[adr] = value
         ctrl[i] = value
     spec.add_key(name="home", qpos=qpos.tolist(), ctrl=ctrl.tolist())

@@ -164,7 +164,7 @@ def diff(a: Any, b: Any, path: tuple = ()) -> Iterator[tuple]:
 
 _KEY_ORDER = ["schema", "version", "metadata", "robot", "patient", "objects", "goals", "difficulty", "ar",
               "id", "type", "name", "author", "purpose", "notes", "model", "asset", "base", "pose", "pos",
-              "quat", "tool", "admittance", "stance", "affected_side", "handedness", "object", "face",
+              "quat", "tool", "admittance", "home", "joints_rad", "tool_pose", "stance", "affected_side", "handedness", "object", "face",
               "active", "levels", "description", "params", "overrides"]
 _RANK = {k: i for i, k in enumerate(_KEY_ORDER)}
 

@@ -229,6 +229,25 @@ class TaskEditor:
         new = normalize_pose((pos, quat), "robot.base")
         self._run("move robot", [_Op("set", ("robot", "base"), copy_json(self._task.data["robot"]["base"]), new)])
 
+    def set_robot_home(self, joints_rad: Sequence[float] | None = None, tool_pose: Any = None) -> None:
+        """State the robot's start: joint angles (rad, S..T) or a world pose of the tool's working
+        point; neither clears it (the compiler then derives the start from the goals)."""
+        from tasks.validation import home_errors
+
+        if joints_rad is not None and tool_pose is not None:
+            raise EditError("robot.home", "must give exactly one of joints_rad, tool_pose")
+        if joints_rad is not None:
+            new: Any = {"joints_rad": _finite_vector(joints_rad, 7, "robot.home.joints_rad")}
+            errors = home_errors({"home": new})
+            if errors:
+                raise EditError(*errors[0])
+        elif tool_pose is not None:
+            new = {"tool_pose": normalize_pose(tool_pose, "robot.home.tool_pose")}
+        else:
+            new = _MISSING
+        old = copy_json(self._task.data["robot"].get("home", _MISSING))
+        self._run("robot home", [_Op("set", ("robot", "home"), old, new)])
+
     def set_tool(self, asset: str, params: dict | None = None) -> None:
         """Put library tool `asset` on the flange with parameter overrides `params`."""
         item = lookup_asset(asset)

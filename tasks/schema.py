@@ -82,11 +82,21 @@ _ADMITTANCE = _obj({
 }, ["mass_kg", "damping_n_s_per_m", "stiffness_n_per_m", "inertia_kg_m2", "rot_damping_n_m_s_per_rad",
     "rot_stiffness_n_m_per_rad"])
 
+ARM_JOINTS = 7  # the SIA5's joints S, L, E, U, R, B, T
+
+_HOME = _obj({
+    "joints_rad": _vec(ARM_JOINTS, description="joint angles S, L, E, U, R, B, T [rad], within the joint limits"),
+    "tool_pose": {**POSE, "description": "world pose of the tool's working point; the compiler solves IK"},
+}, minProperties=1, maxProperties=1,
+    description="the robot's start configuration (one of joints_rad, tool_pose); when absent the compiler "
+                "derives a start clear of every object from the task's goals")
+
 _ROBOT = _obj({
     "model": {"enum": list(ROBOT_MODELS)},
     "base": POSE,
     "tool": _obj({"asset": _text(64, minLength=1), "params": PARAMS}, ["asset", "params"]),
     "admittance": _ADMITTANCE,
+    "home": _HOME,
 }, ["model", "base", "tool", "admittance"])
 
 _PATIENT = _obj({

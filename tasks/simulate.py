@@ -604,6 +604,8 @@ def simulate(scene: CompiledScene | Task, seconds: float, mode: str = "scripted"
         score = last.scores[goal["id"]]
         goals[goal["id"]] = {"type": goal["type"], **score.to_json()}
     warnings = _warnings(scene.model, data)
+    if scene.home is not None and scene.home.fallback:
+        warnings.append(f"home: {scene.home.source} start ({scene.home.reason})")
     import mujoco
 
     # MuJoCo resets a diverging state itself (warning BADQACC): that counts as a NaN too

@@ -103,8 +103,12 @@ def _schema_rule(err) -> tuple[list, str]:
         return path, "must not be empty" if value == 1 else f"must have at least {value} characters"
     if kind == "maxLength":
         return path, f"must have at most {value} characters"
-    if kind == "minProperties":
-        return path, f"must have at least {value} entr{'y' if value == 1 else 'ies'}"
+    if kind in ("minProperties", "maxProperties"):
+        fields = list(err.schema.get("properties", {}))
+        if fields and value == 1:
+            return path, f"must give exactly one of {', '.join(fields)}"
+        word = "at least" if kind == "minProperties" else "at most"
+        return path, f"must have {word} {value} entr{'y' if value == 1 else 'ies'}"
     if kind == "pattern":
         return path, ("must be lowercase letters, digits and _, starting with a letter (at most 64)"
                       if "a-z0-9_" in value and "floor" not in value else f"must match {value}")
@@ -172,6 +176,9 @@ def _is_number(x: Any) -> bool:
 def _poses(data: dict) -> Iterator[tuple[str, Any]]:
     robot, patient, ar = _dict(data.get("robot")), _dict(data.get("patient")), _dict(data.get("ar"))
     yield "robot.base", robot.get("base")
+    home = _dict(robot.get("home"))
+    if "tool_pose" in home:
+        yield "robot.home.tool_pose", home["tool_pose"]
     yield "patient.stance", patient.get("stance")
     for i, obj in enumerate(data.get("objects") or []):
         if isinstance(obj, dict):
@@ -242,6 +249,7 @@ def semantic_errors(data: dict, structure_ok: bool = True) -> list[Error]:
 
     guarded(poses)
     guarded(lambda: errors.extend(_tool_errors(data.get("robot"))))
+    guarded(lambda: errors.extend(home_errors(data.get("robot"))))
     guarded(lambda: objects.update(_object_table(data.get("objects"), errors)))
     guarded(lambda: errors.extend(_goal_errors(data.get("goals"), objects)))
     guarded(lambda: errors.extend(_difficulty_errors(data.get("difficulty"), objects)))
@@ -258,6 +266,22 @@ def _tool_errors(robot: Any) -> list[Error]:
     if not asset.is_tool:
         return [("robot.tool.asset", f"{asset.id!r} is not a tool")]
     return param_errors(asset, tool.get("params"), "robot.tool.params")
+
+
+def home_errors(robot: Any) -> list[Error]:
+    """Joint angles of `robot.home.joints_rad` outside the arm's joint limits."""
+    from haptics.robot.description import SIA5
+
+    home = robot.get("home") if isinstance(robot, dict) else None
+    joints = home.get("joints_rad") if isinstance(home, dict) else None
+    if not isinstance(joints, list) or len(joints) != SIA5.nq:
+        return []  # the schema reports the shape
+    errors = []
+    for i, (value, name, lo, hi) in enumerate(zip(joints, SIA5.joint_names, SIA5.lower, SIA5.upper)):
+        if _is_number(value) and math.isfinite(value) and not lo - 1e-9 <= value <= hi + 1e-9:
+            errors.append((f"robot.home.joints_rad[{i}]", f"must be between {lo:.4f} and {hi:.4f} "
+                                                           f"(joint {name}'s limits in rad)"))
+    return errors
 
 
 def _object_table(objects: Any, errors: list[Error]) -> dict[str, tuple[Any, dict]]:

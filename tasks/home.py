@@ -1,0 +1,313 @@
+"""The robot's start (home) configuration of a task: where the arm rests when the scene begins.
+
+A task document may state it (`robot.home.joints_rad`, or `robot.home.tool_pose`: a world pose of
+the tool's working point, solved by IK). Otherwise it is derived from the task's first goal that
+gives a start point the arm reaches with every link and the tool clear of every object:
+
+- paint_coverage: the tool facing the paintable face, `STANDOFFS_M` in front of a lower corner;
+- drawer_open, gait_steps, bar_hold: the tool on the held handle, mount or rope end's approach
+  axis, backed off from it;
+- crate_transfer: the tool in its holding orientation, above the crate's handle.
+
+Each candidate is solved with the seeded IK of `haptics.robot.inverse_kinematics` (within joint
+limits; the tool may turn about its approach axis) and kept only if, after `mj_forward`, no moving
+link of the arm or the tool is within `CLEARANCE_M` of anything else. When no candidate fits the
+arm takes the first clear of its safe default poses and `HomeConfiguration.reason` says why.
+Deterministic: the same task always gives the same angles.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+import assets
+from tasks.compile import (FLIP_ABOUT_X, ROBOT_PREFIX, held_affordance, matrix_to_quat, pose_matrix, tool_point)
+from tasks.document import Task
+
+STANDOFFS_M = (0.05, 0.08, 0.12)  # how far from its start point the tool waits, nearest first
+CLEARANCE_M = 0.01  # the least gap between a moving part of the arm or tool and anything else
+APPROACH_TURNS = 4  # quarter turns of the tool about its approach axis tried per candidate
+IK_RESTARTS = 4  # seeded random restarts per IK solve after the middle of the joint ranges
+MAX_IK_SOLVES = 24  # bounds the work for a task whose start points are all out of reach
+# Safe defaults, tried in order: the ready pose (upper arm up, forearm forward) and the arm upright
+# (forearm folded up over the shoulder, the tool pointing at the ceiling).
+DEFAULT_POSES = (("ready", (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)),
+                 ("upright", (0.0, 0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0)))
+
+
+@dataclass(frozen=True)
+class HomeConfiguration:
+    """The arm's start: joint angles `q` (rad, in `SIA5.joint_names` order) and where they come from.
+
+    source: "document" (robot.home.joints_rad), "document_pose" (robot.home.tool_pose solved by IK),
+    "derived" (a start point of the task's goals) or "default" (a safe default pose).
+    target: the start point's name (e.g. "paint:wall/paint_face/bottom_left+0.05m"), "" for joints.
+    tool_frame: the world frame (4x4) the tool's working point was solved for, None without one.
+    clear: no moving part of the arm or tool is within CLEARANCE_M of anything at the start.
+    notes: why earlier choices were passed over (empty when the first choice held)."""
+
+    q: tuple[float, ...]
+    source: str
+    target: str = ""
+    tool_frame: np.ndarray | None = field(default=None, compare=False)
+    clear: bool = True
+    notes: tuple[str, ...] = ()
+
+    @property
+    def fallback(self) -> bool:
+        """True when the start is not what the document asked for or the goals suggest."""
+        return self.source == "default" or bool(self.notes and self.source != "document")
+
+    @property
+    def reason(self) -> str:
+        return "; ".join(self.notes)
+
+    def to_json(self) -> dict:
+        return {"source": self.source, "target": self.target, "q_rad": [round(v, 6) for v in self.q],
+                "clear": self.clear, "fallback": self.fallback, "reason": self.reason}
+
+
+# ---------------------------------------------------------------- start points
+
+def start_points(task: Task, params: dict[str, dict]) -> list[tuple[str, np.ndarray]]:
+    """Candidate world frames (4x4) for the tool's working point, z along the tool's approach, in
+    order of preference: for each goal, each of its start points at each standoff."""
+    return [point for group in _start_groups(task, params) for point in group]
+
+
+def _start_groups(task: Task, params: dict[str, dict]) -> list[list[tuple[str, np.ndarray]]]:
+    """The start points by (anchor, way of retreating), each group nearest first."""
+    base = np.asarray(task.data["robot"]["base"]["pos"], float)
+    groups = []
+    for goal in task.goals:
+        for name, frame, retreats in _goal_anchors(task, goal, params):
+            for label, retreat in retreats:
+                groups.append([(f"{goal['id']}:{name}{label}+{standoff:g}m", retreat(frame, standoff, base))
+                               for standoff in STANDOFFS_M])
+    return groups
+
+
+def _back_off(frame: np.ndarray, distance: float, base=None) -> np.ndarray:
+    """The frame moved back along its own approach axis (its -z)."""
+    out = frame.copy()
+    out[:3, 3] -= frame[:3, 2] * distance
+    return out
+
+
+def _raise(frame: np.ndarray, distance: float, base=None) -> np.ndarray:
+    out = frame.copy()
+    out[2, 3] += distance
+    return out
+
+
+TILT_RAD = math.radians(30)
+
+
+def _tilted_back_off(frame: np.ndarray, distance: float, base: np.ndarray) -> np.ndarray:
+    """The approach axis tilted by TILT_RAD towards pointing away from the robot's base (as an arm
+    reaches over a point it cannot approach head-on), then backed off along it."""
+    outward = frame[:3, 3] - base
+    outward[2] = 0.0
+    axis = np.cross(frame[:3, 2], outward)
+    if np.linalg.norm(axis) < 1e-9:
+        return _back_off(frame, distance)
+    axis /= np.linalg.norm(axis)
+    turn = np.eye(4)
+    turn[:3, :3] = _axis_angle(axis, TILT_RAD)
+    out = frame.copy()
+    out[:3, :3] = turn[:3, :3] @ frame[:3, :3]
+    return _back_off(out, distance)
+
+
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+
+
+_BACK_OFF = (("", _back_off), ("/tilted", _tilted_back_off))
+_ABOVE = (("/above", _raise), ("", _back_off))
+
+
+def _goal_anchors(task: Task, goal: dict, params: dict[str, dict]):
+    """(name, world frame, how to retreat from it) of the points a goal's work starts from."""
+    oid = goal.get("object")
+    if oid is None or oid not in params:
+        return []
+    obj = task.object(oid)
+    world = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"])
+    if goal["type"] == "paint_coverage":
+        return [(name, frame, (("", _back_off),)) for name, frame in _lower_corners(task, goal, world, params)]
+    aff = held_affordance(task, oid, params)
+    if aff is None:
+        return []
+    frame = world @ pose_matrix(aff.pos, aff.quat)
+    retreats = _ABOVE if goal["type"] == "crate_transfer" else _BACK_OFF
+    if frame[2, 2] < -0.9:  # approached from straight above: an arm reaches down onto it leaning over
+        retreats = retreats[::-1]
+    return [(f"{oid}/{aff.kind}/{aff.name}", frame, retreats)]
+
+
+def _lower_corners(task: Task, goal: dict, world: np.ndarray, params: dict[str, dict]):
+    """The paintable face's two lower corners, inset by the tool's footprint, facing into the face."""
+    tool = task.data["robot"]["tool"]
+    tool_asset = assets.get(tool["asset"])
+    footprint = next((a.size for a in tool_asset.affordances(tool_asset.resolve(tool.get("params", {})))
+                      if a.kind == "contact" and len(a.size) >= 2), (0.0, 0.0))
+    for aff in assets.get(task.object(goal["object"])["asset"]).affordances(params[goal["object"]]):
+        if aff.kind == "paintable" and aff.name == goal["face"] and len(aff.size) >= 2:
+            inward = world @ pose_matrix(aff.pos, aff.quat) @ FLIP_ABOUT_X  # y runs down the face
+            hw = max(aff.size[0] / 2 - footprint[0] / 2, 0.0)
+            hh = max(aff.size[1] / 2 - footprint[1] / 2, 0.0)
+            corners = []
+            for label, u in (("bottom_left", -hw), ("bottom_right", hw)):
+                offset = np.eye(4)
+                offset[:3, 3] = [u, hh, 0.0]
+                corners.append((f"{goal['object']}/{aff.name}/{label}", inward @ offset))
+            return corners
+    return []
+
+
+# ---------------------------------------------------------------- solving and checking
+
+@lru_cache(maxsize=1)
+def _pinocchio_arm():
+    from haptics.robot import SIA5, build_pinocchio
+
+    return build_pinocchio(SIA5)
+
+
+@lru_cache(maxsize=256)
+def _solve_cached(flange_base: tuple[float, ...]) -> tuple[float, ...] | None:
+    """Seeded IK of a flange pose in the base frame (position + wxyz, as a tuple so it can key the
+    cache): the joint angles, or None when no solution within limits exists."""
+    from haptics.robot import inverse_kinematics
+
+    fit = inverse_kinematics(_pinocchio_arm(), np.array(flange_base[:3]), np.array(flange_base[3:]),
+                             restarts=IK_RESTARTS, seed=0)
+    return tuple(float(v) for v in fit.q) if fit.success else None
+
+
+class _Solver:
+    """IK of tool frames for the task's arm, with a budget of solves."""
+
+    def __init__(self, task: Task):
+        from haptics.robot import SIA5
+
+        base = task.data["robot"]["base"]
+        self.base_inv = np.linalg.inv(pose_matrix(base["pos"], base["quat"]))
+        self.tcp_inv = np.linalg.inv(tool_point(task)[0])
+        self.arm = SIA5
+        self.solves = 0
+
+    def solve(self, tool_world: np.ndarray) -> tuple[tuple[float, ...] | None, str]:
+        """(joint angles, "") for the first approach turn IK solves, else (None, why not)."""
+        reach = float(np.linalg.norm((self.base_inv @ tool_world @ self.tcp_inv)[:3, 3] - self.arm.shoulder_m))
+        if reach > self.arm.max_reach_m:
+            return None, f"out of reach ({reach:.2f} m from the shoulder, the arm reaches {self.arm.max_reach_m:.2f} m)"
+        for k in range(APPROACH_TURNS):
+            if self.solves >= MAX_IK_SOLVES:
+                return None, "not tried (IK budget spent)"
+            angle = math.pi * k / APPROACH_TURNS
+            turn = pose_matrix([0, 0, 0], [math.cos(angle), 0, 0, math.sin(angle)])
+            flange = self.base_inv @ tool_world @ turn @ self.tcp_inv
+            self.solves += 1
+            q = _solve_cached(tuple(float(v) for v in (*flange[:3, 3], *matrix_to_quat(flange[:3, :3]))))
+            if q is not None:
+                return q, ""
+        return None, "no joint solution within limits"
+
+
+class ClearanceCheck:
+    """Whether a configuration keeps the arm's moving links and the tool `CLEARANCE_M` away from
+    everything else, on a compiled scene (MuJoCo contacts with the moving geoms' margin raised)."""
+
+    def __init__(self, model):
+        import mujoco
+        from haptics.robot import SIA5
+
+        self.mujoco = mujoco
+        self.model = model
+        self.qadr = np.array([model.jnt_qposadr[model.joint(f"{ROBOT_PREFIX}{n}").id] for n in SIA5.joint_names])
+        mount = model.body(f"{ROBOT_PREFIX}mount").id
+        static = {mount, model.body(f"{ROBOT_PREFIX}base").id, model.body(f"{ROBOT_PREFIX}{SIA5.joint_names[0]}_link").id}
+        bodies = model.geom_bodyid
+        self.arm_geoms = model.body_rootid[bodies] == mount
+        self.moving = self.arm_geoms & ~np.isin(bodies, list(static))
+        self.saved_margin = model.geom_margin.copy()
+        self.data = mujoco.MjData(model)
+
+    def touching(self, q) -> list[str]:
+        """Names of the bodies (outside the arm) the arm or tool comes near at `q`."""
+        model, data = self.model, self.data
+        model.geom_margin[self.moving] = CLEARANCE_M
+        try:
+            data.qpos[:] = model.qpos0
+            data.qpos[self.qadr] = q
+            self.mujoco.mj_forward(model, data)
+            hits = set()
+            for g1, g2 in data.contact.geom[:data.ncon]:
+                if self.moving[g1] != self.moving[g2] and not (self.arm_geoms[g1] and self.arm_geoms[g2]):
+                    other = g2 if self.moving[g1] else g1
+                    hits.add(self._owner(other))
+            return sorted(hits)
+        finally:
+            model.geom_margin[:] = self.saved_margin
+
+    def _owner(self, geom: int) -> str:
+        body = self.model.body_rootid[self.model.geom_bodyid[geom]]
+        return self.model.body(body).name or self.model.geom(geom).name or "world"
+
+
+# ---------------------------------------------------------------- the home configuration
+
+def home_configuration(task: Task, params: dict[str, dict], model) -> HomeConfiguration:
+    """The start of `task`'s arm, checked on `model` (the task's compiled scene at qpos0, with the
+    arm, and its tool if it has one): the document's choice, else derived, else a safe default."""
+    check = ClearanceCheck(model)
+    solver = _Solver(task)
+    notes: list[str] = []
+    stated = task.data["robot"].get("home")
+    if stated and "joints_rad" in stated:
+        q = tuple(float(v) for v in stated["joints_rad"])
+        near = check.touching(q)
+        note = (f"robot.home.joints_rad: the arm starts within {CLEARANCE_M * 100:g} cm of {', '.join(near)}",) if near else ()
+        return HomeConfiguration(q, "document", clear=not near, notes=note)
+    if stated and "tool_pose" in stated:
+        frame = pose_matrix(stated["tool_pose"]["pos"], stated["tool_pose"]["quat"])
+        q, why = solver.solve(frame)
+        if q is not None:
+            near = check.touching(q)
+            if not near:
+                return HomeConfiguration(q, "document_pose", "robot.home.tool_pose", frame)
+            why = f"the arm would be within {CLEARANCE_M * 100:g} cm of {', '.join(near)}"
+        notes.append(f"robot.home.tool_pose: {why}")
+    return _derived(task, params, check, solver, notes)
+
+
+def _derived(task: Task, params, check: ClearanceCheck, solver: _Solver, notes: list[str]) -> HomeConfiguration:
+    groups = _start_groups(task, params)
+    if not groups:
+        notes.append("no goal gives a start point")
+    rejected: dict[str, str] = {}
+    for group in groups:
+        for name, frame in group:
+            q, why = solver.solve(frame)
+            if q is not None:
+                near = check.touching(q)
+                if not near:
+                    return HomeConfiguration(q, "derived", name, frame, notes=tuple(notes))
+                why = f"near {', '.join(near)}"
+            rejected.setdefault(name.rsplit("+", 1)[0], why)  # the first reason per start point
+            if q is None:
+                break  # unreachable here: standing further off the same way rarely helps
+    notes += [f"{point}: {why}" for point, why in rejected.items()]
+    for label, q in DEFAULT_POSES:
+        near = check.touching(q)
+        if not near:
+            return HomeConfiguration(q, "default", label, notes=tuple(notes))
+        notes.append(f"default pose {label}: near {', '.join(near)}")
+    return HomeConfiguration(DEFAULT_POSES[-1][1], "default", DEFAULT_POSES[-1][0], clear=False, notes=tuple(notes))
