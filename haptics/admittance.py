@@ -76,10 +76,12 @@ class Admittance:
         self.dt = float(dt)
         self.output = output
         self._mask = _mask(axes)
-        self._last_wrench = np.zeros(N_AXES)
         self._realize(_per_axis(mass, "mass"), _per_axis(damping, "damping"),
                       _per_axis(0.0 if stiffness is None else stiffness, "stiffness"))
-        self._x = np.zeros(self._ad.shape[0])
+        # One buffer: the state x then the held (masked) wrench w, so a step is one matrix-vector
+        # product [x'; y] = [[Ad, Bd], [C, D]] [x; w] (each numpy call on these tiny arrays costs more
+        # than its arithmetic).
+        self._xw = np.zeros(self._ad.shape[0] + N_AXES)
 
     @classmethod
     def from_preset(cls, name: str, dt: float = 0.001) -> "Admittance":
@@ -107,16 +109,30 @@ class Admittance:
 
     def reset(self) -> None:
         """Back to rest: zero displacement and velocity on every axis."""
-        self._x[:] = 0.0
-        self._last_wrench[:] = 0.0
+        self._xw[:] = 0.0
 
     def step(self, wrench) -> np.ndarray:
         """The command (6,) for this sample's wrench (6,), which is held until the next step."""
-        w = self._mask * wrench
-        y = self._c @ self._x + self._d * w
-        self._x = self._ad @ self._x + self._bd @ w
-        self._last_wrench = w
-        return y
+        xw, n = self._xw, self._n_states
+        np.multiply(self._mask, wrench, out=xw[n:])
+        out = self._step_matrix @ xw
+        xw[:n] = out[:n]
+        return out[n:]
+
+    @property
+    def _x(self) -> np.ndarray:
+        """The state vector (a view into the step buffer)."""
+        return self._xw[:self._n_states]
+
+    @_x.setter
+    def _x(self, state: np.ndarray) -> None:
+        self._xw = np.concatenate([state, self._last_wrench])
+
+    @property
+    def _last_wrench(self) -> np.ndarray:
+        """The masked wrench of the last step (zeros before the first): the buffer's last 6 entries,
+        whatever the state size (which `set_gains` may change before the state is rewritten)."""
+        return self._xw[-N_AXES:]
 
     def set_gains(self, mass=None, damping=None, stiffness=None) -> None:
         """Change gains without a bump: each axis's displacement and velocity carry over to the new
@@ -158,6 +174,10 @@ class Admittance:
         self._c = _stack_rows(cs, offset)
         self._d = np.array(ds)
         self._m, self._b, self._k = m.copy(), b.copy(), k.copy()
+        self._n_states = offset
+        self._step_matrix = np.zeros((offset + N_AXES, offset + N_AXES))
+        self._step_matrix[:offset, :offset], self._step_matrix[:offset, offset:] = self._ad, self._bd
+        self._step_matrix[offset:, :offset], self._step_matrix[offset:, offset:] = self._c, np.diag(self._d)
 
     def _physical_state(self) -> np.ndarray:
         """Per axis (displacement, velocity), from whichever states the realisation has."""
