@@ -79,6 +79,33 @@ class EditorPage:
     def expect_text(self, text):
         self.page.get_by_text(text).first.wait_for(timeout=TIMEOUT_MS)
 
+    def screen_point(self, world_xyz):
+        """Pixel (x, y) in the page of a world point, from the camera this tab reported to the server
+        (viser's camera: OpenCV axes, x right, y down, z forward; vertical field of view)."""
+        import numpy as np
+
+        client = max(self.server.viser.get_clients().values(), key=lambda c: c.client_id)
+        camera = client.camera
+        w, x, y, z = camera.wxyz
+        rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        local = rotation.T @ (np.asarray(world_xyz, float) - camera.position)
+        box = self.page.locator("canvas").first.bounding_box()
+        focal = (box["height"] / 2) / np.tan(camera.fov / 2)
+        return (box["x"] + box["width"] / 2 + focal * local[0] / local[2],
+                box["y"] + box["height"] / 2 + focal * local[1] / local[2])
+
+    def drag(self, start_xy, end_xy, steps=10):
+        mouse = self.page.mouse
+        mouse.move(*start_xy)
+        mouse.down()
+        for k in range(1, steps + 1):
+            mouse.move(start_xy[0] + (end_xy[0] - start_xy[0]) * k / steps,
+                       start_xy[1] + (end_xy[1] - start_xy[1]) * k / steps)
+            time.sleep(0.03)
+        mouse.up()
+
     def shortcut(self, keys):
         """Press a key chord with no text field focused (a field would take Ctrl+Z for itself)."""
         self.page.evaluate("document.activeElement && document.activeElement.blur()")

@@ -1,6 +1,7 @@
 """The editor in headless Chromium, driven through the page like a therapist would."""
 
-import numpy as np
+import copy
+
 import pytest
 
 import tasks
@@ -9,8 +10,9 @@ pytestmark = pytest.mark.browser
 
 
 def _wall(server):
+    """A copy of the first wall in the server's document (a copy: the document changes under us)."""
     objects = [o for o in server.session.task.objects if o["asset"] == "wall_panel"]
-    return objects[0] if objects else None
+    return copy.deepcopy(objects[0]) if objects else None
 
 
 def test_build_painting_task_from_empty_scene(editor_server, open_page, until):
@@ -67,6 +69,9 @@ def test_build_painting_task_from_empty_scene(editor_server, open_page, until):
     page.expect_text("unsaved changes")
     page.click(f"Undo move {wall['id']}")
     until(lambda: _wall(server)["pose"]["pos"][0] == pytest.approx(wall["pose"]["pos"][0]), message="undo of the move")
+    assert wall["pose"]["pos"][0] != pytest.approx(0.9)
+    until(lambda: float(page.field("x [m]").input_value()) == pytest.approx(wall["pose"]["pos"][0]),
+          message="page shows the old position")
 
 
 def test_out_of_range_parameter_refused_with_rule(editor_server, open_page, until):
@@ -141,3 +146,25 @@ def test_remote_binding_requires_token(editor_server, open_page, until, chromium
     page = open_page(server, url=local + f"?token={server.token}")
     page.click("Add Table")
     until(lambda: server.session.task.objects, message="edit through the gate")
+
+
+def test_gizmo_drag_moves_and_snaps(editor_server, open_page, until):
+    """Direct manipulation in the 3-D view: drag the gizmo's x arrow; the drop is snapped to the grid."""
+    import numpy as np
+
+    server = editor_server()
+    page = open_page(server)
+    page.click("Add Wall panel")
+    wall = until(lambda: _wall(server), message="wall added")
+    until(lambda: server.app.gizmo.visible, message="gizmo on the selection")
+    until(lambda: server.viser.get_clients(), message="camera reported")
+    start = np.array(wall["pose"]["pos"], float)
+    x_axis = np.array([-1.0, 0.0, 0.0])  # the wall faces the robot: its x points back at it
+    grip = start + 0.5 * server.app.gizmo.scale * x_axis  # middle of the x arrow
+    page.drag(page.screen_point(grip), page.screen_point(grip + 0.33 * x_axis))
+    moved = until(lambda: _wall(server)["pose"]["pos"] if _wall(server)["pose"]["pos"] != wall["pose"]["pos"]
+                  else None, message="wall dragged")
+    assert moved[0] == pytest.approx(start[0] - 0.35, abs=0.051)  # ~0.33 m along the arrow
+    assert moved[0] / 0.05 == pytest.approx(round(moved[0] / 0.05), abs=1e-6)  # on the 5 cm grid
+    assert moved[1] == pytest.approx(0.0) and moved[2] == pytest.approx(0.0)  # still on the floor
+    assert server.session.editor.undo_label() == f"move {wall['id']}"
