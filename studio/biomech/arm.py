@@ -278,19 +278,21 @@ def _permutation_inference(voxels, members, disp, is_robot, blocks, convention, 
     measured = [(v, idx) for v, idx in zip(voxels, members) if v.measurable]
     if not measured:
         return
-    prepared = {w: [PreparedSample(disp[w][idx], convention) for _, idx in measured]
-                for w in DISPLACEMENTS}
+    # Every voxel sees the same relabellings of the exchangeable blocks (needed for the
+    # max-statistic FWER); the rows of `chosen` are drawn first, then each cluster is scored
+    # for all of them at once.
     n_blocks = blocks.max() + 1
-    robot_blocks = np.unique(blocks[is_robot])
+    n_robot_blocks = len(np.unique(blocks[is_robot]))
     rng = np.random.default_rng(seed)
+    chosen = np.zeros((permutations, n_blocks), dtype=bool)
+    for b in range(permutations):
+        chosen[b, rng.permutation(n_blocks)[:n_robot_blocks]] = True
     null = {w: np.full((permutations, len(measured)), np.nan) for w in DISPLACEMENTS}
-    for b in tqdm(range(permutations), desc="voxel permutations", disable=not progress):
-        chosen = np.zeros(n_blocks, dtype=bool)
-        chosen[rng.permutation(n_blocks)[: len(robot_blocks)]] = True
-        relabelled = chosen[blocks]
+    for m, (_, idx) in enumerate(tqdm(measured, desc="voxel permutations", unit="voxel",
+                                      disable=not progress)):
+        relabelled = chosen[:, blocks[idx]]
         for w in DISPLACEMENTS:
-            for m, ((_, idx), prep) in enumerate(zip(measured, prepared[w])):
-                null[w][b, m] = prep.zn(relabelled[idx])
+            null[w][:, m] = PreparedSample(disp[w][idx], convention).zn_many(relabelled)
     for w in DISPLACEMENTS:
         observed = np.array([v.results[w]["Zn"] for v, _ in measured])
         z = null[w]

@@ -293,9 +293,10 @@ def _permutation_maxima(counter, n_all, labels, convention, progress) -> np.ndar
 
 
 class PreparedSample:
-    """A pooled sample whose geometry is counted once; `zn(is_one)` scores any relabelling.
+    """A pooled sample whose geometry is counted once; `zn_many(labels)` scores relabellings.
 
-    Used where the same points are relabelled many times (voxel-wise joint permutations).
+    Used where the same points are relabelled many times (voxel-wise joint permutations): all
+    relabellings of one cluster go through the bitset kernel in one call.
     """
 
     def __init__(self, pooled: np.ndarray, convention: str = "r", method: str = "auto"):
@@ -305,13 +306,20 @@ class PreparedSample:
         self.counter = OrthantCounter(as_sample(pooled, "pooled"), method)
         self.n_all = self.counter.counts(np.ones(len(pooled), dtype=np.int64))
 
+    def zn_many(self, labels: np.ndarray) -> np.ndarray:
+        """Zn for each row of `labels` (B, N) booleans (True: sample 1); NaN where a sample
+        is too small for the convention."""
+        labels = np.atleast_2d(np.asarray(labels, dtype=bool))
+        maxima = _permutation_maxima(self.counter, self.n_all, labels, self.convention, False)
+        n = labels.shape[1]
+        n1 = maxima[:, 0].astype(float)
+        n2 = n - n1
+        a1, b1, a2, b2 = _coefficients(n1, n2, self.convention)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = 0.5 * (maxima[:, 1] / (a1 * b1) + maxima[:, 2] / (a2 * b2))
+            zn = np.sqrt(n1 * n2 / n) * d
+        zn[np.minimum(n1, n2) < (2 if self.convention == "thesis" else 1)] = np.nan
+        return zn
+
     def zn(self, is_one: np.ndarray) -> float:
-        is_one = np.asarray(is_one, dtype=bool)
-        n1 = int(is_one.sum())
-        n2 = len(is_one) - n1
-        if min(n1, n2) < (2 if self.convention == "thesis" else 1):
-            return math.nan
-        n_one = self.counter.counts(is_one.astype(np.int64))
-        k1, k2 = _orthant.max_scaled_differences(self.n_all, n_one, is_one,
-                                                 *_coefficients(n1, n2, self.convention))
-        return math.sqrt(float(_zn_squared(k1, k2, n1, n2, self.convention)))
+        return float(self.zn_many(np.asarray(is_one, dtype=bool)[None])[0])

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from studio.biomech import arm
+from studio.biomech import arm, fasano_franceschini
 from studio.biomech.arm import ArmRecording
 from biomech_synthetic import arm_recording
 
@@ -97,3 +97,39 @@ def test_bad_recordings_are_rejected():
         arm.voxel_analysis(rec, rec, voxel=0)
     with pytest.raises(ValueError, match="correction"):
         arm.voxel_analysis(rec, rec, correction="bonferroni")
+
+
+@pytest.mark.parametrize("permute_by", ["trial", "frame"])
+def test_voxel_permutation_p_values_equal_a_direct_replay(recordings, permute_by):
+    """Replay the seeded block relabellings and score each voxel with the public test itself:
+    per-voxel p-values and the max-statistic FWER must match exactly."""
+    real, same = recordings[0].take(slice(0, 1200)), recordings[1].take(slice(0, 1200))
+    B, seed = 12, 5
+    va = arm.voxel_analysis(real, same, voxel=0.05, permutations=B, seed=seed,
+                            permute_by=permute_by, correction="fwer")
+    measured = va.measurable
+    assert len(measured) >= 3
+    hand = np.vstack([same.hand, real.hand])
+    is_robot = np.arange(len(hand)) < len(same)
+    blocks = arm._blocks(same, real, permute_by)
+    rng = np.random.default_rng(seed)
+    n_blocks, n_robot_blocks = blocks.max() + 1, len(np.unique(blocks[is_robot]))
+    chosen = [np.isin(np.arange(n_blocks), rng.permutation(n_blocks)[:n_robot_blocks])
+              for _ in range(B)]
+    lo, shape = arm.voxel_grid(hand, 0.05)
+    ijk = np.clip(np.round((hand - lo) / 0.05).astype(int), 0, shape - 1)
+    for w in arm.DISPLACEMENTS:
+        disp = np.vstack([same.displacement(w), real.displacement(w)])
+        null = np.full((B, len(measured)), np.nan)
+        for m, v in enumerate(measured):
+            idx = np.flatnonzero(np.all(ijk == v.index, axis=1))
+            for b in range(B):
+                lab = chosen[b][blocks[idx]]
+                if 2 <= lab.sum() <= len(idx) - 2:
+                    null[b, m] = fasano_franceschini(disp[idx][lab], disp[idx][~lab],
+                                                     convention="thesis").Zn
+        observed = np.array([v.results[w]["Zn"] for v in measured])
+        p = (1 + np.sum(null >= observed - 1e-12, axis=0)) / (1 + B)
+        fwer = (1 + np.sum(np.nanmax(null, axis=1)[:, None] >= observed - 1e-12, axis=0)) / (1 + B)
+        assert [v.results[w]["p_value"] for v in measured] == pytest.approx(p, abs=1e-15)
+        assert [v.results[w]["p_adjusted"] for v in measured] == pytest.approx(fwer, abs=1e-15)
