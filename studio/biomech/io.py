@@ -44,11 +44,7 @@ def read_csv_table(path, *, numeric: list[str] | None = None) -> dict[str, np.nd
     """Columns of a CSV file with a header row. Columns in `numeric` (default: all but
     `trial`, `participant`, `condition`) are parsed as finite floats."""
     path = Path(path)
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
-    rows = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
-    if not rows:
-        raise BiomechInputError(f"{path}: empty file")
+    rows = _read_rows(path)
     header = [h.strip() for h in rows[0][1]]
     if len(set(header)) != len(header) or any(not h for h in header):
         raise BiomechInputError(f"{path}: row {rows[0][0]}: header needs unique, non-empty names")
@@ -81,27 +77,59 @@ def _looks_numeric(cells) -> bool:
         return False
 
 
-def read_points_csv(path) -> np.ndarray:
-    """An (n, d) sample from a CSV file: every column numeric; a header row is optional."""
-    path = Path(path)
-    with path.open(newline="", encoding="utf-8") as f:
-        rows = [(i + 1, r) for i, r in enumerate(csv.reader(f)) if any(c.strip() for c in r)]
+def _read_rows(path: Path) -> list[tuple[int, list[str]]]:
+    """Non-blank CSV rows with their 1-based line numbers; text that is not UTF-8 is refused."""
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            rows = [(i + 1, r) for i, r in enumerate(csv.reader(f)) if any(c.strip() for c in r)]
+    except UnicodeDecodeError as exc:
+        raise BiomechInputError(f"{path}: not a UTF-8 text CSV file (byte {exc.start})") from None
+    except csv.Error as exc:
+        raise BiomechInputError(f"{path}: not a CSV file ({exc})") from None
     if not rows:
         raise BiomechInputError(f"{path}: empty file")
+    return rows
+
+
+def read_points_csv(path) -> np.ndarray:
+    """An (n, d) sample from a CSV file: every column numeric; a header row is optional."""
+    return read_labelled_points_csv(path, None)[0]
+
+
+def read_labelled_points_csv(path, label_column: str | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """An (n, d) sample and, with `label_column`, the per-row labels of that column (e.g. the
+    trial or participant, for block permutation). Labels need a header row; every other
+    column must be numeric."""
+    path = Path(path)
+    rows = _read_rows(path)
     names = None
     if not _looks_numeric([c.strip() for c in rows[0][1]]):
         names = [c.strip() for c in rows[0][1]]
         rows = rows[1:]
+    if label_column is not None and (names is None or label_column not in names):
+        have = ", ".join(names) if names else "no header row"
+        raise BiomechInputError(f"{path}: missing column {label_column!r} ({have})")
     if not rows:
         raise BiomechInputError(f"{path}: no data rows")
     width = len(names) if names else len(rows[0][1])
-    out = np.empty((len(rows), width))
+    label_at = names.index(label_column) if label_column is not None else -1
+    if width - (label_at >= 0) == 0:
+        raise BiomechInputError(f"{path}: no numeric columns besides {label_column!r}")
+    out = np.empty((len(rows), width - (label_at >= 0)))
+    labels = []
     for k, (line, r) in enumerate(rows):
         if len(r) != width:
             raise BiomechInputError(f"{path}: row {line}: has {len(r)} columns, expected {width}")
-        for c, cell in enumerate(r):
-            out[k, c] = _number(cell.strip(), path, line, names[c] if names else str(c + 1))
-    return out
+        cells = [c.strip() for c in r]
+        if label_at >= 0:
+            if not cells[label_at]:
+                raise BiomechInputError(f"{path}: row {line}, column {label_column!r}: "
+                                        f"empty block label")
+            labels.append(cells.pop(label_at))
+        columns = [n for n in names if n != label_column] if names else None
+        for c, cell in enumerate(cells):
+            out[k, c] = _number(cell, path, line, columns[c] if columns else str(c + 1))
+    return out, (np.array(labels, dtype=object) if label_at >= 0 else None)
 
 
 def read_arm_csv(path, unit: str = "m"):

@@ -11,6 +11,10 @@ from __future__ import annotations
 import base64
 import html
 import io
+import os
+import shutil
+import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -139,3 +143,24 @@ def write_report(directory, title: str, sections: list[tuple[str, list]]) -> Pat
     path = directory / "report.html"
     path.write_text(html_report(title, sections), encoding="utf-8")
     return path
+
+
+@contextmanager
+def staged_directory(target):
+    """Yield a fresh staging folder next to `target`; on success move its files into `target`.
+
+    A run that fails half-way leaves an existing report directory exactly as it was (the
+    staging folder is removed); files in `target` that the run does not write are kept.
+    """
+    target = Path(target)
+    if target.exists() and not target.is_dir():
+        raise ValueError(f"{target}: exists and is not a directory")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
+    try:
+        yield staging
+        target.mkdir(exist_ok=True)
+        for item in staging.iterdir():
+            os.replace(item, target / item.name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)

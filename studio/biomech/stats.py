@@ -3,7 +3,10 @@
 Thin, consistent wrappers over scipy (Kolmogorov-Smirnov, Cramer-von Mises, Student and Welch
 t), a multivariate energy-distance test with a seeded permutation p-value, per-index tests on
 time-normalised curves (thesis Fig. 4.5), and SPM1D two-sample t / Hotelling T^2 with
-max-statistic permutation inference (the `spm1d` package computes the statistic curves).
+random-field-theory inference (the `spm1d` package) or max-statistic permutation inference.
+spm1d's own non-parametric Hotelling T^2 fails under numpy 2 (np.percentile's removed
+`interpolation` argument), so the permutation loop is ours: the statistic curves use spm1d's
+formulas batched over relabellings (`two_sample_curves`; tests check them against spm1d).
 """
 
 from __future__ import annotations
@@ -140,11 +143,58 @@ def _spm_curve(kind: str, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.asarray(spm1d.stats.hotellings2(a, b).z, dtype=float)
 
 
+def two_sample_curves(pooled: np.ndarray, in_a: np.ndarray) -> np.ndarray:
+    """SPM{t} (pooled (J, Q)) or SPM{T^2} (pooled (J, Q, I)) for each relabelling.
+
+    in_a: (P, J) booleans, True where curve j belongs to sample A. Returns (P, Q). The same
+    formulas as spm1d.stats.ttest2 / hotellings2 (pooled variance / covariance), batched over
+    relabellings; the pooled mean is removed first so sums of squares keep their precision.
+    """
+    x = pooled - pooled.mean(axis=0)
+    wa = in_a.astype(float)
+    wb = 1.0 - wa
+    na, nb = wa.sum(axis=1), wb.sum(axis=1)
+    dof = na + nb - 2
+    if x.ndim == 2:
+        ma, mb = wa @ x / na[:, None], wb @ x / nb[:, None]
+        sq = (wa + wb) @ x ** 2 - na[:, None] * ma ** 2 - nb[:, None] * mb ** 2
+        with np.errstate(all="ignore"):
+            return (ma - mb) / np.sqrt(sq / dof[:, None] * (1 / na + 1 / nb)[:, None])
+    ma = np.einsum("pj,jqi->pqi", wa, x) / na[:, None, None]
+    mb = np.einsum("pj,jqi->pqi", wb, x) / nb[:, None, None]
+    scatter = np.einsum("jqi,jqk->qik", x, x)[None] \
+        - na[:, None, None, None] * ma[..., :, None] * ma[..., None, :] \
+        - nb[:, None, None, None] * mb[..., :, None] * mb[..., None, :]
+    cov = scatter / dof[:, None, None, None]
+    d = ma - mb
+    with np.errstate(all="ignore"):
+        solved = np.linalg.solve(cov, d[..., None])[..., 0]
+    return (na * nb / (na + nb))[:, None] * np.einsum("pqi,pqi->pq", d, solved)
+
+
+def permutation_maxima(a: np.ndarray, b: np.ndarray, permutations: int,
+                       seed: int | None) -> np.ndarray:
+    """Max over the curve of |t| (or T^2) for `permutations` seeded relabellings of a and b:
+    relabelling k puts rng.permutation(J)[:len(a)] in sample A."""
+    pooled = np.concatenate([a, b])
+    rng = np.random.default_rng(seed)
+    in_a = np.zeros((permutations, len(pooled)), dtype=bool)
+    for k in range(permutations):
+        in_a[k, rng.permutation(len(pooled))[: len(a)]] = True
+    per_relabelling = np.prod(pooled.shape[1:]) * (pooled.shape[2] if pooled.ndim == 3 else 1)
+    chunk = max(1, int(2_000_000 // per_relabelling))  # bounds the (chunk, Q, I, I) scatter
+    maxima = np.empty(permutations)
+    for start in range(0, permutations, chunk):
+        z = two_sample_curves(pooled, in_a[start:start + chunk])
+        maxima[start:start + chunk] = np.nanmax(np.abs(z) if a.ndim == 2 else z, axis=1)
+    return maxima
+
+
 def spm_two_sample(curves_a, curves_b, *, alpha: float = 0.05, permutations: int = 0,
                    seed: int | None = None) -> SPMResult:
     """SPM1D two-sample test of curve sets: t for (J, Q) arrays, Hotelling T^2 for (J, Q, I).
 
-    permutations = 0: spm1d's random-field-theory inference (t only, two-tailed).
+    permutations = 0: spm1d's random-field-theory inference (two-tailed for t).
     permutations > 0: max-statistic permutation inference on |t| or T^2 (seeded, exact
     family-wise control over the curve).
     """
@@ -155,25 +205,21 @@ def spm_two_sample(curves_a, curves_b, *, alpha: float = 0.05, permutations: int
     kind = "t" if a.ndim == 2 else "T2"
     z = _spm_curve(kind, a, b)
     stat = np.abs(z) if kind == "t" else z
+    name = "SPM{t}" if kind == "t" else "SPM{T2}"
     if permutations == 0:
-        if kind != "t":
-            raise ValueError("permutations: Hotelling T^2 needs permutation inference (> 0)")
         import spm1d
 
-        ti = spm1d.stats.ttest2(a, b).inference(alpha, two_tailed=True)
+        with np.errstate(all="ignore"):
+            if kind == "t":
+                ti = spm1d.stats.ttest2(a, b).inference(alpha, two_tailed=True)
+            else:
+                ti = spm1d.stats.hotellings2(a, b).inference(alpha)
         h = (stat > ti.zstar).astype(int)
         p = min([c.P for c in ti.clusters], default=1.0)
-        return SPMResult("SPM{t}", z, float(ti.zstar), h, float(p), alpha, "random field theory")
-    pooled = np.concatenate([a, b])
-    rng = np.random.default_rng(seed)
-    maxima = np.empty(permutations)
-    for k in range(permutations):
-        perm = rng.permutation(len(pooled))
-        zp = _spm_curve(kind, pooled[perm[: len(a)]], pooled[perm[len(a):]])
-        maxima[k] = np.nanmax(np.abs(zp) if kind == "t" else zp)
+        return SPMResult(name, z, float(ti.zstar), h, float(p), alpha, "random field theory")
+    maxima = permutation_maxima(a, b, permutations, seed)
     critical = float(np.quantile(maxima, 1 - alpha))
     observed = float(np.nanmax(stat))
     p = (1 + np.sum(maxima >= observed)) / (1 + permutations)
-    name = "SPM{t}" if kind == "t" else "SPM{T2}"
     return SPMResult(name, z, critical, (stat > critical).astype(int), float(p), alpha,
                      f"max-statistic permutation ({permutations})")

@@ -1,6 +1,7 @@
 """`rehab-studio compare`: biomechanics comparisons (Fasano-Franceschini, arm posture, gait).
 
-  compare ff A.csv B.csv [--permutations B] [--seed S] [--convention r|thesis] [--json]
+  compare ff A.csv B.csv [--permutations B] [--seed S] [--convention r|thesis]
+             [--blocks-column COLUMN] [--json]
   compare arm --real REAL... --robot ROBOT... [--voxel 0.025] -o REPORT_DIR [--json]
   compare gait --a FILE... --b FILE... --toe MARKER --treadmill M1,M2,M3 -o REPORT_DIR [--json]
 """
@@ -33,6 +34,10 @@ def _register_ff(sub) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed for reproducible p-values")
     p.add_argument("--convention", choices=("r", "thesis"), default="r",
                    help="'r': the R package 2.2.x (integer statistic); 'thesis': Appendix E")
+    p.add_argument("--blocks-column", default=None, metavar="COLUMN",
+                   help="CSV column of block labels (e.g. trial or participant): permutations "
+                        "relabel whole blocks, since frames of one trial are not independent; "
+                        "labels are per file (trial 1 of A and trial 1 of B are two blocks)")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     add_json_flag(p)
     p.set_defaults(run=run_ff)
@@ -40,15 +45,26 @@ def _register_ff(sub) -> None:
 
 def run_ff(args) -> int:
     from studio.biomech import fasano_franceschini
-    from studio.biomech.io import read_points_csv, to_jsonable
+    from studio.biomech.io import read_labelled_points_csv, to_jsonable
     from studio.biomech.significance import thesis_table_lookup
 
-    a, b = read_points_csv(args.a), read_points_csv(args.b)
+    if args.blocks_column is not None and args.permutations <= 0:
+        raise ValueError("--blocks-column: block permutation needs --permutations > 0")
+    a, blocks_a = read_labelled_points_csv(args.a, args.blocks_column)
+    b, blocks_b = read_labelled_points_csv(args.b, args.blocks_column)
     if a.shape[1] != b.shape[1]:
         raise ValueError(f"{args.b}: has {b.shape[1]} columns, {args.a} has {a.shape[1]}")
+    for path, sample in ((args.a, a), (args.b, b)):
+        if args.convention == "thesis" and len(sample) < 2:
+            raise ValueError(f"{path}: the thesis convention needs at least 2 rows, got 1")
+    blocks = None if args.blocks_column is None else (blocks_a, blocks_b)
     r = fasano_franceschini(a, b, permutations=args.permutations, seed=args.seed,
-                            convention=args.convention, progress=args.progress)
+                            convention=args.convention, blocks=blocks, progress=args.progress)
     out = r.to_dict()
+    if blocks is not None:
+        out["blocks_column"] = args.blocks_column
+        out["n_blocks_a"] = len(set(blocks_a.tolist()))
+        out["n_blocks_b"] = len(set(blocks_b.tolist()))
     if a.shape[1] == 3:
         look = thesis_table_lookup(r.n, r.Zn, r.correlation)
         out["table_significance_percent"] = look.percent if look.percent == look.percent else None
@@ -62,7 +78,9 @@ def _ff_text(d: dict) -> str:
     lines = [f"Fasano-Franceschini ({d['convention']}): statistic {d['statistic']}, "
              f"D {d['D']:.6g}, Zn {d['Zn']:.6g}, n1 {d['n1']}, n2 {d['n2']}"]
     if d.get("p_value") is not None:
-        lines.append(f"p = {d['p_value']:.4g} ({d['permutations']} permutations)")
+        blocks = (f" of whole blocks by {d['blocks_column']!r} ({d['n_blocks_a']} + "
+                  f"{d['n_blocks_b']} blocks)" if d.get("blocks_column") else "")
+        lines.append(f"p = {d['p_value']:.4g} ({d['permutations']} permutations{blocks})")
     if "table_significance_percent" in d:
         sl = d["table_significance_percent"]
         flag = " (flagged: " + "; ".join(d["table_notes"]) + ")" if d["table_flagged"] else ""

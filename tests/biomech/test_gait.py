@@ -78,3 +78,78 @@ def test_spm_detects_a_difference_in_part_of_the_cycle():
     b3 = np.stack([b, b + 0.001 * rng.standard_normal(b.shape)], axis=2)
     t2 = stats.spm_two_sample(a3, b3, permutations=100, seed=0)
     assert t2.name == "SPM{T2}" and t2.h[30] == 1
+
+
+def _smooth_curves(rng, n, q=101, components=None):
+    from scipy.ndimage import gaussian_filter1d
+
+    shape = (n, q) if components is None else (n, q, components)
+    return gaussian_filter1d(rng.standard_normal(shape), 8, axis=1)
+
+
+def test_batched_statistic_curves_equal_spm1d():
+    import spm1d
+
+    rng = np.random.default_rng(5)
+    pooled2 = 0.1 + 0.01 * _smooth_curves(rng, 13)
+    pooled3 = np.stack([pooled2, 0.5 * pooled2 + 0.01 * _smooth_curves(rng, 13)], axis=2)
+    in_a = np.array([rng.permutation(13) < 6 for _ in range(4)])
+    t = stats.two_sample_curves(pooled2, in_a)
+    t2 = stats.two_sample_curves(pooled3, in_a)
+    for k, lab in enumerate(in_a):
+        np.testing.assert_allclose(t[k], spm1d.stats.ttest2(pooled2[lab], pooled2[~lab]).z,
+                                   rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(t2[k], spm1d.stats.hotellings2(pooled3[lab], pooled3[~lab]).z,
+                                   rtol=1e-8)
+
+
+@pytest.mark.parametrize("components", [None, 2])
+def test_spm_permutation_maxima_equal_a_spm1d_replay(components):
+    """Independent brute force: the same seeded relabellings, each scored by spm1d itself."""
+    import spm1d
+
+    rng = np.random.default_rng(6)
+    a, b = _smooth_curves(rng, 6, 40, components), _smooth_curves(rng, 7, 40, components)
+    ours = stats.permutation_maxima(a, b, 30, seed=3)
+    gen = np.random.default_rng(3)
+    pooled = np.concatenate([a, b])
+    ref = []
+    for _ in range(30):
+        perm = gen.permutation(13)
+        x, y = pooled[perm[:6]], pooled[perm[6:]]
+        z = spm1d.stats.ttest2(x, y).z if components is None else spm1d.stats.hotellings2(x, y).z
+        ref.append(np.max(np.abs(z)) if components is None else np.max(z))
+    np.testing.assert_allclose(ours, ref, rtol=1e-8)
+
+
+def test_spm_permutation_p_value_equals_exhaustive_enumeration():
+    """5 + 5 curves have 252 relabellings: the exact p-value, within Monte-Carlo error."""
+    import itertools
+
+    rng = np.random.default_rng(7)
+    a, b = _smooth_curves(rng, 5, 50) + 0.4, _smooth_curves(rng, 5, 50)
+    pooled = np.concatenate([a, b])
+    in_a = np.array([np.isin(np.arange(10), c) for c in itertools.combinations(range(10), 5)])
+    maxima = np.max(np.abs(stats.two_sample_curves(pooled, in_a)), axis=1)
+    observed = np.max(np.abs(stats.two_sample_curves(pooled, in_a[:1])))  # (0..4) is a
+    exact = np.mean(maxima >= observed - 1e-12)
+    res = stats.spm_two_sample(a, b, permutations=3000, seed=1)
+    se = np.sqrt(exact * (1 - exact) / 3000)
+    assert abs(res.p_value - exact) < 4.5 * se + 1 / 3001
+
+
+@pytest.mark.parametrize("components", [None, 2])
+def test_spm_permutation_threshold_agrees_with_spm1d_parametric(components):
+    """On smooth Gaussian curves random field theory is accurate: the permutation critical
+    value must be close to spm1d's parametric one (and to spm1d's own non-parametric t)."""
+    import spm1d
+
+    rng = np.random.default_rng(8)
+    a, b = _smooth_curves(rng, 15, components=components), _smooth_curves(rng, 15, components=components)
+    perm = stats.spm_two_sample(a, b, permutations=2000, seed=0)
+    rft = stats.spm_two_sample(a, b)
+    assert rft.inference == "random field theory" and perm.inference.startswith("max-statistic")
+    assert perm.critical == pytest.approx(rft.critical, rel=0.1)
+    if components is None:
+        np_t = spm1d.stats.nonparam.ttest2(a, b).inference(0.05, two_tailed=True, iterations=2000)
+        assert perm.critical == pytest.approx(np_t.zstar, rel=0.05)
