@@ -23,8 +23,9 @@ Files (`read_demonstration`, `write_demonstration`), units converted to SI on re
   signal `NAME`. Example: `time (s),patient.position[0] (mm),patient.position[1] (mm),force (N)`.
 - NPZ (loaded with allow_pickle=False): an array `time` (N,), one array per signal (N,) or (N, w),
   and optionally a string scalar `unit:NAME` per signal.
-Known units (mm, cm, ms, mm/s, mm/s^2, N/mm, N*s/mm, kN, deg, deg/s) are converted to SI; other
-unit strings are kept as given.
+Known units (mm, cm, ms, mm/s, mm/s^2, N/mm, N*s/mm, kN, deg, deg/s) are converted to SI. SI units
+(m, s, kg, N, rad, Hz and products/quotients/powers of them such as N/m, N*s/m, m/s^2) and an empty
+unit (dimensionless) are kept; any other unit is rejected, so a model never mixes unknown scales.
 """
 
 from __future__ import annotations
@@ -49,13 +50,28 @@ UNIT_TO_SI = {
     "kN": (1e3, "N"), "deg": (math.pi / 180, "rad"), "deg/s": (math.pi / 180, "rad/s"),
 }
 DEFAULT_CUTOFF_HZ = 10.0  # human arm movement lies well below this; tremor and sensor noise above
+SI_UNIT_TOKENS = frozenset({"m", "s", "kg", "N", "rad", "Hz", "J", "W", "Pa", "A", "V", "1"})
+_UNIT_TOKEN = re.compile(r"^(?P<token>[A-Za-z1]+)(\^-?\d+)?$")
 _COLUMN = re.compile(r"^(?P<name>[^\[\]]+?)(\[(?P<index>\d+)\])?$")
 
 
+def is_si_unit(unit: str) -> bool:
+    """True for "" (dimensionless) and SI units built from SI_UNIT_TOKENS with *, / and ^n."""
+    if unit == "":
+        return True
+    return all((m := _UNIT_TOKEN.match(token)) and m["token"] in SI_UNIT_TOKENS
+               for token in re.split(r"[*/]", unit))
+
+
 def to_si(values: np.ndarray, unit: str) -> tuple[np.ndarray, str]:
-    """Convert values given in `unit` to SI; unknown units pass through unchanged."""
-    factor, si_unit = UNIT_TO_SI.get(unit, (1.0, unit))
-    return values * factor, si_unit
+    """Convert values given in `unit` to SI; raises LfdInputError for a unit it does not know."""
+    if unit in UNIT_TO_SI:
+        factor, si_unit = UNIT_TO_SI[unit]
+        return values * factor, si_unit
+    if not is_si_unit(unit):
+        raise LfdInputError(f"unit {unit!r}: not known; use SI (m, s, kg, N, rad, or compounds such as N/m, "
+                            f"m/s^2) or one of {', '.join(UNIT_TO_SI)}")
+    return values, unit
 
 
 def derivative_unit(unit: str) -> str:
@@ -261,9 +277,13 @@ class SignalMapping:
         """The (N, D) matrix of one demonstration whose signals share a clock (e.g. resampled)."""
         blocks, clock = [], None
         for column in self.columns:
-            time, values, _ = demonstration.resolve(column)
+            time, values, unit = demonstration.resolve(column)
             if values.shape[1] != 1:
                 raise LfdInputError(f"signal {column!r}: a mapping column must be scalar")
+            if unit != self.unit_of(column):
+                where = f"{demonstration.source}: " if demonstration.source else ""
+                raise LfdInputError(f"{where}signal {column!r}: unit {unit!r} differs from the other "
+                                    f"demonstrations' {self.unit_of(column)!r}")
             if clock is None:
                 clock = time
             elif time.shape != clock.shape or not np.allclose(time, clock):
@@ -308,12 +328,14 @@ def simultaneous(demonstrations: Sequence[Demonstration], inputs: Sequence[str],
 class PerformanceDifferential:
     """Consecutive demonstrations (thesis ch. 5): positions X and forces F, assisted and not.
 
-    goal is the mean of the assisted demonstrations' final positions (appendix D.2, xEndAve).
+    goal is the mean of the assisted demonstrations' final positions (appendix D.2, xEndAve);
+    mapping names the position columns (inputs) and force columns (outputs) with their units.
     """
 
     goal: np.ndarray
     assisted: tuple[np.ndarray, np.ndarray]
     unassisted: tuple[np.ndarray, np.ndarray]
+    mapping: SignalMapping | None = None
 
     @property
     def positions(self) -> np.ndarray:
@@ -323,27 +345,28 @@ class PerformanceDifferential:
 
 def consecutive(assisted: Sequence[Demonstration], unassisted: Sequence[Demonstration], *,
                 position: str, force: str, n_samples: int = 100) -> PerformanceDifferential:
-    """Assisted (therapist + patient) and unassisted (patient alone) demonstrations -> differential."""
+    """Assisted (therapist + patient) and unassisted (patient alone) demonstrations -> differential.
+
+    position and force are signal specs of equal width (e.g. `robot.position` and `sensor.force`,
+    or `robot.position[1]` and `sensor.force[1]` for one axis); every demonstration is resampled to
+    n_samples and must give both in the units of the first assisted one."""
     if not assisted or not unassisted:
         raise LfdInputError("consecutive: needs at least one assisted and one unassisted demonstration")
+    mapping = SignalMapping.from_specs(assisted[0], [position], [force])
+    width = len(mapping.inputs)
+    if len(mapping.outputs) != width:
+        raise LfdInputError(f"{assisted[0].source or 'assisted[0]'}: {position!r} ({width} columns) and "
+                            f"{force!r} ({len(mapping.outputs)} columns) must have the same width")
 
     def positions_forces(demos):
-        xs, fs, ends = [], [], []
-        for demo in demos:
-            demo = demo.resample(n_samples)
-            x, f = demo.resolve(position)[1], demo.resolve(force)[1]
-            if x.shape[1] != f.shape[1]:
-                raise LfdInputError(f"{demo.source or 'demonstration'}: {position!r} and {force!r} must have the same width")
-            xs.append(x)
-            fs.append(f)
-            ends.append(x[-1])
-        return np.vstack(xs), np.vstack(fs), np.mean(ends, axis=0)
+        blocks = [stack([demo], mapping, n_samples) for demo in demos]
+        data = np.vstack(blocks)
+        ends = [block[-1, :width] for block in blocks]
+        return data[:, :width], data[:, width:], np.mean(ends, axis=0)
 
     xa, fa, goal = positions_forces(assisted)
     xn, fn, _ = positions_forces(unassisted)
-    if xa.shape[1] != xn.shape[1]:
-        raise LfdInputError("consecutive: assisted and unassisted positions must have the same width")
-    return PerformanceDifferential(goal, (xa, fa), (xn, fn))
+    return PerformanceDifferential(goal, (xa, fa), (xn, fn), mapping)
 
 
 # --- files -------------------------------------------------------------------------------------
@@ -362,8 +385,13 @@ def read_demonstration(path: str | Path, label: str = "") -> Demonstration:
 
 
 def _read_csv(path: Path, label: str) -> Demonstration:
-    with open(path, newline="", encoding="utf-8") as handle:
-        rows = list(csv.reader(handle))
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as handle:  # -sig: spreadsheets write a BOM
+            rows = list(csv.reader(handle))
+    except UnicodeDecodeError:
+        raise LfdInputError(f"{path}: not a UTF-8 text CSV file") from None
+    except csv.Error as exc:
+        raise LfdInputError(f"{path}: not a readable CSV file ({exc})") from None
     rows = [r for r in rows if r and any(cell.strip() for cell in r)]
     if not rows:
         raise LfdInputError(f"{path}: empty file (needs a header row with a 'time' column)")
@@ -394,13 +422,14 @@ def _from_columns(path: Path, header: list[tuple[str, str]], data: np.ndarray, l
     if data.shape[0] < 2:
         raise LfdInputError(f"{path}: needs at least 2 samples, got {data.shape[0]}")
     if not np.all(np.isfinite(data)):
-        bad = int(np.argwhere(~np.isfinite(data))[0][0])
-        raise LfdInputError(f"{path}: sample {bad + 1}: values must be finite")
+        row, column = (int(i) for i in np.argwhere(~np.isfinite(data))[0])
+        raise LfdInputError(f"{path}: sample {row + 1}, column {header[column][0]!r}: must be finite, "
+                            f"got {data[row, column]}")
     groups: dict[str, list[tuple[int, int, str]]] = {}
     time = None
     for j, (column, unit) in enumerate(header):
         if column == "time":
-            time, time_unit = to_si(data[:, j], unit or "s")
+            time, time_unit = _convert(path, column, data[:, j], unit or "s")
             if time_unit != "s":
                 raise LfdInputError(f"{path}: column 'time': unit must be s or ms, got {unit!r}")
             continue
@@ -419,9 +448,16 @@ def _from_columns(path: Path, header: list[tuple[str, str]], data: np.ndarray, l
             raise LfdInputError(f"{path}: signal {name!r}: columns must be {name} or {name}[0]..{name}[n-1], got indices {indices}")
         if len({p[2] for p in parts}) != 1:
             raise LfdInputError(f"{path}: signal {name!r}: all its columns must share one unit")
-        values, unit = to_si(data[:, [p[1] for p in parts]], parts[0][2])
+        values, unit = _convert(path, name, data[:, [p[1] for p in parts]], parts[0][2])
         signals[name] = Signal(time, values, unit)
     return Demonstration(signals, label=label, source=str(path))
+
+
+def _convert(path: Path, column: str, values: np.ndarray, unit: str) -> tuple[np.ndarray, str]:
+    try:
+        return to_si(values, unit)
+    except LfdInputError as exc:
+        raise LfdInputError(f"{path}: column {column!r}: {exc}") from None
 
 
 def _read_npz(path: Path, label: str) -> Demonstration:
@@ -446,14 +482,16 @@ def _read_npz(path: Path, label: str) -> Demonstration:
     time = arrays.pop("time")
     if time.ndim != 1 or time.dtype.kind not in "fiu":
         raise LfdInputError(f"{path}: time: must be a 1-D numeric array")
-    time = to_si(time.astype(np.float64), units.pop("time", "s"))[0]
+    time, time_unit = _convert(path, "time", time.astype(np.float64), units.pop("time", "s"))
+    if time_unit != "s":
+        raise LfdInputError(f"{path}: time: unit must be s or ms, got {time_unit!r}")
     if not arrays:
         raise LfdInputError(f"{path}: needs at least one signal array besides 'time'")
     signals = {}
     for name, values in arrays.items():
         if values.dtype.kind not in "fiu":
             raise LfdInputError(f"{path}: {name}: must be numeric")
-        values, unit = to_si(values.astype(np.float64), units.get(name, ""))
+        values, unit = _convert(path, name, values.astype(np.float64), units.get(name, ""))
         try:
             signals[name] = Signal(time, values, unit)
         except LfdInputError as exc:

@@ -2,7 +2,8 @@
 choosing K by BIC/AIC.
 
 EM follows the thesis's toolbox (appendix D.1): k-means initialisation, a regularisation term added
-to every covariance's diagonal (default 1e-4, in the squared units of the data), and stopping when
+to every covariance's diagonal (default 1e-4, in the squared units of the data: the thesis's mm^2,
+but m^2 here, i.e. a 1 cm floor on position SDs; see `fit_gmm`), and stopping when
 the average log-likelihood gains less than `tol` (default 1e-4) after at least `min_iter` (5) and
 at most `max_iter` (100) iterations. The E-step works in the log domain.
 """
@@ -180,7 +181,7 @@ def kmeans_init(X: np.ndarray, k: int, reg: float, seed: int) -> tuple[np.ndarra
     return priors / priors.sum(), centers, covariances
 
 
-def _check_fit_arguments(X, n_components, reg, tol, min_iter, max_iter) -> np.ndarray:
+def _check_fit_arguments(X, n_components, reg, tol, min_iter, max_iter, seed) -> np.ndarray:
     X = as_data_matrix(X)
     if isinstance(n_components, bool) or not isinstance(n_components, (int, np.integer)) or n_components < 1:
         raise LfdInputError(f"n_components: must be an integer >= 1, got {n_components!r}")
@@ -190,6 +191,8 @@ def _check_fit_arguments(X, n_components, reg, tol, min_iter, max_iter) -> np.nd
         raise LfdInputError(f"reg: must be a positive finite number, got {reg!r}")
     if not (tol >= 0):
         raise LfdInputError(f"tol: must be >= 0, got {tol!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise LfdInputError(f"seed: must be an integer >= 0, got {seed!r}")
     if not (1 <= min_iter <= max_iter):
         raise LfdInputError(f"min_iter, max_iter: need 1 <= min_iter <= max_iter, got {min_iter}, {max_iter}")
     return X
@@ -208,11 +211,16 @@ def fit_gmm(X, n_components: int, *, reg: float = 1e-4, tol: float = 1e-4, min_i
             max_iter: int = 100, seed: int = 0, report: bool = False):
     """Fit a K-component Gaussian mixture to X (N, D) by EM; returns a `GaussianMixture`.
 
-    reg is added to every covariance's diagonal (units of the data squared). EM stops when the
-    average log-likelihood per sample gains less than tol, after min_iter..max_iter iterations.
+    reg is added to every covariance's diagonal, in the data's units squared, so every Gaussian's
+    standard deviation along each feature is at least sqrt(reg). The default 1e-4 is the thesis's,
+    but the thesis's data were in mm (a floor of 0.01 mm); on SI data in metres the same 1e-4 m^2
+    floors position SDs at 1 cm, which blurs movements of a few cm: pass reg=1e-10 for the thesis's
+    floor in metres, or scale reg to the smallest spread that matters in each feature's units.
+    EM stops when the average log-likelihood per sample gains less than tol, after
+    min_iter..max_iter iterations.
     Deterministic for a given seed. With report=True returns (mixture, FitReport).
     """
-    X = _check_fit_arguments(X, n_components, reg, tol, min_iter, max_iter)
+    X = _check_fit_arguments(X, n_components, reg, tol, min_iter, max_iter, seed)
     offset = X.mean(axis=0)
     centred = np.ascontiguousarray(X - offset)  # shift-invariant EM, less round-off far from 0
     priors, means, covariances = kmeans_init(centred, int(n_components), reg, seed)

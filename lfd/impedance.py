@@ -43,12 +43,28 @@ def weighted_stiffness(weights: np.ndarray, displacement: np.ndarray, force: np.
     return numerator / denominator
 
 
+def _finite_array(values, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A read-only float copy of values, which must have `shape` and be finite."""
+    try:
+        array = np.array(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise LfdInputError(f"{name}: must be an array of numbers of shape {shape}") from None
+    if array.shape != shape:
+        raise LfdInputError(f"{name}: must have shape {shape}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise LfdInputError(f"{name}: must be finite")
+    array.flags.writeable = False
+    return array
+
+
 @dataclass(frozen=True, eq=False)
 class ImpedanceModel:
-    """Learnt therapist stiffness per Gaussian component and axis.
+    """Learnt therapist stiffness per Gaussian component and axis (immutable).
 
-    mixture is the GMM over positions (D = position width), goal (D,) the task goal x_f,
-    stiffness (K, D) the therapist's K_T, and assisted_stiffness / unassisted_stiffness K_A, K_NA.
+    mixture is the GMM over positions (D = position width), goal (D,) the task goal x_f in m,
+    stiffness (K, D) the therapist's K_T in N/m, and assisted_stiffness / unassisted_stiffness
+    K_A, K_NA (K, D). Constructing one checks every shape and that all numbers are finite, and
+    that K_T = K_A - K_NA.
     """
 
     mixture: GaussianMixture
@@ -56,6 +72,29 @@ class ImpedanceModel:
     stiffness: np.ndarray
     assisted_stiffness: np.ndarray
     unassisted_stiffness: np.ndarray
+
+    def __post_init__(self):
+        if not isinstance(self.mixture, GaussianMixture):
+            raise LfdInputError("mixture: must be an lfd.GaussianMixture")
+        k, d = self.mixture.n_components, self.mixture.n_features
+        object.__setattr__(self, "goal", _finite_array(self.goal, "goal", (d,)))
+        for name in ("stiffness", "assisted_stiffness", "unassisted_stiffness"):
+            object.__setattr__(self, name, _finite_array(getattr(self, name), name, (k, d)))
+        expected = self.assisted_stiffness - self.unassisted_stiffness
+        scale = max(1.0, float(np.abs(self.assisted_stiffness).max()), float(np.abs(self.unassisted_stiffness).max()))
+        if not np.allclose(self.stiffness, expected, rtol=0, atol=1e-9 * scale):
+            raise LfdInputError("stiffness: must equal assisted_stiffness - unassisted_stiffness (K_T = K_A - K_NA)")
+
+    @classmethod
+    def from_dict(cls, mixture: GaussianMixture, document) -> "ImpedanceModel":
+        """Rebuild from `to_dict()` output and its position mixture; errors name the field."""
+        if not isinstance(document, dict):
+            raise LfdInputError("must be an object with goal, stiffness, assisted_stiffness, unassisted_stiffness")
+        fields = ("goal", "stiffness", "assisted_stiffness", "unassisted_stiffness")
+        for name in fields:
+            if name not in document:
+                raise LfdInputError(f"{name}: is missing")
+        return cls(mixture, *(document[name] for name in fields))
 
     @classmethod
     def fit(cls, mixture: GaussianMixture, goal, *, assisted, unassisted) -> "ImpedanceModel":
@@ -83,11 +122,19 @@ class ImpedanceModel:
 
     def force(self, x) -> np.ndarray:
         """Therapist force f_T at position x (D,) -> (D,), or for positions (N, D) -> (N, D), in N."""
+        return self._spring_force(x, self.stiffness)
+
+    def assisted_force(self, x) -> np.ndarray:
+        """The modelled sensed force with the therapist, sum_i w_i K_A,i (x_f - x) = f_T + f_NA, in N:
+        the net force the thesis compares with the assisted demonstrations (Fig. 5.8)."""
+        return self._spring_force(x, self.assisted_stiffness)
+
+    def _spring_force(self, x, stiffness: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)
         single = x.ndim == 1
-        X = x[None] if single else x
+        X = as_data_matrix(x[None] if single else x, "x", self.goal.shape[0])
         w = self.mixture.responsibilities(X)
-        forces = (w @ self.stiffness) * (self.goal - X)
+        forces = (w @ stiffness) * (self.goal - X)
         return forces[0] if single else forces
 
     def to_dict(self) -> dict:

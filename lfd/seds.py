@@ -31,17 +31,54 @@ from lfd.gmm import GaussianMixture, as_data_matrix, fit_gmm
 
 @dataclass(frozen=True, eq=False)
 class SEDS:
-    """A learnt stable dynamical system. mixture is over absolute positions (D,), A (K, D, D),
-    target (D,). velocity(x) gives xdot for positions (D,) or (N, D), in the data's units per s."""
+    """A learnt stable dynamical system (immutable). mixture is over absolute positions (D,),
+    A (K, D, D) in 1/s, target (D,). velocity(x) gives xdot for positions (D,) or (N, D), in the
+    data's units per s."""
 
     mixture: GaussianMixture
     A: np.ndarray
     target: np.ndarray
 
+    def __post_init__(self):
+        """Check shapes and finiteness, and that every (A_k + A_k^T) is negative definite: a model
+        that breaks the Lyapunov condition is not a SEDS and could drive the arm away from x*."""
+        if not isinstance(self.mixture, GaussianMixture):
+            raise LfdInputError("mixture: must be an lfd.GaussianMixture")
+        k, d = self.mixture.n_components, self.mixture.n_features
+        for name, shape in (("A", (k, d, d)), ("target", (d,))):
+            try:
+                array = np.array(getattr(self, name), dtype=np.float64)
+            except (TypeError, ValueError):
+                raise LfdInputError(f"{name}: must be an array of numbers of shape {shape}") from None
+            if array.shape != shape:
+                raise LfdInputError(f"{name}: must have shape {shape}, got {array.shape}")
+            if not np.all(np.isfinite(array)):
+                raise LfdInputError(f"{name}: must be finite")
+            array.flags.writeable = False
+            object.__setattr__(self, name, array)
+        top = np.max(np.linalg.eigvalsh(0.5 * (self.A + np.swapaxes(self.A, 1, 2))), axis=1)
+        if np.any(top >= 0):
+            i = int(np.argmax(top >= 0))
+            raise LfdInputError(f"A[{i}]: A + A^T must be negative definite (largest eigenvalue of the "
+                                f"symmetric part is {top[i]:.3g}); the system would not be stable")
+
+    @classmethod
+    def from_dict(cls, mixture: GaussianMixture, document) -> "SEDS":
+        """Rebuild from `to_dict()` output and its position mixture; errors name the field."""
+        if not isinstance(document, dict):
+            raise LfdInputError("must be an object with A and target")
+        for name in ("A", "target"):
+            if name not in document:
+                raise LfdInputError(f"{name}: is missing")
+        return cls(mixture, document["A"], document["target"])
+
+    def to_dict(self) -> dict:
+        return {"A": self.A.tolist(), "target": self.target.tolist()}
+
     def velocity(self, x) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)
         single = x.ndim == 1
-        X = x[None] if single else x
+        X = as_data_matrix(x[None] if single else x, "x", self.target.shape[0])
         h = self.mixture.responsibilities(X)
         rel = X - self.target
         v = np.einsum("nk,kij,nj->ni", h, self.A, rel)

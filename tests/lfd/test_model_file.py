@@ -37,7 +37,7 @@ def _break(document, path, value):
 
 @pytest.mark.parametrize("path, value, message", [
     (("format",), "something.else", "format: must be"),
-    (("version",), 2, "version: 2 is not supported"),
+    (("version",), 3, "version: 3 is not supported"),
     (("version",), "1", "version: must be an integer"),
     (("mixture",), KeyError, "mixture: is missing"),
     (("mixture", "priors"), KeyError, "mixture.priors: is missing"),
