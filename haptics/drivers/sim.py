@@ -51,7 +51,8 @@ class SimDriver:
         self._torque_adr = model.sensor_adr[torque]
         self.gravity_compensation, self.dls_damping = gravity_compensation, float(dls_damping)
         self.pose_time_constant_s, self.pose_max_speed = 0.05, 0.25
-        self._jacp, self._jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        self._jac = np.zeros((6, model.nv))  # rows: translational then rotational Jacobian of the flange
+        self._quat, self._vel = np.empty(4), np.empty(6)  # outputs of MuJoCo calls in read()
         self.patient_wrench_world = np.zeros(6)
         self.stamp = 0
         self._forward_holding()
@@ -131,11 +132,12 @@ class SimDriver:
 
     def _joint_rates(self, twist_base: np.ndarray) -> np.ndarray:
         rot = self.data.xmat[self._base].reshape(3, 3)
-        v_world = np.concatenate([rot @ twist_base[:3], rot @ twist_base[3:]])
-        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self._flange)
-        jac = np.vstack([self._jacp[:, self._dadr], self._jacr[:, self._dadr]])
-        lam2 = self.dls_damping ** 2
-        return jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(6), v_world)
+        v_world = (twist_base.reshape(2, 3) @ rot.T).reshape(-1)  # linear and angular parts to world axes
+        mujoco.mj_jacSite(self.model, self.data, self._jac[:3], self._jac[3:], self._flange)
+        jac = self._jac[:, self._dadr]
+        damped = jac @ jac.T
+        damped[np.diag_indices(6)] += self.dls_damping ** 2
+        return jac.T @ np.linalg.solve(damped, v_world)
 
     def _apply_patient(self) -> None:
         d, b = self.data, self._handle_body
@@ -159,18 +161,17 @@ class SimDriver:
         consistent sample one physics step old, as a real sensor's is)."""
         d = self.data
         rot_wb, pos_wb = d.xmat[self._base].reshape(3, 3), d.xpos[self._base]
-        rot_bf = rot_wb.T @ d.site_xmat[self._flange].reshape(3, 3)
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, rot_bf.reshape(-1))
-        vel = np.empty(6)  # [angular, linear] in world axes
+        mujoco.mju_mat2Quat(self._quat, (rot_wb.T @ d.site_xmat[self._flange].reshape(3, 3)).reshape(-1))
+        vel = self._vel  # [angular, linear] in world axes
         mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self._flange, vel, 0)
-        force = d.sensordata[self._force_adr:self._force_adr + 3]
-        torque = d.sensordata[self._torque_adr:self._torque_adr + 3]
+        sensors = d.sensordata
+        force = sensors[self._force_adr:self._force_adr + 3]
+        torque = sensors[self._torque_adr:self._torque_adr + 3]
         return RobotState(
             time=float(d.time), q=self._sample_q.copy(), dq=self._sample_dq.copy(),
             wrench_sensor=-np.concatenate([force, torque]),  # MuJoCo reports the opposite of the load
-            flange_pos=rot_wb.T @ (d.site_xpos[self._flange] - pos_wb), flange_quat=quat,
-            flange_twist=np.concatenate([rot_wb.T @ vel[3:], rot_wb.T @ vel[:3]]), stamp=self.stamp,
+            flange_pos=rot_wb.T @ (d.site_xpos[self._flange] - pos_wb), flange_quat=self._quat.copy(),
+            flange_twist=(vel.reshape(2, 3) @ rot_wb)[::-1].reshape(-1), stamp=self.stamp,  # base axes, [linear, angular]
         )
 
     def send(self, command: Command) -> None:
