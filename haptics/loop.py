@@ -19,6 +19,7 @@ from typing import Callable
 
 import numpy as np
 
+from .contact import rotation_matrix
 from .drivers.base import Command, Driver, RobotState
 from .passivity import PassivityObserver
 from .safety import SafetyInput, SafetyMonitor
@@ -158,7 +159,7 @@ class HapticLoop:
         self.driver.advance_to(t)
         state = self.driver.read()
         self.state = state
-        rotation = _rotation(state.flange_quat)
+        rotation = rotation_matrix(state.flange_quat)
         if self._tare_pending:
             self.wrench_processor.tare(state.wrench_sensor, rotation)
             self._tare_pending = False
@@ -166,10 +167,11 @@ class HapticLoop:
             self.hand_wrench = np.asarray(self.wrench_processor.step(state.wrench_sensor, rotation), dtype=float)
         except ValueError:  # a faulty sample: NaN reaches safety, which trips and holds
             self.hand_wrench = np.full(6, np.nan)
-        contact = np.zeros(6)
         if self.renderer is not None:
             contact = self.renderer.render(state.flange_pos, state.flange_quat, state.flange_twist)
             self.contact_observer.update(-contact[:3], self.renderer.tool_state.velocity)
+        else:
+            contact = np.zeros(6)
         self.contact_wrench = contact
         self.hand_observer.update(self.hand_wrench[:3], state.flange_twist[:3])
         out = np.asarray(self.admittance.step(self.hand_wrench + contact), dtype=float)
@@ -187,8 +189,3 @@ class HapticLoop:
     def run(self, duration_s: float, realtime: bool = False) -> LatenessReport | None:
         return self.scheduler.run(duration_s, realtime)
 
-
-def _rotation(quat_wxyz) -> np.ndarray:
-    from .contact import rotation_matrix
-
-    return rotation_matrix(quat_wxyz)
