@@ -213,7 +213,8 @@ class WrenchProcessor:
         if raw is None:
             return np.zeros(6)
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(rotation_base_sensor, dtype=float).tolist()
-        f0, f1, f2, t0, t1, t2 = (r - b for r, b in zip(raw, self._bias.tolist()))
+        (f0, f1, f2, t0, t1, t2), (b0, b1, b2, b3, b4, b5) = raw, self._bias.tolist()
+        f0, f1, f2, t0, t1, t2 = f0 - b0, f1 - b1, f2 - b2, t0 - b3, t1 - b4, t2 - b5
         gx, gy, gz = self._weight_base
         wx, wy, wz = r00 * gx + r10 * gy + r20 * gz, r01 * gx + r11 * gy + r21 * gz, r02 * gx + r12 * gy + r22 * gz
         cx, cy, cz = self._com  # minus the tool's weight and its moment about the sensor, sensor frame

@@ -210,8 +210,6 @@ class SafetyMonitor:
 
 def _floats(values) -> list:
     """The numbers of a vector as a list of Python floats."""
-    if type(values) is np.ndarray and values.dtype == np.float64:
-        return values.ravel().tolist()
     return np.asarray(values, dtype=float).ravel().tolist()
 
 
