@@ -495,10 +495,11 @@ class SurfaceContact:
             keep = self.material.kinetic_friction * fn / k
             proxy = [gi - si * (keep / slip_len) for gi, si in zip(goal, slip)]  # |goal - proxy| = keep
         # Back onto the surface: from the proxy (the tool sphere's centre) while it is clearly
-        # outside, which gives an unambiguous normal at edges; else from its contact point.
+        # outside, which gives an unambiguous normal at edges; else from its contact point (which,
+        # for a tool without radius, is the proxy itself: no second query).
         r = self.tool_radius
         q, n_new, sd = self.surface.closest(np.array(proxy))
-        if not (r > 0 and sd > 0.5 * r):
+        if r > 0 and not sd > 0.5 * r:
             q, n_new, _ = self.surface.closest(np.array([proxy[0] - r * n0, proxy[1] - r * n1, proxy[2] - r * n2]))
         (q0, q1, q2), (m0, m1, m2) = q.tolist(), np.asarray(n_new, dtype=float).tolist()
         self._proxy, self._normal = [q0 + m0 * r, q1 + m1 * r, q2 + m2 * r], [m0, m1, m2]

@@ -67,9 +67,10 @@ SURFACES = {
 
 @pytest.mark.parametrize("name", SURFACES)
 @pytest.mark.parametrize("roller", [None, (0.0, 1.0, 0.0)])
-def test_renderer_equals_the_numpy_reference_along_a_random_path(name, roller):
+@pytest.mark.parametrize("radius", [0.0, 0.01])
+def test_renderer_equals_the_numpy_reference_along_a_random_path(name, roller, radius):
     rng = np.random.default_rng(11)
-    surface, offset, radius = SURFACES[name], np.array([0.0, 0.0, 0.05]), 0.01
+    surface, offset = SURFACES[name], np.array([0.0, 0.0, 0.05])
     material = ContactMaterial(2000.0, 10.0, 0.5, 0.3, 0.1 if roller else 0.0)
     fast = ContactRenderer.for_surfaces([surface], material, 0.001, 30.0, Tool(tuple(offset), radius, roller))
     ref = ReferenceProxy(surface, material, radius)
