@@ -434,6 +434,8 @@ def _from_columns(path: Path, header: list[tuple[str, str]], data: np.ndarray, l
                 raise LfdInputError(f"{path}: column 'time': unit must be s or ms, got {unit!r}")
             continue
         match = _COLUMN.match(column)
+        if not match:
+            raise LfdInputError(f"{path}: header column {j + 1} {column!r}: must be NAME or NAME[INDEX]")
         name, index = match["name"], int(match["index"]) if match["index"] is not None else None
         groups.setdefault(name, []).append((-1 if index is None else index, j, unit))
     if np.any(np.diff(time) <= 0):

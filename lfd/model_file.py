@@ -71,8 +71,8 @@ class LearntModel:
             raise LfdInputError(f"signals: {n_in + n_out} columns but the mixture has "
                                 f"{self.mixture.n_features} features")
         if self.kind != "gmr" and not n_in == n_out == self.mixture.n_features:
-            raise LfdInputError(f"signals: a {self.kind} model needs as many inputs as outputs as mixture "
-                                f"features ({self.mixture.n_features}), got {n_in} inputs and {n_out} outputs")
+            raise LfdInputError(f"signals: the {self.kind} model's mixture has {self.mixture.n_features} features, "
+                                f"so it needs that many inputs and outputs, got {n_in} inputs and {n_out} outputs")
 
     @property
     def kind(self) -> str:

@@ -1,10 +1,18 @@
-"""`rehab-studio learn DEMO... --inputs a,b --outputs c [-k 12|auto] [-o model.json] [--json]`:
-fit a GMM to demonstrations for GMR reproduction and write a model file.
+"""`rehab-studio learn`: learn a therapist's behaviour from demonstrations and write a model file.
+
+Three modes (thesis ch. 3-6, 8.2.4):
+
+- simultaneous (default): `learn DEMO... --inputs a,b --outputs c [-k 12|auto]` fits a GMM to the
+  stacked columns (inputs first) for GMR reproduction; therapist and patient demonstrate together.
+- consecutive: `learn --mode consecutive --assisted A.csv... --unassisted U.csv... --position P
+  --force F` fits a GMM to the positions of all demonstrations and learns the therapist's
+  stiffness per Gaussian and axis from the performance differential (ch. 5, eq. 5.3-5.6).
+- seds: `learn --mode seds DEMO... --position P [--velocity V]` fits a globally stable dynamical
+  system xdot = f(x) that ends at the mean final position (Khansari-Zadeh and Billard 2011).
 
 DEMO files are CSV or NPZ recordings of named signals (format: `lfd.demonstrations`). Each is
-resampled to --samples points (thesis default 100) and the named columns are stacked, inputs first.
-A column is a signal name, NAME[i] for one component of a vector signal, or NAME.dot for its
-filtered time derivative.
+resampled to --samples points (thesis default 100). A column is a signal name, NAME[i] for one
+component of a vector signal, or NAME.dot for its filtered time derivative.
 """
 
 from __future__ import annotations
@@ -13,29 +21,51 @@ import sys
 
 from studio.commands._output import add_json_flag, emit
 
+MODES = ("simultaneous", "consecutive", "seds")
+REG_HELP = ("covariance regularisation added to every Gaussian's diagonal, in the data's SI units squared "
+            "(default 1e-4, the thesis's value; the thesis worked in mm, so on positions in m this floors "
+            "every position SD at sqrt(1e-4) m = 1 cm; use 1e-10 for the thesis's 0.01 mm floor)")
+
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "learn", help="learn a behaviour (GMM for GMR) from demonstration recordings",
-        description="Fit a Gaussian mixture to demonstrations and write a model file for `reproduce`.")
-    parser.add_argument("demos", nargs="+", metavar="DEMO", help="demonstration files (.csv or .npz)")
-    parser.add_argument("--inputs", required=True, help="comma-separated input columns (GMR queries)")
-    parser.add_argument("--outputs", required=True, help="comma-separated output columns (GMR results)")
+        "learn", help="learn a behaviour (GMR, impedance or SEDS model) from demonstration recordings",
+        description="Fit a model to demonstrations and write a model file for `rehab-studio reproduce`. "
+                    "simultaneous (default): DEMO... --inputs a,b --outputs c. "
+                    "consecutive (impedance, thesis ch. 5): --assisted A.csv... --unassisted U.csv... "
+                    "--position P --force F. seds (stable dynamical system): DEMO... --position P.")
+    parser.add_argument("demos", nargs="*", metavar="DEMO",
+                        help="demonstration files (.csv or .npz) for the simultaneous and seds modes")
+    parser.add_argument("--mode", choices=MODES, default="simultaneous",
+                        help="simultaneous: GMM for GMR over --inputs/--outputs (default); consecutive: therapist "
+                             "stiffness from --assisted and --unassisted demonstrations; seds: stable motion model")
+    parser.add_argument("--inputs", help="simultaneous: comma-separated input columns (GMR queries)")
+    parser.add_argument("--outputs", help="simultaneous: comma-separated output columns (GMR results)")
+    parser.add_argument("--assisted", nargs="+", default=[], metavar="DEMO",
+                        help="consecutive: demonstrations with the therapist helping the patient")
+    parser.add_argument("--unassisted", nargs="+", default=[], metavar="DEMO",
+                        help="consecutive: demonstrations of the patient alone")
+    parser.add_argument("--position", help="consecutive, seds: the position signal (e.g. robot.position, or "
+                                           "robot.position[1] for one axis)")
+    parser.add_argument("--force", help="consecutive: the sensed force signal, as wide as --position")
+    parser.add_argument("--velocity", help="seds: the velocity signal (default: POSITION.dot, filtered derivative)")
     parser.add_argument("-k", "--components", default="12",
-                        help="number of Gaussians, or 'auto' for a BIC sweep over 1..15 (default 12)")
+                        help="number of Gaussians, or 'auto' for a BIC sweep over 1..15 (default 12, as in ch. 5)")
     parser.add_argument("-o", "--output", default="model.json", help="model file to write (default model.json)")
-    parser.add_argument("--samples", type=int, default=100, help="samples per demonstration after resampling")
-    parser.add_argument("--reg", type=float, default=1e-4, help="covariance regularisation, SI units^2 (1e-4)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the k-means initialisation")
+    parser.add_argument("--samples", type=int, default=100,
+                        help="samples per demonstration after spline resampling (default 100)")
+    parser.add_argument("--reg", type=float, default=1e-4, help=REG_HELP)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the k-means initialisation (>= 0)")
     parser.add_argument("--cross-validate", action="store_true",
-                        help="also report leave-one-out mean absolute error per demonstration (thesis Table 3.1)")
+                        help="simultaneous: also report leave-one-out mean absolute error per demonstration "
+                             "(thesis Table 3.1)")
     parser.add_argument("--labels", help="comma-separated behaviour label per DEMO, to average errors by behaviour")
     add_json_flag(parser)
     parser.set_defaults(run=run)
 
 
-def _columns(text: str, option: str) -> list[str]:
-    names = [c.strip() for c in text.split(",") if c.strip()]
+def _columns(text: str | None, option: str) -> list[str]:
+    names = [c.strip() for c in (text or "").split(",") if c.strip()]
     if not names:
         raise ValueError(f"{option}: must name at least one column")
     return names
@@ -53,41 +83,145 @@ def _components(text: str) -> int | None:
     return k
 
 
+def _check_options(args) -> None:
+    """Reject options that do not belong to the chosen mode, naming them."""
+    used = {"--inputs": args.inputs, "--outputs": args.outputs, "--assisted": args.assisted,
+            "--unassisted": args.unassisted, "--position": args.position, "--force": args.force,
+            "--velocity": args.velocity, "--cross-validate": args.cross_validate, "--labels": args.labels,
+            "DEMO": args.demos}
+    allowed = {"simultaneous": {"--inputs", "--outputs", "--cross-validate", "--labels", "DEMO"},
+               "consecutive": {"--assisted", "--unassisted", "--position", "--force"},
+               "seds": {"--position", "--velocity", "DEMO"}}[args.mode]
+    for option, value in used.items():
+        if value and option not in allowed:
+            raise ValueError(f"{option}: not used by --mode {args.mode} (it takes {', '.join(sorted(allowed))})")
+    if args.mode != "consecutive" and not args.demos:
+        raise ValueError(f"DEMO: --mode {args.mode} needs at least one demonstration file")
+    if args.mode == "consecutive" and not (args.assisted and args.unassisted):
+        raise ValueError("--assisted, --unassisted: --mode consecutive needs at least one file for each")
+    if args.mode != "simultaneous" and not args.position:
+        raise ValueError(f"--position: --mode {args.mode} needs the position signal")
+    if args.mode == "consecutive" and not args.force:
+        raise ValueError("--force: --mode consecutive needs the sensed force signal")
+
+
+def _mixture(X, k: int | None, args):
+    """(mixture, EM report, BIC sweep rows or None) for data X, with K given or chosen by BIC."""
+    import lfd
+
+    fit = {"reg": args.reg, "seed": args.seed}
+    if k is not None and k > X.shape[0]:
+        raise ValueError(f"-k: {k} Gaussians need at least {k} samples, the demonstrations give {X.shape[0]} "
+                         f"(lower -k or raise --samples)")
+    sweep = None
+    if k is None:
+        best, rows = lfd.select_n_components(X, range(1, min(15, X.shape[0]) + 1),
+                                             progress=sys.stderr.isatty() and not args.json, **fit)
+        sweep = [{"n_components": r.n_components, "bic": r.bic, "aic": r.aic} for r in rows]
+        k = best.n_components
+    mixture, report = lfd.fit_gmm(X, k, report=True, **fit)
+    return mixture, report, sweep
+
+
 def run(args) -> int:
     import lfd
 
-    inputs, outputs = _columns(args.inputs, "--inputs"), _columns(args.outputs, "--outputs")
+    _check_options(args)
     k = _components(args.components)
-    demos = [lfd.read_demonstration(path) for path in args.demos]
+    learn = {"simultaneous": _learn_simultaneous, "consecutive": _learn_consecutive, "seds": _learn_seds}[args.mode]
+    model, X, result = learn(args, k)
+    training = {"mode": args.mode, **model.training, "n_samples_per_demonstration": args.samples,
+                "reg": args.reg, "tol": 1e-4, "seed": args.seed}
+    model = lfd.LearntModel(model.behaviour, model.mapping, training)
+    lfd.save_model(args.output, model)
+    mapping = model.mapping
+    result = {"model": str(args.output), "kind": model.kind, "mode": args.mode,
+              "columns": {"inputs": list(mapping.inputs), "outputs": list(mapping.outputs)},
+              "n_components": model.mixture.n_components, "n_samples": int(X.shape[0]), **result}
+    emit(args, result, _text)
+    return 0
+
+
+def _read(paths):
+    import lfd
+
+    return [lfd.read_demonstration(path) for path in paths]
+
+
+def _learn_simultaneous(args, k):
+    import lfd
+
+    inputs, outputs = _columns(args.inputs, "--inputs"), _columns(args.outputs, "--outputs")
+    demos = _read(args.demos)
     X, mapping = lfd.simultaneous(demos, inputs, outputs, n_samples=args.samples)
-    fit = {"reg": args.reg, "seed": args.seed}
-    sweep = None
-    if k is None:
-        mixture, rows = lfd.select_n_components(X, range(1, min(15, X.shape[0]) + 1),
-                                                progress=sys.stderr.isatty() and not args.json, **fit)
-        sweep = [{"n_components": r.n_components, "bic": r.bic, "aic": r.aic} for r in rows]
-        mixture, report = lfd.fit_gmm(X, mixture.n_components, report=True, **fit)
-    else:
-        mixture, report = lfd.fit_gmm(X, k, report=True, **fit)
+    mixture, report, sweep = _mixture(X, k, args)
     training = {"demonstrations": [str(p) for p in args.demos], "n_components": mixture.n_components,
-                "n_samples_per_demonstration": args.samples, "reg": args.reg, "tol": 1e-4, "seed": args.seed,
                 "n_iter": report.n_iter, "converged": report.converged,
                 "log_likelihood": report.log_likelihood, "bic": mixture.bic(X)}
-    lfd.save_model(args.output, lfd.LearntModel(mixture, mapping, training))
-    result = {"model": str(args.output), "columns": {"inputs": list(mapping.inputs), "outputs": list(mapping.outputs)},
-              **{k_: training[k_] for k_ in ("n_components", "n_iter", "converged", "log_likelihood", "bic")},
-              "n_demonstrations": len(demos), "n_samples": int(X.shape[0])}
+    result = {key: training[key] for key in ("n_iter", "converged", "log_likelihood", "bic")}
+    result["n_demonstrations"] = len(demos)
     if sweep is not None:
         result["sweep"] = sweep
     if args.cross_validate:
         result["cross_validation"] = _cross_validate(args, X, mapping, len(demos), mixture.n_components)
-    emit(args, result, _text)
-    return 0
+    return lfd.LearntModel(mixture, mapping, training), X, result
+
+
+def _learn_consecutive(args, k):
+    import numpy as np
+
+    import lfd
+
+    assisted, unassisted = _read(args.assisted), _read(args.unassisted)
+    diff = lfd.consecutive(assisted, unassisted, position=args.position, force=args.force, n_samples=args.samples)
+    X = diff.positions
+    mixture, report, sweep = _mixture(X, k, args)
+    model = lfd.ImpedanceModel.fit(mixture, diff.goal, assisted=diff.assisted, unassisted=diff.unassisted)
+    training = {"demonstrations": {"assisted": [str(p) for p in args.assisted],
+                                   "unassisted": [str(p) for p in args.unassisted]},
+                "n_components": mixture.n_components, "n_iter": report.n_iter, "converged": report.converged,
+                "log_likelihood": report.log_likelihood}
+    units = diff.mapping.units
+    stiffness_unit = f"{units[-1]}/{units[0]}" if units[0] and units[-1] else ""
+    result = {"n_iter": report.n_iter, "converged": report.converged, "log_likelihood": report.log_likelihood,
+              "n_demonstrations": {"assisted": len(assisted), "unassisted": len(unassisted)},
+              "goal": diff.goal.tolist(), "stiffness_unit": stiffness_unit,
+              "therapist_stiffness": {"min": np.min(model.stiffness, axis=0).tolist(),
+                                      "max": np.max(model.stiffness, axis=0).tolist()}}
+    if sweep is not None:
+        result["sweep"] = sweep
+    return lfd.LearntModel(model, diff.mapping, training), X, result
+
+
+def _learn_seds(args, k):
+    import lfd
+
+    demos = _read(args.demos)
+    velocity = args.velocity or f"{args.position}.dot"
+    X, mapping = lfd.simultaneous(demos, [args.position], [velocity], n_samples=args.samples)
+    d = len(mapping.inputs)
+    if len(mapping.outputs) != d:
+        raise ValueError(f"--velocity: {velocity!r} has {len(mapping.outputs)} columns, --position has {d}")
+    if k is None:
+        k = _mixture(X, None, args)[0].n_components  # K by BIC on the joint (position, velocity) data
+    if k > X.shape[0]:
+        raise ValueError(f"-k: {k} Gaussians need at least {k} samples, the demonstrations give {X.shape[0]}")
+    blocks = [X[i * args.samples:(i + 1) * args.samples] for i in range(len(demos))]
+    model = lfd.fit_seds([b[:, :d] for b in blocks], [b[:, d:] for b in blocks], k, reg=args.reg, seed=args.seed)
+    stability = lfd.check_stability(model, n_starts=100, seed=args.seed)
+    training = {"demonstrations": [str(p) for p in args.demos], "n_components": k,
+                "stability": {"stable": stability.stable, "n_starts": stability.n_starts,
+                              "n_converged": stability.n_converged,
+                              "max_symmetric_eigenvalue": stability.max_symmetric_eigenvalue}}
+    result = {"n_demonstrations": len(demos), "target": model.target.tolist(), "stability": training["stability"]}
+    return lfd.LearntModel(model, mapping, training), X, result
 
 
 def _cross_validate(args, X, mapping, n_demos: int, k: int) -> dict:
     import lfd
 
+    if n_demos < 2:
+        raise ValueError("--cross-validate: leave-one-out needs at least 2 DEMO files")
     labels = [s.strip() for s in args.labels.split(",")] if args.labels else [str(p) for p in args.demos]
     if len(labels) != n_demos:
         raise ValueError(f"--labels: need one label per DEMO ({n_demos}), got {len(labels)}")
@@ -100,14 +234,27 @@ def _cross_validate(args, X, mapping, n_demos: int, k: int) -> dict:
 
 
 def _text(result: dict) -> str:
-    text = _summary(result)
+    columns = result["columns"]
+    head = (f"wrote {result['model']}: {result['kind']} model, K={result['n_components']} Gaussians over "
+            f"{', '.join(columns['inputs'])} -> {', '.join(columns['outputs'])} ({result['n_samples']} samples)")
+    if result["kind"] == "gmr":
+        head += (f" from {result['n_demonstrations']} demonstrations, average log-likelihood "
+                 f"{result['log_likelihood']:.4g} after {result['n_iter']} EM iterations")
+    elif result["kind"] == "impedance":
+        n = result["n_demonstrations"]
+        unit = f" {result['stiffness_unit']}" if result["stiffness_unit"] else ""
+        k_t = result["therapist_stiffness"]
+        head += (f" from {n['assisted']} assisted and {n['unassisted']} unassisted demonstrations; goal "
+                 f"{_vector(result['goal'])}; therapist stiffness per axis from {_vector(k_t['min'])} "
+                 f"to {_vector(k_t['max'])}{unit}")
+    else:
+        s = result["stability"]
+        head += (f" from {result['n_demonstrations']} demonstrations; target {_vector(result['target'])}; "
+                 f"{s['n_converged']}/{s['n_starts']} random starts converge")
     for label, mae in result.get("cross_validation", {}).get("by_label", {}).items():
-        text += f"\n  leave-one-out MAE {label}: " + ", ".join(f"{k} {v:.4g}" for k, v in mae.items())
-    return text
+        head += f"\n  leave-one-out MAE {label}: " + ", ".join(f"{k} {v:.4g}" for k, v in mae.items())
+    return head
 
 
-def _summary(result: dict) -> str:
-    return (f"wrote {result['model']}: K={result['n_components']} Gaussians over "
-            f"{', '.join(result['columns']['inputs'])} -> {', '.join(result['columns']['outputs'])} "
-            f"from {result['n_demonstrations']} demonstrations ({result['n_samples']} samples), "
-            f"average log-likelihood {result['log_likelihood']:.4g} after {result['n_iter']} EM iterations")
+def _vector(values) -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"

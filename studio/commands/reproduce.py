@@ -1,10 +1,19 @@
-"""`rehab-studio reproduce MODEL RECORDING [--output out.csv] [--json]`: run GMR of a learnt model
-over a recording's input signals.
+"""`rehab-studio reproduce MODEL RECORDING [--output out.csv] [--json]`: run a learnt model over a
+recording's input signals.
 
 The recording (CSV or NPZ, format: `lfd.demonstrations`) must hold the model's input columns in the
-same SI units. Reports GMR output variance statistics (thesis Table 6.1) and, when the recording
-also holds the output columns, the mean absolute error, maximum absolute error and correlation
-between reproduced and recorded outputs. --output writes time, each output and its variance as CSV.
+same SI units. What is reproduced depends on the model's kind:
+
+- gmr: GMR of the outputs on the inputs; reports the output variance statistics (thesis Table 6.1).
+- impedance: the therapist force f_T(x) = sum_i w_i K_T,i (x_f - x) over the recorded positions
+  (ch. 5, eq. 5.6).
+- seds: the stable system's velocity over the recorded positions, and where a rollout from the
+  first recorded position ends after the recording's duration.
+
+When the recording also holds the output columns, it reports the mean absolute error, maximum
+absolute error and correlation between reproduced and recorded outputs (for impedance the modelled
+net force f_T + f_NA against the recorded sensed force, as in thesis Fig. 5.8). --output writes the
+time and each reproduced output (and its GMR variance) as CSV.
 """
 
 from __future__ import annotations
@@ -14,11 +23,13 @@ from studio.commands._output import add_json_flag, emit
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "reproduce", help="reproduce a learnt behaviour (GMR) over a recorded input",
-        description="Query a model file's GMR with the input signals of a recording.")
+        "reproduce", help="reproduce a learnt behaviour (GMR, impedance force, SEDS) over a recorded input",
+        description="Run a model file from `rehab-studio learn` over the input signals of a recording: GMR "
+                    "outputs, the therapist force of an impedance model over recorded positions, or the "
+                    "velocity of a SEDS model.")
     parser.add_argument("model", help="model file written by `rehab-studio learn`")
     parser.add_argument("recording", help="recording with the model's input signals (.csv or .npz)")
-    parser.add_argument("--output", metavar="CSV", help="write the reproduced outputs and variances here")
+    parser.add_argument("--output", metavar="CSV", help="write the reproduced outputs (and GMR variances) here")
     add_json_flag(parser)
     parser.set_defaults(run=run)
 
@@ -30,8 +41,9 @@ def _columns(recording, mapping, names):
     resolved = [recording.resolve(n) for n in names]
     for name, (_, _, unit) in zip(names, resolved):
         wanted = mapping.unit_of(name)
-        if wanted and unit and unit != wanted:
-            raise ValueError(f"{recording.source}: signal {name!r}: unit {unit!r} does not match the model's {wanted!r}")
+        if unit != wanted:
+            raise ValueError(f"{recording.source}: signal {name!r}: unit {unit or '(none)'!r} does not match "
+                             f"the model's {wanted or '(none)'!r}")
     clock = resolved[0][0]
     if any(t.shape != clock.shape or not np.allclose(t, clock) for t, _, _ in resolved):
         recording = recording.resample(clock.shape[0])  # put signals of different rates on one clock
@@ -49,26 +61,77 @@ def run(args) -> int:
     recording = lfd.read_demonstration(args.recording)
     mapping = model.mapping
     time, inputs = _columns(recording, mapping, mapping.inputs)
-    means, covariances = model.gmr().predict(inputs)
-    variance = lfd.variance_statistics(covariances)
-    outputs = []
+    reproduce = {"gmr": _gmr, "impedance": _impedance, "seds": _seds}[model.kind]
+    outputs, compared, extra, table = reproduce(model.behaviour, mapping, inputs, time)
+    if not np.all(np.isfinite(outputs)):
+        raise ValueError(f"{args.model}: the model gives non-finite outputs for {args.recording} "
+                         "(its numbers are out of range)")
+    entries = []
     for j, name in enumerate(mapping.outputs):
-        entry = {"name": name, "unit": mapping.unit_of(name), "mean": float(means[:, j].mean()),
-                 "variance": {"mean": float(variance.mean[j]), "max": float(variance.max[j]),
-                              "min": float(variance.min[j])}}
+        entry = {"name": name, "unit": mapping.unit_of(name), "mean": float(outputs[:, j].mean()),
+                 **{key: values[j] for key, values in extra.items()}}
         if _has(recording, name):
             _, recorded = _columns(recording, mapping, list(mapping.inputs) + [name])
-            entry["comparison"] = lfd.force_comparison(means[:, j], recorded[:, -1]).to_dict()
-            entry["comparison"] = {k: (v if np.isfinite(v) else None) for k, v in entry["comparison"].items()}
-        outputs.append(entry)
+            comparison = lfd.force_comparison(compared[:, j], recorded[:, -1]).to_dict()
+            entry["comparison"] = {k: (v if np.isfinite(v) else None) for k, v in comparison.items()}
+        entries.append(entry)
+    result = {"model": str(args.model), "kind": model.kind, "recording": str(args.recording),
+              "n_samples": int(time.shape[0]), "duration_s": float(time[-1] - time[0]), "outputs": entries}
+    if model.kind == "seds":
+        result["rollout"] = _rollout(model.behaviour, inputs, time)
     if args.output:
-        _write(args.output, time, mapping, means, covariances)
-    result = {"model": str(args.model), "recording": str(args.recording), "n_samples": int(time.shape[0]),
-              "duration_s": float(time[-1] - time[0]), "outputs": outputs}
-    if args.output:
+        _write(args.output, time, table)
         result["written"] = str(args.output)
     emit(args, result, _text)
     return 0
+
+
+def _gmr(mixture, mapping, inputs, time):
+    """GMR means, their comparison basis, per-output variance statistics, the CSV table."""
+    import numpy as np
+
+    import lfd
+
+    means, covariances = lfd.GMR(mixture, mapping.input_indices, mapping.output_indices).predict(inputs)
+    stats = lfd.variance_statistics(covariances)
+    variance = [{"mean": float(stats.mean[j]), "max": float(stats.max[j]), "min": float(stats.min[j])}
+                for j in range(len(mapping.outputs))]
+    variances = np.diagonal(covariances, axis1=1, axis2=2)
+    table = []
+    for j, name in enumerate(mapping.outputs):
+        table += [(_header(name, mapping.unit_of(name)), means[:, j]), (f"{name}.variance", variances[:, j])]
+    return means, means, {"variance": variance}, table
+
+
+def _impedance(model, mapping, inputs, time):
+    """Therapist force f_T over the positions; net modelled force f_T + f_NA to compare with sensed force."""
+    force, net = model.force(inputs), model.assisted_force(inputs)
+    units = [mapping.unit_of(name) for name in mapping.outputs]
+    table = [(_header(f"therapist_force[{j}]", units[j]), force[:, j]) for j in range(force.shape[1])]
+    table += [(_header(f"modelled_sensed_force[{j}]", units[j]), net[:, j]) for j in range(net.shape[1])]
+    extra = {"max_abs": [float(abs(force[:, j]).max()) for j in range(force.shape[1])]}
+    return force, net, extra, table
+
+
+def _seds(model, mapping, inputs, time):
+    velocity = model.velocity(inputs)
+    table = [(_header(name, mapping.unit_of(name)), velocity[:, j]) for j, name in enumerate(mapping.outputs)]
+    return velocity, velocity, {}, table
+
+
+def _rollout(model, inputs, time) -> dict:
+    """Integrate the SEDS from the first recorded position for the recording's duration."""
+    import numpy as np
+
+    n_steps = max(1, time.shape[0] - 1)
+    path = model.simulate(inputs[:1], dt=float(time[-1] - time[0]) / n_steps, n_steps=n_steps)[:, 0]
+    return {"start": inputs[0].tolist(), "end": path[-1].tolist(), "target": model.target.tolist(),
+            "final_distance_to_target": float(np.linalg.norm(path[-1] - model.target)),
+            "recorded_final_distance_to_target": float(np.linalg.norm(inputs[-1] - model.target))}
+
+
+def _header(name: str, unit: str) -> str:
+    return f"{name} ({unit})" if unit else name
 
 
 def _has(recording, name: str) -> bool:
@@ -79,37 +142,35 @@ def _has(recording, name: str) -> bool:
     return True
 
 
-def _write(path, time, mapping, means, covariances) -> None:
+def _write(path, time, table) -> None:
     import csv
 
     import numpy as np
 
-    header = ["time (s)"]
-    for name in mapping.outputs:
-        unit = mapping.unit_of(name)
-        header += [f"{name} ({unit})" if unit else name, f"{name}.variance"]
-    variances = np.diagonal(covariances, axis1=1, axis2=2)
-    columns = [time[:, None]]
-    for j in range(len(mapping.outputs)):
-        columns += [means[:, j:j + 1], variances[:, j:j + 1]]
     with open(path, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
-        writer.writerow(header)
-        writer.writerows(np.hstack(columns).tolist())
+        writer.writerow(["time (s)"] + [header for header, _ in table])
+        writer.writerows(np.column_stack([time] + [values for _, values in table]).tolist())
 
 
 def _text(result: dict) -> str:
-    lines = [f"reproduced {len(result['outputs'])} output(s) over {result['n_samples']} samples "
-             f"({result['duration_s']:.3g} s) of {result['recording']}"]
+    lines = [f"reproduced {len(result['outputs'])} output(s) of the {result['kind']} model over {result['n_samples']} "
+             f"samples ({result['duration_s']:.3g} s) of {result['recording']}"]
     for out in result["outputs"]:
-        v = out["variance"]
-        line = f"  {out['name']}: variance mean {v['mean']:.4g}, max {v['max']:.4g}, min {v['min']:.4g}"
+        line = f"  {out['name']}: mean {out['mean']:.4g}"
+        if "variance" in out:
+            v = out["variance"]
+            line += f", variance mean {v['mean']:.4g}, max {v['max']:.4g}, min {v['min']:.4g}"
+        if "max_abs" in out:
+            line += f" (therapist force f_T), max |f_T| {out['max_abs']:.4g}"
         if "comparison" in out:
             c = out["comparison"]
             corr = "n/a" if c["correlation"] is None else f"{c['correlation']:.3f}"
             line += f"; vs recorded MAE {c['mae']:.4g}, max error {c['max_abs_error']:.4g}, correlation {corr}"
         lines.append(line)
+    if "rollout" in result:
+        r = result["rollout"]
+        lines.append(f"  rollout from the first position ends {r['final_distance_to_target']:.4g} from the target")
     if "written" in result:
         lines.append(f"wrote {result['written']}")
     return "\n".join(lines)
-
