@@ -106,6 +106,8 @@ def whole_dataset_test(real: ArmRecording, robot: ArmRecording, *, max_points: i
                        convention: str = "thesis", permutations: int = 0,
                        seed: int | None = None, alpha: float = 0.05) -> dict:
     """Thesis 7.4's first test: NN-matched displacements over the whole workspace."""
+    if int(max_points) != max_points or max_points < 2:
+        raise ValueError(f"max_points: must be an integer >= 2, got {max_points}")
     robot_kept = robot.take(downsample_per_trial(robot, max_points))
     matched = real.take(nearest_neighbour_match(real.hand, robot_kept.hand))
     out = {"n_real": len(matched), "n_robot": len(robot_kept), "alpha": alpha}
@@ -205,6 +207,11 @@ def voxel_analysis(real: ArmRecording, robot: ArmRecording, *, voxel: float = 0.
     """
     if not voxel > 0:
         raise ValueError(f"voxel: must be > 0 m, got {voxel}")
+    if int(permutations) != permutations or permutations < 0:
+        raise ValueError(f"permutations: must be a non-negative integer, got {permutations}")
+    if min_points < 2 or max_points < 2 * min_points:
+        raise ValueError(f"min_points, max_points: need 2 <= min_points and 2 min_points <= "
+                         f"max_points, got {min_points} and {max_points}")
     if correction not in ("none", "fwer", "fdr"):
         raise ValueError(f"correction: must be 'none', 'fwer' or 'fdr', got {correction!r}")
     if permute_by not in ("trial", "frame"):

@@ -52,18 +52,24 @@ def toe_clearance(toe, treadmill_markers, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     return (toe - centre) @ normal
 
 
-def segment_cycles(clearance, *, threshold: float | None = None,
-                   min_length: int = 10) -> list[tuple[int, int]]:
+def segment_cycles(clearance, *, threshold: float | None = None, min_length: int = 10,
+                   min_swing_m: float = 0.005) -> list[tuple[int, int]]:
     """Gait cycles as (start, stop) index pairs between consecutive toe-offs.
 
     A toe-off is where the clearance rises through `threshold` (default: 20 % of the way from
     its 5th to its 95th percentile); cycles shorter than `min_length` samples are merged away.
+    With the default threshold, a clearance whose 5th-95th percentile range is below
+    `min_swing_m` (5 mm: even the thesis's foot-drop swing lifts the toe 30 mm) has no swing
+    to find, and is refused rather than cut at noise.
     """
     c = np.asarray(clearance, dtype=float).ravel()
     if c.size < 2 * min_length:
         raise ValueError(f"clearance: too short for gait cycles ({c.size} samples)")
     if threshold is None:
         lo, hi = np.nanpercentile(c, [5, 95])
+        if not hi - lo >= min_swing_m:
+            raise ValueError(f"clearance: the toe rises only {1000 * (hi - lo):.3g} mm "
+                             f"(5th-95th percentile), no swing phase to segment")
         threshold = lo + 0.2 * (hi - lo)
     above = c > threshold
     rises = np.flatnonzero(~above[:-1] & above[1:]) + 1

@@ -151,7 +151,10 @@ def read_arm_csv(path, unit: str = "m"):
 def read_trc(path) -> tuple[dict[str, np.ndarray], float]:
     """Markers of an OpenSim .trc file as {name: (T, 3) metres} and the data rate (Hz)."""
     path = Path(path)
-    lines = path.read_text(encoding="utf-8").splitlines()
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as exc:
+        raise BiomechInputError(f"{path}: not a UTF-8 text TRC file (byte {exc.start})") from None
     if len(lines) < 6 or not lines[0].startswith("PathFileType"):
         raise BiomechInputError(f"{path}: row 1: not a TRC file (expected 'PathFileType')")
     keys = lines[1].split("\t")

@@ -53,14 +53,24 @@ def voxel_map_figure(analysis, title: str = ""):
             if similar.any():
                 ax.scatter(*pts[similar].T, s=60, facecolors="none", edgecolors="r",
                            label="similar")
+        everything = np.vstack([pts, others])
+        if len(everything):  # near-true proportions, but a thin axis keeps readable ticks
+            extent = np.ptp(everything, axis=0)
+            ax.set_box_aspect(np.maximum(extent, 0.3 * max(extent.max(), 25.0)))
+        from matplotlib.ticker import MaxNLocator
+
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            axis.set_major_locator(MaxNLocator(4))
         pct = analysis.percent_similar(which)
-        ax.set_title(f"{which.upper()}: {pct:.2f} % similar" if np.isfinite(pct) else which.upper())
+        name = {"h2e": "H2E (hand - elbow)", "e2s": "E2S (elbow - shoulder)"}[which]
+        ax.set_title(f"{name}: {pct:.2f} % of {len(measurable)} measurable similar"
+                     if np.isfinite(pct) else f"{name}: no measurable cluster", fontsize=10)
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("y (mm)")
         ax.set_zlabel("z (mm)")
         ax.legend(loc="upper left", fontsize=7)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, fontsize=10)
     return fig
 
 
@@ -68,18 +78,20 @@ def mean_sd_figure(curves_by_condition: dict[str, np.ndarray], title: str = ""):
     """Mean +- SD of each condition's normalised curves (metres in, millimetres shown)."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
+    from studio.biomech.gait import mean_sd
+
     for name, curves in curves_by_condition.items():
-        c = np.asarray(curves) * 1000
-        x = np.linspace(0, 100, c.shape[1])
-        mean = c.mean(axis=0)
-        sd = c.std(axis=0, ddof=1) if len(c) > 1 else np.zeros_like(mean)
-        ax.plot(x, mean, label=f"{name} (n={len(c)})")
-        ax.fill_between(x, mean - sd, mean + sd, alpha=0.25)
+        summary = mean_sd(np.asarray(curves) * 1000)
+        x = np.linspace(0, 100, len(summary.mean))
+        line, = ax.plot(x, summary.mean, label=f"{name}: mean ({summary.n_cycles} cycles)")
+        ax.fill_between(x, summary.mean - summary.sd, summary.mean + summary.sd, alpha=0.25,
+                        color=line.get_color(), label=f"{name}: +- 1 SD")
+    ax.set_xlim(0, 100)
     ax.set_xlabel("gait cycle (%)")
     ax.set_ylabel("toe clearance (mm)")
     ax.legend(fontsize=8)
     if title:
-        ax.set_title(title)
+        ax.set_title(title, fontsize=10)
     return fig
 
 
@@ -87,23 +99,40 @@ def ks_map_figure(h_by_comparison: dict[str, np.ndarray], title: str = ""):
     """One row per comparison: h at each normalised index (white 0 similar, black 1)."""
     plt = _pyplot()
     names = list(h_by_comparison)
-    fig, ax = plt.subplots(figsize=(8, 0.5 + 0.45 * max(1, len(names))))
+    fig, ax = plt.subplots(figsize=(9, 1.2 + 0.45 * max(1, len(names))))
     if names:
         grid = np.vstack([np.asarray(h_by_comparison[n], dtype=float) for n in names])
         ax.imshow(grid, aspect="auto", cmap="Greys", vmin=0, vmax=1, interpolation="nearest",
                   extent=(0, 100, len(names) - 0.5, -0.5))
         ax.set_yticks(range(len(names)))
         ax.set_yticklabels(names, fontsize=8)
-    ax.set_xlabel("gait cycle (%)  (black: h = 1, different)")
+    from matplotlib.patches import Patch
+
+    ax.set_xlabel("gait cycle (%)")
+    ax.legend(handles=[Patch(facecolor="white", edgecolor="k", label="h = 0 (similar)"),
+                       Patch(facecolor="black", edgecolor="k", label="h = 1 (different)")],
+              loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     if title:
-        ax.set_title(title)
+        ax.set_title(title, fontsize=10)
     return fig
+
+
+def table_level_text(percent, flagged: bool) -> str:
+    """A thesis-table significance level for people: extrapolations are not shown as numbers
+    like 4141 % but as the side of the tables they fall on."""
+    if percent is None or percent != percent:
+        return "n/a"
+    if percent > 100:
+        return "> 99 % (beyond the tables)"
+    if percent < 0:
+        return "< 30 % (beyond the tables)"
+    return f"{percent:.2f} %" + (" (extrapolated)" if flagged else "")
 
 
 def _table_html(rows: list[dict]) -> str:
     if not rows:
         return "<p>(none)</p>"
-    cols = list(rows[0])
+    cols = [c for c in rows[0] if any(r.get(c) is not None for r in rows)]
 
     def fmt(v):
         if isinstance(v, float):

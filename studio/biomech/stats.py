@@ -137,6 +137,12 @@ class SPMResult:
 def _spm_curve(kind: str, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     import spm1d
 
+    flat = np.all(np.concatenate([a - a.mean(axis=0), b - b.mean(axis=0)]) == 0, axis=0)
+    if flat.ndim > 1:
+        flat = flat.any(axis=-1)
+    if flat.any():  # spm1d would list every such node in one enormous message
+        raise ValueError(f"curves: zero variance at {int(flat.sum())} of {flat.size} nodes "
+                         f"(first at index {int(np.argmax(flat))}); SPM needs curves that vary")
     with np.errstate(all="ignore"):
         if kind == "t":
             return np.asarray(spm1d.stats.ttest2(a, b).z, dtype=float)
@@ -202,6 +208,10 @@ def spm_two_sample(curves_a, curves_b, *, alpha: float = 0.05, permutations: int
     if a.ndim not in (2, 3) or a.shape[1:] != b.shape[1:] or min(len(a), len(b)) < 2:
         raise ValueError(f"curves: need (J, Q) or (J, Q, I) arrays with equal Q (and I) and "
                          f"J >= 2, got {a.shape} and {b.shape}")
+    if a.shape[1] < 2:
+        raise ValueError(f"curves: need at least 2 samples per curve, got {a.shape[1]}")
+    if int(permutations) != permutations or permutations < 0:
+        raise ValueError(f"permutations: must be a non-negative integer, got {permutations}")
     kind = "t" if a.ndim == 2 else "T2"
     z = _spm_curve(kind, a, b)
     stat = np.abs(z) if kind == "t" else z

@@ -12,6 +12,21 @@ from pathlib import Path
 
 from studio.commands._output import add_json_flag, emit
 
+MIN_ARM_FRAMES = 20
+MIN_CYCLE_SAMPLES = 10
+
+
+def _check_range(option: str, value, low=None, high=None, *, open_interval=False) -> None:
+    """Reject an out-of-range option with a one-line message naming it."""
+    if open_interval:
+        ok = low < value < high
+        rule = f"> {low:g}" if high == float("inf") else f"between {low:g} and {high:g} (exclusive)"
+    else:
+        ok = (low is None or value >= low) and (high is None or value <= high)
+        rule = f">= {low:g}" if high is None else f"between {low:g} and {high:g}"
+    if not ok:
+        raise ValueError(f"{option}: must be {rule}, got {value:g}")
+
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser("compare", help="compare movement between two conditions",
@@ -48,6 +63,7 @@ def run_ff(args) -> int:
     from studio.biomech.io import read_labelled_points_csv, to_jsonable
     from studio.biomech.significance import thesis_table_lookup
 
+    _check_range("--permutations", args.permutations, 0)
     if args.blocks_column is not None and args.permutations <= 0:
         raise ValueError("--blocks-column: block permutation needs --permutations > 0")
     a, blocks_a = read_labelled_points_csv(args.a, args.blocks_column)
@@ -82,9 +98,11 @@ def _ff_text(d: dict) -> str:
                   f"{d['n_blocks_b']} blocks)" if d.get("blocks_column") else "")
         lines.append(f"p = {d['p_value']:.4g} ({d['permutations']} permutations{blocks})")
     if "table_significance_percent" in d:
-        sl = d["table_significance_percent"]
+        from studio.biomech.report import table_level_text
+
+        level = table_level_text(d["table_significance_percent"], d["table_flagged"])
         flag = " (flagged: " + "; ".join(d["table_notes"]) + ")" if d["table_flagged"] else ""
-        lines.append(f"thesis table significance: {sl if sl is None else f'{sl:.2f} %'}{flag}")
+        lines.append(f"thesis table significance: {level}{flag}")
     return "\n".join(lines)
 
 
@@ -139,14 +157,24 @@ def _load_arm(paths, markers: str, unit: str):
         joints = [data[n] for n in names]
         ok = np.all(np.isfinite(np.hstack(joints)), axis=1)
         parts.append(ArmRecording(*(j[ok] for j in joints), np.full(ok.sum(), str(k))))
-    return ArmRecording(*(np.vstack([getattr(p, f) for p in parts])
-                          for f in ("hand", "elbow", "shoulder")),
-                        np.concatenate([p.trial for p in parts]))
+    rec = ArmRecording(*(np.vstack([getattr(p, f) for p in parts])
+                         for f in ("hand", "elbow", "shoulder")),
+                       np.concatenate([p.trial for p in parts]))
+    if len(rec) < MIN_ARM_FRAMES:
+        raise BiomechInputError(f"{', '.join(map(str, paths))}: {len(rec)} usable frame(s) in "
+                                f"all; a comparison needs at least {MIN_ARM_FRAMES} "
+                                "(the thesis's smallest cluster)")
+    return rec
 
 
 def run_arm(args) -> int:
     from studio.biomech import arm, io, report
 
+    _check_range("--voxel", args.voxel, 0, float("inf"), open_interval=True)
+    _check_range("--max-points", args.max_points, 2 * MIN_ARM_FRAMES)
+    _check_range("--permutations", args.permutations, 0)
+    if args.correction != "none" and args.permutations == 0:
+        raise ValueError(f"--correction {args.correction}: needs --permutations > 0")
     real = _load_arm(args.real, args.markers, args.unit)
     robot = _load_arm(args.robot, args.markers, args.unit)
     whole = arm.whole_dataset_test(real, robot, max_points=args.max_points,
@@ -156,29 +184,55 @@ def run_arm(args) -> int:
                                 correction=args.correction, seed=args.seed,
                                 progress=args.progress)
     out_dir = Path(args.output)
-    out_dir.mkdir(parents=True, exist_ok=True)
     summary = {"whole_dataset": whole, "voxels": voxels.summary()}
-    io.write_json(out_dir / "summary.json", summary)
-    io.write_json(out_dir / "voxels.json", voxels.to_dict())
-    io.write_rows_csv(out_dir / "voxels.csv", voxels.rows())
-    png = report.figure_png(report.voxel_map_figure(voxels, "Voxel-wise 3-D KS"))
-    (out_dir / "voxel_map.png").write_bytes(png)
-    whole_rows = [{"displacement": w, "Zn": whole[w]["Zn"], "D": whole[w]["D"],
-                   "correlation": whole[w]["correlation"],
-                   "significance_percent": whole[w]["significance_percent"],
-                   "similar": whole[w]["similar"]} for w in arm.DISPLACEMENTS]
     s = voxels.summary()
-    report.write_report(out_dir, "Arm posture: real task vs robot-AR task", [
-        ("Whole dataset (nearest-neighbour matched)", [whole_rows]),
-        ("Voxel analysis", [f"{s['n_measurable']} of {s['n_voxels']} clusters measurable; "
-                            f"similar: H2E {s['percent_similar_h2e']} %, "
-                            f"E2S {s['percent_similar_e2s']} %", png, voxels.rows()]),
-    ])
+    settings = s["settings"]
+    inference = ("thesis table look-up (similar: significance < 95 %)" if not args.permutations
+                 else f"{args.permutations} permutations by {args.permute_by}, correction "
+                      f"{args.correction} (similar: adjusted p > {settings['alpha']})")
+    with report.staged_directory(out_dir) as stage:
+        io.write_json(stage / "summary.json", summary)
+        io.write_json(stage / "voxels.json", voxels.to_dict())
+        io.write_rows_csv(stage / "voxels.csv", voxels.rows())
+        png = report.figure_png(report.voxel_map_figure(
+            voxels, f"Voxel-wise 3-D Fasano-Franceschini, {1000 * args.voxel:g} mm voxels; "
+                    f"{inference}"))
+        (stage / "voxel_map.png").write_bytes(png)
+        whole_rows = [{"displacement": w.upper(), "n_real": whole["n_real"],
+                       "n_robot": whole["n_robot"], "Zn": whole[w]["Zn"], "D": whole[w]["D"],
+                       "correlation": whole[w]["correlation"],
+                       "table_significance": report.table_level_text(
+                           whole[w]["significance_percent"], whole[w]["table_flagged"]),
+                       "similar": whole[w]["similar"]} for w in arm.DISPLACEMENTS]
+        measurable_rows = [_voxel_row_text(r) for r in voxels.rows() if r["measurable"]]
+        report.write_report(stage, "Arm posture: real task vs robot-AR task", [
+            ("Inputs", [f"real: {', '.join(map(str, args.real))} ({len(real)} frames); "
+                        f"robot-AR: {', '.join(map(str, args.robot))} ({len(robot)} frames)"]),
+            ("Whole dataset (nearest-neighbour matched)", [whole_rows]),
+            ("Voxel analysis", [f"{s['n_measurable']} of {s['n_voxels']} clusters measurable; "
+                                f"similar: H2E {_pct(s['percent_similar_h2e'])}, "
+                                f"E2S {_pct(s['percent_similar_e2s'])}; {inference}. "
+                                "Measurable clusters below (voxel centres in metres); "
+                                "every cluster is in voxels.csv.", png, measurable_rows]),
+        ])
     emit(args, io.to_jsonable(summary | {"report": str(out_dir / "report.html")}),
-         lambda d: f"H2E similar {s['percent_similar_h2e']} %, E2S similar "
-                   f"{s['percent_similar_e2s']} % of {s['n_measurable']} measurable clusters; "
-                   f"report: {out_dir / 'report.html'}")
+         lambda d: f"H2E similar {_pct(s['percent_similar_h2e'])}, E2S similar "
+                   f"{_pct(s['percent_similar_e2s'])} of {s['n_measurable']} measurable "
+                   f"clusters; report: {out_dir / 'report.html'}")
     return 0
+
+
+def _voxel_row_text(row: dict) -> dict:
+    from studio.biomech.report import table_level_text
+
+    out = {k: v for k, v in row.items() if not k.endswith("significance_percent")}
+    for w in ("h2e", "e2s"):
+        out[f"{w}_table_level"] = table_level_text(row[f"{w}_significance_percent"], False)
+    return out
+
+
+def _pct(value) -> str:
+    return "n/a (no measurable cluster)" if value is None else f"{value:.2f} %"
 
 
 # ---------------------------------------------------------------- gait
@@ -220,13 +274,22 @@ def _clearance_curves(paths, toe: str, treadmill: list[str], samples: int):
             curves.append(gait.clearance_curves(data[toe][ok], tm, n_samples=samples))
         except ValueError as exc:
             raise BiomechInputError(f"{path}: {exc}") from None
-    return np.concatenate(curves)
+    curves = np.concatenate(curves)
+    if len(curves) < 2:
+        raise BiomechInputError(f"{', '.join(map(str, paths))}: {len(curves)} gait cycle(s) "
+                                "found; a comparison needs at least 2 per condition")
+    return curves
 
 
 def run_gait(args) -> int:
     from studio.biomech import gait, io, report, stats
 
+    _check_range("--samples", args.samples, MIN_CYCLE_SAMPLES)
+    _check_range("--alpha", args.alpha, 0, 1, open_interval=True)
+    _check_range("--spm-permutations", args.spm_permutations, 0)
     treadmill = [m.strip() for m in args.treadmill.split(",") if m.strip()]
+    if not treadmill:
+        raise ValueError("--treadmill: needs at least one marker name")
     curves = {args.label_a: _clearance_curves(args.a, args.toe, treadmill, args.samples),
               args.label_b: _clearance_curves(args.b, args.toe, treadmill, args.samples)}
     a, b = curves[args.label_a], curves[args.label_b]
@@ -235,13 +298,11 @@ def run_gait(args) -> int:
     spm = stats.spm_two_sample(a, b, alpha=args.alpha, permutations=args.spm_permutations,
                                seed=args.seed)
     out_dir = Path(args.output)
-    out_dir.mkdir(parents=True, exist_ok=True)
     summary = {"max_clearance": table, "ks_similar_fraction": ks.similar_fraction(),
                "spm": {"name": spm.name, "critical": spm.critical, "p_value": spm.p_value,
                        "inference": spm.inference,
                        "fraction_suprathreshold": float(spm.h.mean())},
                "n_samples": args.samples}
-    io.write_json(out_dir / "summary.json", summary)
     rows = []
     ma, mb = gait.mean_sd(a), gait.mean_sd(b)
     for k in range(a.shape[1]):
@@ -250,19 +311,26 @@ def run_gait(args) -> int:
                      f"{args.label_b}_mean_m": mb.mean[k], f"{args.label_b}_sd_m": mb.sd[k],
                      "ks_statistic": ks.statistic[k], "ks_p": ks.p_value[k], "ks_h": ks.h[k],
                      "spm_z": spm.z[k], "spm_h": spm.h[k]})
-    io.write_rows_csv(out_dir / "curves.csv", rows)
-    fig1 = report.figure_png(report.mean_sd_figure(curves, "Toe clearance"))
-    fig2 = report.figure_png(report.ks_map_figure(
-        {f"KS {args.label_a} vs {args.label_b}": ks.h, spm.name: spm.h}, "Per-index tests"))
-    (out_dir / "mean_sd.png").write_bytes(fig1)
-    (out_dir / "per_index.png").write_bytes(fig2)
-    report.write_report(out_dir, "Gait: toe clearance", [
-        ("Maximum toe clearance (Table 4.1 style)", [table]),
-        ("Mean +- SD", [fig1]),
-        ("Per-index Kolmogorov-Smirnov and SPM", [
-            f"KS similar at {100 * ks.similar_fraction():.1f} % of the cycle; "
-            f"{spm.name} ({spm.inference}) p = {spm.p_value:.4g}", fig2]),
-    ])
+    with report.staged_directory(out_dir) as stage:
+        io.write_json(stage / "summary.json", summary)
+        io.write_rows_csv(stage / "curves.csv", rows)
+        fig1 = report.figure_png(report.mean_sd_figure(
+            curves, f"Toe clearance, mean +- 1 SD over normalised gait cycles "
+                    f"({args.samples} samples, swing first)"))
+        fig2 = report.figure_png(report.ks_map_figure(
+            {f"KS {args.label_a} vs {args.label_b}": ks.h, f"{spm.name}": spm.h},
+            f"Per-index tests, alpha = {args.alpha:g} ({spm.name}: {spm.inference})"))
+        (stage / "mean_sd.png").write_bytes(fig1)
+        (stage / "per_index.png").write_bytes(fig2)
+        report.write_report(stage, "Gait: toe clearance", [
+            ("Inputs", [f"{args.label_a}: {', '.join(map(str, args.a))} ({len(a)} cycles); "
+                        f"{args.label_b}: {', '.join(map(str, args.b))} ({len(b)} cycles)"]),
+            ("Maximum toe clearance (Table 4.1 style, mm)", [table]),
+            ("Mean +- SD (Fig. 4.4 style)", [fig1]),
+            ("Per-index Kolmogorov-Smirnov and SPM (Fig. 4.5 style)", [
+                f"KS similar (h = 0) at {100 * ks.similar_fraction():.1f} % of the cycle; "
+                f"{spm.name} ({spm.inference}) p = {spm.p_value:.4g}", fig2]),
+        ])
     emit(args, io.to_jsonable(summary | {"report": str(out_dir / "report.html")}),
          lambda d: "\n".join(f"{r['condition']}: max clearance {r['mean_mm']:.2f} +- "
                              f"{r['sd_mm']:.2f} mm ({r['n_cycles']} cycles)" for r in table)

@@ -153,3 +153,13 @@ def test_spm_permutation_threshold_agrees_with_spm1d_parametric(components):
     if components is None:
         np_t = spm1d.stats.nonparam.ttest2(a, b).inference(0.05, two_tailed=True, iterations=2000)
         assert perm.critical == pytest.approx(np_t.zstar, rel=0.05)
+
+
+def test_flat_signals_are_refused_with_a_short_message():
+    rng = np.random.default_rng(9)
+    with pytest.raises(ValueError, match=r"clearance: the toe rises only .* mm"):
+        gait.segment_cycles(0.02 + 1e-4 * rng.standard_normal(500))
+    a, b = rng.normal(size=(5, 30)), rng.normal(size=(6, 30))
+    a[:, 3] = b[:, 3] = 1.0
+    with pytest.raises(ValueError, match=r"zero variance at 1 of 30 nodes \(first at index 3\)"):
+        stats.spm_two_sample(a, b)
