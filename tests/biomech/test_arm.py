@@ -133,3 +133,19 @@ def test_voxel_permutation_p_values_equal_a_direct_replay(recordings, permute_by
         fwer = (1 + np.sum(np.nanmax(null, axis=1)[:, None] >= observed - 1e-12, axis=0)) / (1 + B)
         assert [v.results[w]["p_value"] for v in measured] == pytest.approx(p, abs=1e-15)
         assert [v.results[w]["p_adjusted"] for v in measured] == pytest.approx(fwer, abs=1e-15)
+
+
+def test_fdr_adjustment_is_benjamini_hochberg_of_the_raw_p_values(recordings):
+    real, _, shifted = recordings
+    kw = dict(voxel=0.05, permutations=19, seed=0, permute_by="frame")
+    raw = arm.voxel_analysis(real, shifted, **kw)
+    fdr = arm.voxel_analysis(real, shifted, correction="fdr", **kw)
+    for w in arm.DISPLACEMENTS:
+        p = np.array([v.results[w]["p_value"] for v in raw.measurable])
+        order = np.argsort(p)
+        m = len(p)
+        stepped = np.minimum.accumulate((p[order] * m / np.arange(1, m + 1))[::-1])[::-1]
+        expected = np.empty(m)
+        expected[order] = np.minimum(stepped, 1)
+        got = [v.results[w]["p_adjusted"] for v in fdr.measurable]
+        assert got == pytest.approx(expected, abs=1e-12)

@@ -274,3 +274,17 @@ def test_report_figures_are_labelled(tmp_path):
                                                                   "h = 1 (different)"]
     assert report.table_level_text(4141.0, True) == "> 99 % (beyond the tables)"
     assert report.table_level_text(-3.0, True) == "< 30 % (beyond the tables)"
+
+
+def test_progress_bars_on_long_runs(tmp_path, capsys):
+    rng = np.random.default_rng(7)
+    pa = _write_points(tmp_path / "a.csv", rng.normal(size=(50, 3)))
+    pb = _write_points(tmp_path / "b.csv", rng.normal(size=(40, 3)))
+    assert main(["compare", "ff", pa, pb, "--permutations", "30", "--seed", "0",
+                 "--progress"]) == 0
+    assert "permutations: 100%" in capsys.readouterr().err
+    real, robot = _arm_files(tmp_path, rng)
+    assert main(["compare", "arm", "--real", real, "--robot", robot, "--voxel", "0.05",
+                 "--permutations", "5", "--seed", "0", "--progress", "-o",
+                 str(tmp_path / "r")]) == 0
+    assert "voxel permutations: 100%" in capsys.readouterr().err
