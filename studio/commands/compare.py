@@ -42,7 +42,7 @@ def register(subparsers) -> None:
 
 def _register_ff(sub) -> None:
     p = sub.add_parser("ff", help="Fasano-Franceschini test of two point samples (CSV)")
-    p.add_argument("a", help="CSV of sample A: one point per row, all columns numeric")
+    p.add_argument("a", help="CSV of sample A: one point per row, numeric columns (besides --blocks-column)")
     p.add_argument("b", help="CSV of sample B, same columns")
     p.add_argument("--permutations", type=int, default=0, metavar="B",
                    help="permutations for a p-value (default 0: statistic only)")
