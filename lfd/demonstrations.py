@@ -185,6 +185,9 @@ class Demonstration:
         demo = self
         if name not in self._signals and name.endswith(".dot") and name[:-4] in self._signals:
             demo = self.with_derivative(name[:-4], as_name=name)
+        if name not in demo:
+            where = f"{self.source}: " if self.source else ""
+            raise LfdInputError(f"{where}signal {spec.strip()!r}: not in the demonstration (has {', '.join(self.names)})")
         signal = demo[name]
         values = signal.values
         if index is not None:

@@ -94,3 +94,61 @@ def test_unknown_signal_and_file_type(tmp_path):
         demo.resolve("a[3]")
     with pytest.raises(lfd.LfdInputError, match="unsupported file type"):
         lfd.read_demonstration(tmp_path / "x.txt")
+
+
+@pytest.mark.parametrize("text, message", [
+    ("time,a (furlong)\n0,1\n1,2\n", "column 'a': unit 'furlong': not known"),
+    ("time (h),a\n0,1\n1,2\n", "column 'time': unit 'h': not known"),
+    ("time,a]b\n0,1\n1,2\n", "header column 2 'a]b'"),
+    ("time,a,b\n0,1,2\n1,2,inf\n", "sample 2, column 'b': must be finite"),
+])
+def test_unknown_units_broken_headers_and_non_finite_cells_are_named(tmp_path, text, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(lfd.LfdInputError, match=message):
+        lfd.read_demonstration(path)
+
+
+def test_si_units_and_their_compounds_are_kept(tmp_path):
+    path = tmp_path / "demo.csv"
+    path.write_text("time (s),k (N/m),a (m/s^2),d (N*s/m),w (rad/s),r\n0,1,2,3,4,5\n1,1,2,3,4,5\n")
+    demo = lfd.read_demonstration(path)
+    assert [demo[n].unit for n in "kadwr"] == ["N/m", "m/s^2", "N*s/m", "rad/s", ""]
+
+
+def test_binary_garbage_and_spreadsheet_bom(tmp_path):
+    garbage = tmp_path / "garbage.csv"
+    garbage.write_bytes(bytes(range(128, 256)) * 20)
+    with pytest.raises(lfd.LfdInputError, match="garbage.csv: not a UTF-8 text CSV"):
+        lfd.read_demonstration(garbage)
+    with pytest.raises(lfd.LfdInputError, match="garbage.npz: not a readable npz"):
+        (tmp_path / "garbage.npz").write_bytes(bytes(range(256)) * 20)
+        lfd.read_demonstration(tmp_path / "garbage.npz")
+    bom = tmp_path / "excel.csv"
+    bom.write_bytes(b"\xef\xbb\xbftime (s),a (mm)\n0,1\n1,2\n")  # what spreadsheets save as "CSV UTF-8"
+    np.testing.assert_allclose(lfd.read_demonstration(bom)["a"].values[:, 0], [0.001, 0.002])
+
+
+def test_demonstrations_must_agree_on_units():
+    t = np.linspace(0, 1, 30)
+    metres = lfd.Demonstration.from_arrays(t, {"x": t, "f": t}, units={"x": "m", "f": "N"}, source="one.csv")
+    other = lfd.Demonstration.from_arrays(t, {"x": t, "f": t}, units={"x": "m", "f": "N/m"}, source="two.csv")
+    with pytest.raises(lfd.LfdInputError, match="two.csv: signal 'f': unit 'N/m' differs .* 'N'"):
+        lfd.simultaneous([metres, other], ["x"], ["f"])
+    with pytest.raises(lfd.LfdInputError, match="two.csv: signal 'f'"):
+        lfd.consecutive([metres], [other], position="x", force="f")
+
+
+def test_consecutive_uses_the_mapping_and_the_resampled_signals():
+    t = np.linspace(0, 2, 50)
+    demos = [lfd.Demonstration.from_arrays(t, {"x": np.c_[t, s * t], "f": np.c_[-t, t]}, units={"x": "m", "f": "N"})
+             for s in (1.0, 2.0)]
+    diff = lfd.consecutive(demos, demos[:1], position="x", force="f", n_samples=20)
+    assert diff.mapping.inputs == ("x[0]", "x[1]") and diff.mapping.outputs == ("f[0]", "f[1]")
+    assert diff.mapping.units == ("m", "m", "N", "N")
+    grid = np.linspace(0, 2, 20)
+    np.testing.assert_allclose(diff.assisted[0], np.vstack([np.c_[grid, grid], np.c_[grid, 2 * grid]]), atol=1e-12)
+    np.testing.assert_allclose(diff.assisted[1], np.vstack([np.c_[-grid, grid]] * 2), atol=1e-12)
+    np.testing.assert_allclose(diff.goal, [2.0, 3.0])  # mean of the assisted endpoints (2, 2) and (2, 4)
+    with pytest.raises(lfd.LfdInputError, match="same width"):
+        lfd.consecutive(demos, demos, position="x", force="f[0]")

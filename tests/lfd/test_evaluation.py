@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from scipy import stats
 
 import lfd
 
@@ -42,6 +43,10 @@ def test_student_and_welch_t_tests_match_the_formulas():
     welch = lfd.t_test(a, b, equal_var=False)
     assert welch.statistic == pytest.approx((a.mean() - b.mean()) / np.sqrt(va / na + vb / nb))
     assert 0 < student.p_value < 1 and welch.p_value > student.p_value
+    # two-sided p from the t distribution: na + nb - 2 degrees of freedom, or Welch-Satterthwaite's
+    assert student.p_value == pytest.approx(2 * stats.t.sf(abs(student.statistic), na + nb - 2))
+    df = (va / na + vb / nb) ** 2 / ((va / na) ** 2 / (na - 1) + (vb / nb) ** 2 / (nb - 1))
+    assert welch.p_value == pytest.approx(2 * stats.t.sf(abs(welch.statistic), df))
 
 
 def test_force_comparison():

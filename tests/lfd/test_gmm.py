@@ -88,3 +88,52 @@ def test_mixture_rejects_invalid_parameters():
         lfd.GaussianMixture(**{**good, "covariances": [[[1.0]], [[-1.0]]]})
     with pytest.raises(ValueError, match="means"):
         lfd.GaussianMixture(**{**good, "means": [[0.0, 1.0]]})
+
+
+def test_min_iter_and_tol_decide_when_em_stops():
+    X = trajectory_data(np.random.default_rng(5), 600)
+    # a gain can never reach tol=1e9, so EM stops at the first iteration it is allowed to
+    for min_iter in (5, 8):
+        _, report = lfd.fit_gmm(X, 4, tol=1e9, min_iter=min_iter, report=True)
+        assert report.n_iter == min_iter and report.converged
+    # each extra iteration cannot lower the log-likelihood (EM's monotonicity), so tol=0 runs to max_iter
+    lls = [lfd.fit_gmm(X, 4, tol=0.0, min_iter=n, max_iter=n, report=True)[1].log_likelihood for n in (5, 10, 20)]
+    assert lls[0] <= lls[1] + 1e-9 <= lls[2] + 2e-9
+
+
+def test_log_domain_e_step_survives_points_far_from_every_tight_cluster():
+    rng = np.random.default_rng(6)
+    clusters = np.vstack([rng.normal(0.0, 1e-3, (200, 2)), rng.normal(1.0, 1e-3, (200, 2))])
+    far = np.array([[0.5, -0.5], [30.0, -40.0]])
+    mixture = lfd.fit_gmm(clusters, 2, reg=1e-10)
+    # hundreds of SDs from both clusters: every density underflows to 0 in the linear domain
+    assert all(multivariate_normal(m, c).pdf(far).max() == 0.0 for m, c in zip(mixture.means, mixture.covariances))
+    expected = logsumexp([np.log(p) + multivariate_normal(m, c).logpdf(far)
+                          for p, m, c in zip(mixture.priors, mixture.means, mixture.covariances)], axis=0)
+    np.testing.assert_allclose(mixture.score_samples(far), expected, rtol=1e-10)
+    np.testing.assert_allclose(mixture.responsibilities(far).sum(axis=1), 1.0)
+    # EM itself, with those points in the data, stays finite and as good as scikit-learn
+    X = np.vstack([clusters, far])
+    ours = lfd.fit_gmm(X, 3, reg=1e-10)
+    assert np.all(np.isfinite(ours.means)) and np.all(np.isfinite(ours.score_samples(X)))
+    reference = SklearnMixture(3, reg_covar=1e-10, tol=1e-8, max_iter=500, random_state=0).fit(X).score(X)
+    assert ours.log_likelihood(X) >= reference - 0.01 * abs(reference)
+
+
+def test_aic_row_and_progress_bar(capsys):
+    rng = np.random.default_rng(7)
+    X = np.vstack([c + rng.standard_normal((200, 2)) for c in ([0, 0], [8, 8])])
+    best, rows = lfd.select_n_components(X, [1, 2, 3], criterion="aic", progress=True)
+    assert best.n_components == 2
+    n_parameters = {1: 5, 2: 11, 3: 17}  # (K-1) + K*2 + K*3
+    for row in rows:
+        assert row.aic == pytest.approx(-2 * row.log_likelihood * X.shape[0] + 2 * n_parameters[row.n_components])
+    assert "GMM AIC sweep" in capsys.readouterr().err
+    with pytest.raises(lfd.LfdInputError, match="criterion"):
+        lfd.select_n_components(X, [1], criterion="dic")
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True])
+def test_fit_rejects_bad_seeds(seed):
+    with pytest.raises(lfd.LfdInputError, match="seed"):
+        lfd.fit_gmm(np.random.default_rng(0).standard_normal((20, 2)), 2, seed=seed)

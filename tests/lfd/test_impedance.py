@@ -75,3 +75,33 @@ def test_rejects_mismatched_data():
         lfd.ImpedanceModel.fit(mixture, np.zeros(3), assisted=(X, np.ones((10, 2))), unassisted=(X, X))
     with pytest.raises(lfd.LfdInputError, match="unassisted"):
         lfd.ImpedanceModel.fit(mixture, np.zeros(3), assisted=(X, X), unassisted=X)
+
+
+def test_assisted_force_is_the_therapist_plus_the_unassisted_spring():
+    rng = np.random.default_rng(3)
+    assisted = spring_data(rng, ENVIRONMENT + THERAPIST)
+    unassisted = spring_data(rng, np.tile(ENVIRONMENT, (3, 1)))
+    mixture = lfd.fit_gmm(np.vstack([assisted[0], unassisted[0]]), 3)
+    model = lfd.ImpedanceModel.fit(mixture, GOAL, assisted=assisted, unassisted=unassisted)
+    x = assisted[0][::50]
+    w = model.weights(x)
+    np.testing.assert_allclose(model.assisted_force(x), model.force(x) + (w @ model.unassisted_stiffness) * (GOAL - x),
+                               rtol=1e-10)
+    # within a region the net model force is that region's assisted spring (the sensed force, eq. 5.4)
+    np.testing.assert_allclose(model.assisted_force(CENTRES[2]), (ENVIRONMENT + THERAPIST[2]) * (GOAL - CENTRES[2]),
+                               rtol=0.05)
+
+
+def test_constructor_validates_shapes_values_and_k_t():
+    mixture = lfd.GaussianMixture([0.5, 0.5], [[0.0, 0.0], [1.0, 1.0]], [np.eye(2), np.eye(2)])
+    k_a, k_na = np.full((2, 2), 300.0), np.full((2, 2), 100.0)
+    model = lfd.ImpedanceModel(mixture, [0.5, 0.5], k_a - k_na, k_a, k_na)
+    assert not model.stiffness.flags.writeable and not model.goal.flags.writeable  # immutable description
+    with pytest.raises(lfd.LfdInputError, match=r"stiffness: must have shape \(2, 2\)"):
+        lfd.ImpedanceModel(mixture, [0.5, 0.5], np.ones(2), k_a, k_na)
+    with pytest.raises(lfd.LfdInputError, match="assisted_stiffness: must be finite"):
+        lfd.ImpedanceModel(mixture, [0.5, 0.5], k_a - k_na, np.full((2, 2), np.nan), k_na)
+    with pytest.raises(lfd.LfdInputError, match="K_T = K_A - K_NA"):
+        lfd.ImpedanceModel(mixture, [0.5, 0.5], k_a, k_a, k_na)
+    with pytest.raises(lfd.LfdInputError, match="x: must have 2 columns"):
+        model.force(np.zeros(3))

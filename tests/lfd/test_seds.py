@@ -56,3 +56,15 @@ def test_rejects_mismatched_demonstrations():
         lfd.fit_seds([x], [v[:-1]], 2)
     with pytest.raises(lfd.LfdInputError, match="same"):
         lfd.fit_seds([x, x], [v], 2)
+
+
+def test_constructor_rejects_an_unstable_system(seds_model):
+    model, _, _ = seds_model
+    unstable = model.A.copy()
+    unstable[0] = np.array([[0.1, 0.0], [0.0, -1.0]])
+    with pytest.raises(lfd.LfdInputError, match=r"A\[0\]: A \+ A\^T must be negative definite"):
+        lfd.SEDS(model.mixture, unstable, model.target)
+    with pytest.raises(lfd.LfdInputError, match="target"):
+        lfd.SEDS(model.mixture, model.A, [1.0, 2.0, 3.0])
+    again = lfd.SEDS.from_dict(model.mixture, model.to_dict())
+    np.testing.assert_array_equal(again.velocity(TARGET + 1), model.velocity(TARGET + 1))
