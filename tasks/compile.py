@@ -22,12 +22,20 @@ import numpy as np
 import assets
 from assets.layout import site_name
 from tasks.document import Task
+# the shared frames live in tasks.frames (imported by tasks.home too); re-exported here
+from tasks.frames import (FLIP_ABOUT_X, ROBOT_PREFIX, TOOL_PREFIX, held_affordance, held_grasp, matrix_to_quat,
+                          pose_matrix, quat_to_matrix, resolved_params, tool_point, tool_site)
+from tasks.home import HomeConfiguration, home_configuration
 from tasks.validation import TaskValidationError
+
+__all__ = ["FLIP_ABOUT_X", "ROBOT_PREFIX", "TOOL_PREFIX", "Collision", "CompiledScene", "GoalTargets",
+           "HomeConfiguration", "activate_attachment", "collisions", "compile_task", "contact_targets",
+           "flange_pose_for", "held_affordance", "held_grasp", "home_configuration", "loose_objects",
+           "matrix_to_quat", "pose_matrix", "quat_to_matrix", "reachability", "resolved_params", "support_frames",
+           "tool_point", "tool_site"]
 
 TIMESTEP_S = 0.002
 FLOOR_HALF_SIZE_M = 4.0
-TOOL_PREFIX = "tool/"
-ROBOT_PREFIX = "robot/"
 STANCE_ASSET = "stance_marker"
 
 
@@ -60,7 +68,7 @@ class CompiledScene:
     goals: dict[str, GoalTargets]
     tool_geoms: list[str]
     has_robot: bool = True
-    home: Any = None  # tasks.home.HomeConfiguration: the arm's start and why it was chosen
+    home: HomeConfiguration | None = None  # the arm's start and why it was chosen (tasks.home)
 
     def make_data(self):
         """A fresh `mujoco.MjData` at the initial state, forward kinematics done."""
@@ -77,21 +85,6 @@ class CompiledScene:
 
 def _has_key(model, name: str) -> bool:
     return any(model.key(i).name == name for i in range(model.nkey))
-
-
-def resolved_params(task: Task) -> dict[str, dict]:
-    """object id -> the object's parameters with the active difficulty level applied, each resolved
-    through its asset (raises TaskValidationError naming the path when a combination is invalid)."""
-    out = {}
-    overrides = task.active_overrides()
-    for i, obj in enumerate(task.objects):
-        asset = assets.get(obj["asset"])
-        params = {**obj.get("params", {}), **overrides.get(obj["id"], {})}
-        try:
-            out[obj["id"]] = asset.resolve(params)
-        except assets.ParamError as exc:
-            raise TaskValidationError([(f"objects[{i}].params.{exc.path}", exc.rule)]) from None
-    return out
 
 
 def compile_task(task: Task, *, robot: bool = True, tool: bool = True) -> CompiledScene:
@@ -130,8 +123,6 @@ def compile_task(task: Task, *, robot: bool = True, tool: bool = True) -> Compil
         raise RuntimeError(f"MuJoCo could not compile the scene: {exc}") from exc
     home = None
     if robot:
-        from tasks.home import home_configuration
-
         home = home_configuration(task, params, model)
         _add_home_key(spec, model, home.q)
         model = spec.compile()
@@ -250,25 +241,6 @@ def _goal_targets(goal: dict, task: Task, params: dict[str, dict]) -> GoalTarget
     return targets
 
 
-def tool_site(task: Task) -> str | None:
-    """The site of the tool's working point (its contact, else its grasp affordance)."""
-    tool = task.data["robot"]["tool"]
-    asset = assets.get(tool["asset"])
-    affs = asset.affordances(asset.resolve(tool.get("params", {})))
-    for kind in ("contact", "grasp"):
-        for aff in affs:
-            if aff.kind == kind:
-                return site_name(TOOL_PREFIX, aff)
-    return None
-
-
-def held_affordance(task: Task, object_id: str, params: dict[str, dict]):
-    """Where the robot holds an object: its first mount, else the grasp nearest the robot."""
-    affs = assets.get(task.object(object_id)["asset"]).affordances(params[object_id])
-    mounts = [a for a in affs if a.kind == "mount"]
-    return mounts[0] if mounts else held_grasp(task, object_id, params)
-
-
 def _add_attachments(spec, task: Task, goals: dict[str, GoalTargets], params: dict[str, dict]) -> None:
     """For goals the robot works by holding the object (drawer, crate, hoist), an inactive equality
     between the tool and the held object: a connect of the tool's working point to the held site, or
@@ -312,50 +284,6 @@ def activate_attachment(model, data, equality: str) -> None:
         model.eq_data[eq, 6:10] = rel
         model.eq_data[eq, 10] = 1.0
     data.eq_active[eq] = 1
-
-
-# ---------------------------------------------------------------- poses
-
-def quat_to_matrix(quat) -> np.ndarray:
-    w, x, y, z = np.asarray(quat, float) / np.linalg.norm(quat)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def matrix_to_quat(rot: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot, dtype=float).ravel())
-    return quat
-
-
-def pose_matrix(pos, quat) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = quat_to_matrix(quat)
-    out[:3, 3] = pos
-    return out
-
-
-FLIP_ABOUT_X = np.diag([1.0, -1.0, -1.0, 1.0])  # a face frame turned to look into the face
-
-
-def tool_point(task: Task) -> tuple[np.ndarray, str]:
-    """The tool's working point in the flange frame (4x4, axes = the flange's, so +z is the approach)
-    and its name: the tool's contact affordance, else its grasp, else the flange itself."""
-    tool = task.data["robot"]["tool"]
-    asset = assets.get(tool["asset"])
-    affs = asset.affordances(asset.resolve(tool.get("params", {})))
-    for kind in ("contact", "grasp"):
-        for aff in affs:
-            if aff.kind == kind:
-                out = np.eye(4)
-                out[:3, 3] = aff.pos
-                return out, aff.name
-    return np.eye(4), "flange"
 
 
 def contact_targets(task: Task, params: dict[str, dict] | None = None) -> list[tuple[str, np.ndarray]]:
@@ -441,18 +369,6 @@ def _support_sizes(task: Task, params: dict[str, dict]) -> dict[str, tuple]:
                 sizes.setdefault(obj["id"], aff.size[:2])
                 sizes[f"{obj['id']}/{aff.name}"] = aff.size[:2]
     return sizes
-
-
-def held_grasp(task: Task, object_id: str, params: dict[str, dict] | None = None):
-    """The grasp affordance the robot holds a carried object by: the one nearest the robot's base."""
-    params = params or resolved_params(task)
-    obj = task.object(object_id)
-    world = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"])
-    base = np.asarray(task.data["robot"]["base"]["pos"], float)
-    grasps = [a for a in assets.get(obj["asset"]).affordances(params[object_id]) if a.kind == "grasp"]
-    if not grasps:
-        return None
-    return min(grasps, key=lambda a: float(np.linalg.norm((world @ np.append(a.pos, 1.0))[:3] - base)))
 
 
 def flange_pose_for(task: Task, tool_frame_world: np.ndarray) -> np.ndarray:

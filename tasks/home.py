@@ -4,14 +4,19 @@ A task document may state it (`robot.home.joints_rad`, or `robot.home.tool_pose`
 the tool's working point, solved by IK). Otherwise it is derived from the task's first goal that
 gives a start point the arm reaches with every link and the tool clear of every object:
 
-- paint_coverage: the tool facing the paintable face, `STANDOFFS_M` in front of a lower corner;
-- drawer_open, gait_steps, bar_hold: the tool on the held handle, mount or rope end's approach
-  axis, backed off from it;
+- paint_coverage: the tool facing the paintable face, `STANDOFFS_M` in front of a top corner (where
+  the scripted up-down strokes begin, and the arm stands naturally), else a lower one;
+- drawer_open: out of the drawer's way up to its goal opening: on the handle's approach axis beyond
+  the goal opening, else beside the front, else above it (`OUT_OF_THE_WAY_M`);
+- gait_steps, bar_hold: the tool on the mount or rope end's approach axis, backed off from it;
 - crate_transfer: the tool in its holding orientation, above the crate's handle.
 
 Each candidate is solved with the seeded IK of `haptics.robot.inverse_kinematics` (within joint
-limits; the tool may turn about its approach axis) and kept only if, after `mj_forward`, no moving
-link of the arm or the tool is within `CLEARANCE_M` of anything else. When no candidate fits the
+limits; the tool may turn about its approach axis), preferring of its solutions the one nearest the
+arm's ready posture (`haptics.robot.ready_posture`: S facing the point, forearm and wrist straight),
+and kept only if, after `mj_forward`, no moving link of the arm or the tool is within `CLEARANCE_M`
+of anything else, with the objects as placed and in their goal states (`goal_states`: a drawer at
+its goal opening). When no candidate fits the
 arm takes the first clear of its safe default poses and `HomeConfiguration.reason` says why.
 Deterministic: the same task always gives the same angles.
 """
@@ -25,13 +30,13 @@ from functools import lru_cache
 import numpy as np
 
 import assets
-from tasks.compile import (FLIP_ABOUT_X, ROBOT_PREFIX, held_affordance, matrix_to_quat, pose_matrix, tool_point)
+from tasks.frames import FLIP_ABOUT_X, ROBOT_PREFIX, held_affordance, matrix_to_quat, pose_matrix, tool_point
 from tasks.document import Task
 
 STANDOFFS_M = (0.05, 0.08, 0.12)  # how far from its start point the tool waits, nearest first
 CLEARANCE_M = 0.01  # the least gap between a moving part of the arm or tool and anything else
 APPROACH_TURNS = 4  # quarter turns of the tool about its approach axis tried per candidate
-IK_RESTARTS = 4  # seeded random restarts per IK solve after the middle of the joint ranges
+IK_RESTARTS = 2  # seeded random restarts per IK solve after the middle of the joint ranges
 MAX_IK_SOLVES = 24  # bounds the work for a task whose start points are all out of reach
 # Safe defaults, tried in order: the ready pose (upper arm up, forearm forward) and the arm upright
 # (forearm folded up over the shoulder, the tool pointing at the ceiling).
@@ -45,7 +50,7 @@ class HomeConfiguration:
 
     source: "document" (robot.home.joints_rad), "document_pose" (robot.home.tool_pose solved by IK),
     "derived" (a start point of the task's goals) or "default" (a safe default pose).
-    target: the start point's name (e.g. "paint:wall/paint_face/bottom_left+0.05m"), "" for joints.
+    target: the start point's name (e.g. "paint:wall/paint_face/top_left+0.05m"), "" for joints.
     tool_frame: the world frame (4x4) the tool's working point was solved for, None without one.
     clear: no moving part of the arm or tool is within CLEARANCE_M of anything at the start.
     notes: why earlier choices were passed over (empty when the first choice held)."""
@@ -85,9 +90,9 @@ def _start_groups(task: Task, params: dict[str, dict]) -> list[list[tuple[str, n
     groups = []
     for goal in task.goals:
         for name, frame, retreats in _goal_anchors(task, goal, params):
-            for label, retreat in retreats:
+            for label, retreat, *standoffs in retreats:
                 groups.append([(f"{goal['id']}:{name}{label}+{standoff:g}m", retreat(frame, standoff, base))
-                               for standoff in STANDOFFS_M])
+                               for standoff in (standoffs[0] if standoffs else STANDOFFS_M)])
     return groups
 
 
@@ -128,6 +133,22 @@ def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
 
 
+def _sideways(sign: float):
+    """A retreat along the frame's horizontal side axis (sign +1: to the left looking along the approach)."""
+    def retreat(frame: np.ndarray, distance: float, base=None) -> np.ndarray:
+        side = np.cross([0.0, 0.0, 1.0], frame[:3, 2])
+        norm = np.linalg.norm(side)
+        out = frame.copy()
+        if norm > 1e-9:
+            out[:3, 3] += sign * side / norm * distance
+        return out
+    return retreat
+
+
+# A drawer comes out along its approach axis towards whatever waits in front of its handle, so its
+# start points keep out of its way up to the goal opening (checked there by `goal_states`): in front
+# beyond the goal opening, beside the front or above it, these OUT_OF_THE_WAY_M off the handle.
+OUT_OF_THE_WAY_M = (0.3, 0.35)
 _BACK_OFF = (("", _back_off), ("/tilted", _tilted_back_off))
 _ABOVE = (("/above", _raise), ("", _back_off))
 
@@ -140,7 +161,7 @@ def _goal_anchors(task: Task, goal: dict, params: dict[str, dict]):
     obj = task.object(oid)
     world = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"])
     if goal["type"] == "paint_coverage":
-        return [(name, frame, (("", _back_off),)) for name, frame in _lower_corners(task, goal, world, params)]
+        return [(name, frame, (("", _back_off),)) for name, frame in _corners(task, goal, world, params)]
     aff = held_affordance(task, oid, params)
     if aff is None:
         return []
@@ -148,11 +169,27 @@ def _goal_anchors(task: Task, goal: dict, params: dict[str, dict]):
     retreats = _ABOVE if goal["type"] == "crate_transfer" else _BACK_OFF
     if frame[2, 2] < -0.9:  # approached from straight above: an arm reaches down onto it leaning over
         retreats = retreats[::-1]
+    if goal["type"] == "drawer_open":
+        retreats = _out_of_the_way(task, frame, goal)
     return [(f"{oid}/{aff.kind}/{aff.name}", frame, retreats)]
 
 
-def _lower_corners(task: Task, goal: dict, world: np.ndarray, params: dict[str, dict]):
-    """The paintable face's two lower corners, inset by the tool's footprint, facing into the face."""
+def _out_of_the_way(task: Task, frame: np.ndarray, goal: dict) -> tuple:
+    """Retreats from a drawer's handle that stay out of its way up to the goal opening: in front of
+    the handle beyond the goal opening (on the approach the work starts from), else beside the front
+    (the side away from the patient first), else above it."""
+    stance = np.asarray(task.data["patient"]["stance"]["pos"], float)
+    sides = [(f"/side_{'left' if sign > 0 else 'right'}", _sideways(sign), OUT_OF_THE_WAY_M) for sign in (1.0, -1.0)]
+    sides.sort(key=lambda side: -np.linalg.norm(side[1](frame, 0.1)[:3, 3] - stance))
+    opening = goal["min_distance_m"]
+
+    def beyond(frame, distance, base=None):
+        return _back_off(frame, opening + distance)
+    return (("/beyond_goal", beyond), *sides, ("/above", _raise, OUT_OF_THE_WAY_M))
+
+
+def _corners(task: Task, goal: dict, world: np.ndarray, params: dict[str, dict]):
+    """The paintable face's corners, top ones first, inset by the tool's footprint, facing into the face."""
     tool = task.data["robot"]["tool"]
     tool_asset = assets.get(tool["asset"])
     footprint = next((a.size for a in tool_asset.affordances(tool_asset.resolve(tool.get("params", {})))
@@ -163,9 +200,10 @@ def _lower_corners(task: Task, goal: dict, world: np.ndarray, params: dict[str, 
             hw = max(aff.size[0] / 2 - footprint[0] / 2, 0.0)
             hh = max(aff.size[1] / 2 - footprint[1] / 2, 0.0)
             corners = []
-            for label, u in (("bottom_left", -hw), ("bottom_right", hw)):
+            for label, u, v in (("top_left", -hw, -hh), ("top_right", hw, -hh),
+                                ("bottom_left", -hw, hh), ("bottom_right", hw, hh)):
                 offset = np.eye(4)
-                offset[:3, 3] = [u, hh, 0.0]
+                offset[:3, 3] = [u, v, 0.0]
                 corners.append((f"{goal['object']}/{aff.name}/{label}", inward @ offset))
             return corners
     return []
@@ -184,10 +222,11 @@ def _pinocchio_arm():
 def _solve_cached(flange_base: tuple[float, ...]) -> tuple[float, ...] | None:
     """Seeded IK of a flange pose in the base frame (position + wxyz, as a tuple so it can key the
     cache): the joint angles, or None when no solution within limits exists."""
-    from haptics.robot import inverse_kinematics
+    from haptics.robot import SIA5, inverse_kinematics, ready_posture
 
+    # of the arm's solutions the one nearest its ready posture (S facing the point): a natural stance
     fit = inverse_kinematics(_pinocchio_arm(), np.array(flange_base[:3]), np.array(flange_base[3:]),
-                             restarts=IK_RESTARTS, seed=0)
+                             restarts=IK_RESTARTS, seed=0, posture=ready_posture(SIA5, flange_base[:3]))
     return tuple(float(v) for v in fit.q) if fit.success else None
 
 
@@ -204,33 +243,58 @@ class _Solver:
         self.solves = 0
 
     def solve(self, tool_world: np.ndarray) -> tuple[tuple[float, ...] | None, str]:
-        """(joint angles, "") for the first approach turn IK solves, else (None, why not)."""
+        """(joint angles, "") of the approach turn whose solution is nearest the ready posture,
+        else (None, why not)."""
+        solutions, why = self.solve_all(tool_world)
+        return (solutions[0], "") if solutions else (None, why)
+
+    def solve_all(self, tool_world: np.ndarray) -> tuple[list[tuple[float, ...]], str]:
+        """The IK solutions of every approach turn, nearest the ready posture first (a natural
+        stance; ties keep the turn order), and why there are none."""
+        from haptics.robot import ready_posture
+
         reach = float(np.linalg.norm((self.base_inv @ tool_world @ self.tcp_inv)[:3, 3] - self.arm.shoulder_m))
         if reach > self.arm.max_reach_m:
-            return None, f"out of reach ({reach:.2f} m from the shoulder, the arm reaches {self.arm.max_reach_m:.2f} m)"
+            return [], f"out of reach ({reach:.2f} m from the shoulder, the arm reaches {self.arm.max_reach_m:.2f} m)"
+        found = []
         for k in range(APPROACH_TURNS):
             if self.solves >= MAX_IK_SOLVES:
-                return None, "not tried (IK budget spent)"
-            angle = math.pi * k / APPROACH_TURNS
-            turn = pose_matrix([0, 0, 0], [math.cos(angle), 0, 0, math.sin(angle)])
-            flange = self.base_inv @ tool_world @ turn @ self.tcp_inv
+                return _by_posture(found, ready_posture(self.arm, self._flange(tool_world, 0)[:3, 3])), \
+                    "not tried (IK budget spent)"
+            flange = self._flange(tool_world, k)
             self.solves += 1
             q = _solve_cached(tuple(float(v) for v in (*flange[:3, 3], *matrix_to_quat(flange[:3, :3]))))
             if q is not None:
-                return q, ""
-        return None, "no joint solution within limits"
+                found.append(q)
+        posture = ready_posture(self.arm, self._flange(tool_world, 0)[:3, 3])
+        return _by_posture(found, posture), "" if found else "no joint solution within limits"
+
+    def _flange(self, tool_world: np.ndarray, turn_index: int) -> np.ndarray:
+        """The flange pose (base frame) for the tool at `tool_world` turned `turn_index` steps about
+        its approach axis."""
+        angle = math.pi * turn_index / APPROACH_TURNS
+        turn = pose_matrix([0, 0, 0], [math.cos(angle), 0, 0, math.sin(angle)])
+        return self.base_inv @ tool_world @ turn @ self.tcp_inv
+
+
+def _by_posture(solutions: list, posture: np.ndarray) -> list:
+    return sorted(solutions, key=lambda q: float(np.linalg.norm(np.asarray(q) - posture)))
 
 
 class ClearanceCheck:
     """Whether a configuration keeps the arm's moving links and the tool `CLEARANCE_M` away from
     everything else, on a compiled scene (MuJoCo contacts with the moving geoms' margin raised)."""
 
-    def __init__(self, model):
+    def __init__(self, model, goal_states: tuple[tuple[str, dict[str, float]], ...] = ()):
+        """goal_states: (label, {joint name: value}) of object states the task reaches (a drawer at
+        its goal opening, `goal_states`) that the start must be clear of as well as the initial one."""
         import mujoco
         from haptics.robot import SIA5
 
         self.mujoco = mujoco
         self.model = model
+        self.goal_states = [(label, [(model.jnt_qposadr[model.joint(j).id], v) for j, v in joints.items()])
+                            for label, joints in goal_states]
         self.qadr = np.array([model.jnt_qposadr[model.joint(f"{ROBOT_PREFIX}{n}").id] for n in SIA5.joint_names])
         mount = model.body(f"{ROBOT_PREFIX}mount").id
         static = {mount, model.body(f"{ROBOT_PREFIX}base").id, model.body(f"{ROBOT_PREFIX}{SIA5.joint_names[0]}_link").id}
@@ -241,11 +305,20 @@ class ClearanceCheck:
         self.data = mujoco.MjData(model)
 
     def touching(self, q) -> list[str]:
-        """Names of the bodies (outside the arm) the arm or tool comes near at `q`."""
+        """Names of the bodies (outside the arm) the arm or tool comes near at `q`, with the objects
+        as placed and in each goal state ("drawer (at the goal opening)")."""
+        hits = set(self._touching(q, []))
+        for label, state in self.goal_states:
+            hits.update(f"{name} ({label})" for name in self._touching(q, state) if name not in hits)
+        return sorted(hits)
+
+    def _touching(self, q, state) -> list[str]:
         model, data = self.model, self.data
         model.geom_margin[self.moving] = CLEARANCE_M
         try:
             data.qpos[:] = model.qpos0
+            for adr, value in state:
+                data.qpos[adr] = value
             data.qpos[self.qadr] = q
             self.mujoco.mj_forward(model, data)
             hits = set()
@@ -262,12 +335,30 @@ class ClearanceCheck:
         return self.model.body(body).name or self.model.geom(geom).name or "world"
 
 
+def goal_states(task: Task, params: dict[str, dict], model) -> tuple[tuple[str, dict[str, float]], ...]:
+    """The object states a task's goals reach that the robot's start must also be clear of: each
+    drawer_open goal's slide at its goal opening (the drawer comes out towards whatever waits in
+    front of it)."""
+    states = []
+    for goal in task.goals:
+        if goal["type"] != "drawer_open" or goal.get("object") not in params:
+            continue
+        oid = goal["object"]
+        for aff in assets.get(task.object(oid)["asset"]).affordances(params[oid]):
+            if aff.kind == "joint" and aff.joint and aff.data.get("type", "slide") == "slide":
+                joint = model.joint(f"{oid}/{aff.joint}")
+                opening = float(np.clip(goal["min_distance_m"], *joint.range))
+                states.append(("at the goal opening", {joint.name: opening}))
+                break
+    return tuple(states)
+
+
 # ---------------------------------------------------------------- the home configuration
 
 def home_configuration(task: Task, params: dict[str, dict], model) -> HomeConfiguration:
     """The start of `task`'s arm, checked on `model` (the task's compiled scene at qpos0, with the
     arm, and its tool if it has one): the document's choice, else derived, else a safe default."""
-    check = ClearanceCheck(model)
+    check = ClearanceCheck(model, goal_states(task, params, model))
     solver = _Solver(task)
     notes: list[str] = []
     stated = task.data["robot"].get("home")
@@ -295,12 +386,13 @@ def _derived(task: Task, params, check: ClearanceCheck, solver: _Solver, notes: 
     rejected: dict[str, str] = {}
     for group in groups:
         for name, frame in group:
-            q, why = solver.solve(frame)
-            if q is not None:
-                near = check.touching(q)
+            solutions, why = solver.solve_all(frame)
+            q = solutions[0] if solutions else None
+            for candidate in solutions:  # the most natural stance that is clear
+                near = check.touching(candidate)
                 if not near:
-                    return HomeConfiguration(q, "derived", name, frame, notes=tuple(notes))
-                why = f"near {', '.join(near)}"
+                    return HomeConfiguration(candidate, "derived", name, frame, notes=tuple(notes))
+                why = why or f"near {', '.join(near)}"
             rejected.setdefault(name.rsplit("+", 1)[0], why)  # the first reason per start point
             if q is None:
                 break  # unreachable here: standing further off the same way rarely helps

@@ -28,8 +28,8 @@ from typing import Callable, Iterator
 import numpy as np
 
 from tasks import scoring
-from tasks.compile import (FLIP_ABOUT_X, CompiledScene, activate_attachment, compile_task, held_affordance,
-                           matrix_to_quat, pose_matrix, support_frames, tool_point)
+from tasks.compile import CompiledScene, activate_attachment, compile_task, support_frames
+from tasks.frames import FLIP_ABOUT_X, held_affordance, matrix_to_quat, pose_matrix, tool_point
 from tasks.document import Task
 
 MODES = ("idle", "scripted")
@@ -255,14 +255,16 @@ class Arm:
         self.dadr = np.array([model.jnt_dofadr[model.joint(f"robot/{n}").id] for n in self.names])
         self.act = np.array([model.actuator(f"robot/{n}").id for n in self.names])
         self.tcp, _ = tool_point(scene.task)
+        self.speed_limits = np.asarray(SIA5.velocity_limits, float)
 
-    def solve(self, tool_world: np.ndarray, q0=None):
-        """Joint angles putting the tool's working point at `tool_world` (4x4), or None."""
+    def solve(self, tool_world: np.ndarray, q0=None, posture=None):
+        """Joint angles putting the tool's working point at `tool_world` (4x4), or None; with
+        `posture`, the solution nearest it (see `haptics.robot.inverse_kinematics`)."""
         from haptics.robot import inverse_kinematics
 
         flange = self.base_inv @ tool_world @ np.linalg.inv(self.tcp)
         fit = inverse_kinematics(self.pin, flange[:3, 3], matrix_to_quat(flange[:3, :3]), q0=q0,
-                                 restarts=2 if q0 is not None else 8)
+                                 restarts=2 if q0 is not None and posture is None else 8, posture=posture)
         return fit.q if fit.success else None
 
     def track(self, tool_world: np.ndarray, q_prev: np.ndarray, iterations: int = 30, tol: float = 1e-4):
@@ -293,19 +295,62 @@ class Arm:
             self._data = self.pin.createData()
         return self._data
 
-    def solve_any_turn(self, tool_world: np.ndarray, q0=None):
-        """As `solve`, letting the tool turn about its approach axis (quarter turns)."""
+    def solve_any_turn(self, tool_world: np.ndarray, q0=None, near=None):
+        """As `solve`, letting the tool turn about its approach axis (eighth turns up to 135 deg):
+        the first turn that solves, or with `near` (joint angles, e.g. the arm's home) the solution
+        of any turn nearest `near`, so the arm gets there with the least motion."""
+        found = []
         for k in range(4):
             turn = pose_matrix([0, 0, 0], [math.cos(math.pi * k / 4), 0, 0, math.sin(math.pi * k / 4)])
-            q = self.solve(tool_world @ turn, q0)
+            q = self.solve(tool_world @ turn, q0, posture=near)
             if q is not None:
-                return q, turn
+                if near is None:
+                    return q, turn
+                found.append((float(np.linalg.norm(q - near)), k, q, turn))
+        if found:
+            _, _, q, turn = min(found, key=lambda item: item[:2])
+            return q, turn
         return None, np.eye(4)
+
+    def home(self, data) -> np.ndarray:
+        """The arm's joint angles in `data` (at the start of a run: the task's home keyframe)."""
+        return data.qpos[self.qadr].copy()
+
+    def command(self, model, data, q) -> None:
+        """Set the position actuators' targets to `q`, moving each at most its joint's speed limit
+        per step from the last targets (a path that asks for more lags behind, never jumps)."""
+        previous = data.ctrl[self.act]
+        most = self.speed_limits * model.opt.timestep
+        data.ctrl[self.act] = previous + np.clip(np.asarray(q) - previous, -most, most)
 
     def teleport(self, data, q) -> None:
         data.qpos[self.qadr] = q
         data.qvel[self.dadr] = 0.0
         data.ctrl[self.act] = q
+
+
+APPROACH_SPEED_SHARE = 0.5  # the move from home to a script's first pose peaks at this share of each joint's speed limit
+MIN_APPROACH_S = 0.2
+
+
+class JointMove:
+    """A smooth (minimum-jerk) joint-space move from `q_from` to `q_to` starting at time `start`,
+    as long as needed for no joint to pass `APPROACH_SPEED_SHARE` of its speed limit."""
+
+    PEAK_OVER_MEAN = 1.875  # a minimum-jerk profile's peak speed over its mean speed
+
+    def __init__(self, q_from, q_to, speed_limits, start: float = 0.0):
+        self.q_from, self.q_to = np.asarray(q_from, float), np.asarray(q_to, float)
+        delta = np.abs(self.q_to - self.q_from)
+        slowest = float(np.max(delta / (APPROACH_SPEED_SHARE * np.asarray(speed_limits, float))))
+        self.start = start
+        self.duration = max(MIN_APPROACH_S, self.PEAK_OVER_MEAN * slowest)
+        self.end = start + self.duration
+
+    def target(self, t: float) -> np.ndarray:
+        s = min(max((t - self.start) / self.duration, 0.0), 1.0)
+        blend = s ** 3 * (10 - 15 * s + 6 * s * s)
+        return self.q_from + blend * (self.q_to - self.q_from)
 
 
 class JointPath:
@@ -377,19 +422,23 @@ class PaintScript(_Script):
             for v in ((v_hi, v_lo) if top_to_bottom else (v_lo, v_hi)):
                 waypoints.append(_offset(inward, u, -v, PRESS_DEPTH_M))
         approach = _offset(inward, us[0], -v_hi, -APPROACH_OFFSET_M)
-        poses = _densify([approach] + waypoints, WAYPOINT_SPACING_M)
-        q0, turn = self.arm.solve_any_turn(poses[0])
-        if q0 is None:
-            raise ValueError(f"goals: the start of the painting path on {goal['object']!r} is out of the arm's reach")
-        poses = [p @ turn for p in poses]
-        self.q0 = q0
-        self.path = JointPath(self.arm, poses, _timed(poses, STROKE_SPEED_M_S, start=0.3), q0)
+        self.poses = _densify([approach] + waypoints, WAYPOINT_SPACING_M)
+        self.goal = goal
 
     def start(self, model, data):
-        self.arm.teleport(data, self.q0)
+        """From home, a smooth joint move to the path's first pose, then the strokes."""
+        home = self.arm.home(data)
+        q0, turn = self.arm.solve_any_turn(self.poses[0], near=home)
+        if q0 is None:
+            raise ValueError(f"goals: the start of the painting path on {self.goal['object']!r} is out of the arm's reach")
+        poses = [p @ turn for p in self.poses]
+        self.q0 = q0
+        self.move = JointMove(home, q0, self.arm.speed_limits)
+        self.path = JointPath(self.arm, poses, _timed(poses, STROKE_SPEED_M_S, start=self.move.end + 0.1), q0)
 
     def step(self, model, data):
-        data.ctrl[self.arm.act] = self.path.target(data.time)
+        t = data.time
+        self.arm.command(model, data, self.move.target(t) if t < self.move.end else self.path.target(t))
 
 
 def _tool_affordances(scene):
@@ -412,41 +461,78 @@ def _offset(frame: np.ndarray, x: float, y: float, z: float) -> np.ndarray:
     return out
 
 
-class HoldAndMoveScript(_Script):
-    """The tool starts on the held site, is attached, and follows `moves` (tool frames over time)."""
+CATCH_S = 0.3  # after the move from home: the tool follows the held site (which may have moved) this long before holding it
 
-    def __init__(self, scene, model, data, goal, moves: Callable[[np.ndarray], list[tuple[float, np.ndarray]]]):
+
+class HoldAndMoveScript(_Script):
+    """From home, a smooth joint move to the held site; the tool then follows the site for `CATCH_S`
+    (a drawer may have moved meanwhile), is attached, and follows `moves(held, t0)`: (time, tool
+    frame) pairs after t0, the time of the attachment; `held` is the held site as placed."""
+
+    def __init__(self, scene, model, data, goal,
+                 moves: Callable[[np.ndarray, float], list[tuple[float, np.ndarray]]]):
         self.arm = Arm(scene, model)
         targets = scene.goals[goal["id"]]
         obj = scene.task.object(goal["object"])
         aff = held_affordance(scene.task, goal["object"], scene.params)
-        held = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"]) @ pose_matrix(aff.pos, aff.quat)
-        q0, turn = self.arm.solve_any_turn(held)
-        if q0 is None:
-            raise ValueError(f"goals: {targets.held_site!r} is out of the arm's reach")
-        self.q0, self.eq_name = q0, targets.attach
-        timeline = moves(held)
-        poses = [held @ turn] + [f @ turn for _, f in timeline]
-        times = [0.0] + [t for t, _ in timeline]
-        dense, dense_t = [poses[0]], [times[0]]
-        for (a, ta), (b, tb) in zip(zip(poses, times), zip(poses[1:], times[1:])):
-            n = max(1, int(math.ceil(np.linalg.norm(b[:3, 3] - a[:3, 3]) / WAYPOINT_SPACING_M)))
-            for k in range(1, n + 1):
-                f = b.copy()
-                f[:3, 3] = a[:3, 3] + (b[:3, 3] - a[:3, 3]) * k / n
-                dense.append(f)
-                dense_t.append(ta + (tb - ta) * k / n)
-        self.path = JointPath(self.arm, dense, dense_t, q0)
+        self.held = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"]) @ pose_matrix(aff.pos, aff.quat)
+        self.site = model.site(targets.held_site).id
+        self.eq_name, self.held_name, self.moves = targets.attach, targets.held_site, moves
+        self.path = None
 
     def start(self, model, data):
-        import mujoco
-
-        self.arm.teleport(data, self.q0)
-        mujoco.mj_forward(model, data)
-        activate_attachment(model, data, self.eq_name)
+        home = self.arm.home(data)
+        q0, self.turn = self.arm.solve_any_turn(self.held, near=home)
+        if q0 is None:
+            raise ValueError(f"goals: {self.held_name!r} is out of the arm's reach")
+        self.q0 = q0
+        self.move = JointMove(home, q0, self.arm.speed_limits)
+        self.q_cmd = q0
 
     def step(self, model, data):
-        data.ctrl[self.arm.act] = self.path.target(data.time)
+        t = data.time
+        if t < self.move.end:
+            self.arm.command(model, data, self.move.target(t))
+            return
+        if self.path is None:
+            held_now = self._held_now(data)
+            q = self.arm.track(held_now @ self.turn, self.q_cmd)
+            self.q_cmd = self.q_cmd if q is None else q
+            if t >= self.move.end + CATCH_S:
+                self._attach(model, data, held_now)
+            self.arm.command(model, data, self.q_cmd)
+            return
+        self.arm.command(model, data, self.path.target(t))
+
+    def _held_now(self, data) -> np.ndarray:
+        frame = np.eye(4)
+        frame[:3, :3] = data.site_xmat[self.site].reshape(3, 3)
+        frame[:3, 3] = data.site_xpos[self.site]
+        return frame
+
+    def _attach(self, model, data, held_now: np.ndarray) -> None:
+        """Hold the site, then follow the moves from here (times counted from now)."""
+        activate_attachment(model, data, self.eq_name)
+        t0 = float(data.time)
+        timeline = self.moves(self.held, t0)
+        poses = [held_now @ self.turn] + [f @ self.turn for _, f in timeline]
+        times = [t0] + [t for t, _ in timeline]
+        dense, dense_t = _densify_timed(poses, times, WAYPOINT_SPACING_M)
+        self.path = JointPath(self.arm, dense, dense_t, self.q_cmd)
+
+
+def _densify_timed(poses: list[np.ndarray], times: list[float], spacing: float):
+    """Poses at most `spacing` apart (positions interpolated, orientation of the later pose), with
+    their times interpolated alike."""
+    dense, dense_t = [poses[0]], [times[0]]
+    for (a, ta), (b, tb) in zip(zip(poses, times), zip(poses[1:], times[1:])):
+        n = max(1, int(math.ceil(np.linalg.norm(b[:3, 3] - a[:3, 3]) / spacing)))
+        for k in range(1, n + 1):
+            f = b.copy()
+            f[:3, 3] = a[:3, 3] + (b[:3, 3] - a[:3, 3]) * k / n
+            dense.append(f)
+            dense_t.append(ta + (tb - ta) * k / n)
+    return dense, dense_t
 
 
 def _drawer_moves(scene, goal):
@@ -459,16 +545,18 @@ def _drawer_moves(scene, goal):
     axis = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"])[:3, :3] @ axis_item
     travel = min(goal["min_distance_m"] + 0.02, float(joint.data.get("range", (0, goal["min_distance_m"]))[1]))
 
-    def moves(held):
+    def moves(held, t0):  # `held` is the handle with the drawer shut: the pull ends `travel` out from there
         end = held.copy()
         end[:3, 3] = held[:3, 3] + axis * travel
-        return [(0.3, held), (0.3 + travel / 0.15, end)]
+        return [(t0 + travel / 0.15, end)]
     return moves
 
 
 def _hoist_moves(scene, goal, tracker_period: float, lift_m: float, seconds: float):
-    def moves(held):
-        out, t = [], 0.2
+    def moves(held, t0):
+        # lifts in step with the gait (strides from t = 0.2 s), from the first stride after t0
+        t = 0.2 + tracker_period * max(0, math.ceil((t0 - 0.2) / tracker_period))
+        out = [(t, held)] if t > t0 else []
         while t < seconds + tracker_period:
             for frac, height in ((0.0, 0.0), (0.2, lift_m), (0.4, 0.0), (1.0, 0.0)):
                 f = held.copy()
@@ -486,7 +574,7 @@ def _crate_moves(scene, goal, seconds: float):
     start_h = _level_height(levels, goal["from_level"])
     obj = scene.task.object(goal["object"])
 
-    def moves(held):
+    def moves(held, t_start):
         lift = held.copy()
         lift[2, 3] += (dest[2, 3] - start_h) + 0.08
         # over the destination, towards the robot's side of it (as the reachability check assumes)
@@ -499,7 +587,7 @@ def _crate_moves(scene, goal, seconds: float):
         # lift, carry over, set down and rest, then back to the start level and rest
         cycle = [(1.5, lift), (3.0, over), (3.8, down), (4.6, down), (5.4, over), (6.9, lift), (7.9, held),
                  (8.7, held)]
-        out, t0 = [(0.5, held)], 0.5  # resting on the start level first
+        out, t0 = [(t_start + 0.5, held)], t_start + 0.5  # resting on the start level first
         while t0 < seconds:
             out += [(t0 + dt, f) for dt, f in cycle]
             t0 += cycle[-1][0]

@@ -11,6 +11,7 @@ _LAZY = {
     "flange_jacobian": "kinematics",
     "inverse_kinematics": "kinematics",
     "IKResult": "kinematics",
+    "ready_posture": "kinematics",
     "FLANGE_FRAME": "kinematics",
     "reachability": "reach",
     "ReachResult": "reach",

@@ -75,6 +75,9 @@ class ArmDescription:
     base_radius_m: float
     payload_kg: float
     notes: str = field(default="")
+    # A natural working posture (deg) that IK prefers among its solutions (`ready_posture`): joint S
+    # faces the work, the upper arm leans a little forward, the forearm and wrist are straight.
+    ready_deg: tuple[float, ...] = (0.0, 15.0, 0.0, 15.0, 0.0, 0.0, 0.0)
 
     @cached_property
     def joint_names(self) -> tuple[str, ...]:

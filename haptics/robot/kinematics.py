@@ -16,6 +16,8 @@ from .description import SIA5, ArmDescription
 FLANGE_FRAME = "flange"
 # Metres of position residual that one radian of orientation residual weighs in IK.
 _ORIENTATION_WEIGHT_M_PER_RAD = 0.2
+# Spread (rad) of the seeds drawn around a preferred posture when the posture itself fails as a seed.
+_POSTURE_SPREAD_RAD = 0.6
 
 
 def build_pinocchio(arm: ArmDescription = SIA5) -> pin.Model:
@@ -97,6 +99,8 @@ def inverse_kinematics(
     seed: int = 0,
     lower: np.ndarray | None = None,
     upper: np.ndarray | None = None,
+    posture: np.ndarray | None = None,
+    posture_weight: float = 0.02,
 ) -> IKResult:
     """Joint angles that put the flange at `target_pos` (and `target_quat` wxyz, if given).
 
@@ -104,6 +108,12 @@ def inverse_kinematics(
     the weighted rotation log error, with the analytic Jacobian; seeds are q0 (or the middle of the
     range), then `restarts` uniform draws from a seeded generator, stopping at the first success.
     Limits default to the model's; the best (lowest residual) solution is returned on failure.
+
+    With `posture` (nq,) (a natural configuration, e.g. `ready_posture`) the arm's redundancy is
+    used for it: each seed is solved with an extra residual `posture_weight` * (q - posture) (m per
+    rad), then polished without it; of the solutions from the posture (and q0) seeds, else from
+    `restarts` draws around the posture, else from the uniform draws, the one nearest `posture`
+    (joint space) is returned. Deterministic for a given seed.
     """
     target_pos = _vector(target_pos, 3, "target_pos")
     target_rot = None if target_quat is None else rotation_from_wxyz(target_quat)
@@ -115,6 +125,20 @@ def inverse_kinematics(
     rng = np.random.default_rng(seed)
     seeds = [np.clip(_vector(q0, model.nq, "q0"), lo, hi) if q0 is not None else (lo + hi) / 2]
     seeds += [rng.uniform(lo, hi) for _ in range(restarts)]
+    if posture is not None:
+        posture = np.clip(_vector(posture, model.nq, "posture"), lo, hi)
+        solve = _posture_solver(residual, jacobian, posture, posture_weight, lo, hi, max_iter)
+        found = []
+        near = [np.clip(posture + rng.normal(0.0, _POSTURE_SPREAD_RAD, model.nq), lo, hi) for _ in range(restarts)]
+        # the posture (and q0) seeds first, then draws around the posture, then the uniform draws:
+        # each tier only when the ones before it found no solution
+        for tier in ([posture] + seeds[:1] * (q0 is not None), near, seeds[1:]):
+            found += [_ik_result(model, data, fid, solve(start), target_pos, target_rot, tol, orientation_tol)
+                      for start in tier]
+            solved = [r for r in found if r.success]
+            if solved:
+                return min(solved, key=lambda r: float(np.linalg.norm(r.q - posture)))
+        return min(found, key=_score)
     best = None
     for start in seeds:
         fit = least_squares(residual, start, jac=jacobian, bounds=(lo, hi), method="trf",
@@ -125,6 +149,39 @@ def inverse_kinematics(
         if result.success:
             break
     return best
+
+
+def _posture_solver(residual, jacobian, posture, weight, lo, hi, max_iter):
+    """seed -> joint angles: least squares pulled towards `posture`, then polished to the pose alone
+    (the polish starts next to the pulled solution, so it keeps its posture)."""
+    n = len(posture)
+
+    def pulled(q):
+        return np.concatenate([residual(q), weight * (q - posture)])
+
+    def pulled_jacobian(q):
+        return np.vstack([jacobian(q), weight * np.eye(n)])
+
+    def solve(start):
+        fit = least_squares(pulled, start, jac=pulled_jacobian, bounds=(lo, hi), method="trf",
+                            xtol=1e-8, ftol=1e-8, gtol=1e-8, max_nfev=max_iter // 2)
+        # near a joint limit the bounded polish converges slowly: it gets more evaluations
+        fit = least_squares(residual, np.clip(fit.x, lo, hi), jac=jacobian, bounds=(lo, hi), method="trf",
+                            xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=3 * max_iter)
+        return np.clip(fit.x, lo, hi)
+
+    return solve
+
+
+def ready_posture(arm: ArmDescription = SIA5, target_pos=None) -> np.ndarray:
+    """The arm's natural working posture (`arm.ready_deg`, rad) with joint S turned to face
+    `target_pos` (base frame, m) when one is given: what IK's `posture` prefers."""
+    q = np.deg2rad(np.asarray(arm.ready_deg, dtype=float))
+    if target_pos is not None:
+        x, y = float(target_pos[0]), float(target_pos[1])
+        if np.hypot(x, y) > 1e-6:
+            q[0] = np.clip(np.arctan2(y, x), arm.lower[0], arm.upper[0])
+    return q
 
 
 def _residual_functions(model, data, fid, target_pos, target_rot):
