@@ -261,12 +261,18 @@ class Cylinder:
 
 
 class MeshSurface:
-    """A closed triangle mesh (world-frame vertices (V, 3), faces (F, 3)); closest-point queries with
-    trimesh's vectorised point-triangle routine over all faces (meant for task meshes of a few
-    hundred to a few thousand faces). Inside/outside from the normals of the nearest faces."""
+    """A closed triangle mesh (world-frame vertices (V, 3), faces (F, 3)) with exact closest-point
+    queries. Candidate triangles come from trimesh's R-tree of triangle bounds (rtree): the nearest
+    vertex (scipy cKDTree) bounds the distance to the surface, so only triangles whose boxes reach
+    within that bound can hold the closest point (as `trimesh.proximity.nearby_faces` does, without
+    its per-call cache checks). Small meshes skip the trees: testing every face is cheaper there.
+    Inside/outside from the summed normals of the nearest faces (an edge or vertex pseudo-normal)."""
+
+    BRUTE_FORCE_FACES = 256  # up to this many faces, all are tested (the tree queries cost more)
 
     def __init__(self, vertices, faces, name: str = "mesh"):
         import trimesh
+        from scipy.spatial import cKDTree
 
         mesh = trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, int), process=True)
         if len(mesh.faces) == 0:
@@ -278,18 +284,38 @@ class MeshSurface:
         self._triangles = np.ascontiguousarray(mesh.triangles)
         self._normals = np.ascontiguousarray(mesh.face_normals)
         self._closest_point = trimesh.triangles.closest_point
+        self._indexed = len(mesh.faces) > self.BRUTE_FORCE_FACES
+        if self._indexed:
+            self._vertex_tree = cKDTree(mesh.vertices)
+            self._triangle_tree = mesh.triangles_tree  # rtree index of each triangle's bounding box
         self.center = mesh.bounding_sphere.primitive.center.copy()
         self.bounding_radius = float(mesh.bounding_sphere.primitive.radius)
 
+    @property
+    def face_count(self) -> int:
+        return len(self._triangles)
+
+    def candidates(self, x) -> np.ndarray:
+        """Indices of the triangles that may hold the closest point to x (all, for a small mesh)."""
+        if not self._indexed:
+            return np.arange(len(self._triangles))
+        x = np.asarray(x, dtype=float)
+        bound = float(self._vertex_tree.query(x)[0]) + 1e-9  # the surface is no farther than a vertex
+        box = (*(x - bound).tolist(), *(x + bound).tolist())
+        return np.fromiter(self._triangle_tree.intersection(box), dtype=np.intp)
+
     def closest(self, x):
-        points = np.broadcast_to(x, (len(self._triangles), 3))
-        candidates = self._closest_point(self._triangles, points)
-        dist = np.linalg.norm(candidates - x, axis=1)
+        x = np.asarray(x, dtype=float)
+        ids = self.candidates(x)
+        triangles, normals = (self._triangles, self._normals) if not self._indexed else (self._triangles[ids], self._normals[ids])
+        points = np.broadcast_to(x, (len(triangles), 3))
+        found = self._closest_point(triangles, points)
+        dist = np.linalg.norm(found - x, axis=1)
         best = int(np.argmin(dist))
         ties = dist <= dist[best] + 1e-9
-        pseudo_normal = self._normals[ties].sum(axis=0)
+        pseudo_normal = normals[ties].sum(axis=0)
         pseudo_normal /= max(np.linalg.norm(pseudo_normal), _EPS)
-        q = candidates[best]
+        q = found[best]
         diff = x - q
         sign = 1.0 if np.dot(diff, pseudo_normal) >= 0 else -1.0
         d = float(dist[best])
@@ -727,7 +753,8 @@ class ContactRenderer:
 
     def __init__(self, elements: Sequence[ContactElement], dt: float, device_damping: float, tool: Tool = Tool()):
         self.elements = list(elements)
-        self.dt, self.device_damping, self.tool = float(dt), float(device_damping), tool
+        self.dt, self.tool = _positive(dt, "dt"), tool
+        self.device_damping = _positive(device_damping, "device_damping", allow_zero=True)
         for i, el in enumerate(self.elements):
             require_passive(el.stiffness, el.damping, self.dt, self.device_damping, where=f"contacts[{i}] ({el.name})")
         self._offset = np.asarray(tool.offset_m, dtype=float)

@@ -102,6 +102,10 @@ def test_roller_rolls_freely_across_its_axis_with_drag_and_sticks_along_it():
     for x in np.linspace(0, 0.1, 20):  # rolling along +x at 0.1 m/s
         f = contact.render(tool_at((x, 0, -depth), v=(0.1, 0, 0), axis=axis))
     assert f[0] == pytest.approx(-c_rr * K * depth, rel=1e-9)  # rolling drag only, no proxy spring
+    assert f[2] == pytest.approx(K * depth, rel=1e-9)  # the normal force is the wall's spring
+    assert f[1] == pytest.approx(0.0, abs=1e-12)
+    back = contact.render(tool_at((0.09, 0, -depth), v=(-0.1, 0, 0), axis=axis))
+    assert back[0] == pytest.approx(c_rr * K * depth, rel=1e-9)  # the drag opposes the rolling direction
     f = contact.render(tool_at((0.1, 0.001, -depth), v=(0, 0, 0), axis=axis))  # small axial slide: sticks
     assert f[1] == pytest.approx(-K * 0.001, rel=1e-9)
 
@@ -111,6 +115,13 @@ def test_renderer_refuses_a_wall_outside_colgates_bound():
     with pytest.raises(PassivityError, match=r"contacts\[0\]"):
         ContactRenderer.for_surfaces(walls, ContactMaterial(K, damping_n_s_per_m=1.0), dt=0.001, device_damping=1.5)
     ContactRenderer.for_surfaces(walls, ContactMaterial(K, damping_n_s_per_m=1.0), dt=0.001, device_damping=2.5)
+    # The message names the element, the bound and its value: K T/2 + |B| = 2000 * 0.001 / 2 + 1 = 2 N s/m.
+    with pytest.raises(PassivityError, match=r"contacts\[1\] \(drawer\).*> K\*dt/2 \+ \|B\| = 2 N s/m \(Colgate's bound\)"):
+        drawer = PrismaticObject.drawer((0, 0, 0), (1, 0, 0), coupling=Coupling(K, 1.0))
+        ContactRenderer([SurfaceContact(walls[0], ContactMaterial(100.0)), drawer], dt=0.001, device_damping=2.0)
+    for field, dt, device_damping in (("dt", 0.0, 2.5), ("device_damping", 0.001, -1.0)):
+        with pytest.raises(ValueError, match=field):
+            ContactRenderer([], dt=dt, device_damping=device_damping)
 
 
 def test_renderer_wrench_torque_is_offset_cross_force():
@@ -241,3 +252,25 @@ def test_proxy_on_a_mesh_box_renders_like_the_analytic_box():
         assert np.allclose(fa, fm, atol=1e-6)
         touched += analytic.in_contact
     assert touched > 50
+
+
+def test_a_large_mesh_is_queried_through_its_r_tree_and_agrees_with_trimesh_proximity():
+    """A non-convex mesh of ~4600 faces: the R-tree candidates are a small fraction of the faces, and
+    the closest point and distance equal trimesh.proximity's (which searches on its own)."""
+    body = trimesh.creation.icosphere(4, 0.15)
+    dent = trimesh.creation.box((0.12, 0.12, 0.12)).apply_translation((0.0, 0.0, 0.15))
+    mesh = body.difference(dent)  # a cube bitten out of the top: concave edges and corners
+    assert mesh.is_watertight and len(mesh.faces) > 10 * MeshSurface.BRUTE_FORCE_FACES
+    surface = MeshSurface(mesh.vertices, mesh.faces)
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-0.2, 0.2, size=(80, 3))
+    expected_points, expected_dist, _ = trimesh.proximity.closest_point(mesh, points)
+    inside = mesh.contains(points)
+    for p, q_ref, d_ref, is_inside in zip(points, expected_points, expected_dist, inside):
+        q, normal, sd = surface.closest(p)
+        assert abs(sd) == pytest.approx(d_ref, abs=1e-9)
+        assert (sd < 0) == is_inside
+        assert np.allclose(q, q_ref, atol=1e-6) or abs(np.linalg.norm(q - p) - d_ref) < 1e-9  # ties may differ
+        assert len(surface.candidates(p)) < len(mesh.faces) / 10
+    small = trimesh.creation.box()
+    assert np.array_equal(MeshSurface(small.vertices, small.faces).candidates(np.zeros(3)), np.arange(12))
