@@ -13,6 +13,8 @@ velocity, hold position) until `reset()` and a new `enable()`. Rules (all SI):
 - command_rate: commands closer together than 1 / max_command_rate_hz
 - stale_sensor: the sensor stamp unchanged for `watchdog_ticks` consecutive checks
 - nan:          any NaN/inf in the state, wrench or command
+- bad_input:    a wrench, tool position/twist or joint vector of the wrong length (a broken
+                sensor or driver: nothing it says can be trusted)
 - estop:        `estop()` was called
 After `enable(t)` velocity commands ramp linearly from 0 to full over `ramp_time_s`.
 """
@@ -25,7 +27,8 @@ import numpy as np
 
 from .drivers.base import Command
 
-RULES = ("force", "torque", "tool_speed", "workspace", "joint_limit", "command_rate", "stale_sensor", "nan", "estop")
+RULES = ("force", "torque", "tool_speed", "workspace", "joint_limit", "command_rate", "stale_sensor", "nan", "bad_input",
+         "estop")
 
 
 @dataclass(frozen=True)
@@ -144,6 +147,8 @@ class SafetyMonitor:
         q, dq, values = _floats(s.q), _floats(s.dq), _floats(command.values)
         if not all(map(math.isfinite, wrench + position + twist + q + dq + values)):
             return "nan"
+        if self._malformed(wrench, position, twist, q, dq):
+            return "bad_input"
         if self._stale(s.stamp):
             return "stale_sensor"
         if self._last_command_time is not None and t - self._last_command_time < 1.0 / lim.max_command_rate_hz - 1e-9:
@@ -159,6 +164,10 @@ class SafetyMonitor:
         if self._near_joint_limit(command.mode, values, q, dq):
             return "joint_limit"
         return None
+
+    def _malformed(self, wrench: list, position: list, twist: list, q: list, dq: list) -> bool:
+        joints = len(q) if self._jlo is None else len(self._jlo)
+        return len(wrench) != 6 or len(position) != 3 or len(twist) != 6 or len(q) != joints or len(dq) != joints
 
     def _stale(self, stamp: int) -> bool:
         if self._last_stamp is not None and stamp == self._last_stamp:

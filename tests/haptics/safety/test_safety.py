@@ -32,6 +32,13 @@ def running_monitor(**limits):
     ("workspace", dict(tool_position=[1.05, 0, 0.6])),
     ("joint_limit", dict(q=[0, 0, 0.97, 0, 0, 0, 0], dq=[0, 0, 0.2, 0, 0, 0, 0])),
     ("nan", dict(wrench=[np.nan, 0, 0, 0, 0, 0])),
+    ("nan", dict(wrench=[0, 0, np.inf, 0, 0, 0])),
+    ("nan", dict(tool_twist=[0, 0, 0, 0, -np.inf, 0])),
+    ("nan", dict(q=[0, 0, 0, np.nan, 0, 0, 0])),
+    ("bad_input", dict(wrench=[1.0, 2.0, 3.0])),  # a force without its torque
+    ("bad_input", dict(wrench=np.zeros((2, 6)))),
+    ("bad_input", dict(tool_position=[0.4, 0.0])),
+    ("bad_input", dict(q=np.zeros(6), dq=np.zeros(6))),  # a joint missing
 ])
 def test_state_rules_trip_to_hold(rule, inputs):
     monitor = running_monitor()
@@ -122,3 +129,12 @@ def test_a_cartesian_target_outside_the_workspace_trips():
     assert monitor.check(DT, inside, calm(1)).mode == "cartesian_position"
     assert monitor.check(2 * DT, Command.cartesian_position([0.5, 0.0, 1.7], [1, 0, 0, 0]), calm(2)).mode == "hold"
     assert monitor.tripped == "workspace"
+
+
+def test_trips_are_counted_per_rule_and_the_first_one_is_kept():
+    monitor = running_monitor()
+    monitor.check(DT, PUSH, calm(1, wrench=[200.0, 0, 0, 0, 0, 0]))
+    monitor.estop(2 * DT)
+    assert monitor.tripped == "force" and monitor.status.trip_time == DT
+    assert monitor.status.trips["force"] == 1 and monitor.status.trips["estop"] == 1
+    assert not monitor.status.enabled
