@@ -209,6 +209,10 @@ def _learn_seds(args, k):
     blocks = [X[i * args.samples:(i + 1) * args.samples] for i in range(len(demos))]
     model = lfd.fit_seds([b[:, :d] for b in blocks], [b[:, d:] for b in blocks], k, reg=args.reg, seed=args.seed)
     stability = lfd.check_stability(model, n_starts=100, seed=args.seed)
+    if not stability.stable:  # e.g. demonstrations that hardly move give a system too slow to arrive
+        raise ValueError(f"DEMO: the learnt system reaches the target from only {stability.n_converged} of "
+                         f"{stability.n_starts} random starts (farthest ends {stability.max_final_distance:.3g} "
+                         f"away); check that the demonstrations move and end at one point")
     training = {"demonstrations": [str(p) for p in args.demos], "n_components": k,
                 "stability": {"stable": stability.stable, "n_starts": stability.n_starts,
                               "n_converged": stability.n_converged,

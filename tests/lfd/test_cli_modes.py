@@ -159,6 +159,7 @@ BAD_FILES = {
     "header.csv": "time,hand]0\n0,1\n1,2\n",
     "nohand.csv": "time,foot (m)\n0,1\n1,2\n2,3\n",
     "short.csv": "time,hand[0] (m),hand[1] (m)\n0,1,1\n1,2,2\n2,3,3\n",
+    "still.csv": "time,hand[0] (m),hand[1] (m)\n0,1,1\n1,1,1\n2,1,1\n3,1,1\n",
     "model.json": '{"format": "rehab-studio.lfd-model", "version": 2, "kind": "spline"}',
 }
 
@@ -197,6 +198,7 @@ GMR = ["--inputs", "hand[0]", "--outputs", "hand[1]"]
     (["learn", "{d}/S0.csv", "--inputs", "hand[0]"], ["--outputs"]),
     (["learn", "{d}/S0.csv", *GMR, "--force", "f"], ["--force", "--mode simultaneous"]),
     ([*SEDS, "{d}/S0.csv", "-k", "500"], ["-k", "500"]),
+    ([*SEDS, "{d}/still.csv", "-k", "2", "-o", "{d}/never.json"], ["DEMO", "0 of 100 random starts"]),
     ([*SEDS[:3], "{d}/S0.csv"], ["--position"]),
     ([*SEDS, "{d}/S0.csv", "--velocity", "hand[0]"], ["distinct"]),
     (["learn", "--mode", "consecutive", "--assisted", "{d}/A.csv", "--position", "robot.position",
@@ -218,6 +220,7 @@ def test_bad_input_exits_2_with_one_line(files, capsys, args, names):
     assert "internal error" not in lines[0] and "Traceback" not in captured.err
     for name in names:
         assert name in lines[0]
+    assert not (files / "never.json").exists()  # nothing written for a rejected model
 
 
 @pytest.fixture(scope="module")
