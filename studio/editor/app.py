@@ -1,5 +1,9 @@
 """The editor's page: viser GUI panels and the 3-D scene around one `EditorSession`.
 
+Inputs sit in folders with an Apply button, not in viser forms: the page sends every GUI message
+through one sender throttled to 50 ms that keeps only the newest message, and a form's "dirty"
+message sent with the first keystroke can replace that keystroke's value update.
+
 All GUI and scene handles are server-wide, so every browser tab shows the same task, selection and
 checks; a change made in one tab is broadcast to all. Refused edits are shown next to the control
 that caused them (the rule from `tasks`), and as a notification to the tab that made them.
@@ -77,6 +81,8 @@ class EditorApp:
         self._inspector_handles: list = []
         self._inspector_inputs: dict[str, Any] = {}
         self._inspected: tuple[str, str] | None = None
+        self._inspector_shown: dict[str, Any] = {}
+        self._panel_label = ""
         self._outliner_buttons: dict[str, Any] = {}
         self._goal_handles: list = []
         self.preview = None
@@ -353,6 +359,7 @@ class EditorApp:
         for handle in self._inspector_handles:
             handle.remove()
         self._inspector_handles, self._inspector_inputs, self._inspected = [], {}, key
+        self._inspector_shown: dict[str, Any] = {}
         with self.inspector:
             if key is None:
                 self._inspector_handles.append(self.gui.add_markdown(
@@ -373,15 +380,20 @@ class EditorApp:
         values.update({f"param:{k}": v for k, v in assets.get(asset_id).resolve(obj["params"]).items()})
         return values
 
-    def _refresh_inspector_values(self) -> None:
-        for name, value in self._inspector_values().items():
+    def _refresh_inspector_values(self, force: bool = False) -> None:
+        """Show the document's values in the fields whose value changed in the document since the
+        last refresh (or all, with `force`): a field someone is typing into is left alone unless
+        its own value changed."""
+        values = self._inspector_values()
+        for name, value in values.items():
             handle = self._inspector_inputs.get(name)
-            if handle is not None and handle.value != value:
+            if handle is not None and (force or self._inspector_shown.get(name) != value):
                 handle.value = value
+        self._inspector_shown = values
 
     def _pose_form(self, object_id: str) -> list:
         inputs = self._inspector_inputs
-        with self.gui.add_form("Position") as form:
+        with self.gui.add_folder("Position") as form:
             for i, axis in enumerate("xyz"):
                 inputs[f"pos{i}"] = self.gui.add_number(f"{axis} [m]", 0.0, step=0.001)
             inputs["yaw"] = self.gui.add_number("yaw [deg]", 0.0, step=0.1)
@@ -394,12 +406,11 @@ class EditorApp:
             self._guarded(client, lambda: self.session.move(object_id, pos, quat, snap=False))
 
         apply.on_click(lambda e: commit(e.client))
-        form.on_submit(lambda e: commit(e.client))
         return [form]
 
     def _param_form(self, object_id: str, item: assets.Asset) -> list:
         inputs = {}
-        with self.gui.add_form("Parameters") as form:
+        with self.gui.add_folder("Parameters") as form:
             for spec in item.params:
                 label, hint = _param_label(spec), _param_hint(spec)
                 if spec.choices is not None:
@@ -424,12 +435,11 @@ class EditorApp:
                 if isinstance(result, Exception):
                     error.content = f"**Refused:** `{_rule_text(result)}`"
                     error.visible = True
-                    self._refresh_inspector_values()  # back to the stored values
+                    self._refresh_inspector_values(force=True)  # back to the stored values
                 else:
                     error.visible = False
 
         apply.on_click(lambda e: commit(e.client))
-        form.on_submit(lambda e: commit(e.client))
         defaults.on_click(lambda e: self._guarded(e.client, lambda: self.session.reset_params(object_id)))
         return [form, error]
 
@@ -437,12 +447,11 @@ class EditorApp:
 
     def _build_task_panels(self) -> None:
         meta = self.session.task.data["metadata"]
-        with self.gui.add_form("Task") as form:
+        with self.gui.add_folder("Task"):
             self.task_name = self.gui.add_text("Name", meta["name"])
             self.task_purpose = self.gui.add_dropdown("Purpose", ("FCE", "ADL", "gait"), initial_value=meta["purpose"])
             apply = self.gui.add_button("Apply")
-        apply.on_click(lambda e: form.submit())
-        form.on_submit(lambda e: self._guarded(e.client, lambda: self.session.editor.set_metadata(
+        apply.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.set_metadata(
             name=self.task_name.value, purpose=self.task_purpose.value)))
         self.goals_folder = self.gui.add_folder("Goals")
         with self.gui.add_folder("Difficulty"):
@@ -503,7 +512,7 @@ class EditorApp:
             self._goal_handles.append(add)
 
     def _goal_form(self, goal: dict):
-        with self.gui.add_form(f"{goal['type']}: {goal['id']}") as form:
+        with self.gui.add_folder(f"{goal['type']}: {goal['id']}") as form:
             fields = {}
             for key, value in goal.items():
                 if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -512,9 +521,8 @@ class EditorApp:
                     self.gui.add_markdown(f"{key}: `{value}`")
             apply = self.gui.add_button("Apply goal")
             remove = self.gui.add_button("Remove goal", color="red")
-        apply.on_click(lambda e: form.submit())
         remove.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.remove_goal(goal["id"])))
-        form.on_submit(lambda e: self._guarded(e.client, lambda: self.session.editor.set_goal(
+        apply.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.set_goal(
             {**goal, **{k: h.value for k, h in fields.items()}})))
         return form
 
@@ -609,7 +617,10 @@ class EditorApp:
         self.redo_button.disabled = not editor.can_redo
         self.undo_button.label = f"Undo {editor.undo_label()}" if editor.can_undo else "Undo"
         self.redo_button.label = f"Redo {editor.redo_label()}" if editor.can_redo else "Redo"
-        self.gui.set_panel_label(("● " if editor.modified else "") + f"Rehab Studio: {name}")
+        label = ("● " if editor.modified else "") + f"Rehab Studio: {name}"
+        if label != self._panel_label:  # a new label re-renders the whole panel: only when it changes
+            self._panel_label = label
+            self.gui.set_panel_label(label)
 
     def _build_shortcuts(self) -> None:
         bindings = [

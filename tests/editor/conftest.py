@@ -73,8 +73,11 @@ class EditorPage:
         return row.locator("input").first
 
     def fill(self, label, value):
-        field = self.field(label)
-        field.fill(str(value))
+        self.field(label).fill(str(value))
+        # viser's page sends GUI messages through one sender throttled to 50 ms that keeps only the
+        # latest message: a click within 50 ms of typing would replace the typed value. People are
+        # slower than that; the test waits like one.
+        self.page.wait_for_timeout(150)
 
     def expect_text(self, text):
         self.page.get_by_text(text).first.wait_for(timeout=TIMEOUT_MS)
@@ -137,7 +140,7 @@ def open_page(chromium, request, tmp_path):
     contexts = []
 
     def open_(server, url=None):
-        context = chromium.new_context(viewport={"width": 1100, "height": 760})
+        context = chromium.new_context(viewport={"width": 1000, "height": 680})
         context.set_default_timeout(TIMEOUT_MS)
         contexts.append(context)
         return EditorPage(context.new_page(), server).open(url)
