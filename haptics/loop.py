@@ -174,7 +174,13 @@ class HapticLoop:
             contact = np.zeros(6)
         self.contact_wrench = contact
         self.hand_observer.update(self.hand_wrench[:3], state.flange_twist[:3])
-        out = np.asarray(self.admittance.step(self.hand_wrench + contact), dtype=float)
+        total = self.hand_wrench + contact
+        if not all(map(math.isfinite, total.tolist())):
+            # Never integrate a bad sample: the admittance would carry NaN forever. Stop the virtual
+            # motion instead; the NaN hand wrench reaches safety, which trips and holds.
+            self._rest_admittance()
+            return
+        out = np.asarray(self.admittance.step(total), dtype=float)
         if self._position_output:
             last = out if self._last_displacement is None else self._last_displacement
             self._last_displacement, out = out, (out - last) / self.dt
@@ -184,7 +190,17 @@ class HapticLoop:
         state = self.state
         inputs = SafetyInput(self.hand_wrench, state.flange_pos, state.flange_twist, state.q, state.dq, state.stamp)
         self.sent = self.safety.check(t, Command.cartesian_velocity(self.velocity_command), inputs)
+        if self.sent.mode == "hold":
+            # The arm holds (tripped or not enabled): the admittance holds with it, so motion after
+            # an enable starts from rest rather than from what it integrated meanwhile.
+            self._rest_admittance()
         self.driver.send(self.sent)
+
+    def _rest_admittance(self) -> None:
+        if hasattr(self.admittance, "reset"):
+            self.admittance.reset()
+        self._last_displacement = None
+        self.velocity_command = np.zeros(6)
 
     def run(self, duration_s: float, realtime: bool = False) -> LatenessReport | None:
         return self.scheduler.run(duration_s, realtime)

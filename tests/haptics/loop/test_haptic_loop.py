@@ -104,3 +104,68 @@ def test_pulling_a_drawer_through_the_arm_feels_its_spring():
     # Static balance: hand = spring +- friction (4 N = 50 N/m * s +- 1 N).
     assert 3.0 / 50.0 - 1e-3 <= opened <= 5.0 / 50.0 + 1e-3
     assert abs(loop.state.flange_twist[0]) < 2e-3
+
+
+class Faulty(Recording):
+    """A recording driver whose samples can be corrupted or frozen from a given time on."""
+
+    def __init__(self, driver):
+        super().__init__(driver)
+        self.corrupt = None  # RobotState -> RobotState, while set
+
+    def read(self):
+        state = self.inner.read()
+        if self.corrupt is not None:
+            state = self.corrupt(state)
+        return state
+
+
+def _with_wrench(value):
+    import dataclasses
+
+    return lambda state: dataclasses.replace(state, wrench_sensor=np.asarray(value, dtype=float))
+
+
+@pytest.mark.parametrize("bad_wrench", [
+    [np.nan, 0, 0, 0, 0, 0],
+    [0, 0, 0, np.inf, 0, 0],
+    [1.0, 2.0, 3.0],  # a sample of the wrong shape
+])
+def test_a_bad_sensor_sample_stops_and_holds_and_the_loop_recovers_after_reset(bad_wrench):
+    driver = Faulty(arm_with_handle())
+    driver.set_patient_wrench([3.0, 0, 0, 0, 0, 0])
+    admittance = Admittance(1.0, 30.0, axes=[1, 1, 1, 0, 0, 0])
+    loop = make_loop(driver, admittance)
+    loop.run(0.2)
+    assert driver.sent[-1][1].mode == "cartesian_velocity" and loop.safety.tripped is None
+    driver.corrupt = _with_wrench(bad_wrench)
+    loop.run(0.01)
+    driver.corrupt = None
+    assert loop.safety.tripped == "nan"
+    assert all(c.mode == "hold" for _, c in driver.sent[-9:])
+    assert np.all(np.isfinite(loop.velocity_command)) and np.all(np.isfinite(admittance.step(np.zeros(6))))
+    loop.run(0.3)  # good samples again, but the trip is latched: still holding
+    assert driver.sent[-1][1].mode == "hold"
+    assert np.linalg.norm(loop.state.flange_twist[:3]) < 0.01
+    loop.safety.reset()
+    loop.safety.enable(loop.scheduler.time)
+    loop.run(0.5)
+    assert loop.safety.tripped is None and driver.sent[-1][1].mode == "cartesian_velocity"
+    assert loop.state.flange_twist[0] == pytest.approx(3.0 / 30.0, rel=0.1)  # moving under the push again
+
+
+def test_a_sensor_that_stops_updating_trips_the_watchdog_on_the_third_missed_tick():
+    import dataclasses
+
+    driver = Faulty(arm_with_handle())
+    driver.set_patient_wrench([3.0, 0, 0, 0, 0, 0])
+    loop = make_loop(driver, Admittance(1.0, 30.0, axes=[1, 1, 1, 0, 0, 0]))
+    loop.run(0.1)
+    frozen = driver.inner.read()
+    driver.corrupt = lambda state: dataclasses.replace(state, stamp=frozen.stamp)
+    n_before = len(driver.sent)
+    loop.run(0.01)
+    modes = [c.mode for _, c in driver.sent[n_before:]]
+    # The monitor saw stamp `frozen.stamp` on the last tick already: two repeats pass, the third stops the arm.
+    assert modes[:2] == ["cartesian_velocity"] * 2 and set(modes[2:]) == {"hold"}
+    assert loop.safety.tripped == "stale_sensor"
