@@ -71,6 +71,16 @@ class HomeConfiguration:
     def reason(self) -> str:
         return "; ".join(self.notes)
 
+    def describe(self) -> str:
+        """Where the start comes from, in words (and why, when it is a fallback)."""
+        text = {"document": "as the task states (robot.home.joints_rad)",
+                "document_pose": "the task's tool pose (robot.home.tool_pose), solved by IK",
+                "derived": f"derived from the goals: {self.target}",
+                "default": f"the safe default pose '{self.target}'"}[self.source]
+        if not self.clear:
+            text += ", NOT clear of the objects"
+        return f"{text} ({self.reason})" if self.fallback and self.reason else text
+
     def to_json(self) -> dict:
         return {"source": self.source, "target": self.target, "q_rad": [round(v, 6) for v in self.q],
                 "clear": self.clear, "fallback": self.fallback, "reason": self.reason}

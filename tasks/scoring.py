@@ -250,3 +250,29 @@ def joint_value(model, data, joint: str) -> float:
 
 def body_height(model, data, body: str) -> float:
     return float(data.xpos[model.body(body).id][2])
+
+
+# ---------------------------------------------------------------- in words
+
+def describe(goal: dict, score: dict) -> str:
+    """One line a therapist reads: what was reached against the goal, e.g. "drawer opened up to
+    18.3 cm of the 28 cm goal". `goal` is the document's goal, `score` a `GoalScore.to_json()`."""
+    kind = goal["type"]
+    if kind == "paint_coverage":
+        return (f"painted {100 * score.get('coverage', 0.0):.0f}% of the face "
+                f"(goal {100 * goal['min_fraction']:.0f}%, with at least {goal['min_force_n']:g} N)")
+    if kind == "drawer_open":
+        return (f"drawer opened up to {100 * score.get('max_opening_m', 0.0):.1f} cm "
+                f"of the {100 * goal['min_distance_m']:g} cm goal")
+    if kind == "crate_transfer":
+        return (f"crate moved from {goal['from_level']} to {goal['to_level']} "
+                f"{score.get('transfers', 0)} of {goal['repetitions']} times")
+    if kind == "bar_hold":
+        return (f"bar held within {math.degrees(goal['tolerance_rad']):.0f} deg of "
+                f"{math.degrees(goal['angle_rad']):.0f} deg for {score.get('longest_hold_s', 0.0):.1f} s "
+                f"of the {goal['seconds']:g} s goal")
+    if kind == "gait_steps":
+        return (f"{score.get('steps_with_clearance', 0)} of {goal['steps']} steps cleared the floor by "
+                f"{100 * goal['min_toe_clearance_m']:g} cm (mean swing peak "
+                f"{100 * score.get('mean_peak_clearance_m', 0.0):.1f} cm)")
+    return kind

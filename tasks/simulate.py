@@ -66,6 +66,7 @@ class SimulationSummary:
     goals: dict[str, dict]
     nan: bool
     warnings: list[str] = field(default_factory=list)
+    home: dict | None = None  # tasks.home.HomeConfiguration.to_json() of the arm's start (None without a robot)
 
     @property
     def speed(self) -> float:
@@ -75,7 +76,7 @@ class SimulationSummary:
     def to_json(self) -> dict:
         return {"task": self.task, "mode": self.mode, "steps": self.steps, "simulated_s": round(self.simulated_s, 6),
                 "wall_s": round(self.wall_s, 4), "speed": round(self.speed, 3) if self.wall_s > 0 else None,
-                "goals": self.goals, "nan": self.nan, "warnings": self.warnings}
+                "goals": self.goals, "nan": self.nan, "warnings": self.warnings, "home": self.home}
 
 
 # ---------------------------------------------------------------- goal trackers
@@ -690,7 +691,8 @@ def simulate(scene: CompiledScene | Task, seconds: float, mode: str = "scripted"
     goals = {}
     for goal in scene.task.goals:
         score = last.scores[goal["id"]]
-        goals[goal["id"]] = {"type": goal["type"], **score.to_json()}
+        scored = score.to_json()
+        goals[goal["id"]] = {"type": goal["type"], **scored, "summary": scoring.describe(goal, scored)}
     warnings = _warnings(scene.model, data)
     if scene.home is not None and scene.home.fallback:
         warnings.append(f"home: {scene.home.source} start ({scene.home.reason})")
@@ -699,7 +701,7 @@ def simulate(scene: CompiledScene | Task, seconds: float, mode: str = "scripted"
     # MuJoCo resets a diverging state itself (warning BADQACC): that counts as a NaN too
     diverged = data.warning[int(mujoco.mjtWarning.mjWARN_BADQACC)].number > 0
     return SimulationSummary(scene.task.name, mode, last.step, last.time, wall, goals, not finite or diverged,
-                             warnings)
+                             warnings, scene.home.to_json() if scene.home is not None else None)
 
 
 def _warnings(model, data) -> list[str]:

@@ -25,10 +25,22 @@ def run(args) -> int:
 
     scene = compile_task(load_task(args.file))
     path = Path(args.output)
-    path.write_text(scene.xml, encoding="utf-8")
+    write_output(path, scene.xml)
     model = scene.model
     emit(args, {"file": args.file, "output": str(path), "bodies": model.nbody, "geoms": model.ngeom,
                 "joints": model.njnt, "actuators": model.nu, "objects": scene.bodies,
-                "goals": {k: vars(v) for k, v in scene.goals.items()}},
-         lambda d: f"wrote {d['output']} ({d['bodies']} bodies, {d['geoms']} geoms, {d['actuators']} actuators)")
+                "goals": {k: vars(v) for k, v in scene.goals.items()},
+                "home": scene.home.to_json() if scene.home is not None else None},
+         lambda d: f"wrote {d['output']} ({d['bodies']} bodies, {d['geoms']} geoms, {d['actuators']} actuators)\n"
+                   f"robot start: {scene.home.describe() if scene.home is not None else 'no robot'}")
     return 0
+
+
+def write_output(path: Path, text: str) -> None:
+    """Write `text` to `path`; a folder or an unwritable place is invalid input naming the path."""
+    if path.is_dir():
+        raise ValueError(f"-o {path}: is a folder, give a file name (e.g. {path / 'scene.xml'})")
+    try:
+        path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"-o {path}: cannot write ({exc.strerror or exc})") from None

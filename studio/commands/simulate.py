@@ -36,14 +36,25 @@ def run(args) -> int:
     return 1 if summary.nan else 0
 
 
+MODE_WORDS = {"scripted": "scripted virtual patient", "idle": "idle robot"}
+SOURCE_WORDS = {"document": "as the task states", "document_pose": "the task's tool pose, solved by IK",
+                "derived": "derived from the goals", "default": "safe default pose"}
+
+
 def as_text(d: dict) -> str:
-    lines = [f"{d['task']}: {d['mode']}, {d['steps']} steps, {d['simulated_s']:g} s simulated in "
-             f"{d['wall_s']:.2f} s ({d['speed']:.1f}x real time)" if d["speed"] else "",
-             "state: " + ("NaN!" if d["nan"] else "finite")]
+    """The summary for a therapist: what ran, where the robot started, each goal in words and %."""
+    speed = f", {d['speed']:.1f}x real time" if d["speed"] else ""
+    lines = [f"{d['task']}: {MODE_WORDS.get(d['mode'], d['mode'])}, {d['simulated_s']:g} s simulated "
+             f"({d['steps']} steps) in {d['wall_s']:.2f} s{speed}"]
+    home = d.get("home")
+    if home:
+        where = SOURCE_WORDS[home["source"]] + (f" ({home['target']})" if home["target"] else "")
+        lines.append(f"robot start: {where}" + ("" if home["clear"] else ", NOT clear of the objects"))
+    lines.append("goals:" if d["goals"] else "goals: none")
     for goal_id, g in d["goals"].items():
-        extra = ", ".join(f"{k}={v}" for k, v in g.items() if k not in ("type", "progress", "done"))
-        lines.append(f"  {goal_id} ({g['type']}): {100 * g['progress']:.0f}%{' done' if g['done'] else ''}"
-                     f"{'  ' + extra if extra else ''}")
+        verdict = "reached" if g["done"] else "not reached yet"
+        lines.append(f"  {goal_id} ({g['type']}): {100 * g['progress']:.0f}% - {g['summary']}; {verdict}")
+    lines.append("state: " + ("NaN or diverged! the simulation is not trustworthy" if d["nan"] else "finite (no NaN)"))
     if d["warnings"]:
         lines.append("warnings: " + "; ".join(d["warnings"]))
-    return "\n".join(line for line in lines if line)
+    return "\n".join(lines)
