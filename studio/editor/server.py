@@ -9,6 +9,11 @@ port behind the token gate (`studio.editor.auth`), whose URL with the token is p
 
 from __future__ import annotations
 
+import contextlib
+import io
+import socket
+import sys
+
 from studio.editor.auth import TokenGate, is_loopback, new_token
 from studio.editor.session import EditorSession
 
@@ -30,8 +35,7 @@ class EditorServer:
 
         if self.gated:
             # viser gets a private loopback port; only the gate listens where the user asked.
-            self.viser = viser.ViserServer(host="127.0.0.1", port=0, verbose=self.verbose,
-                                           label="Rehab Studio editor")
+            self.viser = self._viser(viser, "127.0.0.1", 0)
             self.gate = TokenGate(self.host, self.requested_port, self.viser.get_port(), self.token)
             try:
                 self.gate.start()
@@ -39,10 +43,19 @@ class EditorServer:
                 self.viser.stop()
                 raise
         else:
-            self.viser = viser.ViserServer(host=self.host, port=self.requested_port, verbose=self.verbose,
-                                           label="Rehab Studio editor")
+            self.viser = self._viser(viser, self.host, self.requested_port)
         self.app = EditorApp(self.viser, self.session)
         return self
+
+    def _viser(self, viser, host: str, port: int):
+        # viser always prints its own URL box; behind the gate that URL is the private one, so the
+        # editor prints the URL to use itself (`url`).
+        quiet = io.StringIO()
+        with contextlib.redirect_stdout(quiet):
+            server = viser.ViserServer(host=host, port=port, verbose=self.verbose, label="Rehab Studio editor")
+        if self.verbose:
+            sys.stdout.write(quiet.getvalue())
+        return server
 
     @property
     def port(self) -> int:
@@ -50,7 +63,10 @@ class EditorServer:
 
     @property
     def url(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
+        host = self.host
+        if host in ("0.0.0.0", "::", ""):
+            host = socket.gethostname()  # all interfaces: name this machine, which others can reach
+        host = f"[{host}]" if ":" in host else host
         base = f"http://{host}:{self.port}/"
         return base + f"?token={self.token}" if self.gated else base
 
