@@ -55,6 +55,7 @@ class SimDriver:
         self._quat, self._vel = np.empty(4), np.empty(6)  # outputs of MuJoCo calls in read()
         self.patient_wrench_world = np.zeros(6)
         self.stamp = 0
+        self.rejected_commands = 0
         self._forward_holding()
         self._servo_damping = self._critical_damping()
         self._sample_q, self._sample_dq = self.data.qpos[self._qadr].copy(), self.data.qvel[self._dadr].copy()
@@ -175,6 +176,11 @@ class SimDriver:
         )
 
     def send(self, command: Command) -> None:
+        """Obey `command` until the next one. A command with NaN/inf values is refused: the arm
+        holds instead, and `rejected_commands` counts it."""
+        if not np.all(np.isfinite(command.values)):
+            self.rejected_commands += 1
+            command = Command.hold()
         if command.mode == "hold" and self._command.mode != "hold":
             self._target = self.data.qpos[self._qadr].copy()  # hold where the arm is now
         self._command = command

@@ -7,6 +7,7 @@ safety monitor's watchdog as a repeated stamp. `send()` sends one command packet
 """
 from __future__ import annotations
 
+import math
 import socket
 import time
 from typing import Callable
@@ -29,6 +30,7 @@ class UdpDriver:
         self._sequence = 0
         self.controller_rejected = 0  # bad command packets the controller has counted
         self.controller_ack = 0  # sequence number of the newest command the controller accepted
+        self.rejected_commands = 0  # non-finite commands replaced by hold before sending
         self._t0 = clock()
 
     @property
@@ -78,6 +80,11 @@ class UdpDriver:
         return self._state
 
     def send(self, command: Command) -> None:
+        """Send one command packet. A command with NaN/inf values is never put on the wire: a hold
+        goes out instead, and `rejected_commands` counts it."""
+        if not all(map(math.isfinite, command.values.tolist())):
+            self.rejected_commands += 1
+            command = Command.hold()
         self._sequence = (self._sequence + 1) & 0xFFFFFFFF
         self.sock.sendto(encode(TYPE_COMMAND, self._sequence, self.clock(), command_fields(command)), self.controller)
 

@@ -105,3 +105,20 @@ def test_cartesian_position_command_servos_the_flange_to_the_pose(scene):
     end = driver.read()
     assert np.allclose(end.flange_pos, goal, atol=1e-3)
     assert abs(np.dot(end.flange_quat, goal_quat)) == pytest.approx(1.0, abs=1e-5)
+
+
+@pytest.mark.parametrize("bad", [
+    Command.cartesian_velocity([np.nan, 0, 0, 0, 0, 0]),
+    Command.joint_velocity([0, 0, 0, np.inf, 0, 0, 0]),
+    Command.joint_position([0.0, 0.5, np.nan, -1.2, 0.0, 0.8, 0.0]),
+])
+def test_a_command_with_nan_is_refused_and_the_arm_holds(scene, bad):
+    driver = make(scene)
+    driver.send(Command.cartesian_velocity([0.05, 0, 0, 0, 0, 0]))
+    run(driver, 0.2)
+    driver.send(bad)
+    run(driver, 0.3)
+    state = driver.read()
+    assert driver.rejected_commands == 1
+    assert np.all(np.isfinite(state.q)) and np.all(np.isfinite(driver.data.qpos))
+    assert np.linalg.norm(state.flange_twist[:3]) < 1e-3  # holding, not moving on the old command

@@ -162,19 +162,34 @@ def test_ten_thousand_malformed_packets_no_crash_all_counted_then_safety_stops_o
     assert safety.tripped == "stale_sensor"
 
 
+def test_a_command_with_nan_never_goes_on_the_wire(driver_and_controller):
+    driver, fake, now = driver_and_controller
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(2.0)
+    driver.controller = listener.getsockname()
+    try:
+        driver.send(Command.cartesian_velocity([np.nan, 0, 0, 0, 0, 0]))
+        sent = command_from(decode(listener.recv(2048)))
+    finally:
+        listener.close()
+    assert sent.mode == "hold" and driver.rejected_commands == 1
+
+
 # --- the loopback controller process -------------------------------------------------------------
 
 @pytest.fixture
 def loopback():
     proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--port", "0", "--command-timeout", "0.05"],
-                            stdout=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
         assert line.startswith("loopback: listening on 127.0.0.1:"), line
         yield int(line.rsplit(":", 1)[1])
     finally:
-        proc.terminate()
-        assert proc.wait(timeout=10) == 0
+        proc.terminate()  # SIGTERM: the controller finishes its tick, closes its socket and exits 0
+        _, err = proc.communicate(timeout=10)
+        assert proc.returncode == 0 and "Traceback" not in err, err
 
 
 def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback):
@@ -215,3 +230,69 @@ def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback):
         assert driver.controller_ack == driver._sequence  # the last hold command was accepted and acknowledged
     finally:
         driver.close()
+
+
+# --- PROTOCOL.md is the specification: its layout must decode what the code puts on the wire -------
+
+def _protocol_doc():
+    from pathlib import Path
+
+    import haptics.drivers
+
+    return (Path(haptics.drivers.__file__).parent / "PROTOCOL.md").read_text()
+
+
+def _a_real_state_datagram():
+    """A state packet as the loopback controller sends it (in-process, one tick), raw bytes."""
+    from haptics.drivers.loopback import LoopbackController
+
+    controller = LoopbackController(port=0)
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.bind(("127.0.0.1", 0))
+    client.settimeout(2.0)
+    try:
+        client.sendto(encode(TYPE_COMMAND, 41, 5.0, command_fields(Command.hold())), ("127.0.0.1", controller.port))
+        time.sleep(0.01)
+        controller.tick(now=5.001, sim_time=0.001)
+        raw = client.recv(2048)
+    finally:
+        client.close()
+        controller.sock.close()
+    return raw, controller
+
+
+def test_protocol_document_layout_decodes_a_real_packet():
+    import re
+
+    from haptics.drivers.protocol import COMMAND, MODE_CODES, STATE, VERSION
+
+    doc = _protocol_doc()
+    assert f"version {VERSION}" in doc.splitlines()[0]
+    header_format, header_size = re.search(r"Header format `([^`]+)` \((\d+) bytes\)", doc).groups()
+    assert (header_format, int(header_size)) == (HEADER.format, HEADER.size)
+    state_size, state_format = re.search(r"STATE payload \(type 1, (\d+) bytes, `([^`]+)`\)", doc).groups()
+    command_size, command_format = re.search(r"COMMAND payload \(type 2, (\d+) bytes, `([^`]+)`\)", doc).groups()
+    assert (state_format, int(state_size)) == (STATE.format, STATE.size)
+    assert (command_format, int(command_size)) == (COMMAND.format, COMMAND.size)
+    modes = dict((name, int(code)) for code, name in re.findall(r"^\| (\d) \| (\w+) \|", doc, re.M))
+    assert modes == MODE_CODES
+
+    raw, controller = _a_real_state_datagram()
+    # The packet table's rows: offset, size, field and struct type, read with struct alone.
+    rows = re.findall(r"^\|\s*(\d+)\s*\|\s*(\d+)\s*\|\s*([\w ]+?)\s*\|\s*`(\w+)`\s*\|", doc, re.M)
+    fields = {name: struct.unpack_from("<" + fmt, raw, int(offset))[0] for offset, size, name, fmt in rows
+              if struct.calcsize("<" + fmt) == int(size)}
+    assert set(fields) == {"magic", "version", "type", "payload length", "sequence", "timestamp"}
+    assert fields["magic"] == b"RSHP" and fields["version"] == VERSION and fields["type"] == TYPE_STATE
+    assert fields["payload length"] == int(state_size) and len(raw) == int(header_size) + int(state_size) + 4
+    assert fields["sequence"] == 1 and fields["timestamp"] == 5.001
+    assert struct.unpack_from("<I", raw, len(raw) - 4)[0] == zlib.crc32(raw[:-4])
+    payload = struct.unpack_from(state_format, raw, int(header_size))
+    sample = controller.sim.read()
+    # The documented double ranges: q 0-6, dq 7-13, F/T 14-19, position 20-22, quaternion 23-26, twist 27-32.
+    for name, (lo, hi) in {"q": (0, 6), "dq": (7, 13), "wrench_sensor": (14, 19), "flange_pos": (20, 22),
+                           "flange_quat": (23, 26), "flange_twist": (27, 32)}.items():
+        assert f"| {lo}–{hi} " in doc
+        np.testing.assert_array_equal(payload[lo:hi + 1], getattr(sample, name))
+    status, rejected, ack = payload[33:]
+    assert (status, rejected, ack) == (0, 0, 41)  # a fresh command, none rejected, command 41 acknowledged
