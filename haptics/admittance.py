@@ -112,7 +112,13 @@ class Admittance:
         self._xw[:] = 0.0
 
     def step(self, wrench) -> np.ndarray:
-        """The command (6,) for this sample's wrench (6,), which is held until the next step."""
+        """The command (6,) for this sample's wrench (6,), which is held until the next step.
+        A wrench of another shape, or with NaN/inf (on any axis, blocked or not), raises ValueError
+        and leaves the state as it was."""
+        if np.shape(wrench) != (N_AXES,):
+            raise ValueError(f"wrench: must be 6 numbers (fx, fy, fz, tx, ty, tz), got shape {np.shape(wrench)}")
+        if not np.isfinite(wrench).all():
+            raise ValueError("wrench: NaN or infinite value; the admittance keeps its state")
         xw, n = self._xw, self._n_states
         np.multiply(self._mask, wrench, out=xw[n:])
         out = self._step_matrix @ xw

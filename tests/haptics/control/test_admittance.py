@@ -142,3 +142,64 @@ def test_reset_returns_to_rest():
 def test_bad_parameters_name_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         Admittance(**kwargs)
+
+
+def test_ch7_preset_blocks_rotation_about_two_axes_and_moves_on_the_others():
+    adm = Admittance.from_preset("ch7_painting")
+    p = ADMITTANCE_PRESETS["ch7_painting"]
+    wrench = np.array([8.0, -4.0, 2.0, 0.3, 0.3, 0.3])
+    for _ in range(3000):  # 30 time constants M/B: at the steady velocity W/B
+        command = adm.step(wrench)
+    np.testing.assert_allclose(command[:4], wrench[:4] / np.array(p.damping[:4]), rtol=1e-9)
+    np.testing.assert_array_equal(command[4:], 0.0)  # ry, rz blocked: g_beta = g_gamma = 0
+
+
+@pytest.mark.parametrize("output", ["position", "velocity"])
+def test_second_order_gain_change_keeps_displacement_and_velocity_continuous(output):
+    """Across a change of M, B and K the state (x, x') carries over: the command continues from
+    its value (no jump beyond one sample's motion) and then follows the new continuous system."""
+    m1, b1, k1, m2, b2, k2, force = 2.0, 30.0, 200.0, 0.5, 60.0, 800.0, 9.0
+    adm = Admittance(m1, b1, k1, output=output)
+    before = np.array([adm.step(np.full(6, force))[0] for _ in range(150)])
+    c = [[1.0, 0.0]] if output == "position" else [[0.0, 1.0]]
+
+    def physical(m, b, k):  # states (x, x'), independent of the module's realisation
+        return signal.StateSpace([[0.0, 1.0], [-k / m, -b / m]], [[0.0], [1.0 / m]], c, [[0.0]])
+
+    x0 = signal.lsim(physical(m1, b1, k1), U=np.full(151, force), T=np.arange(151) * DT, interp=False)[2][-1]
+    adm.set_gains(mass=m2, damping=b2, stiffness=k2)
+    after = np.array([adm.step(np.full(6, force))[0] for _ in range(400)])
+    sys2 = physical(m2, b2, k2)
+    _, expected, _ = signal.lsim(sys2, U=np.full(400, force), T=np.arange(400) * DT, X0=x0, interp=False)
+    _assert_close(after, expected)
+    slope = np.max(np.abs(np.diff(before[-20:])))
+    assert abs(after[0] - before[-1]) <= 2 * slope + 1e-12
+
+
+@pytest.mark.parametrize("bad", [np.full(3, 1.0), np.ones((6, 1)), 5.0, [1, 2, 3, 4, 5, 6, 7]])
+def test_a_wrench_of_the_wrong_shape_names_the_field(bad):
+    adm = Admittance(1.0, 10.0)
+    with pytest.raises(ValueError, match="wrench: must be 6 numbers"):
+        adm.step(bad)
+
+
+@pytest.mark.parametrize("bad_value", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("axis", [0, 4])  # a free axis and one blocked by the mask
+def test_a_non_finite_wrench_is_refused_and_the_state_is_kept(bad_value, axis):
+    adm = Admittance(1.0, 10.0, 50.0, output="position", axes=[1, 1, 1, 1, 0, 1])
+    twin = Admittance(1.0, 10.0, 50.0, output="position", axes=[1, 1, 1, 1, 0, 1])
+    for _ in range(100):
+        adm.step(np.ones(6))
+        twin.step(np.ones(6))
+    bad = np.ones(6)
+    bad[axis] = bad_value
+    with pytest.raises(ValueError, match="wrench: NaN or infinite"):
+        adm.step(bad)
+    np.testing.assert_array_equal(adm.step(np.ones(6)), twin.step(np.ones(6)))
+
+
+def test_zero_or_negative_or_non_finite_parameters_are_refused():
+    for kwargs, field in [({"dt": -0.001}, "dt"), ({"dt": np.nan}, "dt"), ({"mass": [1, 1, 1, 1, 1, -1]}, "mass"),
+                          ({"damping": np.inf}, "damping"), ({"stiffness": -5.0}, "stiffness")]:
+        with pytest.raises(ValueError, match=field):
+            Admittance(**{"mass": 1.0, "damping": 1.0, **kwargs})
