@@ -224,3 +224,48 @@ def test_bad_parameters_name_the_field():
         TDEImpedance(Planar2DOFRobot(PARAMS), 0.0, 1.0)
     with pytest.raises(ValueError, match="preset"):
         TDEImpedance.from_preset(Planar2DOFRobot(PARAMS), "ch9")
+
+
+def test_7dof_nominal_terms_equal_mujocos_on_the_same_arm():
+    """PinocchioArm's CRBA mass matrix, RNEA bias (+ joint damping), flange Jacobian and J' q' against
+    MuJoCo's mj_fullM, qfrc_bias, mj_jacSite and mj_jacDot (and a finite difference of J along q'),
+    and its task error against scipy's rotation vector."""
+    from scipy.spatial.transform import Rotation
+
+    spec = mujoco.MjSpec()
+    add_arm(spec, spec.worldbody)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    site = model.site("robot/flange").id
+    arm = PinocchioArm(build_pinocchio(), orientation=True)
+
+    def jacobian(q):
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+        mujoco.mj_jacSite(model, data, jp, jr, site)
+        return np.vstack([jp, jr])
+
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q, dq = rng.uniform(-1.5, 1.5, 7), rng.normal(size=7)
+        target_pos, target_quat = rng.normal(scale=0.3, size=3), Rotation.random(random_state=rng).as_quat(scalar_first=True)
+        t = arm.terms(q, dq, (target_pos, target_quat))
+        h = 1e-6
+        jdot_fd = (jacobian(q + h * dq) - jacobian(q - h * dq)) / (2 * h)
+        j = jacobian(q)
+        data.qvel[:] = dq
+        mujoco.mj_forward(model, data)
+        mass = np.zeros((7, 7))
+        mujoco.mj_fullM(model, data, mass)
+        jdp, jdr = np.zeros((3, 7)), np.zeros((3, 7))
+        mujoco.mj_jacDot(model, data, jdp, jdr, data.site_xpos[site], model.site_bodyid[site])
+        np.testing.assert_allclose(t.mass_matrix, mass, atol=1e-12)
+        np.testing.assert_allclose(t.bias, data.qfrc_bias + model.dof_damping * dq, atol=1e-12)
+        np.testing.assert_allclose(t.jacobian, j, atol=1e-12)
+        np.testing.assert_allclose(t.jacobian_dot_dq, np.vstack([jdp, jdr]) @ dq, atol=1e-12)
+        np.testing.assert_allclose(t.jacobian_dot_dq, jdot_fd @ dq, atol=1e-7)
+        rot = data.site_xmat[site].reshape(3, 3)
+        np.testing.assert_allclose(t.error[:3], data.site_xpos[site] - target_pos, atol=1e-12)
+        expected_rot = (Rotation.from_matrix(rot) * Rotation.from_quat(target_quat, scalar_first=True).inv()).as_rotvec()
+        np.testing.assert_allclose(t.error[3:], expected_rot, atol=1e-9)
