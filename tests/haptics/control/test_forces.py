@@ -128,8 +128,24 @@ def test_nan_raises_or_flags():
         ({"deadband_n": -1.0}, "deadband_n"),
         ({"on_nan": "ignore"}, "on_nan"),
         ({"tool": ToolLoad(-1.0)}, "tool.mass_kg"),
+        ({"tool": ToolLoad(1.0, (0.0, 0.1))}, "tool.com_sensor_m"),
+        ({"dt": 0.0}, "dt"),
+        ({"dt": float("nan")}, "dt"),
+        ({"saturation_n": 0.0}, "saturation_n"),
+        ({"filter_order": 9}, "order"),
     ],
 )
 def test_bad_settings_name_the_field(settings, field):
     with pytest.raises(ValueError, match=field):
         WrenchProcessor(WrenchProcessing(**settings))
+
+
+@pytest.mark.parametrize("bad", [np.zeros(3), np.zeros((6, 1)), np.zeros(7), 1.0])
+def test_a_sample_of_the_wrong_shape_names_the_field(bad):
+    proc = WrenchProcessor()
+    with pytest.raises(ValueError, match="raw_load: must be 6 numbers"):
+        proc.step(bad, np.eye(3))
+    with pytest.raises(ValueError, match="raw_load"):
+        proc.tare(bad, np.eye(3))
+    with pytest.raises(ValueError, match="rotation_base_sensor"):
+        proc.tare(np.zeros(6), np.diag([1.0, 1.0, 2.0]))
