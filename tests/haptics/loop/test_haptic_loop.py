@@ -169,3 +169,22 @@ def test_a_sensor_that_stops_updating_trips_the_watchdog_on_the_third_missed_tic
     # The monitor saw stamp `frozen.stamp` on the last tick already: two repeats pass, the third stops the arm.
     assert modes[:2] == ["cartesian_velocity"] * 2 and set(modes[2:]) == {"hold"}
     assert loop.safety.tripped == "stale_sensor"
+
+
+def test_two_runs_of_the_whole_chain_on_simulated_time_are_identical():
+    def trace():
+        driver = Recording(arm_with_handle())
+        driver.set_patient_wrench([4.0, -2.0, 1.0, 0, 0, 0])
+        loop = make_loop(driver, Admittance(1.0, 30.0, axes=[1, 1, 1, 0, 0, 0]), command_rate_hz=250.0,
+                         max_command_rate_hz=250.0)
+        loop.run(0.3)
+        return [(t, c.mode, c.values.tobytes()) for t, c in driver.sent], loop.state.q.tobytes()
+
+    first = trace()
+    assert len(first[0]) == 75 and first == trace()
+
+
+@pytest.mark.parametrize("rate", [100.0, 1500.0])
+def test_a_command_rate_outside_125_hz_to_the_haptic_rate_is_refused(rate):
+    with pytest.raises(ValueError, match="command_rate_hz"):
+        HapticLoop(arm_with_handle(), Admittance(1.0, 30.0), SafetyMonitor(), command_rate_hz=rate)
