@@ -74,18 +74,35 @@ def test_build_painting_task_from_empty_scene(editor_server, open_page, until):
           message="page shows the old position")
 
 
-def test_out_of_range_parameter_refused_with_rule(editor_server, open_page, until):
+def test_gizmo_drag_then_out_of_range_parameter_refused(editor_server, open_page, until):
+    """Direct manipulation in the 3-D view (drag the gizmo's x arrow; the drop snaps to the grid),
+    then an out-of-range parameter typed in the inspector: refused in the page with the rule."""
+    import numpy as np
+
     server = editor_server()
     page = open_page(server)
     page.click("Add Wall panel")
     wall = until(lambda: _wall(server), message="wall added")
+    until(lambda: server.app.gizmo.visible, message="gizmo on the selection")
+    until(lambda: server.viser.get_clients(), message="camera reported")
+    start = np.array(wall["pose"]["pos"], float)
+    x_axis = np.array([-1.0, 0.0, 0.0])  # the wall faces the robot: its x points back at it
+    grip = start + 0.5 * server.app.gizmo.scale * x_axis  # middle of the x arrow
+    page.drag(page.screen_point(grip), page.screen_point(grip + 0.33 * x_axis))
+    moved = until(lambda: _wall(server)["pose"]["pos"] if _wall(server)["pose"] != wall["pose"] else None,
+                  message="wall dragged")
+    assert moved[0] == pytest.approx(start[0] - 0.35, abs=0.051)  # ~0.33 m along the arrow
+    assert moved[0] / 0.05 == pytest.approx(round(moved[0] / 0.05), abs=1e-6)  # on the 5 cm grid
+    assert moved[1] == pytest.approx(0.0) and moved[2] == pytest.approx(0.0)  # still on the floor
+    assert server.session.editor.undo_label() == f"move {wall['id']}"
+
     page.tab("Object")
     page.fill("mass_kg [kg]", "500")
     page.click("Apply parameters")
     page.expect_text("must be between 0.5 and 100")
     assert _wall(server)["params"] == {}  # nothing changed
     until(lambda: page.field("mass_kg [kg]").input_value() == "8", message="field back at the stored value")
-    assert server.session.editor.undo_label() == f"add {wall['id']}"
+    assert server.session.editor.undo_label() == f"move {wall['id']}"
 
 
 def test_template_then_preview_shows_coverage_growing(editor_server, open_page, until):
@@ -120,6 +137,14 @@ def test_two_tabs_share_state_and_shortcuts(editor_server, open_page, until):
     first, second = open_page(server), open_page(server)
     first.click("Add Table")
     table = until(lambda: server.session.task.object_ids(), message="table added")[0]
+    first.shortcut("Escape")
+    until(lambda: server.session.selection is None, message="deselected")
+    # Click the table top in the 3-D view: it is selected (and highlighted) in both tabs.
+    top = server.session.surfaces()[0].center
+    until(lambda: server.viser.get_clients(), message="camera reported")
+    second.page.mouse.click(*second.screen_point(top))  # the newest tab: its camera is the one reported last
+    until(lambda: server.session.selection == table, message="clicked in the scene")
+    assert server.app.nodes[table].state == "selected" and server.app.nodes[table].outline is not None
     second.tab("Scene")
     second.button(table).wait_for()  # the other tab's outliner shows it
     second.shortcut("Control+d")  # duplicate the selection
@@ -148,23 +173,26 @@ def test_remote_binding_requires_token(editor_server, open_page, until, chromium
     until(lambda: server.session.task.objects, message="edit through the gate")
 
 
-def test_gizmo_drag_moves_and_snaps(editor_server, open_page, until):
-    """Direct manipulation in the 3-D view: drag the gizmo's x arrow; the drop is snapped to the grid."""
-    import numpy as np
-
-    server = editor_server()
+def test_download_upload_open(editor_server, open_page, until, tmp_path):
+    server = editor_server(task=tasks.templates.make("drawer"))
     page = open_page(server)
-    page.click("Add Wall panel")
-    wall = until(lambda: _wall(server), message="wall added")
-    until(lambda: server.app.gizmo.visible, message="gizmo on the selection")
-    until(lambda: server.viser.get_clients(), message="camera reported")
-    start = np.array(wall["pose"]["pos"], float)
-    x_axis = np.array([-1.0, 0.0, 0.0])  # the wall faces the robot: its x points back at it
-    grip = start + 0.5 * server.app.gizmo.scale * x_axis  # middle of the x arrow
-    page.drag(page.screen_point(grip), page.screen_point(grip + 0.33 * x_axis))
-    moved = until(lambda: _wall(server)["pose"]["pos"] if _wall(server)["pose"]["pos"] != wall["pose"]["pos"]
-                  else None, message="wall dragged")
-    assert moved[0] == pytest.approx(start[0] - 0.35, abs=0.051)  # ~0.33 m along the arrow
-    assert moved[0] / 0.05 == pytest.approx(round(moved[0] / 0.05), abs=1e-6)  # on the 5 cm grid
-    assert moved[1] == pytest.approx(0.0) and moved[2] == pytest.approx(0.0)  # still on the floor
-    assert server.session.editor.undo_label() == f"move {wall['id']}"
+    original = server.session.task.to_json()
+    page.tab("Files")
+    page.click("Download")  # viser offers the file as a link in a notification
+    with page.page.expect_download() as download:
+        page.page.get_by_text("task.json").click()
+    downloaded = tmp_path / "downloaded.json"
+    download.value.save_as(downloaded)
+    assert tasks.load(downloaded).to_json() == original
+    page.fill("File name", "drawer_copy")
+    page.click("Save")
+    until((server.session.folder.root / "drawer_copy.json").exists, message="saved")
+    page.click("New empty task")
+    until(lambda: not server.session.task.objects, message="empty task")
+    page.page.locator("input[type=file]").set_input_files(str(downloaded))
+    until(lambda: server.session.task.to_json() == original, message="uploaded")
+    page.click("New empty task")
+    until(lambda: not server.session.task.objects, message="empty again")
+    page.click("Open")  # the folder's first file is chosen: drawer_copy
+    until(lambda: server.session.task.to_json() == original, message="opened from the task folder")
+    page.expect_text("drawer_copy.json")
