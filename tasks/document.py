@@ -221,11 +221,21 @@ def parse(text: str | bytes) -> Any:
     if not text.strip():
         raise ValueError("not valid JSON: the document is empty")
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        return json.loads(text, parse_constant=_reject_constant, parse_int=_bounded_int)
     except json.JSONDecodeError as exc:
         raise ValueError(f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
     except RecursionError:
         raise ValueError("not valid JSON: nested too deeply") from None
+
+
+MAX_INT_DIGITS = 30  # far beyond any count or id a task holds; Python refuses very long ones itself
+
+
+def _bounded_int(digits: str) -> int:
+    if len(digits.lstrip("-")) > MAX_INT_DIGITS:
+        raise ValueError(f"not valid JSON: a whole number with {len(digits.lstrip('-'))} digits "
+                         f"(at most {MAX_INT_DIGITS})")
+    return int(digits)
 
 
 def loads(text: str | bytes) -> Task:
@@ -238,10 +248,15 @@ def load(path: str | os.PathLike) -> Task:
     path = Path(path)
     if path.is_dir():
         raise IsADirectoryError(f"{path}: is a folder, not a task file")
-    size = path.stat().st_size
-    if size > MAX_FILE_BYTES:
-        raise ValueError(f"{path}: task document is larger than {MAX_FILE_BYTES // 2**20} MB")
-    return loads(path.read_bytes())
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ValueError(f"{path}: task document is larger than {MAX_FILE_BYTES // 2**20} MB")
+        text = path.read_bytes()
+    except OSError as exc:  # one line naming the file: "paint.json: no such file"
+        reason = "no such file" if isinstance(exc, FileNotFoundError) else (exc.strerror or str(exc)).lower()
+        raise type(exc)(f"{path}: {reason}") from None
+    return loads(text)
 
 
 def save(task: Task, path: str | os.PathLike, validate_first: bool = True) -> Path:

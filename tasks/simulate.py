@@ -29,7 +29,7 @@ import numpy as np
 
 from tasks import scoring
 from tasks.compile import CompiledScene, activate_attachment, compile_task, support_frames
-from tasks.frames import FLIP_ABOUT_X, held_affordance, matrix_to_quat, pose_matrix, tool_point
+from tasks.frames import FLIP_ABOUT_X, held_affordance, matrix_to_quat, pose_matrix, tool_point, tool_site
 from tasks.document import Task
 
 MODES = ("idle", "scripted")
@@ -268,9 +268,11 @@ class Arm:
                                  restarts=2 if q0 is not None and posture is None else 8, posture=posture)
         return fit.q if fit.success else None
 
-    def track(self, tool_world: np.ndarray, q_prev: np.ndarray, iterations: int = 30, tol: float = 1e-4):
+    def track(self, tool_world: np.ndarray, q_prev: np.ndarray, iterations: int = 30, tol: float = 1e-4,
+              fallback: bool = True):
         """Joint angles near `q_prev` for a nearby target: damped least squares on pinocchio's
-        Jacobian (much cheaper than a global solve along a dense path); falls back to `solve`."""
+        Jacobian (much cheaper than a global solve along a dense path); when it does not converge,
+        falls back to `solve`, or with `fallback=False` returns its nearest attempt."""
         import pinocchio as pin
 
         from haptics.robot.kinematics import FLANGE_FRAME
@@ -289,7 +291,7 @@ class Arm:
             jac = pin.computeFrameJacobian(self.pin, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
             dq = jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(6), err)
             q = np.clip(q + dq, lo, hi)
-        return self.solve(tool_world, q_prev)
+        return self.solve(tool_world, q_prev) if fallback else q
 
     def _pin_data(self):
         if not hasattr(self, "_data"):
@@ -463,6 +465,8 @@ def _offset(frame: np.ndarray, x: float, y: float, z: float) -> np.ndarray:
 
 
 CATCH_S = 0.3  # after the move from home: the tool follows the held site (which may have moved) this long before holding it
+ATTACH_GAP_M = 0.02  # ... and holds it only when its working point is this near the site (or the tool touches it)
+MAX_CATCH_STEP_RAD = 0.2  # a tracking step that asks for more is a jump to another IK branch: ignored
 
 
 class HoldAndMoveScript(_Script):
@@ -478,6 +482,8 @@ class HoldAndMoveScript(_Script):
         aff = held_affordance(scene.task, goal["object"], scene.params)
         self.held = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"]) @ pose_matrix(aff.pos, aff.quat)
         self.site = model.site(targets.held_site).id
+        self.tcp_site = model.site(tool_site(scene.task)).id
+        self.tool_geoms = {model.geom(g).id for g in scene.tool_geoms}
         self.eq_name, self.held_name, self.moves = targets.attach, targets.held_site, moves
         self.path = None
 
@@ -497,13 +503,25 @@ class HoldAndMoveScript(_Script):
             return
         if self.path is None:
             held_now = self._held_now(data)
-            q = self.arm.track(held_now @ self.turn, self.q_cmd)
-            self.q_cmd = self.q_cmd if q is None else q
-            if t >= self.move.end + CATCH_S:
+            q = self.arm.track(held_now @ self.turn, self.q_cmd, fallback=False)
+            if q is not None and np.linalg.norm(q - self.q_cmd) < MAX_CATCH_STEP_RAD:  # no leap to another solution
+                self.q_cmd = q
+            gap = float(np.linalg.norm(data.site_xpos[self.tcp_site] - held_now[:3, 3]))
+            # hold it only once there: the working point near the site, or the tool touching the object
+            if t >= self.move.end + CATCH_S and (gap < ATTACH_GAP_M or self._touching(model, data)):
                 self._attach(model, data, held_now)
             self.arm.command(model, data, self.q_cmd)
             return
         self.arm.command(model, data, self.path.target(t))
+
+    def _touching(self, model, data) -> bool:
+        """Whether a tool geom is in contact with the held object."""
+        root = model.body_rootid[model.site_bodyid[self.site]]
+        for g1, g2 in data.contact.geom[:data.ncon]:
+            for tool_geom, other in ((g1, g2), (g2, g1)):
+                if tool_geom in self.tool_geoms and model.body_rootid[model.geom_bodyid[other]] == root:
+                    return True
+        return False
 
     def _held_now(self, data) -> np.ndarray:
         frame = np.eye(4)

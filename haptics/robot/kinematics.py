@@ -168,9 +168,31 @@ def _posture_solver(residual, jacobian, posture, weight, lo, hi, max_iter):
         # near a joint limit the bounded polish converges slowly: it gets more evaluations
         fit = least_squares(residual, np.clip(fit.x, lo, hi), jac=jacobian, bounds=(lo, hi), method="trf",
                             xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=3 * max_iter)
-        return np.clip(fit.x, lo, hi)
+        return _slide_towards(np.clip(fit.x, lo, hi), posture, residual, jacobian, lo, hi)
 
     return solve
+
+
+def _slide_towards(q, posture, residual, jacobian, lo, hi, steps: int = 40, tol: float = 1e-9):
+    """Move a solution along the arm's self-motion (the Jacobian's null space, where the pose does
+    not change) towards `posture`, re-projecting onto the pose after each step (Gauss-Newton);
+    a step is kept only if it stays on the pose and comes nearer."""
+    best = q
+    start_error = float(np.linalg.norm(residual(q)))
+    for _ in range(steps):
+        jac = jacobian(best)
+        pinv = np.linalg.pinv(jac)
+        step = (np.eye(len(q)) - pinv @ jac) @ (posture - best)
+        if np.linalg.norm(step) < 1e-6:
+            break
+        trial = np.clip(best + 0.5 * step, lo, hi)
+        for _ in range(3):  # back onto the pose
+            trial = np.clip(trial - np.linalg.pinv(jacobian(trial)) @ residual(trial), lo, hi)
+        if (np.linalg.norm(residual(trial)) > max(start_error, tol)
+                or np.linalg.norm(trial - posture) >= np.linalg.norm(best - posture)):
+            break
+        best = trial
+    return best
 
 
 def ready_posture(arm: ArmDescription = SIA5, target_pos=None) -> np.ndarray:

@@ -24,9 +24,16 @@ def run(args) -> int:
 
     task = templates.make(args.template)
     path = Path(args.output)
+    if path.is_dir():
+        raise ValueError(f"-o {path}: is a folder, give a file name (e.g. {path / (args.template + '.json')})")
     if path.exists() and not args.force:
         raise FileExistsError(f"{path}: already exists (use --force to overwrite)")
-    tasks.save(task, path)
+    if not path.parent.is_dir():
+        raise ValueError(f"-o {path}: the folder {path.parent} does not exist")
+    try:
+        tasks.save(task, path)
+    except OSError as exc:
+        raise ValueError(f"-o {path}: cannot write ({exc.strerror or exc})") from None
     emit(args, {"file": str(path), "template": args.template, "objects": len(task.objects),
                 "goals": len(task.goals)}, lambda d: f"wrote {d['file']} ({d['template']})")
     return 0

@@ -53,7 +53,7 @@ def as_text(d: dict) -> str:
     lines.append("goals:" if d["goals"] else "goals: none")
     for goal_id, g in d["goals"].items():
         verdict = "reached" if g["done"] else "not reached yet"
-        lines.append(f"  {goal_id} ({g['type']}): {100 * g['progress']:.0f}% - {g['summary']}; {verdict}")
+        lines.append(f"  {goal_id} ({g['type']}): {100 * g['progress']:.0f}% of the goal - {g['summary']}; {verdict}")
     lines.append("state: " + ("NaN or diverged! the simulation is not trustworthy" if d["nan"] else "finite (no NaN)"))
     if d["warnings"]:
         lines.append("warnings: " + "; ".join(d["warnings"]))

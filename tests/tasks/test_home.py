@@ -128,3 +128,139 @@ def test_editor_sets_and_clears_home_with_undo():
     assert editor.task.data["robot"]["home"] == {"joints_rad": [0.0] * 7}
     editor.undo()
     assert "home" not in editor.task.data["robot"]
+
+
+# ---------------------------------------------------------------- review: imports, drawer, posture, smooth start
+
+def test_shared_frames_live_in_one_module_that_compile_and_home_both_import():
+    """No import cycle: each module imports first in a fresh interpreter, and the old names in
+    tasks.compile are the very objects of tasks.frames."""
+    import ast
+    import pathlib
+    import subprocess
+    import sys
+
+    import tasks.compile as compile_module
+    import tasks.frames as frames
+
+    for name in ("pose_matrix", "matrix_to_quat", "quat_to_matrix", "tool_point", "tool_site", "held_affordance",
+                 "held_grasp", "resolved_params", "FLIP_ABOUT_X", "ROBOT_PREFIX", "TOOL_PREFIX"):
+        assert getattr(compile_module, name) is getattr(frames, name), name
+    root = pathlib.Path(frames.__file__).parent
+    for module, forbidden in (("home", {"tasks.compile", "tasks.simulate"}),
+                              ("frames", {"tasks.compile", "tasks.home", "tasks.simulate"})):
+        tree = ast.parse((root / f"{module}.py").read_text())
+        imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        assert not imported & forbidden, (module, imported & forbidden)
+    for module in ("tasks.home", "tasks.frames", "tasks.compile", "tasks.simulate"):
+        proc = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+
+
+def _arm_or_tool_contacts(scene, data):
+    model = scene.model
+    mount = model.body("robot/mount").id
+    on_arm = model.body_rootid[model.geom_bodyid] == mount
+    return [(model.geom(a).name, model.geom(b).name) for a, b in data.contact.geom[:data.ncon] if on_arm[a] != on_arm[b]]
+
+
+def test_drawer_start_is_clear_of_the_drawer_at_its_goal_opening():
+    """The arm waits out of the drawer's way: with the drawer pulled out to the goal opening (and to
+    its full travel), MuJoCo finds no contact between it and the arm or tool at the start."""
+    scene = compile_task(make("drawer"))
+    goal = scene.task.goals[0]
+    assert scene.home.source == "derived" and not scene.home.fallback, scene.home.reason
+    slide = scene.model.joint("drawer/slide")
+    for opening in (0.0, goal["min_distance_m"]):
+        data = scene.make_data()
+        data.qpos[slide.qposadr[0]] = opening
+        mujoco.mj_forward(scene.model, data)
+        assert _arm_or_tool_contacts(scene, data) == [], opening
+    # the start lies on the handle's approach axis beyond the goal opening
+    handle = scene.make_data().site_xpos[scene.model.site(scene.goals["open"].held_site).id]
+    tool = tool_position(scene, scene.make_data())
+    assert np.linalg.norm(handle - tool) > goal["min_distance_m"]
+
+
+def test_a_start_in_the_drawers_way_is_rejected_naming_the_goal_opening():
+    task = make("drawer")
+    scene = compile_task(task)
+    from tasks.home import ClearanceCheck, goal_states
+
+    states = goal_states(task, scene.params, scene.model)
+    assert states == (("at the goal opening", {"drawer/slide": 0.28}),)
+    # the pose that was derived before the drawer's goal opening was checked: 5 cm in front of the handle
+    from tasks.home import _Solver, _back_off
+    from tasks.frames import pose_matrix
+    import assets
+
+    obj = task.object("drawer")
+    aff = next(a for a in assets.get("drawer_cabinet").affordances(scene.params["drawer"]) if a.kind == "grasp")
+    q, _ = _Solver(task).solve(_back_off(pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"]) @ pose_matrix(aff.pos, aff.quat), 0.05))
+    assert q is not None
+    assert ClearanceCheck(scene.model).touching(q) == []  # clear of the closed drawer ...
+    assert ClearanceCheck(scene.model, states).touching(q) == ["drawer (at the goal opening)"]  # ... not of the open one
+
+
+def test_idle_drawer_opens_as_far_as_the_patient_spring_alone():
+    """With the robot idle at its start, the drawer moves exactly as without any robot: the patient
+    spring pulls it to the springs' balance, k_p r / (k_p + k_r) = 0.1 m (within the rail friction's
+    band F / (k_p + k_r)), overshooting on the way, and never to the goal."""
+    task = make("drawer")
+    with_robot = simulate(compile_task(task), 5.0, "idle").goals["open"]
+    without = simulate(compile_task(task, robot=False), 5.0, "idle").goals["open"]
+    assert abs(with_robot["max_opening_m"] - without["max_opening_m"]) < 1e-3
+    assert abs(with_robot["final_opening_m"] - without["final_opening_m"]) < 1e-3
+    params = compile_task(task).params["drawer"]
+    k_p, k_r = params["patient_spring_n_per_m"], params["return_spring_n_per_m"]
+    balance = k_p * params["patient_spring_rest_m"] / (k_p + k_r)
+    band = params["rail_friction_n"] / (k_p + k_r)
+    assert abs(with_robot["final_opening_m"] - balance) <= band + 1e-3
+    assert 0.09 < with_robot["max_opening_m"] < task.goals[0]["min_distance_m"] and not with_robot["done"]
+
+
+@pytest.mark.parametrize("name, tolerance_deg", [("painting_wall", 30), ("drawer", 10), ("bar_lift", 10)])
+def test_start_posture_is_natural(name, tolerance_deg):
+    """Joint S faces the work (within a few degrees of the start point's bearing from the base), not
+    turned away with the elbow and wrist making up for it."""
+    scene = compile_task(make(name))
+    base = np.asarray(scene.task.data["robot"]["base"]["pos"])
+    point = scene.home.tool_frame[:3, 3] - base
+    bearing = np.degrees(np.arctan2(point[1], point[0]))
+    assert abs(np.degrees(scene.home.q[0]) - bearing) < tolerance_deg, np.degrees(scene.home.q)
+    assert compile_task(make(name)).home.q == scene.home.q  # deterministic
+
+
+@pytest.mark.parametrize("name", names())
+def test_scripted_run_starts_at_home_and_moves_within_the_speed_limits(name):
+    """Nothing teleports: the first step starts from the home keyframe, and the commanded joint
+    targets never change faster than each joint's speed limit."""
+    scene = compile_task(make(name))
+    model = scene.model
+    qadr = [model.jnt_qposadr[model.joint(f"robot/{j}").id] for j in SIA5.joint_names]
+    act = [model.actuator(f"robot/{j}").id for j in SIA5.joint_names]
+    dt = model.opt.timestep
+    previous_ctrl, first = np.asarray(scene.home.q), None
+    for frame in tasks.simulate.frames(scene, 1.0, "scripted", every=1):
+        q, ctrl = frame.data.qpos[qadr], frame.data.ctrl[act]
+        if first is None:
+            first = q.copy()
+        assert np.all(np.abs(ctrl - previous_ctrl) <= SIA5.velocity_limits * dt + 1e-9), frame.time
+        previous_ctrl = ctrl.copy()
+    assert np.all(np.abs(first - np.asarray(scene.home.q)) < SIA5.velocity_limits * dt)
+
+
+def test_scripted_drawer_approaches_from_home_then_holds_the_handle():
+    from tasks.simulate import HoldAndMoveScript, make_script
+
+    scene = compile_task(make("drawer"))
+    data = scene.make_data()
+    script = make_script(scene, scene.model, data, "scripted", 4.0)
+    assert isinstance(script, HoldAndMoveScript)
+    script.start(scene.model, data)
+    assert script.move.duration > 0.2  # the tool starts away from the handle and moves there
+    eq = scene.model.equality(scene.goals["open"].attach).id
+    for frame in tasks.simulate.frames(scene, 4.0, "scripted", every=50):
+        if frame.time < script.move.end:
+            assert frame.data.eq_active[eq] == 0  # not held before it gets there
+    assert frame.data.eq_active[eq] == 1 and frame.scores["open"].done

@@ -216,3 +216,45 @@ def test_bad_targets_are_rejected_with_the_field():
         reachability([("x", (0.0, 0.1), None)])
     with pytest.raises(ValueError, match="quat_wxyz"):
         reachability([("x", (0.3, 0.0, 0.5), (0, 0, 0, 0))])
+
+
+def _pose_of(model, q):
+    return flange_pose(model, model.createData(), q)
+
+
+def test_ik_with_a_posture_prefers_the_solution_nearest_it():
+    """The arm is redundant (7 joints, 6-D pose): among the solutions, `posture` picks the natural one.
+    Independent check: the target comes from a configuration near the ready posture, so a solution at
+    least that near exists; plain IK (first solution) lands anywhere in the self-motion."""
+    from haptics.robot import ready_posture
+
+    model = build_pinocchio(SIA5)
+    rng = np.random.default_rng(3)
+    nearer, plain_far = 0, 0
+    for _ in range(6):
+        q_true = SIA5.clip(ready_posture(SIA5) + rng.normal(0.0, 0.35, SIA5.nq))
+        pos, quat = _pose_of(model, q_true)
+        posture = ready_posture(SIA5, pos)
+        fit = inverse_kinematics(model, pos, quat, posture=posture, restarts=2)
+        assert fit.success
+        got_pos, got_quat = _pose_of(model, fit.q)
+        assert np.linalg.norm(got_pos - pos) < 1e-4 and abs(abs(np.dot(got_quat, quat)) - 1) < 1e-6
+        assert np.all(fit.q >= SIA5.lower - 1e-12) and np.all(fit.q <= SIA5.upper + 1e-12)
+        distance = np.linalg.norm(fit.q - posture)
+        nearer += distance <= np.linalg.norm(q_true - posture) + 1e-3
+        plain = inverse_kinematics(model, pos, quat, q0=SIA5.clip(rng.uniform(SIA5.lower, SIA5.upper)), restarts=2)
+        plain_far += plain.success and np.linalg.norm(plain.q - posture) > distance + 1e-3
+    assert nearer == 6  # never further from the posture than the configuration the target came from
+    assert plain_far >= 3  # and the plain solve usually is
+    # deterministic: the same call gives the same angles
+    again = inverse_kinematics(model, pos, quat, posture=posture, restarts=2)
+    np.testing.assert_array_equal(again.q, fit.q)
+
+
+def test_ready_posture_faces_the_target():
+    from haptics.robot import ready_posture
+
+    np.testing.assert_allclose(ready_posture(SIA5), np.deg2rad(SIA5.ready_deg))
+    assert ready_posture(SIA5, [0.0, 0.4, 0.2])[0] == pytest.approx(np.pi / 2)
+    assert ready_posture(SIA5, [-0.3, -0.3, 0.2])[0] == pytest.approx(-3 * np.pi / 4)
+    np.testing.assert_array_equal(ready_posture(SIA5, [0.0, 0.0, 0.5]), ready_posture(SIA5))
