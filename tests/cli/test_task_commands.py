@@ -266,3 +266,106 @@ def test_subprocess_garbage_and_ok(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "studio", "new", "bar_lift", "-o", str(path), "--force"],
                           capture_output=True, text=True)
     assert proc.returncode == 0
+
+
+# ---------------------------------------------------------------- review: reports and a newcomer's bad inputs
+
+def test_compile_and_simulate_report_the_robot_start(capsys, tmp_path):
+    task_file = tmp_path / "drawer.json"
+    assert run(capsys, "new", "drawer", "-o", str(task_file))[0] == 0
+    code, out, _ = run(capsys, "compile", str(task_file), "-o", str(tmp_path / "s.xml"), "--json")
+    home = json.loads(out)["home"]
+    assert code == 0 and home["source"] == "derived" and home["clear"] and home["reason"] == ""
+    assert "beyond_goal" in home["target"] and len(home["q_rad"]) == 7
+    code, out, _ = run(capsys, "compile", str(task_file), "-o", str(tmp_path / "s.xml"))
+    assert code == 0 and "robot start: derived from the goals" in out
+    code, out, _ = run(capsys, "simulate", str(task_file), "--seconds", "0.2", "--mode", "idle", "--json")
+    summary = json.loads(out)
+    assert summary["home"] == home  # the same start the compiled scene has
+    # machine-friendly: plain numbers and booleans, one summary string per goal
+    goal = summary["goals"]["open"]
+    assert isinstance(goal["progress"], float) and isinstance(goal["done"], bool) and isinstance(goal["summary"], str)
+    assert isinstance(summary["speed"], float) and summary["nan"] is False
+
+
+def test_a_fallback_start_is_reported_with_its_reason(capsys, tmp_path):
+    doc = make("painting_wall").to_json()
+    doc["objects"][1]["pose"]["pos"] = [2.0, 0.0, 0.5]
+    path = tmp_path / "far.json"
+    path.write_text(json.dumps(doc))
+    code, out, _ = run(capsys, "simulate", str(path), "--seconds", "0.1", "--mode", "idle", "--json")
+    home = json.loads(out)["home"]
+    assert code == 0 and home["source"] == "default" and home["fallback"] and "out of reach" in home["reason"]
+    code, out, _ = run(capsys, "compile", str(path), "-o", str(tmp_path / "s.xml"))
+    assert code == 0 and "safe default pose" in out and "out of reach" in out
+
+
+def test_simulate_text_reads_as_words_and_percent(capsys):
+    code, out, _ = run(capsys, "simulate", "--template", "drawer", "--seconds", "0.5", "--mode", "idle")
+    lines = out.splitlines()
+    assert code == 0 and lines[0].startswith("Drawer opening: idle robot, 0.5 s simulated (250 steps)")
+    assert lines[1].startswith("robot start: derived from the goals")
+    goal = next(line for line in lines if "open (drawer_open)" in line)
+    opened = json.loads(run(capsys, "simulate", "--template", "drawer", "--seconds", "0.5", "--mode", "idle",
+                            "--json")[1])["goals"]["open"]
+    # the words carry the same figures as the JSON: % of the goal and the opening in cm
+    assert f"{100 * opened['progress']:.0f}% of the goal" in goal
+    assert f"drawer opened up to {100 * opened['max_opening_m']:.1f} cm of the 28 cm goal" in goal
+    assert goal.endswith("not reached yet") and "state: finite (no NaN)" in out
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"", "the document is empty"),
+    (b"   \n", "the document is empty"),
+    (b'{"schema": NaN}', "NaN is not a JSON number"),
+    (b'{"schema": Infinity}', "Infinity is not a JSON number"),
+    (b'{"schema": 1' + b"0" * 5000 + b"}", "a whole number with 5001 digits"),
+    (b"\xff\xfe\x00garbage", "not a UTF-8 text file"),
+])
+def test_unusable_task_files_give_one_line_naming_the_file(capsys, tmp_path, content, words):
+    path = tmp_path / "bad.json"
+    path.write_bytes(content)
+    for argv in (["validate", str(path)], ["compile", str(path), "-o", str(tmp_path / "s.xml")],
+                 ["simulate", str(path), "--seconds", "0.1"]):
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and err.count("\n") == 1 and words in err and "bad.json" in err, (argv, err)
+
+
+def test_nan_and_huge_values_inside_a_document_name_their_field(capsys, tmp_path):
+    text = dumps(make("drawer"))
+    for value, rule in (("NaN", "NaN is not a JSON number"), ("1e999", "must be a finite number"),
+                        ("1e300", "must be between 0 and 20")):
+        path = tmp_path / "t.json"
+        path.write_text(text.replace('"load_mass_kg": 1.0', f'"load_mass_kg": {value}', 1))
+        code, _, err = run(capsys, "validate", str(path))
+        assert code == 2 and err.count("\n") == 1 and rule in err, err
+        if value != "NaN":
+            assert "objects[0].params.load_mass_kg" in err
+
+
+def test_missing_file_message_is_plain(capsys, tmp_path):
+    code, _, err = run(capsys, "validate", str(tmp_path / "absent.json"))
+    assert code == 2 and err.strip().endswith("absent.json: no such file") and "Errno" not in err
+
+
+@pytest.mark.parametrize("argv_of", [
+    lambda d: ["new", "drawer", "-o", str(d)],  # a folder
+    lambda d: ["new", "drawer", "-o", str(d / "no_such_folder" / "t.json")],
+    lambda d: ["compile", "TASK", "-o", str(d)],
+    lambda d: ["compile", "TASK", "-o", str(d / "no_such_folder" / "s.xml")],
+])
+def test_unwritable_outputs_give_exit_2_naming_the_path(capsys, tmp_path, argv_of):
+    task = tmp_path / "task.json"
+    assert run(capsys, "new", "drawer", "-o", str(task))[0] == 0
+    argv = [str(task) if a == "TASK" else a for a in argv_of(tmp_path)]
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and err.count("\n") == 1 and f"-o {argv[-1]}" in err and "Traceback" not in err
+    assert not list(tmp_path.glob(".*.tmp"))  # no half-written file left behind
+
+
+def test_bad_template_names_and_seconds_for_simulate(capsys):
+    code, _, err = run(capsys, "simulate", "--template", "castle")
+    assert code == 2 and "unknown template 'castle'" in err and "painting_wall" in err
+    for seconds in ("1e9", "0", "-2", "inf"):
+        code, _, err = run(capsys, "simulate", "--template", "drawer", "--seconds", seconds)
+        assert code == 2 and err.count("\n") == 1 and "--seconds" in err
