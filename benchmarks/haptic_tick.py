@@ -10,6 +10,8 @@ across runs, so noise from other processes on the shared machine shows as such):
 - the p50 of each stage of that compute;
 - the chain on the sim driver (sensor read, the compute, command), physics excluded;
 - the same tick with the MuJoCo physics step included, and the sim's real-time factor;
+- mesh contact: one `MeshSurface.closest` query on a concave ~4,600-face mesh near its surface
+  (beside trimesh.proximity.closest_point for the same point, the query it replaced);
 - real-time mode: how late the 1 kHz ticks start, p50/p99/max;
 - UDP round trip to the loopback controller process (command sent -> first state acknowledging it).
 """
@@ -180,6 +182,30 @@ def with_physics(seconds: float, repeats: int) -> None:
     print(f"  sim real-time factor {seconds / total:.1f}x ({seconds:g} s simulated in {total:.2f} s, median run)")
 
 
+def mesh_contact(queries: int) -> None:
+    import trimesh
+
+    from haptics.contact import MeshSurface
+
+    body = trimesh.creation.icosphere(4, 0.15)
+    mesh = body.difference(trimesh.creation.box((0.12, 0.12, 0.12)).apply_translation((0.0, 0.0, 0.15)))
+    surface = MeshSurface(mesh.vertices, mesh.faces)
+    rng = np.random.default_rng(0)
+    points = trimesh.sample.sample_surface(mesh, queries, seed=0)[0] + rng.normal(0, 0.005, (queries, 3))
+    ours, reference = np.empty(queries), np.empty(min(queries, 500))
+    for i, p in enumerate(points):
+        start = time.perf_counter()
+        surface.closest(p)
+        ours[i] = time.perf_counter() - start
+    for i, p in enumerate(points[:len(reference)]):
+        start = time.perf_counter()
+        trimesh.proximity.closest_point(mesh, p[None])
+        reference[i] = time.perf_counter() - start
+    print(f"mesh contact ({len(mesh.faces)} faces, {queries} queries within ~5 mm of the surface): "
+          f"{percentiles_us(ours)}")
+    print(f"  trimesh.proximity.closest_point, same points: {percentiles_us(reference)}")
+
+
 def realtime(seconds: float, repeats: int) -> None:
     reports = []
     for _ in range(repeats):
@@ -225,6 +251,7 @@ def main() -> None:
     stage_medians(states)
     chain_compute(args.seconds, args.repeats)
     with_physics(args.seconds, args.repeats)
+    mesh_contact(5000)
     realtime(args.seconds, max(1, args.repeats // 2))
     udp_round_trip(1000)
 

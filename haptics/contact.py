@@ -262,17 +262,18 @@ class Cylinder:
 
 class MeshSurface:
     """A closed triangle mesh (world-frame vertices (V, 3), faces (F, 3)) with exact closest-point
-    queries. Candidate triangles come from trimesh's R-tree of triangle bounds (rtree): the nearest
-    vertex (scipy cKDTree) bounds the distance to the surface, so only triangles whose boxes reach
-    within that bound can hold the closest point (as `trimesh.proximity.nearby_faces` does, without
-    its per-call cache checks). Small meshes skip the trees: testing every face is cheaper there.
-    Inside/outside from the summed normals of the nearest faces (an edge or vertex pseudo-normal)."""
+    queries at haptic rates: one compiled call (`haptics._mesh_query`, numba) walks a bounding-volume
+    hierarchy of the triangles' boxes nearest first and tests each reached triangle with Ericson's
+    region method on edge vectors precomputed here. Small meshes are one leaf: every face is tested.
+    Inside/outside from the angle-weighted pseudo-normal of the closest feature (face, edge or vertex;
+    Baerentzen & Aanaes), which gives the right sign for any closed, consistently oriented mesh."""
 
-    BRUTE_FORCE_FACES = 256  # up to this many faces, all are tested (the tree queries cost more)
+    BRUTE_FORCE_FACES = 256  # up to this many faces, all are tested (one leaf: no tree to walk)
 
     def __init__(self, vertices, faces, name: str = "mesh"):
         import trimesh
-        from scipy.spatial import cKDTree
+
+        from . import _mesh_query
 
         mesh = trimesh.Trimesh(np.asarray(vertices, float), np.asarray(faces, int), process=True)
         if len(mesh.faces) == 0:
@@ -281,45 +282,36 @@ class MeshSurface:
             raise ValueError(f"{name}: mesh must be closed (watertight) to have an inside")
         trimesh.repair.fix_normals(mesh)
         self.name = name
-        self._triangles = np.ascontiguousarray(mesh.triangles)
-        self._normals = np.ascontiguousarray(mesh.face_normals)
-        self._closest_point = trimesh.triangles.closest_point
-        self._indexed = len(mesh.faces) > self.BRUTE_FORCE_FACES
-        if self._indexed:
-            self._vertex_tree = cKDTree(mesh.vertices)
-            self._triangle_tree = mesh.triangles_tree  # rtree index of each triangle's bounding box
+        self._query = _mesh_query
+        leaf = len(mesh.faces) if len(mesh.faces) <= self.BRUTE_FORCE_FACES else _mesh_query.LEAF_SIZE
+        self._tri, self._bounds, self._links, self._order = _mesh_query.build(
+            np.asarray(mesh.triangles, float), np.asarray(mesh.face_normals, float), leaf)
         self.center = mesh.bounding_sphere.primitive.center.copy()
         self.bounding_radius = float(mesh.bounding_sphere.primitive.radius)
+        self.closest(self.center)  # compile (or load numba's disk cache) here, not on the first haptic tick
 
     @property
     def face_count(self) -> int:
-        return len(self._triangles)
+        return len(self._tri)
 
     def candidates(self, x) -> np.ndarray:
-        """Indices of the triangles that may hold the closest point to x (all, for a small mesh)."""
-        if not self._indexed:
-            return np.arange(len(self._triangles))
+        """Indices (sorted, into the input faces) of the triangles tested for the closest point to
+        x: those in the tree's leaves within the closest distance (all, for a small mesh)."""
         x = np.asarray(x, dtype=float)
-        bound = float(self._vertex_tree.query(x)[0]) + 1e-9  # the surface is no farther than a vertex
-        box = (*(x - bound).tolist(), *(x + bound).tolist())
-        return np.fromiter(self._triangle_tree.intersection(box), dtype=np.intp)
+        dist = self._query.closest(x, self._tri, self._bounds, self._links)[2]
+        return np.sort(self._order[self._query.reachable(x, self._bounds, self._links, dist + 1e-9)])
 
     def closest(self, x):
         x = np.asarray(x, dtype=float)
-        ids = self.candidates(x)
-        triangles, normals = (self._triangles, self._normals) if not self._indexed else (self._triangles[ids], self._normals[ids])
-        points = np.broadcast_to(x, (len(triangles), 3))
-        found = self._closest_point(triangles, points)
-        dist = np.linalg.norm(found - x, axis=1)
-        best = int(np.argmin(dist))
-        ties = dist <= dist[best] + 1e-9
-        pseudo_normal = normals[ties].sum(axis=0)
-        pseudo_normal /= max(np.linalg.norm(pseudo_normal), _EPS)
-        q = found[best]
-        diff = x - q
-        sign = 1.0 if np.dot(diff, pseudo_normal) >= 0 else -1.0
-        d = float(dist[best])
-        normal = sign * diff / d if d > 1e-9 else pseudo_normal
+        q, _, d, pseudo_normal = self._query.closest(x, self._tri, self._bounds, self._links)
+        p0, p1, p2 = x.tolist()
+        (q0, q1, q2), (n0, n1, n2) = q.tolist(), pseudo_normal.tolist()
+        diff = (p0 - q0, p1 - q1, p2 - q2)
+        sign = 1.0 if diff[0] * n0 + diff[1] * n1 + diff[2] * n2 >= 0 else -1.0
+        if d > 1e-9:
+            normal = np.array(diff) * (sign / d)
+        else:
+            normal = pseudo_normal / max(math.sqrt(n0 * n0 + n1 * n1 + n2 * n2), _EPS)
         return q, normal, sign * d
 
 
