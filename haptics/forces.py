@@ -134,7 +134,10 @@ class WrenchProcessing:
     filter: "none", "first_order" or "butterworth" (order `filter_order`) at `cutoff_hz`.
     deadband_n / deadband_nm: norms below these read as zero; above, the norm is reduced by the
     deadband (continuous, no jump). saturation_n / saturation_nm: norms clipped to these (None: off).
-    on_nan: "raise" (SensorFault) or "flag" (the sample reads zero and `fault_count` goes up).
+    on_nan: "raise" (SensorFault) or "flag" (the sample reads zero, `fault_count` goes up and
+    `faulted` is True until the next good sample). Either way the fault is not lost: `HapticLoop`
+    treats a flagged sample as a raised one and passes it to the safety monitor, which trips ("nan")
+    and holds until an explicit reset. A caller of `step` in "flag" mode must check `faulted`.
     """
 
     tool: ToolLoad = ToolLoad()
@@ -163,6 +166,7 @@ class WrenchProcessor:
         self._deadband = (float(settings.deadband_n), float(settings.deadband_nm))
         self._set_tool_constants()
         self.fault_count = 0
+        self.faulted = False  # the last sample was unusable (NaN/inf); read it in "flag" mode
         self.saturated = False
         self.last_fault = ""
 
@@ -184,6 +188,7 @@ class WrenchProcessor:
         if self._filter is not None:
             self._filter.reset()
         self.fault_count = 0
+        self.faulted = False
         self.saturated = False
         self.last_fault = ""
 
@@ -232,7 +237,8 @@ class WrenchProcessor:
     def _checked(self, raw_load) -> list | None:
         """The sample as 6 floats, or None for a NaN/infinite one (counted; raises if so set)."""
         raw = _float_list(raw_load, 6, "raw_load", "fx, fy, fz, tx, ty, tz")
-        if all(map(math.isfinite, raw)):
+        self.faulted = not all(map(math.isfinite, raw))
+        if not self.faulted:
             return raw
         self.fault_count += 1
         self.last_fault = "nan"

@@ -128,6 +128,12 @@ class HapticLoop:
     or None. The safety monitor is applied on every command tick, last before `driver.send`.
     Passivity observers: `contact_observer` at the virtual environment's port (force the tool
     exerts on it, tool velocity), `hand_observer` at the person's port (hand wrench force, velocity).
+
+    A faulty sensor sample (the processor raises a ValueError, or sets `faulted`, as
+    `WrenchProcessor(on_nan="flag")` does) is never integrated: `hand_wrench` reads NaN, the
+    admittance rests, and the fault is kept until the next command tick, where it reaches the safety
+    monitor as `SafetyInput.sensor_fault` even if good samples came in between (command rate below
+    the haptic rate). Safety trips ("nan") and holds until `safety.reset()` and `enable()`.
     """
 
     def __init__(self, driver: Driver, admittance, safety: SafetyMonitor, renderer=None, wrench_processor=None,
@@ -149,6 +155,7 @@ class HapticLoop:
         self.hand_observer = PassivityObserver(self.dt)
         self.state: RobotState | None = None
         self.hand_wrench = np.zeros(6)
+        self.sensor_fault = False  # a faulty sample since the last command tick
         self.contact_wrench = np.zeros(6)
         self.velocity_command = np.zeros(6)
         self.sent: Command = Command.hold()
@@ -165,15 +172,20 @@ class HapticLoop:
             self._tare_pending = False
         try:
             self.hand_wrench = np.asarray(self.wrench_processor.step(state.wrench_sensor, rotation), dtype=float)
-        except ValueError:  # a faulty sample: NaN reaches safety, which trips and holds
+            faulted = getattr(self.wrench_processor, "faulted", False) or not all(map(math.isfinite, self.hand_wrench.tolist()))
+        except ValueError:
+            faulted = True
+        if faulted:  # whether it raised or was flagged: no hand wrench, and safety must hear of it
             self.hand_wrench = np.full(6, np.nan)
+            self.sensor_fault = True
         if self.renderer is not None:
             contact = self.renderer.render(state.flange_pos, state.flange_quat, state.flange_twist)
             self.contact_observer.update(-contact[:3], self.renderer.tool_state.velocity)
         else:
             contact = np.zeros(6)
         self.contact_wrench = contact
-        self.hand_observer.update(self.hand_wrench[:3], state.flange_twist[:3])
+        if not faulted:  # a NaN would make the observed energy NaN for good
+            self.hand_observer.update(self.hand_wrench[:3], state.flange_twist[:3])
         total = self.hand_wrench + contact
         if not all(map(math.isfinite, total.tolist())):
             # Never integrate a bad sample: the admittance would carry NaN forever. Stop the virtual
@@ -188,7 +200,9 @@ class HapticLoop:
 
     def command_tick(self, t: float) -> None:
         state = self.state
-        inputs = SafetyInput(self.hand_wrench, state.flange_pos, state.flange_twist, state.q, state.dq, state.stamp)
+        inputs = SafetyInput(self.hand_wrench, state.flange_pos, state.flange_twist, state.q, state.dq, state.stamp,
+                             self.sensor_fault)
+        self.sensor_fault = False
         self.sent = self.safety.check(t, Command.cartesian_velocity(self.velocity_command), inputs)
         if self.sent.mode == "hold":
             # The arm holds (tripped or not enabled): the admittance holds with it, so motion after

@@ -12,7 +12,8 @@ velocity, hold position) until `reset()` and a new `enable()`. Rules (all SI):
                 position command inside the margin
 - command_rate: commands closer together than 1 / max_command_rate_hz
 - stale_sensor: the sensor stamp unchanged for `watchdog_ticks` consecutive checks
-- nan:          any NaN/inf in the state, wrench or command
+- nan:          any NaN/inf in the state, wrench or command, or `SafetyInput.sensor_fault` (a sensor
+                sample found unusable since the last check, e.g. flagged by the wrench processing)
 - bad_input:    a wrench, tool position/twist or joint vector of the wrong length (a broken
                 sensor or driver: nothing it says can be trusted)
 - estop:        `estop()` was called
@@ -73,7 +74,8 @@ class SafetyLimits:
 @dataclass(frozen=True)
 class SafetyInput:
     """What the monitor looks at each tick (base frame): the hand wrench (6,), tool position (3,)
-    and twist (6,), joint positions/velocities (7,), and the sensor sample's stamp."""
+    and twist (6,), joint positions/velocities (7,), and the sensor sample's stamp. sensor_fault:
+    a sample since the last check was unusable (its wrench may already have been replaced)."""
 
     wrench: np.ndarray
     tool_position: np.ndarray
@@ -81,6 +83,7 @@ class SafetyInput:
     q: np.ndarray
     dq: np.ndarray
     stamp: int
+    sensor_fault: bool = False
 
 
 @dataclass
@@ -145,7 +148,7 @@ class SafetyMonitor:
         lim = self.limits
         wrench, position, twist = _floats(s.wrench), _floats(s.tool_position), _floats(s.tool_twist)
         q, dq, values = _floats(s.q), _floats(s.dq), _floats(command.values)
-        if not all(map(math.isfinite, wrench + position + twist + q + dq + values)):
+        if s.sensor_fault or not all(map(math.isfinite, wrench + position + twist + q + dq + values)):
             return "nan"
         if self._malformed(wrench, position, twist, q, dq):
             return "bad_input"

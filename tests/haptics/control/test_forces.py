@@ -116,8 +116,13 @@ def test_nan_raises_or_flags():
     flagging = WrenchProcessor(WrenchProcessing(on_nan="flag"))
     np.testing.assert_array_equal(flagging.step([0, np.inf, 0, 0, 0, 0], np.eye(3)), 0.0)
     assert flagging.fault_count == 1 and flagging.last_fault == "nan"
+    assert flagging.faulted  # the zero is not a measurement: the loop reads this and trips safety
     out = flagging.step(np.ones(6), np.eye(3))
     assert np.isfinite(out).all()
+    assert not flagging.faulted and flagging.fault_count == 1
+    flagging.step([np.nan] * 6, np.eye(3))
+    flagging.reset()
+    assert not flagging.faulted and flagging.fault_count == 0
 
 
 @pytest.mark.parametrize(

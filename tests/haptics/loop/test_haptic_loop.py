@@ -43,9 +43,9 @@ def arm_with_handle():
     return driver
 
 
-def make_loop(driver, admittance, renderer=None, command_rate_hz=1000.0, **limits):
+def make_loop(driver, admittance, renderer=None, command_rate_hz=1000.0, on_nan="raise", **limits):
     safety = SafetyMonitor(SafetyLimits.for_arm(SIA5, ramp_time_s=0.0, **limits))
-    processor = WrenchProcessor(WrenchProcessing(tool=ToolLoad(0.3, HANDLE)))
+    processor = WrenchProcessor(WrenchProcessing(tool=ToolLoad(0.3, HANDLE), on_nan=on_nan))
     loop = HapticLoop(driver, admittance, safety, renderer, processor, command_rate_hz=command_rate_hz)
     safety.enable(0.0)
     return loop
@@ -152,6 +152,39 @@ def test_a_bad_sensor_sample_stops_and_holds_and_the_loop_recovers_after_reset(b
     loop.run(0.5)
     assert loop.safety.tripped is None and driver.sent[-1][1].mode == "cartesian_velocity"
     assert loop.state.flange_twist[0] == pytest.approx(3.0 / 30.0, rel=0.1)  # moving under the push again
+
+
+@pytest.mark.parametrize("on_nan", ["raise", "flag"])
+@pytest.mark.parametrize("command_rate_hz", [1000.0, 125.0])
+def test_one_nan_sample_in_either_mode_trips_and_holds_until_an_explicit_reset(on_nan, command_rate_hz):
+    """One NaN sample, on a haptic tick between command ticks at 125 Hz (the next samples are good
+    again before safety runs): the fault still reaches safety, which latches."""
+    driver = Faulty(arm_with_handle())
+    driver.set_patient_wrench([3.0, 0, 0, 0, 0, 0])
+    loop = make_loop(driver, Admittance(1.0, 30.0, axes=[1, 1, 1, 0, 0, 0]), command_rate_hz=command_rate_hz,
+                     on_nan=on_nan, max_command_rate_hz=command_rate_hz)
+    loop.run(0.2)
+    loop.scheduler.step()  # a command tick: the next one is 1 ms (or 8 ms at 125 Hz) later
+    assert loop.safety.tripped is None and driver.sent[-1][1].mode == "cartesian_velocity"
+    driver.corrupt = _with_wrench([0, 0, np.nan, 0, 0, 0])
+    nan_time = loop.scheduler.step()
+    driver.corrupt = None
+    assert loop.wrench_processor.fault_count == 1 and np.all(np.isnan(loop.hand_wrench))
+    loop.run(0.05)
+    assert loop.safety.tripped == "nan" and loop.safety.status.trips["nan"] == 1
+    assert loop.safety.status.trip_time == pytest.approx(nan_time - 0.001 + 1.0 / command_rate_hz)  # next command
+    assert all(c.mode == "hold" for t, c in driver.sent if t >= loop.safety.status.trip_time)
+    assert np.isfinite(loop.hand_observer.energy)
+    with pytest.raises(RuntimeError, match="reset"):
+        loop.safety.enable(loop.scheduler.time)  # a latched trip cannot be re-enabled away
+    loop.run(0.3)
+    assert loop.safety.tripped == "nan" and all(c.mode == "hold" for _, c in driver.sent[-30:])
+    assert np.linalg.norm(loop.state.flange_twist[:3]) < 0.01
+    loop.safety.reset()
+    loop.safety.enable(loop.scheduler.time)
+    loop.run(0.5)
+    assert loop.safety.tripped is None and driver.sent[-1][1].mode == "cartesian_velocity"
+    assert loop.state.flange_twist[0] == pytest.approx(3.0 / 30.0, rel=0.1)
 
 
 def test_a_sensor_that_stops_updating_trips_the_watchdog_on_the_third_missed_tick():

@@ -69,6 +69,17 @@ def test_nan_command_trips():
     assert monitor.tripped == "nan"
 
 
+def test_a_sensor_fault_flag_trips_nan_although_every_number_is_finite():
+    import dataclasses
+
+    monitor = running_monitor()
+    assert monitor.check(DT, Command.cartesian_velocity(np.zeros(6)), calm(1)).mode == "cartesian_velocity"
+    faulty = dataclasses.replace(calm(2), sensor_fault=True)
+    assert monitor.check(2 * DT, Command.cartesian_velocity(np.zeros(6)), faulty).mode == "hold"
+    assert monitor.tripped == "nan"
+    assert monitor.check(3 * DT, Command.cartesian_velocity(np.zeros(6)), calm(3)).mode == "hold"  # latched
+
+
 def test_speed_commands_are_clamped_to_the_cap():
     monitor = running_monitor()
     out = monitor.check(DT, Command.cartesian_velocity([0.6, 0.8, 0, 0, 0, 3.0]), calm(1))
