@@ -1,5 +1,7 @@
 """Compile time of a 50-object task (goal: <= 200 ms), its collision and reachability checks (the
-editor's live checks), and the compile time of each template.
+editor's live checks), and the compile time of each template. "warm" compiles reuse the robot
+start's IK solutions (cached per process, as the editor's repeated compiles do); "cold" ones solve
+the start afresh (the first compile of a layout).
 
     python benchmarks/compile.py
 """
@@ -11,6 +13,7 @@ import time
 
 import tasks
 from tasks.compile import collisions, compile_task, reachability
+from tasks.home import _solve_cached
 from tasks.editing import TaskEditor
 
 ASSETS = ("crate", "table", "shelf", "drawer_cabinet", "wall_panel", "lift_bar", "self_closing_door")
@@ -35,15 +38,24 @@ def timed(func, repeats: int) -> list[float]:
     return out
 
 
+def cold(func):
+    def run():
+        _solve_cached.cache_clear()
+        func()
+    return run
+
+
 def main() -> None:
     task = fifty_object_task()
     compile_task(task)  # warm-up: imports, JIT of nothing, caches of the schema validator
     times = timed(lambda: compile_task(task), 10)
+    cold_times = timed(cold(lambda: compile_task(task)), 5)
     validate = timed(lambda: tasks.validate(task.data), 10)
     scene = compile_task(task)
     print(f"50-object task ({scene.model.nbody} bodies, {scene.model.ngeom} geoms): compile median "
           f"{1000 * statistics.median(times):.1f} ms, min {1000 * min(times):.1f} ms (goal <= 200 ms); "
-          f"of which validation {1000 * statistics.median(validate):.1f} ms")
+          f"of which validation {1000 * statistics.median(validate):.1f} ms; cold (start solved afresh) "
+          f"median {1000 * statistics.median(cold_times):.1f} ms")
     collide = timed(lambda: collisions(task), 5)
     reach = timed(lambda: reachability(task), 3)
     print(f"50-object task: collision check median {1000 * statistics.median(collide):.1f} ms, "
@@ -51,7 +63,10 @@ def main() -> None:
     for name in tasks.templates.names():
         template = tasks.templates.make(name)
         times = timed(lambda: compile_task(template), 5)
-        print(f"{name:<15} compile median {1000 * statistics.median(times):.1f} ms")
+        cold_times = timed(cold(lambda: compile_task(template)), 3)
+        home = compile_task(template).home
+        print(f"{name:<15} compile median {1000 * statistics.median(times):.1f} ms warm, "
+              f"{1000 * statistics.median(cold_times):.0f} ms cold; start {home.source} ({home.target})")
 
 
 if __name__ == "__main__":

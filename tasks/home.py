@@ -37,7 +37,7 @@ STANDOFFS_M = (0.05, 0.08, 0.12)  # how far from its start point the tool waits,
 CLEARANCE_M = 0.01  # the least gap between a moving part of the arm or tool and anything else
 APPROACH_TURNS = 4  # quarter turns of the tool about its approach axis tried per candidate
 IK_RESTARTS = 2  # seeded random restarts per IK solve after the middle of the joint ranges
-MAX_IK_SOLVES = 24  # bounds the work for a task whose start points are all out of reach
+MAX_IK_SOLVES = 32  # bounds the work for a task whose start points are all out of reach
 # Safe defaults, tried in order: the ready pose (upper arm up, forearm forward) and the arm upright
 # (forearm folded up over the shoulder, the tool pointing at the ceiling).
 DEFAULT_POSES = (("ready", (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)),
@@ -229,14 +229,15 @@ def _pinocchio_arm():
 
 
 @lru_cache(maxsize=256)
-def _solve_cached(flange_base: tuple[float, ...]) -> tuple[float, ...] | None:
+def _solve_cached(flange_base: tuple[float, ...], restarts: int = IK_RESTARTS) -> tuple[float, ...] | None:
     """Seeded IK of a flange pose in the base frame (position + wxyz, as a tuple so it can key the
-    cache): the joint angles, or None when no solution within limits exists."""
+    cache): the joint angles, or None when no solution within limits exists. `restarts` 0 tries
+    the ready posture as the only seed (cheap: one solve)."""
     from haptics.robot import SIA5, inverse_kinematics, ready_posture
 
     # of the arm's solutions the one nearest its ready posture (S facing the point): a natural stance
     fit = inverse_kinematics(_pinocchio_arm(), np.array(flange_base[:3]), np.array(flange_base[3:]),
-                             restarts=IK_RESTARTS, seed=0, posture=ready_posture(SIA5, flange_base[:3]))
+                             restarts=restarts, seed=0, posture=ready_posture(SIA5, flange_base[:3]))
     return tuple(float(v) for v in fit.q) if fit.success else None
 
 
@@ -266,17 +267,21 @@ class _Solver:
         reach = float(np.linalg.norm((self.base_inv @ tool_world @ self.tcp_inv)[:3, 3] - self.arm.shoulder_m))
         if reach > self.arm.max_reach_m:
             return [], f"out of reach ({reach:.2f} m from the shoulder, the arm reaches {self.arm.max_reach_m:.2f} m)"
-        found = []
-        for k in range(APPROACH_TURNS):
-            if self.solves >= MAX_IK_SOLVES:
-                return _by_posture(found, ready_posture(self.arm, self._flange(tool_world, 0)[:3, 3])), \
-                    "not tried (IK budget spent)"
-            flange = self._flange(tool_world, k)
-            self.solves += 1
-            q = _solve_cached(tuple(float(v) for v in (*flange[:3, 3], *matrix_to_quat(flange[:3, :3]))))
-            if q is not None:
-                found.append(q)
         posture = ready_posture(self.arm, self._flange(tool_world, 0)[:3, 3])
+        found = []
+        # every turn seeded from the ready posture alone first (one solve each); the random restarts
+        # only when no turn solves that way
+        for restarts in (0, IK_RESTARTS):
+            for k in range(APPROACH_TURNS):
+                if self.solves >= MAX_IK_SOLVES:
+                    return _by_posture(found, posture), "not tried (IK budget spent)"
+                flange = self._flange(tool_world, k)
+                self.solves += 1
+                q = _solve_cached(tuple(float(v) for v in (*flange[:3, 3], *matrix_to_quat(flange[:3, :3]))), restarts)
+                if q is not None:
+                    found.append(q)
+            if found:
+                break
         return _by_posture(found, posture), "" if found else "no joint solution within limits"
 
     def _flange(self, tool_world: np.ndarray, turn_index: int) -> np.ndarray:

@@ -18,6 +18,9 @@ FLANGE_FRAME = "flange"
 _ORIENTATION_WEIGHT_M_PER_RAD = 0.2
 # Spread (rad) of the seeds drawn around a preferred posture when the posture itself fails as a seed.
 _POSTURE_SPREAD_RAD = 0.6
+# A residual (m) below which a bounded solve that ran out of steps is creeping along a limit towards a
+# solution (worth more steps), above which the seed has failed.
+_SLOW_CONVERGENCE_M = 0.005
 
 
 def build_pinocchio(arm: ArmDescription = SIA5) -> pin.Model:
@@ -164,10 +167,12 @@ def _posture_solver(residual, jacobian, posture, weight, lo, hi, max_iter):
 
     def solve(start):
         fit = least_squares(pulled, start, jac=pulled_jacobian, bounds=(lo, hi), method="trf",
-                            xtol=1e-8, ftol=1e-8, gtol=1e-8, max_nfev=max_iter // 2)
-        # near a joint limit the bounded polish converges slowly: it gets more evaluations
+                            xtol=1e-8, ftol=1e-8, gtol=1e-8, max_nfev=max_iter // 5)
         fit = least_squares(residual, np.clip(fit.x, lo, hi), jac=jacobian, bounds=(lo, hi), method="trf",
-                            xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=3 * max_iter)
+                            xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=max_iter)
+        if 1e-9 < np.linalg.norm(fit.fun) < _SLOW_CONVERGENCE_M:  # near a joint limit TRF creeps: more steps
+            fit = least_squares(residual, np.clip(fit.x, lo, hi), jac=jacobian, bounds=(lo, hi), method="trf",
+                                xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=2 * max_iter)
         return _slide_towards(np.clip(fit.x, lo, hi), posture, residual, jacobian, lo, hi)
 
     return solve
