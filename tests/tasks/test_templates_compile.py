@@ -126,3 +126,27 @@ def test_painted_cells_lie_where_the_roller_touched():
     rows, cols = np.nonzero(grid.painted)
     v = grid._v[rows]
     assert v.max() - v.min() > 0.2  # a stroke, not a spot
+
+
+def test_templates_carry_the_thesis_numbers():
+    """The five templates against the thesis facts the issue names (typed in here, not read from them)."""
+    paint = compile_task(make("painting_wall"))
+    face = paint.model.geom("wall/paint_face")
+    assert sorted(np.round(2 * face.size[1:], 3)) == [0.56, 0.85]  # ch. 7: 85 cm tall, 56 cm wide
+    assert make("painting_wall").data["robot"]["tool"]["asset"] == "paint_roller"
+    drawer = make("drawer").data["objects"][0]["params"]
+    # ch. 5/6: a patient spring as stiff as the return spring, relaxed before the drawer is fully open
+    assert drawer["patient_spring_n_per_m"] == drawer["return_spring_n_per_m"] > 0
+    assert drawer["patient_spring_rest_m"] < drawer["travel_m"]
+    crate = make("crate_lift")
+    goal = crate.goals[0]
+    assert goal["from_level"] == "floor" and goal["to_level"].startswith("table")
+    assert crate.object("table")["params"]["height_m"] == 0.75  # the 75 cm table
+    stages = [lvl["overrides"]["crate"]["mass_kg"] for lvl in crate.data["difficulty"]["levels"].values()]
+    assert stages == sorted(stages) and len(stages) >= 3  # mass stages, lightest first
+    bar = compile_task(make("bar_lift")).model.joint("bar/tilt")
+    np.testing.assert_allclose(bar.range, [-np.pi / 2, np.pi / 2])  # ch. 3: +-90 deg
+    gait = compile_task(make("treadmill_gait"))
+    hoist = [gait.model.joint(j) for j in gait.goals["steps"].joints]
+    assert len(hoist) == 1 and gait.model.jnt_type[hoist[0].id] == mujoco.mjtJoint.mjJNT_SLIDE  # 1 DOF
+    np.testing.assert_allclose(gait.model.jnt_axis[hoist[0].id], [0, 0, 1], atol=1e-12)  # vertical

@@ -258,3 +258,19 @@ def test_ready_posture_faces_the_target():
     assert ready_posture(SIA5, [0.0, 0.4, 0.2])[0] == pytest.approx(np.pi / 2)
     assert ready_posture(SIA5, [-0.3, -0.3, 0.2])[0] == pytest.approx(-3 * np.pi / 4)
     np.testing.assert_array_equal(ready_posture(SIA5, [0.0, 0.0, 0.5]), ready_posture(SIA5))
+
+
+def test_mujoco_joints_sit_at_the_published_sia5_points_with_the_published_axes():
+    """Issue 2's public kinematic facts, typed in independently of the description: joint positions
+    and axes in the base frame at q = 0, and the flange 0.011 m beyond T."""
+    _, _, model = _compiled()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    expected = {"S": ((0, 0, 0.31), (0, 0, 1)), "L": ((0, 0, 0.31), (0, 1, 0)), "E": ((0, 0, 0.58), (0, 0, 1)),
+                "U": ((0.085, 0, 0.58), (0, -1, 0)), "R": ((0.355, 0, 0.64), (-1, 0, 0)),
+                "B": ((0.355, 0, 0.64), (0, -1, 0)), "T": ((0.489, 0, 0.64), (-1, 0, 0))}
+    for name, (pos, axis) in expected.items():
+        joint = model.joint(f"robot/{name}").id
+        np.testing.assert_allclose(data.xanchor[joint], pos, atol=1e-12, err_msg=name)
+        np.testing.assert_allclose(data.xaxis[joint], axis, atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(data.site_xpos[model.site("robot/flange").id], [0.5, 0, 0.64], atol=1e-12)
