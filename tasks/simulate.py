@@ -5,17 +5,20 @@ patient moving the tool through the task, with goal progress scored as the run g
         show(frame.time, frame.scores["paint"].details["coverage"])       # the editor's preview
     summary = tasks.simulate.simulate(scene, seconds=2)                    # -> SimulationSummary
 
-The scripted virtual patient works on the task's first goal:
+The scripted virtual patient works on the task's first goal. The arm starts at the task's home
+(`tasks.home`) and moves from there to the script's first pose by a smooth joint-space move within
+its speed limits (`JointMove`); every joint target is rate-limited (`Arm.command`), so nothing jumps.
 - paint_coverage: up-down strokes of the roller over the paintable face, column by column, pressing
   `PRESS_DEPTH_M` into it (joint targets by IK, through the arm's position actuators);
-- drawer_open: the tool starts on the handle, is attached to it, and pulls along the drawer's rail;
+- drawer_open: the tool goes to the handle, follows it until there, is attached, and pulls along
+  the drawer's rail;
 - bar_hold: the patient lifts the bar from its lower stop to the goal angle and holds it (a PD torque
   at the bar's hinge, as a hand would);
 - gait_steps: the robot holds the harness rope and hoists during the affected leg's swing; the
   patient's toe heights come from a gait model (swing peaks: foot drop 33 mm on the affected side,
   90 mm on the other, thesis ch. 4 Table 4.1 order of magnitude) plus the simulated harness lift;
-- crate_transfer: the tool is attached to the crate's handle and carries it to the destination level
-  and back.
+- crate_transfer: the tool goes to the crate's handle, is attached, and carries it to the destination
+  level and back.
 """
 
 from __future__ import annotations
