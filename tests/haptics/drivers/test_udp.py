@@ -197,15 +197,22 @@ def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback):
     try:
         start = driver.wait_for_state(timeout_s=20.0)
         t0 = time.monotonic()
+        followed = []  # x speeds the controller reported while our commands were fresh
         while time.monotonic() - t0 < 0.5:
             driver.send(Command.cartesian_velocity([0.05, 0, 0, 0, 0, 0]))
             time.sleep(0.002)
             driver.poll()
+            s = driver.read()
+            if not s.status & STATUS_COMMAND_STALE:
+                followed.append(s.flange_twist[0])
         moving = driver.read()
-        # Mean speed over the run (the controller's clock: state timestamps); a loaded machine may
-        # delay a few commands past the controller's timeout, so no instantaneous check.
-        mean_speed = (moving.flange_pos[0] - start.flange_pos[0]) / (moving.time - start.time)
-        assert 0.03 < mean_speed < 0.055
+        # A loaded machine can make the controller read a command too late (it then rejects it as
+        # stale and holds: fail safe), so the mean speed is only bounded above; while commands were
+        # fresh the arm reached the commanded 0.05 m/s along +x (after its velocity loop's ramp).
+        moved = moving.flange_pos - start.flange_pos
+        assert 0.0 < moved[0] / (moving.time - start.time) < 0.055
+        assert np.all(np.abs(moved[1:]) < 0.1 * moved[0])
+        assert followed and np.isclose(max(followed), 0.05, rtol=0.1)
         # Commands stop: the controller's own watchdog holds the arm.
         end = time.monotonic() + 5.0
         while time.monotonic() < end:
@@ -216,17 +223,18 @@ def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback):
                 break
         assert s.status & STATUS_COMMAND_STALE and np.linalg.norm(s.flange_twist[:3]) < 1e-3
         # Bad commands sent to the controller are rejected and counted in its state packets.
+        rejected_before = driver.controller_rejected  # stale commands under load count here too
         raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         nan_cmd = encode(TYPE_COMMAND, 10**6, time.monotonic(), (3, np.nan, 0, 0, 0, 0, 0, 0))
         for junk in (b"junk", nan_cmd, b"RSHP" + bytes(40)):
             raw.sendto(junk, ("127.0.0.1", loopback))
         raw.close()
         end = time.monotonic() + 5.0
-        while time.monotonic() < end and driver.controller_rejected < 3:
+        while time.monotonic() < end and driver.controller_rejected < rejected_before + 3:
             driver.send(Command.hold())
             time.sleep(0.005)
             driver.poll()
-        assert driver.controller_rejected == 3
+        assert driver.controller_rejected >= rejected_before + 3
         assert driver.controller_ack == driver._sequence  # the last hold command was accepted and acknowledged
     finally:
         driver.close()
