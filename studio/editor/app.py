@@ -151,8 +151,11 @@ class EditorApp:
             params = task.object_params(object_id)
             key = (obj["asset"], _json_key(params))
             if node is not None and node.key != key:
-                node.remove()
-                node = None
+                if node.same_geometry(key):
+                    node.key = key
+                else:
+                    node.remove()
+                    node = None
             if node is None:
                 self.nodes[object_id] = ObjectNode(self.scene, object_id, obj["asset"], params, obj["pose"],
                                                    self._on_click)
@@ -185,6 +188,7 @@ class EditorApp:
     def _sync_stance(self) -> None:
         pose = self.session.task.data["patient"]["stance"]
         self.stance.position, self.stance.wxyz = tuple(pose["pos"]), tuple(pose["quat"])
+        self._refresh_people()
 
     # ================================================================ reacting to changes
 
@@ -222,6 +226,7 @@ class EditorApp:
                     self._rebuild_inspector()
             if "robot" in sections:
                 self.robot.show(self.session.task.data["robot"])
+                self._refresh_people()
             if "patient" in sections:
                 self._sync_stance()
             if "goals" in sections or "objects" in sections:
@@ -453,6 +458,7 @@ class EditorApp:
             apply = self.gui.add_button("Apply")
         apply.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.set_metadata(
             name=self.task_name.value, purpose=self.task_purpose.value)))
+        self._build_people_panel()
         self.goals_folder = self.gui.add_folder("Goals")
         with self.gui.add_folder("Difficulty"):
             self.level_choice = self.gui.add_dropdown("Active level", ("default",))
@@ -464,6 +470,47 @@ class EditorApp:
         add_level.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.set_difficulty(
             self.level_name.value.strip(), {}, activate=True)))
         store.on_click(lambda e: self._guarded(e.client, self._store_level_overrides))
+
+    def _build_people_panel(self) -> None:
+        """Where the patient stands (and which side is affected) and where the robot is mounted."""
+        with self.gui.add_folder("Patient and robot", expand_by_default=False):
+            p = self._people = {
+                "stance x": self.gui.add_number("stance x [m]", 0.0, step=0.01),
+                "stance y": self.gui.add_number("stance y [m]", 0.0, step=0.01),
+                "stance yaw": self.gui.add_number("stance yaw [deg]", 0.0, step=1.0),
+                "side": self.gui.add_dropdown("Affected side", ("none", "left", "right")),
+                "hand": self.gui.add_dropdown("Handedness", ("right", "left")),
+            }
+            patient = self.gui.add_button("Apply patient")
+            p.update({"base x": self.gui.add_number("base x [m]", 0.0, step=0.01),
+                      "base y": self.gui.add_number("base y [m]", 0.0, step=0.01),
+                      "base z": self.gui.add_number("base z [m]", 0.0, step=0.01,
+                                                    hint="mounting height; above 1 cm a pedestal carries it"),
+                      "base yaw": self.gui.add_number("base yaw [deg]", 0.0, step=1.0)})
+            robot = self.gui.add_button("Apply robot base")
+
+        def yaw_quat(deg):
+            half = math.radians(float(deg)) / 2
+            return (math.cos(half), 0.0, 0.0, math.sin(half))
+
+        patient.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.set_patient(
+            stance=((float(p["stance x"].value), float(p["stance y"].value), 0.0), yaw_quat(p["stance yaw"].value)),
+            affected_side=p["side"].value, handedness=p["hand"].value)))
+        robot.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.set_robot_base(
+            (float(p["base x"].value), float(p["base y"].value), float(p["base z"].value)),
+            yaw_quat(p["base yaw"].value))))
+
+    def _refresh_people(self) -> None:
+        data = self.session.task.data
+        stance, base = data["patient"]["stance"], data["robot"]["base"]
+        values = {"stance x": round(stance["pos"][0], 4), "stance y": round(stance["pos"][1], 4),
+                  "stance yaw": round(math.degrees(snapping.yaw_of(stance["quat"])), 2),
+                  "side": data["patient"]["affected_side"], "hand": data["patient"]["handedness"],
+                  "base x": round(base["pos"][0], 4), "base y": round(base["pos"][1], 4),
+                  "base z": round(base["pos"][2], 4), "base yaw": round(math.degrees(snapping.yaw_of(base["quat"])), 2)}
+        for name, value in values.items():
+            if self._people[name].value != value:
+                self._people[name].value = value
 
     def _on_level_choice(self, event) -> None:
         if event.client is None:

@@ -64,6 +64,15 @@ class ObjectNode:
         self.state = "normal"
         self.outline = None
 
+    def same_geometry(self, key: tuple[str, str]) -> bool:
+        """True if the item built with `key` = (asset, params JSON) looks exactly like this node
+        (e.g. only a mass or a friction changed): then nothing needs re-sending."""
+        if key[0] != self.key[0]:
+            return False
+        ours, theirs = _object_meshes(*self.key), _object_meshes(*key)
+        return len(ours) == len(theirs) and all(
+            a[0] == b[0] and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2]) for a, b in zip(ours, theirs))
+
     def set_pose(self, pose: dict) -> None:
         self.frame.position = tuple(pose["pos"])
         self.frame.wxyz = tuple(pose["quat"])

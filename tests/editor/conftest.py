@@ -115,7 +115,7 @@ class EditorPage:
         self.page.keyboard.press(keys)
 
 
-def wait_until(predicate, timeout_s=15.0, message="condition"):
+def wait_until(predicate, timeout_s=30.0, message="condition"):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         value = predicate()

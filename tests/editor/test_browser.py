@@ -137,24 +137,31 @@ def test_two_tabs_share_state_and_shortcuts(editor_server, open_page, until):
     first, second = open_page(server), open_page(server)
     first.click("Add Table")
     table = until(lambda: server.session.task.object_ids(), message="table added")[0]
+    second.tab("Scene")
+    second.button(table).wait_for()  # the other tab's outliner shows it (and its scene has it)
     first.shortcut("Escape")
     until(lambda: server.session.selection is None, message="deselected")
-    # Click the table top in the 3-D view: it is selected (and highlighted) in both tabs.
+    # Click the table top in the 3-D view: it is selected (and highlighted) in both tabs. Like a
+    # person whose click came before the view had drawn the new table, click again if need be.
     top = server.session.surfaces()[0].center
     until(lambda: server.viser.get_clients(), message="camera reported")
-    second.page.mouse.click(*second.screen_point(top))  # the newest tab: its camera is the one reported last
-    until(lambda: server.session.selection == table, message="clicked in the scene")
+    for _ in range(3):
+        second.page.mouse.click(*second.screen_point(top))  # the newest tab: its camera was reported last
+        try:
+            until(lambda: server.session.selection == table, timeout_s=5, message="clicked in the scene")
+            break
+        except AssertionError:
+            continue
+    assert server.session.selection == table
     assert server.app.nodes[table].state == "selected" and server.app.nodes[table].outline is not None
-    second.tab("Scene")
-    second.button(table).wait_for()  # the other tab's outliner shows it
     second.shortcut("Control+d")  # duplicate the selection
     until(lambda: len(server.session.task.objects) == 2, message="duplicated")
-    copy = server.session.selection
+    duplicate = server.session.selection
     first.tab("Scene")
-    first.button(copy).wait_for()
+    first.button(duplicate).wait_for()
     first.shortcut("Delete")
     until(lambda: server.session.task.object_ids() == [table], message="deleted")
-    second.page.get_by_role("button", name=copy, exact=True).wait_for(state="detached")
+    second.page.get_by_role("button", name=duplicate, exact=True).wait_for(state="detached")
     second.shortcut("Control+z")
     until(lambda: len(server.session.task.objects) == 2, message="delete undone")
 

@@ -1,0 +1,77 @@
+"""The page's server side without a browser: the scene and panels follow the document."""
+
+import pytest
+
+import tasks
+
+from studio.editor.server import EditorServer
+from studio.editor.session import EditorSession
+from studio.editor.storage import TaskFolder
+
+
+@pytest.fixture
+def served(tmp_path):
+    servers = []
+
+    def start(task=None):
+        server = EditorServer(EditorSession(TaskFolder(tmp_path), task, autosave_delay_s=None), port=0).start()
+        servers.append(server)
+        return server
+
+    yield start
+    for server in servers:
+        server.stop()
+
+
+def test_opening_a_template_is_not_an_edit(served):
+    server = served(tasks.templates.make("painting_wall"))
+    assert not server.session.editor.modified and not server.session.editor.can_undo
+    assert server.app.level_choice.value == "standard"
+    assert set(server.app.nodes) == {"table", "wall"}
+
+
+def test_scene_nodes_follow_edits_and_history(served):
+    server = served()
+    session, app = server.session, server.app
+    crate = session.add_from_palette("crate")
+    node = app.nodes[crate]
+    assert node.state == "selected" and tuple(node.frame.position) == pytest.approx(
+        session.task.object(crate)["pose"]["pos"])
+    session.move(crate, (1.2, 0.4, 0.0), snap=False)
+    assert tuple(node.frame.position) == pytest.approx((1.2, 0.4, 0.0))
+    session.set_params(crate, {"mass_kg": 12.0})
+    assert app.nodes[crate] is node  # mass does not change the geometry: same meshes kept
+    session.set_params(crate, {"height_m": 0.4})
+    taller = app.nodes[crate]
+    assert taller is not node and taller.frame.position == pytest.approx(node.frame.position)
+    node = taller
+    session.delete_selected()
+    assert crate not in app.nodes
+    session.undo()
+    assert crate in app.nodes and crate in app._outliner_buttons
+
+
+def test_patient_and_robot_panel_follow_document(served):
+    server = served()
+    server.session.editor.set_patient(stance=((0.3, -0.9, 0.0), (1, 0, 0, 0)), affected_side="left")
+    assert tuple(server.app.stance.position) == pytest.approx((0.3, -0.9, 0.0))
+    assert server.app._people["stance y"].value == pytest.approx(-0.9)
+    assert server.app._people["side"].value == "left"
+    server.session.editor.set_robot_base((0.0, 0.2, 0.0))
+    assert server.app._people["base y"].value == pytest.approx(0.2)
+
+
+def test_checks_mark_colliding_objects(served, tmp_path):
+    from studio.editor.checks import run_checks
+
+    server = served()
+    session = server.session
+    a = session.add_from_palette("crate")
+    b = session.add_from_palette("crate")
+    session.move(b, session.task.object(a)["pose"]["pos"], snap=False)  # two crates in one place
+    report = run_checks(session.task, session.editor.counter)
+    assert {a, b} <= report.problem_ids and report.collisions
+    session.select(None)
+    server.app._show_checks(report)
+    assert server.app.nodes[a].state == "problem" and server.app._outliner_buttons[a].color == "red"
+    assert "collision" in server.app.check_summary.content
