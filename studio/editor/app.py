@@ -83,6 +83,8 @@ class EditorApp:
         self._inspected: tuple[str, str] | None = None
         self._inspector_shown: dict[str, Any] = {}
         self._panel_label = ""
+        self._last_report = None
+        self._object_problems = None
         self._outliner_buttons: dict[str, Any] = {}
         self._goal_handles: list = []
         self.preview = None
@@ -201,6 +203,9 @@ class EditorApp:
                 self._mark_outliner()
                 self._rebuild_inspector()
                 self._place_gizmo()
+            elif kind == "autosave":
+                self.autosave_info.content = (f"Autosaved {time.strftime('%H:%M:%S')} to "
+                                              f"`{detail.relative_to(self.session.folder.root)}`")
             elif kind == "file":
                 self.file_name.value = (self.session.file_name or "")[:-5] if self.session.file_name else ""
                 self._refresh_files()
@@ -373,9 +378,21 @@ class EditorApp:
             item = assets.get(key[1])
             self._inspector_handles.append(self.gui.add_markdown(
                 f"**{object_id}**: {item.display_name} ({item.category})"))
+            self._object_problems = self.gui.add_markdown("", visible=False)
+            self._inspector_handles.append(self._object_problems)
+            self._show_object_problems()
             self._inspector_handles += self._pose_form(object_id)
             self._inspector_handles += self._param_form(object_id, item)
         self._refresh_inspector_values()
+
+    def _show_object_problems(self) -> None:
+        """The last check's findings about the inspected object, at the top of its inspector."""
+        handle = self._object_problems
+        if handle is None or handle not in self._inspector_handles or self._last_report is None:
+            return
+        lines = self._last_report.object_problems(self.session.task, self._inspected[0])
+        handle.content = "\n".join(f"- ⚠ {line}" for line in lines)
+        handle.visible = bool(lines)
 
     def _inspector_values(self) -> dict[str, Any]:
         object_id, asset_id = self._inspected
@@ -594,6 +611,8 @@ class EditorApp:
             if report.counter != self.session.editor.counter and report.counter >= 0:
                 return  # stale: a newer request is on its way
             self.problem_ids = report.problem_ids
+            self._last_report = report
+            self._show_object_problems()
             self._colour_objects()
             self._mark_outliner()
             self.check_summary.content = report.summary_markdown()
@@ -634,6 +653,7 @@ class EditorApp:
             upload.value.name, upload.value.content)))
         new.on_click(lambda e: self._guarded(e.client, self.session.new_empty))
         self.folder_info = self.gui.add_markdown(f"Task folder: `{self.session.folder.root}`")
+        self.autosave_info = self.gui.add_markdown("")
         self._refresh_files()
 
     def _refresh_files(self) -> None:

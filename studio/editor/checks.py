@@ -36,6 +36,23 @@ class CheckReport:
     def unreachable(self) -> list:
         return [r for r in self.reach if not r.reachable]
 
+    def object_problems(self, task: tasks.Task, object_id: str) -> list[str]:
+        """What this report found about one object, as short lines for its inspector."""
+        lines = []
+        index = task.object_ids().index(object_id) if object_id in task.object_ids() else -1
+        for path, rule in self.errors:
+            match = _OBJECT_PATH.match(path)
+            if match and int(match.group(1)) == index:
+                lines.append(f"`{path}`: {rule}")
+        for c in self.collisions:
+            if object_id in (c.a, c.b):
+                other = c.b if c.a == object_id else c.a
+                lines.append(f"overlaps {other} by {c.depth_m * 1000:.0f} mm")
+        for r in self.unreachable:
+            if r.name.split("/")[0] == object_id:
+                lines.append(f"robot cannot reach `{r.name}`: {r.reason}")
+        return lines
+
     def summary_markdown(self) -> str:
         parts = []
         if self.errors:

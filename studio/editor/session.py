@@ -253,6 +253,7 @@ class EditorSession:
             tmp = path.with_suffix(".tmp")
             tmp.write_text(tasks.dumps(self.task), encoding="utf-8")
             tmp.replace(path)
+            self._emit("autosave", path)
             return path
 
     def close(self) -> None:

@@ -71,7 +71,28 @@ def test_checks_mark_colliding_objects(served, tmp_path):
     session.move(b, session.task.object(a)["pose"]["pos"], snap=False)  # two crates in one place
     report = run_checks(session.task, session.editor.counter)
     assert {a, b} <= report.problem_ids and report.collisions
+    session.select(a)
+    server.app._show_checks(report)
+    assert f"overlaps {b}" in server.app._object_problems.content  # in the inspector of the selection
     session.select(None)
     server.app._show_checks(report)
     assert server.app.nodes[a].state == "problem" and server.app._outliner_buttons[a].color == "red"
     assert "collision" in server.app.check_summary.content
+
+
+def test_autosave_shown_in_files_tab(tmp_path):
+    import json
+    import time
+
+    session = EditorSession(TaskFolder(tmp_path), None, "mine", autosave_delay_s=0.2)
+    server = EditorServer(session, port=0).start()
+    try:
+        session.add_from_palette("table")
+        deadline = time.monotonic() + 10
+        while "Autosaved" not in server.app.autosave_info.content and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert ".autosave/mine.json" in server.app.autosave_info.content
+        assert json.loads((tmp_path / ".autosave" / "mine.json").read_text()) == session.task.data
+        assert session.editor.modified  # an autosave is not a save
+    finally:
+        server.stop()
