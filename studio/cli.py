@@ -23,8 +23,15 @@ import studio.commands
 EXIT_OK, EXIT_INTERNAL, EXIT_INVALID = 0, 1, 2
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """Usage errors as one line naming the problem (exit 2), like every other input error."""
+
+    def error(self, message: str):
+        self.exit(EXIT_INVALID, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="rehab-studio",
         description="Author, run and analyse AR/haptic rehabilitation tasks for a robot arm.",
     )
