@@ -677,7 +677,8 @@ class EditorApp:
     def _refresh_status(self) -> None:
         editor = self.session.editor
         name = self.session.file_name or "untitled"
-        modified = "**● unsaved changes**" if editor.modified else "saved"
+        on_disk = self.session.file_name is not None and self.session.folder.path(self.session.file_name).exists()
+        modified = "**● unsaved changes**" if editor.modified else ("saved" if on_disk else "not saved yet")
         selection = f" · selected **{self.session.selection}**" if self.session.selection else ""
         self.status.content = (f"**{name}** · {modified} · {len(self.session.task.objects)} objects{selection}")
         self.undo_button.disabled = not editor.can_undo

@@ -161,6 +161,13 @@ class RobotView:
             tool.build(spec, flange, tool.resolve(robot["tool"]["params"]), "tool/")
         except ValueError:
             pass  # an unknown or invalid tool is a validation error shown elsewhere; draw the bare arm
+        base = robot["base"]["pos"]
+        if base[2] > 0.01:  # a raised arm stands on a pedestal (as in the compiled scene)
+            from haptics.robot import SIA5
+
+            spec.worldbody.add_geom(name="robot/pedestal", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                                    fromto=[base[0], base[1], 0.0, *base], size=[SIA5.base_radius_m * 1.2, 0, 0],
+                                    rgba=[0.35, 0.36, 0.4, 1.0], contype=0, conaffinity=0)
         model = spec.compile()
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
