@@ -317,6 +317,9 @@ class EditorApp:
         with self.gui.add_folder(None):
             dup = self.gui.add_button("Duplicate", icon="copy", hint="Ctrl+D")
             delete = self.gui.add_button("Delete", icon="trash", color="red", hint="Delete key")
+        self.gui.add_markdown("Keys (with the 3-D view focused): **Ctrl+Z** undo, **Ctrl+Shift+Z** or **Ctrl+Y** "
+                              "redo, **Ctrl+D** duplicate, **Delete** delete, **Esc** deselect, **Ctrl+S** save, "
+                              "**Ctrl+K** all commands.")
         dup.on_click(lambda e: self._guarded(e.client, self.session.duplicate_selected))
         delete.on_click(lambda e: self._guarded(e.client, self.session.delete_selected))
 
