@@ -29,10 +29,10 @@ from tasks.home import HomeConfiguration, home_configuration
 from tasks.validation import TaskValidationError
 
 __all__ = ["FLIP_ABOUT_X", "ROBOT_PREFIX", "TOOL_PREFIX", "Collision", "CompiledScene", "GoalTargets",
-           "HomeConfiguration", "activate_attachment", "collisions", "compile_task", "contact_targets",
+           "HomeConfiguration", "activate_attachment", "add_robot", "collisions", "compile_task", "contact_targets",
            "flange_pose_for", "held_affordance", "held_grasp", "home_configuration", "loose_objects",
-           "matrix_to_quat", "pose_matrix", "quat_to_matrix", "reachability", "resolved_params", "support_frames",
-           "tool_point", "tool_site"]
+           "matrix_to_quat", "pose_matrix", "quat_to_matrix", "reachability", "resolved_params", "robot_spec",
+           "support_frames", "tool_point", "tool_site"]
 
 TIMESTEP_S = 0.002
 FLOOR_HALF_SIZE_M = 4.0
@@ -154,11 +154,20 @@ def _add_room(spec) -> None:
 
 
 def _add_robot(spec, task: Task, with_tool: bool) -> tuple[dict, list[str]]:
+    return add_robot(spec, task.data["robot"], with_tool)
+
+
+def add_robot(spec, robot: dict, with_tool: bool = True) -> tuple[dict, list[str]]:
+    """Add the arm of a task's `robot` section to `spec`: mounted at `robot["base"]` (on a pedestal
+    when raised), all joints at zero, names `robot/...`, and with `with_tool` the tool built on the
+    flange by its asset (names `tool/...`). Returns (the tool's resolved parameters, its geom names).
+    An unknown tool raises `assets.UnknownAssetError`, bad tool parameters `TaskValidationError`
+    (both ValueErrors)."""
     import mujoco
 
     from haptics.robot import SIA5, add_arm
 
-    base = task.data["robot"]["base"]
+    base = robot["base"]
     mount = spec.worldbody.add_body(name=f"{ROBOT_PREFIX}mount", pos=list(base["pos"]), quat=list(base["quat"]))
     if base["pos"][2] > 0.01:  # a pedestal carries a raised arm down to the floor
         spec.worldbody.add_geom(name=f"{ROBOT_PREFIX}pedestal", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -168,7 +177,7 @@ def _add_robot(spec, task: Task, with_tool: bool) -> tuple[dict, list[str]]:
     flange = add_arm(spec, mount, SIA5, prefix=ROBOT_PREFIX)
     if not with_tool:
         return {}, []
-    tool = task.data["robot"]["tool"]
+    tool = robot["tool"]
     asset = assets.get(tool["asset"])
     try:
         tool_params = asset.resolve(tool.get("params", {}))
@@ -177,6 +186,17 @@ def _add_robot(spec, task: Task, with_tool: bool) -> tuple[dict, list[str]]:
     before = {g.name for g in spec.geoms}
     asset.build(spec, flange, tool_params, TOOL_PREFIX)
     return tool_params, sorted(g.name for g in spec.geoms if g.name not in before)
+
+
+def robot_spec(robot: dict, with_tool: bool = True):
+    """A `mujoco.MjSpec` holding only what `compile_task` builds for a task's `robot` section (arm,
+    pedestal, tool; `add_robot`): the editor draws the robot from it, so both show the same arm."""
+    import mujoco
+
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = False
+    add_robot(spec, robot, with_tool)
+    return spec
 
 
 def _add_home_key(spec, model, arm_q) -> None:

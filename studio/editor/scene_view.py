@@ -136,12 +136,14 @@ def add_stance(scene, pose: dict):
 
 
 class RobotView:
-    """The arm at its base pose (all joints zero) with the task's tool on the flange, drawn from a
-    MuJoCo model built with `haptics.robot.add_arm` and the tool asset's own `build`."""
+    """The arm at its base pose (all joints zero) with the task's tool on the flange, drawn from the
+    MuJoCo spec the task compiler builds for the robot (`tasks.compile.robot_spec`: arm, pedestal,
+    tool), so the editor cannot show a different robot from the one that is simulated."""
 
     def __init__(self, scene):
         self.scene = scene
         self.view = None
+        self.model = None  # the MjModel drawn
         self.key = None
 
     def show(self, robot: dict) -> None:
@@ -149,25 +151,16 @@ class RobotView:
         if key == self.key:
             return
         import mujoco
-        from haptics.robot import add_arm
+
+        from tasks.compile import robot_spec
 
         from studio.editor.mjgeom import ModelView
 
-        spec = mujoco.MjSpec()
-        mount = spec.worldbody.add_body(name="robot_mount", pos=robot["base"]["pos"], quat=robot["base"]["quat"])
-        flange = add_arm(spec, mount)
         try:
-            tool = assets.get(robot["tool"]["asset"])
-            tool.build(spec, flange, tool.resolve(robot["tool"]["params"]), "tool/")
+            spec = robot_spec(robot)
         except ValueError:
-            pass  # an unknown or invalid tool is a validation error shown elsewhere; draw the bare arm
-        base = robot["base"]["pos"]
-        if base[2] > 0.01:  # a raised arm stands on a pedestal (as in the compiled scene)
-            from haptics.robot import SIA5
-
-            spec.worldbody.add_geom(name="robot/pedestal", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                                    fromto=[base[0], base[1], 0.0, *base], size=[SIA5.base_radius_m * 1.2, 0, 0],
-                                    rgba=[0.35, 0.36, 0.4, 1.0], contype=0, conaffinity=0)
+            # an unknown or invalid tool is a validation error shown elsewhere; draw the bare arm
+            spec = robot_spec(robot, with_tool=False)
         model = spec.compile()
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
@@ -175,4 +168,4 @@ class RobotView:
             self.view.remove()
         self.view = ModelView(self.scene, "/robot", model)
         self.view.update(data)
-        self.key = key
+        self.model, self.key = model, key

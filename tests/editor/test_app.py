@@ -96,3 +96,28 @@ def test_autosave_shown_in_files_tab(tmp_path):
         assert session.editor.modified  # an autosave is not a save
     finally:
         server.stop()
+
+
+def test_robot_view_is_the_compiled_robot(served):
+    """The editor's robot (raised on a pedestal, with the template's roller) is geom for geom the
+    robot of the compiled scene at zero joint angles: same names, places and sizes."""
+    import mujoco
+    import numpy as np
+
+    server = served(tasks.templates.make("painting_wall"))
+    server.session.editor.set_robot_base((0.0, 0.1, 0.3))
+    shown = server.app.robot.model
+    compiled = tasks.compile_task(server.session.task).model
+    shown_data, compiled_data = mujoco.MjData(shown), mujoco.MjData(compiled)  # qpos0: joints at zero
+    mujoco.mj_forward(shown, shown_data)
+    mujoco.mj_forward(compiled, compiled_data)
+    names = [shown.geom(i).name for i in range(shown.ngeom)]
+    assert "robot/pedestal" in names and any(n.startswith("tool/") for n in names)
+    robot_in_compiled = [compiled.geom(i).name for i in range(compiled.ngeom)
+                         if compiled.geom(i).name.startswith(("robot/", "tool/"))]
+    assert sorted(names) == sorted(robot_in_compiled)
+    for name in names:
+        a, b = shown.geom(name).id, compiled.geom(name).id
+        assert shown_data.geom_xpos[a] == pytest.approx(compiled_data.geom_xpos[b], abs=1e-9)
+        assert shown.geom_size[a] == pytest.approx(compiled.geom_size[b])
+        assert np.array_equal(shown.geom_type[a], compiled.geom_type[b])
