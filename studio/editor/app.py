@@ -86,7 +86,6 @@ class EditorApp:
         self._last_report = None
         self._object_problems = None
         self._outliner_buttons: dict[str, Any] = {}
-        self._goal_handles: list = []
         self.preview = None
         self.checks = CheckRunner(self._show_checks)
         self._build_scene()
@@ -479,7 +478,9 @@ class EditorApp:
         apply.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.set_metadata(
             name=self.task_name.value, purpose=self.task_purpose.value)))
         self._build_people_panel()
-        self.goals_folder = self.gui.add_folder("Goals")
+        from studio.editor.goal_panel import GoalPanel
+
+        self.goals = GoalPanel(self.gui, self.session, self._guarded)
         with self.gui.add_folder("Difficulty"):
             self.level_choice = self.gui.add_dropdown("Active level", ("default",))
             self.level_choice.on_update(self._on_level_choice)
@@ -568,43 +569,7 @@ class EditorApp:
             self.task_purpose.value = meta["purpose"]
 
     def _rebuild_goals(self) -> None:
-        for handle in self._goal_handles:
-            handle.remove()
-        self._goal_handles = []
-        with self.goals_folder:
-            for goal in self.session.task.goals:
-                self._goal_handles.append(self._goal_form(goal))
-            add = self.gui.add_button("Add coverage goal for selected wall")
-            add.on_click(lambda e: self._guarded(e.client, self._add_coverage_goal))
-            self._goal_handles.append(add)
-
-    def _goal_form(self, goal: dict):
-        with self.gui.add_folder(f"{goal['type']}: {goal['id']}") as form:
-            fields = {}
-            for key, value in goal.items():
-                if isinstance(value, (int, float)) and not isinstance(value, bool):
-                    fields[key] = self.gui.add_number(key, value, step=0.01)
-                elif key not in ("id", "type"):
-                    self.gui.add_markdown(f"{key}: `{value}`")
-            apply = self.gui.add_button("Apply goal")
-            remove = self.gui.add_button("Remove goal", color="red")
-        remove.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.remove_goal(goal["id"])))
-        apply.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.set_goal(
-            {**goal, **{k: h.value for k, h in fields.items()}})))
-        return form
-
-    def _add_coverage_goal(self) -> None:
-        object_id = self.session.selection
-        if object_id is None:
-            raise EditError("goals", "select the item to paint first")
-        obj = self.session.task.object(object_id)
-        item = assets.get(obj["asset"])
-        faces = [a for a in item.affordances(item.resolve(obj["params"])) if a.kind == "paintable"]
-        if not faces:
-            raise EditError("goals", f"{object_id} has no paintable face")
-        self.session.editor.set_goal({"id": f"paint_{object_id}"[:64], "type": "paint_coverage",
-                                      "object": object_id, "face": faces[0].name,
-                                      "min_fraction": 0.8, "min_force_n": 2.0})
+        self.goals.refresh()
 
     # ---------------------------------------------------------------- checks
 

@@ -121,3 +121,55 @@ def test_robot_view_is_the_compiled_robot(served):
         assert shown_data.geom_xpos[a] == pytest.approx(compiled_data.geom_xpos[b], abs=1e-9)
         assert shown.geom_size[a] == pytest.approx(compiled.geom_size[b])
         assert np.array_equal(shown.geom_type[a], compiled.geom_type[b])
+
+
+def test_goal_forms_follow_the_schema_for_every_type(served):
+    """Every goal type of the schema can be added from the picker and gets one input per schema
+    field (with the schema's range as the hint); each added goal validates against the schema."""
+    import jsonschema
+
+    from studio.editor.goal_panel import goal_fields
+    from tasks.schema import GOAL_SCHEMAS
+
+    assets_for = {"paint_coverage": "wall_panel", "drawer_open": "drawer_cabinet", "crate_transfer": "crate",
+                  "bar_hold": "cooperative_bar", "gait_steps": "treadmill_harness"}
+    assert set(assets_for) == set(GOAL_SCHEMAS)
+    server = served()
+    session, panel = server.session, server.app.goals
+    table = session.add_from_palette("table")  # somewhere to put the crate
+    for kind, asset_id in assets_for.items():
+        object_id = session.add_from_palette(asset_id)
+        panel.add(kind)
+        goal = session.task.goals[-1]
+        assert goal["type"] == kind and goal["object"] == object_id
+        if kind == "crate_transfer":
+            assert goal["to_level"] == table
+        jsonschema.validate(goal, GOAL_SCHEMAS[kind])
+        form = panel.forms[goal["id"]]["inputs"]
+        assert set(form) == {name for name, _, _ in goal_fields(kind)}
+        for name, sub, _ in goal_fields(kind):
+            if "maximum" in sub:
+                assert f"at most {sub['maximum']:g}" in form[name].hint
+    assert [g["type"] for g in session.task.goals] == list(assets_for)
+
+
+def test_goal_refused_with_the_rule_and_applied(served):
+    server = served(tasks.templates.make("painting_wall"))
+    session, panel = server.session, server.app.goals
+    before = session.task.to_json()
+    panel.forms["paint"]["inputs"]["min_fraction"].value = 1.5
+    panel.apply("paint")
+    error = panel.forms["paint"]["error"]
+    assert error.visible and "goals[0].min_fraction: must be <= 1" in error.content
+    assert session.task.to_json() == before and not session.editor.modified
+    panel.forms["paint"]["inputs"]["min_fraction"].value = 0.6
+    panel.apply("paint")
+    assert session.task.goals[0]["min_fraction"] == pytest.approx(0.6)
+    assert not panel.forms["paint"]["error"].visible
+    session.select(None)
+    with pytest.raises(ValueError, match="select the object"):
+        panel.add("drawer_open")
+    session.select("table")
+    refused = server.app._guarded(None, lambda: panel.add("drawer_open"))
+    assert "has no joint for drawer_open" in str(refused)  # a table is not a drawer
+    assert len(session.task.goals) == 1

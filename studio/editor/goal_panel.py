@@ -1,0 +1,206 @@
+"""The Task tab's goals: one form per goal, its inputs generated from the goal type's JSON schema
+(`tasks.schema.GOAL_SCHEMAS`: numbers with their ranges and units, object references as a list of
+the scene's objects, paintable faces of the chosen object), and a picker that adds a goal of any
+type the schema has. A refused goal keeps the document as it was and shows the rule under its form.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import assets
+import tasks
+from tasks.editing import EditError
+from tasks.schema import GOAL_SCHEMAS
+
+NO_OBJECT = "(none)"
+
+
+def goal_fields(kind: str) -> list[tuple[str, dict, bool]]:
+    """(name, schema, required) of every field of a goal of type `kind` a therapist sets."""
+    schema = GOAL_SCHEMAS[kind]
+    required = set(schema.get("required", ()))
+    return [(name, sub, name in required) for name, sub in schema["properties"].items() if name not in ("id", "type")]
+
+
+def field_label(name: str) -> str:
+    """The field's name with its unit in brackets, read off the name's suffix (`_m`, `_n`, ...)."""
+    for suffix, unit in (("_rad", "rad"), ("_m", "m"), ("_n", "N"), ("seconds", "s")):
+        if name.endswith(suffix):
+            return f"{name} [{unit}]"
+    return name
+
+
+def field_rule(sub: dict) -> str:
+    """The schema's rule for a value, in words (what the validator will enforce)."""
+    parts = [sub["description"]] if sub.get("description") else []
+    lo = sub.get("minimum")
+    lo_open = sub.get("exclusiveMinimum")
+    hi = sub.get("maximum")
+    if lo_open is not None:
+        parts.append(f"more than {lo_open:g}")
+    elif lo is not None:
+        parts.append(f"at least {lo:g}")
+    if hi is not None:
+        parts.append(f"at most {hi:g}")
+    if sub.get("type") == "integer":
+        parts.append("a whole number")
+    return "; ".join(parts)
+
+
+def paintable_faces(task: tasks.Task, object_id: str) -> list[str]:
+    if object_id not in task.object_ids():
+        return []
+    obj = task.object(object_id)
+    item = assets.get(obj["asset"])
+    try:
+        affordances = item.affordances(item.resolve(task.object_params(object_id)))
+    except ValueError:
+        return []
+    return [a.name for a in affordances if a.kind == "paintable"]
+
+
+def _has_support(task: tasks.Task, object_id: str) -> bool:
+    item = assets.get(task.object(object_id)["asset"])
+    try:
+        return any(a.kind == "support" for a in item.affordances(item.resolve(task.object_params(object_id))))
+    except ValueError:
+        return False
+
+
+def _template_goal(kind: str) -> dict:
+    """The goal of this type in the built-in templates: its numbers are the starting values."""
+    for name in tasks.templates.names():
+        for goal in tasks.templates.make(name).goals:
+            if goal["type"] == kind:
+                return dict(goal)
+    raise EditError("goals", f"no template has a {kind} goal to start from")
+
+
+def new_goal(task: tasks.Task, kind: str, object_id: str | None) -> dict:
+    """A goal of type `kind` about `object_id`, starting from the template's values; the id is
+    unique in the task."""
+    if kind not in GOAL_SCHEMAS:
+        raise EditError("goals", "goal type must be one of " + ", ".join(GOAL_SCHEMAS))
+    goal = _template_goal(kind)
+    needs_object = "object" in GOAL_SCHEMAS[kind].get("required", ())
+    if object_id is None and needs_object:
+        raise EditError("goals", f"select the object the {kind} goal is about first")
+    if object_id is None:
+        goal.pop("object", None)
+    else:
+        goal["object"] = object_id
+    if kind == "paint_coverage":
+        faces = paintable_faces(task, object_id)
+        if not faces:
+            raise EditError("goals", f"{object_id} has no paintable face")
+        goal["face"] = faces[0]
+    if kind == "crate_transfer":
+        shelves = [oid for oid in task.object_ids() if oid != object_id and _has_support(task, oid)]
+        if goal["to_level"].split("/")[0] not in task.object_ids() and shelves:
+            goal["to_level"] = shelves[0]  # onto the first thing that has a surface to put it on
+    taken = {g["id"] for g in task.goals}
+    stem = f"{goal['id']}_{object_id}"[:60] if object_id else goal["id"]
+    goal["id"] = next(c for c in [stem, *(f"{stem}_{i}" for i in range(2, 1000))] if c not in taken)
+    return goal
+
+
+class GoalPanel:
+    """Built inside the current GUI container; `refresh()` follows the document."""
+
+    def __init__(self, gui, session, guarded):
+        self.gui, self.session, self._guarded = gui, session, guarded
+        self.folder = gui.add_folder("Goals")
+        with gui.add_folder("Add a goal"):
+            self.kind = gui.add_dropdown("Goal type", tuple(GOAL_SCHEMAS), initial_value=tuple(GOAL_SCHEMAS)[0],
+                                         hint="about the selected object")
+            add = gui.add_button("Add goal for selected object")
+        add.on_click(lambda e: self._guarded(e.client, lambda: self.add(self.kind.value)))
+        self.forms: dict[str, dict[str, Any]] = {}  # goal id -> {"inputs": {...}, "error": handle}
+        self._handles: list = []
+        self._key = None
+
+    def add(self, kind: str) -> None:
+        with self.session.lock:
+            self.session.editor.set_goal(new_goal(self.session.task, kind, self.session.selection))
+
+    def refresh(self) -> None:
+        """Rebuild the forms when the goals or the set of objects changed (not on a mere move, so a
+        form someone is typing into stays)."""
+        task = self.session.task
+        key = (repr(task.goals), tuple(task.object_ids()))
+        if key == self._key:
+            return
+        self._key = key
+        for handle in self._handles:
+            handle.remove()
+        self._handles, self.forms = [], {}
+        with self.folder:
+            if not task.goals:
+                self._handles.append(self.gui.add_markdown("No goals yet: pick a type below and add one."))
+            for goal in task.goals:
+                self._handles.append(self._form(goal))
+
+    def _form(self, goal: dict):
+        task = self.session.task
+        inputs: dict[str, Any] = {}
+        with self.gui.add_folder(f"{goal['id']} ({goal['type']})") as form:
+            for name, sub, required in goal_fields(goal["type"]):
+                inputs[name] = self._input(task, goal, name, sub, required)
+            apply = self.gui.add_button("Apply goal")
+            remove = self.gui.add_button("Remove goal", color="red")
+            error = self.gui.add_markdown("", visible=False)
+        self.forms[goal["id"]] = {"inputs": inputs, "error": error}
+        apply.on_click(lambda e: self.apply(goal["id"], e.client))
+        remove.on_click(lambda e: self._guarded(e.client, lambda: self.session.editor.remove_goal(goal["id"])))
+        return form
+
+    def _input(self, task, goal: dict, name: str, sub: dict, required: bool):
+        value = goal.get(name)
+        hint = field_rule(sub) or None
+        if name == "object":
+            options = list(task.object_ids())
+            if not required:
+                options.insert(0, NO_OBJECT)
+            if value is not None and value not in options:
+                options.append(value)
+            current = value if value is not None else options[0] if options else NO_OBJECT
+            return self.gui.add_dropdown("object", tuple(options) or (NO_OBJECT,), initial_value=current, hint=hint)
+        if name == "face":
+            faces = paintable_faces(task, goal.get("object", ""))
+            options = tuple(dict.fromkeys([*(faces or []), *([value] if value else [])])) or ("",)
+            return self.gui.add_dropdown("face", options, initial_value=value or options[0],
+                                         hint="a paintable face of the object")
+        if sub.get("type") in ("number", "integer"):
+            # no min/max on the widget: the browser would clamp silently; the schema's rule refuses
+            step = 1 if sub["type"] == "integer" else 0.001
+            return self.gui.add_number(field_label(name), value if value is not None else 0, step=step, hint=hint)
+        return self.gui.add_text(field_label(name), "" if value is None else str(value), hint=hint)
+
+    def values(self, goal_id: str) -> dict:
+        """The goal as its form shows it now (the document's goal with the inputs' values)."""
+        goal = dict(next(g for g in self.session.task.goals if g["id"] == goal_id))
+        for name, handle in self.forms[goal_id]["inputs"].items():
+            value = handle.value
+            if name == "object" and value == NO_OBJECT:
+                goal.pop("object", None)
+                continue
+            if GOAL_SCHEMAS[goal["type"]]["properties"][name].get("type") == "integer":
+                value = int(value) if float(value).is_integer() else float(value)
+            goal[name] = value
+        return goal
+
+    def apply(self, goal_id: str, client=None):
+        """Store the form's goal; a refusal (the rule from `tasks`) is shown under the form."""
+        with self.session.lock:
+            if goal_id not in self.forms:
+                return None
+            error = self.forms[goal_id]["error"]
+            result = self._guarded(client, lambda: self.session.editor.set_goal(self.values(goal_id)))
+            if goal_id in self.forms and self.forms[goal_id]["error"] is error:
+                if isinstance(result, Exception):
+                    error.content = f"**Refused:** `{' '.join(str(result).split())}`"
+                    error.visible = True
+                else:
+                    error.visible = False
+            return result
