@@ -59,6 +59,9 @@ def run(args) -> int:
         print("  listening beyond this machine: the link above carries the access token; "
               "anyone without it is refused.", flush=True)
     print(f"  task folder: {session.folder.root}  (Ctrl+C to stop)", flush=True)
+    if session.pending_autosave is not None:
+        print(f"  an autosave newer than the saved file is waiting: {session.pending_autosave} "
+              "(the page offers to restore it)", flush=True)
     try:
         while True:
             time.sleep(3600)

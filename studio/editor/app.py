@@ -196,6 +196,8 @@ class EditorApp:
     def _on_session(self, kind: str, detail) -> None:
         with self.server.atomic():
             if kind == "task":
+                if self.preview is not None:
+                    self.preview.on_edit()
                 self._on_task_change(detail)
             elif kind == "selection":
                 self._colour_objects()
@@ -205,6 +207,8 @@ class EditorApp:
             elif kind == "autosave":
                 self.autosave_info.content = (f"Autosaved {time.strftime('%H:%M:%S')} to "
                                               f"`{detail.relative_to(self.session.folder.root)}`")
+            elif kind == "autosave_prompt":
+                self.restore_prompt.visible = self.session.pending_autosave is not None
             elif kind == "file":
                 self.file_name.value = (self.session.file_name or "")[:-5] if self.session.file_name else ""
                 self._refresh_files()
@@ -256,6 +260,7 @@ class EditorApp:
         self.gui.configure_theme(control_width="large", show_share_button=False)
         self.gui.set_panel_label("Rehab Studio editor")
         self.status = self.gui.add_markdown("")
+        self._build_restore_prompt()
         self.check_summary = self.gui.add_markdown("")
         with self.gui.add_folder(None):
             self.undo_button = self.gui.add_button("Undo", icon="arrow-back-up", hint="Ctrl+Z")
@@ -280,6 +285,19 @@ class EditorApp:
         with tabs.add_tab("Files", icon="file"):
             self._build_files()
         self._build_shortcuts()
+
+    def _build_restore_prompt(self) -> None:
+        """Shown at the top when the editor starts and an autosave is newer than the saved file."""
+        pending = self.session.pending_autosave
+        with self.gui.add_folder("Unsaved work found", visible=pending is not None) as self.restore_prompt:
+            when = time.strftime("%Y-%m-%d %H:%M", time.localtime(pending.stat().st_mtime)) if pending else ""
+            self.restore_text = self.gui.add_markdown(
+                f"An autosave from **{when}** is newer than the saved file "
+                f"(`{self.session.file_name or 'untitled'}`). Restore it, or keep the saved file?")
+            restore = self.gui.add_button("Restore autosave", icon="history", color="orange")
+            discard = self.gui.add_button("Keep saved file", color="gray", hint="the autosave is deleted")
+        restore.on_click(lambda e: self._guarded(e.client, self.session.restore_autosave))
+        discard.on_click(lambda e: self._guarded(e.client, self.session.discard_autosave))
 
     # ---------------------------------------------------------------- library
 

@@ -3,7 +3,9 @@
 the painted cells of a coverage goal appear on the face, and each goal's progress is listed.
 
 The run happens on a background thread at most as fast as real time (so it can be watched); the
-edit scene is hidden meanwhile and comes back with "Back to editing" (or when a new run starts).
+edit scene is hidden meanwhile and comes back with "Back to editing". Any edit of the task (from
+any tab) ends the preview at once: its bodies and paint are removed and the edit scene is shown
+again, because what the preview shows no longer is the task.
 """
 
 from __future__ import annotations
@@ -73,6 +75,10 @@ class PreviewPanel:
         self.back_button.on_click(lambda e: self.back())
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        # Guards what the run shows: an edit bumps `_generation`, and a run only draws while the
+        # generation it started in is current.
+        self._lock = threading.Lock()
+        self._generation = 0
         self._view = None
         self._paint: dict[str, object] = {}
         self.last_frame = None
@@ -95,48 +101,61 @@ class PreviewPanel:
                 client.add_notification("Cannot preview", " ".join(str(exc).split()), color="red",
                                         auto_close_seconds=6.0)
             return
-        self._clear_view()
+        with self._lock:
+            self._clear_view()
+            self._generation += 1
+            generation = self._generation
         self._stop.clear()
         seconds, mode = float(self.seconds.value), self.mode.value
-        self._thread = threading.Thread(target=self._run, args=(scene, seconds, mode),
+        self._thread = threading.Thread(target=self._run, args=(scene, seconds, mode, generation),
                                         name="editor-preview", daemon=True)
         self.run_button.disabled, self.stop_button.disabled, self.back_button.visible = True, False, False
         self._thread.start()
 
-    def _run(self, scene, seconds: float, mode: str) -> None:
+    def _current(self, generation: int) -> bool:
+        return generation == self._generation
+
+    def _run(self, scene, seconds: float, mode: str, generation: int) -> None:
         from tasks import simulate
 
         from studio.editor.mjgeom import ModelView
 
         model = scene.model
         every = max(1, int(round(1.0 / (FRAMES_PER_S * model.opt.timestep))))
-        with self.server.atomic():
-            self.show_edit_scene(False)
-            # Body 0 holds the room's floor, which the editor already draws.
-            self._view = ModelView(self.server.scene, "/preview", model, body_ids=range(1, model.nbody))
+        with self._lock, self.server.atomic():
+            if self._current(generation):
+                self.show_edit_scene(False)
+                # Body 0 holds the room's floor, which the editor already draws.
+                self._view = ModelView(self.server.scene, "/preview", model, body_ids=range(1, model.nbody))
         started = time.perf_counter()
         frame = None
         try:
             for frame in simulate.frames(scene, seconds, mode, every=every):
                 ahead = frame.time - (time.perf_counter() - started)
                 if ahead > 0:
-                    time.sleep(ahead)  # no faster than real time: the therapist is watching
-                self._show(frame, scene, seconds, done=False)
+                    self._stop.wait(ahead)  # no faster than real time: the therapist is watching
                 if self._stop.is_set():
                     break
+                self._show(frame, scene, seconds, generation, done=False)
         except (ValueError, RuntimeError) as exc:
-            self.report.content = f"**Preview stopped:** `{' '.join(str(exc).split())}`"
+            with self._lock:
+                if self._current(generation):
+                    self.report.content = f"**Preview stopped:** `{' '.join(str(exc).split())}`"
         finally:
             if frame is not None:
-                self._show(frame, scene, seconds, done=True)
-            self.last_frame = frame
-            self.runs += 1
-            self.run_button.disabled, self.stop_button.disabled, self.back_button.visible = False, True, True
+                self._show(frame, scene, seconds, generation, done=True)
+            with self._lock:
+                self.last_frame = frame
+                self.runs += 1
+                self.run_button.disabled, self.stop_button.disabled = False, True
+                self.back_button.visible = self._current(generation) and self._view is not None
 
-    def _show(self, frame, scene, seconds: float, done: bool) -> None:
+    def _show(self, frame, scene, seconds: float, generation: int, done: bool) -> None:
         from tasks.simulate import PaintTracker
 
-        with self.server.atomic():
+        with self._lock, self.server.atomic():
+            if not self._current(generation) or self._view is None:
+                return  # the task was edited: this run's picture is gone
             self._view.update(frame.data)
             for goal_id, tracker in frame.trackers.items():
                 if isinstance(tracker, PaintTracker):
@@ -162,14 +181,32 @@ class PreviewPanel:
         """Leave the preview: remove its bodies and paint, show the edit scene again."""
         self.request_stop()
         if self._thread is not None:
-            self._thread.join(timeout=5.0)
-        with self.server.atomic():
+            self._thread.join(timeout=30.0)
+        self._leave()
+
+    def _leave(self, note: str | None = None) -> None:
+        with self._lock, self.server.atomic():
+            self._generation += 1  # a run still going draws nothing more
             self._clear_view()
             self.show_edit_scene(True)
-        self.back_button.visible = False
-        self.progress.value = 0.0
+            self.back_button.visible = False
+            self.progress.value = 0.0
+            if note is not None:
+                self.report.content = note
+
+    @property
+    def showing(self) -> bool:
+        return self.running or self._view is not None
+
+    def on_edit(self) -> None:
+        """The task changed: stop a run and take its picture away (without waiting for the thread,
+        which may be in the middle of a frame; it ends by itself and draws nothing more)."""
+        if not self.showing:
+            return
+        self.request_stop()
+        self._leave("**Preview stopped:** the scene was edited. Run it again to see the new scene.")
 
     def stop(self) -> None:
         self.request_stop()
         if self._thread is not None:
-            self._thread.join(timeout=5.0)
+            self._thread.join(timeout=30.0)

@@ -56,6 +56,7 @@ class EditorSession:
         self.snap = snapping.SnapSettings()
         self._listeners: list[Callable[[str, Any], None]] = []
         self.editor.subscribe(self._on_change)
+        self.pending_autosave: Path | None = self._newer_autosave()
         self._autosaver = Autosaver(self.autosave, autosave_delay_s) if autosave_delay_s else None
 
     # -- observing ------------------------------------------------------------------------------
@@ -246,9 +247,49 @@ class EditorSession:
         with self.lock:
             return (self.file_name or "task.json"), tasks.dumps(self.task).encode("utf-8")
 
-    def autosave(self) -> Path:
-        """Write the current state, valid or not, to the folder's `.autosave/` (never the file)."""
+    def _newer_autosave(self) -> Path | None:
+        """The autosave of this file (or of an untitled task) if it is newer than the saved file and
+        differs from what is open: work from an editor that was closed before saving."""
+        path = self.folder.autosave_path(self.file_name or "untitled")
+        if not path.is_file():
+            return None
+        saved = self.folder.path(self.file_name) if self.file_name else None
+        if saved is not None and saved.is_file() and saved.stat().st_mtime >= path.stat().st_mtime:
+            return None
+        try:
+            if path.read_text(encoding="utf-8") == tasks.dumps(self.task):
+                return None
+        except (OSError, ValueError):
+            return None
+        return path
+
+    def restore_autosave(self) -> None:
+        """Open the newer autosave in place of the file (undoably; unsaved until saved)."""
         with self.lock:
+            path = self.pending_autosave
+            if path is None:
+                raise EditError("autosave", "there is no newer autosave to restore")
+            task = tasks.loads(path.read_bytes())  # validated: a broken autosave is refused, kept
+            self.selection = None
+            self.editor.replace(task, "restore autosave")
+            self.pending_autosave = None
+            self._emit("autosave_prompt", None)
+            self.autosave()
+
+    def discard_autosave(self) -> None:
+        """Keep the file as saved; the older autosave is removed."""
+        with self.lock:
+            if self.pending_autosave is not None:
+                self.pending_autosave.unlink(missing_ok=True)
+                self.pending_autosave = None
+                self._emit("autosave_prompt", None)
+
+    def autosave(self) -> Path | None:
+        """Write the current state, valid or not, to the folder's `.autosave/` (never the file).
+        While a newer autosave from before waits for restore or discard, it is not overwritten."""
+        with self.lock:
+            if self.pending_autosave is not None:
+                return None
             path = self.folder.autosave_path(self.file_name or "untitled")
             tmp = path.with_suffix(".tmp")
             tmp.write_text(tasks.dumps(self.task), encoding="utf-8")

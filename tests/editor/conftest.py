@@ -1,5 +1,10 @@
 """Browser-test harness: Debian's Chromium driven by Playwright (no `playwright install`), and the
-editor served in-process on a free 127.0.0.1 port for each test."""
+editor served in-process on a free 127.0.0.1 port for each test.
+
+No fixed sleeps: every step waits for an explicit condition, either in the page (Playwright's
+auto-waiting locators and `expect`) or on the server (the session's document, viser's copy of a
+field's value, a render round trip through the tab). Timeouts are generous because CI runs the
+suite on two loaded cores; a condition that holds returns at once."""
 
 import os
 import re
@@ -10,7 +15,8 @@ import pytest
 
 CHROMIUM = os.environ.get("REHAB_STUDIO_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
-TIMEOUT_MS = 20_000
+TIMEOUT_MS = 45_000
+TIMEOUT_S = TIMEOUT_MS / 1000
 
 
 @pytest.fixture(scope="session")
@@ -50,12 +56,31 @@ class EditorPage:
 
     def __init__(self, page, server):
         self.page, self.server = page, server
+        self.client = None  # this tab's viser client (known once its camera has been reported)
 
     def open(self, url=None):
+        known = set(self.server.viser.get_clients())
         self.page.goto(url or self.server.url)
+        return self._connected(known)
+
+    def reload(self):
+        known = set(self.server.viser.get_clients())
+        self.page.reload()
+        return self._connected(known)
+
+    def _connected(self, known):
         self.page.get_by_text("Rehab Studio").first.wait_for(timeout=TIMEOUT_MS)
         self.page.get_by_role("tab", name="Library").wait_for(timeout=TIMEOUT_MS)
+        # viser registers a client after its first camera message: then `client.camera` is this tab's.
+        new = wait_until(lambda: [c for i, c in self.server.viser.get_clients().items() if i not in known],
+                         message="the tab connected to the server")
+        (self.client,) = new
         return self
+
+    def synced(self):
+        """Wait until this tab has applied every scene and GUI message sent to it so far and drawn a
+        frame: a render request is queued behind them and answered only after they are applied."""
+        self.client.get_render(48, 64, timeout=TIMEOUT_S)
 
     def tab(self, name):
         self.page.get_by_role("tab", name=name).click()
@@ -73,11 +98,16 @@ class EditorPage:
         return row.locator("input").first
 
     def fill(self, label, value):
+        """Type into a field and wait until the server holds the typed value: viser's page sends GUI
+        messages through one sender throttled to 50 ms that keeps only the latest message, so a click
+        sent before the value arrived could replace it."""
         self.field(label).fill(str(value))
-        # viser's page sends GUI messages through one sender throttled to 50 ms that keeps only the
-        # latest message: a click within 50 ms of typing would replace the typed value. People are
-        # slower than that; the test waits like one.
-        self.page.wait_for_timeout(150)
+        wait_until(lambda: self.server_value(label, value), message=f"the server got {label} = {value}")
+
+    def server_value(self, label, value):
+        """True if a server-side GUI input labelled `label` holds `value` (numbers compared as numbers)."""
+        inputs = self.server.viser.gui._gui_input_handle_from_uuid.values()
+        return any(getattr(h, "label", None) == label and _same_value(h.value, value) for h in list(inputs))
 
     def expect_text(self, text):
         self.page.get_by_text(text).first.wait_for(timeout=TIMEOUT_MS)
@@ -87,8 +117,7 @@ class EditorPage:
         (viser's camera: OpenCV axes, x right, y down, z forward; vertical field of view)."""
         import numpy as np
 
-        client = max(self.server.viser.get_clients().values(), key=lambda c: c.client_id)
-        camera = client.camera
+        camera = self.client.camera
         w, x, y, z = camera.wxyz
         rotation = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                              [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -106,7 +135,7 @@ class EditorPage:
         for k in range(1, steps + 1):
             mouse.move(start_xy[0] + (end_xy[0] - start_xy[0]) * k / steps,
                        start_xy[1] + (end_xy[1] - start_xy[1]) * k / steps)
-            time.sleep(0.03)
+            self.page.wait_for_timeout(30)  # pace the pointer like a hand (input, not a sync)
         mouse.up()
 
     def shortcut(self, keys):
@@ -115,7 +144,16 @@ class EditorPage:
         self.page.keyboard.press(keys)
 
 
-def wait_until(predicate, timeout_s=30.0, message="condition"):
+def _same_value(held, wanted) -> bool:
+    if isinstance(held, (int, float)) and not isinstance(held, bool):
+        try:
+            return float(held) == float(wanted)
+        except ValueError:
+            return False
+    return str(held) == str(wanted)
+
+
+def wait_until(predicate, timeout_s=TIMEOUT_S, message="condition"):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         value = predicate()

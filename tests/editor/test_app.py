@@ -173,3 +173,80 @@ def test_goal_refused_with_the_rule_and_applied(served):
     refused = server.app._guarded(None, lambda: panel.add("drawer_open"))
     assert "has no joint for drawer_open" in str(refused)  # a table is not a drawer
     assert len(session.task.goals) == 1
+
+
+def test_newer_autosave_offered_at_start_and_restored(tmp_path):
+    import os
+
+    folder = TaskFolder(tmp_path)
+    saved = tasks.templates.make("drawer")
+    tasks.save(saved, folder.path("drawer"))
+    first = EditorSession(folder, tasks.load(folder.path("drawer")), "drawer.json", autosave_delay_s=None)
+    first.editor.set_metadata(name="Drawer, edited")
+    autosave = first.autosave()
+    first.close()
+    stamp = folder.path("drawer").stat().st_mtime
+    os.utime(autosave, (stamp + 60, stamp + 60))  # written after the file
+
+    server = EditorServer(EditorSession(folder, tasks.load(folder.path("drawer")), "drawer.json",
+                                        autosave_delay_s=None), port=0).start()
+    try:
+        session, app = server.session, server.app
+        assert session.pending_autosave == autosave and app.restore_prompt.visible
+        assert session.autosave() is None and tasks.load(autosave).name == "Drawer, edited"  # not overwritten
+        session.restore_autosave()
+        assert session.task.name == "Drawer, edited" and session.editor.modified
+        assert not app.restore_prompt.visible and session.file_name == "drawer.json"
+        session.undo()  # the saved file's state is one undo away
+        assert session.task.to_json() == tasks.load(folder.path("drawer")).to_json()
+    finally:
+        server.stop()
+    # An autosave older than the file (saved since) is not offered; neither is one equal to the file.
+    os.utime(autosave, (stamp - 60, stamp - 60))
+    assert EditorSession(folder, tasks.load(folder.path("drawer")), "drawer.json",
+                         autosave_delay_s=None).pending_autosave is None
+
+
+def test_discarding_the_autosave_keeps_the_file(tmp_path):
+    folder = TaskFolder(tmp_path)
+    untitled = folder.autosave_path("untitled")
+    untitled.write_text(tasks.dumps(tasks.templates.make("bar_lift")), encoding="utf-8")
+    session = EditorSession(folder, autosave_delay_s=None)
+    assert session.pending_autosave == untitled  # no file yet: any autosave is newer
+    session.discard_autosave()
+    assert not untitled.exists() and session.pending_autosave is None and not session.task.objects
+    with pytest.raises(ValueError, match="autosave"):
+        session.restore_autosave()
+
+
+def _wait(predicate, timeout_s=60.0):
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.05)
+
+
+def test_an_edit_stops_and_clears_the_preview(served):
+    server = served(tasks.templates.make("painting_wall"))
+    session, app, preview = server.session, server.app, server.app.preview
+    preview.seconds.value = 30.0
+    preview.start()
+    _wait(lambda: preview._view is not None)  # running, edit scene hidden
+    assert not app.nodes["wall"].frame.visible and preview.running
+    session.move("wall", (1.0, 0.0, 0.0), snap=False)  # e.g. another tab moves the wall
+    assert preview._view is None and not preview._paint  # gone at once
+    assert app.nodes["wall"].frame.visible and app.robot.view is not None
+    assert "scene was edited" in preview.report.content
+    _wait(lambda: not preview.running)  # the run ends by itself
+    assert preview._view is None
+    assert app.nodes["wall"].frame.visible and not preview.back_button.visible
+    assert not preview.run_button.disabled  # ready for a new run of the edited task
+    # After a finished run too: an edit takes the finished picture away.
+    preview.seconds.value = 0.5
+    preview.start()
+    _wait(lambda: not preview.running and preview.back_button.visible)
+    assert preview._view is not None and not app.nodes["wall"].frame.visible
+    session.undo()
+    assert preview._view is None and app.nodes["wall"].frame.visible and not preview.back_button.visible

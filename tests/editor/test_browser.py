@@ -6,7 +6,9 @@ import pytest
 
 import tasks
 
-pytestmark = pytest.mark.browser
+# One worker runs every browser test (pyproject: --dist loadgroup): two Chromiums on two cores
+# starve each other and the servers they talk to.
+pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("browser")]
 
 
 def _wall(server):
@@ -53,14 +55,14 @@ def test_build_painting_task_from_empty_scene(editor_server, open_page, until):
     assert not server.session.editor.modified
 
     # A reload shows the same scene: the same object, pose and parameter in the page.
-    page.page.reload()
-    page.open()
+    page.reload()
     page.expect_text("painting.json")
     page.tab("Scene")
     page.button(wall["id"]).wait_for()
     page.tab("Object")
-    assert float(page.field("x [m]").input_value()) == pytest.approx(0.9)
-    assert float(page.field("height_m [m]").input_value()) == pytest.approx(1.2)
+    until(lambda: float(page.field("x [m]").input_value()) == pytest.approx(0.9), message="x after reload")
+    until(lambda: float(page.field("height_m [m]").input_value()) == pytest.approx(1.2), message="height after reload")
+    assert page.page.get_by_text(f"selected {wall['id']}").count() >= 1
 
     # Undo (keyboard) restores the state before the parameter change, then before the move.
     page.shortcut("Control+z")
@@ -84,7 +86,7 @@ def test_gizmo_drag_then_out_of_range_parameter_refused(editor_server, open_page
     page.click("Add Wall panel")
     wall = until(lambda: _wall(server), message="wall added")
     until(lambda: server.app.gizmo.visible, message="gizmo on the selection")
-    until(lambda: server.viser.get_clients(), message="camera reported")
+    page.synced()  # the tab has drawn the wall and the gizmo before the pointer grabs it
     start = np.array(wall["pose"]["pos"], float)
     x_axis = np.array([-1.0, 0.0, 0.0])  # the wall faces the robot: its x points back at it
     grip = start + 0.5 * server.app.gizmo.scale * x_axis  # middle of the x arrow
@@ -118,14 +120,14 @@ def test_template_then_preview_shows_coverage_growing(editor_server, open_page, 
     seen = []
     pattern = re.compile(r"paint \(paint_coverage\): (\d+) %")
 
-    def finished():
+    def ended():
         text = page.page.locator("body").inner_text()
         match = pattern.search(text)
         if match:
             seen.append(int(match.group(1)))
-        return "Finished" in text
+        return next((word for word in ("Finished", "Cannot preview", "Preview stopped") if word in text), None)
 
-    until(finished, timeout_s=60, message="preview finished")
+    assert until(ended, timeout_s=90, message="preview ended") == "Finished", page.page.locator("body").inner_text()
     assert seen[-1] > 0 and len(set(seen)) >= 2  # coverage grew while we watched
     assert server.app.preview.last_frame.scores["paint"].progress == pytest.approx(seen[-1] / 100, abs=0.01)
     page.click("Back to editing")
@@ -141,18 +143,14 @@ def test_two_tabs_share_state_and_shortcuts(editor_server, open_page, until):
     second.button(table).wait_for()  # the other tab's outliner shows it (and its scene has it)
     first.shortcut("Escape")
     until(lambda: server.session.selection is None, message="deselected")
-    # Click the table top in the 3-D view: it is selected (and highlighted) in both tabs. Like a
-    # person whose click came before the view had drawn the new table, click again if need be.
+    # Click the table top in the 3-D view of the other tab, once it has drawn the table: it is
+    # selected (and highlighted) in both tabs.
     top = server.session.surfaces()[0].center
-    until(lambda: server.viser.get_clients(), message="camera reported")
-    for _ in range(3):
-        second.page.mouse.click(*second.screen_point(top))  # the newest tab: its camera was reported last
-        try:
-            until(lambda: server.session.selection == table, timeout_s=5, message="clicked in the scene")
-            break
-        except AssertionError:
-            continue
-    assert server.session.selection == table
+    second.synced()
+    second.page.mouse.click(*second.screen_point(top))
+    until(lambda: server.session.selection == table, message="clicked in the scene")
+    first.expect_text(f"selected {table}")
+    second.expect_text(f"selected {table}")
     assert server.app.nodes[table].state == "selected" and server.app.nodes[table].outline is not None
     second.shortcut("Control+d")  # duplicate the selection
     until(lambda: len(server.session.task.objects) == 2, message="duplicated")

@@ -25,22 +25,30 @@ def test_names_stay_in_folder(tmp_path):
 
 
 def test_autosave_debounces():
+    """A save comes only once the edits have paused for the delay: never sooner than the delay
+    after the newest touch before it, and one save for a burst whose touches came closer together
+    than the delay (measured, so a stalled machine cannot make the test wrong)."""
+    delay = 0.3
     saved = threading.Event()
-    calls = []
+    calls, touches = [], []
 
     def save():
         calls.append(time.monotonic())
         saved.set()
 
-    autosaver = Autosaver(save, delay_s=0.3)
+    autosaver = Autosaver(save, delay_s=delay)
     try:
-        start = time.monotonic()
         for _ in range(5):  # a burst of edits
+            touches.append(time.monotonic())
             autosaver.touch()
             time.sleep(0.05)
-        assert saved.wait(3.0)
-        time.sleep(0.5)
-        assert len(calls) == 1  # one save for the whole burst
-        assert calls[0] - start >= 0.3 + 0.2  # not before the burst went quiet
+        assert saved.wait(30.0)
+        time.sleep(2 * delay)
+        for call in calls:
+            assert call - max(t for t in touches if t <= call) >= delay  # not before the edits went quiet
+        gaps = [b - a for a, b in zip(touches, touches[1:])]
+        if max(gaps) < delay:
+            assert len(calls) == 1  # one save for the whole burst
+        assert calls[-1] > touches[-1]  # the last edit was saved
     finally:
         autosaver.stop()
