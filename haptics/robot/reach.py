@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
@@ -37,7 +38,7 @@ def reachability(
     A target beyond the arm's reach bound is reported without solving; one that IK cannot reach
     within limits but can with limits lifted names the joints that would have to pass theirs.
     """
-    model = build_pinocchio(arm)
+    model = _pinocchio_model(arm)
     base = pin.SE3(rotation_from_wxyz(base_quat), _point(base_pos, "base_pos"))
     base_inv = base.inverse()
     results = []
@@ -47,6 +48,13 @@ def reachability(
         quat_base = None if quat_world is None else quat_wxyz(base_inv.rotation @ rotation_from_wxyz(quat_world))
         results.append(_reach_one(model, arm, name, pos_base, quat_base, tol, orientation_tol))
     return results
+
+
+@lru_cache(maxsize=8)
+def _pinocchio_model(arm: ArmDescription) -> pin.Model:
+    """The arm's pinocchio model, built once per description (an editor checks targets one by one;
+    nothing here changes the model)."""
+    return build_pinocchio(arm)
 
 
 def _reach_one(model, arm, name, pos_base, quat_base, tol, orientation_tol) -> ReachResult:
