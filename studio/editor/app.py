@@ -23,6 +23,7 @@ from tasks.editing import EditError
 
 from studio.editor import snapping
 from studio.editor.checks import CheckRunner
+from studio.editor.labels import friendly_label
 from studio.editor.scene_view import ObjectNode, RobotView, add_room, add_stance
 from studio.editor.session import EditorSession
 
@@ -36,11 +37,11 @@ def _rule_text(exc: Exception) -> str:
 
 
 def _param_label(spec: assets.ParamSpec) -> str:
-    return f"{spec.name} [{spec.unit}]" if spec.unit else spec.name
+    return friendly_label(spec.name, spec.unit or "")
 
 
 def _param_hint(spec: assets.ParamSpec) -> str:
-    parts = [spec.description] if spec.description else []
+    parts = [f"{spec.name}: {spec.description}" if spec.description else spec.name]
     if spec.minimum is not None and spec.maximum is not None:
         parts.append(f"range {spec.minimum:g} to {spec.maximum:g} {spec.unit}".strip())
     parts.append(f"default {spec.default}")

@@ -13,6 +13,8 @@ import tasks
 from tasks.editing import EditError
 from tasks.schema import GOAL_SCHEMAS
 
+from studio.editor.labels import friendly_label
+
 NO_OBJECT = "(none)"
 
 
@@ -21,14 +23,6 @@ def goal_fields(kind: str) -> list[tuple[str, dict, bool]]:
     schema = GOAL_SCHEMAS[kind]
     required = set(schema.get("required", ()))
     return [(name, sub, name in required) for name, sub in schema["properties"].items() if name not in ("id", "type")]
-
-
-def field_label(name: str) -> str:
-    """The field's name with its unit in brackets, read off the name's suffix (`_m`, `_n`, ...)."""
-    for suffix, unit in (("_rad", "rad"), ("_m", "m"), ("_n", "N"), ("seconds", "s")):
-        if name.endswith(suffix):
-            return f"{name} [{unit}]"
-    return name
 
 
 def field_rule(sub: dict) -> str:
@@ -174,8 +168,8 @@ class GoalPanel:
         if sub.get("type") in ("number", "integer"):
             # no min/max on the widget: the browser would clamp silently; the schema's rule refuses
             step = 1 if sub["type"] == "integer" else 0.001
-            return self.gui.add_number(field_label(name), value if value is not None else 0, step=step, hint=hint)
-        return self.gui.add_text(field_label(name), "" if value is None else str(value), hint=hint)
+            return self.gui.add_number(friendly_label(name), value if value is not None else 0, step=step, hint=hint)
+        return self.gui.add_text(friendly_label(name), "" if value is None else str(value), hint=hint)
 
     def values(self, goal_id: str) -> dict:
         """The goal as its form shows it now (the document's goal with the inputs' values)."""

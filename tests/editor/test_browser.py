@@ -33,7 +33,7 @@ def test_build_painting_task_from_empty_scene(editor_server, open_page, until):
     page.fill("x [m]", "0.9")
     page.click("Apply position")
     until(lambda: _wall(server)["pose"]["pos"][0] == pytest.approx(0.9), message="wall moved")
-    page.fill("height_m [m]", "1.2")
+    page.fill("height [m]", "1.2")
     page.click("Apply parameters")
     until(lambda: _wall(server)["params"].get("height_m") == pytest.approx(1.2), message="parameter set")
     page.expect_text("unsaved changes")
@@ -61,13 +61,13 @@ def test_build_painting_task_from_empty_scene(editor_server, open_page, until):
     page.button(wall["id"]).wait_for()
     page.tab("Object")
     until(lambda: float(page.field("x [m]").input_value()) == pytest.approx(0.9), message="x after reload")
-    until(lambda: float(page.field("height_m [m]").input_value()) == pytest.approx(1.2), message="height after reload")
+    until(lambda: float(page.field("height [m]").input_value()) == pytest.approx(1.2), message="height after reload")
     assert page.page.get_by_text(f"selected {wall['id']}").count() >= 1
 
     # Undo (keyboard) restores the state before the parameter change, then before the move.
     page.shortcut("Control+z")
     until(lambda: "height_m" not in _wall(server)["params"], message="undo of the parameter")
-    until(lambda: page.field("height_m [m]").input_value() == "0.85", message="page shows the default again")
+    until(lambda: page.field("height [m]").input_value() == "0.85", message="page shows the default again")
     page.expect_text("unsaved changes")
     page.click(f"Undo move {wall['id']}")
     until(lambda: _wall(server)["pose"]["pos"][0] == pytest.approx(wall["pose"]["pos"][0]), message="undo of the move")
@@ -99,11 +99,11 @@ def test_gizmo_drag_then_out_of_range_parameter_refused(editor_server, open_page
     assert server.session.editor.undo_label() == f"move {wall['id']}"
 
     page.tab("Object")
-    page.fill("mass_kg [kg]", "500")
+    page.fill("mass [kg]", "500")
     page.click("Apply parameters")
     page.expect_text("must be between 0.5 and 100")
     assert _wall(server)["params"] == {}  # nothing changed
-    until(lambda: page.field("mass_kg [kg]").input_value() == "8", message="field back at the stored value")
+    until(lambda: page.field("mass [kg]").input_value() == "8", message="field back at the stored value")
     assert server.session.editor.undo_label() == f"move {wall['id']}"
 
 
