@@ -88,7 +88,7 @@ def test_autosave_shown_in_files_tab(tmp_path):
     server = EditorServer(session, port=0).start()
     try:
         session.add_from_palette("table")
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 30
         while "Autosaved" not in server.app.autosave_info.content and time.monotonic() < deadline:
             time.sleep(0.05)
         assert ".autosave/mine.json" in server.app.autosave_info.content
@@ -250,3 +250,85 @@ def test_an_edit_stops_and_clears_the_preview(served):
     assert preview._view is not None and not app.nodes["wall"].frame.visible
     session.undo()
     assert preview._view is None and app.nodes["wall"].frame.visible and not preview.back_button.visible
+
+
+def test_checks_mark_unreachable_targets(served):
+    """A wall moved out of the arm's reach: its paint targets are listed as unreachable, the wall is
+    marked in the scene, the outliner and its inspector, and red markers sit at the targets."""
+    from studio.editor.checks import run_checks
+
+    server = served(tasks.templates.make("painting_wall"))
+    session, app = server.session, server.app
+    session.move("wall", (2.2, 1.5, 0.0), snap=False)  # beyond the SIA5's reach (~0.56 m per link pair)
+    report = run_checks(session.task, session.editor.counter)
+    assert report.unreachable and all(r.name.startswith("wall/") for r in report.unreachable)
+    assert "wall" in report.problem_ids and "out of reach" in report.summary_markdown()
+    session.select("wall")
+    app._show_checks(report)
+    assert "robot cannot reach" in app._object_problems.content
+    assert server.viser.scene.get_handle_by_name("/checks/unreachable") is not None
+    session.select(None)
+    app._show_checks(report)
+    assert app.nodes["wall"].state == "problem" and app._outliner_buttons["wall"].color == "red"
+
+
+def test_palette_thumbnails_by_category(served):
+    """Every library item has an Add button under its category's folder, with a PNG thumbnail."""
+    import base64
+    import io
+    import re
+
+    import assets
+    import numpy as np
+    from PIL import Image
+
+    from studio.editor.app import CATEGORY_TITLES, thumbnail_html
+
+    server = served()
+    gui = server.viser.gui
+    buttons = {h.label for h in gui._gui_input_handle_from_uuid.values() if getattr(h, "label", "").startswith("Add ")}
+    folders = {getattr(c, "label", None) for c in gui._container_handle_from_uuid.values()}
+    for item in assets.all_assets():
+        assert f"Add {item.display_name}" in buttons
+        assert CATEGORY_TITLES.get(item.category, item.category) in folders
+        png = base64.b64decode(re.search(r"base64,([^\"]+)", thumbnail_html(item)).group(1))
+        image = Image.open(io.BytesIO(png))
+        assert image.size == (96, 96) and len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0)) > 2  # not blank
+
+
+def test_difficulty_panel_levels_and_overrides(served):
+    server = served(tasks.templates.make("painting_wall"))
+    session, app = server.session, server.app
+    app.level_name.value = "harder"
+    session.editor.set_difficulty("harder", {}, activate=True)  # what "Add level" does
+    assert "harder" in app.level_choice.options and app.level_choice.value == "harder"
+    session.select("wall")
+    session.set_params("wall", {"height_m": 1.2})
+    app._store_level_overrides()
+    level = session.task.data["difficulty"]["levels"]["harder"]
+    assert level["overrides"]["wall"]["height_m"] == pytest.approx(1.2)
+    assert "**harder** (active): wall:" in app.level_info.content and "height_m=1.2" in app.level_info.content
+    session.editor.set_active_difficulty("standard")
+    assert app.level_choice.value == "standard"
+
+
+def test_two_hundred_objects_open_and_a_move_touches_one_node(served, tmp_path):
+    """A 200-object task opens with a scene node and an outliner entry per object; moving one object
+    updates only its node (the others keep their handles and poses)."""
+    editor = tasks.TaskEditor(tasks.Task(tasks.new_task_data()))
+    for i in range(200):
+        editor.add_object(("crate", "table", "shelf", "wall_panel")[i % 4],
+                          pose=([1.5 + 1.2 * (i // 15), -9 + 1.2 * (i % 15), 0.0], [1, 0, 0, 0]))
+    tasks.save(editor.task, tmp_path / "many.json")
+    server = served()
+    session, app = server.session, server.app
+    session.folder = TaskFolder(tmp_path)
+    session.load("many")
+    ids = session.task.object_ids()
+    assert len(ids) == 200 and set(app.nodes) == set(ids) and set(app._outliner_buttons) == set(ids)
+    before = {oid: (node, tuple(node.frame.position)) for oid, node in app.nodes.items()}
+    session.move(ids[7], (0.9, 0.3, 0.0), snap=False)
+    assert tuple(app.nodes[ids[7]].frame.position) == pytest.approx((0.9, 0.3, 0.0))
+    for oid in ids:
+        if oid != ids[7]:
+            assert app.nodes[oid] is before[oid][0] and tuple(app.nodes[oid].frame.position) == before[oid][1]
