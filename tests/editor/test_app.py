@@ -332,3 +332,21 @@ def test_two_hundred_objects_open_and_a_move_touches_one_node(served, tmp_path):
     for oid in ids:
         if oid != ids[7]:
             assert app.nodes[oid] is before[oid][0] and tuple(app.nodes[oid].frame.position) == before[oid][1]
+
+
+def test_checks_show_validation_errors_on_the_object(served):
+    """A document with a rule broken (as a hand-edited file could be): the rule is in the summary,
+    the Checks tab and the object's inspector, and the object is marked."""
+    from studio.editor.checks import run_checks
+
+    server = served(tasks.templates.make("painting_wall"))
+    session, app = server.session, server.app
+    broken = session.task.copy()
+    broken.data["objects"][1]["params"]["mass_kg"] = 500  # the wall: 0.5..100 kg
+    report = run_checks(broken, session.editor.counter)
+    assert report.errors and report.errors[0][0] == "objects[1].params.mass_kg"
+    assert "wall" in report.problem_ids and "validation error" in report.summary_markdown()
+    assert "objects[1].params.mass_kg" in report.details_markdown()
+    session.select("wall")
+    app._show_checks(report)
+    assert "mass_kg" in app._object_problems.content and app._object_problems.visible

@@ -100,3 +100,25 @@ def test_arguments_choose_task_folder_and_file(tmp_path):
         _initial(args(task=str(path), template="drawer"))
     with pytest.raises(ValueError, match="tasks-dir"):
         _initial(args(task=str(path), tasks_dir=str(tmp_path / "elsewhere")))
+
+
+def test_readme_main_job_command_starts_the_editor_on_a_template(tmp_path, started):
+    """The README's main-job line (`rehab-studio edit --template NAME`) opens that template and serves it."""
+    import argparse
+    import shlex
+    from pathlib import Path
+
+    import tasks
+    from studio.commands.edit import _initial, register
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text(encoding="utf-8")
+    line = next(line for line in readme.splitlines() if "rehab-studio edit --template" in line)
+    words = shlex.split(line[line.index("rehab-studio edit"):].split("#")[0])[2:]
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    args = parser.parse_args(["edit", *words])
+    task, _, name = _initial(args)
+    assert task == tasks.templates.make(args.template) and name == f"{args.template}.json"
+    proc, url = _start(words, tmp_path)
+    started.append(proc)
+    assert _get(url).status == 200
