@@ -36,7 +36,7 @@ from tasks.document import Task
 STANDOFFS_M = (0.05, 0.08, 0.12)  # how far from its start point the tool waits, nearest first
 CLEARANCE_M = 0.01  # the least gap between a moving part of the arm or tool and anything else
 APPROACH_TURNS = 4  # quarter turns of the tool about its approach axis tried per candidate
-IK_RESTARTS = 2  # seeded random restarts per IK solve after the middle of the joint ranges
+IK_RESTARTS = 2  # seeded random restarts per IK solve after the ready posture (near it, then anywhere)
 MAX_IK_SOLVES = 32  # bounds the work for a task whose start points are all out of reach
 # Safe defaults, tried in order: the ready pose (upper arm up, forearm forward) and the arm upright
 # (forearm folded up over the shoulder, the tool pointing at the ceiling).

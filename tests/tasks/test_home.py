@@ -264,3 +264,17 @@ def test_scripted_drawer_approaches_from_home_then_holds_the_handle():
         if frame.time < script.move.end:
             assert frame.data.eq_active[eq] == 0  # not held before it gets there
     assert frame.data.eq_active[eq] == 1 and frame.scores["open"].done
+
+
+@pytest.mark.parametrize("name", names())
+def test_cold_start_solve_gives_the_same_start_and_mjcf_as_a_cached_one(name):
+    """The start is solved afresh (the IK cache cleared, as for a new layout) and from the cache:
+    the same angles, within limits, and byte-identical MJCF."""
+    from tasks.home import _solve_cached
+
+    cached = compile_task(make(name))
+    _solve_cached.cache_clear()
+    cold = compile_task(make(name))
+    assert cold.home.q == cached.home.q and cold.home.target == cached.home.target
+    assert cold.xml == cached.xml
+    assert all(lo <= q <= hi for q, lo, hi in zip(cold.home.q, SIA5.lower, SIA5.upper))
