@@ -72,18 +72,20 @@ def _why_not(model, arm, pos_base, quat_base, tol, orientation_tol, fit) -> str:
     """Name the joints whose limit stands in the way: first any single joint whose range alone,
     lifted, lets IK succeed; else the joints outside their range when every limit is lifted."""
     lo, hi = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    # with every limit lifted first: a pose no configuration reaches needs no joint-by-joint search
+    # (a solution with one limit lifted is one with all lifted)
+    free = inverse_kinematics(model, pos_base, quat_base, q0=fit.q, tol=tol, orientation_tol=orientation_tol,
+                              lower=np.full(model.nq, -_UNLIMITED_RAD), upper=np.full(model.nq, _UNLIMITED_RAD))
+    beyond_all = _outside(arm, free.q) if free.success else []
     blocking = []
-    for i in range(model.nq):
+    for i in range(model.nq if free.success else 0):
         lo_i, hi_i = lo.copy(), hi.copy()
         lo_i[i], hi_i[i] = -_UNLIMITED_RAD, _UNLIMITED_RAD
-        free = inverse_kinematics(model, pos_base, quat_base, q0=fit.q, tol=tol, orientation_tol=orientation_tol,
-                                  restarts=2, lower=lo_i, upper=hi_i)
-        if free.success and _outside(arm, free.q):
+        one = inverse_kinematics(model, pos_base, quat_base, q0=fit.q, tol=tol, orientation_tol=orientation_tol,
+                                 restarts=2, lower=lo_i, upper=hi_i)
+        if one.success and _outside(arm, one.q):
             blocking.append(arm.joint_names[i])
-    if not blocking:
-        free = inverse_kinematics(model, pos_base, quat_base, q0=fit.q, tol=tol, orientation_tol=orientation_tol,
-                                  lower=np.full(model.nq, -_UNLIMITED_RAD), upper=np.full(model.nq, _UNLIMITED_RAD))
-        blocking = _outside(arm, free.q) if free.success else []
+    blocking = blocking or beyond_all
     if blocking:
         many = len(blocking) > 1
         return f"needs joint{'s' if many else ''} {', '.join(blocking)} beyond {'their' if many else 'its'} limit"
