@@ -54,15 +54,15 @@ def run(args) -> int:
     session = EditorSession(TaskFolder(folder), task, file_name,
                             autosave_delay_s=None if args.no_autosave else 2.0)
     server = EditorServer(session, host=args.host, port=args.port).start()
-    print(f"Rehab Studio editor: {server.url}", flush=True)
-    if server.gated:
-        print("  listening beyond this machine: the link above carries the access token; "
-              "anyone without it is refused.", flush=True)
-    print(f"  task folder: {session.folder.root}  (Ctrl+C to stop)", flush=True)
-    if session.pending_autosave is not None:
-        print(f"  an autosave newer than the saved file is waiting: {session.pending_autosave} "
-              "(the page offers to restore it)", flush=True)
-    try:
+    try:  # from here on, Ctrl+C (even during the first lines) stops the server cleanly
+        print(f"Rehab Studio editor: {server.url}", flush=True)
+        if server.gated:
+            print("  listening beyond this machine: the link above carries the access token; "
+                  "anyone without it is refused.", flush=True)
+        print(f"  task folder: {session.folder.root}  (Ctrl+C to stop)", flush=True)
+        if session.pending_autosave is not None:
+            print(f"  an autosave newer than the saved file is waiting: {session.pending_autosave} "
+                  "(the page offers to restore it)", flush=True)
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:

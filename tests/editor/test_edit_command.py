@@ -47,12 +47,15 @@ def _get(url, path=None):
 def started():
     procs = []
     yield procs
-    for proc in procs:
+    hung = []
+    for proc in procs:  # Ctrl+C, even right after the URL was printed, stops the editor cleanly
         proc.send_signal(signal.SIGINT)
         try:
-            proc.wait(timeout=10)
+            assert proc.wait(timeout=30) == 0
         except subprocess.TimeoutExpired:
             proc.kill()
+            hung.append(proc.args)
+    assert not hung, f"still running 30 s after Ctrl+C: {hung}"
 
 
 def test_loopback_serves_without_token(tmp_path, started):
