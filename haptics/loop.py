@@ -101,19 +101,20 @@ class Scheduler:
         start, dt = time.perf_counter(), self.dt
         for i in range(n):
             target = start + i * dt
-            _wait_until(target)
+            wait_until(target)
             lateness[i] = time.perf_counter() - target
             self.step()
         return LatenessReport(n, float(np.percentile(lateness, 50)), float(np.percentile(lateness, 99)),
                               float(lateness.max()), int(np.sum(lateness > dt)))
 
 
-def _wait_until(target: float) -> None:
-    """Sleep most of the way (the OS wakes us late by tens of microseconds), then spin."""
-    remaining = target - time.perf_counter()
+def wait_until(target: float, clock=time.perf_counter) -> None:
+    """Sleep most of the way to `clock() == target` (the OS wakes us late by tens of
+    microseconds), then spin."""
+    remaining = target - clock()
     if remaining > 3e-4:
         time.sleep(remaining - 2e-4)
-    while time.perf_counter() < target:
+    while clock() < target:
         pass
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lfd.errors import LfdInputError
+from lfd.errors import LfdInputError, finite_array
 from lfd.gmm import GaussianMixture, as_data_matrix
 
 
@@ -43,20 +43,6 @@ def weighted_stiffness(weights: np.ndarray, displacement: np.ndarray, force: np.
     return numerator / denominator
 
 
-def _finite_array(values, name: str, shape: tuple[int, ...]) -> np.ndarray:
-    """A read-only float copy of values, which must have `shape` and be finite."""
-    try:
-        array = np.array(values, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise LfdInputError(f"{name}: must be an array of numbers of shape {shape}") from None
-    if array.shape != shape:
-        raise LfdInputError(f"{name}: must have shape {shape}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise LfdInputError(f"{name}: must be finite")
-    array.flags.writeable = False
-    return array
-
-
 @dataclass(frozen=True, eq=False)
 class ImpedanceModel:
     """Learnt therapist stiffness per Gaussian component and axis (immutable).
@@ -77,9 +63,9 @@ class ImpedanceModel:
         if not isinstance(self.mixture, GaussianMixture):
             raise LfdInputError("mixture: must be an lfd.GaussianMixture")
         k, d = self.mixture.n_components, self.mixture.n_features
-        object.__setattr__(self, "goal", _finite_array(self.goal, "goal", (d,)))
+        object.__setattr__(self, "goal", finite_array(self.goal, "goal", (d,)))
         for name in ("stiffness", "assisted_stiffness", "unassisted_stiffness"):
-            object.__setattr__(self, name, _finite_array(getattr(self, name), name, (k, d)))
+            object.__setattr__(self, name, finite_array(getattr(self, name), name, (k, d)))
         expected = self.assisted_stiffness - self.unassisted_stiffness
         scale = max(1.0, float(np.abs(self.assisted_stiffness).max()), float(np.abs(self.unassisted_stiffness).max()))
         if not np.allclose(self.stiffness, expected, rtol=0, atol=1e-9 * scale):

@@ -25,7 +25,7 @@ from typing import Sequence
 import numpy as np
 from scipy.optimize import minimize
 
-from lfd.errors import LfdInputError
+from lfd.errors import LfdInputError, finite_array
 from lfd.gmm import GaussianMixture, as_data_matrix, fit_gmm
 
 
@@ -46,16 +46,7 @@ class SEDS:
             raise LfdInputError("mixture: must be an lfd.GaussianMixture")
         k, d = self.mixture.n_components, self.mixture.n_features
         for name, shape in (("A", (k, d, d)), ("target", (d,))):
-            try:
-                array = np.array(getattr(self, name), dtype=np.float64)
-            except (TypeError, ValueError):
-                raise LfdInputError(f"{name}: must be an array of numbers of shape {shape}") from None
-            if array.shape != shape:
-                raise LfdInputError(f"{name}: must have shape {shape}, got {array.shape}")
-            if not np.all(np.isfinite(array)):
-                raise LfdInputError(f"{name}: must be finite")
-            array.flags.writeable = False
-            object.__setattr__(self, name, array)
+            object.__setattr__(self, name, finite_array(getattr(self, name), name, shape))
         top = np.max(np.linalg.eigvalsh(0.5 * (self.A + np.swapaxes(self.A, 1, 2))), axis=1)
         if np.any(top >= 0):
             i = int(np.argmax(top >= 0))

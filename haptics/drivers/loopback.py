@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from ..loop import wait_until
 from .base import Command
 from .protocol import STATUS_COMMAND_STALE, TYPE_COMMAND, TYPE_STATE, ReceiveFilter, command_from, encode, state_fields
 
@@ -91,17 +92,9 @@ class LoopbackController:
         n = 0
         while self.running:
             n += 1
-            _wait_until_monotonic(start + n * dt)
+            wait_until(start + n * dt, time.monotonic)
             now = time.monotonic()
             self.tick(now, n * dt)
-
-
-def _wait_until_monotonic(target: float) -> None:
-    remaining = target - time.monotonic()
-    if remaining > 3e-4:
-        time.sleep(remaining - 2e-4)
-    while time.monotonic() < target:
-        pass
 
 
 def main(argv=None) -> int:

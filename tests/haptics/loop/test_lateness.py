@@ -21,7 +21,7 @@ class FakeClock:
 
 def run_on(monkeypatch, clock, task, seconds=1.0):
     monkeypatch.setattr(loop_module, "time", SimpleNamespace(perf_counter=lambda: clock.now))
-    monkeypatch.setattr(loop_module, "_wait_until", clock.wait_until)
+    monkeypatch.setattr(loop_module, "wait_until", clock.wait_until)
     sched = Scheduler(1000.0)
     sched.add("haptic", 1000.0, task)
     return sched.run(seconds, realtime=True), sched
