@@ -19,6 +19,7 @@ Frame conventions used by every item:
 
 from __future__ import annotations
 
+import abc
 import math
 from dataclasses import dataclass, field
 from typing import Any, Literal, Mapping
@@ -118,7 +119,7 @@ class Affordance:
     data: Mapping[str, Any] = field(default_factory=dict)
 
 
-class Asset:
+class Asset(abc.ABC):
     """Base of every library item. Subclasses set the class attributes and implement `meshes`,
     `affordances` and `build`; everything takes the resolved parameter dict from `resolve`."""
 
@@ -143,14 +144,15 @@ class Asset:
             values[name] = specs[name].check(value)
         return values
 
+    @abc.abstractmethod
     def meshes(self, params: Mapping[str, Any]) -> dict:
         """Named trimesh parts in the item frame (watertight where they have volume)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def affordances(self, params: Mapping[str, Any]) -> list[Affordance]:
-        raise NotImplementedError
+        """What a patient, therapist or robot can do with the item, in the item frame."""
 
+    @abc.abstractmethod
     def build(self, spec, body, params: Mapping[str, Any], prefix: str) -> None:
         """Add this item's geoms, joints, springs, sites and inertias to `body` of `spec`
         (a `mujoco.MjSpec`), every name starting with `prefix`."""
-        raise NotImplementedError

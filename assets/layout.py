@@ -13,6 +13,7 @@ not MuJoCo's half sizes; the conversion happens once, in `_add_geom`.
 
 from __future__ import annotations
 
+import abc
 import math
 from dataclasses import dataclass, field
 from typing import Any, Literal, Mapping
@@ -194,8 +195,9 @@ class LayoutAsset(Asset):
     def check_together(self, params: Mapping[str, Any]) -> None:
         """Rules that tie parameters together; raise `ParamError` naming the parameter (default: none)."""
 
+    @abc.abstractmethod
     def layout(self, params: Mapping[str, Any]) -> Link:
-        raise NotImplementedError  # every concrete item defines its layout
+        """The item's links, parts and joints for these parameters (every concrete item defines it)."""
 
     def meshes(self, params: Mapping[str, Any]) -> dict[str, trimesh.Trimesh]:
         out: dict[str, trimesh.Trimesh] = {}

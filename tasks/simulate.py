@@ -23,6 +23,7 @@ its speed limits (`JointMove`); every joint target is rate-limited (`Arm.command
 
 from __future__ import annotations
 
+import abc
 import math
 import time
 from dataclasses import dataclass, field
@@ -84,15 +85,19 @@ class SimulationSummary:
 
 # ---------------------------------------------------------------- goal trackers
 
-class _Tracker:
+class _Tracker(abc.ABC):
+    """Follows one goal through a run; each goal type below samples its own signal."""
+
     def __init__(self, goal: dict):
         self.goal = goal
 
+    @abc.abstractmethod
     def update(self, model, data) -> None:
-        raise NotImplementedError  # each goal type below samples its own signal
+        """Sample this goal's signal from the current MuJoCo state."""
 
+    @abc.abstractmethod
     def score(self) -> scoring.GoalScore:
-        raise NotImplementedError
+        """The goal's progress so far."""
 
 
 class PaintTracker(_Tracker):
