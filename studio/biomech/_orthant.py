@@ -40,21 +40,27 @@ def _popcount64(typingctx, x):
     return sig, codegen
 
 
+@njit(cache=True, inline="always")
+def _orthant_of(points, i, j, d):
+    """Orthant of point j seen from point i (bit d-1-c set where j is above i in coordinate c),
+    or -1 when they tie in any coordinate (strict inequalities: a tie is in no orthant)."""
+    k = 0
+    for c in range(d):
+        if points[j, c] > points[i, c]:
+            k |= 1 << (d - 1 - c)
+        elif points[j, c] == points[i, c]:
+            return -1
+    return k
+
+
 @njit(cache=True)
 def orthant_counts_brute(points, weights):
     n, d = points.shape
     counts = np.zeros((n, 1 << d), dtype=np.int64)
     for i in range(n):
         for j in range(n):
-            k = 0
-            tied = False
-            for c in range(d):
-                if points[j, c] > points[i, c]:
-                    k |= 1 << (d - 1 - c)
-                elif points[j, c] == points[i, c]:
-                    tied = True
-                    break
-            if not tied:
+            k = _orthant_of(points, i, j, d)
+            if k >= 0:
                 counts[i, k] += weights[j]
     return counts
 
@@ -248,15 +254,8 @@ def orthant_bitsets(points):
     bits = np.zeros((n, 1 << d, n_words), dtype=np.uint64)
     for i in range(n):
         for j in range(n):
-            k = 0
-            tied = False
-            for c in range(d):
-                if points[j, c] > points[i, c]:
-                    k |= 1 << (d - 1 - c)
-                elif points[j, c] == points[i, c]:
-                    tied = True
-                    break
-            if not tied:
+            k = _orthant_of(points, i, j, d)
+            if k >= 0:
                 bits[i, k, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
     return bits
 
