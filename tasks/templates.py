@@ -101,6 +101,14 @@ def _painting_wall() -> dict:
     return data
 
 
+def _translational_admittance(mass_kg: float, damping_n_s_per_m: float, stiffness_n_per_m: float) -> dict:
+    """The default admittance with the same thesis mass, damping and stiffness on x, y and z."""
+    admittance = default_admittance()
+    admittance.update(mass_kg=[mass_kg] * 3, damping_n_s_per_m=[damping_n_s_per_m] * 3,
+                      stiffness_n_per_m=[stiffness_n_per_m] * 3)
+    return admittance
+
+
 @template("drawer", "ch. 5/6: open a spring-loaded drawer; a weak patient spring cannot finish alone")
 def _drawer() -> dict:
     data = _base("Drawer opening", "ADL",
@@ -109,10 +117,7 @@ def _drawer() -> dict:
                  "the drawer is fully open (0.3 m), so the patient cannot finish alone. The robot's end effector "
                  "holds the handle.", "handle_grip")
     # ch. 5 admittance: Lambda = 0 (a small virtual mass keeps it proper), Psi = 5 N s/mm, Gamma = 0.1 N/mm
-    admittance = default_admittance()
-    admittance.update(mass_kg=[0.5, 0.5, 0.5], damping_n_s_per_m=[5000.0, 5000.0, 5000.0],
-                      stiffness_n_per_m=[100.0, 100.0, 100.0])
-    data["robot"]["admittance"] = admittance
+    data["robot"]["admittance"] = _translational_admittance(0.5, 5000.0, 100.0)
     data["objects"] = [
         _object("drawer", "drawer_cabinet", [0.95, 0.0, 0.0], 180, base_height_m=0.35, travel_m=0.3,
                 return_spring_n_per_m=100.0, patient_spring_n_per_m=100.0, patient_spring_rest_m=0.2,
@@ -179,10 +184,7 @@ def _treadmill_gait() -> dict:
                  "vertically (1 DOF) through a rope and pulley, so the affected foot (foot drop) clears the "
                  "ground during swing.", "handle_grip")
     # ch. 4 impedance for demonstrations: M_d = 4.94 N s^2/m, B_d = 80.52 N s/m, K_d = 0
-    admittance = default_admittance()
-    admittance.update(mass_kg=[4.94, 4.94, 4.94], damping_n_s_per_m=[80.52, 80.52, 80.52],
-                      stiffness_n_per_m=[0.0, 0.0, 0.0])
-    data["robot"]["admittance"] = admittance
+    data["robot"]["admittance"] = _translational_admittance(4.94, 80.52, 0.0)
     data["robot"]["base"] = {"pos": [0.0, 0.0, 0.8], "quat": yaw(0)}
     data["objects"] = [_object("treadmill", "treadmill_harness", [0.5, 0.0, 0.0], 90, harness_height_m=0.9)]
     data["patient"] = {"stance": {"pos": [0.5, 0.0, 0.2], "quat": yaw(90)}, "affected_side": "left",
