@@ -154,7 +154,10 @@ def test_two_tabs_share_state_and_shortcuts(editor_server, open_page, until):
     assert server.app.nodes[table].state == "selected" and server.app.nodes[table].outline is not None
     second.shortcut("Control+d")  # duplicate the selection
     until(lambda: len(server.session.task.objects) == 2, message="duplicated")
-    duplicate = server.session.selection
+    # The copy is the new object, and it becomes the selection (the selection may follow a moment
+    # after the object appears, so wait for it rather than read it).
+    duplicate = next(i for i in server.session.task.object_ids() if i != table)
+    until(lambda: server.session.selection == duplicate, message="the copy selected")
     first.tab("Scene")
     first.button(duplicate).wait_for()
     first.shortcut("Delete")
