@@ -149,22 +149,26 @@ def read_arm_csv(path, unit: str = "m"):
 # ---------------------------------------------------------------- TRC and C3D
 
 def read_trc(path) -> tuple[dict[str, np.ndarray], float]:
-    """Markers of an OpenSim .trc file as {name: (T, 3) metres} and the data rate (Hz)."""
+    """Markers of an OpenSim .trc file as {name: (T, 3) metres} and the data rate (Hz).
+
+    Accepts what common motion-capture software writes: header fields padded with spaces or repeated
+    tabs, empty header fields, trailing tabs, a Windows path in the first line, CRLF line ends, a
+    UTF-8 byte-order mark or a Latin-1 file, occluded markers as empty cells or NaN (rows cut short
+    after the last visible marker too), marker names with dots or spaces, units m, cm or mm.
+    """
     path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except UnicodeDecodeError as exc:
-        raise BiomechInputError(f"{path}: not a UTF-8 text TRC file (byte {exc.start})") from None
-    if len(lines) < 6 or not lines[0].startswith("PathFileType"):
+    lines = _text_lines(path)
+    if len(lines) < 5 or not lines[0].lstrip().startswith("PathFileType"):
         raise BiomechInputError(f"{path}: row 1: not a TRC file (expected 'PathFileType')")
-    keys = lines[1].split("\t")
-    values = lines[2].split("\t")
-    meta = dict(zip([k.strip() for k in keys], [v.strip() for v in values]))
+    meta = _trc_header(lines[1], lines[2])
     for key in ("DataRate", "NumMarkers", "Units"):
         if key not in meta:
             raise BiomechInputError(f"{path}: row 2: header lacks {key!r}")
     rate = _number(meta["DataRate"], path, 3, "DataRate")
-    scale = _scale(meta["Units"], f"{path}: row 3, column 'Units'")
+    if rate <= 0:
+        raise BiomechInputError(f"{path}: row 3, column 'DataRate': must be > 0, got {meta['DataRate']!r}")
+    unit = meta["Units"].lower().replace("metre", "meter").rstrip("s")
+    scale = _scale(_UNIT_WORDS.get(unit, meta["Units"]), f"{path}: row 3, column 'Units'")
     names = [n.strip() for n in lines[3].split("\t")[2:] if n.strip()]
     n_markers = int(_number(meta["NumMarkers"], path, 3, "NumMarkers"))
     if len(names) != n_markers:
@@ -175,9 +179,10 @@ def read_trc(path) -> tuple[dict[str, np.ndarray], float]:
         if not text.strip():
             continue
         cells = text.split("\t")
-        if len(cells) < 2 + 3 * n_markers:
+        if len(cells) < 3:
             raise BiomechInputError(f"{path}: row {line_no}: {len(cells)} columns, "
                                     f"expected {2 + 3 * n_markers}")
+        cells = cells + [""] * (2 + 3 * n_markers - len(cells))  # trailing occluded markers
         row = []
         for c in range(3 * n_markers):
             cell = cells[2 + c].strip()
@@ -185,8 +190,39 @@ def read_trc(path) -> tuple[dict[str, np.ndarray], float]:
             missing = cell == "" or cell.lower() == "nan"  # occluded marker
             row.append(math.nan if missing else _number(cell, path, line_no, column))
         data.append(row)
+    if not data:
+        raise BiomechInputError(f"{path}: no data rows after the header")
     arr = np.array(data, dtype=float).reshape(len(data), n_markers, 3) * scale
     return {name: arr[:, k] for k, name in enumerate(names)}, rate
+
+
+_UNIT_WORDS = {"meter": "m", "millimeter": "mm", "centimeter": "cm"}  # units spelt out by some tools
+
+
+def _text_lines(path: Path) -> list[str]:
+    """Lines of a text file: UTF-8 (with or without a byte-order mark), else Latin-1 (Windows tools)."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")
+    if "\x00" in text:
+        raise BiomechInputError(f"{path}: a binary file, not a text TRC file")
+    return text.splitlines()
+
+
+def _trc_header(keys_line: str, values_line: str) -> dict[str, str]:
+    """The TRC header's key row and value row as a dict.
+
+    Tools pad these rows with spaces or repeated tabs, or leave fields empty; when the non-empty keys
+    and values pair up one to one, that pairing is used, else the tab columns (empty fields kept).
+    """
+    keys, values = keys_line.split(), values_line.split()
+    if len(keys) == len(values):
+        return dict(zip(keys, values))
+    return {k.strip(): v.strip() for k, v in zip(keys_line.split("\t"), values_line.split("\t")) if k.strip()}
 
 
 def write_trc(path, markers: dict[str, np.ndarray], rate: float, unit: str = "mm") -> None:
@@ -227,6 +263,9 @@ def read_c3d(path) -> tuple[dict[str, np.ndarray], float]:
     scale = _scale(unit, f"{path}: POINT:UNITS")
     rate = float(point["RATE"]["value"][0])
     pts = np.asarray(c["data"]["points"], dtype=float)[:3] * scale  # (3, markers, frames)
+    residuals = c["data"].get("meta_points", {}).get("residuals")
+    if residuals is not None and np.shape(residuals)[1:] == pts.shape[1:]:
+        pts[:, np.asarray(residuals)[0] < 0] = np.nan  # C3D marks an occluded marker by residual -1
     return {name: pts[:, k, :].T.copy() for k, name in enumerate(labels)}, rate
 
 
