@@ -179,10 +179,12 @@ def read_trc(path) -> tuple[dict[str, np.ndarray], float]:
         if not text.strip():
             continue
         cells = text.split("\t")
-        if len(cells) < 3:
-            raise BiomechInputError(f"{path}: row {line_no}: {len(cells)} columns, "
-                                    f"expected {2 + 3 * n_markers}")
-        cells = cells + [""] * (2 + 3 * n_markers - len(cells))  # trailing occluded markers
+        if len(cells) < 2 + 3 * n_markers:
+            # some tools cut a row after its last visible marker: only whole markers may be missing
+            if len(cells) < 2 or (len(cells) - 2) % 3:
+                raise BiomechInputError(f"{path}: row {line_no}: {len(cells)} columns, "
+                                        f"expected {2 + 3 * n_markers}")
+            cells = cells + [""] * (2 + 3 * n_markers - len(cells))
         row = []
         for c in range(3 * n_markers):
             cell = cells[2 + c].strip()
