@@ -50,7 +50,7 @@ from .contact import (
     Tool,
     surfaces_from_model,
 )
-from .drivers import Command, RobotState
+from .drivers import Command, DriverLost, RobotState
 from .loop import HapticLoop, LatenessReport, Scheduler
 from .passivity import PassivityError, PassivityObserver, passivity_margin
-from .safety import SafetyInput, SafetyLimits, SafetyMonitor
+from .safety import LimitSet, SafetyInput, SafetyLimits, SafetyMonitor, exceeded

@@ -4,7 +4,9 @@
 t = n / base_rate, computed from the integer tick count (no accumulated floating-point drift), so a
 run on simulated time is deterministic. A task at rate r runs on the first base tick at or after
 each k / r; tasks due on the same tick run in the order they were added. `run(..., realtime=True)`
-paces the same ticks against the wall clock and reports how late each tick started.
+paces the same ticks against the wall clock and reports how late each tick started; `on_lateness(t,
+lateness_s)`, if set, hears of every tick's lateness (the haptic loop feeds it to the safety
+monitor). `stop()` ends a run at the next tick boundary.
 
 `HapticLoop` is the chain of DESIGN.md on that clock:
 sensor read -> wrench processing -> + contact wrench -> admittance -> safety -> robot command,
@@ -20,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from .contact import rotation_matrix
-from .drivers.base import Command, Driver, RobotState
+from .drivers.base import Command, Driver, DriverLost, RobotState
 from .passivity import PassivityObserver
 from .safety import SafetyInput, SafetyMonitor
 
@@ -58,6 +60,8 @@ class Scheduler:
         self.base_rate_hz = float(base_rate_hz)
         self.tick = 0
         self._tasks: list[_Task] = []
+        self.on_lateness: Callable[[float, float], None] | None = None
+        self.stopped = False
 
     @property
     def time(self) -> float:
@@ -74,6 +78,10 @@ class Scheduler:
         if any(t.name == name for t in self._tasks):
             raise ValueError(f"tasks[{name}]: a task of that name is already scheduled")
         self._tasks.append(_Task(name, float(rate_hz), fn, start_tick=self.tick, next_tick=self.tick))
+
+    def stop(self) -> None:
+        """End `run` at the next tick boundary (a driver lost, a stop command)."""
+        self.stopped = True
 
     def runs(self, name: str) -> int:
         return next(t.runs for t in self._tasks if t.name == name)
@@ -95,16 +103,23 @@ class Scheduler:
         n = int(round(duration_s * self.base_rate_hz))
         if not realtime:
             for _ in range(n):
+                if self.stopped:
+                    break
                 self.step()
             return None
-        lateness = np.empty(n)
+        lateness = np.zeros(n)
         start, dt = time.perf_counter(), self.dt
-        for i in range(n):
-            target = start + i * dt
+        done = 0
+        while done < n and not self.stopped:
+            target = start + done * dt
             wait_until(target)
-            lateness[i] = time.perf_counter() - target
+            late = lateness[done] = time.perf_counter() - target
+            if self.on_lateness is not None:
+                self.on_lateness(self.time, late)
             self.step()
-        return LatenessReport(n, float(np.percentile(lateness, 50)), float(np.percentile(lateness, 99)),
+            done += 1
+        lateness = lateness[:max(done, 1)]
+        return LatenessReport(done, float(np.percentile(lateness, 50)), float(np.percentile(lateness, 99)),
                               float(lateness.max()), int(np.sum(lateness > dt)))
 
 
@@ -135,6 +150,11 @@ class HapticLoop:
     admittance rests, and the fault is kept until the next command tick, where it reaches the safety
     monitor as `SafetyInput.sensor_fault` even if good samples came in between (command rate below
     the haptic rate). Safety trips ("nan") and holds until `safety.reset()` and `enable()`.
+
+    In real time, every tick's lateness goes to `safety.note_lateness`: a run of late ticks holds
+    the robot (`late_ticks`). A driver that raises `DriverLost` (or an OSError) is a safe stop:
+    safety trips `driver_lost`, a last hold is sent if the link takes it, and the run ends;
+    `stop_reason` then says why.
     """
 
     def __init__(self, driver: Driver, admittance, safety: SafetyMonitor, renderer=None, wrench_processor=None,
@@ -160,12 +180,18 @@ class HapticLoop:
         self.contact_wrench = np.zeros(6)
         self.velocity_command = np.zeros(6)
         self.sent: Command = Command.hold()
+        self.stop_reason: str | None = None
         self.scheduler.add("haptic", haptic_rate_hz, self.haptic_tick)
         self.scheduler.add("command", command_rate_hz, self.command_tick)
+        if hasattr(safety, "note_lateness"):
+            self.scheduler.on_lateness = safety.note_lateness
 
     def haptic_tick(self, t: float) -> None:
-        self.driver.advance_to(t)
-        state = self.driver.read()
+        try:
+            self.driver.advance_to(t)
+            state = self.driver.read()
+        except (DriverLost, OSError) as err:
+            return self._safe_stop(t, err)
         self.state = state
         rotation = rotation_matrix(state.flange_quat)
         if self._tare_pending:
@@ -201,6 +227,8 @@ class HapticLoop:
 
     def command_tick(self, t: float) -> None:
         state = self.state
+        if self.stop_reason is not None or state is None:
+            return
         inputs = SafetyInput(self.hand_wrench, state.flange_pos, state.flange_twist, state.q, state.dq, state.stamp,
                              self.sensor_fault)
         self.sensor_fault = False
@@ -209,7 +237,23 @@ class HapticLoop:
             # The arm holds (tripped or not enabled): the admittance holds with it, so motion after
             # an enable starts from rest rather than from what it integrated meanwhile.
             self._rest_admittance()
-        self.driver.send(self.sent)
+        try:
+            self.driver.send(self.sent)
+        except (DriverLost, OSError) as err:
+            self._safe_stop(t, err)
+
+    def _safe_stop(self, t: float, err: Exception) -> None:
+        """The driver is gone: trip safety, send a last hold if the link takes it, end the run."""
+        detail = f"{type(err).__name__}: {err}"
+        self.safety.driver_lost(t, detail)
+        self.stop_reason = f"driver lost: {detail}"
+        self.sent = Command.hold()
+        self._rest_admittance()
+        try:
+            self.driver.send(self.sent)
+        except (DriverLost, OSError):
+            pass
+        self.scheduler.stop()
 
     def _rest_admittance(self) -> None:
         if hasattr(self.admittance, "reset"):

@@ -17,19 +17,77 @@ velocity, hold position) until `reset()` and a new `enable()`. Rules (all SI):
 - bad_input:    a wrench, tool position/twist or joint vector of the wrong length (a broken
                 sensor or driver: nothing it says can be trusted)
 - estop:        `estop()` was called
+- late_ticks:   `max_late_ticks` ticks in a row started more than `late_tick_s` late (`note_lateness`,
+                fed by the real-time scheduler): the loop cannot keep its rate, so the robot holds
+- driver_lost:  the driver stopped answering (`driver_lost()`, called by the loop on `DriverLost`):
+                the loop sends a last hold if it can and stops (a safe stop)
 After `enable(t)` velocity commands ramp linearly from 0 to full over `ramp_time_s`.
+
+Limits come from three sources (`SafetyLimits.combine`): the robot's hard limits, the task's (set by
+the loads it renders: a 25 kg crate needs more than 100 N at the hand) and the patient's (set by the
+therapist). The lower of task and patient wins, and neither goes above the robot's hard limits.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .drivers.base import Command
 
 RULES = ("force", "torque", "tool_speed", "workspace", "joint_limit", "command_rate", "stale_sensor", "nan", "bad_input",
-         "estop")
+         "estop", "late_ticks", "driver_lost")
+# The limits a task or a patient may set (lower them, never raise them past the robot's).
+SCALAR_LIMITS = ("max_force_n", "max_torque_nm", "max_tool_speed_m_s", "max_angular_speed_rad_s")
+LIMIT_UNITS = {"max_force_n": "N", "max_torque_nm": "N m", "max_tool_speed_m_s": "m/s", "max_angular_speed_rad_s": "rad/s"}
+
+
+@dataclass(frozen=True)
+class LimitSet:
+    """A partial set of limits from one source (a task or a patient); None: this source does not
+    constrain that limit. The workspace is a box in the arm's base frame (m)."""
+
+    max_force_n: float | None = None
+    max_torque_nm: float | None = None
+    max_tool_speed_m_s: float | None = None
+    max_angular_speed_rad_s: float | None = None
+    workspace_min: tuple[float, float, float] | None = None
+    workspace_max: tuple[float, float, float] | None = None
+    source: str = "limits"
+
+    def __post_init__(self):
+        for name in SCALAR_LIMITS:
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{self.source}.{name}: must be a finite number > 0")
+        for name in ("workspace_min", "workspace_max"):
+            value = getattr(self, name)
+            if value is not None and (len(value) != 3 or not all(map(math.isfinite, value))):
+                raise ValueError(f"{self.source}.{name}: must be 3 finite numbers (m)")
+        if (self.workspace_min is not None and self.workspace_max is not None
+                and any(lo >= hi for lo, hi in zip(self.workspace_min, self.workspace_max))):
+            raise ValueError(f"{self.source}.workspace_min: must be below workspace_max on every axis")
+
+
+def exceeded(needs: LimitSet, allowed, who: str = "patient") -> list[str]:
+    """What `needs` (e.g. what a task's goal requires) asks beyond `allowed` (a `LimitSet` or
+    `SafetyLimits`), one message per limit naming both numbers; empty when everything fits."""
+    problems = []
+    for name in SCALAR_LIMITS:
+        need, limit = getattr(needs, name), getattr(allowed, name)
+        if need is not None and limit is not None and need > limit:
+            problems.append(f"{name}: {needs.source} needs {need:g} {LIMIT_UNITS[name]}, "
+                            f"the {who}'s limit is {limit:g} {LIMIT_UNITS[name]}")
+    for name, outside in (("workspace_min", lambda n, a: n < a), ("workspace_max", lambda n, a: n > a)):
+        need, limit = getattr(needs, name), getattr(allowed, name)
+        if need is not None and limit is not None and any(outside(n, a) for n, a in zip(need, limit)):
+            problems.append(f"{name}: {needs.source} needs {_m(need)}, the {who}'s workspace allows {_m(limit)}")
+    return problems
+
+
+def _m(point) -> str:
+    return "(" + ", ".join(f"{v:g}" for v in point) + ") m"
 
 
 @dataclass(frozen=True)
@@ -47,6 +105,8 @@ class SafetyLimits:
     max_command_rate_hz: float = 1000.0
     watchdog_ticks: int = 3
     ramp_time_s: float = 0.5
+    max_late_ticks: int = 20  # this many late ticks in a row trip `late_ticks`
+    late_tick_s: float = 0.001  # a tick is late when it starts more than this after its time
 
     def __post_init__(self):
         for name in ("max_force_n", "max_torque_nm", "max_tool_speed_m_s", "max_angular_speed_rad_s",
@@ -58,8 +118,11 @@ class SafetyLimits:
             raise ValueError("safety.speed_trip_factor: must be >= 1")
         if self.ramp_time_s < 0 or self.joint_margin_rad < 0:
             raise ValueError("safety.ramp_time_s and joint_margin_rad: must be >= 0")
-        if int(self.watchdog_ticks) != self.watchdog_ticks or self.watchdog_ticks < 1:
-            raise ValueError("safety.watchdog_ticks: must be a whole number >= 1")
+        for name in ("watchdog_ticks", "max_late_ticks"):
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 1:
+                raise ValueError(f"safety.{name}: must be a whole number >= 1")
+        if not (math.isfinite(self.late_tick_s) and self.late_tick_s > 0):
+            raise ValueError("safety.late_tick_s: must be a finite number > 0")
         if np.any(np.asarray(self.workspace_min) >= np.asarray(self.workspace_max)):
             raise ValueError("safety.workspace_min: must be below workspace_max on every axis")
         if (self.joint_lower is None) != (self.joint_upper is None):
@@ -69,6 +132,26 @@ class SafetyLimits:
     def for_arm(cls, arm, **overrides) -> "SafetyLimits":
         """Limits with the joint ranges of an `ArmDescription` (e.g. `haptics.robot.SIA5`)."""
         return cls(joint_lower=tuple(arm.lower), joint_upper=tuple(arm.upper), **overrides)
+
+    def combine(self, task: LimitSet | None = None, patient: LimitSet | None = None) -> "SafetyLimits":
+        """These limits (the robot's hard limits) lowered by a task's and a patient's: for force,
+        torque and speeds the lowest of the three wins; the workspace is the intersection of the
+        boxes. Everything else (joints, watchdog, rates) stays the robot's. A ValueError names the
+        axis if the boxes do not overlap."""
+        sources = [s for s in (task, patient) if s is not None]
+        lowered = {name: min([getattr(self, name)] + [getattr(s, name) for s in sources if getattr(s, name) is not None])
+                   for name in SCALAR_LIMITS}
+        lo, hi = list(self.workspace_min), list(self.workspace_max)
+        for s in sources:
+            if s.workspace_min is not None:
+                lo = [max(a, b) for a, b in zip(lo, s.workspace_min)]
+            if s.workspace_max is not None:
+                hi = [min(a, b) for a, b in zip(hi, s.workspace_max)]
+        for axis, (a, b) in enumerate(zip(lo, hi)):
+            if a >= b:
+                names = " and ".join(["the robot's"] + [f"the {s.source}'s" for s in sources])
+                raise ValueError(f"safety.workspace: {names} workspaces do not overlap along {'xyz'[axis]}")
+        return replace(self, workspace_min=tuple(lo), workspace_max=tuple(hi), **lowered)
 
 
 @dataclass(frozen=True)
@@ -91,6 +174,7 @@ class SafetyStatus:
     enabled: bool = False
     tripped: str | None = None
     trip_time: float | None = None
+    trip_detail: str = ""  # what the loop knew of the trip (e.g. the driver's error), for the record
     trips: dict = field(default_factory=lambda: {rule: 0 for rule in RULES})
     ramp: float = 0.0
 
@@ -111,6 +195,7 @@ class SafetyMonitor:
         self._last_stamp = None
         self._missed = 0
         self._last_command_time = None
+        self._late_run = 0
 
     # --- operator actions ----------------------------------------------------------------------
     def enable(self, t: float) -> None:
@@ -122,10 +207,26 @@ class SafetyMonitor:
     def estop(self, t: float | None = None) -> None:
         self._trip("estop", t)
 
+    def note_lateness(self, t: float, lateness_s: float) -> None:
+        """How late the tick at t started (s). A run of `max_late_ticks` late ticks trips `late_ticks`."""
+        if lateness_s > self.limits.late_tick_s:
+            self._late_run += 1
+            if self._late_run == self.limits.max_late_ticks:
+                self._trip("late_ticks", t, f"{self._late_run} ticks in a row more than "
+                                            f"{self.limits.late_tick_s * 1e3:g} ms late")
+        else:
+            self._late_run = 0
+
+    def driver_lost(self, t: float, detail: str = "") -> None:
+        """The driver stopped answering: trip `driver_lost` (the loop then stops)."""
+        self._trip("driver_lost", t, detail)
+
     def reset(self) -> None:
         """Clear a latched trip (including the e-stop). Motion needs a new `enable()`."""
         self.status.tripped, self.status.trip_time, self.status.enabled = None, None, False
+        self.status.trip_detail = ""
         self._enable_time, self._missed, self._last_stamp, self._last_command_time = None, 0, None, None
+        self._late_run = 0
 
     @property
     def tripped(self) -> str | None:
@@ -213,9 +314,9 @@ class SafetyMonitor:
             return Command.joint_velocity(ramp * command.values)
         return command  # a position target is checked against the joint margins, not scaled
 
-    def _trip(self, reason: str, t) -> None:
+    def _trip(self, reason: str, t, detail: str = "") -> None:
         if self.status.tripped is None:
-            self.status.tripped, self.status.trip_time = reason, t
+            self.status.tripped, self.status.trip_time, self.status.trip_detail = reason, t, detail
         self.status.trips[reason] += 1
         self.status.enabled = False
 

@@ -1,9 +1,9 @@
 """Robot drivers behind one interface (`Driver`): `sim` (MuJoCo, the default) and `udp` (a real
 controller, packet format in PROTOCOL.md), plus the loopback controller the tests run."""
-from .base import MODES, Command, Driver, RobotState
+from .base import MODES, Command, Driver, DriverLost, RobotState
 
 _LAZY = {"SimDriver": "sim", "UdpDriver": "udp", "LoopbackController": "loopback"}
-__all__ = ["MODES", "Command", "Driver", "RobotState", *_LAZY]
+__all__ = ["MODES", "Command", "Driver", "DriverLost", "RobotState", *_LAZY]
 
 
 def __getattr__(name):

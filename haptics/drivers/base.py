@@ -17,6 +17,12 @@ MODES = ("hold", "joint_velocity", "joint_position", "cartesian_velocity", "cart
 MODE_SIZES = {"hold": 0, "joint_velocity": 7, "joint_position": 7, "cartesian_velocity": 6, "cartesian_position": 7}
 
 
+class DriverLost(RuntimeError):
+    """The robot stopped answering (no state for too long, or the link failed). The loop makes a
+    safe stop: the safety monitor trips `driver_lost`, a last hold is sent if it can be, and the
+    loop stops."""
+
+
 @dataclass(frozen=True)
 class Command:
     """What the robot should do until the next command. `hold`: stop and hold position."""

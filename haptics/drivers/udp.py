@@ -3,7 +3,9 @@
 State packets from the controller are filtered (malformed, bad checksum or version, duplicated,
 out-of-order and stale packets are rejected and counted in `counts`); `read()` returns the newest
 accepted state, whose `stamp` is its sequence number, so a silent or garbled link shows up to the
-safety monitor's watchdog as a repeated stamp. `send()` sends one command packet.
+safety monitor's watchdog as a repeated stamp. `send()` sends one command packet. A link that
+fails (a socket error) or brings no valid state for `lost_after_s` raises `DriverLost`: the loop
+then makes a safe stop.
 """
 from __future__ import annotations
 
@@ -12,13 +14,13 @@ import socket
 import time
 from typing import Callable
 
-from .base import Command, RobotState
+from .base import Command, DriverLost, RobotState
 from .protocol import TYPE_COMMAND, TYPE_STATE, ReceiveFilter, command_fields, encode, state_from
 
 
 class UdpDriver:
     def __init__(self, controller: tuple[str, int], bind: tuple[str, int] = ("127.0.0.1", 0),
-                 max_age_s: float = 0.05, clock: Callable[[], float] = time.monotonic):
+                 max_age_s: float = 0.05, clock: Callable[[], float] = time.monotonic, lost_after_s: float = 0.25):
         self.controller = (controller[0], int(controller[1]))
         self.clock = clock
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -32,6 +34,8 @@ class UdpDriver:
         self.controller_ack = 0  # sequence number of the newest command the controller accepted
         self.rejected_commands = 0  # non-finite commands replaced by hold before sending
         self._t0 = clock()
+        self.lost_after_s = float(lost_after_s)
+        self._last_accepted = None  # receiver clock when the newest state was accepted
 
     @property
     def address(self) -> tuple[str, int]:
@@ -53,15 +57,22 @@ class UdpDriver:
                 raw = self.sock.recv(2048)
             except (BlockingIOError, InterruptedError):
                 return accepted
-            packet = self.filter.admit(raw, self.clock(), TYPE_STATE)
+            except OSError as err:  # e.g. the controller's port closed (ICMP port unreachable)
+                raise DriverLost(f"udp: link to {self.controller} failed: {err}") from err
+            now = self.clock()
+            packet = self.filter.admit(raw, now, TYPE_STATE)
             if packet is not None:
-                self._state = state_from(packet)
+                self._state, self._last_accepted = state_from(packet), now
                 self.controller_rejected, self.controller_ack = packet.fields[34], packet.fields[35]
                 accepted += 1
 
     def advance_to(self, t: float) -> None:
-        """Real hardware keeps its own time: take in what has arrived."""
+        """Real hardware keeps its own time: take in what has arrived. Raises `DriverLost` when no
+        valid state has come for `lost_after_s` since the last one."""
         self.poll()
+        if self._last_accepted is not None and self.clock() - self._last_accepted > self.lost_after_s:
+            raise DriverLost(f"udp: no valid state from {self.controller} for "
+                             f"{self.clock() - self._last_accepted:.3f} s (limit {self.lost_after_s:g} s)")
 
     def wait_for_state(self, timeout_s: float = 5.0) -> RobotState:
         """Block until a first valid state arrives (sending hold commands so the controller knows us)."""
@@ -86,7 +97,10 @@ class UdpDriver:
             self.rejected_commands += 1
             command = Command.hold()
         self._sequence = (self._sequence + 1) & 0xFFFFFFFF
-        self.sock.sendto(encode(TYPE_COMMAND, self._sequence, self.clock(), command_fields(command)), self.controller)
+        try:
+            self.sock.sendto(encode(TYPE_COMMAND, self._sequence, self.clock(), command_fields(command)), self.controller)
+        except OSError as err:
+            raise DriverLost(f"udp: cannot send to {self.controller}: {err}") from err
 
     def close(self) -> None:
         self.sock.close()
