@@ -13,6 +13,7 @@ across runs, so noise from other processes on the shared machine shows as such):
 - mesh contact: one `MeshSurface.closest` query on a concave ~4,600-face mesh near its surface
   (beside trimesh.proximity.closest_point for the same point, the query it replaced);
 - real-time mode: how late the 1 kHz ticks start, p50/p99/max;
+- the cost of an authenticated packet (HMAC-SHA256): encode + sign, decode + verify + replay filter;
 - UDP round trip to the loopback controller process (command sent -> first state acknowledging it).
 """
 from __future__ import annotations
@@ -218,12 +219,38 @@ def realtime(seconds: float, repeats: int) -> None:
                                   f"> 1 ms late" for r in reports))
 
 
+def packet_cost(samples: int) -> None:
+    """What authenticating a packet costs: encode + HMAC-SHA256 sign, and decode + verify + filter."""
+    from haptics.drivers.protocol import TYPE_STATE, LinkKey, ReceiveFilter, encode, state_fields
+
+    key = LinkKey(bytes(32))
+    state = wall_session()[1].read()
+    fields = state_fields(state)
+    sign, admit = np.empty(samples), np.empty(samples)
+    receiver = ReceiveFilter(key, session=1, max_age_s=1e9)
+    for i in range(samples):
+        start = time.perf_counter_ns()
+        raw = encode(TYPE_STATE, i + 1, 0.0, fields, key, 2, 1)
+        mid = time.perf_counter_ns()
+        assert receiver.admit(raw, 0.0, TYPE_STATE) is not None
+        sign[i], admit[i] = mid - start, time.perf_counter_ns() - mid
+    print(f"UDP state packet ({len(raw)} bytes), per packet: encode + sign {percentiles_us(sign * 1e-9)}")
+    print(f"  decode + verify + replay filter {percentiles_us(admit * 1e-9)}")
+
+
 def udp_round_trip(samples: int) -> None:
-    proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--port", "0"], stdout=subprocess.PIPE,
-                            text=True)
+    import tempfile
+    from pathlib import Path
+
+    from haptics.drivers.protocol import new_key_file
+
+    folder = tempfile.TemporaryDirectory()
+    key = new_key_file(Path(folder.name) / "robot.key")
+    proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0"],
+                            stdout=subprocess.PIPE, text=True)
     try:
         port = int(proc.stdout.readline().rsplit(":", 1)[1])
-        driver = UdpDriver(("127.0.0.1", port))
+        driver = UdpDriver(("127.0.0.1", port), key)
         driver.wait_for_state(20.0)
         rtts = []
         for _ in range(samples):
@@ -239,6 +266,7 @@ def udp_round_trip(samples: int) -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+        folder.cleanup()
 
 
 def main() -> None:
@@ -253,6 +281,7 @@ def main() -> None:
     with_physics(args.seconds, args.repeats)
     mesh_contact(5000)
     realtime(args.seconds, max(1, args.repeats // 2))
+    packet_cost(20000)
     udp_round_trip(1000)
 
 

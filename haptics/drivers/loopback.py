@@ -1,12 +1,14 @@
 """A loopback robot controller: the simulated arm (MuJoCo, `SimDriver`) behind a UDP socket.
 
-    python -m haptics.drivers.loopback --port N [--rate 1000] [--command-timeout 0.02]
+    python -m haptics.drivers.loopback --key FILE --port N [--rate 1000] [--command-timeout 0.02]
 
 Binds 127.0.0.1:N (N = 0 picks a free port) and prints `loopback: listening on 127.0.0.1:PORT`.
-Runs in real time at `--rate`: takes in command packets (rejecting and counting malformed, stale,
-duplicated and out-of-order ones), holds the arm when no fresh command arrived within
-`--command-timeout` s (status bit STATUS_COMMAND_STALE), steps the arm, and sends a state packet to
-whoever sent the newest accepted command. SIGTERM/SIGINT stop it cleanly.
+Runs in real time at `--rate`: takes in command packets authenticated with the key in FILE
+(rejecting and counting malformed, forged, replayed, stale, duplicated and out-of-order ones),
+holds the arm when no fresh command arrived within `--command-timeout` s (status bit
+STATUS_COMMAND_STALE), steps the arm, and sends a state packet to whoever sent the newest accepted
+command. A hello (an authentic command that does not yet echo this controller's session) is
+answered with states but never obeyed. SIGTERM/SIGINT stop it cleanly; a bad key file exits 2.
 """
 from __future__ import annotations
 
@@ -20,7 +22,8 @@ import numpy as np
 
 from ..loop import wait_until
 from .base import Command
-from .protocol import STATUS_COMMAND_STALE, TYPE_COMMAND, TYPE_STATE, ReceiveFilter, command_from, encode, state_fields
+from .protocol import (STATUS_COMMAND_STALE, TYPE_COMMAND, TYPE_STATE, KeyFileError, LinkKey, ReceiveFilter, command_from,
+                       encode, new_session_id, state_fields)
 
 HOME = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
 
@@ -38,7 +41,7 @@ def arm_alone():
 
 
 class LoopbackController:
-    def __init__(self, port: int = 0, rate_hz: float = 1000.0, command_timeout_s: float = 0.02):
+    def __init__(self, key: LinkKey, port: int = 0, rate_hz: float = 1000.0, command_timeout_s: float = 0.02):
         from .sim import SimDriver
 
         self.sim = SimDriver(arm_alone())
@@ -48,8 +51,9 @@ class LoopbackController:
         self.sock.bind(("127.0.0.1", port))
         self.sock.setblocking(False)
         self.rate_hz, self.command_timeout_s = float(rate_hz), float(command_timeout_s)
-        self.filter = ReceiveFilter(max_age_s=0.05)
-        self.client = None
+        self.key, self.session = key, new_session_id()
+        self.filter = ReceiveFilter(key, self.session, max_age_s=0.05, hello_ok=True)
+        self.client = None  # (address, session) states go to: the obeyed client, or a hello while none is
         self.last_command_time = -np.inf
         self.sequence = 0
         self.ack = 0
@@ -68,9 +72,13 @@ class LoopbackController:
             packet = self.filter.admit(raw, now, TYPE_COMMAND, validate=command_from)
             if packet is None:
                 continue
+            if packet.peer == 0:  # a hello: answer it unless a client is being obeyed, never obey it
+                if now - self.last_command_time > self.command_timeout_s:
+                    self.client = (sender, packet.session)
+                continue
             self.sim.send(command_from(packet))
             self.ack = packet.sequence
-            self.client, self.last_command_time = sender, now
+            self.client, self.last_command_time = (sender, packet.session), now
 
     def tick(self, now: float, sim_time: float) -> None:
         self.take_commands(now)
@@ -84,7 +92,8 @@ class LoopbackController:
             fields = state_fields(state, self.filter.rejected, self.ack)
             fields = (*fields[:33], status, *fields[34:])
             self.sequence += 1
-            self.sock.sendto(encode(TYPE_STATE, self.sequence, now, fields), self.client)
+            address, peer = self.client
+            self.sock.sendto(encode(TYPE_STATE, self.sequence, now, fields, self.key, self.session, peer), address)
 
     def serve(self) -> None:
         dt = 1.0 / self.rate_hz
@@ -99,11 +108,17 @@ class LoopbackController:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m haptics.drivers.loopback", description=__doc__.splitlines()[0])
+    parser.add_argument("--key", required=True, help="the link's key file (hex; readable by you only)")
     parser.add_argument("--port", type=int, default=0, help="UDP port on 127.0.0.1 (0: any free port)")
     parser.add_argument("--rate", type=float, default=1000.0, help="control rate in Hz")
     parser.add_argument("--command-timeout", type=float, default=0.02, help="hold after this many s without a command")
     args = parser.parse_args(argv)
-    controller = LoopbackController(args.port, args.rate, args.command_timeout)
+    try:
+        key = LinkKey.from_file(args.key)
+    except KeyFileError as err:
+        print(f"loopback: {err}", file=sys.stderr)
+        return 2
+    controller = LoopbackController(key, args.port, args.rate, args.command_timeout)
 
     def stop(signum, frame):
         controller.running = False

@@ -1,7 +1,9 @@
 """The `udp` driver: talks to a robot controller over UDP with the packet format of PROTOCOL.md.
 
-State packets from the controller are filtered (malformed, bad checksum or version, duplicated,
-out-of-order and stale packets are rejected and counted in `counts`); `read()` returns the newest
+Every packet is authenticated with HMAC-SHA256 under the link's key (`key`: a `LinkKey`, or the
+path of a key file only its owner can read). State packets from the controller are filtered
+(malformed, forged, other versions, replayed, duplicated, out-of-order and stale packets are
+rejected and counted in `counts`); `read()` returns the newest
 accepted state, whose `stamp` is its sequence number, so a silent or garbled link shows up to the
 safety monitor's watchdog as a repeated stamp. `send()` sends one command packet. A link that
 fails (a socket error) or brings no valid state for `lost_after_s` raises `DriverLost`: the loop
@@ -12,22 +14,26 @@ from __future__ import annotations
 import math
 import socket
 import time
+from pathlib import Path
 from typing import Callable
 
 from .base import Command, DriverLost, RobotState
-from .protocol import TYPE_COMMAND, TYPE_STATE, ReceiveFilter, command_fields, encode, state_from
+from .protocol import (TYPE_COMMAND, TYPE_STATE, LinkKey, ReceiveFilter, command_fields, encode, new_session_id,
+                       state_from)
 
 
 class UdpDriver:
-    def __init__(self, controller: tuple[str, int], bind: tuple[str, int] = ("127.0.0.1", 0),
+    def __init__(self, controller: tuple[str, int], key: LinkKey | str | Path, bind: tuple[str, int] = ("127.0.0.1", 0),
                  max_age_s: float = 0.05, clock: Callable[[], float] = time.monotonic, lost_after_s: float = 0.25):
         self.controller = (controller[0], int(controller[1]))
+        self.key = key if isinstance(key, LinkKey) else LinkKey.from_file(key)
+        self.session = new_session_id()
         self.clock = clock
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind(bind)
         self.sock.setblocking(False)
-        self.filter = ReceiveFilter(max_age_s)
+        self.filter = ReceiveFilter(self.key, self.session, max_age_s)
         self._state: RobotState | None = None
         self._sequence = 0
         self.controller_rejected = 0  # bad command packets the controller has counted
@@ -98,7 +104,9 @@ class UdpDriver:
             command = Command.hold()
         self._sequence = (self._sequence + 1) & 0xFFFFFFFF
         try:
-            self.sock.sendto(encode(TYPE_COMMAND, self._sequence, self.clock(), command_fields(command)), self.controller)
+            packet = encode(TYPE_COMMAND, self._sequence, self.clock(), command_fields(command), self.key, self.session,
+                            self.filter.stream or 0)
+            self.sock.sendto(packet, self.controller)
         except OSError as err:
             raise DriverLost(f"udp: cannot send to {self.controller}: {err}") from err
 

@@ -5,19 +5,22 @@ import struct
 import subprocess
 import sys
 import time
-import zlib
 
 import numpy as np
 import pytest
 
 from haptics.drivers.base import Command, RobotState
 from haptics.drivers.protocol import (
-    CRC, HEADER, STATUS_COMMAND_STALE, TYPE_COMMAND, TYPE_STATE, ProtocolError, command_fields, command_from, decode,
-    encode, state_fields, state_from,
+    HEADER, STATUS_COMMAND_STALE, TAG_SIZE, TYPE_COMMAND, TYPE_STATE, LinkKey, ProtocolError, command_fields,
+    command_from, decode, encode, new_key_file, state_fields, state_from,
 )
 from haptics.drivers.udp import UdpDriver
 from haptics.loop import HapticLoop
 from haptics.safety import SafetyLimits, SafetyMonitor
+
+
+KEY = LinkKey(bytes(range(32)))
+HOST, CONTROLLER = 0x1234567, 0x7654321  # the session ids of the driver under test and of its controller
 
 
 def a_state(seq=1):
@@ -27,29 +30,33 @@ def a_state(seq=1):
 
 
 def state_packet(seq, timestamp, state=None):
-    return encode(TYPE_STATE, seq, timestamp, state_fields(state or a_state(seq)))
+    return encode(TYPE_STATE, seq, timestamp, state_fields(state or a_state(seq)), KEY, CONTROLLER, HOST)
 
 
 def test_state_and_command_round_trip_exactly():
     s = a_state(7)
-    p = decode(encode(TYPE_STATE, 7, 12.5, state_fields(s, rejected=3)))
+    p = decode(encode(TYPE_STATE, 7, 12.5, state_fields(s, rejected=3), KEY), KEY)
     back = state_from(p)
     assert p.sequence == 7 and p.timestamp == 12.5 and p.fields[-2] == 3
     for name in ("q", "dq", "wrench_sensor", "flange_pos", "flange_quat", "flange_twist"):
         assert np.array_equal(getattr(back, name), getattr(s, name))
     for cmd in (Command.hold(), Command.cartesian_velocity([0.1, -0.2, 0.3, 0, 0.01, 0]),
                 Command.joint_position(np.arange(7) * 0.1), Command.cartesian_position([0.4, 0, 0.5], [0, 1, 0, 0])):
-        got = command_from(decode(encode(TYPE_COMMAND, 1, 0.0, command_fields(cmd))))
+        got = command_from(decode(encode(TYPE_COMMAND, 1, 0.0, command_fields(cmd), KEY), KEY))
         assert got.mode == cmd.mode and np.array_equal(got.values, cmd.values)
 
 
 def test_header_layout_is_as_documented():
-    raw = encode(TYPE_COMMAND, 0x01020304, 1.0, command_fields(Command.hold()))
-    assert raw[:4] == b"RSHP" and raw[4] == 1 and raw[5] == TYPE_COMMAND
-    assert struct.unpack_from("<H", raw, 6)[0] == len(raw) - HEADER.size - CRC.size == 60
-    assert struct.unpack_from("<I", raw, 8)[0] == 0x01020304 and struct.unpack_from("<d", raw, 12)[0] == 1.0
-    assert struct.unpack_from("<I", raw, len(raw) - 4)[0] == zlib.crc32(raw[:-4])
-    assert HEADER.size == 20 and len(state_packet(1, 0.0)) == 20 + 276 + 4
+    import hashlib
+    import hmac
+
+    raw = encode(TYPE_COMMAND, 0x01020304, 1.0, command_fields(Command.hold()), KEY, HOST, CONTROLLER)
+    assert raw[:4] == b"RSHP" and raw[4] == 2 and raw[5] == TYPE_COMMAND
+    assert struct.unpack_from("<H", raw, 6)[0] == len(raw) - HEADER.size - TAG_SIZE == 60
+    assert struct.unpack_from("<I", raw, 8)[0] == 0x01020304 and struct.unpack_from("<d", raw, 20)[0] == 1.0
+    assert struct.unpack_from("<II", raw, 12) == (HOST, CONTROLLER)
+    assert raw[-32:] == hmac.new(bytes(range(32)), raw[:-32], hashlib.sha256).digest()  # the standard library's HMAC
+    assert HEADER.size == 28 and len(state_packet(1, 0.0)) == 28 + 276 + 32
 
 
 def test_every_single_bit_flip_is_rejected():
@@ -58,7 +65,7 @@ def test_every_single_bit_flip_is_rejected():
         bad = bytearray(raw)
         bad[bit // 8] ^= 1 << (bit % 8)
         with pytest.raises(ProtocolError):
-            decode(bytes(bad))
+            decode(bytes(bad), KEY)
 
 
 class FakeController:
@@ -81,7 +88,8 @@ class FakeController:
 @pytest.fixture
 def driver_and_controller():
     now = [100.0]
-    driver = UdpDriver(("127.0.0.1", 9), max_age_s=0.05, clock=lambda: now[0])
+    driver = UdpDriver(("127.0.0.1", 9), KEY, max_age_s=0.05, clock=lambda: now[0])
+    driver.session = driver.filter.session = HOST  # known, so that the fake controller can echo it
     fake = FakeController(driver)
     yield driver, fake, now
     driver.close()
@@ -96,11 +104,11 @@ def test_each_kind_of_bad_packet_is_rejected_and_counted(driver_and_controller):
     bad_magic = b"XXXX" + good[4:]
     bad_crc = good[:-1] + bytes([good[-1] ^ 0xFF])
     v2 = bytearray(state_packet(11, 100.0))
-    v2[4] = 2
-    v2 = bytes(v2[:-4]) + CRC.pack(zlib.crc32(bytes(v2[:-4])))
-    wrong_length = encode(TYPE_STATE, 12, 100.0, state_fields(a_state()))[:-40]
-    wrong_length = wrong_length + CRC.pack(zlib.crc32(wrong_length))
-    command_not_state = encode(TYPE_COMMAND, 13, 100.0, command_fields(Command.hold()))
+    v2[4] = 1  # an authentic packet of another version
+    v2 = bytes(v2[:-TAG_SIZE]) + KEY.sign(bytes(v2[:-TAG_SIZE]))
+    wrong_length = state_packet(12, 100.0)[:-TAG_SIZE - 40]
+    wrong_length = wrong_length + KEY.sign(wrong_length)
+    command_not_state = encode(TYPE_COMMAND, 13, 100.0, command_fields(Command.hold()), KEY, CONTROLLER, HOST)
     assert fake.deliver(b"", b"\x00" * 7, header_only, bad_magic, wrong_length, command_not_state) == 0
     assert fake.deliver(bad_crc) == 0 and fake.deliver(v2) == 0
     assert fake.deliver(good) == 0  # duplicate
@@ -109,7 +117,7 @@ def test_each_kind_of_bad_packet_is_rejected_and_counted(driver_and_controller):
     now[0] = 100.2
     assert fake.deliver(state_packet(21, 100.02)) == 0  # 180 ms old: stale
     assert fake.deliver(state_packet(22, 100.19)) == 1
-    assert driver.counts == {"malformed": 6, "bad_checksum": 1, "bad_version": 1, "duplicate": 1,
+    assert driver.counts == {"malformed": 6, "forged": 1, "bad_version": 1, "replayed": 0, "duplicate": 1,
                              "out_of_order": 1, "stale": 1}
     assert driver.read().stamp == 22
 
@@ -170,7 +178,7 @@ def test_a_command_with_nan_never_goes_on_the_wire(driver_and_controller):
     driver.controller = listener.getsockname()
     try:
         driver.send(Command.cartesian_velocity([np.nan, 0, 0, 0, 0, 0]))
-        sent = command_from(decode(listener.recv(2048)))
+        sent = command_from(decode(listener.recv(2048), KEY))
     finally:
         listener.close()
     assert sent.mode == "hold" and driver.rejected_commands == 1
@@ -179,9 +187,14 @@ def test_a_command_with_nan_never_goes_on_the_wire(driver_and_controller):
 # --- the loopback controller process -------------------------------------------------------------
 
 @pytest.fixture
-def loopback():
-    proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--port", "0", "--command-timeout", "0.05"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def key_file(tmp_path):
+    return new_key_file(tmp_path / "robot.key")
+
+
+@pytest.fixture
+def loopback(key_file):
+    proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key_file), "--port", "0",
+                             "--command-timeout", "0.05"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
         assert line.startswith("loopback: listening on 127.0.0.1:"), line
@@ -192,8 +205,8 @@ def loopback():
         assert proc.returncode == 0 and "Traceback" not in err, err
 
 
-def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback):
-    driver = UdpDriver(("127.0.0.1", loopback))
+def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback, key_file):
+    driver = UdpDriver(("127.0.0.1", loopback), key_file)
     try:
         start = driver.wait_for_state(timeout_s=20.0)
         t0 = time.monotonic()
@@ -225,7 +238,7 @@ def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback):
         # Bad commands sent to the controller are rejected and counted in its state packets.
         rejected_before = driver.controller_rejected  # stale commands under load count here too
         raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        nan_cmd = encode(TYPE_COMMAND, 10**6, time.monotonic(), (3, np.nan, 0, 0, 0, 0, 0, 0))
+        nan_cmd = encode(TYPE_COMMAND, 10**6, time.monotonic(), (3, np.nan, 0, 0, 0, 0, 0, 0), LinkKey.from_file(key_file))
         for junk in (b"junk", nan_cmd, b"RSHP" + bytes(40)):
             raw.sendto(junk, ("127.0.0.1", loopback))
         raw.close()
@@ -259,12 +272,13 @@ def _a_real_state_datagram():
     """A state packet as the loopback controller sends it (in-process, one tick), raw bytes."""
     from haptics.drivers.loopback import LoopbackController
 
-    controller = LoopbackController(port=0)
+    controller = LoopbackController(KEY, port=0)
     client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     client.bind(("127.0.0.1", 0))
     client.settimeout(2.0)
     try:
-        client.sendto(encode(TYPE_COMMAND, 41, 5.0, command_fields(Command.hold())), ("127.0.0.1", controller.port))
+        bound = encode(TYPE_COMMAND, 41, 5.0, command_fields(Command.hold()), KEY, HOST, controller.session)
+        client.sendto(bound, ("127.0.0.1", controller.port))
         time.sleep(0.01)
         controller.tick(now=5.001, sim_time=0.001)
         raw = client.recv(2048)
@@ -295,11 +309,12 @@ def test_protocol_document_layout_decodes_a_real_packet():
     rows = re.findall(r"^\|\s*(\d+)\s*\|\s*(\d+)\s*\|\s*([\w ]+?)\s*\|\s*`(\w+)`\s*\|", doc, re.M)
     fields = {name: struct.unpack_from("<" + fmt, raw, int(offset))[0] for offset, size, name, fmt in rows
               if struct.calcsize("<" + fmt) == int(size)}
-    assert set(fields) == {"magic", "version", "type", "payload length", "sequence", "timestamp"}
+    assert set(fields) == {"magic", "version", "type", "payload length", "sequence", "session", "peer", "timestamp"}
     assert fields["magic"] == b"RSHP" and fields["version"] == VERSION and fields["type"] == TYPE_STATE
-    assert fields["payload length"] == int(state_size) and len(raw) == int(header_size) + int(state_size) + 4
+    assert fields["payload length"] == int(state_size) and len(raw) == int(header_size) + int(state_size) + TAG_SIZE
     assert fields["sequence"] == 1 and fields["timestamp"] == 5.001
-    assert struct.unpack_from("<I", raw, len(raw) - 4)[0] == zlib.crc32(raw[:-4])
+    assert (fields["session"], fields["peer"]) == (controller.session, HOST)  # the controller echoes our session
+    assert "tag  " in doc and KEY.verify(raw[:-TAG_SIZE], raw[-TAG_SIZE:])
     payload = struct.unpack_from(state_format, raw, int(header_size))
     sample = controller.sim.read()
     # The documented double ranges: q 0-6, dq 7-13, F/T 14-19, position 20-22, quaternion 23-26, twist 27-32.

@@ -153,16 +153,17 @@ def test_a_udp_controller_that_goes_away_is_a_safe_stop():
     import socket
     import time
 
-    from haptics.drivers.protocol import TYPE_STATE, encode, state_fields
+    from haptics.drivers.protocol import TYPE_STATE, LinkKey, encode, state_fields
     from haptics.drivers.udp import UdpDriver
 
     now = [100.0]
     controller = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     controller.bind(("127.0.0.1", 0))
-    driver = UdpDriver(controller.getsockname(), clock=lambda: now[0], lost_after_s=0.1)
+    key = LinkKey(bytes(32))
+    driver = UdpDriver(controller.getsockname(), key, clock=lambda: now[0], lost_after_s=0.1)
     try:
         state = ScriptedDriver().read()
-        controller.sendto(encode(TYPE_STATE, 1, 100.0, state_fields(state)), driver.address)
+        controller.sendto(encode(TYPE_STATE, 1, 100.0, state_fields(state), key, 5, driver.session), driver.address)
         time.sleep(0.01)
         driver.poll()
         loop, safety = a_loop(driver)
