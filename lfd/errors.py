@@ -7,6 +7,11 @@ class LfdInputError(ValueError):
     """Invalid data, parameters or files; the message names the field and the rule it broke."""
 
 
+class ConvergenceWarning(UserWarning):
+    """A fit stopped at its iteration limit before meeting its tolerance: the result is usable but
+    may be improved by more iterations (scikit-learn's ConvergenceWarning, for `lfd`)."""
+
+
 def finite_array(values, name: str, shape: tuple[int, ...]) -> np.ndarray:
     """A read-only float copy of values, which must have `shape` and be finite."""
     try:

@@ -11,13 +11,14 @@ at most `max_iter` (100) iterations. The E-step works in the log domain.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
 import numpy as np
 
 from lfd import _kernels
-from lfd.errors import LfdInputError
+from lfd.errors import ConvergenceWarning, LfdInputError
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -200,16 +201,19 @@ def _check_fit_arguments(X, n_components, reg, tol, min_iter, max_iter, seed) ->
 
 @dataclass(frozen=True)
 class FitReport:
-    """How an EM run went: iterations used, final average log-likelihood, whether it converged."""
+    """How a fit went: iterations used, the final average log-likelihood (EM) or loss (SEDS; None
+    where it does not apply), and whether it met its tolerance before its iteration limit."""
 
     n_iter: int
-    log_likelihood: float
+    log_likelihood: float | None
     converged: bool
+    loss: float | None = None
 
 
 def fit_gmm(X, n_components: int, *, reg: float = 1e-4, tol: float = 1e-4, min_iter: int = 5,
-            max_iter: int = 100, seed: int = 0, report: bool = False):
-    """Fit a K-component Gaussian mixture to X (N, D) by EM; returns a `GaussianMixture`.
+            max_iter: int = 100, seed: int = 0) -> GaussianMixture:
+    """Fit a K-component Gaussian mixture to X (N, D) by EM; always returns a `GaussianMixture`
+    (`GMMEstimator` gives the same fit with its report).
 
     reg is added to every covariance's diagonal, in the data's units squared, so every Gaussian's
     standard deviation along each feature is at least sqrt(reg). The default 1e-4 is the thesis's,
@@ -217,28 +221,45 @@ def fit_gmm(X, n_components: int, *, reg: float = 1e-4, tol: float = 1e-4, min_i
     floors position SDs at 1 cm, which blurs movements of a few cm: pass reg=1e-10 for the thesis's
     floor in metres, or scale reg to the smallest spread that matters in each feature's units.
     EM stops when the average log-likelihood per sample gains less than tol, after
-    min_iter..max_iter iterations.
-    Deterministic for a given seed. With report=True returns (mixture, FitReport).
+    min_iter..max_iter iterations; stopping at max_iter first warns `ConvergenceWarning`.
+    Deterministic for a given seed.
     """
-    X = _check_fit_arguments(X, n_components, reg, tol, min_iter, max_iter, seed)
-    offset = X.mean(axis=0)
-    centred = np.ascontiguousarray(X - offset)  # shift-invariant EM, less round-off far from 0
-    priors, means, covariances = kmeans_init(centred, int(n_components), reg, seed)
-    previous, converged, it = -np.inf, False, 0
-    em_step = _kernels.em_step_for(X.shape[1])
-    for it in range(1, max_iter + 1):
-        total = em_step(centred, priors, means, covariances, reg)
-        if not math.isfinite(total):
-            raise LfdInputError("X: EM lost positive-definite covariances; increase reg or lower n_components")
-        average = total / X.shape[0]
-        if it >= min_iter and average - previous < tol:
-            converged = True
-            break
-        previous = average
-    mixture = GaussianMixture(priors, means + offset, covariances)
-    if report:
-        return mixture, FitReport(it, mixture.log_likelihood(X), converged)
-    return mixture
+    return GMMEstimator(n_components, reg=reg, tol=tol, min_iter=min_iter, max_iter=max_iter, seed=seed).fit(X).model_
+
+
+class GMMEstimator:
+    """EM fitting, scikit-learn style: `fit(X)` returns self and sets `model_` (the
+    `GaussianMixture`) and `report_` (a `FitReport`: iterations, final average log-likelihood,
+    converged). Parameters as for `fit_gmm`; they are checked when `fit` is called."""
+
+    def __init__(self, n_components: int, *, reg: float = 1e-4, tol: float = 1e-4, min_iter: int = 5,
+                 max_iter: int = 100, seed: int = 0):
+        self.n_components, self.reg, self.tol = n_components, reg, tol
+        self.min_iter, self.max_iter, self.seed = min_iter, max_iter, seed
+
+    def fit(self, X) -> "GMMEstimator":
+        X = _check_fit_arguments(X, self.n_components, self.reg, self.tol, self.min_iter, self.max_iter, self.seed)
+        offset = X.mean(axis=0)
+        centred = np.ascontiguousarray(X - offset)  # shift-invariant EM, less round-off far from 0
+        priors, means, covariances = kmeans_init(centred, int(self.n_components), self.reg, self.seed)
+        previous, converged, it = -np.inf, False, 0
+        em_step = _kernels.em_step_for(X.shape[1])
+        for it in range(1, self.max_iter + 1):
+            total = em_step(centred, priors, means, covariances, self.reg)
+            if not math.isfinite(total):
+                raise LfdInputError("X: EM lost positive-definite covariances; increase reg or lower n_components")
+            average = total / X.shape[0]
+            if it >= self.min_iter and average - previous < self.tol:
+                converged = True
+                break
+            previous = average
+        self.model_ = GaussianMixture(priors, means + offset, covariances)
+        self.report_ = FitReport(it, self.model_.log_likelihood(X), converged)
+        if not converged:
+            warnings.warn(f"EM: stopped at max_iter={self.max_iter} with the log-likelihood still rising by "
+                          f"{average - previous:.3g} per sample per iteration (tol {self.tol:g}); raise max_iter, "
+                          f"or accept a fit short of convergence", ConvergenceWarning, stacklevel=2)
+        return self
 
 
 @dataclass(frozen=True)

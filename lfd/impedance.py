@@ -127,3 +127,27 @@ class ImpedanceModel:
         return {"goal": self.goal.tolist(), "stiffness": self.stiffness.tolist(),
                 "assisted_stiffness": self.assisted_stiffness.tolist(),
                 "unassisted_stiffness": self.unassisted_stiffness.tolist()}
+
+
+class ImpedanceEstimator:
+    """Impedance learning, scikit-learn style: `fit(assisted=(X_A, F_A), unassisted=(X_NA, F_NA),
+    goal=None)` fits the GMM over all the positions by EM (`GMMEstimator`), then the stiffness by
+    weighted least squares (`ImpedanceModel.fit`), returns self and sets `model_` (the
+    `ImpedanceModel`) and `report_` (the EM's `FitReport`). goal (D,) in m defaults to the last
+    assisted position; with several demonstrations pass the mean of their endpoints
+    (`lfd.consecutive` gives it as `.goal`)."""
+
+    def __init__(self, n_components: int, *, reg: float = 1e-4, tol: float = 1e-4, max_iter: int = 100, seed: int = 0):
+        self.n_components, self.reg, self.tol, self.max_iter, self.seed = n_components, reg, tol, max_iter, seed
+
+    def fit(self, *, assisted, unassisted, goal=None) -> "ImpedanceEstimator":
+        from lfd.gmm import GMMEstimator
+
+        X_a = np.asarray(_pair(assisted, "assisted", np.shape(assisted[0])[-1])[0])
+        X_na = _pair(unassisted, "unassisted", X_a.shape[1])[0]
+        em = GMMEstimator(self.n_components, reg=self.reg, tol=self.tol, max_iter=self.max_iter,
+                          seed=self.seed).fit(np.vstack([X_a, X_na]))
+        self.model_ = ImpedanceModel.fit(em.model_, X_a[-1] if goal is None else goal, assisted=assisted,
+                                         unassisted=unassisted)
+        self.report_ = em.report_
+        return self

@@ -10,23 +10,31 @@ constraint b_k = 0 (mu_xdot,k = A_k mu_x,k in the target frame). With the second
 A_k + A_k^T negative definite, V(x) = |x - x*|^2 decreases along every trajectory
 (Vdot = sum_k h_k (x - x*)^T A_k (x - x*) < 0), so x* is globally asymptotically stable.
 
-Fitting ("SEDS-MSE"): start from an EM fit of the joint [x - x*, xdot] data, take
-A_k = Sigma_xdot x Sigma_x^-1 pushed into the stable set, then minimise the mean squared velocity
-error over priors (softmax), means, position covariances (Cholesky, log diagonal) and A_k with
-scipy's SLSQP, subject to eig((A_k + A_k^T)/2) <= -margin, with analytic gradients of the loss
-and of the constraints.
+Fitting ("SEDS-MSE"): start from an EM fit of the joint [x - x*, xdot] data, take each A_k as
+the responsibility-weighted least-squares fit of xdot on x - x*, projected onto the stable set
+(the symmetric part's eigenvalues clipped), then minimise the mean squared velocity error over
+priors (softmax), means, position covariances (Cholesky, log diagonal) and A_k with scipy's SLSQP,
+subject to eig((A_k + A_k^T)/2) <= -margin, with analytic gradients of the loss and of the
+constraints, on data scaled to one length unit.
+
+The margin is a rate: |x - x*| shrinks at least as fast as exp(-margin t). A margin near 0 is
+stable only in the limit: demonstrations that start at rest far from the target (a minimum-jerk
+reach, a LASA drawing) pull some A_k towards 0, and starts in that region then take hours to
+arrive. So the default margin is a fifth of the demonstrations' own contraction rate.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
-from lfd.errors import LfdInputError, finite_array
-from lfd.gmm import GaussianMixture, as_data_matrix, fit_gmm
+from lfd.errors import ConvergenceWarning, LfdInputError, finite_array
+from lfd.gmm import FitReport, GaussianMixture, as_data_matrix, fit_gmm
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,11 +119,20 @@ class StabilityReport:
         return self.lyapunov_condition and self.lyapunov_decreasing and self.n_converged == self.n_starts
 
 
-def check_stability(model: SEDS, *, n_starts: int = 100, radius: float | None = None, dt: float = 0.01,
-                    n_steps: int = 2000, tolerance: float | None = None, seed: int = 0) -> StabilityReport:
+MAX_CHECK_STEPS = 20_000
+
+
+def check_stability(model: SEDS, *, n_starts: int = 100, radius: float | None = None, dt: float | None = None,
+                    n_steps: int | None = None, tolerance: float | None = None, seed: int = 0) -> StabilityReport:
     """Check GAS numerically: the algebraic Lyapunov condition, Vdot < 0 at 10,000 random points
-    out to 10 x radius, and convergence to the target from n_starts random starts within radius
-    (default: twice the mixture's extent around the target) after n_steps of RK4."""
+    out to 10 x radius, and convergence to within `tolerance` (default 1e-3 x radius) of the target
+    from n_starts random starts within radius (default: twice the mixture's extent around the
+    target) by RK4 with step dt (default 10 ms, shorter for a fast system).
+
+    The Lyapunov condition bounds the horizon needed: with m = -max eig((A_k + A_k^T)/2),
+    |x(t) - x*| <= |x(0) - x*| exp(-m t), so every start has arrived by ln(radius / tolerance) / m.
+    By default it integrates 1.5 times that (at least 2000 steps, at most MAX_CHECK_STEPS), and
+    stops as soon as every start has arrived."""
     rng = np.random.default_rng(seed)
     d = model.target.shape[0]
     spread = np.max(np.linalg.norm(model.mixture.means - model.target, axis=1) + 3 * np.sqrt(
@@ -124,12 +141,38 @@ def check_stability(model: SEDS, *, n_starts: int = 100, radius: float | None = 
     tolerance = float(tolerance or 1e-3 * radius)
     probes = model.target + _ball(rng, 10_000, d, 10.0 * radius)
     vdot = np.einsum("ni,ni->n", probes - model.target, model.velocity(probes))
-    starts = model.target + _ball(rng, n_starts, d, radius)
-    final = model.simulate(starts, dt=dt, n_steps=n_steps)[-1]
-    distance = np.linalg.norm(final - model.target, axis=1)
     max_eig = model.max_symmetric_eigenvalue()
+    if dt is None:  # RK4 is stable for steps below about 2.8 / |eigenvalue|
+        dt = min(0.01, 0.5 / max(float(np.max(np.linalg.norm(model.A, ord=2, axis=(1, 2)))), 1e-12))
+    if n_steps is None:
+        arrival = np.log(radius / tolerance) / -max_eig if max_eig < 0 else np.inf
+        n_steps = int(min(max(2000, np.ceil(1.5 * arrival / dt)), MAX_CHECK_STEPS))
+    x = model.target + _ball(rng, n_starts, d, radius)
+    with threadpool_limits(1):
+        for done in range(0, n_steps, 100):
+            x = model.simulate(x, dt=dt, n_steps=min(100, n_steps - done))[-1]
+            distance = np.linalg.norm(x - model.target, axis=1)
+            if np.all(distance < tolerance):
+                break
     return StabilityReport(max_eig < 0, max_eig, bool(np.all(vdot < 0)), n_starts,
                            int(np.sum(distance < tolerance)), float(distance.max()))
+
+
+def reproduction_error(model: SEDS, times: Sequence[np.ndarray], positions: Sequence[np.ndarray]) -> np.ndarray:
+    """Per demonstration, how far its points lie from the path the model traces from its first
+    point (mean distance to the nearest point of that path, in the positions' unit, e.g. m): the
+    shape is compared, not the speed along it. The model runs for twice the demonstration's
+    duration, sampled 4 times as finely. -> (M,)"""
+    errors = []
+    for i, (t, x) in enumerate(zip(times, positions)):
+        t, x = np.asarray(t, dtype=np.float64), as_data_matrix(x, f"positions[{i}]", model.target.shape[0])
+        if t.shape != (x.shape[0],) or np.any(np.diff(t) <= 0):
+            raise LfdInputError(f"times[{i}]: must be increasing, one per position")
+        dt = float(np.min(np.diff(t))) / 4
+        path = model.simulate(x[0], dt=dt, n_steps=int(np.ceil(2 * (t[-1] - t[0]) / dt)))[:, 0]
+        nearest = np.min(np.linalg.norm(x[:, None, :] - path[None], axis=2), axis=1)
+        errors.append(float(np.mean(nearest)))
+    return np.array(errors)
 
 
 def _ball(rng, n: int, d: int, radius: float) -> np.ndarray:
@@ -157,6 +200,13 @@ class _Packing:
         d_chol = d_L[:, self.tril[0], self.tril[1]]
         d_chol[:, self.diag] *= L[:, self.tril[0], self.tril[1]][:, self.diag]
         return np.concatenate([d_logits, d_means.ravel(), d_chol.ravel(), d_A.ravel()])
+
+    def bounds(self) -> list[tuple[float, float]]:
+        """Box bounds for SLSQP on data in units of order 1 (see `SEDSEstimator.fit`): priors within
+        e^-20 of each other, means within 10 lengths, Gaussian widths 1e-3 to 10 lengths."""
+        chol = [(np.log(1e-3), np.log(10.0)) if diagonal else (-10.0, 10.0) for diagonal in self.diag] * self.k
+        return [(-20.0, 20.0)] * self.k + [(-10.0, 10.0)] * (self.k * self.d) + chol + [(None, None)] * (
+            self.k * self.d * self.d)
 
     def unpack(self, theta):
         k, d = self.k, self.d
@@ -196,23 +246,79 @@ def _loss_and_gradient(priors, means, L, A, X, V, scale):
     return loss, (d_logits, d_means, np.tril(d_L), d_A)
 
 
-def _stable_start(A: np.ndarray, margin: float) -> np.ndarray:
-    """Shift each A_k by a multiple of I so its symmetric part's eigenvalues are <= -2 margin."""
-    A = A.copy()
-    for k in range(A.shape[0]):
-        top = np.max(np.linalg.eigvalsh(0.5 * (A[k] + A[k].T)))
-        if top > -2 * margin:
-            A[k] -= (top + 2 * margin) * np.eye(A.shape[1])
-    return A
+def _project_stable(A: np.ndarray, margin: float) -> np.ndarray:
+    """The nearest matrices (Frobenius) whose symmetric parts have eigenvalues <= -margin: clip the
+    symmetric part's eigenvalues, keep the antisymmetric part."""
+    sym = 0.5 * (A + np.swapaxes(A, 1, 2))
+    values, vectors = np.linalg.eigh(sym)
+    clipped = np.einsum("kij,kj,klj->kil", vectors, np.minimum(values, -margin), vectors)
+    return clipped + (A - sym)
+
+
+def contraction_rate(positions, velocities, target) -> float:
+    """How fast the demonstrations close on the target (1/s): the rate a of the isotropic linear
+    system xdot = -a (x - x*) that fits them best in least squares (> 0 when they approach it)."""
+    X, V = np.vstack(positions) - target, np.vstack(velocities)
+    return float(np.sum(V * -X) / max(float(np.sum(X * X)), 1e-300))
 
 
 def fit_seds(positions: Sequence[np.ndarray], velocities: Sequence[np.ndarray], n_components: int, *,
-             target=None, margin: float = 1e-3, reg: float = 1e-6, max_iter: int = 300, seed: int = 0) -> SEDS:
+             target=None, margin: float | None = None, reg: float = 1e-6, max_iter: int = 500, seed: int = 0) -> SEDS:
     """Fit SEDS to demonstrations: positions[i] (T_i, D) and velocities[i] (T_i, D) per demonstration.
+    Always returns a `SEDS`; `SEDSEstimator` gives the same fit with its report.
 
-    target defaults to the mean final position. margin (1/s, in units of A) bounds the symmetric
-    parts' eigenvalues away from 0; reg regularises the initial EM fit of the joint data.
+    target defaults to the mean final position. margin (1/s) bounds the symmetric parts'
+    eigenvalues at or below -margin, so that |x - x*| shrinks at least as fast as exp(-margin t)
+    from anywhere; the default is a fifth of the demonstrations' own contraction rate
+    (`contraction_rate`, at least 1e-3 /s), so that every start arrives within a few multiples of
+    the demonstrations' duration, not only in the limit. reg regularises the initial EM fit.
     """
+    return SEDSEstimator(n_components, target=target, margin=margin, reg=reg, max_iter=max_iter,
+                         seed=seed).fit(positions, velocities).model_
+
+
+class SEDSEstimator:
+    """SEDS fitting, scikit-learn style: `fit(positions, velocities)` returns self and sets `model_`
+    (the `SEDS`), `report_` (a `FitReport`: optimiser iterations, whether it converged, the final
+    loss: half the mean squared velocity error over the mean squared velocity) and `margin_` (1/s).
+    Parameters as for `fit_seds`. Warns `ConvergenceWarning` when the optimiser stops at max_iter."""
+
+    def __init__(self, n_components: int, *, target=None, margin: float | None = None, reg: float = 1e-6,
+                 max_iter: int = 500, seed: int = 0):
+        self.n_components, self.target, self.margin = n_components, target, margin
+        self.reg, self.max_iter, self.seed = reg, max_iter, seed
+
+    def fit(self, positions: Sequence[np.ndarray], velocities: Sequence[np.ndarray]) -> "SEDSEstimator":
+        xs, vs, target = _check_demonstrations(positions, velocities, self.target)
+        margin = self.margin
+        if margin is None:
+            margin = max(0.2 * contraction_rate(xs, vs, target), 1e-3)
+        if not (margin > 0 and np.isfinite(margin)):
+            raise LfdInputError(f"margin: must be a finite number > 0, got {margin}")
+        # Positions and velocities in one length unit (the demonstrations' RMS distance to the
+        # target): A, in 1/s, is unchanged, and the optimiser sees parameters of order 1.
+        length = float(np.sqrt(np.mean(np.sum((np.vstack(xs) - target) ** 2, axis=1)))) or 1.0
+        X, V = (np.vstack(xs) - target) / length, np.vstack(vs) / length
+        k, d = int(self.n_components), X.shape[1]
+        if X.shape[0] < k:
+            raise LfdInputError(f"n_components: {k} Gaussians need at least {k} samples, got {X.shape[0]}")
+        with threadpool_limits(1):  # on matrices this small, BLAS threads only wait for each other
+            joint = fit_gmm(np.hstack([X, V]), k, reg=self.reg, seed=self.seed)
+            start = GaussianMixture(joint.priors, joint.means[:, :d], joint.covariances[:, :d, :d])
+            A0 = _project_stable(_weighted_least_squares(start.responsibilities(X), X, V), 2 * margin)
+            theta, loss, n_iter, converged = _optimise(start, A0, X, V, margin, self.max_iter)
+        priors, means, L, A = _Packing(k, d).unpack(theta)
+        A = _project_stable(A, margin)  # clears any round-off violation left by the optimiser
+        mixture = GaussianMixture(priors, means * length + target, length ** 2 * (L @ np.swapaxes(L, 1, 2)))
+        self.model_, self.margin_ = SEDS(mixture, A, target), float(margin)
+        self.report_ = FitReport(n_iter, None, converged, loss=loss)
+        if not converged:
+            warnings.warn(f"SEDS: the optimiser stopped at max_iter={self.max_iter} before converging "
+                          f"(loss {loss:.3g}); raise max_iter for a closer fit", ConvergenceWarning, stacklevel=2)
+        return self
+
+
+def _check_demonstrations(positions, velocities, target):
     if len(positions) == 0 or len(positions) != len(velocities):
         raise LfdInputError("positions, velocities: need the same, non-zero number of demonstrations")
     xs = [as_data_matrix(p, f"positions[{i}]") for i, p in enumerate(positions)]
@@ -224,18 +330,24 @@ def fit_seds(positions: Sequence[np.ndarray], velocities: Sequence[np.ndarray], 
     target = np.mean([x[-1] for x in xs], axis=0) if target is None else np.asarray(target, dtype=np.float64)
     if target.shape != (d,) or not np.all(np.isfinite(target)):
         raise LfdInputError(f"target: must be {d} finite numbers")
-    if not margin > 0:
-        raise LfdInputError(f"margin: must be > 0, got {margin}")
-    X = np.vstack(xs) - target
-    V = np.vstack(vs)
-    scale = max(float(np.mean(V * V)), 1e-300)
+    return xs, vs, target
 
-    joint = fit_gmm(np.hstack([X, V]), n_components, reg=reg, seed=seed)
-    sx, svx = joint.covariances[:, :d, :d], joint.covariances[:, d:, :d]
-    A0 = _stable_start(np.linalg.solve(sx, np.swapaxes(svx, 1, 2)).swapaxes(1, 2), margin)
-    packing = _Packing(n_components, d)
-    theta0 = packing.pack(joint.priors, joint.means[:, :d], sx, A0)
-    a_start = len(theta0) - n_components * d * d
+
+def _weighted_least_squares(h: np.ndarray, X: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Per component k, the A_k minimising sum_n h_nk |A_k x_n - v_n|^2 (K, D, D)."""
+    d = X.shape[1]
+    xx = np.einsum("nk,ni,nj->kij", h, X, X) + 1e-9 * np.eye(d)
+    vx = np.einsum("nk,ni,nj->kij", h, V, X)
+    return np.linalg.solve(xx, np.swapaxes(vx, 1, 2)).swapaxes(1, 2)
+
+
+def _optimise(start: GaussianMixture, A0, X, V, margin: float, max_iter: int):
+    """SEDS-MSE by SLSQP from (start, A0): (theta, loss, iterations, converged)."""
+    k, d = A0.shape[0], X.shape[1]
+    packing = _Packing(k, d)
+    theta0 = packing.pack(start.priors, start.means, start.covariances, A0)
+    a_start = len(theta0) - k * d * d
+    scale = max(float(np.mean(V * V)), 1e-300)
 
     def loss(theta):
         priors, means, L, A = packing.unpack(theta)
@@ -243,27 +355,24 @@ def fit_seds(positions: Sequence[np.ndarray], velocities: Sequence[np.ndarray], 
         return value, packing.pack_gradient(L, *grads)
 
     def stability(theta):  # >= 0 where every symmetric part has eigenvalues <= -margin
-        A = theta[a_start:].reshape(n_components, d, d)
+        A = theta[a_start:].reshape(k, d, d)
         return (-np.linalg.eigvalsh(0.5 * (A + np.swapaxes(A, 1, 2))) - margin).ravel()
 
     def stability_jacobian(theta):  # d(-lambda)/dA = -v v^T for each eigenpair of the symmetric part
-        A = theta[a_start:].reshape(n_components, d, d)
+        A = theta[a_start:].reshape(k, d, d)
         _, vectors = np.linalg.eigh(0.5 * (A + np.swapaxes(A, 1, 2)))
-        jac = np.zeros((n_components * d, theta.size))
-        for k in range(n_components):
+        jac = np.zeros((k * d, theta.size))
+        for c in range(k):
             for i in range(d):
-                v = vectors[k][:, i]
-                start = a_start + k * d * d
-                jac[k * d + i, start:start + d * d] = -np.outer(v, v).ravel()
+                v = vectors[c][:, i]
+                jac[c * d + i, a_start + c * d * d:a_start + (c + 1) * d * d] = -np.outer(v, v).ravel()
         return jac
 
-    result = minimize(loss, theta0, jac=True, method="SLSQP",
+    result = minimize(loss, theta0, jac=True, method="SLSQP", bounds=packing.bounds(),
                       constraints=[{"type": "ineq", "fun": stability, "jac": stability_jacobian}],
-                      options={"maxiter": max_iter, "ftol": 1e-10})
-    # SLSQP may end a hair outside the feasible set; within margin/2 the shift below restores it
-    feasible = np.all(stability(result.x) >= -0.5 * margin)
-    theta = result.x if feasible and result.fun <= loss(theta0)[0] else theta0
-    priors, means, L, A = packing.unpack(theta)
-    A = _stable_start(A, margin / 2)  # clears any round-off violation left by the optimiser
-    mixture = GaussianMixture(priors, means + target, L @ np.swapaxes(L, 1, 2))
-    return SEDS(mixture, A, target)
+                      options={"maxiter": max_iter, "ftol": 1e-6})
+    start_loss = loss(theta0)[0]
+    # SLSQP may end a hair outside the feasible set; within margin/2 the projection restores it
+    if np.all(np.isfinite(result.x)) and np.all(stability(result.x) >= -0.5 * margin) and result.fun <= start_loss:
+        return result.x, float(result.fun), int(result.nit), result.status != 9  # 9: iteration limit
+    return theta0, float(start_loss), int(result.nit), False

@@ -119,8 +119,8 @@ def _mixture(X, k: int | None, args):
                                              progress=sys.stderr.isatty() and not args.json, **fit)
         sweep = [{"n_components": r.n_components, "bic": r.bic, "aic": r.aic} for r in rows]
         k = best.n_components
-    mixture, report = lfd.fit_gmm(X, k, report=True, **fit)
-    return mixture, report, sweep
+    fitted = lfd.GMMEstimator(k, **fit).fit(X)
+    return fitted.model_, fitted.report_, sweep
 
 
 def run(args) -> int:

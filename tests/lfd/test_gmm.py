@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 import pytest
 from scipy.special import logsumexp
@@ -39,11 +41,13 @@ def test_fit_reaches_sklearn_log_likelihood(make_data, k):
 def test_fit_is_seeded_and_respects_iteration_limits():
     rng = np.random.default_rng(2)
     X = trajectory_data(rng, 1000)
-    a, report = lfd.fit_gmm(X, 5, seed=3, report=True)
+    fitted = lfd.GMMEstimator(5, seed=3).fit(X)
+    a, report = fitted.model_, fitted.report_
     b = lfd.fit_gmm(X, 5, seed=3)
     np.testing.assert_array_equal(a.means, b.means)
     assert 5 <= report.n_iter <= 100
-    _, capped = lfd.fit_gmm(X, 5, max_iter=7, min_iter=7, tol=0.0, report=True)
+    with pytest.warns(lfd.ConvergenceWarning, match="max_iter=7"):
+        capped = lfd.GMMEstimator(5, max_iter=7, min_iter=7, tol=0.0).fit(X).report_
     assert capped.n_iter == 7 and not capped.converged
 
 
@@ -94,10 +98,12 @@ def test_min_iter_and_tol_decide_when_em_stops():
     X = trajectory_data(np.random.default_rng(5), 600)
     # a gain can never reach tol=1e9, so EM stops at the first iteration it is allowed to
     for min_iter in (5, 8):
-        _, report = lfd.fit_gmm(X, 4, tol=1e9, min_iter=min_iter, report=True)
+        report = lfd.GMMEstimator(4, tol=1e9, min_iter=min_iter).fit(X).report_
         assert report.n_iter == min_iter and report.converged
     # each extra iteration cannot lower the log-likelihood (EM's monotonicity), so tol=0 runs to max_iter
-    lls = [lfd.fit_gmm(X, 4, tol=0.0, min_iter=n, max_iter=n, report=True)[1].log_likelihood for n in (5, 10, 20)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", lfd.ConvergenceWarning)  # tol=0: stopping at max_iter is the point
+        lls = [lfd.GMMEstimator(4, tol=0.0, min_iter=n, max_iter=n).fit(X).report_.log_likelihood for n in (5, 10, 20)]
     assert lls[0] <= lls[1] + 1e-9 <= lls[2] + 2e-9
 
 
@@ -137,3 +143,32 @@ def test_aic_row_and_progress_bar(capsys):
 def test_fit_rejects_bad_seeds(seed):
     with pytest.raises(lfd.LfdInputError, match="seed"):
         lfd.fit_gmm(np.random.default_rng(0).standard_normal((20, 2)), 2, seed=seed)
+
+
+def test_em_stopped_at_max_iter_warns_and_says_so_in_the_report():
+    X = trajectory_data(np.random.default_rng(8), 800)
+    with pytest.warns(lfd.ConvergenceWarning, match=r"EM: stopped at max_iter=3 .*tol 1e-09"):
+        mixture = lfd.fit_gmm(X, 6, tol=1e-9, min_iter=1, max_iter=3)
+    assert isinstance(mixture, lfd.GaussianMixture)  # the return type never depends on how the fit went
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", lfd.ConvergenceWarning)  # a converged fit is silent
+        fitted = lfd.GMMEstimator(2, max_iter=500).fit(X)
+    assert fitted.report_.converged and fitted.report_.n_iter < 500
+
+
+def test_the_three_estimators_share_one_shape():
+    rng = np.random.default_rng(9)
+    X = rng.normal(size=(200, 2))
+    F = -40.0 * X + rng.normal(0, 0.1, X.shape)
+    t = np.linspace(0, 2, 100)
+    reach = [np.outer(1 - lfd.synthetic.minimum_jerk(t / 2), start) for start in ([0.3, 0.1], [0.1, -0.3], [-0.2, 0.2])]
+    fits = [(lfd.GMMEstimator(2), (X,), {}, lfd.GaussianMixture),
+            (lfd.ImpedanceEstimator(2), (), dict(assisted=(X, F), unassisted=(X, 0.5 * F), goal=[0, 0]), lfd.ImpedanceModel),
+            (lfd.SEDSEstimator(2), ([x for x in reach], [np.gradient(x, t, axis=0) for x in reach]), {}, lfd.SEDS)]
+    for estimator, args, kwargs, kind in fits:
+        assert not hasattr(estimator, "model_")  # learnt attributes exist only after fit
+        assert estimator.fit(*args, **kwargs) is estimator
+        assert isinstance(estimator.model_, kind) and isinstance(estimator.report_, lfd.FitReport)
+        assert estimator.report_.n_iter >= 1
+    impedance = fits[1][0].model_
+    np.testing.assert_allclose(impedance.stiffness, 20.0, rtol=0.02)  # K_A - K_NA = 40 - 20 N/m on each axis
