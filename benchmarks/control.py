@@ -75,10 +75,10 @@ def main() -> None:
 
 
 def _engaged_teleop(master: HapticMaster, pos, quat) -> Teleoperation:
-    from haptics.robot.kinematics import rotation_from_wxyz
+    from haptics.robot.rotations import quat_to_matrix
 
     teleop = Teleoperation(feedback_limits=(20.0, 1.0))
-    teleop.engage(master.position, master.rotation, pos, rotation_from_wxyz(quat))
+    teleop.engage(master.position, master.rotation, pos, quat_to_matrix(quat))
     return teleop
 
 

@@ -28,7 +28,7 @@ import numpy as np
 
 from haptics import (Admittance, Command, ContactMaterial, ContactRenderer, HapticLoop, SafetyInput, SafetyLimits,
                      SafetyMonitor, Tool, ToolLoad, WrenchProcessing, WrenchProcessor)
-from haptics.contact import rotation_matrix
+from haptics.robot.rotations import rotation_rows
 from haptics.drivers.sim import SimDriver
 from haptics.drivers.udp import UdpDriver
 from haptics.robot import SIA5, add_arm
@@ -93,7 +93,7 @@ def recorded_states(seconds: float):
 
 def compute_tick(loop, s, t: float) -> None:
     """The issue's compute: wrench processing + contact + admittance + safety, for one state."""
-    hand = loop.wrench_processor.step(s.wrench_sensor, rotation_matrix(s.flange_quat))
+    hand = loop.wrench_processor.step(s.wrench_sensor, np.array(rotation_rows(s.flange_quat)))
     contact = loop.renderer.render(s.flange_pos, s.flange_quat, s.flange_twist)
     v = loop.admittance.step(hand + contact)
     loop.safety.check(t, Command.cartesian_velocity(v), SafetyInput(hand, s.flange_pos, s.flange_twist, s.q, s.dq,
@@ -123,14 +123,12 @@ def compute_only(states, repeats: int) -> None:
 
 def stage_medians(states) -> None:
     """Each stage timed on its own (timer overhead of ~0.1 us per stage included)."""
-    from haptics.contact import rotation_matrix as rotation
-
     loop, _ = wall_session()
     clock = time.perf_counter_ns
     times = np.empty((len(states), len(STAGES)))
     for i, s in enumerate(states):
         t0 = clock()
-        rot = rotation(s.flange_quat)
+        rot = np.array(rotation_rows(s.flange_quat))
         t1 = clock()
         hand = loop.wrench_processor.step(s.wrench_sensor, rot)
         t2 = clock()

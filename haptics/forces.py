@@ -37,9 +37,10 @@ def load_from_mujoco(force, torque) -> np.ndarray:
 def sensor_rotation(model, data, q) -> np.ndarray:
     """Rotation (3, 3) of the sensor frame in the robot base frame, from the arm's forward
     kinematics (the F/T site coincides with the flange frame)."""
-    from .robot.kinematics import flange_pose, rotation_from_wxyz
+    from .robot.kinematics import flange_pose
+    from .robot.rotations import quat_to_matrix
 
-    return rotation_from_wxyz(flange_pose(model, data, q)[1])
+    return quat_to_matrix(flange_pose(model, data, q)[1])
 
 
 class FirstOrderLowPass:

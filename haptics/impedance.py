@@ -172,10 +172,10 @@ class PinocchioArm:
     def _error(self, placement, x_d) -> np.ndarray:
         if not self.orientation:
             return placement.translation - x_d
-        from .robot.kinematics import rotation_from_wxyz
+        from .robot.rotations import quat_to_matrix
 
         pos_d, quat_d = x_d
-        rot_err = self._pin.log3(placement.rotation @ rotation_from_wxyz(quat_d).T)
+        rot_err = self._pin.log3(placement.rotation @ quat_to_matrix(quat_d).T)
         return np.concatenate([placement.translation - pos_d, rot_err])
 
 

@@ -21,9 +21,9 @@ from typing import Callable
 
 import numpy as np
 
-from .contact import rotation_matrix
 from .drivers.base import Command, Driver, DriverLost, RobotState
 from .passivity import PassivityObserver
+from .robot.rotations import rotation_rows
 from .safety import SafetyInput, SafetyMonitor
 
 
@@ -193,7 +193,7 @@ class HapticLoop:
         except (DriverLost, OSError) as err:
             return self._safe_stop(t, err)
         self.state = state
-        rotation = rotation_matrix(state.flange_quat)
+        rotation = np.array(rotation_rows(state.flange_quat))  # unchecked: a NaN reaches safety, not a raise
         if self._tare_pending:
             self.wrench_processor.tare(state.wrench_sensor, rotation)
             self._tare_pending = False

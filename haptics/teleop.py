@@ -23,7 +23,8 @@ import pinocchio as pin
 
 from .admittance import Admittance
 from .passivity import PassivityObserver
-from .robot.kinematics import FLANGE_FRAME, rotation_from_wxyz
+from .robot.kinematics import FLANGE_FRAME
+from .robot.rotations import quat_to_matrix
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,7 @@ class HapticMaster:
         self.device = device
         self._half = np.asarray(device.workspace_half_extents_m, dtype=float)
         self.position = np.asarray(position, dtype=float).copy()
-        self.rotation = rotation_from_wxyz(quat_wxyz)
+        self.rotation = quat_to_matrix(quat_wxyz)
         self.velocity = np.zeros(6)  # linear, angular (base axes)
         self.feedback_applied = np.zeros(6)
 
@@ -88,7 +89,7 @@ class ScriptedHand:
         out = np.zeros(6)
         out[:3] = self.k * (np.asarray(pos, dtype=float) - master.position) - self.b * master.velocity[:3]
         if quat is not None:
-            out[3:] = self.k_rot * pin.log3(rotation_from_wxyz(quat) @ master.rotation.T)
+            out[3:] = self.k_rot * pin.log3(quat_to_matrix(quat) @ master.rotation.T)
         out[3:] -= self.b_rot * master.velocity[3:]
         return out
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from ..contact import cross
+from ..contact.geometry import cross
 from .base import Command, RobotState
 
 JOINTS = ("S", "L", "E", "U", "R", "B", "T")

@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from .description import SIA5, ArmDescription
+from .rotations import matrix_to_quat, quat_to_matrix
 
 FLANGE_FRAME = "flange"
 # Metres of position residual that one radian of orientation residual weighs in IK.
@@ -62,7 +63,7 @@ def flange_pose(model: pin.Model, data: pin.Data, q: np.ndarray) -> tuple[np.nda
     """Flange position (3,) in m and orientation quaternion wxyz (4,) in the base frame."""
     pin.framesForwardKinematics(model, data, np.asarray(q, dtype=float))
     placement = data.oMf[model.getFrameId(FLANGE_FRAME)]
-    return placement.translation.copy(), quat_wxyz(placement.rotation)
+    return placement.translation.copy(), matrix_to_quat(placement.rotation)
 
 
 def flange_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
@@ -70,23 +71,6 @@ def flange_jacobian(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarr
     linear velocity of the flange origin, rows 3-5 to the angular velocity, both in base axes."""
     fid = model.getFrameId(FLANGE_FRAME)
     return pin.computeFrameJacobian(model, data, np.asarray(q, dtype=float), fid, pin.LOCAL_WORLD_ALIGNED)
-
-
-def quat_wxyz(rotation: np.ndarray) -> np.ndarray:
-    """Unit quaternion wxyz (w >= 0) of a rotation matrix."""
-    x, y, z, w = pin.Quaternion(rotation).coeffs()
-    quat = np.array([w, x, y, z])
-    return quat if w >= 0 else -quat
-
-
-def rotation_from_wxyz(quat) -> np.ndarray:
-    """Rotation matrix of a quaternion wxyz (normalised first)."""
-    q = np.asarray(quat, dtype=float)
-    norm = np.linalg.norm(q)
-    if q.shape != (4,) or not np.isfinite(norm) or norm < 1e-9:
-        raise ValueError("quat_wxyz: must be 4 finite numbers with a non-zero norm")
-    w, x, y, z = q / norm
-    return pin.Quaternion(w, x, y, z).toRotationMatrix()
 
 
 @dataclass(frozen=True)
@@ -133,7 +117,7 @@ def inverse_kinematics(
     a given seed.
     """
     target_pos = _vector(target_pos, 3, "target_pos")
-    target_rot = None if target_quat is None else rotation_from_wxyz(target_quat)
+    target_rot = None if target_quat is None else quat_to_matrix(target_quat)
     lo = model.lowerPositionLimit.copy() if lower is None else np.asarray(lower, dtype=float)
     hi = model.upperPositionLimit.copy() if upper is None else np.asarray(upper, dtype=float)
     error = _PoseError(model, target_pos, target_rot)

@@ -8,7 +8,8 @@ import numpy as np
 import pinocchio as pin
 
 from .description import SIA5, ArmDescription
-from .kinematics import build_pinocchio, inverse_kinematics, quat_wxyz, rotation_from_wxyz
+from .kinematics import build_pinocchio, inverse_kinematics
+from .rotations import matrix_to_quat, quat_to_matrix
 
 # A joint limit widened to this for the diagnosis "which joint would have to go past its limit".
 _UNLIMITED_RAD = 2 * np.pi
@@ -39,13 +40,13 @@ def reachability(
     within limits but can with limits lifted names the joints that would have to pass theirs.
     """
     model = _pinocchio_model(arm)
-    base = pin.SE3(rotation_from_wxyz(base_quat), _point(base_pos, "base_pos"))
+    base = pin.SE3(quat_to_matrix(base_quat), _point(base_pos, "base_pos"))
     base_inv = base.inverse()
     results = []
     for index, target in enumerate(targets):
         name, pos_world, quat_world = _unpack(target, index)
         pos_base = base_inv.act(pos_world)
-        quat_base = None if quat_world is None else quat_wxyz(base_inv.rotation @ rotation_from_wxyz(quat_world))
+        quat_base = None if quat_world is None else matrix_to_quat(base_inv.rotation @ quat_to_matrix(quat_world))
         results.append(_reach_one(model, arm, name, pos_base, quat_base, tol, orientation_tol))
     return results
 

@@ -21,7 +21,8 @@ from haptics import (
 from haptics.drivers import Command
 from haptics.drivers.sim import SimDriver
 from haptics.robot import add_arm, build_pinocchio
-from haptics.robot.kinematics import flange_pose, rotation_from_wxyz
+from haptics.robot.kinematics import flange_pose
+from haptics.robot.rotations import quat_to_matrix as rotation_from_wxyz
 
 DT = 0.001
 Q0 = np.array([0.0, 1.0, 0.0, 1.9, 0.0, -1.4, 0.0])  # flange 0.58 m from the shoulder, tool forward-down

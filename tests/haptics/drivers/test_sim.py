@@ -3,7 +3,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from haptics.contact import rotation_matrix
+from haptics.robot.rotations import quat_to_matrix
 from haptics.drivers.base import Command
 from haptics.drivers.sim import SimDriver
 from haptics.robot import build_pinocchio, flange_jacobian, flange_pose
@@ -43,9 +43,9 @@ def test_wrist_sensor_reads_patient_force_plus_tool_weight(scene, arm):
     driver.set_patient_wrench([*push_world, 0, 0, 0])
     run(driver, 2.0)
     state = driver.read()
-    load_base = rotation_matrix(state.flange_quat) @ state.wrench_sensor[:3]
+    load_base = quat_to_matrix(state.flange_quat) @ state.wrench_sensor[:3]
     expected_world = push_world + arm.TOOL_MASS * np.array([0, 0, -9.81])
-    assert np.allclose(load_base, rotation_matrix(arm.STAND_QUAT).T @ expected_world, atol=0.05)
+    assert np.allclose(load_base, quat_to_matrix(arm.STAND_QUAT).T @ expected_world, atol=0.05)
 
 
 def test_cartesian_velocity_moves_the_flange_and_hold_stops_it(scene):

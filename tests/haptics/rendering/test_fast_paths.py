@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from haptics.contact import Box, ContactMaterial, ContactRenderer, Plane, Sphere, Tool, rotation_matrix
+from haptics.contact import Box, ContactMaterial, ContactRenderer, Plane, Sphere, Tool
+from haptics.robot.rotations import quat_to_matrix
 
 
 class ReferenceProxy:
@@ -79,7 +80,7 @@ def test_renderer_equals_the_numpy_reference_along_a_random_path(name, roller, r
         twist = rng.normal(scale=0.1, size=6) + [0.1, 0, 0, 0, 0, 0]
         pos = pos + twist[:3] * 0.003
         quat = Rotation.from_rotvec([0.2 + 0.001 * i, -0.1, 0.3]).as_quat(scalar_first=True)
-        rot = rotation_matrix(quat)
+        rot = quat_to_matrix(quat)
         lever = rot @ offset
         axis = None if roller is None else rot @ np.asarray(roller)
         force = ref.render(pos + lever, twist[:3] + np.cross(twist[3:], lever), axis)
@@ -100,4 +101,4 @@ def test_plane_closest_point_is_the_orthogonal_projection():
 def test_rotation_matrix_equals_scipy():
     for q in np.random.default_rng(5).normal(size=(50, 4)):
         expected = Rotation.from_quat(q, scalar_first=True).as_matrix()
-        np.testing.assert_allclose(rotation_matrix(q), expected, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(quat_to_matrix(q), expected, rtol=1e-12, atol=1e-14)

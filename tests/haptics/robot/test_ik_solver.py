@@ -6,7 +6,8 @@ import pytest
 from scipy.optimize import least_squares
 
 from haptics.robot import SIA5, build_pinocchio, flange_pose, inverse_kinematics, ready_posture
-from haptics.robot.kinematics import FLANGE_FRAME, rotation_from_wxyz
+from haptics.robot.kinematics import FLANGE_FRAME
+from haptics.robot.rotations import quat_to_matrix as rotation_from_wxyz
 
 TOL, ORIENTATION_TOL, WEIGHT = 1e-4, 1e-3, 0.2
 

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from haptics.robot import SIA5, add_arm, build_pinocchio, flange_jacobian, flange_pose, inverse_kinematics, reachability
-from haptics.robot.kinematics import rotation_from_wxyz
+from haptics.robot.rotations import quat_to_matrix as rotation_from_wxyz
 
 
 def _compiled(degree=True, base_pos=(0, 0, 0), base_quat=(1, 0, 0, 0), arm=SIA5):
