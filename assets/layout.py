@@ -20,6 +20,7 @@ from typing import Any, Literal, Mapping
 
 import numpy as np
 import trimesh
+import trimesh.transformations as _TT  # wxyz quaternions, like the rest of the studio
 
 from assets.base import Affordance, Asset
 
@@ -95,7 +96,7 @@ class Part:
             m = trimesh.creation.icosphere(subdivisions=2, radius=self.size[0])
         else:
             m = self.mesh.copy()
-        m.apply_transform(pose_matrix(self.pos, self.quat))
+        m.apply_transform(_TT.translation_matrix(self.pos) @ _TT.quaternion_matrix(self.quat))
         m.visual.face_colors = np.round(np.asarray(self.rgba) * 255).astype(np.uint8)
         return m
 
@@ -152,17 +153,10 @@ class Link:
     def walk(self, parent_pose: np.ndarray | None = None):
         """Yield (link, pose of the link in the item frame) depth first."""
         base = np.eye(4) if parent_pose is None else parent_pose
-        pose = base @ pose_matrix(self.pos, self.quat)
+        pose = base @ _TT.translation_matrix(self.pos) @ _TT.quaternion_matrix(self.quat)
         yield self, pose
         for child in self.children:
             yield from child.walk(pose)
-
-
-def pose_matrix(pos, quat) -> np.ndarray:
-    """4x4 homogeneous matrix from a position and a wxyz quaternion."""
-    matrix = trimesh.transformations.quaternion_matrix(quat)
-    matrix[:3, 3] = pos
-    return matrix
 
 
 def matrix_pose(matrix: np.ndarray) -> tuple[Vec3, Quat]:
@@ -221,7 +215,7 @@ class LayoutAsset(Asset):
             if aff.kind not in SITE_KINDS:
                 continue
             link_name = aff.data.get("link", root.name)
-            local = np.linalg.inv(poses[link_name]) @ pose_matrix(aff.pos, aff.quat)
+            local = np.linalg.inv(poses[link_name]) @ _TT.translation_matrix(aff.pos) @ _TT.quaternion_matrix(aff.quat)
             pos, quat = matrix_pose(local)
             bodies[link_name].add_site(name=site_name(prefix, aff), pos=pos, quat=quat,
                                        size=[0.01, 0.01, 0.01], rgba=[1.0, 0.5, 0.0, 0.5], group=3)

@@ -12,6 +12,7 @@ import numpy as np
 import assets
 from assets.layout import site_name
 from tasks.document import Task
+from haptics.robot.rotations import matrix_to_quat, pose_matrix, quat_to_matrix  # noqa: F401 (also imported from here)
 from tasks.validation import TaskValidationError
 
 TOOL_PREFIX = "tool/"
@@ -20,33 +21,6 @@ FLIP_ABOUT_X = np.diag([1.0, -1.0, -1.0, 1.0])  # a face frame turned to look in
 
 
 # ---------------------------------------------------------------- poses
-
-def quat_to_matrix(quat) -> np.ndarray:
-    """Rotation matrix (3x3) of a quaternion wxyz (normalised first)."""
-    w, x, y, z = np.asarray(quat, float) / np.linalg.norm(quat)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def matrix_to_quat(rot: np.ndarray) -> np.ndarray:
-    """Unit quaternion wxyz of a rotation matrix (MuJoCo's conversion)."""
-    import mujoco
-
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot, dtype=float).ravel())
-    return quat
-
-
-def pose_matrix(pos, quat) -> np.ndarray:
-    """Homogeneous transform (4x4) of a position (m) and quaternion wxyz."""
-    out = np.eye(4)
-    out[:3, :3] = quat_to_matrix(quat)
-    out[:3, 3] = pos
-    return out
-
 
 # ---------------------------------------------------------------- the tool and held objects
 

@@ -32,6 +32,7 @@ import numpy as np
 import assets
 from tasks.frames import FLIP_ABOUT_X, ROBOT_PREFIX, held_affordance, matrix_to_quat, pose_matrix, tool_point
 from tasks.document import Task
+from haptics.robot.rotations import axis_angle_matrix
 
 STANDOFFS_M = (0.05, 0.08, 0.12)  # how far from its start point the tool waits, nearest first
 CLEARANCE_M = 0.01  # the least gap between a moving part of the arm or tool and anything else
@@ -132,15 +133,10 @@ def _tilted_back_off(frame: np.ndarray, distance: float, base: np.ndarray) -> np
         return _back_off(frame, distance)
     axis /= np.linalg.norm(axis)
     turn = np.eye(4)
-    turn[:3, :3] = _axis_angle(axis, TILT_RAD)
+    turn[:3, :3] = axis_angle_matrix(axis, TILT_RAD)
     out = frame.copy()
     out[:3, :3] = turn[:3, :3] @ frame[:3, :3]
     return _back_off(out, distance)
-
-
-def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
 
 
 def _sideways(sign: float):

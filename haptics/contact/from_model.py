@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..robot.rotations import matrix_to_quat
 from .shapes import Box, Capsule, Cylinder, MeshSurface, Plane, Sphere, Surface
 
 
@@ -27,8 +28,7 @@ def surfaces_from_model(model, data, prefix: str = "", frame_body: str | None = 
             continue
         pos = frame_rot.T @ (data.geom_xpos[gid] - frame_pos)
         rot, size = frame_rot.T @ data.geom_xmat[gid].reshape(3, 3), model.geom_size[gid]
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, rot.reshape(-1).copy())
+        quat = matrix_to_quat(rot)
         kind = model.geom_type[gid]
         if kind == g.mjGEOM_PLANE:
             surfaces.append(Plane(pos, rot[:, 2], name=name))

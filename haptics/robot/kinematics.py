@@ -53,8 +53,7 @@ def build_pinocchio(arm: ArmDescription = SIA5) -> pin.Model:
         model.addBodyFrame(f"{joint.name}_link", parent, pin.SE3.Identity(), joint_frame)
     model.armature = np.array([j.armature_kg_m2 for j in arm.joints], dtype=float)
     model.damping = np.array([j.damping_nm_s_per_rad for j in arm.joints], dtype=float)
-    w, x, y, z = arm.flange_quat_wxyz
-    flange = pin.SE3(pin.Quaternion(w, x, y, z).toRotationMatrix(), np.asarray(arm.flange_origin_m, dtype=float))
+    flange = pin.SE3(quat_to_matrix(arm.flange_quat_wxyz), np.asarray(arm.flange_origin_m, dtype=float))
     model.addFrame(pin.Frame(FLANGE_FRAME, parent, flange, pin.FrameType.OP_FRAME))
     return model
 
