@@ -62,7 +62,7 @@ def main() -> None:
     fits = []
     for seed in range(5):
         X = data(seed=seed)
-        mixture, report = lfd.fit_gmm(X, 12, report=True)
+        report = lfd.GMMEstimator(12).fit(X).report_
         times = [timed_ms(lambda: lfd.fit_gmm(X, 12), 1) for _ in range(7)]
         wall = [w for w, _ in times]
         fits.append((statistics.median(wall), min(wall), report.n_iter, statistics.median(c for _, c in times)))
@@ -113,6 +113,30 @@ def main() -> None:
     seds = lfd.SEDS(mixture, np.broadcast_to(-np.eye(3), (12, 3, 3)), positions[-1])
     p50, p99 = latency_us(lambda: seds.velocity(position), 20_000)
     print(f"SEDS velocity, K=12      p50 {p50:7.2f} us  p99 {p99:7.2f} us")
+    seds_on_lasa_like_shapes()
+
+
+def seds_on_lasa_like_shapes(k: int = 4) -> None:
+    """SEDS on the synthetic LASA-like drawings (7 per shape, starting and ending at rest at the
+    origin): fit time, random starts that arrive, and how far the reproduction runs from each drawing."""
+    import warnings
+
+    from lfd.synthetic import LASA_LIKE_SHAPES, lasa_like
+
+    print(f"SEDS on LASA-like shapes (7 drawings of 100 samples each, K={k}, 100 random starts)")
+    for shape in LASA_LIKE_SHAPES:
+        times, positions, velocities = lasa_like(shape, 7, samples=100)
+        start = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", lfd.ConvergenceWarning)
+            fitted = lfd.SEDSEstimator(k, target=np.zeros(2)).fit(positions, velocities)
+        fit_s = time.perf_counter() - start
+        report = lfd.check_stability(fitted.model_, n_starts=100, seed=1)
+        error = lfd.reproduction_error(fitted.model_, times, positions)
+        size = np.ptp(np.vstack(positions), axis=0).max()
+        print(f"  {shape:7s} fit {fit_s:5.1f} s ({fitted.report_.n_iter} SLSQP iterations)  "
+              f"{report.n_converged}/100 starts arrive  reproduction error mean {error.mean() * 1e3:5.1f} mm, "
+              f"worst drawing {error.max() * 1e3:5.1f} mm (shape {size * 1e3:.0f} mm across)")
 
 
 if __name__ == "__main__":

@@ -143,8 +143,11 @@ class ImpedanceEstimator:
     def fit(self, *, assisted, unassisted, goal=None) -> "ImpedanceEstimator":
         from lfd.gmm import GMMEstimator
 
-        X_a = np.asarray(_pair(assisted, "assisted", np.shape(assisted[0])[-1])[0])
-        X_na = _pair(unassisted, "unassisted", X_a.shape[1])[0]
+        try:
+            d = int(np.shape(assisted[0])[-1])
+        except (TypeError, IndexError, KeyError):
+            raise LfdInputError("assisted: must be a pair (positions X, forces F)") from None
+        X_a, X_na = _pair(assisted, "assisted", d)[0], _pair(unassisted, "unassisted", d)[0]
         em = GMMEstimator(self.n_components, reg=self.reg, tol=self.tol, max_iter=self.max_iter,
                           seed=self.seed).fit(np.vstack([X_a, X_na]))
         self.model_ = ImpedanceModel.fit(em.model_, X_a[-1] if goal is None else goal, assisted=assisted,

@@ -299,11 +299,10 @@ class SEDSEstimator:
         # target): A, in 1/s, is unchanged, and the optimiser sees parameters of order 1.
         length = float(np.sqrt(np.mean(np.sum((np.vstack(xs) - target) ** 2, axis=1)))) or 1.0
         X, V = (np.vstack(xs) - target) / length, np.vstack(vs) / length
-        k, d = int(self.n_components), X.shape[1]
-        if X.shape[0] < k:
-            raise LfdInputError(f"n_components: {k} Gaussians need at least {k} samples, got {X.shape[0]}")
+        d = X.shape[1]
         with threadpool_limits(1):  # on matrices this small, BLAS threads only wait for each other
-            joint = fit_gmm(np.hstack([X, V]), k, reg=self.reg, seed=self.seed)
+            joint = fit_gmm(np.hstack([X, V]), self.n_components, reg=self.reg, seed=self.seed)  # checks K
+            k = joint.n_components
             start = GaussianMixture(joint.priors, joint.means[:, :d], joint.covariances[:, :d, :d])
             A0 = _project_stable(_weighted_least_squares(start.responsibilities(X), X, V), 2 * margin)
             theta, loss, n_iter, converged = _optimise(start, A0, X, V, margin, self.max_iter)
