@@ -13,6 +13,8 @@ import mujoco
 import numpy as np
 import trimesh
 
+from haptics.robot.rotations import pose_matrix
+
 # Geom groups shown (MuJoCo's viewer convention: 0-2 visual; 3+ often collision-only copies).
 VISIBLE_GROUPS = (0, 1, 2)
 
@@ -77,11 +79,7 @@ def geom_meshes(model: mujoco.MjModel, body_ids=None) -> list[GeomMesh]:
         mesh = _primitive(model, geom_id)
         if mesh is None:
             continue
-        transform = np.eye(4)
-        w, x, y, z = model.geom_quat[geom_id]
-        transform[:3, :3] = trimesh.transformations.quaternion_matrix([w, x, y, z])[:3, :3]
-        transform[:3, 3] = model.geom_pos[geom_id]
-        mesh.apply_transform(transform)
+        mesh.apply_transform(pose_matrix(model.geom_pos[geom_id], model.geom_quat[geom_id]))
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom_id) or f"geom{geom_id}"
         result.append(GeomMesh(body_id, geom_id, name, mesh, rgba))
     return result
