@@ -70,6 +70,19 @@ class LimitSet:
             raise ValueError(f"{self.source}.workspace_min: must be below workspace_max on every axis")
 
 
+    @classmethod
+    def for_loads(cls, loads_n, headroom: float = 1.5, source: str = "task") -> "LimitSet":
+        """The force limit of a task that renders these loads at the hand (N: a crate's weight m g,
+        a drawer's spring at full travel plus its friction, ...): `headroom` times the largest, so that
+        rendering them never trips the monitor. Combine it with the robot's and the patient's."""
+        loads = [float(v) for v in loads_n]
+        if not loads or not all(math.isfinite(v) and v >= 0 for v in loads) or max(loads) == 0:
+            raise ValueError(f"{source}.loads_n: must be finite numbers >= 0, at least one > 0")
+        if not (math.isfinite(headroom) and headroom >= 1):
+            raise ValueError(f"{source}.headroom: must be a finite number >= 1")
+        return cls(max_force_n=headroom * max(loads), source=source)
+
+
 def exceeded(needs: LimitSet, allowed, who: str = "patient") -> list[str]:
     """What `needs` (e.g. what a task's goal requires) asks beyond `allowed` (a `LimitSet` or
     `SafetyLimits`), one message per limit naming both numbers; empty when everything fits."""

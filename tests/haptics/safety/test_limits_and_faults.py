@@ -177,3 +177,17 @@ def test_a_udp_controller_that_goes_away_is_a_safe_stop():
     finally:
         driver.close()
         controller.close()
+
+
+def test_a_heavy_crate_raises_the_task_limit_but_never_past_the_robot_or_the_patient():
+    crate = LimitSet.for_loads([25.0 * 9.81, 12.0])  # a 25 kg crate's weight, a drawer's spring
+    assert crate.max_force_n == pytest.approx(1.5 * 245.25) and crate.source == "task"
+    default = SafetyLimits()
+    assert crate.max_force_n > default.max_force_n  # more than the default 100 N at the hand
+    assert ROBOT.combine(task=crate).max_force_n == ROBOT.max_force_n  # 368 N asked, the robot allows 300
+    weak = LimitSet(max_force_n=150.0, source="patient")
+    assert ROBOT.combine(task=crate, patient=weak).max_force_n == 150.0
+    assert exceeded(LimitSet(max_force_n=245.25, source="task"), weak) == [
+        "max_force_n: task needs 245.25 N, the patient's limit is 150 N"]
+    with pytest.raises(ValueError, match="task.loads_n"):
+        LimitSet.for_loads([])
