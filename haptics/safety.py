@@ -69,7 +69,6 @@ class LimitSet:
                 and any(lo >= hi for lo, hi in zip(self.workspace_min, self.workspace_max))):
             raise ValueError(f"{self.source}.workspace_min: must be below workspace_max on every axis")
 
-
     @classmethod
     def for_loads(cls, loads_n, headroom: float = 1.5, source: str = "task") -> "LimitSet":
         """The force limit of a task that renders these loads at the hand (N: a crate's weight m g,
