@@ -13,21 +13,37 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import os
 import pkgutil
+import re
 import sys
 import traceback
 
 import studio.commands
+from studio.commands._input import did_you_mean
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INVALID = 0, 1, 2
 
 
+_INVALID_CHOICE = re.compile(r"invalid choice: '(?P<word>[^']*)' \(choose from (?P<choices>.*)\)$")
+
+
 class _OneLineParser(argparse.ArgumentParser):
-    """Usage errors as one line naming the problem (exit 2), like every other input error."""
+    """Usage errors as one line naming the problem (exit 2), like every other input error; a
+    mistyped choice gets the closest one; with --json the error is also printed as JSON."""
+
+    json_errors = False  # set by `main` when --json is among the arguments
 
     def error(self, message: str):
-        self.exit(EXIT_INVALID, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        match = _INVALID_CHOICE.search(message)
+        if match:
+            choices = re.findall(r"'([^']*)'", match["choices"])
+            message += did_you_mean(match["word"], choices)
+        line = f"{self.prog}: error: {message} (see {self.prog} --help)"
+        if _OneLineParser.json_errors:
+            _print_json_error(line, EXIT_INVALID)
+        self.exit(EXIT_INVALID, line + "\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     parser = build_parser()
+    _OneLineParser.json_errors = "--json" in (sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     if not getattr(args, "run", None):
         parser.print_help()
@@ -58,20 +75,38 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.close()
         return EXIT_OK
     except (ValueError, OSError, UnicodeDecodeError) as exc:
-        print(f"rehab-studio {args.command}: error: {_one_line(exc)}", file=sys.stderr)
-        return EXIT_INVALID
+        return _fail(args, f"rehab-studio {args.command}: error: {_one_line(exc)}", EXIT_INVALID, exc)
     except KeyboardInterrupt:
         return EXIT_OK
     except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence
         if args.debug:
             traceback.print_exc()
-        print(f"rehab-studio {args.command}: internal error: {type(exc).__name__}: {_one_line(exc)}",
-              file=sys.stderr)
-        return EXIT_INTERNAL
+        return _fail(args, f"rehab-studio {args.command}: internal error: {type(exc).__name__}: "
+                           f"{_one_line(exc)}", EXIT_INTERNAL, exc)
+
+
+def _fail(args, line: str, code: int, exc: BaseException) -> int:
+    """The one error line on stderr; with --json also a JSON object on stdout, unless the command
+    already printed its own JSON result for this error (`exc.reported_as_json`)."""
+    if getattr(args, "json", False) and not getattr(exc, "reported_as_json", False):
+        _print_json_error(line, code)
+    print(line, file=sys.stderr)
+    return code
+
+
+def _print_json_error(line: str, code: int) -> None:
+    json.dump({"ok": False, "error": line, "exit_code": code}, sys.stdout, indent=2, sort_keys=True)
+    sys.stdout.write("\n")
+    sys.stdout.flush()
 
 
 def _one_line(exc: BaseException) -> str:
-    text = str(exc) or type(exc).__name__
+    """The message on one line; an OS error as "PATH: reason", never a raw "[Errno 2] ..."."""
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        reason = "no such file or folder" if isinstance(exc, FileNotFoundError) else exc.strerror.lower()
+        text = f"{exc.filename}: {reason}"
+    else:
+        text = str(exc) or type(exc).__name__
     return " ".join(text.split())
 
 

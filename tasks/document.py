@@ -268,6 +268,7 @@ def save(task: Task, path: str | os.PathLike, validate_first: bool = True) -> Pa
     folder = path.parent if str(path.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; a task file is not private
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
             f.flush()
@@ -280,6 +281,12 @@ def save(task: Task, path: str | os.PathLike, validate_first: bool = True) -> Pa
             pass
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)  # reading the umask means setting it; put it straight back
+    os.umask(mask)
+    return mask
 
 
 def new_task_data(name: str = "Untitled task", purpose: str = "ADL", author: str = "") -> dict:

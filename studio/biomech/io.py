@@ -10,9 +10,12 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
+
+from studio.private_files import open_private, write_private_text
 
 UNIT_SCALE = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
 
@@ -207,7 +210,7 @@ def write_trc(path, markers: dict[str, np.ndarray], rate: float, unit: str = "mm
         for name in names:
             cells += [f"{v * s:.6f}" for v in markers[name][f]]
         body.append("\t".join(cells))
-    path.write_text("\n".join(head + body) + "\n", encoding="utf-8")
+    write_private_text(path, "\n".join(head + body) + "\n")
 
 
 def read_c3d(path) -> tuple[dict[str, np.ndarray], float]:
@@ -244,6 +247,7 @@ def write_c3d(path, markers: dict[str, np.ndarray], rate: float) -> None:
     points[:3] = arr.transpose(2, 1, 0)
     c["data"]["points"] = points
     c.write(str(path))
+    os.chmod(path, 0o600)  # marker recordings are patient data (studio.private_files)
 
 
 def read_markers(path) -> tuple[dict[str, np.ndarray], float | None]:
@@ -272,10 +276,9 @@ def read_markers(path) -> tuple[dict[str, np.ndarray], float | None]:
 
 def write_rows_csv(path, rows: list[dict]) -> None:
     path = Path(path)
-    if not rows:
-        path.write_text("", encoding="utf-8")
-        return
-    with path.open("w", newline="", encoding="utf-8") as f:
+    with open_private(path, "w", newline="", encoding="utf-8") as f:
+        if not rows:
+            return
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         for row in rows:
@@ -304,5 +307,5 @@ def to_jsonable(x):
 
 
 def write_json(path, data) -> None:
-    Path(path).write_text(json.dumps(to_jsonable(data), indent=2, sort_keys=True,
-                                     allow_nan=False) + "\n", encoding="utf-8")
+    write_private_text(path, json.dumps(to_jsonable(data), indent=2, sort_keys=True,
+                                     allow_nan=False) + "\n")

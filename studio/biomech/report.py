@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from studio.private_files import make_private_folder, write_private_text
+
 
 def _pyplot():
     import matplotlib
@@ -167,11 +169,10 @@ def html_report(title: str, sections: list[tuple[str, list]]) -> str:
 
 
 def write_report(directory, title: str, sections: list[tuple[str, list]]) -> Path:
+    """report.html in `directory` (created if missing), private like every patient-data file."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    path = directory / "report.html"
-    path.write_text(html_report(title, sections), encoding="utf-8")
-    return path
+    return write_private_text(directory / "report.html", html_report(title, sections))
 
 
 @contextmanager
@@ -184,11 +185,12 @@ def staged_directory(target):
     target = Path(target)
     if target.exists() and not target.is_dir():
         raise ValueError(f"{target}: exists and is not a directory")
-    target.parent.mkdir(parents=True, exist_ok=True)
+    if not target.parent.is_dir():
+        raise ValueError(f"{target}: the folder {target.parent} does not exist")
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
     try:
         yield staging
-        target.mkdir(exist_ok=True)
+        make_private_folder(target)
         for item in staging.iterdir():
             os.replace(item, target / item.name)
     finally:
