@@ -29,8 +29,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import false_discovery_control
 
-from studio.biomech.ff import PreparedSample, fasano_franceschini
-from studio.biomech.significance import table_says_similar, thesis_table_lookup
+from studio.biomech.ff import (PERMUTATION_BLOCK, PreparedSample, check_permutations, fasano_franceschini,
+                               smallest_attainable_p)
+from studio.biomech.significance import table_verdict
 
 DISPLACEMENTS = ("h2e", "e2s")
 
@@ -95,11 +96,10 @@ def nearest_neighbour_match(reference_hand: np.ndarray, query_hand: np.ndarray) 
 
 
 def _table_or_flag(n1: int, n2: int, zn: float, cc: float, alpha: float = 0.05) -> dict:
-    n = n1 * n2 / (n1 + n2)
-    look = thesis_table_lookup(n, zn, cc)
-    return {"significance_percent": None if math.isnan(look.percent) else look.percent,
-            "table_flagged": look.flagged, "table_notes": list(look.reasons),
-            "table_similar": table_says_similar(n, zn, cc, alpha)}
+    """The thesis table's verdict; `significance_percent` only when inside the tables."""
+    verdict = table_verdict(n1 * n2 / (n1 + n2), zn, cc, alpha).to_dict()
+    verdict["significance_percent"] = verdict.pop("table_significance_percent")
+    return verdict
 
 
 def whole_dataset_test(real: ArmRecording, robot: ArmRecording, *, max_points: int = 1000,
@@ -175,8 +175,8 @@ class VoxelAnalysis:
                    "n_robot": v.n_robot, "n_real": v.n_real, "measurable": int(v.measurable)}
             for w in DISPLACEMENTS:
                 res = v.results.get(w, {})
-                for key in ("Zn", "D", "correlation", "significance_percent", "p_value",
-                            "p_adjusted", "similar"):
+                for key in ("Zn", "D", "correlation", "significance_percent", "table_level",
+                            "p_value", "p_adjusted", "similar"):
                     row[f"{w}_{key}"] = res.get(key)
             out.append(row)
         return out
@@ -207,8 +207,7 @@ def voxel_analysis(real: ArmRecording, robot: ArmRecording, *, voxel: float = 0.
     """
     if not voxel > 0:
         raise ValueError(f"voxel: must be > 0 m, got {voxel}")
-    if int(permutations) != permutations or permutations < 0:
-        raise ValueError(f"permutations: must be a non-negative integer, got {permutations}")
+    permutations = check_permutations(permutations)
     if min_points < 2 or max_points < 2 * min_points:
         raise ValueError(f"min_points, max_points: need 2 <= min_points and 2 min_points <= "
                          f"max_points, got {min_points} and {max_points}")
@@ -255,6 +254,11 @@ def voxel_analysis(real: ArmRecording, robot: ArmRecording, *, voxel: float = 0.
                     permute_by=permute_by, correction=correction, alpha=alpha, seed=seed)
     if permutations:
         blocks = _blocks(robot, real, permute_by)
+        k_robot = len(np.unique(blocks[is_robot]))
+        settings["smallest_attainable_p"] = smallest_attainable_p(k_robot, blocks.max() + 1 - k_robot,
+                                                                  permutations)
+        settings["exchangeable_units"] = {"robot": k_robot, "real": int(blocks.max() + 1 - k_robot),
+                                          "kind": "trials" if permute_by == "trial" else "frames"}
         _permutation_inference(voxels, members, disp, is_robot, blocks, convention,
                                permutations, correction, seed, progress)
     for v in voxels:
@@ -286,27 +290,35 @@ def _permutation_inference(voxels, members, disp, is_robot, blocks, convention, 
     if not measured:
         return
     # Every voxel sees the same relabellings of the exchangeable blocks (needed for the
-    # max-statistic FWER); the rows of `chosen` are drawn first, then each cluster is scored
-    # for all of them at once.
+    # max-statistic FWER). They are drawn and scored in blocks of PERMUTATION_BLOCK, so memory
+    # stays bounded for any B: per voxel only the count of null Zn >= observed is kept, and per
+    # relabelling only the maximum over voxels.
     n_blocks = blocks.max() + 1
     n_robot_blocks = len(np.unique(blocks[is_robot]))
     rng = np.random.default_rng(seed)
-    chosen = np.zeros((permutations, n_blocks), dtype=bool)
-    for b in range(permutations):
-        chosen[b, rng.permutation(n_blocks)[:n_robot_blocks]] = True
-    null = {w: np.full((permutations, len(measured)), np.nan) for w in DISPLACEMENTS}
-    for m, (_, idx) in enumerate(tqdm(measured, desc="voxel permutations", unit="voxel",
-                                      disable=not progress)):
-        relabelled = chosen[:, blocks[idx]]
-        for w in DISPLACEMENTS:
-            null[w][:, m] = PreparedSample(disp[w][idx], convention).zn_many(relabelled)
+    prepared = {w: [PreparedSample(disp[w][idx], convention) for _, idx in measured] for w in DISPLACEMENTS}
+    observed = {w: np.array([v.results[w]["Zn"] for v, _ in measured]) for w in DISPLACEMENTS}
+    at_least = {w: np.zeros(len(measured), dtype=np.int64) for w in DISPLACEMENTS}
+    maxima = {w: np.full(permutations, -np.inf) for w in DISPLACEMENTS}
+    n_chunks = -(-permutations // PERMUTATION_BLOCK)
+    with tqdm(total=n_chunks * len(measured), desc="voxel permutations", unit="voxel",
+              disable=not progress) as bar:
+        for start in range(0, permutations, PERMUTATION_BLOCK):
+            chosen = np.zeros((min(PERMUTATION_BLOCK, permutations - start), n_blocks), dtype=bool)
+            for b in range(len(chosen)):
+                chosen[b, rng.permutation(n_blocks)[:n_robot_blocks]] = True
+            rows = slice(start, start + len(chosen))
+            for m, (_, idx) in enumerate(measured):
+                relabelled = chosen[:, blocks[idx]]
+                for w in DISPLACEMENTS:
+                    z = prepared[w][m].zn_many(relabelled)
+                    at_least[w][m] += np.sum(z >= observed[w][m] - 1e-12)
+                    maxima[w][rows] = np.fmax(maxima[w][rows], z)
+                bar.update(1)
     for w in DISPLACEMENTS:
-        observed = np.array([v.results[w]["Zn"] for v, _ in measured])
-        z = null[w]
-        p = (1 + np.sum(z >= observed - 1e-12, axis=0)) / (1 + permutations)
+        p = (1 + at_least[w]) / (1 + permutations)
         if correction == "fwer":
-            maxima = np.nanmax(z, axis=1)
-            adjusted = (1 + np.sum(maxima[:, None] >= observed[None, :] - 1e-12, axis=0)) / (
+            adjusted = (1 + np.sum(maxima[w][:, None] >= observed[w][None, :] - 1e-12, axis=0)) / (
                 1 + permutations)
         elif correction == "fdr":
             adjusted = false_discovery_control(p, method="bh")

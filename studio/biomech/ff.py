@@ -32,6 +32,8 @@ import numpy as np
 from studio.biomech import _orthant
 
 CONVENTIONS = ("r", "thesis")
+MAX_PERMUTATIONS = 1_000_000  # far beyond any p-value's need; permutations stream in blocks
+PERMUTATION_BLOCK = 10_000  # relabellings held in memory at once
 _BITSET_MAX_POINTS = 6000
 _BITSET_MAX_BYTES = 256 * 1024 * 1024
 _BRUTE_MAX_POINTS = 64
@@ -192,9 +194,7 @@ def fasano_franceschini(a, b, *, permutations: int = 0, seed: int | None = None,
     method: "auto", "fast" (O(N log^2 N), 2-D/3-D) or "brute" (O(N^2 d)); same results.
     """
     a, b = _check_pair(a, b, convention)
-    if int(permutations) != permutations or permutations < 0:
-        raise ValueError(f"permutations: must be a non-negative integer, got {permutations}")
-    permutations = int(permutations)
+    permutations = check_permutations(permutations)
     n1, n2 = len(a), len(b)
     pooled = np.vstack([a, b])
     is_one = np.zeros(n1 + n2, dtype=bool)
@@ -214,13 +214,17 @@ def fasano_franceschini(a, b, *, permutations: int = 0, seed: int | None = None,
     if permutations == 0:
         return FFResult(**fields)
 
+    from tqdm import tqdm
+
     rng = np.random.default_rng(seed)
-    labels = _permuted_labels(rng, n1, n2, permutations, blocks)
     observed = _zn_squared(k1, k2, n1, n2, convention)
-    perm = _permutation_maxima(counter, n_all, labels, convention, progress)
-    z = [_zn_squared(k1p, k2p, n1p, len(pooled) - n1p, convention) for n1p, k1p, k2p in perm]
-    greater = int(sum(v > observed for v in z))
-    equal = int(sum(v == observed for v in z))
+    greater = equal = 0
+    with tqdm(total=permutations, desc="permutations", unit="perm", disable=not progress) as bar:
+        for labels in _permuted_label_blocks(rng, n1, n2, permutations, blocks):
+            for n1p, k1p, k2p in _permutation_maxima(counter, n_all, labels, convention, bar).tolist():
+                z = _zn_squared(k1p, k2p, n1p, len(pooled) - n1p, convention)
+                greater += z > observed
+                equal += z == observed
     u = float(rng.random())
     return FFResult(**fields, permutations=permutations, n_greater=greater, n_equal=equal,
                     p_value=(greater + (1 + equal) * u) / (1 + permutations),
@@ -228,14 +232,47 @@ def fasano_franceschini(a, b, *, permutations: int = 0, seed: int | None = None,
                     block_permutation=blocks is not None)
 
 
+def check_permutations(permutations) -> int:
+    """B as an int in 0..MAX_PERMUTATIONS, else ValueError naming the limit."""
+    if int(permutations) != permutations or not 0 <= permutations <= MAX_PERMUTATIONS:
+        raise ValueError(f"permutations: must be a whole number between 0 and {MAX_PERMUTATIONS}, "
+                         f"got {permutations}")
+    return int(permutations)
+
+
+def smallest_attainable_p(k1: int, k2: int, permutations: int) -> float:
+    """The smallest conservative p-value a permutation test of k1 + k2 exchangeable units
+    (frames, or whole trials) can give with B random relabellings: 1/(B + 1) by counting, and
+    s / C(k1 + k2, k1) since only that many distinct relabellings exist (s = 2 when k1 = k2:
+    swapping the two samples leaves the statistic unchanged)."""
+    distinct = math.comb(k1 + k2, k1)
+    return max(1 / (permutations + 1), (2 if k1 == k2 else 1) / distinct)
+
+
+def block_counts(blocks, n1: int, n2: int) -> tuple[int, int]:
+    """Number of distinct blocks in each sample (every row its own block when `blocks` is None)."""
+    if blocks is None:
+        return n1, n2
+    return tuple(len(np.unique(np.asarray(x).ravel())) for x in blocks)
+
+
 def _permuted_labels(rng, n1, n2, permutations, blocks) -> np.ndarray:
-    """(B, N) booleans, True where a pooled point goes to sample 1."""
+    """All (B, N) relabellings of `_permuted_label_blocks` in one array."""
+    parts = list(_permuted_label_blocks(rng, n1, n2, permutations, blocks))
+    return np.vstack(parts) if parts else np.zeros((0, n1 + n2), dtype=bool)
+
+
+def _permuted_label_blocks(rng, n1, n2, permutations, blocks):
+    """(≤ PERMUTATION_BLOCK, N) booleans per block of relabellings, True where a pooled point
+    goes to sample 1; the same sequence for a seed whatever the block size."""
     n = n1 + n2
     if blocks is None:
-        labels = np.zeros((permutations, n), dtype=bool)
-        for p in range(permutations):
-            labels[p, rng.permutation(n)[:n1]] = True
-        return labels
+        for start in range(0, permutations, PERMUTATION_BLOCK):
+            labels = np.zeros((min(PERMUTATION_BLOCK, permutations - start), n), dtype=bool)
+            for p in range(len(labels)):
+                labels[p, rng.permutation(n)[:n1]] = True
+            yield labels
+        return
     block_a, block_b = (np.asarray(x).ravel() for x in blocks)
     if len(block_a) != n1 or len(block_b) != n2:
         raise ValueError(f"blocks: need one label per row ({n1} for a, {n2} for b), "
@@ -247,12 +284,13 @@ def _permuted_labels(rng, n1, n2, permutations, blocks) -> np.ndarray:
     k = block_of_point.max() + 1
     if k < 2 or k_a == k:
         raise ValueError("blocks: each sample needs at least one block")
-    labels = np.zeros((permutations, n), dtype=bool)
-    for p in range(permutations):
-        chosen = np.zeros(k, dtype=bool)
-        chosen[rng.permutation(k)[:k_a]] = True
-        labels[p] = chosen[block_of_point]
-    return labels
+    for start in range(0, permutations, PERMUTATION_BLOCK):
+        labels = np.zeros((min(PERMUTATION_BLOCK, permutations - start), n), dtype=bool)
+        for p in range(len(labels)):
+            chosen = np.zeros(k, dtype=bool)
+            chosen[rng.permutation(k)[:k_a]] = True
+            labels[p] = chosen[block_of_point]
+        yield labels
 
 
 def _pack_bits(labels: np.ndarray) -> np.ndarray:
@@ -263,16 +301,13 @@ def _pack_bits(labels: np.ndarray) -> np.ndarray:
     return np.packbits(padded, axis=1, bitorder="little").view(np.uint64).copy()
 
 
-def _permutation_maxima(counter, n_all, labels, convention, progress) -> np.ndarray:
-    """(B, 3) rows of (n1, K1, K2) for each relabelling."""
-    from tqdm import tqdm
-
+def _permutation_maxima(counter, n_all, labels, convention, bar=None) -> np.ndarray:
+    """(B, 3) rows of (n1, K1, K2) for each relabelling; `bar` (tqdm) counts them."""
     n, d = counter.points.shape
     n_perm = len(labels)
     out = np.zeros((n_perm, 3), dtype=np.int64)
     thesis = convention == "thesis"
     bitset_bytes = n * (1 << d) * ((n + 63) // 64) * 8
-    bar = tqdm(total=n_perm, desc="permutations", unit="perm", disable=not progress)
     if n <= _BITSET_MAX_POINTS and bitset_bytes <= _BITSET_MAX_BYTES:
         bits = _orthant.orthant_bitsets(counter.points)
         words = _pack_bits(labels)
@@ -280,15 +315,16 @@ def _permutation_maxima(counter, n_all, labels, convention, progress) -> np.ndar
         for start in range(0, n_perm, chunk):
             stop = min(n_perm, start + chunk)
             out[start:stop] = _orthant.permutation_maxima(bits, n_all, words[start:stop], thesis)
-            bar.update(stop - start)
+            if bar is not None:
+                bar.update(stop - start)
     else:
         for p, lab in enumerate(labels):
             n_one = counter.counts(lab.astype(np.int64))
             n1 = int(lab.sum())
             out[p] = (n1, *_orthant.max_scaled_differences(
                 n_all, n_one, lab, *_coefficients(n1, n - n1, convention)))
-            bar.update(1)
-    bar.close()
+            if bar is not None:
+                bar.update(1)
     return out
 
 
@@ -310,7 +346,7 @@ class PreparedSample:
         """Zn for each row of `labels` (B, N) booleans (True: sample 1); NaN where a sample
         is too small for the convention."""
         labels = np.atleast_2d(np.asarray(labels, dtype=bool))
-        maxima = _permutation_maxima(self.counter, self.n_all, labels, self.convention, False)
+        maxima = _permutation_maxima(self.counter, self.n_all, labels, self.convention)
         n = labels.shape[1]
         n1 = maxima[:, 0].astype(float)
         n2 = n - n1

@@ -11,6 +11,8 @@ import csv
 import json
 import math
 import os
+import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -94,31 +96,83 @@ def _read_rows(path: Path) -> list[tuple[int, list[str]]]:
     return rows
 
 
+BLOCK_COLUMNS = ("trial", "participant", "subject", "condition", "block", "session")
+COORDINATES = ("x", "y", "z")
+_HEADER_CELL = re.compile(r"^(?P<name>[^()]*?)\s*(\((?P<unit>[^()]*)\))?$")
+
+
+@dataclass(frozen=True)
+class PointsTable:
+    """Points read from a CSV: `points` (n, d) in metres (when the header gave units), the
+    `columns` used, their header `units` ("" when none), and the per-row `labels` of the block
+    column (or None)."""
+
+    points: np.ndarray
+    columns: tuple[str, ...]
+    units: tuple[str, ...]
+    labels: np.ndarray | None
+
+
 def read_points_csv(path) -> np.ndarray:
     """An (n, d) sample from a CSV file: every column numeric; a header row is optional."""
     return read_labelled_points_csv(path, None)[0]
 
 
 def read_labelled_points_csv(path, label_column: str | None) -> tuple[np.ndarray, np.ndarray | None]:
-    """An (n, d) sample and, with `label_column`, the per-row labels of that column (e.g. the
-    trial or participant, for block permutation). Labels need a header row; every other
-    column must be numeric."""
+    """(points, labels) of `read_coordinates_csv` (labels of `label_column`, or None)."""
+    table = read_coordinates_csv(path, label_column=label_column)
+    return table.points, table.labels
+
+
+def _split_header(cell: str, path: Path, line: int) -> tuple[str, str]:
+    """"x (mm)" -> ("x", "mm"); a unit must be a known length unit."""
+    match = _HEADER_CELL.match(cell.strip())
+    if not match or not match["name"]:
+        raise BiomechInputError(f"{path}: row {line}: header cell {cell!r}: must be NAME or NAME (UNIT)")
+    unit = (match["unit"] or "").strip()
+    if unit:
+        _scale(unit, f"{path}: row {line}, column {match['name']!r}")
+    return match["name"], unit
+
+
+def read_coordinates_csv(path, columns: list[str] | None = None,
+                         label_column: str | None = None) -> PointsTable:
+    """Coordinates from a CSV file, converted to metres by their header units (`x (mm)`).
+
+    Which columns are coordinates: `columns` when given (names without units); else the columns
+    named x, y, z (those present); else, in a file with no header row, every column. A block
+    column (`label_column`, or one named trial, participant, ...) is never a coordinate; other
+    columns not chosen are ignored. Header units must be m, cm or mm."""
     path = Path(path)
     rows = _read_rows(path)
-    names = None
+    header = None
     if not _looks_numeric([c.strip() for c in rows[0][1]]):
-        names = [c.strip() for c in rows[0][1]]
+        header = [_split_header(c, path, rows[0][0]) for c in rows[0][1]]
         rows = rows[1:]
-    if label_column is not None and (names is None or label_column not in names):
-        have = ", ".join(names) if names else "no header row"
-        raise BiomechInputError(f"{path}: missing column {label_column!r} ({have})")
     if not rows:
         raise BiomechInputError(f"{path}: no data rows")
-    width = len(names) if names else len(rows[0][1])
-    label_at = names.index(label_column) if label_column is not None else -1
-    if width - (label_at >= 0) == 0:
-        raise BiomechInputError(f"{path}: no numeric columns besides {label_column!r}")
-    out = np.empty((len(rows), width - (label_at >= 0)))
+    names = [name for name, _ in header] if header else [str(c + 1) for c in range(len(rows[0][1]))]
+    have = ", ".join(names) if header else "no header row"
+    for wanted in ([label_column] if label_column else []) + list(columns or []):
+        if header is None or wanted not in names:
+            raise BiomechInputError(f"{path}: missing column {wanted!r} ({have})")
+    blocks = {label_column} | ({n for n in names if n.lower() in BLOCK_COLUMNS} if header else set())
+    if columns:
+        chosen = list(columns)
+        clash = [c for c in chosen if c in blocks]
+        if clash:
+            raise BiomechInputError(f"{path}: column {clash[0]!r} holds block labels, not a coordinate")
+    elif header is None:
+        chosen = names
+    else:
+        chosen = [n for n in names if n.lower() in COORDINATES]
+        if not chosen:
+            raise BiomechInputError(f"{path}: no columns named x, y, z ({have}); name the "
+                                    f"coordinates with --columns")
+    at = [names.index(c) for c in chosen]
+    label_at = names.index(label_column) if label_column else -1
+    width = len(names)
+    out = np.empty((len(rows), len(at)))
     labels = []
     for k, (line, r) in enumerate(rows):
         if len(r) != width:
@@ -128,11 +182,13 @@ def read_labelled_points_csv(path, label_column: str | None) -> tuple[np.ndarray
             if not cells[label_at]:
                 raise BiomechInputError(f"{path}: row {line}, column {label_column!r}: "
                                         f"empty block label")
-            labels.append(cells.pop(label_at))
-        columns = [n for n in names if n != label_column] if names else None
-        for c, cell in enumerate(cells):
-            out[k, c] = _number(cell, path, line, columns[c] if columns else str(c + 1))
-    return out, (np.array(labels, dtype=object) if label_at >= 0 else None)
+            labels.append(cells[label_at])
+        for c, j in enumerate(at):
+            out[k, c] = _number(cells[j], path, line, names[j])
+    units = tuple(header[j][1] for j in at) if header else ("",) * len(at)
+    scale = np.array([_scale(u, "unit") if u else 1.0 for u in units])
+    return PointsTable(out * scale, tuple(chosen), units,
+                       np.array(labels, dtype=object) if label_at >= 0 else None)
 
 
 def read_arm_csv(path, unit: str = "m"):

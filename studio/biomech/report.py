@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from studio.biomech.verdict import DISPLACEMENT_SHORT
 from studio.private_files import make_private_folder, write_private_text
 
 
@@ -56,20 +57,23 @@ def voxel_map_figure(analysis, title: str = ""):
                 ax.scatter(*pts[similar].T, s=60, facecolors="none", edgecolors="r",
                            label="similar")
         everything = np.vstack([pts, others])
+        box = np.ones(3)
         if len(everything):  # near-true proportions, but a thin axis keeps readable ticks
             extent = np.ptp(everything, axis=0)
-            ax.set_box_aspect(np.maximum(extent, 0.3 * max(extent.max(), 25.0)))
+            box = np.maximum(extent, 0.45 * max(extent.max(), 25.0))
+            ax.set_box_aspect(box)
         from matplotlib.ticker import MaxNLocator
 
-        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-            axis.set_major_locator(MaxNLocator(4))
+        # a thin axis gets two ticks, so its labels don't run into each other or the next axis
+        for axis, share in zip((ax.xaxis, ax.yaxis, ax.zaxis), box / box.max()):
+            axis.set_major_locator(MaxNLocator(1 if share < 0.5 else 4))
+            axis.set_tick_params(labelsize=8)
         pct = analysis.percent_similar(which)
-        name = {"h2e": "H2E (hand - elbow)", "e2s": "E2S (elbow - shoulder)"}[which]
+        name = DISPLACEMENT_SHORT[which]
         ax.set_title(f"{name}: {pct:.2f} % of {len(measurable)} measurable similar"
                      if np.isfinite(pct) else f"{name}: no measurable cluster", fontsize=10)
-        ax.set_xlabel("x (mm)")
-        ax.set_ylabel("y (mm)")
-        ax.set_zlabel("z (mm)")
+        for axis, label in zip("xyz", ("x (mm)", "y (mm)", "z (mm)")):
+            getattr(ax, f"set_{axis}label")(label, labelpad=10, fontsize=9)
         ax.legend(loc="upper left", fontsize=7)
     if title:
         fig.suptitle(title, fontsize=10)
@@ -117,18 +121,6 @@ def ks_map_figure(h_by_comparison: dict[str, np.ndarray], title: str = ""):
     if title:
         ax.set_title(title, fontsize=10)
     return fig
-
-
-def table_level_text(percent, flagged: bool) -> str:
-    """A thesis-table significance level for people: extrapolations are not shown as numbers
-    like 4141 % but as the side of the tables they fall on."""
-    if percent is None or percent != percent:
-        return "n/a"
-    if percent > 100:
-        return "> 99 % (beyond the tables)"
-    if percent < 0:
-        return "< 30 % (beyond the tables)"
-    return f"{percent:.2f} %" + (" (extrapolated)" if flagged else "")
 
 
 def _table_html(rows: list[dict]) -> str:

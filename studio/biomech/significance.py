@@ -12,6 +12,12 @@ The result is a significance level in percent as the thesis uses it (the thesis 
 cluster similar when it is below 95 %, i.e. p > 0.05). It is flagged when n lies outside the
 tables' 10..500 or the level falls outside 0..100 %: extrapolated values are not trustworthy;
 use a permutation p-value instead.
+
+`table_verdict` is what people read: inside the tables the interpolated level and the thesis's
+rule (similar below 95 %); outside them (Zn below the 30 % or above the 99 % critical value, n
+outside 10..500, cc outside 0..0.9, no inverse) it says so in words and decides by comparing Zn
+with the tabulated critical value, never by the sign of an extrapolated spline (which can read
+-1.6e6 % for a clear difference).
 """
 
 from __future__ import annotations
@@ -94,19 +100,93 @@ def table_critical_zn(n: float, cc: float, level_percent: float = 95.0) -> float
     return float(CubicSpline(SIGNIFICANCE_LEVELS, znq, bc_type="not-a-knot")(level_percent))
 
 
+@dataclass(frozen=True)
+class TableVerdict:
+    """The thesis table's answer for people: `level` in words, `similar` by the thesis's rule.
+
+    percent: the interpolated level, only when the look-up stays inside the tables (else None).
+    critical_zn: the tabulated critical Zn at 100 (1 - alpha) % for this n and cc.
+    notes: why the look-up left the tables (empty inside them).
+    """
+
+    similar: bool
+    level: str
+    percent: float | None
+    critical_zn: float | None
+    alpha: float
+    notes: tuple[str, ...]
+
+    @property
+    def extrapolated(self) -> bool:
+        return bool(self.notes)
+
+    def reason(self) -> str:
+        """e.g. "significance 62.3 % is below 95 %" (thesis Appendix E rule)."""
+        limit = f"{100 * (1 - self.alpha):g} %"
+        side = "below" if self.similar else "at or above"
+        if self.critical_zn is None:
+            return self.level
+        if self.percent is not None:
+            return f"significance {self.level} is {side} {limit}"
+        return f"significance {self.level}; Zn is {side} the {limit} critical value {self.critical_zn:.3g}"
+
+    def sentence(self) -> str:
+        return f"{'similar' if self.similar else 'different'}: {self.reason()}"
+
+    def to_dict(self, prefix: str = "table_") -> dict:
+        return {f"{prefix}significance_percent": self.percent, f"{prefix}level": self.level,
+                f"{prefix}similar": self.similar, f"{prefix}critical_zn": self.critical_zn,
+                f"{prefix}flagged": self.extrapolated, f"{prefix}notes": list(self.notes),
+                f"{prefix}verdict": self.sentence()}
+
+
+def table_verdict(n: float, zn: float, cc: float, alpha: float = 0.05) -> TableVerdict:
+    """The thesis's verdict on (n, Zn, cc), with the level in words and extrapolation spelled out.
+
+    Outside the tables' n (10..500) or cc (0..0.9) the critical values are read at the nearest
+    tabulated n and cc (the critical values level off with n; a cubic extrapolation in n does not)."""
+    if not 0 < alpha < 1:
+        raise ValueError(f"alpha: must be between 0 and 1, got {alpha}")
+    look = thesis_table_lookup(n, zn, cc)
+    if not (math.isfinite(cc) and math.isfinite(zn) and math.isfinite(n)):
+        return TableVerdict(False, "n/a (the correlation or Zn is undefined)", None, None, alpha,
+                            look.reasons)
+    limit = 100 * (1 - alpha)
+    n_at = float(np.clip(n, N_VALUES[0], N_VALUES[-1]))
+    cc_at = float(np.clip(cc, CORRELATIONS[0], CORRELATIONS[-1]))
+    notes = []
+    if n_at != n:
+        notes.append(f"n = {n:.4g} outside the tables' 10..500: critical values read at n = {n_at:g}")
+    if cc_at != cc:
+        notes.append(f"cc = {cc:.3g} outside the tables' 0..0.9: critical values read at cc = {cc_at:g}")
+    critical = table_critical_zn(n_at, cc_at, min(max(limit, 30.0), 99.0))
+    znq = critical_zn(n_at, cc_at)
+    inverse = look if not notes else thesis_table_lookup(n_at, zn, cc_at)
+    if zn < znq.min():
+        notes.append(f"Zn {zn:.3g} is below the tables' 30 % critical value {znq.min():.3g}")
+        level = "below 30 % (beyond the tables)"
+    elif zn > znq.max():
+        notes.append(f"Zn {zn:.3g} is above the tables' 99 % critical value {znq.max():.3g}")
+        level = "above 99 % (beyond the tables)"
+    elif math.isnan(inverse.percent):
+        notes.append("repeated critical values at this n and cc: the level has no inverse")
+        level = "not tabulated (repeated critical values)"
+    elif notes:
+        level = f"about {inverse.percent:.1f} % (read at the nearest tabulated n and cc)"
+    else:
+        return TableVerdict(look.percent < limit, f"{look.percent:.1f} %", float(look.percent),
+                            critical, alpha, ())
+    return TableVerdict(bool(zn < critical), level, None, critical, alpha, tuple(notes))
+
+
 def table_says_similar(n: float, zn: float, cc: float, alpha: float = 0.05) -> bool:
     """The thesis's verdict (level below 100 (1 - alpha) %), robust to extrapolation.
 
     Within the tables this is kstest3dSL(n, zn, cc) < 95 (for alpha = 0.05). When the look-up
-    leaves 0..100 % (the spline inverse extrapolates, and for large Zn can even turn negative)
-    the verdict compares zn with the tabulated critical value instead.
+    leaves the tables (the spline inverse extrapolates, and for large Zn can even turn negative)
+    the verdict compares zn with the tabulated critical value instead (`table_verdict`).
     """
-    look = thesis_table_lookup(n, zn, cc)
-    if look.percent == look.percent and 0 <= look.percent <= 100:
-        return look.percent < 100 * (1 - alpha)
-    if not math.isfinite(cc):
-        return False
-    return zn < table_critical_zn(n, cc, 100 * (1 - alpha))
+    return table_verdict(n, zn, cc, alpha).similar
 
 
 def _interp1_spline(x: np.ndarray, y: np.ndarray, xi: float) -> float:

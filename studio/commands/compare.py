@@ -8,9 +8,14 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
+from studio.commands._input import input_file, output_folder
 from studio.commands._output import add_json_flag, emit
+from studio.private_files import write_private_bytes
+
+MAX_PERMUTATIONS = 1_000_000  # studio.biomech.ff.MAX_PERMUTATIONS (not imported: --help stays fast)
 
 MIN_ARM_FRAMES = 20
 MIN_CYCLE_SAMPLES = 10
@@ -23,9 +28,9 @@ def _check_range(option: str, value, low=None, high=None, *, open_interval=False
         rule = f"> {low:g}" if high == float("inf") else f"between {low:g} and {high:g} (exclusive)"
     else:
         ok = (low is None or value >= low) and (high is None or value <= high)
-        rule = f">= {low:g}" if high is None else f"between {low:g} and {high:g}"
+        rule = f">= {low}" if high is None else f"between {low} and {high}"
     if not ok:
-        raise ValueError(f"{option}: must be {rule}, got {value:g}")
+        raise ValueError(f"{option}: must be {rule}, got {value}")
 
 
 def register(subparsers) -> None:
@@ -41,12 +46,18 @@ def register(subparsers) -> None:
 # ---------------------------------------------------------------- ff
 
 def _register_ff(sub) -> None:
-    p = sub.add_parser("ff", help="Fasano-Franceschini test of two point samples (CSV)")
-    p.add_argument("a", help="CSV of sample A: one point per row, numeric columns (besides --blocks-column)")
+    p = sub.add_parser("ff", help="Fasano-Franceschini test of two point samples (CSV)",
+                       description="Two-sample Fasano-Franceschini test. Coordinates are the columns "
+                                   "named x, y, z (or --columns); header units such as 'x (mm)' are "
+                                   "converted to metres; block columns (trial, participant, ...) are "
+                                   "never coordinates.")
+    p.add_argument("a", help="CSV of sample A: one point per row, columns x, y, z (header units m, cm, mm)")
     p.add_argument("b", help="CSV of sample B, same columns")
+    p.add_argument("--columns", metavar="A,B,C", help="coordinate columns (default: those named x, y, z)")
     p.add_argument("--permutations", type=int, default=0, metavar="B",
-                   help="permutations for a p-value (default 0: statistic only)")
+                   help=f"permutations for a p-value (default 0: statistic only; at most {MAX_PERMUTATIONS})")
     p.add_argument("--seed", type=int, default=None, help="seed for reproducible p-values")
+    p.add_argument("--alpha", type=float, default=0.05, help="significance level of the verdict (default 0.05)")
     p.add_argument("--convention", choices=("r", "thesis"), default="r",
                    help="'r': the R package 2.2.x (integer statistic); 'thesis': Appendix E")
     p.add_argument("--blocks-column", default=None, metavar="COLUMN",
@@ -59,50 +70,75 @@ def _register_ff(sub) -> None:
 
 
 def run_ff(args) -> int:
-    from studio.biomech import fasano_franceschini
-    from studio.biomech.io import read_labelled_points_csv, to_jsonable
-    from studio.biomech.significance import thesis_table_lookup
+    from studio.biomech import fasano_franceschini, verdict
+    from studio.biomech.ff import block_counts, smallest_attainable_p
+    from studio.biomech.io import read_coordinates_csv, to_jsonable
+    from studio.biomech.significance import table_verdict
 
-    _check_range("--permutations", args.permutations, 0)
+    _check_range("--permutations", args.permutations, 0, MAX_PERMUTATIONS)
+    _check_range("--alpha", args.alpha, 0, 1, open_interval=True)
     if args.blocks_column is not None and args.permutations <= 0:
         raise ValueError("--blocks-column: block permutation needs --permutations > 0")
-    a, blocks_a = read_labelled_points_csv(args.a, args.blocks_column)
-    b, blocks_b = read_labelled_points_csv(args.b, args.blocks_column)
-    if a.shape[1] != b.shape[1]:
-        raise ValueError(f"{args.b}: has {b.shape[1]} columns, {args.a} has {a.shape[1]}")
-    for path, sample in ((args.a, a), (args.b, b)):
+    columns = [c.strip() for c in args.columns.split(",") if c.strip()] if args.columns else None
+    if args.columns is not None and not columns:
+        raise ValueError("--columns: must name at least one column")
+    a, b = (read_coordinates_csv(input_file(path), columns, args.blocks_column) for path in (args.a, args.b))
+    if a.points.shape[1] != b.points.shape[1]:
+        raise ValueError(f"{args.b}: has {b.points.shape[1]} columns ({', '.join(b.columns)}), "
+                         f"{args.a} has {a.points.shape[1]} ({', '.join(a.columns)})")
+    if a.columns != b.columns:
+        raise ValueError(f"{args.b}: coordinates {', '.join(b.columns)} do not match {args.a}'s "
+                         f"{', '.join(a.columns)}")
+    for path, sample in ((args.a, a.points), (args.b, b.points)):
         if args.convention == "thesis" and len(sample) < 2:
             raise ValueError(f"{path}: the thesis convention needs at least 2 rows, got 1")
-    blocks = None if args.blocks_column is None else (blocks_a, blocks_b)
-    r = fasano_franceschini(a, b, permutations=args.permutations, seed=args.seed,
+    blocks = None if args.blocks_column is None else (a.labels, b.labels)
+    r = fasano_franceschini(a.points, b.points, permutations=args.permutations, seed=args.seed,
                             convention=args.convention, blocks=blocks, progress=args.progress)
-    out = r.to_dict()
-    if blocks is not None:
-        out["blocks_column"] = args.blocks_column
-        out["n_blocks_a"] = len(set(blocks_a.tolist()))
-        out["n_blocks_b"] = len(set(blocks_b.tolist()))
-    if a.shape[1] == 3:
-        look = thesis_table_lookup(r.n, r.Zn, r.correlation)
-        out["table_significance_percent"] = look.percent if look.percent == look.percent else None
-        out["table_flagged"] = look.flagged
-        out["table_notes"] = list(look.reasons)
+    out = r.to_dict() | {"columns": list(a.columns), "alpha": args.alpha,
+                         "units": {"a": _units(a.units), "b": _units(b.units), "used": "m"}}
+    table = None
+    if a.points.shape[1] == 3:
+        table = table_verdict(r.n, r.Zn, r.correlation, args.alpha)
+        out |= table.to_dict()
+    smallest = None
+    if args.permutations:
+        k_a, k_b = block_counts(blocks, r.n1, r.n2)
+        smallest = smallest_attainable_p(k_a, k_b, args.permutations)
+        out |= {"smallest_attainable_p": smallest, "n_blocks_a": k_a, "n_blocks_b": k_b}
+        if blocks is not None:
+            out["blocks_column"] = args.blocks_column
+    units = f"{out.get('n_blocks_a')} + {out.get('n_blocks_b')} blocks" if blocks is not None else ""
+    out["verdict"] = verdict.whole_set_sentence(
+        args.alpha, p=r.p_value, permutations=args.permutations, conservative=r.p_value_conservative,
+        table=table, smallest_p=smallest, units=units)
+    if r.D == 0:
+        out["verdict"] += "; D = 0: around every point both samples hold the same share of points"
     emit(args, to_jsonable(out), _ff_text)
     return 0
 
 
+def _units(units) -> str:
+    """The header units of a file's coordinates, e.g. "mm" or "none (taken as m)"."""
+    given = sorted(set(units) - {""})
+    return ", ".join(given) + (" and none (taken as m)" if "" in units and given else "") if given \
+        else "none (taken as m)"
+
+
 def _ff_text(d: dict) -> str:
-    lines = [f"Fasano-Franceschini ({d['convention']}): statistic {d['statistic']}, "
-             f"D {d['D']:.6g}, Zn {d['Zn']:.6g}, n1 {d['n1']}, n2 {d['n2']}"]
+    lines = [f"Fasano-Franceschini ({d['convention']} convention) on columns {', '.join(d['columns'])} "
+             f"(header units: A {d['units']['a']}, B {d['units']['b']}; compared in metres): "
+             f"statistic {d['statistic']}, D {d['D']:.6g}, Zn {d['Zn']:.6g}, n1 {d['n1']}, n2 {d['n2']}"]
     if d.get("p_value") is not None:
+        from studio.biomech.verdict import p_text
+
         blocks = (f" of whole blocks by {d['blocks_column']!r} ({d['n_blocks_a']} + "
                   f"{d['n_blocks_b']} blocks)" if d.get("blocks_column") else "")
-        lines.append(f"p = {d['p_value']:.4g} ({d['permutations']} permutations{blocks})")
-    if "table_significance_percent" in d:
-        from studio.biomech.report import table_level_text
-
-        level = table_level_text(d["table_significance_percent"], d["table_flagged"])
-        flag = " (flagged: " + "; ".join(d["table_notes"]) + ")" if d["table_flagged"] else ""
-        lines.append(f"thesis table significance: {level}{flag}")
+        lines.append(f"permutation {p_text(d['p_value'], d['permutations'], d['p_value_conservative'])} "
+                     f"({d['permutations']} permutations{blocks})")
+    if "table_level" in d:
+        lines.append(f"thesis table significance (Appendix E): {d['table_verdict']}")
+    lines.append(f"Verdict: {d['verdict']}.")
     return "\n".join(lines)
 
 
@@ -144,6 +180,7 @@ def _load_arm(paths, markers: str, unit: str):
         raise ValueError(f"--markers: need three names (hand,elbow,shoulder), got {markers!r}")
     parts = []
     for k, path in enumerate(paths):
+        input_file(path)
         if Path(path).suffix.lower() == ".csv":
             rec = read_arm_csv(path, unit)
             trial = np.array([f"{k}:{t}" for t in rec.trial])
@@ -168,67 +205,92 @@ def _load_arm(paths, markers: str, unit: str):
 
 
 def run_arm(args) -> int:
-    from studio.biomech import arm, io, report
+    from studio.biomech import arm, io, report, verdict
 
     _check_range("--voxel", args.voxel, 0, float("inf"), open_interval=True)
     _check_range("--max-points", args.max_points, 2 * MIN_ARM_FRAMES)
-    _check_range("--permutations", args.permutations, 0)
+    _check_range("--permutations", args.permutations, 0, MAX_PERMUTATIONS)
     if args.correction != "none" and args.permutations == 0:
         raise ValueError(f"--correction {args.correction}: needs --permutations > 0")
+    out_dir = output_folder("-o", args.output)
     real = _load_arm(args.real, args.markers, args.unit)
     robot = _load_arm(args.robot, args.markers, args.unit)
-    whole = arm.whole_dataset_test(real, robot, max_points=args.max_points,
-                                   convention=args.convention, seed=args.seed)
+    whole = arm.whole_dataset_test(real, robot, max_points=args.max_points, convention=args.convention,
+                                   permutations=args.permutations, seed=args.seed)
     voxels = arm.voxel_analysis(real, robot, voxel=args.voxel, convention=args.convention,
                                 permutations=args.permutations, permute_by=args.permute_by,
                                 correction=args.correction, seed=args.seed,
                                 progress=args.progress)
-    out_dir = Path(args.output)
-    summary = {"whole_dataset": whole, "voxels": voxels.summary()}
     s = voxels.summary()
     settings = s["settings"]
-    inference = ("thesis table look-up (similar: significance < 95 %)" if not args.permutations
+    alpha = settings["alpha"]
+    inference = ("thesis table look-up, similar below 95 %" if not args.permutations
                  else f"{args.permutations} permutations by {args.permute_by}, correction "
-                      f"{args.correction} (similar: adjusted p > {settings['alpha']})")
+                      f"{args.correction}, similar when the adjusted p > {alpha:g}")
+    units = settings.get("exchangeable_units")
+    units_text = f"{units['robot']} robot + {units['real']} real {units['kind']}" if units else ""
+    sentences = {f"whole_{w}": f"{verdict.DISPLACEMENT_SHORT[w]}, whole data set: " + verdict.whole_set_sentence(
+        alpha, p=whole[w].get("p_value"), permutations=args.permutations,
+        conservative=whole[w].get("p_value_conservative"), table=_table_of(whole[w], alpha))
+        for w in arm.DISPLACEMENTS}
+    sentences |= {f"voxels_{w}": verdict.voxel_sentence(
+        w, sum(v.results[w]["similar"] for v in voxels.measurable), s["n_measurable"], alpha, inference,
+        settings.get("smallest_attainable_p"), units_text) for w in arm.DISPLACEMENTS}
+    warnings = [verdict.unreachable_note(settings.get("smallest_attainable_p"), alpha, units_text)]
+    warnings = [w for w in warnings if w]
+    summary = {"whole_dataset": whole, "voxels": s, "verdicts": sentences, "warnings": warnings,
+               "displacements": verdict.DISPLACEMENT_WORDS}
     with report.staged_directory(out_dir) as stage:
         io.write_json(stage / "summary.json", summary)
         io.write_json(stage / "voxels.json", voxels.to_dict())
         io.write_rows_csv(stage / "voxels.csv", voxels.rows())
         png = report.figure_png(report.voxel_map_figure(
-            voxels, f"Voxel-wise 3-D Fasano-Franceschini, {1000 * args.voxel:g} mm voxels; "
-                    f"{inference}"))
-        (stage / "voxel_map.png").write_bytes(png)
-        whole_rows = [{"displacement": w.upper(), "n_real": whole["n_real"],
+            voxels, f"Voxel-wise 3-D Fasano-Franceschini, {1000 * args.voxel:g} mm voxels; {inference}"))
+        write_private_bytes(stage / "voxel_map.png", png)
+        whole_rows = [{"displacement": verdict.DISPLACEMENT_SHORT[w], "n_real": whole["n_real"],
                        "n_robot": whole["n_robot"], "Zn": whole[w]["Zn"], "D": whole[w]["D"],
-                       "correlation": whole[w]["correlation"],
-                       "table_significance": report.table_level_text(
-                           whole[w]["significance_percent"], whole[w]["table_flagged"]),
-                       "similar": whole[w]["similar"]} for w in arm.DISPLACEMENTS]
+                       "correlation": whole[w]["correlation"], "table_significance": whole[w]["table_level"],
+                       "p_value": whole[w].get("p_value"), "similar": whole[w]["similar"]}
+                      for w in arm.DISPLACEMENTS]
         measurable_rows = [_voxel_row_text(r) for r in voxels.rows() if r["measurable"]]
         report.write_report(stage, "Arm posture: real task vs robot-AR task", [
+            ("Verdicts", [*sentences.values(), *(f"Warning: {w}" for w in warnings)]),
+            ("What is compared", ["For the same hand position, the arm's posture is compared between the "
+                                  "two conditions through two displacements: "
+                                  + "; ".join(verdict.DISPLACEMENT_WORDS.values()) + ". "
+                                  "Lengths are in millimetres in this report; voxels.csv and the JSON "
+                                  "files hold metres."]),
             ("Inputs", [f"real: {', '.join(map(str, args.real))} ({len(real)} frames); "
                         f"robot-AR: {', '.join(map(str, args.robot))} ({len(robot)} frames)"]),
             ("Whole dataset (nearest-neighbour matched)", [whole_rows]),
             ("Voxel analysis", [f"{s['n_measurable']} of {s['n_voxels']} clusters measurable; "
                                 f"similar: H2E {_pct(s['percent_similar_h2e'])}, "
                                 f"E2S {_pct(s['percent_similar_e2s'])}; {inference}. "
-                                "Measurable clusters below (voxel centres in metres); "
+                                "Measurable clusters below (voxel centres in mm); "
                                 "every cluster is in voxels.csv.", png, measurable_rows]),
         ])
+    for w in warnings:
+        print(f"rehab-studio compare: warning: {w}", file=sys.stderr)
     emit(args, io.to_jsonable(summary | {"report": str(out_dir / "report.html")}),
-         lambda d: f"H2E similar {_pct(s['percent_similar_h2e'])}, E2S similar "
-                   f"{_pct(s['percent_similar_e2s'])} of {s['n_measurable']} measurable "
-                   f"clusters; report: {out_dir / 'report.html'}")
+         lambda d: "\n".join([*(f"Verdict: {t}." for t in sentences.values()),
+                              f"report: {out_dir / 'report.html'}"]))
     return 0
 
 
-def _voxel_row_text(row: dict) -> dict:
-    from studio.biomech.report import table_level_text
+def _table_of(entry: dict, alpha: float):
+    """The whole-dataset entry's thesis-table verdict as a TableVerdict."""
+    from studio.biomech.significance import TableVerdict
 
-    out = {k: v for k, v in row.items() if not k.endswith("significance_percent")}
-    for w in ("h2e", "e2s"):
-        out[f"{w}_table_level"] = table_level_text(row[f"{w}_significance_percent"], False)
-    return out
+    return TableVerdict(entry["table_similar"], entry["table_level"], entry["significance_percent"],
+                        entry["table_critical_zn"], alpha, tuple(entry["table_notes"]))
+
+
+def _voxel_row_text(row: dict) -> dict:
+    """A measurable voxel's row for the report: centre in mm, no raw percent columns."""
+    out = {k: v for k, v in row.items()
+           if not k.endswith("significance_percent") and k not in ("x_m", "y_m", "z_m")}
+    centre = {f"{a}_mm": 1000 * row[f"{a}_m"] for a in "xyz"}
+    return {**{k: out.pop(k) for k in ("i", "j", "k")}, **centre, **out}
 
 
 def _pct(value) -> str:
@@ -263,7 +325,7 @@ def _clearance_curves(paths, toe: str, treadmill: list[str], samples: int):
 
     curves = []
     for path in paths:
-        data, _ = read_markers(path)
+        data, _ = read_markers(input_file(path))
         missing = [n for n in [toe, *treadmill] if n not in data]
         if missing:
             raise BiomechInputError(f"{path}: no marker(s) {', '.join(missing)} "
@@ -290,6 +352,7 @@ def run_gait(args) -> int:
     treadmill = [m.strip() for m in args.treadmill.split(",") if m.strip()]
     if not treadmill:
         raise ValueError("--treadmill: needs at least one marker name")
+    output_folder("-o", args.output)
     curves = {args.label_a: _clearance_curves(args.a, args.toe, treadmill, args.samples),
               args.label_b: _clearance_curves(args.b, args.toe, treadmill, args.samples)}
     a, b = curves[args.label_a], curves[args.label_b]
@@ -320,8 +383,8 @@ def run_gait(args) -> int:
         fig2 = report.figure_png(report.ks_map_figure(
             {f"KS {args.label_a} vs {args.label_b}": ks.h, f"{spm.name}": spm.h},
             f"Per-index tests, alpha = {args.alpha:g} ({spm.name}: {spm.inference})"))
-        (stage / "mean_sd.png").write_bytes(fig1)
-        (stage / "per_index.png").write_bytes(fig2)
+        write_private_bytes(stage / "mean_sd.png", fig1)
+        write_private_bytes(stage / "per_index.png", fig2)
         report.write_report(stage, "Gait: toe clearance", [
             ("Inputs", [f"{args.label_a}: {', '.join(map(str, args.a))} ({len(a)} cycles); "
                         f"{args.label_b}: {', '.join(map(str, args.b))} ({len(b)} cycles)"]),

@@ -116,9 +116,12 @@ def test_compare_ff_blocks_column_permutes_whole_trials(tmp_path, capsys):
     ref = fasano_franceschini(a, b, permutations=200, seed=1, blocks=(la, lb))
     assert blocked["p_value"] == pytest.approx(ref.p_value) and blocked["block_permutation"]
     assert (blocked["n_blocks_a"], blocked["n_blocks_b"]) == (4, 4) and blocked["p_value"] > 0.05
-    # without the option the label column is not numeric: a clear error, then frames
-    assert main(args) == 2
-    _one_error_line(capsys, "a.csv: row 2, column 'trial'")
+    # without the option the trial column is no coordinate (issue 15, item 3): the same
+    # statistic, frames permuted one by one - and they call the difference that blocks do not
+    assert main(args) == 0
+    frames = json.loads(capsys.readouterr().out)
+    assert frames["columns"] == ["x", "y", "z"] and frames["statistic"] == blocked["statistic"]
+    assert frames["p_value"] < 0.05 < blocked["p_value"]
     assert main(["compare", "ff", pa, pb, "--permutations", "9", "--blocks-column", "subject"]) == 2
     _one_error_line(capsys, "a.csv: missing column 'subject'")
     assert main(["compare", "ff", pa, pb, "--blocks-column", "trial"]) == 2
@@ -272,8 +275,12 @@ def test_report_figures_are_labelled(tmp_path):
     assert ax.get_xlabel() == "gait cycle (%)"
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["h = 0 (similar)",
                                                                   "h = 1 (different)"]
-    assert report.table_level_text(4141.0, True) == "> 99 % (beyond the tables)"
-    assert report.table_level_text(-3.0, True) == "< 30 % (beyond the tables)"
+    # beyond the tables the level is said in words from where Zn lies, never from the sign of
+    # an extrapolated spline (table_level_text(percent) printed "< 30 %" for a -1.6e6 % look-up)
+    from studio.biomech.significance import table_verdict
+
+    assert table_verdict(100, 5.0, 0.1).level == "above 99 % (beyond the tables)"
+    assert table_verdict(100, 0.3, 0.1).level == "below 30 % (beyond the tables)"
 
 
 def test_progress_bars_on_long_runs(tmp_path, capsys):
