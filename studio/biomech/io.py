@@ -13,6 +13,7 @@ import math
 import os
 import re
 from dataclasses import dataclass
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -172,6 +173,9 @@ def read_coordinates_csv(path, columns: list[str] | None = None,
     at = [names.index(c) for c in chosen]
     label_at = names.index(label_column) if label_column else -1
     width = len(names)
+    units = tuple(header[j][1] for j in at) if header else ("",) * len(at)
+    # converted in decimal, so the same points written in mm and in m give the same floats
+    scale = [Decimal(str(_scale(u, "unit"))) if u and _scale(u, "unit") != 1 else None for u in units]
     out = np.empty((len(rows), len(at)))
     labels = []
     for k, (line, r) in enumerate(rows):
@@ -185,10 +189,9 @@ def read_coordinates_csv(path, columns: list[str] | None = None,
             labels.append(cells[label_at])
         for c, j in enumerate(at):
             out[k, c] = _number(cells[j], path, line, names[j])
-    units = tuple(header[j][1] for j in at) if header else ("",) * len(at)
-    scale = np.array([_scale(u, "unit") if u else 1.0 for u in units])
-    return PointsTable(out * scale, tuple(chosen), units,
-                       np.array(labels, dtype=object) if label_at >= 0 else None)
+            if scale[c] is not None:  # "12.345 mm" -> exactly the metres "0.012345 m" reads as
+                out[k, c] = float(Decimal(cells[j]) * scale[c])
+    return PointsTable(out, tuple(chosen), units, np.array(labels, dtype=object) if label_at >= 0 else None)
 
 
 def read_arm_csv(path, unit: str = "m"):
