@@ -135,7 +135,7 @@ def _ff_text(d: dict) -> str:
         blocks = (f" of whole blocks by {d['blocks_column']!r} ({d['n_blocks_a']} + "
                   f"{d['n_blocks_b']} blocks)" if d.get("blocks_column") else "")
         lines.append(f"permutation {p_text(d['p_value'], d['permutations'], d['p_value_conservative'])} "
-                     f"({d['permutations']} permutations{blocks})")
+                     f"from {d['permutations']} permutations{blocks}")
     if "table_level" in d:
         lines.append(f"thesis table significance (Appendix E): {d['table_verdict']}")
     lines.append(f"Verdict: {d['verdict']}.")

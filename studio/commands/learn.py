@@ -64,6 +64,13 @@ def register(subparsers) -> None:
     parser.set_defaults(run=run)
 
 
+def derivative_of(signal: str) -> str:
+    """The filtered-derivative column of a position column: robot.position -> robot.position.dot,
+    robot.position[1] -> robot.position.dot[1]."""
+    name, bracket, index = signal.strip().partition("[")
+    return f"{name}.dot{bracket}{index}"
+
+
 def _columns(text: str | None, option: str) -> list[str]:
     names = [c.strip() for c in (text or "").split(",") if c.strip()]
     if not names:
@@ -126,8 +133,11 @@ def _mixture(X, k: int | None, args):
 def run(args) -> int:
     import lfd
 
+    from studio.commands._input import output_file
+
     _check_options(args)
     k = _components(args.components)
+    output_file("-o", args.output, "model.json")
     learn = {"simultaneous": _learn_simultaneous, "consecutive": _learn_consecutive, "seds": _learn_seds}[args.mode]
     model, X, result = learn(args, k)
     training = {"mode": args.mode, **model.training, "n_samples_per_demonstration": args.samples,
@@ -137,6 +147,7 @@ def run(args) -> int:
     mapping = model.mapping
     result = {"model": str(args.output), "kind": model.kind, "mode": args.mode,
               "columns": {"inputs": list(mapping.inputs), "outputs": list(mapping.outputs)},
+              "units": {c: mapping.unit_of(c) for c in mapping.columns},
               "n_components": model.mixture.n_components, "n_samples": int(X.shape[0]), **result}
     emit(args, result, _text)
     return 0
@@ -145,7 +156,9 @@ def run(args) -> int:
 def _read(paths):
     import lfd
 
-    return [lfd.read_demonstration(path) for path in paths]
+    from studio.commands._input import input_file
+
+    return [lfd.read_demonstration(input_file(path)) for path in paths]
 
 
 def _learn_simultaneous(args, k):
@@ -197,7 +210,7 @@ def _learn_seds(args, k):
     import lfd
 
     demos = _read(args.demos)
-    velocity = args.velocity or f"{args.position}.dot"
+    velocity = args.velocity or derivative_of(args.position)
     X, mapping = lfd.simultaneous(demos, [args.position], [velocity], n_samples=args.samples)
     d = len(mapping.inputs)
     if len(mapping.outputs) != d:
@@ -210,9 +223,10 @@ def _learn_seds(args, k):
     model = lfd.fit_seds([b[:, :d] for b in blocks], [b[:, d:] for b in blocks], k, reg=args.reg, seed=args.seed)
     stability = lfd.check_stability(model, n_starts=100, seed=args.seed)
     if not stability.stable:  # e.g. demonstrations that hardly move give a system too slow to arrive
+        unit = mapping.unit_of(mapping.inputs[0])
         raise ValueError(f"DEMO: the learnt system reaches the target from only {stability.n_converged} of "
                          f"{stability.n_starts} random starts (farthest ends {stability.max_final_distance:.3g} "
-                         f"away); check that the demonstrations move and end at one point")
+                         f"{unit} away); check that the demonstrations move and end at one point")
     training = {"demonstrations": [str(p) for p in args.demos], "n_components": k,
                 "stability": {"stable": stability.stable, "n_starts": stability.n_starts,
                               "n_converged": stability.n_converged,
@@ -248,17 +262,24 @@ def _text(result: dict) -> str:
         n = result["n_demonstrations"]
         unit = f" {result['stiffness_unit']}" if result["stiffness_unit"] else ""
         k_t = result["therapist_stiffness"]
+        position_unit = result["units"][columns["inputs"][0]]
         head += (f" from {n['assisted']} assisted and {n['unassisted']} unassisted demonstrations; goal "
-                 f"{_vector(result['goal'])}; therapist stiffness per axis from {_vector(k_t['min'])} "
+                 f"{_vector(result['goal'], position_unit)}; therapist stiffness per axis from {_vector(k_t['min'])} "
                  f"to {_vector(k_t['max'])}{unit}")
     else:
         s = result["stability"]
-        head += (f" from {result['n_demonstrations']} demonstrations; target {_vector(result['target'])}; "
+        head += (f" from {result['n_demonstrations']} demonstrations; target "
+                 f"{_vector(result['target'], result['units'][columns['inputs'][0]])}; "
                  f"{s['n_converged']}/{s['n_starts']} random starts converge")
     for label, mae in result.get("cross_validation", {}).get("by_label", {}).items():
-        head += f"\n  leave-one-out MAE {label}: " + ", ".join(f"{k} {v:.4g}" for k, v in mae.items())
+        head += f"\n  leave-one-out MAE {label}: " + ", ".join(
+            f"{k} {_with_unit(v, result['units'][k])}" for k, v in mae.items())
     return head
 
 
-def _vector(values) -> str:
-    return "[" + ", ".join(f"{v:.4g}" for v in values) + "]"
+def _with_unit(value: float, unit: str) -> str:
+    return f"{value:.4g} {unit}" if unit else f"{value:.4g} (dimensionless)"
+
+
+def _vector(values, unit: str = "") -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in values) + "]" + (f" {unit}" if unit else "")

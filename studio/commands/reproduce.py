@@ -57,8 +57,12 @@ def run(args) -> int:
 
     import lfd
 
-    model = lfd.load_model(args.model)
-    recording = lfd.read_demonstration(args.recording)
+    from studio.commands._input import input_file, output_file
+
+    if args.output:
+        output_file("--output", args.output, "reproduced.csv")
+    model = lfd.load_model(input_file(args.model))
+    recording = lfd.read_demonstration(input_file(args.recording))
     mapping = model.mapping
     time, inputs = _columns(recording, mapping, mapping.inputs)
     reproduce = {"gmr": _gmr, "impedance": _impedance, "seds": _seds}[model.kind]
@@ -78,7 +82,7 @@ def run(args) -> int:
     result = {"model": str(args.model), "kind": model.kind, "recording": str(args.recording),
               "n_samples": int(time.shape[0]), "duration_s": float(time[-1] - time[0]), "outputs": entries}
     if model.kind == "seds":
-        result["rollout"] = _rollout(model.behaviour, inputs, time)
+        result["rollout"] = _rollout(model.behaviour, inputs, time) | {"unit": mapping.unit_of(mapping.inputs[0])}
     if args.output:
         _write(args.output, time, table)
         result["written"] = str(args.output)
@@ -147,30 +151,46 @@ def _write(path, time, table) -> None:
 
     import numpy as np
 
-    with open(path, "w", newline="", encoding="utf-8") as handle:
+    from studio.private_files import open_private
+
+    with open_private(path, "w", newline="", encoding="utf-8") as handle:  # derived from a patient's recording
         writer = csv.writer(handle)
         writer.writerow(["time (s)"] + [header for header, _ in table])
         writer.writerows(np.column_stack([time] + [values for _, values in table]).tolist())
+
+
+def _num(value: float, unit: str) -> str:
+    return f"{value:.4g} {unit}" if unit else f"{value:.4g} (dimensionless)"
+
+
+def _squared(unit: str) -> str:
+    return f"({unit})^2" if "/" in unit or "*" in unit else (f"{unit}^2" if unit else "")
 
 
 def _text(result: dict) -> str:
     lines = [f"reproduced {len(result['outputs'])} output(s) of the {result['kind']} model over {result['n_samples']} "
              f"samples ({result['duration_s']:.3g} s) of {result['recording']}"]
     for out in result["outputs"]:
-        line = f"  {out['name']}: mean {out['mean']:.4g}"
+        unit = out["unit"]
+        line = f"  {out['name']}: mean {_num(out['mean'], unit)}"
         if "variance" in out:
-            v = out["variance"]
-            line += f", variance mean {v['mean']:.4g}, max {v['max']:.4g}, min {v['min']:.4g}"
+            v, squared = out["variance"], _squared(unit)
+            line += (f", GMR variance mean {_num(v['mean'], squared)}, max {_num(v['max'], squared)}, "
+                     f"min {_num(v['min'], squared)}")
         if "max_abs" in out:
-            line += f" (therapist force f_T), max |f_T| {out['max_abs']:.4g}"
+            line += f" (therapist force f_T), max |f_T| {_num(out['max_abs'], unit)}"
         if "comparison" in out:
             c = out["comparison"]
             corr = "n/a" if c["correlation"] is None else f"{c['correlation']:.3f}"
-            line += f"; vs recorded MAE {c['mae']:.4g}, max error {c['max_abs_error']:.4g}, correlation {corr}"
+            what = ("modelled sensed force f_T + f_NA vs the recorded " + out["name"]
+                    if result["kind"] == "impedance" else f"vs the recorded {out['name']}")
+            line += (f"; {what}: MAE {_num(c['mae'], unit)}, max error {_num(c['max_abs_error'], unit)}, "
+                     f"correlation {corr}")
         lines.append(line)
     if "rollout" in result:
         r = result["rollout"]
-        lines.append(f"  rollout from the first position ends {r['final_distance_to_target']:.4g} from the target")
+        lines.append(f"  rollout from the first position ends {_num(r['final_distance_to_target'], r['unit'])} "
+                     "from the target")
     if "written" in result:
         lines.append(f"wrote {result['written']}")
     return "\n".join(lines)
