@@ -144,6 +144,46 @@ class Asset(abc.ABC):
             values[name] = specs[name].check(value)
         return values
 
+    def range_at_defaults(self, name: str) -> tuple[float, float, str] | None:
+        """(low, high, rule) of numeric parameter `name` that `resolve` accepts with every other
+        parameter at its default, when a rule tying parameters together narrows the spec's own
+        range (`rule` is that rule's message, e.g. "must be at most depth_m - 0.08 m (0.42 m)");
+        None when nothing narrows it. Found by bisection over the spec's range."""
+        spec = self.param_specs()[name]
+        if spec.choices is not None or isinstance(spec.default, bool) or spec.minimum is None \
+                or spec.maximum is None:
+            return None
+        whole = isinstance(spec.default, int)
+        rules = {}
+
+        def accepted(value) -> bool:
+            try:
+                self.resolve({name: int(round(value)) if whole else value})
+            except ParamError as exc:
+                if exc.path != name:
+                    return True  # another parameter's rule: not a limit of this one
+                rules.setdefault(value, exc.rule)
+                return False
+            return True
+
+        def edge(good: float, bad: float) -> float:
+            for _ in range(60):
+                mid = (good + bad) / 2
+                good, bad = (mid, bad) if accepted(mid) else (good, mid)
+                if abs(bad - good) <= (0.5 if whole else 1e-9 * max(1.0, abs(good))):
+                    break
+            return round(good) if whole else good
+
+        low, high = spec.minimum, spec.maximum
+        if accepted(spec.default) is False:
+            return None  # the defaults themselves clash: nothing sensible to report
+        narrowed_low = low if accepted(low) else edge(spec.default, low)
+        narrowed_high = high if accepted(high) else edge(spec.default, high)
+        if (narrowed_low, narrowed_high) == (low, high):
+            return None
+        rule = rules.get(high) if narrowed_high != high else rules.get(low)
+        return narrowed_low, narrowed_high, rule or ""
+
     @abc.abstractmethod
     def meshes(self, params: Mapping[str, Any]) -> dict:
         """Named trimesh parts in the item frame (watertight where they have volume)."""

@@ -21,22 +21,28 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
     return f"; did you mean {by_lower[close[0]]}?" if close else ""
 
 
-def choose(option: str, value: str, choices: Iterable[str], what: str = "value") -> str:
+def choose(option: str, value: str, choices: Iterable[str]) -> str:
     """The entry of `choices` equal to `value` ignoring case; else ValueError naming the option,
     the choices and the closest one."""
     choices = list(choices)
     for choice in choices:
         if choice.lower() == str(value).lower():
             return choice
-    raise ValueError(f"{option}: unknown {what} {value!r} (known: {', '.join(choices)})"
+    raise ValueError(f"{option}: must be one of {', '.join(choices)} (got {value!r})"
                      f"{did_you_mean(value, choices)}")
 
 
-def template_task(option: str, name: str):
-    """A new task from the template `name`, with a suggestion for a mistyped name."""
+def template_task(name: str):
+    """A new task from the template `name` (any case), with a suggestion for a mistyped name."""
     from tasks import templates
 
-    return templates.make(choose(option, name, templates.names(), "template"))
+    known = {n.lower(): n for n in templates.names()}
+    if str(name).lower() in known:
+        return templates.make(known[str(name).lower()])
+    try:
+        return templates.make(name)
+    except ValueError as exc:
+        raise ValueError(f"{exc}{did_you_mean(name, known.values())}") from None
 
 
 def input_file(path) -> Path:

@@ -36,11 +36,13 @@ def run(args) -> int:
     return 0
 
 
-def write_output(path: Path, text: str) -> None:
-    """Write `text` to `path`; a folder or an unwritable place is invalid input naming the path."""
-    if path.is_dir():
-        raise ValueError(f"-o {path}: is a folder, give a file name (e.g. {path / 'scene.xml'})")
+def write_output(path: Path, text: str, option: str = "-o", example: str = "scene.xml") -> None:
+    """Write `text` to `path`; a folder, a missing folder or an unwritable place is invalid input
+    naming the path."""
+    from studio.commands._input import output_file
+
+    output_file(option, path, example)
     try:
         path.write_text(text, encoding="utf-8")
     except OSError as exc:
-        raise ValueError(f"-o {path}: cannot write ({exc.strerror or exc})") from None
+        raise ValueError(f"{option} {path}: cannot write ({exc.strerror or exc})") from None

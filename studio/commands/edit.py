@@ -31,15 +31,22 @@ def _initial(args):
     """(task or None, tasks folder, file name) from the arguments."""
     import tasks
 
+    from studio.commands._input import template_task
+
     path = Path(args.task) if args.task else None
     folder = Path(args.tasks_dir) if args.tasks_dir else (path.parent if path else Path(DEFAULT_TASKS_DIR))
     if path is not None and args.tasks_dir and path.parent.resolve() != folder.resolve():
         raise ValueError(f"task: {path} is not in --tasks-dir {folder}")
+    if (path is not None or args.tasks_dir) and not folder.is_dir():  # only the default folder is created
+        option = "--tasks-dir" if args.tasks_dir else "task"
+        raise ValueError(f"{option} {args.tasks_dir or path}: the folder {folder} does not exist")
+    if path is not None and path.is_dir():
+        raise ValueError(f"task {path}: is a folder, give a task file name (e.g. {path / 'task.json'})")
     if path is not None and path.exists():
         if args.template:
             raise ValueError("--template: cannot be combined with an existing task file")
         return tasks.load(path), folder, path.name
-    task = tasks.templates.make(args.template) if args.template else None
+    task = template_task(args.template) if args.template else None
     return task, folder, (path.name if path else (f"{args.template}.json" if args.template else None))
 
 

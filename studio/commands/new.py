@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
+from studio.commands._input import output_file, template_task
 from studio.commands._output import add_json_flag, emit
 
 
@@ -20,16 +19,11 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     import tasks
-    from tasks import templates
 
-    task = templates.make(args.template)
-    path = Path(args.output)
-    if path.is_dir():
-        raise ValueError(f"-o {path}: is a folder, give a file name (e.g. {path / (args.template + '.json')})")
+    task = template_task(args.template)
+    path = output_file("-o", args.output, f"{args.template}.json")
     if path.exists() and not args.force:
         raise FileExistsError(f"{path}: already exists (use --force to overwrite)")
-    if not path.parent.is_dir():
-        raise ValueError(f"-o {path}: the folder {path.parent} does not exist")
     try:
         tasks.save(task, path)
     except OSError as exc:

@@ -16,9 +16,11 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from tasks.schema import task_schema
 
+    from studio.commands.compile import write_output
+
     text = json.dumps(task_schema(), indent=2) + "\n"
     if args.output:
-        Path(args.output).write_text(text, encoding="utf-8")
+        write_output(Path(args.output), text, "-o", "task.schema.json")
     else:
         print(text, end="")
     return 0

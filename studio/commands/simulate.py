@@ -23,14 +23,14 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from tasks import templates
     from tasks.simulate import simulate
 
+    from studio.commands._input import template_task
     from studio.commands.validate import load_task
 
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
         raise ValueError(f"--seconds: must be between 0 and 3600 (got {args.seconds:g})")
-    task = templates.make(args.template) if args.template else load_task(args.file)
+    task = template_task(args.template) if args.template else load_task(args.file)
     summary = simulate(task, args.seconds, args.mode)
     emit(args, summary.to_json(), as_text)
     return 1 if summary.nan else 0
