@@ -159,30 +159,28 @@ class Asset(abc.ABC):
         def accepted(value) -> bool:
             try:
                 self.resolve({name: int(round(value)) if whole else value})
-            except ParamError as exc:
-                if exc.path != name:
-                    return True  # another parameter's rule: not a limit of this one
-                rules.setdefault(value, exc.rule)
+            except ParamError as exc:  # a rule of this parameter, or of another one it bounds
+                rules.setdefault(value, exc.rule if exc.path == name else f"{exc.path} {exc.rule}")
                 return False
             return True
 
-        def edge(good: float, bad: float) -> float:
+        def edge(good: float, bad: float) -> tuple[float, str]:
+            """The last accepted value towards `bad`, and the rule just beyond it."""
             for _ in range(60):
                 mid = (good + bad) / 2
                 good, bad = (mid, bad) if accepted(mid) else (good, mid)
                 if abs(bad - good) <= (0.5 if whole else 1e-9 * max(1.0, abs(good))):
                     break
-            return round(good) if whole else good
+            return (round(good) if whole else good), rules.get(bad, "")
 
         low, high = spec.minimum, spec.maximum
-        if accepted(spec.default) is False:
+        if not accepted(spec.default):
             return None  # the defaults themselves clash: nothing sensible to report
-        narrowed_low = low if accepted(low) else edge(spec.default, low)
-        narrowed_high = high if accepted(high) else edge(spec.default, high)
+        (narrowed_low, low_rule), (narrowed_high, high_rule) = (
+            (end, "") if accepted(end) else edge(spec.default, end) for end in (low, high))
         if (narrowed_low, narrowed_high) == (low, high):
             return None
-        rule = rules.get(high) if narrowed_high != high else rules.get(low)
-        return narrowed_low, narrowed_high, rule or ""
+        return narrowed_low, narrowed_high, "; ".join(r for r in (low_rule, high_rule) if r)
 
     @abc.abstractmethod
     def meshes(self, params: Mapping[str, Any]) -> dict:
