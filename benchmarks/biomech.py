@@ -2,7 +2,8 @@
 
 Prints the statistic time for 3-D samples with n1 = n2 = 1k, 10k, 100k (fast O(N log^2 N)
 method; the brute force is shown where it is affordable) and the time of a 1,000-permutation
-p-value at N = n1 + n2 = 2,000 (goals: 100k in <= 5 s, 1,000 permutations in <= 1 s), then the
+p-value at N = n1 + n2 = 2,000 (goals: 100k in <= 5 s, 1,000 permutations in <= 1 s), the peak
+memory of 10,000 and 100,000 permutations (they stream in blocks, so it stays flat), then the
 ch. 7 voxel analysis with 1,000 FWER trial permutations on a 24,000-frame recording and
 1,000 SPM{t} permutations over 30 + 30 gait cycles of 5,000 samples. Numba compilation is
 done (or loaded from cache) first and is not counted.   Run: .venv/bin/python benchmarks/biomech.py
@@ -14,7 +15,7 @@ import time
 
 import numpy as np
 
-from studio.biomech import fasano_franceschini
+from studio.biomech import fasano_franceschini, ff
 
 
 def timed(fn, repeat=1):
@@ -46,8 +47,23 @@ def main() -> None:
     print(f"permutation p-value 3-D N = 2,000, B = 1,000: {t_perm:.3f} s (p = {r.p_value:.4f})")
     t_perm, r = timed(lambda: fasano_franceschini(a[:, :2], b[:, :2], permutations=1_000, seed=1))
     print(f"permutation p-value 2-D N = 2,000, B = 1,000: {t_perm:.3f} s (p = {r.p_value:.4f})")
+    permutation_memory(rng)
     voxel_permutations(rng)
     spm_permutations(rng)
+
+
+def permutation_memory(rng) -> None:
+    """Peak Python memory of a permutation p-value grows with B only by a block, not by B x N."""
+    import tracemalloc
+
+    a, b = rng.normal(size=(100, 3)), rng.normal(size=(100, 3))
+    for permutations in (10_000, 100_000):
+        tracemalloc.start()
+        t, _ = timed(lambda: fasano_franceschini(a, b, permutations=permutations, seed=1))
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        print(f"permutation p-value 3-D N = 200, B = {permutations:,}: {t:.2f} s, peak traced memory "
+              f"{peak / 2**20:.1f} MiB (labels held: at most {ff.PERMUTATION_BLOCK:,} x N)")
 
 
 def wall_painting(rng, frames_per_trial, trials=5, elbow_shift=0.0):
