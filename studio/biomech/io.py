@@ -21,6 +21,9 @@ import numpy as np
 from studio.private_files import open_private, write_private_text
 
 UNIT_SCALE = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+BLOCK_COLUMNS = ("trial", "participant", "subject", "condition", "block", "session")
+COORDINATES = ("x", "y", "z")
+_HEADER_CELL = re.compile(r"^(?P<name>[^()]*?)\s*(\((?P<unit>[^()]*)\))?$")
 
 
 class BiomechInputError(ValueError):
@@ -47,15 +50,23 @@ def _number(text: str, path, line: int, column: str) -> float:
 
 
 def read_csv_table(path, *, numeric: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Columns of a CSV file with a header row. Columns in `numeric` (default: all but
-    `trial`, `participant`, `condition`) are parsed as finite floats."""
+    """Columns of a CSV file with a header row, by name (a header unit, `hand_x (mm)`, is not part
+    of the name). Columns in `numeric` (default: all but the block columns such as `trial`) are
+    parsed as finite floats; numeric columns with a length unit in the header are in metres."""
+    return _read_csv_table(path, numeric)[0]
+
+
+def _read_csv_table(path, numeric: list[str] | None) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """(columns by name, header unit by name: "" when none) of `read_csv_table`."""
     path = Path(path)
     rows = _read_rows(path)
-    header = [h.strip() for h in rows[0][1]]
+    cells = [_split_header(h, path, rows[0][0]) if h.strip() else ("", "") for h in rows[0][1]]
+    header = [name for name, _ in cells]
+    units = dict(cells)
     if len(set(header)) != len(header) or any(not h for h in header):
         raise BiomechInputError(f"{path}: row {rows[0][0]}: header needs unique, non-empty names")
     if numeric is None:
-        numeric = [h for h in header if h not in ("trial", "participant", "condition")]
+        numeric = [h for h in header if h.lower() not in BLOCK_COLUMNS]
     for name in numeric:
         if name not in header:
             raise BiomechInputError(f"{path}: missing column {name!r} (have {', '.join(header)})")
@@ -72,7 +83,9 @@ def read_csv_table(path, *, numeric: list[str] | None = None) -> dict[str, np.nd
             cell = r[c].strip()
             values.append(_number(cell, path, line, name) if name in numeric else cell)
         table[name] = np.array(values, dtype=float if name in numeric else object)
-    return table
+        if name in numeric and units[name]:
+            table[name] = table[name] * _scale(units[name], f"{path}: column {name!r}")
+    return table, units
 
 
 def _looks_numeric(cells) -> bool:
@@ -97,9 +110,6 @@ def _read_rows(path: Path) -> list[tuple[int, list[str]]]:
     return rows
 
 
-BLOCK_COLUMNS = ("trial", "participant", "subject", "condition", "block", "session")
-COORDINATES = ("x", "y", "z")
-_HEADER_CELL = re.compile(r"^(?P<name>[^()]*?)\s*(\((?P<unit>[^()]*)\))?$")
 
 
 @dataclass(frozen=True)
@@ -195,14 +205,16 @@ def read_coordinates_csv(path, columns: list[str] | None = None,
 
 
 def read_arm_csv(path, unit: str = "m"):
-    """An ArmRecording from a CSV with columns hand_x..z, elbow_x..z, shoulder_x..z and an
-    optional `trial` column (default: one trial)."""
+    """An ArmRecording from a CSV with columns hand_x..z, elbow_x..z, shoulder_x..z (in `unit`,
+    or in the unit their header names: `hand_x (mm)`) and an optional `trial` column (default:
+    one trial)."""
     from studio.biomech.arm import ArmRecording
 
     cols = [f"{j}_{a}" for j in ("hand", "elbow", "shoulder") for a in "xyz"]
-    table = read_csv_table(path, numeric=cols)
+    table, units = _read_csv_table(path, cols)
     s = _scale(unit, f"{path}: unit")
-    joints = {j: np.column_stack([table[f"{j}_{a}"] for a in "xyz"]) * s
+    # a header unit (`hand_x (mm)`) was applied on reading; columns without one are in `unit`
+    joints = {j: np.column_stack([table[f"{j}_{a}"] * (1.0 if units[f"{j}_{a}"] else s) for a in "xyz"])
               for j in ("hand", "elbow", "shoulder")}
     trial = table.get("trial", np.zeros(len(joints["hand"]), dtype=object))
     return ArmRecording(joints["hand"], joints["elbow"], joints["shoulder"], trial.astype(str))

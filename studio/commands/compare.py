@@ -102,6 +102,9 @@ def run_ff(args) -> int:
         table = table_verdict(r.n, r.Zn, r.correlation, args.alpha)
         out |= table.to_dict()
     smallest = None
+    if r.p_value is not None and r.p_value < 1 / (args.permutations + 1):
+        out["p_value_note"] = (f"randomised exact p-value (R package), below 1/(B + 1) = "
+                               f"{1 / (args.permutations + 1):.3g}; p_value_conservative counts only")
     if args.permutations:
         k_a, k_b = block_counts(blocks, r.n1, r.n2)
         smallest = smallest_attainable_p(k_a, k_b, args.permutations)

@@ -192,7 +192,7 @@ def test_a_p_value_below_one_over_b_plus_one_carries_a_note(tmp_path, capsys):
         out = _ff_json(capsys, pa, pb, "--permutations", "19", "--seed", str(seed))
         below = out["p_value"] < 1 / 20
         seen_below |= below
-        assert ("below 1/(B + 1) = 0.05" in out["verdict"]) == below
+        assert ("below 1/(B + 1) = 0.05" in out["verdict"]) == below == ("p_value_note" in out)
         assert out["p_value_conservative"] >= 1 / 20
     assert seen_below  # the randomised exact p-value does go below 1/(B + 1)
 
@@ -235,3 +235,19 @@ def test_voxel_map_axis_labels_do_not_overlap(wall, voxel):
         assert {ax.get_xlabel(), ax.get_ylabel(), ax.get_zlabel()} == {"x (mm)", "y (mm)", "z (mm)"}
         overlaps = [(p[0], q[0]) for i, p in enumerate(boxes) for q in boxes[i + 1:] if p[1].overlaps(q[1])]
         assert not overlaps
+
+
+def test_arm_csv_header_units_are_applied(tmp_path):
+    from studio.biomech import io
+
+    rec = arm_recording(np.random.default_rng(9), trials=2, frames=30)
+    plain = io.read_arm_csv(_arm_csv(tmp_path / "m.csv", rec))
+    text = (tmp_path / "m.csv").read_text().splitlines()
+    header = ",".join(h if h == "trial" else f"{h} (mm)" for h in text[0].split(","))
+    rows = [",".join(c if k == 0 else repr(1000 * float(c)) for k, c in enumerate(r.split(","))) for r in text[1:]]
+    (tmp_path / "mm.csv").write_text("\n".join([header, *rows]) + "\n")
+    converted = io.read_arm_csv(tmp_path / "mm.csv", unit="m")
+    np.testing.assert_allclose(converted.elbow, plain.elbow, atol=1e-12)
+    (tmp_path / "in.csv").write_text(header.replace("(mm)", "(in)") + "\n" + rows[0] + "\n")
+    with pytest.raises(ValueError, match="unknown length unit 'in'"):
+        io.read_arm_csv(tmp_path / "in.csv")
