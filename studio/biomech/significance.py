@@ -171,6 +171,11 @@ def table_verdict(n: float, zn: float, cc: float, alpha: float = 0.05) -> TableV
     elif math.isnan(inverse.percent):
         notes.append("repeated critical values at this n and cc: the level has no inverse")
         level = "not tabulated (repeated critical values)"
+    elif not SIGNIFICANCE_LEVELS[0] <= inverse.percent <= SIGNIFICANCE_LEVELS[-1]:
+        # the spline overshoots between two critical values: say which ones Zn passed
+        passed = SIGNIFICANCE_LEVELS[znq <= zn].max()
+        notes.append(f"the interpolated level {inverse.percent:.1f} % overshoots the tabulated 30..99 %")
+        level = f"at least {passed:g} % (Zn {zn:.3g} is above that level's critical value)"
     elif notes:
         level = f"about {inverse.percent:.1f} % (read at the nearest tabulated n and cc)"
     else:

@@ -115,10 +115,19 @@ def run_ff(args) -> int:
     out["verdict"] = verdict.whole_set_sentence(
         args.alpha, p=r.p_value, permutations=args.permutations, conservative=r.p_value_conservative,
         table=table, smallest_p=smallest, units=units)
-    if r.D == 0:
+    if _same_points(a.points, b.points):
+        out["verdict"] += "; the two files hold the same points"
+    elif r.D == 0:
         out["verdict"] += "; D = 0: around every point both samples hold the same share of points"
     emit(args, to_jsonable(out), _ff_text)
     return 0
+
+
+def _same_points(a, b) -> bool:
+    """The same multiset of rows (after unit conversion), in any order."""
+    import numpy as np
+
+    return a.shape == b.shape and np.array_equal(a[np.lexsort(a.T[::-1])], b[np.lexsort(b.T[::-1])])
 
 
 def _units(units) -> str:

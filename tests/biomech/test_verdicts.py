@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -78,6 +79,7 @@ def test_the_same_points_in_m_and_in_mm_are_the_same(tmp_path, capsys):
         out = _ff_json(capsys, pm, other, "--permutations", "99", "--seed", "0")
         assert out["D"] == 0 and out["statistic"] == 0 and out["p_value_conservative"] == 1
         assert out["verdict"].startswith("no evidence of a difference")
+        assert out["verdict"].endswith("; the two files hold the same points")
         assert out["units"] == {"a": "m", "b": unit, "used": "m"}
     pts = um * 1e-6
     bad = _csv(tmp_path / "in.csv", pts, "x (in),y (in),z (in)")
@@ -251,3 +253,23 @@ def test_arm_csv_header_units_are_applied(tmp_path):
     (tmp_path / "in.csv").write_text(header.replace("(mm)", "(in)") + "\n" + rows[0] + "\n")
     with pytest.raises(ValueError, match="unknown length unit 'in'"):
         io.read_arm_csv(tmp_path / "in.csv")
+
+
+def test_no_level_outside_the_tables_is_ever_shown_as_a_number():
+    """Inside the tables' Zn range the spline can still overshoot (non-monotonic critical values
+    are sorted, as interp1 does): the level shown then names the critical value Zn passed."""
+    from studio.biomech.significance import critical_zn
+
+    rng = np.random.default_rng(0)
+    overshoots = 0
+    for _ in range(300):
+        n, cc = rng.uniform(5, 800), rng.uniform(0, 0.95)
+        q = critical_zn(np.clip(n, 10, 500), min(cc, 0.9))
+        zn = rng.uniform(0.5 * q.min(), 1.5 * q.max())
+        v = table_verdict(n, zn, cc)
+        overshoots += not 30 <= thesis_table_lookup(n, zn, cc).percent <= 99
+        numbers = [float(x) for x in re.findall(r"(-?[0-9.]+) %", v.level)]
+        assert all(30 <= x <= 99 for x in numbers), v.level
+        assert v.percent is None or 30 <= v.percent <= 99
+        assert v.similar == (zn < v.critical_zn) or v.percent is not None
+    assert overshoots > 30  # the raw look-up does leave 30..99 % often
