@@ -156,9 +156,7 @@ def run(args) -> int:
 def _read(paths):
     import lfd
 
-    from studio.commands._input import input_file
-
-    return [lfd.read_demonstration(input_file(path)) for path in paths]
+    return [lfd.read_demonstration(path) for path in paths]
 
 
 def _learn_simultaneous(args, k):

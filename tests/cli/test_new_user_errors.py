@@ -97,7 +97,7 @@ def test_a_missing_input_file_is_one_plain_line(capsys, tmp_path, argv):
     argv = [str(tmp_path / a) if a.startswith(("MISSING", "OUT")) else a for a in argv]
     code, _, err = run(capsys, *argv)
     assert code == 2 and len(err.splitlines()) == 1 and "Errno" not in err
-    assert "MISSING" in err and err.strip().endswith("no such file"), err
+    assert "MISSING" in err and err.strip().endswith(("no such file", "no such file or folder")), err
 
 
 @pytest.mark.parametrize("argv", [

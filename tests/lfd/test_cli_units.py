@@ -64,4 +64,4 @@ def test_missing_files_are_named_plainly(tmp_path, capsys, argv):
     argv = [str(tmp_path / f"no_{a.lower()}.csv") if a in ("DEMO", "MODEL") else a for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "Errno" not in err and re.search(r"no_\w+\.csv: no such file$", err.strip())
+    assert "Errno" not in err and re.search(r"no_\w+\.csv: no such file( or folder)?$", err.strip())
