@@ -157,13 +157,15 @@ def _commands_with_json():
     return found
 
 
-def test_the_table_covers_every_command_with_json():
-    assert _commands_with_json() == set(FAILING_WITH_JSON)
+def test_the_table_names_commands_that_have_json():
+    assert set(FAILING_WITH_JSON) <= _commands_with_json()
 
 
-@pytest.mark.parametrize("command", sorted(FAILING_WITH_JSON))
+@pytest.mark.parametrize("command", sorted(_commands_with_json()))
 def test_json_is_printed_on_errors_too(capsys, tmp_path, command):
-    argv = [str(tmp_path / a) if a.startswith(("MISSING", "OUT")) else a for a in FAILING_WITH_JSON[command]]
+    """Every command with --json; one not in the table fails with a usage error."""
+    argv = FAILING_WITH_JSON.get(command, [*command.split(), "--no-such-option"])
+    argv = [str(tmp_path / a) if a.startswith(("MISSING", "OUT")) else a for a in argv]
     code, out, err = run(capsys, *argv, "--json")
     assert code == 2 and len(err.splitlines()) == 1
     result = json.loads(out)
