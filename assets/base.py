@@ -144,6 +144,44 @@ class Asset(abc.ABC):
             values[name] = specs[name].check(value)
         return values
 
+    def range_at_defaults(self, name: str) -> tuple[float, float, str] | None:
+        """(low, high, rule) of numeric parameter `name` that `resolve` accepts with every other
+        parameter at its default, when a rule tying parameters together narrows the spec's own
+        range (`rule` is that rule's message, e.g. "must be at most depth_m - 0.08 m (0.42 m)");
+        None when nothing narrows it. Found by bisection over the spec's range."""
+        spec = self.param_specs()[name]
+        if spec.choices is not None or isinstance(spec.default, bool) or spec.minimum is None \
+                or spec.maximum is None:
+            return None
+        whole = isinstance(spec.default, int)
+        rules = {}
+
+        def accepted(value) -> bool:
+            try:
+                self.resolve({name: int(round(value)) if whole else value})
+            except ParamError as exc:  # a rule of this parameter, or of another one it bounds
+                rules.setdefault(value, exc.rule if exc.path == name else f"{exc.path} {exc.rule}")
+                return False
+            return True
+
+        def edge(good: float, bad: float) -> tuple[float, str]:
+            """The last accepted value towards `bad`, and the rule just beyond it."""
+            for _ in range(60):
+                mid = (good + bad) / 2
+                good, bad = (mid, bad) if accepted(mid) else (good, mid)
+                if abs(bad - good) <= (0.5 if whole else 1e-9 * max(1.0, abs(good))):
+                    break
+            return (round(good) if whole else good), rules.get(bad, "")
+
+        low, high = spec.minimum, spec.maximum
+        if not accepted(spec.default):
+            return None  # the defaults themselves clash: nothing sensible to report
+        (narrowed_low, low_rule), (narrowed_high, high_rule) = (
+            (end, "") if accepted(end) else edge(spec.default, end) for end in (low, high))
+        if (narrowed_low, narrowed_high) == (low, high):
+            return None
+        return narrowed_low, narrowed_high, "; ".join(r for r in (low_rule, high_rule) if r)
+
     @abc.abstractmethod
     def meshes(self, params: Mapping[str, Any]) -> dict:
         """Named trimesh parts in the item frame (watertight where they have volume)."""

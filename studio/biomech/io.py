@@ -10,11 +10,20 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
+import re
+from dataclasses import dataclass
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
 
+from studio.private_files import open_private, write_private_text
+
 UNIT_SCALE = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+BLOCK_COLUMNS = ("trial", "participant", "subject", "condition", "block", "session")
+COORDINATES = ("x", "y", "z")
+_HEADER_CELL = re.compile(r"^(?P<name>[^()]*?)\s*(\((?P<unit>[^()]*)\))?$")
 
 
 class BiomechInputError(ValueError):
@@ -41,15 +50,23 @@ def _number(text: str, path, line: int, column: str) -> float:
 
 
 def read_csv_table(path, *, numeric: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Columns of a CSV file with a header row. Columns in `numeric` (default: all but
-    `trial`, `participant`, `condition`) are parsed as finite floats."""
+    """Columns of a CSV file with a header row, by name (a header unit, `hand_x (mm)`, is not part
+    of the name). Columns in `numeric` (default: all but the block columns such as `trial`) are
+    parsed as finite floats; numeric columns with a length unit in the header are in metres."""
+    return _read_csv_table(path, numeric)[0]
+
+
+def _read_csv_table(path, numeric: list[str] | None) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """(columns by name, header unit by name: "" when none) of `read_csv_table`."""
     path = Path(path)
     rows = _read_rows(path)
-    header = [h.strip() for h in rows[0][1]]
+    cells = [_split_header(h, path, rows[0][0]) if h.strip() else ("", "") for h in rows[0][1]]
+    header = [name for name, _ in cells]
+    units = dict(cells)
     if len(set(header)) != len(header) or any(not h for h in header):
         raise BiomechInputError(f"{path}: row {rows[0][0]}: header needs unique, non-empty names")
     if numeric is None:
-        numeric = [h for h in header if h not in ("trial", "participant", "condition")]
+        numeric = [h for h in header if h.lower() not in BLOCK_COLUMNS]
     for name in numeric:
         if name not in header:
             raise BiomechInputError(f"{path}: missing column {name!r} (have {', '.join(header)})")
@@ -66,7 +83,9 @@ def read_csv_table(path, *, numeric: list[str] | None = None) -> dict[str, np.nd
             cell = r[c].strip()
             values.append(_number(cell, path, line, name) if name in numeric else cell)
         table[name] = np.array(values, dtype=float if name in numeric else object)
-    return table
+        if name in numeric and units[name]:
+            table[name] = table[name] * _scale(units[name], f"{path}: column {name!r}")
+    return table, units
 
 
 def _looks_numeric(cells) -> bool:
@@ -91,31 +110,83 @@ def _read_rows(path: Path) -> list[tuple[int, list[str]]]:
     return rows
 
 
+
+
+@dataclass(frozen=True)
+class PointsTable:
+    """Points read from a CSV: `points` (n, d) in metres (when the header gave units), the
+    `columns` used, their header `units` ("" when none), and the per-row `labels` of the block
+    column (or None)."""
+
+    points: np.ndarray
+    columns: tuple[str, ...]
+    units: tuple[str, ...]
+    labels: np.ndarray | None
+
+
 def read_points_csv(path) -> np.ndarray:
     """An (n, d) sample from a CSV file: every column numeric; a header row is optional."""
     return read_labelled_points_csv(path, None)[0]
 
 
 def read_labelled_points_csv(path, label_column: str | None) -> tuple[np.ndarray, np.ndarray | None]:
-    """An (n, d) sample and, with `label_column`, the per-row labels of that column (e.g. the
-    trial or participant, for block permutation). Labels need a header row; every other
-    column must be numeric."""
+    """(points, labels) of `read_coordinates_csv` (labels of `label_column`, or None)."""
+    table = read_coordinates_csv(path, label_column=label_column)
+    return table.points, table.labels
+
+
+def _split_header(cell: str, path: Path, line: int) -> tuple[str, str]:
+    """"x (mm)" -> ("x", "mm"); a unit must be a known length unit."""
+    match = _HEADER_CELL.match(cell.strip())
+    if not match or not match["name"]:
+        raise BiomechInputError(f"{path}: row {line}: header cell {cell!r}: must be NAME or NAME (UNIT)")
+    unit = (match["unit"] or "").strip()
+    if unit:
+        _scale(unit, f"{path}: row {line}, column {match['name']!r}")
+    return match["name"], unit
+
+
+def read_coordinates_csv(path, columns: list[str] | None = None,
+                         label_column: str | None = None) -> PointsTable:
+    """Coordinates from a CSV file, converted to metres by their header units (`x (mm)`).
+
+    Which columns are coordinates: `columns` when given (names without units); else the columns
+    named x, y, z (those present); else, in a file with no header row, every column. A block
+    column (`label_column`, or one named trial, participant, ...) is never a coordinate; other
+    columns not chosen are ignored. Header units must be m, cm or mm."""
     path = Path(path)
     rows = _read_rows(path)
-    names = None
+    header = None
     if not _looks_numeric([c.strip() for c in rows[0][1]]):
-        names = [c.strip() for c in rows[0][1]]
+        header = [_split_header(c, path, rows[0][0]) for c in rows[0][1]]
         rows = rows[1:]
-    if label_column is not None and (names is None or label_column not in names):
-        have = ", ".join(names) if names else "no header row"
-        raise BiomechInputError(f"{path}: missing column {label_column!r} ({have})")
     if not rows:
         raise BiomechInputError(f"{path}: no data rows")
-    width = len(names) if names else len(rows[0][1])
-    label_at = names.index(label_column) if label_column is not None else -1
-    if width - (label_at >= 0) == 0:
-        raise BiomechInputError(f"{path}: no numeric columns besides {label_column!r}")
-    out = np.empty((len(rows), width - (label_at >= 0)))
+    names = [name for name, _ in header] if header else [str(c + 1) for c in range(len(rows[0][1]))]
+    have = ", ".join(names) if header else "no header row"
+    for wanted in ([label_column] if label_column else []) + list(columns or []):
+        if header is None or wanted not in names:
+            raise BiomechInputError(f"{path}: missing column {wanted!r} ({have})")
+    blocks = {label_column} | ({n for n in names if n.lower() in BLOCK_COLUMNS} if header else set())
+    if columns:
+        chosen = list(columns)
+        clash = [c for c in chosen if c in blocks]
+        if clash:
+            raise BiomechInputError(f"{path}: column {clash[0]!r} holds block labels, not a coordinate")
+    elif header is None:
+        chosen = names
+    else:
+        chosen = [n for n in names if n.lower() in COORDINATES]
+        if not chosen:
+            raise BiomechInputError(f"{path}: no columns named x, y, z ({have}); name the "
+                                    f"coordinates with --columns")
+    at = [names.index(c) for c in chosen]
+    label_at = names.index(label_column) if label_column else -1
+    width = len(names)
+    units = tuple(header[j][1] for j in at) if header else ("",) * len(at)
+    # converted in decimal, so the same points written in mm and in m give the same floats
+    scale = [Decimal(str(_scale(u, "unit"))) if u and _scale(u, "unit") != 1 else None for u in units]
+    out = np.empty((len(rows), len(at)))
     labels = []
     for k, (line, r) in enumerate(rows):
         if len(r) != width:
@@ -125,22 +196,25 @@ def read_labelled_points_csv(path, label_column: str | None) -> tuple[np.ndarray
             if not cells[label_at]:
                 raise BiomechInputError(f"{path}: row {line}, column {label_column!r}: "
                                         f"empty block label")
-            labels.append(cells.pop(label_at))
-        columns = [n for n in names if n != label_column] if names else None
-        for c, cell in enumerate(cells):
-            out[k, c] = _number(cell, path, line, columns[c] if columns else str(c + 1))
-    return out, (np.array(labels, dtype=object) if label_at >= 0 else None)
+            labels.append(cells[label_at])
+        for c, j in enumerate(at):
+            out[k, c] = _number(cells[j], path, line, names[j])
+            if scale[c] is not None:  # "12.345 mm" -> exactly the metres "0.012345 m" reads as
+                out[k, c] = float(Decimal(cells[j]) * scale[c])
+    return PointsTable(out, tuple(chosen), units, np.array(labels, dtype=object) if label_at >= 0 else None)
 
 
 def read_arm_csv(path, unit: str = "m"):
-    """An ArmRecording from a CSV with columns hand_x..z, elbow_x..z, shoulder_x..z and an
-    optional `trial` column (default: one trial)."""
+    """An ArmRecording from a CSV with columns hand_x..z, elbow_x..z, shoulder_x..z (in `unit`,
+    or in the unit their header names: `hand_x (mm)`) and an optional `trial` column (default:
+    one trial)."""
     from studio.biomech.arm import ArmRecording
 
     cols = [f"{j}_{a}" for j in ("hand", "elbow", "shoulder") for a in "xyz"]
-    table = read_csv_table(path, numeric=cols)
+    table, units = _read_csv_table(path, cols)
     s = _scale(unit, f"{path}: unit")
-    joints = {j: np.column_stack([table[f"{j}_{a}"] for a in "xyz"]) * s
+    # a header unit (`hand_x (mm)`) was applied on reading; columns without one are in `unit`
+    joints = {j: np.column_stack([table[f"{j}_{a}"] * (1.0 if units[f"{j}_{a}"] else s) for a in "xyz"])
               for j in ("hand", "elbow", "shoulder")}
     trial = table.get("trial", np.zeros(len(joints["hand"]), dtype=object))
     return ArmRecording(joints["hand"], joints["elbow"], joints["shoulder"], trial.astype(str))
@@ -245,7 +319,7 @@ def write_trc(path, markers: dict[str, np.ndarray], rate: float, unit: str = "mm
         for name in names:
             cells += [f"{v * s:.6f}" for v in markers[name][f]]
         body.append("\t".join(cells))
-    path.write_text("\n".join(head + body) + "\n", encoding="utf-8")
+    write_private_text(path, "\n".join(head + body) + "\n")
 
 
 def read_c3d(path) -> tuple[dict[str, np.ndarray], float]:
@@ -285,6 +359,7 @@ def write_c3d(path, markers: dict[str, np.ndarray], rate: float) -> None:
     points[:3] = arr.transpose(2, 1, 0)
     c["data"]["points"] = points
     c.write(str(path))
+    os.chmod(path, 0o600)  # marker recordings are patient data (studio.private_files)
 
 
 def read_markers(path) -> tuple[dict[str, np.ndarray], float | None]:
@@ -313,10 +388,9 @@ def read_markers(path) -> tuple[dict[str, np.ndarray], float | None]:
 
 def write_rows_csv(path, rows: list[dict]) -> None:
     path = Path(path)
-    if not rows:
-        path.write_text("", encoding="utf-8")
-        return
-    with path.open("w", newline="", encoding="utf-8") as f:
+    with open_private(path, "w", newline="", encoding="utf-8") as f:
+        if not rows:
+            return
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         for row in rows:
@@ -345,5 +419,5 @@ def to_jsonable(x):
 
 
 def write_json(path, data) -> None:
-    Path(path).write_text(json.dumps(to_jsonable(data), indent=2, sort_keys=True,
-                                     allow_nan=False) + "\n", encoding="utf-8")
+    write_private_text(path, json.dumps(to_jsonable(data), indent=2, sort_keys=True,
+                                     allow_nan=False) + "\n")
