@@ -1,0 +1,316 @@
+"""The shared-memory rings between the 1 kHz loop and the recorder process.
+
+One `multiprocessing.shared_memory` segment holds, after a header of counters:
+- the signal ring: `capacity` rows of `1 + width` float64 (time, then the row), and
+- two event rings of fixed-size byte slots: one for the loop (`RingWriter.event`) and one for the
+  process that owns the recording (`Recording.event`), so each ring keeps exactly one producer.
+
+Every ring is single-producer/single-consumer and lock-free: the producer alone writes `head` (rows
+written so far), the consumer alone writes `tail` (rows taken). The producer fills a slot, then
+publishes it by storing the new `head`; the consumer copies slots below `head`, then stores `tail`.
+Aligned 8-byte stores are atomic and stay in program order on x86-64 (TSO), which is what this
+relies on. A full ring never blocks the producer: the row is dropped and counted.
+
+Event slot: float64 time, uint32 length, then UTF-8 JSON `{"kind": ..., "payload": {...}}`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import struct
+import sys
+from dataclasses import dataclass
+from multiprocessing import resource_tracker, shared_memory
+
+import numpy as np
+
+LINE = 64  # one counter per cache line, so producer and consumer do not share a line
+HEADER_LINES = 16
+HEADER_BYTES = LINE * HEADER_LINES
+
+# header lines (uint64 unless said)
+SIG_HEAD, SIG_TAIL, SIG_DROPPED = 0, 1, 2
+LOOP_EV_HEAD, LOOP_EV_TAIL, LOOP_EV_DROPPED = 3, 4, 5
+OWNER_EV_HEAD, OWNER_EV_TAIL, OWNER_EV_DROPPED = 6, 7, 8
+CLOSE_REQUEST = 9      # 0 = keep recording, else 1 + index of the status in STATUSES
+RECORDER_STATE = 10    # see RecorderState
+LAST_T = 11            # float64: the producer's last written time (for diagnostics)
+
+STATUSES = ("completed", "interrupted", "faulted")
+EVENT_PREFIX = struct.Struct("<dI")
+
+
+class RecorderState:
+    STARTING, READY, FINISHED, FAILED = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class RingLayout:
+    """Where everything lies in the segment `name`; small and picklable."""
+
+    name: str
+    width: int                 # float64 values per row (without the time)
+    capacity: int              # rows in the signal ring
+    event_slots: int = 256     # slots in each event ring
+    event_slot_bytes: int = 2048
+
+    @property
+    def row_floats(self) -> int:
+        return 1 + self.width
+
+    @property
+    def signal_offset(self) -> int:
+        return HEADER_BYTES
+
+    @property
+    def loop_events_offset(self) -> int:
+        return self.signal_offset + 8 * self.capacity * self.row_floats
+
+    @property
+    def owner_events_offset(self) -> int:
+        return self.loop_events_offset + self.event_slots * self.event_slot_bytes
+
+    @property
+    def size(self) -> int:
+        return self.owner_events_offset + self.event_slots * self.event_slot_bytes
+
+    @property
+    def max_event_bytes(self) -> int:
+        return self.event_slot_bytes - EVENT_PREFIX.size
+
+
+def create_segment(width: int, capacity: int, **events) -> tuple[shared_memory.SharedMemory, RingLayout]:
+    """A new zeroed segment (mode 0600) and its layout; the caller owns it and unlinks it."""
+    if width < 1 or capacity < 2:
+        raise ValueError(f"ring: needs width >= 1 and capacity >= 2, got width {width}, capacity {capacity}")
+    probe = RingLayout("", width, capacity, **events)
+    shm = shared_memory.SharedMemory(create=True, size=probe.size)
+    shm.buf[:HEADER_BYTES] = bytes(HEADER_BYTES)
+    return shm, RingLayout(shm.name, width, capacity, **events)
+
+
+def attach_segment(name: str) -> shared_memory.SharedMemory:
+    """Attach to a segment created elsewhere without claiming it.
+
+    Before Python 3.13 every attachment registers with the resource tracker, which then unlinks the
+    segment when the attaching process ends (bpo-39959); only the creator may own it."""
+    if sys.version_info >= (3, 13):
+        return shared_memory.SharedMemory(name, track=False)
+    with _untracked():
+        return shared_memory.SharedMemory(name)
+
+
+@contextlib.contextmanager
+def _untracked():
+    register = resource_tracker.register
+    resource_tracker.register = lambda *args, **kwargs: None
+    try:
+        yield
+    finally:
+        resource_tracker.register = register
+
+
+class _Views:
+    """numpy views on a segment: counters, the rows, the event slots."""
+
+    def __init__(self, shm: shared_memory.SharedMemory, layout: RingLayout):
+        self.shm, self.layout = shm, layout
+        buf = shm.buf
+        self.counters = np.ndarray((HEADER_LINES,), np.uint64, buf, 0, (LINE,))
+        self.last_t = np.ndarray((1,), np.float64, buf, LAST_T * LINE)
+        self.rows = np.ndarray((layout.capacity, layout.row_floats), np.float64, buf, layout.signal_offset)
+        self.loop_events = buf[layout.loop_events_offset:layout.owner_events_offset]
+        self.owner_events = buf[layout.owner_events_offset:layout.size]
+
+    def release(self) -> None:
+        # numpy views and memoryview slices pin the mmap; drop them before closing it
+        self.counters = self.last_t = self.rows = None
+        self.loop_events.release()
+        self.owner_events.release()
+        self.shm.close()
+
+
+class EventWriter:
+    """Producer side of one event ring (head/tail/dropped at the given header lines)."""
+
+    def __init__(self, views: _Views, slots: memoryview, head: int):
+        self._views, self._slots, self._line = views, slots, head
+        self._n = views.layout.event_slots
+        self._slot_bytes = views.layout.event_slot_bytes
+        self._head = int(views.counters[head])
+
+    def put(self, t: float, kind: str, payload: dict | None = None) -> bool:
+        """Queue one event; False (and counted) if the ring is full. Never blocks.
+
+        Raises ValueError for an event that is not JSON or does not fit a slot (a programming
+        error, caught by the tests rather than lost at run time)."""
+        data = encode_event(kind, payload, self._views.layout.max_event_bytes)
+        counters = self._views.counters
+        if self._head - int(counters[self._line + 1]) >= self._n:
+            counters[self._line + 2] += 1
+            return False
+        offset = (self._head % self._n) * self._slot_bytes
+        EVENT_PREFIX.pack_into(self._slots, offset, float(t), len(data))
+        start = offset + EVENT_PREFIX.size
+        self._slots[start:start + len(data)] = data
+        self._head += 1
+        counters[self._line] = self._head
+        return True
+
+
+def encode_event(kind: str, payload: dict | None, limit: int) -> bytes:
+    if not isinstance(kind, str) or not kind:
+        raise ValueError(f"event kind: must be a non-empty string, got {kind!r}")
+    if payload is not None and not isinstance(payload, dict):
+        raise ValueError(f"event {kind!r}: payload must be a dict, got {type(payload).__name__}")
+    try:
+        data = json.dumps({"kind": kind, "payload": payload or {}}, separators=(",", ":"),
+                          allow_nan=False).encode()
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"event {kind!r}: payload must be JSON with finite numbers ({exc})") from None
+    if len(data) > limit:
+        raise ValueError(f"event {kind!r}: encodes to {len(data)} bytes, the ring's slots hold {limit}")
+    return data
+
+
+class RingWriter:
+    """The loop's end of a recording: `write(t, row)` each tick, `event(t, kind, payload)`.
+
+    Picklable: it pickles as its `RingLayout` and attaches to the segment by name when unpickled,
+    so it can be handed to a `multiprocessing` child. Only one process may write through it.
+    `columns` maps each signal name to its slice of the row."""
+
+    def __init__(self, layout: RingLayout, columns: dict[str, slice] | None = None):
+        self.layout = layout
+        self.columns = dict(columns or {})
+        self._views = _Views(attach_segment(layout.name), layout)
+        self._rows = self._views.rows
+        self._counters = self._views.counters
+        self._last_t = self._views.last_t
+        self._capacity = layout.capacity
+        self._head = int(self._counters[SIG_HEAD])
+        self._events = EventWriter(self._views, self._views.loop_events, LOOP_EV_HEAD)
+
+    def __getstate__(self):
+        return {"layout": self.layout, "columns": self.columns}
+
+    def __setstate__(self, state):
+        self.__init__(state["layout"], state["columns"])
+
+    @property
+    def width(self) -> int:
+        return self.layout.width
+
+    def write(self, t: float, row) -> bool:
+        """Record one tick: time t (s) and `row` (width,) float64 in the signals' order.
+
+        Returns False, and counts the row as dropped, if the recorder is behind and the ring full."""
+        head = self._head
+        if head - int(self._counters[SIG_TAIL]) >= self._capacity:
+            self._counters[SIG_DROPPED] += 1
+            return False
+        slot = self._rows[head % self._capacity]
+        slot[0] = t
+        slot[1:] = row
+        self._head = head = head + 1
+        self._counters[SIG_HEAD] = head
+        self._last_t[0] = t
+        return True
+
+    def event(self, t: float, kind: str, payload: dict | None = None) -> bool:
+        """Record an event (mode change, goal progress, fault, command) at time t; never blocks."""
+        return self._events.put(t, kind, payload)
+
+    @property
+    def dropped(self) -> int:
+        return int(self._counters[SIG_DROPPED])
+
+    @property
+    def written(self) -> int:
+        return self._head
+
+    def close(self) -> None:
+        """Detach from the segment (the recording goes on; the owner ends it)."""
+        if getattr(self, "_views", None) is not None:
+            self._rows = self._counters = self._last_t = None
+            self._events = None
+            self._views.release()
+            self._views = None
+
+
+    __del__ = close
+
+
+class RingReader:
+    """The recorder's end: take new rows and events."""
+
+    def __init__(self, layout: RingLayout):
+        self.layout = layout
+        self._views = _Views(attach_segment(layout.name), layout)
+        self.counters = self._views.counters
+        self._tail = int(self.counters[SIG_TAIL])
+        self._event_tails = {LOOP_EV_HEAD: int(self.counters[LOOP_EV_TAIL]),
+                             OWNER_EV_HEAD: int(self.counters[OWNER_EV_TAIL])}
+
+    def take_rows(self, limit: int | None = None) -> np.ndarray:
+        """Copy of the rows written since the last call, (n, 1 + width), time first."""
+        head = int(self.counters[SIG_HEAD])
+        n = head - self._tail
+        if limit is not None:
+            n = min(n, limit)
+        if n <= 0:
+            return self._views.rows[:0].copy()
+        cap = self.layout.capacity
+        i0 = self._tail % cap
+        if i0 + n <= cap:
+            block = self._views.rows[i0:i0 + n].copy()
+        else:
+            block = np.concatenate([self._views.rows[i0:], self._views.rows[:i0 + n - cap]])
+        self._tail += n
+        self.counters[SIG_TAIL] = self._tail
+        return block
+
+    def pending_rows(self) -> int:
+        return int(self.counters[SIG_HEAD]) - self._tail
+
+    def take_events(self) -> list[tuple[float, str, dict]]:
+        """Events of both rings since the last call, in time order."""
+        events = []
+        for line, slots in ((LOOP_EV_HEAD, self._views.loop_events), (OWNER_EV_HEAD, self._views.owner_events)):
+            head, tail = int(self.counters[line]), self._event_tails[line]
+            n, size = self.layout.event_slots, self.layout.event_slot_bytes
+            for i in range(tail, head):
+                offset = (i % n) * size
+                t, length = EVENT_PREFIX.unpack_from(slots, offset)
+                start = offset + EVENT_PREFIX.size
+                record = json.loads(bytes(slots[start:start + length]))
+                events.append((t, record["kind"], record["payload"]))
+            self._event_tails[line] = head
+            self.counters[line + 1] = head
+        events.sort(key=lambda e: e[0] if math.isfinite(e[0]) else math.inf)
+        return events
+
+    @property
+    def dropped(self) -> int:
+        return int(self.counters[SIG_DROPPED])
+
+    @property
+    def events_dropped(self) -> int:
+        return int(self.counters[LOOP_EV_DROPPED]) + int(self.counters[OWNER_EV_DROPPED])
+
+    def close_request(self) -> str | None:
+        code = int(self.counters[CLOSE_REQUEST])
+        return STATUSES[code - 1] if 0 < code <= len(STATUSES) else None
+
+    def set_state(self, state: int) -> None:
+        self.counters[RECORDER_STATE] = state
+
+    def close(self) -> None:
+        self.counters = None
+        self._views.release()
+
+
+def owner_event_writer(views: _Views) -> EventWriter:
+    return EventWriter(views, views.owner_events, OWNER_EV_HEAD)
