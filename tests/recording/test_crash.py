@@ -1,0 +1,90 @@
+"""kill -9 at random moments: the recording opens and holds data up to <= 20 ms before the kill.
+
+Real processes: a synthetic 1 kHz producer (tests/recording/_producer.py, real time) writes through
+the ring; the recorder process drains it. Even trials kill the recorder while the producer runs;
+odd trials kill the producer and then, 0-30 ms later, the recorder too (a whole session killed, so
+nothing closes cleanly). The producer's last written time is read from a side file it maps, which
+outlives it.
+"""
+
+import json
+import mmap
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import studio
+from studio.recording import SignalSpec, open_session, start_recording
+
+PRODUCER = Path(__file__).with_name("_producer.py")
+SPECS = [SignalSpec("robot.position", 3, "m"), SignalSpec("robot.velocity", 3, "m/s"),
+         SignalSpec("sensor.wrench", 6, "N"), SignalSpec("patient.position", 3, "m")]
+WIDTH = 15
+TRIALS = 20
+MARGIN_S = 0.020
+
+
+def _start_producer(rec, side_path: Path) -> subprocess.Popen:
+    root = str(Path(studio.__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=root)
+    return subprocess.Popen([sys.executable, str(PRODUCER), json.dumps(asdict(rec.layout)), str(side_path)],
+                            env=env, stdin=subprocess.DEVNULL)
+
+
+def _wait(predicate, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.002)
+
+
+def _trial(tmp_path: Path, k: int, rng) -> dict:
+    side_path = tmp_path / f"side{k}"
+    side_path.write_bytes(np.float64(-2.0).tobytes())
+    with open(side_path, "r+b") as f:
+        side = np.ndarray((1,), np.float64, mmap.mmap(f.fileno(), 8))
+    rec = start_recording(tmp_path / f"s{k}", SPECS, {"trial": k})
+    producer = _start_producer(rec, side_path)
+    try:
+        _wait(lambda: side[0] >= 0)
+        time.sleep(rng.uniform(0.1, 0.5))
+        if k % 2 == 0:
+            last_t = float(side[0])  # everything up to here is in the ring
+            os.kill(rec.recorder_pid, signal.SIGKILL)
+        else:
+            os.kill(producer.pid, signal.SIGKILL)
+            producer.wait()
+            last_t = float(side[0])
+            time.sleep(rng.uniform(0.0, 0.03))
+            os.kill(rec.recorder_pid, signal.SIGKILL)
+        rec._process.wait()
+        session = open_session(tmp_path / f"s{k}")  # before anything closes: as a crash leaves it
+        t, position = session.signal("robot.position")
+        _, wrench = session.signal("sensor.wrench")
+        assert session.summary is None and session.status == "interrupted"
+    finally:
+        producer.kill()
+        producer.wait()
+        rec.close("interrupted")
+    # the rows are the producer's, every tick from 0 on, none torn
+    np.testing.assert_allclose(t, np.arange(len(t)) * 1e-3, atol=1e-9)
+    expected = np.sin((np.arange(len(t)) * 1e-3)[:, None] + np.arange(WIDTH))
+    np.testing.assert_array_equal(position, expected[:, 0:3])
+    np.testing.assert_array_equal(wrench, expected[:, 6:12])
+    return {"last_t": last_t, "recorded_t": float(t[-1]) if len(t) else -1.0}
+
+
+@pytest.mark.slow
+def test_kill_9_at_random_moments_loses_at_most_20_ms(tmp_path):
+    rng = np.random.default_rng(10)
+    results = [_trial(tmp_path, k, rng) for k in range(TRIALS)]
+    lost_ms = [1e3 * (r["last_t"] - r["recorded_t"]) for r in results]
+    print("ms lost per trial:", np.round(lost_ms, 1).tolist())
+    assert all(lost <= 1e3 * MARGIN_S for lost in lost_ms), f"ms lost per trial: {np.round(lost_ms, 1).tolist()}"
