@@ -32,6 +32,7 @@ class RecordingSummary:
     events_dropped: int
     bytes: int
     closed_cleanly: bool
+    recorder_cpu_s: float | None = None  # CPU time the recorder process used, start to close
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -103,7 +104,7 @@ class Recording:
             dropped=int(written.get("dropped", self.dropped)), events=int(written.get("events", 0)),
             events_dropped=int(written.get("events_dropped", 0)),
             bytes=sum(p.stat().st_size for p in self.folder.iterdir() if p.is_file()),
-            closed_cleanly=bool(written.get("closed_cleanly", False)))
+            closed_cleanly=bool(written.get("closed_cleanly", False)), recorder_cpu_s=written.get("recorder_cpu_s"))
         self._release()
         return self._summary
 

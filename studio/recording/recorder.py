@@ -3,8 +3,8 @@
 Signals go to MCAP in chunks of about `chunk_seconds` of session time; each finished chunk is
 pushed through Python's buffer to the OS at once (`Writer.flush`), so a kill -9 of any process loses
 at most the open chunk. A chunk is also closed when it has waited `chunk_seconds` of wall time (a
-stalled or killed producer). Events go to SQLite (WAL), one transaction per batch. The file is
-fsynced about once a second, for power loss.
+stalled or killed producer). Events go to SQLite (WAL), one transaction per batch. A thread of
+its own fsyncs the file about once a second, for power loss (the drain never waits on the disk).
 
 It ends when the owner asks (`CLOSE_REQUEST`), on SIGTERM, or when its parent is gone (the owner
 was killed): then it drains what is left and closes every file as `interrupted`. SIGINT is ignored:
@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import threading
 import time
 import traceback
 from datetime import datetime, timezone
@@ -56,7 +57,14 @@ class McapSink:
         self.chunk_opened_wall = 0.0
         self.ticks = 0
         self.first_t = self.last_t = None
-        self.last_fsync = time.monotonic()
+        self._stop_sync = threading.Event()
+        self._syncer = threading.Thread(target=self._sync_every_second, name="fsync", daemon=True)
+        self._syncer.start()
+
+    def _sync_every_second(self) -> None:
+        # fsync can block for seconds on a busy disk: never in the draining thread (the ring would fill)
+        while not self._stop_sync.wait(FSYNC_EVERY_S):
+            os.fsync(self.file.fileno())
 
     def add(self, block: np.ndarray) -> None:
         """Rows (n, 1 + width), time first."""
@@ -85,12 +93,10 @@ class McapSink:
         """Finish the open chunk and hand it to the OS (a kill -9 of us no longer loses it)."""
         self.writer.flush()
         self.chunk_start_ns = None
-        now = time.monotonic()
-        if now - self.last_fsync >= FSYNC_EVERY_S:
-            os.fsync(self.file.fileno())
-            self.last_fsync = now
 
     def finish(self) -> None:
+        self._stop_sync.set()
+        self._syncer.join()
         self.writer.finish()  # last chunk, summary, footer
         self.file.flush()
         os.fsync(self.file.fileno())
@@ -166,7 +172,7 @@ def _record(reader: RingReader, folder: Path, config: dict, stop: dict) -> str:
     summary = {
         "status": status, "closed_cleanly": True, "ended_at": datetime.now(timezone.utc).isoformat(),
         "ticks": sink.ticks, "dropped": reader.dropped, "events": events.count,
-        "events_dropped": reader.events_dropped, "first_t": sink.first_t, "last_t": sink.last_t,
+        "events_dropped": reader.events_dropped, "recorder_cpu_s": time.process_time(), "first_t": sink.first_t, "last_t": sink.last_t,
         "bytes": {name: (folder / name).stat().st_size for name in (files.SIGNALS, files.EVENTS, files.METADATA)},
     }
     files.write_private_json(folder / files.SUMMARY, summary)

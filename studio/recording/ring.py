@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import mmap
 import struct
 import sys
 from dataclasses import dataclass
@@ -36,7 +37,6 @@ LOOP_EV_HEAD, LOOP_EV_TAIL, LOOP_EV_DROPPED = 3, 4, 5
 OWNER_EV_HEAD, OWNER_EV_TAIL, OWNER_EV_DROPPED = 6, 7, 8
 CLOSE_REQUEST = 9      # 0 = keep recording, else 1 + index of the status in STATUSES
 RECORDER_STATE = 10    # see RecorderState
-LAST_T = 11            # float64: the producer's last written time (for diagnostics)
 
 STATUSES = ("completed", "interrupted", "faulted")
 EVENT_PREFIX = struct.Struct("<dI")
@@ -119,14 +119,17 @@ class _Views:
         self.shm, self.layout = shm, layout
         buf = shm.buf
         self.counters = np.ndarray((HEADER_LINES,), np.uint64, buf, 0, (LINE,))
-        self.last_t = np.ndarray((1,), np.float64, buf, LAST_T * LINE)
         self.rows = np.ndarray((layout.capacity, layout.row_floats), np.float64, buf, layout.signal_offset)
         self.loop_events = buf[layout.loop_events_offset:layout.owner_events_offset]
         self.owner_events = buf[layout.owner_events_offset:layout.size]
+        # Map every page of the rows now (one read per page), not as minor faults inside the loop's ticks.
+        # A read maps a shared page writable too; this costs ~1 ms once.
+        per_page = max(1, mmap.PAGESIZE // (8 * layout.row_floats))
+        float(self.rows[::per_page, 0].sum())
 
     def release(self) -> None:
         # numpy views and memoryview slices pin the mmap; drop them before closing it
-        self.counters = self.last_t = self.rows = None
+        self.counters = self.rows = None
         self.loop_events.release()
         self.owner_events.release()
         self.shm.close()
@@ -188,9 +191,9 @@ class RingWriter:
         self._views = _Views(attach_segment(layout.name), layout)
         self._rows = self._views.rows
         self._counters = self._views.counters
-        self._last_t = self._views.last_t
         self._capacity = layout.capacity
         self._head = int(self._counters[SIG_HEAD])
+        self._tail = int(self._counters[SIG_TAIL])
         self._events = EventWriter(self._views, self._views.loop_events, LOOP_EV_HEAD)
 
     def __getstate__(self):
@@ -208,15 +211,16 @@ class RingWriter:
 
         Returns False, and counts the row as dropped, if the recorder is behind and the ring full."""
         head = self._head
-        if head - int(self._counters[SIG_TAIL]) >= self._capacity:
-            self._counters[SIG_DROPPED] += 1
-            return False
+        if head - self._tail >= self._capacity:  # looks full: see how far the recorder has got
+            self._tail = int(self._counters[SIG_TAIL])
+            if head - self._tail >= self._capacity:
+                self._counters[SIG_DROPPED] += 1
+                return False
         slot = self._rows[head % self._capacity]
         slot[0] = t
         slot[1:] = row
         self._head = head = head + 1
         self._counters[SIG_HEAD] = head
-        self._last_t[0] = t
         return True
 
     def event(self, t: float, kind: str, payload: dict | None = None) -> bool:
@@ -234,7 +238,7 @@ class RingWriter:
     def close(self) -> None:
         """Detach from the segment (the recording goes on; the owner ends it)."""
         if getattr(self, "_views", None) is not None:
-            self._rows = self._counters = self._last_t = None
+            self._rows = self._counters = None
             self._events = None
             self._views.release()
             self._views = None
