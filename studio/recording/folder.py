@@ -24,6 +24,7 @@ METADATA, SIGNALS, EVENTS, SUMMARY = "metadata.json", "signals.mcap", "events.sq
 FORMAT = "rehab-studio session"
 FORMAT_VERSION = 1
 FILE_MODE, DIR_MODE = 0o600, 0o700
+DETAILS_EVENT = "session.details"  # the owner's closing figures; copied into summary.json "details"
 
 EVENTS_SCHEMA = """
 CREATE TABLE IF NOT EXISTS events (

@@ -53,6 +53,11 @@ class Session:
         return self.summary["status"] if self.summary else "interrupted"
 
     @property
+    def details(self) -> dict:
+        """The closing figures the session gave (`Recording.close(details=...)`), e.g. lateness."""
+        return dict((self.summary or {}).get("details") or {})
+
+    @property
     def closed_cleanly(self) -> bool:
         return bool(self.summary and self.summary.get("closed_cleanly"))
 

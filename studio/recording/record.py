@@ -7,7 +7,7 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -33,6 +33,7 @@ class RecordingSummary:
     bytes: int
     closed_cleanly: bool
     recorder_cpu_s: float | None = None  # CPU time the recorder process used, start to close
+    details: dict = field(default_factory=dict)  # what the owner passed to close(details=...)
 
     def to_json(self) -> dict:
         return asdict(self)
@@ -75,14 +76,18 @@ class Recording:
     def dropped(self) -> int:
         return int(self._views.counters[SIG_DROPPED])
 
-    def close(self, status: str = "completed", timeout: float = 60.0) -> RecordingSummary:
+    def close(self, status: str = "completed", details: dict | None = None, timeout: float = 60.0) -> RecordingSummary:
         """Stop recording once the ring is drained; close every file; return the summary.
 
-        status: completed, interrupted or faulted (kept in summary.json). Safe to call twice."""
+        status: completed, interrupted or faulted. details: the session's closing figures (JSON,
+        e.g. lateness p50/p99/max and late ticks), kept in summary.json under `details` and as a
+        `session.details` event. Safe to call twice."""
         if self._summary is not None:
             return self._summary
         if status not in STATUSES:
             raise ValueError(f"status: must be one of {', '.join(STATUSES)}, got {status!r}")
+        if details:
+            self._events.put(self._last_t(), files.DETAILS_EVENT, details)
         self._views.counters[CLOSE_REQUEST] = 1 + STATUSES.index(status)
         try:
             self._process.wait(timeout)
@@ -94,7 +99,7 @@ class Recording:
         if finished and summary_path.exists():
             written = json.loads(summary_path.read_text())
         else:  # the recorder died: say so in a summary of our own
-            written = {"status": status, "closed_cleanly": False, "recorder_exitcode": self._process.returncode,
+            written = {"status": status, "closed_cleanly": False, "details": dict(details or {}), "recorder_exitcode": self._process.returncode,
                        "ended_at": datetime.now(timezone.utc).isoformat(), "rows_written": int(self._views.counters[SIG_HEAD]),
                        "dropped": self.dropped}
             if not summary_path.exists():
@@ -104,9 +109,14 @@ class Recording:
             dropped=int(written.get("dropped", self.dropped)), events=int(written.get("events", 0)),
             events_dropped=int(written.get("events_dropped", 0)),
             bytes=sum(p.stat().st_size for p in self.folder.iterdir() if p.is_file()),
-            closed_cleanly=bool(written.get("closed_cleanly", False)), recorder_cpu_s=written.get("recorder_cpu_s"))
+            closed_cleanly=bool(written.get("closed_cleanly", False)), recorder_cpu_s=written.get("recorder_cpu_s"),
+            details=written.get("details", dict(details or {})))
         self._release()
         return self._summary
+
+    def _last_t(self) -> float:
+        head = int(self._views.counters[SIG_HEAD])
+        return float(self._views.rows[(head - 1) % self.layout.capacity, 0]) if head else 0.0
 
     def _release(self) -> None:
         self._events = None

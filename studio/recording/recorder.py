@@ -107,11 +107,15 @@ class EventSink:
     def __init__(self, path: Path):
         self.db = files.open_events(path)
         self.count = 0
+        self.details: dict = {}  # the owner's closing figures (`Recording.close(details=...)`)
 
     def add(self, events) -> None:
         if not events:
             return
         rows = [(t, kind, json.dumps(payload, separators=(",", ":"), allow_nan=False)) for t, kind, payload in events]
+        for _, kind, payload in events:
+            if kind == files.DETAILS_EVENT:
+                self.details.update(payload)
         with self.db:
             self.db.execute("BEGIN")
             self.db.executemany("INSERT INTO events (t, kind, payload) VALUES (?, ?, ?)", rows)
@@ -172,7 +176,8 @@ def _record(reader: RingReader, folder: Path, config: dict, stop: dict) -> str:
     summary = {
         "status": status, "closed_cleanly": True, "ended_at": datetime.now(timezone.utc).isoformat(),
         "ticks": sink.ticks, "dropped": reader.dropped, "events": events.count,
-        "events_dropped": reader.events_dropped, "recorder_cpu_s": time.process_time(), "first_t": sink.first_t, "last_t": sink.last_t,
+        "events_dropped": reader.events_dropped, "recorder_cpu_s": time.process_time(),
+        "first_t": sink.first_t, "last_t": sink.last_t, "details": events.details,
         "bytes": {name: (folder / name).stat().st_size for name in (files.SIGNALS, files.EVENTS, files.METADATA)},
     }
     files.write_private_json(folder / files.SUMMARY, summary)

@@ -88,3 +88,22 @@ def test_kill_9_at_random_moments_loses_at_most_20_ms(tmp_path):
     lost_ms = [1e3 * (r["last_t"] - r["recorded_t"]) for r in results]
     print("ms lost per trial:", np.round(lost_ms, 1).tolist())
     assert all(lost <= 1e3 * MARGIN_S for lost in lost_ms), f"ms lost per trial: {np.round(lost_ms, 1).tolist()}"
+
+
+def test_a_killed_owner_lets_the_recorder_drain_and_close_as_interrupted(tmp_path):
+    import psutil
+
+    root = str(Path(studio.__file__).resolve().parents[1])
+    owner = subprocess.Popen([sys.executable, str(PRODUCER.with_name("_owner.py")), str(tmp_path / "s"), "300"],
+                             env=dict(os.environ, PYTHONPATH=root), stdout=subprocess.PIPE, text=True)
+    try:
+        recorder = psutil.Process(int(owner.stdout.readline()))
+    finally:
+        owner.kill()  # SIGKILL
+        owner.wait()
+    recorder.wait(30)  # it sees its parent gone, drains the ring and closes every file
+    session = open_session(tmp_path / "s")
+    assert session.closed_cleanly and session.status == "interrupted"
+    t, values = session.signal("robot.position")
+    np.testing.assert_array_equal(values[:, 0], np.arange(300.0))
+    assert session.events("mode")[0].payload == {"mode": "practice"}

@@ -40,18 +40,21 @@ def test_values_come_back_exactly_with_units_events_and_metadata(tmp_path):
     writer.event(0.5, "mode", {"mode": "assist"})
     writer.event(1.0, "goal_progress", {"goal": "open", "progress": 0.25})
     rec.event(1.5, "fault", {"reason": "test"})
-    summary = rec.close("faulted")
-    assert (summary.ticks, summary.dropped, summary.events, summary.status) == (2500, 0, 3, "faulted")
+    lateness = {"p50_s": 1e-5, "p99_s": 4e-5, "max_s": 2e-4, "late_ticks": 0}
+    summary = rec.close("faulted", details={"lateness": lateness})
+    assert (summary.ticks, summary.dropped, summary.events, summary.status) == (2500, 0, 4, "faulted")
 
     session = open_session(tmp_path / "s")
     assert session.status == "faulted" and session.closed_cleanly
+    assert session.details == {"lateness": lateness} and summary.details == {"lateness": lateness}
     cols = rec.columns
     for spec in SPECS:
         st, values = session.signal(spec.name)
         np.testing.assert_allclose(st, t, atol=1e-12, rtol=0)
         np.testing.assert_array_equal(values, rows[:, cols[spec.name]])  # float64 is lossless
     assert session.units["sensor.wrench"] == "N"
-    assert [(e.t, e.kind) for e in session.events()] == [(0.5, "mode"), (1.0, "goal_progress"), (1.5, "fault")]
+    assert [(e.t, e.kind) for e in session.events()] == [(0.5, "mode"), (1.0, "goal_progress"), (1.5, "fault"),
+                                                         (2.499, "session.details")]
     meta = json.loads((tmp_path / "s" / "metadata.json").read_text())
     assert meta["task"] == {"name": "drawer"} and meta["parameters"] == {"k": 3.0}
     assert meta["task_hash"].startswith("sha256:") and meta["software"]["name"] == "rehab-studio"
