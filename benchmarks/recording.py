@@ -83,10 +83,9 @@ def run(folder: Path, ticks: int, speed: float, storage: str) -> dict:
     start = time.perf_counter()
     try:
         for k in range(ticks):
-            due = start + k * period
-            while (ahead := due - time.perf_counter()) > 0:
-                if ahead > 0.002:
-                    time.sleep(ahead - 0.001)
+            ahead = start + k * period - time.perf_counter()
+            if ahead > 0:  # sleep, not spin: the recorder shares the 2 cores (late ticks catch up)
+                time.sleep(ahead)
             row = table[k % len(table)]
             t0 = clock()
             writer.write(k / RATE_HZ, row)

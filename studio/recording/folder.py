@@ -84,6 +84,8 @@ def _dist_version(name: str) -> str:
 def build_metadata(specs, channels, metadata: dict, started_at: str, rate_hz: float | None) -> dict:
     """The metadata.json document. `metadata` may hold `task` (the task document as JSON),
     `task_hash`, `parameters` and any other JSON fields, which are kept as given."""
+    if metadata is not None and not isinstance(metadata, dict):
+        raise ValueError(f"metadata: must be a JSON object (dict), got {type(metadata).__name__}")
     extra = dict(metadata or {})
     task = extra.pop("task", None)
     if task is not None and hasattr(task, "to_json"):
@@ -108,7 +110,10 @@ def build_metadata(specs, channels, metadata: dict, started_at: str, rate_hz: fl
     }
     for key, value in extra.items():
         out.setdefault(key, value)
-    json.dumps(out, allow_nan=False)  # fail here, before the recorder starts, on metadata that is not JSON
+    try:  # fail here, before anything is written, on metadata that is not JSON
+        json.dumps(out, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"metadata: must be JSON with finite numbers ({exc})") from None
     return out
 
 

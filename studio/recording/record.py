@@ -134,14 +134,15 @@ class Recording:
 
 
 def start_recording(folder, signals, metadata: dict | None = None, *, rate_hz: float | None = 1000.0,
-                    capacity: int = 8192, chunk_seconds: float = 0.01, compression: str = "zstd",
+                    capacity: int = 32768, chunk_seconds: float = 0.01, compression: str = "zstd",
                     start_timeout: float = 60.0) -> Recording:
     """Create the session folder and the ring, start the recorder process, return the Recording.
 
     folder: a new or empty folder (made 0700). signals: SignalSpec (or (name, size, unit)) in row
     order. metadata: JSON; `task` (the task document), `task_hash`, `parameters`, anything else.
-    capacity: rows the ring holds (8192 = 8 s at 1 kHz) before it drops. Returns once the recorder
-    has its files open; raises ValueError for bad input, RuntimeError if the recorder fails."""
+    capacity: rows the ring holds before it drops (32768: 33 s at 1 kHz, ~20 MB at 80 values a
+    row). Returns once the recorder has its files open; raises ValueError for bad input,
+    RuntimeError if the recorder fails."""
     folder = Path(folder)
     specs = as_specs(signals)
     if compression not in COMPRESSIONS:

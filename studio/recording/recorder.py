@@ -1,8 +1,8 @@
 """The recorder process: drains the ring into the session folder.
 
-Signals go to MCAP in chunks of about `chunk_seconds` of session time; each finished chunk is
-pushed through Python's buffer to the OS at once (`Writer.flush`), so a kill -9 of any process loses
-at most the open chunk. A chunk is also closed when it has waited `chunk_seconds` of wall time (a
+Signals go to MCAP (`mcap_file.McapFile`) in chunks of `chunk_seconds` of session time; each
+finished chunk is written straight to the OS (the file is unbuffered), so a kill -9 of any process
+loses at most the chunk being built. A chunk is also closed when it has waited `chunk_seconds` of wall time (a
 stalled or killed producer). Events go to SQLite (WAL), one transaction per batch. A thread of
 its own fsyncs the file about once a second, for power loss (the drain never waits on the disk).
 
@@ -25,36 +25,30 @@ from pathlib import Path
 import numpy as np
 
 from studio.recording import folder as files
+from studio.recording.mcap_file import McapFile, pack_messages
 from studio.recording.ring import RecorderState, RingLayout, RingReader
 from studio.recording.signals import MESSAGE_ENCODING, SCHEMA_ENCODING, SignalSpec, channels
 
 POLL_S = 0.001
-FSYNC_EVERY_S = 1.0
+FSYNC_EVERY_S = float(os.environ.get("REHAB_FSYNC_S", "1.0"))
 
 
 class McapSink:
-    """The MCAP writer for one session: one channel per signal group, chunks closed by time."""
+    """The session's MCAP file: one channel per signal group, chunks closed by session time."""
 
     def __init__(self, path: Path, specs, metadata: dict, chunk_seconds: float, compression: str):
-        from mcap.writer import CompressionType, IndexType, Writer
-
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, files.FILE_MODE)
-        self.file = os.fdopen(fd, "wb")
-        self.writer = Writer(self.file, chunk_size=1 << 30,  # we close chunks by time, not by size
-                             compression=CompressionType[compression.upper()],
-                             index_types=IndexType.ALL & ~IndexType.MESSAGE)  # chunk indexes suffice
-        self.writer.start(profile="", library="rehab-studio")
-        self.writer.add_metadata("rehab-studio", {"metadata.json": json.dumps(metadata, sort_keys=True)})
+        self.file = os.fdopen(fd, "wb", buffering=0)  # unbuffered: a finished chunk is at once the OS's
+        self.mcap = McapFile(self.file, compression)
+        self.mcap.add_metadata("rehab-studio", {"metadata.json": json.dumps(metadata, sort_keys=True)})
         self.channels = []
         for c in channels(specs):
-            schema = self.writer.register_schema(c.schema_name, SCHEMA_ENCODING, c.schema_text().encode())
-            cid = self.writer.register_channel(c.topic, MESSAGE_ENCODING, schema, c.metadata())
-            self.channels.append((cid, c))
-        self.writer.flush()
+            schema = self.mcap.add_schema(c.schema_name, SCHEMA_ENCODING, c.schema_text().encode())
+            self.channels.append((self.mcap.add_channel(c.topic, MESSAGE_ENCODING, schema, c.metadata()), c))
         self.chunk_ns = int(round(chunk_seconds * 1e9))
         self.chunk_seconds = chunk_seconds
-        self.chunk_start_ns: int | None = None
-        self.chunk_opened_wall = 0.0
+        self.pending: list[np.ndarray] = []  # rows of the chunk being built
+        self.pending_since = 0.0
         self.ticks = 0
         self.first_t = self.last_t = None
         self._stop_sync = threading.Event()
@@ -67,40 +61,55 @@ class McapSink:
             os.fsync(self.file.fileno())
 
     def add(self, block: np.ndarray) -> None:
-        """Rows (n, 1 + width), time first."""
-        times = np.rint(block[:, 0] * 1e9).astype(np.int64)
-        parts = [(cid, c.encode(block[:, 1:])) for cid, c in self.channels]
-        add = self.writer.add_message
-        for i, ns in enumerate(times.tolist()):
-            if self.chunk_start_ns is None:
-                self.chunk_start_ns, self.chunk_opened_wall = ns, time.monotonic()
-            elif ns - self.chunk_start_ns >= self.chunk_ns:
-                self.end_chunk()
-                self.chunk_start_ns, self.chunk_opened_wall = ns, time.monotonic()
-            ns = max(ns, 0)
-            for cid, messages in parts:
-                add(cid, ns, messages[i], ns, self.ticks)
-            self.ticks += 1
-        if len(block):
-            self.first_t = float(block[0, 0]) if self.first_t is None else self.first_t
-            self.last_t = float(block[-1, 0])
+        """Rows (n, 1 + width), time first: kept until they span a chunk, then written."""
+        if not len(block):
+            return
+        if not self.pending:
+            self.pending_since = time.monotonic()
+        self.pending.append(block)
+        self.first_t = float(block[0, 0]) if self.first_t is None else self.first_t
+        self.last_t = float(block[-1, 0])
+        rows = np.concatenate(self.pending) if len(self.pending) > 1 else block
+        times = _nanoseconds(rows[:, 0])
+        start = 0
+        while True:  # every full chunk's worth: [t0, t0 + chunk)
+            cut = start + int(np.searchsorted(times[start:], times[start] + self.chunk_ns))
+            if cut >= len(rows):
+                break
+            self._write(rows[start:cut], times[start:cut])
+            start = cut
+        self.pending = [rows[start:]] if start else [rows]
+        if start:
+            self.pending_since = time.monotonic()
 
     def end_chunk_if_old(self) -> None:
-        if self.chunk_start_ns is not None and time.monotonic() - self.chunk_opened_wall >= self.chunk_seconds:
+        """Write the chunk being built if it has waited a chunk's time (a stalled or killed producer)."""
+        if self.pending and time.monotonic() - self.pending_since >= self.chunk_seconds:
             self.end_chunk()
 
     def end_chunk(self) -> None:
-        """Finish the open chunk and hand it to the OS (a kill -9 of us no longer loses it)."""
-        self.writer.flush()
-        self.chunk_start_ns = None
+        if self.pending:
+            rows = np.concatenate(self.pending)
+            self.pending = []
+            self._write(rows, _nanoseconds(rows[:, 0]))
+
+    def _write(self, rows: np.ndarray, times: np.ndarray) -> None:
+        ids = [cid for cid, _ in self.channels]
+        messages = pack_messages(ids, [c.encode(rows[:, 1:]) for _, c in self.channels], times, self.ticks)
+        self.mcap.add_chunk(messages, ids)
+        self.ticks += len(rows)
 
     def finish(self) -> None:
+        self.end_chunk()
         self._stop_sync.set()
         self._syncer.join()
-        self.writer.finish()  # last chunk, summary, footer
-        self.file.flush()
+        self.mcap.finish()  # summary, footer
         os.fsync(self.file.fileno())
         self.file.close()
+
+
+def _nanoseconds(t: np.ndarray) -> np.ndarray:
+    return np.maximum(np.rint(t * 1e9), 0).astype(np.uint64)
 
 
 class EventSink:

@@ -126,14 +126,14 @@ class Channel:
                   for s, f in zip(self.signals, self.fields)]
         return "\n".join(lines) + "\n"
 
-    def encode(self, values: np.ndarray) -> list[bytes]:
-        """Message data for each row of `values` (n, width of the ring row, without the time)."""
-        record = np.empty(len(values), dtype=record_dtype(self.signals, self.fields))
+    def encode(self, values: np.ndarray) -> np.ndarray:
+        """Message data for each row of `values` (n, width of the ring row, without the time), as an
+        (n,) structured array: the CDR header, then the fields."""
+        record = np.empty(len(values), dtype=[("cdr", "V4"), ("fields", record_dtype(self.signals, self.fields))])
+        record["cdr"] = np.void(CDR_LE_HEADER)
         for s, f in zip(self.signals, self.fields):
-            record[f] = values[:, self.index[f]].reshape(len(values), s.size)
-        raw = record.tobytes()
-        size = record.dtype.itemsize
-        return [CDR_LE_HEADER + raw[i * size:(i + 1) * size] for i in range(len(values))]
+            record["fields"][f] = values[:, self.index[f]].reshape(len(values), s.size)
+        return record
 
     def metadata(self) -> dict[str, str]:
         return {"signals": json.dumps([{**s.to_json(), "field": f} for s, f in zip(self.signals, self.fields)])}

@@ -149,6 +149,22 @@ def test_a_failed_export_leaves_the_session_and_no_target_behind(session, tmp_pa
     assert list(tmp_path.iterdir()) == [] and _digest(session.folder) == before
 
 
+def test_a_killed_session_exports_what_it_recorded(tmp_path):
+    rec = start_recording(tmp_path / "s", SPECS, {})
+    writer = rec.writer()
+    for k in range(100):
+        writer.write(k * 1e-3, np.full(13, float(k)))
+    while rec._views.counters[1] < 100:  # the recorder took them all
+        time.sleep(0.005)
+    time.sleep(0.1)  # older than a chunk: on disk
+    os.kill(rec.recorder_pid, signal.SIGKILL)
+    rec._process.wait()
+    path = export(tmp_path / "s", "csv", tmp_path / "s.csv").path
+    rec.close("interrupted")
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(data[:, 1], np.arange(100.0))
+
+
 def test_an_existing_target_is_never_overwritten(session, tmp_path, capsys):
     target = tmp_path / "s.csv"
     target.write_text("mine")

@@ -83,6 +83,23 @@ def test_mcap_is_standard_one_channel_per_group_cdr_float64(tmp_path):
     np.testing.assert_array_equal(np.frombuffer(data[4:], "<f8"), rows[7, :9])
 
 
+def test_rerun_decodes_the_mcap_by_its_ros2msg_schemas(tmp_path):
+    """An independent decoder (Rerun's MCAP reader) finds every field where the schema says."""
+    from rerun.chunk import McapReader
+
+    t, rows = _rows(30)
+    rec = start_recording(tmp_path / "s", SPECS, {})
+    _write(rec.writer(), t, rows)
+    rec.close()
+    decoded = []
+    for chunk in McapReader(tmp_path / "s" / "signals.mcap").stream():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path == "/sensor" and "rehab_studio.msg.Sensor:message" in batch.schema.names:
+            decoded += batch.column("rehab_studio.msg.Sensor:message").to_pylist()
+    wrench = np.array([d[0]["wrench"] if isinstance(d, list) else d["wrench"] for d in decoded])
+    np.testing.assert_array_equal(wrench, rows[:, 9:15])
+
+
 def test_float32_storage_halves_the_bytes_and_keeps_float32_precision(tmp_path):
     specs = [SignalSpec("sensor.wrench", 6, "N", dtype="float32"), SignalSpec("robot.position", 3, "m")]
     rng = np.random.default_rng(1)
@@ -182,6 +199,14 @@ def test_session_files_are_private(tmp_path):
 def test_bad_signals_are_refused_naming_the_field(tmp_path, signals, message):
     with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
         start_recording(tmp_path / "s", signals, {})
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("metadata, message", [(["task"], "metadata: must be a JSON object"),
+                                               ({"parameters": {"k": float("nan")}}, "metadata: must be JSON")])
+def test_bad_metadata_is_refused_before_anything_is_written(tmp_path, metadata, message):
+    with pytest.raises(ValueError, match=message):
+        start_recording(tmp_path / "s", SPECS, metadata)
     assert not (tmp_path / "s").exists()
 
 

@@ -1,0 +1,164 @@
+"""A small MCAP writer for fixed-layout messages, whose chunks are packed with numpy.
+
+mcap's own `Writer.add_message` costs several microseconds of Python per message, and a session
+writes one message per signal group per tick (~10,000 a second): on a loaded 2-core machine that
+alone kept the recorder from keeping up. Here a chunk's message records are laid out as one numpy
+structured array and written with a single `tobytes()`; every other record (header, schemas,
+channels, metadata, chunks, indexes, statistics, summary offsets, footer) is mcap's own record class,
+so the file is standard MCAP (spec: https://mcap.dev/spec) that mcap's readers, Foxglove and Rerun open.
+
+Each finished chunk goes straight to the OS (the file is unbuffered): a kill -9 loses at most the
+chunk being built. Message indexes are left out (optional in the spec; chunk indexes suffice).
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex, Schema,
+                          Statistics, SummaryOffset)
+
+MAGIC = b"\x89MCAP0\r\n"
+MESSAGE_FIXED = 2 + 4 + 8 + 8  # channel id, sequence, log time, publish time
+_MESSAGE_HEAD = [("op", "u1"), ("len", "<u8"), ("channel", "<u2"), ("sequence", "<u4"), ("log_time", "<u8"),
+                 ("publish_time", "<u8")]
+
+
+def _record_bytes(record) -> bytes:
+    builder = RecordBuilder()
+    record.write(builder)
+    return builder.end()
+
+
+@dataclass
+class ChunkOfMessages:
+    """Tick-major message records for one chunk: for each tick, one message per channel."""
+
+    data: bytes
+    count: int
+    start_ns: int
+    end_ns: int
+    per_channel: int
+
+
+def pack_messages(channel_ids: list[int], payloads: list[np.ndarray], times_ns: np.ndarray,
+                  first_sequence: int) -> ChunkOfMessages:
+    """Message records for n ticks; payloads[j] is (n,) structured (the message data of channel j)."""
+    n = len(times_ns)
+    fields = []
+    for j, payload in enumerate(payloads):
+        fields += [(f"{name}{j}", kind) for name, kind in _MESSAGE_HEAD] + [(f"data{j}", payload.dtype)]
+    records = np.empty(n, dtype=np.dtype(fields))  # packed: no padding between fields
+    sequence = np.arange(first_sequence, first_sequence + n, dtype=np.uint32)
+    for j, (cid, payload) in enumerate(zip(channel_ids, payloads)):
+        records[f"op{j}"] = int(Opcode.MESSAGE)
+        records[f"len{j}"] = MESSAGE_FIXED + payload.dtype.itemsize
+        records[f"channel{j}"] = cid
+        records[f"sequence{j}"] = sequence
+        records[f"log_time{j}"] = times_ns
+        records[f"publish_time{j}"] = times_ns
+        records[f"data{j}"] = payload
+    return ChunkOfMessages(records.tobytes(), n * len(payloads), int(times_ns[0]), int(times_ns[-1]), n)
+
+
+class McapFile:
+    """Writes an MCAP file to an unbuffered binary stream (`open(path, "xb", buffering=0)`)."""
+
+    def __init__(self, stream, compression: str = "zstd", library: str = "rehab-studio"):
+        self.stream, self.offset = stream, 0
+        self.compression = compression if compression != "none" else ""
+        self._compress = _compressor(self.compression)
+        self.schemas: list[Schema] = []
+        self.channels: list[Channel] = []
+        self.chunk_indexes: list[ChunkIndex] = []
+        self.metadata_indexes: list[MetadataIndex] = []
+        self.message_counts: dict[int, int] = {}
+        self.message_count, self.start_ns, self.end_ns = 0, None, 0
+        self._write(MAGIC + _record_bytes(Header(profile="", library=library)))
+
+    def _write(self, data: bytes) -> int:
+        at = self.offset
+        view = memoryview(data)
+        while view:  # a raw stream may take less than all of it
+            written = self.stream.write(view)
+            view = view[written:]
+        self.offset += len(data)
+        return at
+
+    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self.schemas) + 1, data=data, encoding=encoding, name=name)
+        self.schemas.append(schema)
+        self._write(_record_bytes(schema))
+        return schema.id
+
+    def add_channel(self, topic: str, message_encoding: str, schema_id: int, metadata: dict[str, str]) -> int:
+        channel = Channel(id=len(self.channels), topic=topic, message_encoding=message_encoding,
+                          metadata=metadata, schema_id=schema_id)
+        self.channels.append(channel)
+        self.message_counts[channel.id] = 0
+        self._write(_record_bytes(channel))
+        return channel.id
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        record = _record_bytes(Metadata(name=name, metadata=data))
+        self.metadata_indexes.append(MetadataIndex(offset=self._write(record), length=len(record), name=name))
+
+    def add_chunk(self, messages: ChunkOfMessages, channel_ids: list[int]) -> None:
+        raw = messages.data
+        data = self._compress(raw)
+        chunk = _record_bytes(Chunk(compression=self.compression, data=data, message_start_time=messages.start_ns,
+                                    message_end_time=messages.end_ns, uncompressed_crc=zlib.crc32(raw),
+                                    uncompressed_size=len(raw)))
+        at = self._write(chunk)
+        self.chunk_indexes.append(ChunkIndex(
+            chunk_length=len(chunk), chunk_start_offset=at, compression=self.compression,
+            compressed_size=len(data), message_end_time=messages.end_ns, message_index_length=0,
+            message_index_offsets={}, message_start_time=messages.start_ns, uncompressed_size=len(raw)))
+        for cid in channel_ids:
+            self.message_counts[cid] += messages.per_channel
+        self.message_count += messages.count
+        self.start_ns = messages.start_ns if self.start_ns is None else min(self.start_ns, messages.start_ns)
+        self.end_ns = max(self.end_ns, messages.end_ns)
+
+    def finish(self) -> None:
+        """Data end, the summary section (schemas, channels, statistics, indexes, offsets), footer."""
+        self._write(_record_bytes(DataEnd(data_section_crc=0)))
+        summary_start = self.offset
+        groups = [(Opcode.SCHEMA, self.schemas), (Opcode.CHANNEL, self.channels),
+                  (Opcode.STATISTICS, [Statistics(
+                      attachment_count=0, channel_count=len(self.channels),
+                      channel_message_counts=dict(self.message_counts), chunk_count=len(self.chunk_indexes),
+                      message_count=self.message_count, message_end_time=self.end_ns,
+                      message_start_time=self.start_ns or 0, metadata_count=len(self.metadata_indexes),
+                      schema_count=len(self.schemas))]),
+                  (Opcode.CHUNK_INDEX, self.chunk_indexes), (Opcode.METADATA_INDEX, self.metadata_indexes)]
+        summary, offsets = b"", []
+        for opcode, records in groups:
+            body = b"".join(_record_bytes(r) for r in records)
+            if body:
+                offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + len(summary),
+                                             group_length=len(body)))
+                summary += body
+        summary_offset_start = summary_start + len(summary)
+        summary += b"".join(_record_bytes(o) for o in offsets)
+        self._write(summary)
+        self._write(_record_bytes(Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
+                                         summary_crc=0)) + MAGIC)
+
+
+def _compressor(compression: str):
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdCompressor().compress
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.compress
+    if compression == "":
+        return bytes
+    raise ValueError(f"compression: must be zstd, lz4 or none, got {compression!r}")
