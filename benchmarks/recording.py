@@ -11,7 +11,8 @@ the ring; the real recorder process drains it. Prints:
 - disk per second of session (goal <= 0.5 MB/s), for float64 storage (lossless: float64 samples
   hardly compress, ~7.7 bytes each), for the measured signals stored as float32
   (`SignalSpec(dtype="float32")`) and for every signal as float32;
-- the recorder's CPU share: its CPU time over the wall time of the run (share of one core).
+- the recorder's CPU share: its CPU time (after its start-up) over the wall time of the run, as a share
+  of one core, in the paced run and in a 1 kHz real-time run (`--realtime-seconds`).
 
 `--speed 5` paces the ticks at 5x real time (the session's fast mode; 600,000 ticks in 2 minutes);
 `--speed 1` is the real-time loop. The signals are synthetic but shaped like a session's: smooth
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import shutil
 import sys
 import tempfile
@@ -80,6 +82,7 @@ def run(folder: Path, ticks: int, speed: float, storage: str) -> dict:
     gc.freeze()
     gc.disable()
     clock = time.perf_counter_ns
+    cpu_at_start = _cpu_seconds(rec.recorder_pid)  # after its start-up (imports, files)
     start = time.perf_counter()
     try:
         for k in range(ticks):
@@ -96,6 +99,7 @@ def run(folder: Path, ticks: int, speed: float, storage: str) -> dict:
         gc.enable()
         gc.unfreeze()
     wall = time.perf_counter() - start
+    recorder_cpu = _cpu_seconds(rec.recorder_pid) - cpu_at_start
     summary = rec.close()
     us = costs / 1e3
     size = sum(p.stat().st_size for p in folder.iterdir())
@@ -103,7 +107,13 @@ def run(folder: Path, ticks: int, speed: float, storage: str) -> dict:
             "mean_us": float(us.mean()), "p50_us": float(np.percentile(us, 50)),
             "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max()),
             "mb_per_s": size / 1e6 / (ticks / RATE_HZ), "wall_s": wall,
-            "recorder_cpu_share": (summary.recorder_cpu_s or 0.0) / wall}
+            "recorder_cpu_share": recorder_cpu / wall}
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process, from /proc (Linux)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def main() -> None:
@@ -111,13 +121,16 @@ def main() -> None:
     parser.add_argument("--ticks", type=int, default=600_000)
     parser.add_argument("--speed", type=float, default=5.0, help="pace as a multiple of real time (1 = real time)")
     parser.add_argument("--disk-seconds", type=float, default=30.0,
-                        help="session seconds of the float32-storage disk run")
+                        help="session seconds of the float32-storage disk runs")
+    parser.add_argument("--realtime-seconds", type=float, default=30.0,
+                        help="seconds of the 1 kHz real-time run that measures the recorder's CPU share")
     args = parser.parse_args()
     root = Path(tempfile.mkdtemp(prefix="rehab-recording-bench-"))
     try:
         main_run = run(root / "main", args.ticks, args.speed, STORAGE[0])
         disk = {storage: run(root / f"disk{i}", int(args.disk_seconds * RATE_HZ), args.speed, storage)
                 for i, storage in enumerate(STORAGE[1:], 1)}
+        realtime = run(root / "realtime", int(args.realtime_seconds * RATE_HZ), 1.0, STORAGE[0])
     finally:
         shutil.rmtree(root, ignore_errors=True)
     r = main_run
@@ -130,8 +143,10 @@ def main() -> None:
     for storage, d in disk.items():
         print(f"  disk, {storage} storage: {d['mb_per_s']:.3f} MB per session second ({d['ticks']} ticks, "
               f"dropped {d['dropped']})")
-    print(f"  recorder CPU: {100 * r['recorder_cpu_share']:.1f} % of one core at {args.speed:g}x real time "
-          f"(~{100 * r['recorder_cpu_share'] / args.speed:.1f} % at 1 kHz real time)")
+    print(f"  recorder CPU (after its start-up): {100 * r['recorder_cpu_share']:.1f} % of one core at "
+          f"{args.speed:g}x real time; {100 * realtime['recorder_cpu_share']:.1f} % at 1 kHz real time "
+          f"({realtime['ticks']} ticks; write mean {realtime['mean_us']:.2f} us, p99 {realtime['p99_us']:.2f} us, "
+          f"dropped {realtime['dropped']})")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ chunk being built. Message indexes are left out (optional in the spec; chunk ind
 
 from __future__ import annotations
 
+import functools
 import zlib
 from dataclasses import dataclass
 
@@ -49,10 +50,7 @@ def pack_messages(channel_ids: list[int], payloads: list[np.ndarray], times_ns: 
                   first_sequence: int) -> ChunkOfMessages:
     """Message records for n ticks; payloads[j] is (n,) structured (the message data of channel j)."""
     n = len(times_ns)
-    fields = []
-    for j, payload in enumerate(payloads):
-        fields += [(f"{name}{j}", kind) for name, kind in _MESSAGE_HEAD] + [(f"data{j}", payload.dtype)]
-    records = np.empty(n, dtype=np.dtype(fields))  # packed: no padding between fields
+    records = np.empty(n, dtype=_tick_dtype(tuple(p.dtype for p in payloads)))
     sequence = np.arange(first_sequence, first_sequence + n, dtype=np.uint32)
     for j, (cid, payload) in enumerate(zip(channel_ids, payloads)):
         records[f"op{j}"] = int(Opcode.MESSAGE)
@@ -63,6 +61,15 @@ def pack_messages(channel_ids: list[int], payloads: list[np.ndarray], times_ns: 
         records[f"publish_time{j}"] = times_ns
         records[f"data{j}"] = payload
     return ChunkOfMessages(records.tobytes(), n * len(payloads), int(times_ns[0]), int(times_ns[-1]), n)
+
+
+@functools.lru_cache(maxsize=16)
+def _tick_dtype(payload_dtypes: tuple) -> np.dtype:
+    """One tick's records: for each channel, the message head then its data (packed, no padding)."""
+    fields = []
+    for j, payload in enumerate(payload_dtypes):
+        fields += [(f"{name}{j}", kind) for name, kind in _MESSAGE_HEAD] + [(f"data{j}", payload)]
+    return np.dtype(fields)
 
 
 class McapFile:

@@ -29,7 +29,7 @@ from studio.recording.mcap_file import McapFile, pack_messages
 from studio.recording.ring import RecorderState, RingLayout, RingReader
 from studio.recording.signals import MESSAGE_ENCODING, SCHEMA_ENCODING, SignalSpec, channels
 
-POLL_S = 0.001
+POLL_S = 0.002  # each wake-up costs ~30 us of CPU (timer, switches); 2 ms keeps a chunk on disk within ~12 ms
 FSYNC_EVERY_S = float(os.environ.get("REHAB_FSYNC_S", "1.0"))
 
 
@@ -137,6 +137,7 @@ class EventSink:
 def main(config: dict) -> None:
     """Entry point of the recorder process (`config` from `studio.recording.start_recording`)."""
     os.umask(0o077)
+    _raise_priority()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     stop = {"status": None}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(status="interrupted"))
@@ -152,6 +153,16 @@ def main(config: dict) -> None:
     finally:
         reader.close()
     return status
+
+
+def _raise_priority() -> bool:
+    """nice -10 where allowed (root or CAP_SYS_NICE): on a busy machine a wake-up then comes soon, so
+    a finished chunk reaches the disk within the crash-safety bound. Elsewhere it runs as it is."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, max(-10, os.getpriority(os.PRIO_PROCESS, 0) - 10))
+        return True
+    except OSError:
+        return False
 
 
 def _record(reader: RingReader, folder: Path, config: dict, stop: dict) -> str:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -126,10 +127,14 @@ class Channel:
                   for s, f in zip(self.signals, self.fields)]
         return "\n".join(lines) + "\n"
 
+    @cached_property
+    def message_dtype(self) -> np.dtype:
+        return np.dtype([("cdr", "V4"), ("fields", record_dtype(self.signals, self.fields))])
+
     def encode(self, values: np.ndarray) -> np.ndarray:
         """Message data for each row of `values` (n, width of the ring row, without the time), as an
         (n,) structured array: the CDR header, then the fields."""
-        record = np.empty(len(values), dtype=[("cdr", "V4"), ("fields", record_dtype(self.signals, self.fields))])
+        record = np.empty(len(values), dtype=self.message_dtype)
         record["cdr"] = np.void(CDR_LE_HEADER)
         for s, f in zip(self.signals, self.fields):
             record["fields"][f] = values[:, self.index[f]].reshape(len(values), s.size)
