@@ -134,7 +134,7 @@ class EventSink:
         self.db.close()
 
 
-def main(config: dict) -> None:
+def main(config: dict) -> str:
     """Entry point of the recorder process (`config` from `studio.recording.start_recording`)."""
     os.umask(0o077)
     _raise_priority()
