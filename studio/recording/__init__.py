@@ -14,11 +14,15 @@ reading it back and exporting it (CSV, Rerun, LeRobot).
     writer.event(t, "goal_progress", {"goal": "g1", "progress": 0.4})
     # in the owning process:
     recording.event(t, "fault", {"reason": "loop process lost"})
-    summary = recording.close("completed")   # or "interrupted" / "faulted" -> RecordingSummary
-                                             #   (ticks, dropped, events, bytes, closed_cleanly)
+    summary = recording.close("completed", details={"lateness_s": {"p99": 4e-5}})
+                                             # or "interrupted" / "faulted" -> RecordingSummary
+                                             #   (ticks, dropped, events, bytes, closed_cleanly, details)
     session = open_session("sessions/s1")    # cleanly closed or killed (MCAP without footer)
     t, position = session.signal("robot.position")   # (N,), (N, 3)
-    session.metadata, session.units, session.status, session.events("fault")
+    session.metadata, session.units, session.status, session.details, session.events("fault")
+
+Storage: every signal is stored as float64 unless its spec says `dtype="float32"` (half the disk;
+float64 samples hardly compress, so ~0.5 MB/s at 1 kHz holds ~55 float64 values a tick).
 
 `RingWriter.write` returns False (and counts the row in `dropped`) when the recorder is behind and
 the ring full; `RingWriter.event` likewise. An event payload is a JSON dict of at most ~2 KB.
