@@ -9,16 +9,22 @@ so the file is standard MCAP (spec: https://mcap.dev/spec) that mcap's readers, 
 
 Each finished chunk goes straight to the OS (the file is unbuffered): a kill -9 loses at most the
 chunk being built. Message indexes are left out (optional in the spec; chunk indexes suffice).
+
+Reading (`records`, `unpack_ticks`, `chunk_records`) goes front to back, so a file without its footer
+reads too; a chunk in the packed layout is decoded with one `np.frombuffer`, any other one record
+by record.
 """
 
 from __future__ import annotations
 
 import functools
+import io
+import struct
 import zlib
 from dataclasses import dataclass
 
 import numpy as np
-from mcap.data_stream import RecordBuilder
+from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex, Schema,
                           Statistics, SummaryOffset)
@@ -169,3 +175,82 @@ def _compressor(compression: str):
     if compression == "":
         return bytes
     raise ValueError(f"compression: must be zstd, lz4 or none, got {compression!r}")
+
+
+# ---------------------------------------------------------------- reading
+
+class McapFormatError(ValueError):
+    """Not an MCAP file (bad magic); a file merely cut short is not an error."""
+
+
+def records(f):
+    """(opcode, body) of each top-level record, front to back, until the footer, the end of the
+    file, or a record cut short by a kill (everything before it counts)."""
+    if f.read(len(MAGIC)) != MAGIC:
+        raise McapFormatError("not an MCAP file (no MCAP magic at the start)")
+    while True:
+        head = f.read(9)
+        if len(head) < 9:
+            return
+        opcode, length = struct.unpack("<BQ", head)
+        body = f.read(length)
+        if len(body) < length:
+            return
+        yield opcode, body
+        if opcode == Opcode.FOOTER:
+            return
+
+
+def chunk_data(body: bytes) -> bytes:
+    """The uncompressed records of a Chunk record's body."""
+    from mcap.records import Chunk as ChunkRecord
+
+    chunk = ChunkRecord.read(ReadDataStream(io.BytesIO(body)))
+    if chunk.compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    if chunk.compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(chunk.data)
+    if chunk.compression == "":
+        return chunk.data
+    raise McapFormatError(f"chunk compression {chunk.compression!r} is not supported")
+
+
+def channel_record(body: bytes) -> Channel:
+    return Channel.read(ReadDataStream(io.BytesIO(body)))
+
+
+def unpack_ticks(data: bytes, channel_ids: list[int], payload_dtypes: list[np.dtype]) -> np.ndarray | None:
+    """The chunk's records as tick-major structured rows, if they have exactly the layout that
+    `pack_messages` writes for these channels; else None (read them one by one)."""
+    dtype = _tick_dtype(tuple(payload_dtypes))
+    if not data or len(data) % dtype.itemsize:
+        return None
+    ticks = np.frombuffer(data, dtype=dtype)
+    for j, (cid, payload) in enumerate(zip(channel_ids, payload_dtypes)):
+        if not (np.all(ticks[f"op{j}"] == int(Opcode.MESSAGE)) and np.all(ticks[f"channel{j}"] == cid)
+                and np.all(ticks[f"len{j}"] == MESSAGE_FIXED + payload.itemsize)):
+            return None
+    return ticks
+
+
+def chunk_records(data: bytes):
+    """(opcode, body) of each record inside a chunk's uncompressed records."""
+    at = 0
+    while at + 9 <= len(data):
+        opcode, length = struct.unpack_from("<BQ", data, at)
+        body = data[at + 9:at + 9 + length]
+        at += 9 + length
+        if len(body) == length:
+            yield opcode, body
+
+
+def message_record(body: bytes) -> tuple[int, int, bytes] | None:
+    """(channel id, log time, data) of a Message record's body."""
+    if len(body) < MESSAGE_FIXED:
+        return None
+    cid, _, log_time, _ = struct.unpack_from("<HIQQ", body)
+    return cid, log_time, body[MESSAGE_FIXED:]

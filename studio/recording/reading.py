@@ -1,21 +1,24 @@
 """Reading a session folder, whether it was closed cleanly or killed (an MCAP without footer).
 
-The MCAP file is read front to back with `mcap.stream_reader.StreamReader` (the seeking reader
-needs the footer); a record cut short by a kill ends the reading, and everything before it counts.
+The MCAP file is read front to back (the seeking reader needs the footer), with mcap's record
+classes; a record cut short by a kill ends the reading, and everything before it counts.
 """
 
 from __future__ import annotations
 
 import json
 import sqlite3
+import struct
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+from mcap.opcode import Opcode
 
 from studio.recording import folder as files
-from studio.recording.signals import SignalSpec, decode_channel
+from studio.recording import mcap_file
+from studio.recording.signals import SignalSpec, channel_layout, decode_channel
 
 
 class SessionError(ValueError):
@@ -116,47 +119,73 @@ def open_session(folder) -> Session:
 
 
 def read_mcap(path: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """(times by signal, values by signal) from a session's MCAP, footer or not."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message
+    """(times by signal, values by signal) from a session's MCAP, footer or not.
 
+    Front to back (`mcap_file.records`): a record cut short by a kill ends the reading. Chunks in
+    the recorder's packed layout decode with one numpy view each; others record by record."""
     if not path.is_file():
         return {}, {}
-    channels: dict[int, Channel] = {}
-    payloads: dict[int, list[bytes]] = {}
-    stamps: dict[int, list[int]] = {}
-    with open(path, "rb") as f:
-        try:
-            for record in _records(f):
-                if isinstance(record, Message):
-                    payloads[record.channel_id].append(record.data)
-                    stamps[record.channel_id].append(record.log_time)
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                    payloads.setdefault(record.id, [])
-                    stamps.setdefault(record.id, [])
-        except (McapError, EOFError) as exc:
-            if not _truncated(exc):
-                raise SessionError(f"{path}: not a readable MCAP file ({exc})") from None
-    times, values = {}, {}
-    for cid, channel in channels.items():
-        t = np.asarray(stamps[cid], dtype=np.int64) / 1e9
-        try:
-            decoded = decode_channel(channel.metadata, payloads[cid])
-        except (KeyError, ValueError) as exc:
-            raise SessionError(f"{path}: channel {channel.topic}: not a rehab-studio signal channel ({exc})") from None
-        for name, (_, v) in decoded.items():
-            times[name], values[name] = t, v
-    return times, values
+    found = _Messages(path)
+    try:
+        with open(path, "rb") as f:
+            for opcode, body in mcap_file.records(f):
+                if opcode == Opcode.CHUNK:
+                    data = mcap_file.chunk_data(body)
+                    if not found.take_packed(data):
+                        for inner, inner_body in mcap_file.chunk_records(data):
+                            found.take(inner, inner_body)
+                else:
+                    found.take(opcode, body)
+    except SessionError:
+        raise
+    except (ValueError, struct.error, EOFError) as exc:  # bad magic, a broken chunk, a bad record
+        raise SessionError(f"{path}: not a readable MCAP file ({exc})") from None
+    return found.signals()
 
 
-def _records(f):
-    from mcap.stream_reader import StreamReader
+class _Messages:
+    """Messages by channel, as the reading finds them."""
 
-    yield from StreamReader(f, record_size_limit=1 << 30).records
+    def __init__(self, path: Path):
+        self.path = path
+        self.channels, self.layouts = {}, {}
+        self.stamps: dict[int, list[np.ndarray]] = {}
+        self.data: dict[int, list[np.ndarray]] = {}
 
+    def take(self, opcode: int, body: bytes) -> None:
+        if opcode == Opcode.CHANNEL:  # (the summary section repeats them)
+            channel = mcap_file.channel_record(body)
+            if channel.id not in self.channels:
+                try:
+                    self.layouts[channel.id] = channel_layout(channel.metadata)[2]
+                except (KeyError, ValueError, TypeError) as exc:
+                    raise SessionError(f"{self.path}: channel {channel.topic}: not a rehab-studio signal "
+                                       f"channel ({exc})") from None
+                self.channels[channel.id] = channel
+                self.stamps[channel.id], self.data[channel.id] = [], []
+        elif opcode == Opcode.MESSAGE and (message := mcap_file.message_record(body)):
+            cid, log_time, payload = message
+            dtype = self.layouts.get(cid)
+            if dtype is not None and len(payload) == dtype.itemsize:
+                self.stamps[cid].append(np.array([log_time], dtype=np.uint64))
+                self.data[cid].append(np.frombuffer(payload, dtype=dtype))
 
-def _truncated(exc: Exception) -> bool:
-    from mcap.exceptions import EndOfFile
+    def take_packed(self, data: bytes) -> bool:
+        """All of a chunk at once if it is in the recorder's tick-major layout."""
+        ids = sorted(self.layouts)
+        ticks = mcap_file.unpack_ticks(data, ids, [self.layouts[cid] for cid in ids]) if ids else None
+        if ticks is None:
+            return False
+        for j, cid in enumerate(ids):
+            self.stamps[cid].append(ticks[f"log_time{j}"])
+            self.data[cid].append(ticks[f"data{j}"])
+        return True
 
-    return isinstance(exc, (EndOfFile, EOFError))
+    def signals(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        times, values = {}, {}
+        for cid, channel in self.channels.items():
+            t = np.concatenate(self.stamps[cid]).astype(np.int64) / 1e9 if self.stamps[cid] else np.empty(0)
+            messages = np.concatenate(self.data[cid]) if self.data[cid] else np.empty(0, dtype=self.layouts[cid])
+            for name, (_, v) in decode_channel(channel.metadata, messages).items():
+                times[name], values[name] = t, v
+        return times, values

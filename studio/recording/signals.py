@@ -167,13 +167,17 @@ def record_dtype(specs, fields) -> np.dtype:
     return np.dtype([(f, DTYPES[s.dtype], (s.size,)) for s, f in zip(specs, fields)])
 
 
-def decode_channel(metadata: dict[str, str], payloads: list[bytes]) -> dict[str, tuple[SignalSpec, np.ndarray]]:
-    """Signals of one channel from its messages' data: name -> (spec, values (N, size) float64)."""
+def channel_layout(metadata: dict[str, str]) -> tuple[list[SignalSpec], list[str], np.dtype]:
+    """(specs, schema fields, message dtype) of a channel from its metadata `signals`."""
     described = json.loads(metadata["signals"])
     specs = [SignalSpec.from_json(d) for d in described]
     fields = [d["field"] for d in described]
-    dtype = record_dtype(specs, fields)
-    if any(len(p) != 4 + dtype.itemsize for p in payloads):
-        raise ValueError(f"messages must hold 4 + {dtype.itemsize} bytes")
-    record = np.frombuffer(b"".join(p[4:] for p in payloads), dtype=dtype)
-    return {s.name: (s, record[f].astype(np.float64).reshape(len(payloads), s.size)) for s, f in zip(specs, fields)}
+    return specs, fields, np.dtype([("cdr", "V4"), ("fields", record_dtype(specs, fields))])
+
+
+def decode_channel(metadata: dict[str, str], messages: np.ndarray) -> dict[str, tuple[SignalSpec, np.ndarray]]:
+    """Signals of one channel from its messages (n,) in the channel's message dtype:
+    name -> (spec, values (n, size) float64)."""
+    specs, fields, _ = channel_layout(metadata)
+    values = messages["fields"]
+    return {s.name: (s, values[f].astype(np.float64).reshape(len(messages), s.size)) for s, f in zip(specs, fields)}

@@ -235,3 +235,50 @@ def test_ring_layout_keeps_counters_on_their_own_cache_lines():
     finally:
         shm.close()
         shm.unlink()
+
+
+def test_a_file_cut_anywhere_reads_as_a_prefix_of_the_whole(tmp_path):
+    """A kill can stop the file at any byte: reading never fails and yields whole ticks from the start."""
+    from studio.recording.reading import read_mcap
+
+    t, rows = _rows(300)
+    rec = start_recording(tmp_path / "s", SPECS, {})
+    _write(rec.writer(), t, rows)
+    rec.close()
+    raw = (tmp_path / "s" / "signals.mcap").read_bytes()
+    cut_file = tmp_path / "cut.mcap"
+    previous = 0
+    for cut in sorted(np.random.default_rng(5).integers(8, len(raw), 60)):
+        cut_file.write_bytes(raw[:cut])
+        times, values = read_mcap(cut_file)  # cut before the channels: no signals yet
+        n = len(times.get("robot.position", ()))
+        assert all(len(v) == n for v in values.values()) and n >= previous
+        if values:
+            np.testing.assert_array_equal(values["sensor.wrench"], rows[:n, 9:15])
+        previous = n
+    assert previous <= 300
+
+
+def test_other_writers_chunk_layouts_read_message_by_message(tmp_path):
+    """A file whose chunks hold one channel's messages after another's (not the recorder's tick-major
+    packing) is read record by record, to the same values."""
+    from mcap.writer import Writer
+
+    from studio.recording.reading import read_mcap
+
+    t, rows = _rows(40)
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        ids = []
+        for c in channels(SPECS):
+            schema = writer.register_schema(c.schema_name, "ros2msg", c.schema_text().encode())
+            ids.append((writer.register_channel(c.topic, "cdr", schema, c.metadata()), c))
+        for cid, c in reversed(ids):  # channel-major
+            for i, message in enumerate(c.encode(rows)):
+                writer.add_message(cid, int(i * 1e6), message.tobytes(), int(i * 1e6))
+        writer.finish()
+    times, values = read_mcap(path)
+    np.testing.assert_array_equal(values["patient.position"], rows[:, 15:18])
+    np.testing.assert_allclose(times["loop.lateness"], t, atol=1e-12)
