@@ -202,39 +202,57 @@ def records(f):
 
 
 def chunk_data(body: bytes) -> bytes:
-    """The uncompressed records of a Chunk record's body."""
-    from mcap.records import Chunk as ChunkRecord
-
-    chunk = ChunkRecord.read(ReadDataStream(io.BytesIO(body)))
-    if chunk.compression == "zstd":
+    """The uncompressed records of a Chunk record's body (start, end, size, crc, compression, records)."""
+    uncompressed_size, = struct.unpack_from("<Q", body, 16)
+    name_length, = struct.unpack_from("<I", body, 28)
+    compression = bytes(body[32:32 + name_length]).decode()
+    at = 32 + name_length
+    records_length, = struct.unpack_from("<Q", body, at)
+    data = memoryview(body)[at + 8:at + 8 + records_length]
+    if len(data) != records_length:
+        raise McapFormatError("a chunk's records are longer than the chunk")
+    if compression == "zstd":
         import zstandard
 
-        return zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
-    if chunk.compression == "lz4":
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=uncompressed_size)
+    if compression == "lz4":
         import lz4.frame
 
-        return lz4.frame.decompress(chunk.data)
-    if chunk.compression == "":
-        return chunk.data
-    raise McapFormatError(f"chunk compression {chunk.compression!r} is not supported")
+        return lz4.frame.decompress(data)
+    if compression == "":
+        return bytes(data)
+    raise McapFormatError(f"chunk compression {compression!r} is not supported")
 
 
 def channel_record(body: bytes) -> Channel:
     return Channel.read(ReadDataStream(io.BytesIO(body)))
 
 
-def unpack_ticks(data: bytes, channel_ids: list[int], payload_dtypes: list[np.dtype]) -> np.ndarray | None:
-    """The chunk's records as tick-major structured rows, if they have exactly the layout that
-    `pack_messages` writes for these channels; else None (read them one by one)."""
-    dtype = _tick_dtype(tuple(payload_dtypes))
-    if not data or len(data) % dtype.itemsize:
-        return None
-    ticks = np.frombuffer(data, dtype=dtype)
-    for j, (cid, payload) in enumerate(zip(channel_ids, payload_dtypes)):
-        if not (np.all(ticks[f"op{j}"] == int(Opcode.MESSAGE)) and np.all(ticks[f"channel{j}"] == cid)
-                and np.all(ticks[f"len{j}"] == MESSAGE_FIXED + payload.itemsize)):
-            return None
-    return ticks
+class PackedLayout:
+    """The recorder's tick-major chunk layout for a set of channels, and a quick test of a chunk."""
+
+    def __init__(self, channel_ids: list[int], payload_dtypes: list[np.dtype]):
+        self.channel_ids = list(channel_ids)
+        self.dtype = _tick_dtype(tuple(payload_dtypes))
+        expected = np.zeros(1, dtype=self.dtype)
+        heads = []
+        for j, (cid, payload) in enumerate(zip(channel_ids, payload_dtypes)):
+            expected[f"op{j}"], expected[f"len{j}"], expected[f"channel{j}"] = (
+                int(Opcode.MESSAGE), MESSAGE_FIXED + payload.itemsize, cid)
+            offset = self.dtype.fields[f"op{j}"][1]
+            heads.append(np.arange(offset, offset + 11))  # op (1), length (8), channel id (2)
+        self._heads = np.concatenate(heads)
+        self._expected = np.frombuffer(expected.tobytes(), np.uint8)[self._heads]
+
+    def matches(self, data: bytes) -> bool:
+        size = self.dtype.itemsize
+        if not data or len(data) % size:
+            return False
+        rows = np.frombuffer(data, np.uint8).reshape(-1, size)
+        return bool(np.array_equal(rows[:, self._heads], np.broadcast_to(self._expected, (len(rows), len(self._heads)))))
+
+    def unpack(self, data: bytes) -> np.ndarray:
+        return np.frombuffer(data, dtype=self.dtype)
 
 
 def chunk_records(data: bytes):

@@ -144,13 +144,15 @@ def read_mcap(path: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]
 
 
 class _Messages:
-    """Messages by channel, as the reading finds them."""
+    """Messages by channel, as the reading finds them; decoded in one go at the end."""
 
     def __init__(self, path: Path):
         self.path = path
         self.channels, self.layouts = {}, {}
-        self.stamps: dict[int, list[np.ndarray]] = {}
-        self.data: dict[int, list[np.ndarray]] = {}
+        self.packed: list[bytes] = []          # chunks in the recorder's layout
+        self.layout: mcap_file.PackedLayout | None = None
+        self.loose_t: dict[int, list[int]] = {}  # messages of any other layout
+        self.loose: dict[int, list[bytes]] = {}
 
     def take(self, opcode: int, body: bytes) -> None:
         if opcode == Opcode.CHANNEL:  # (the summary section repeats them)
@@ -162,30 +164,39 @@ class _Messages:
                     raise SessionError(f"{self.path}: channel {channel.topic}: not a rehab-studio signal "
                                        f"channel ({exc})") from None
                 self.channels[channel.id] = channel
-                self.stamps[channel.id], self.data[channel.id] = [], []
+                self.loose_t[channel.id], self.loose[channel.id] = [], []
+                self.layout = None if self.packed else self._packed_layout()
         elif opcode == Opcode.MESSAGE and (message := mcap_file.message_record(body)):
             cid, log_time, payload = message
             dtype = self.layouts.get(cid)
             if dtype is not None and len(payload) == dtype.itemsize:
-                self.stamps[cid].append(np.array([log_time], dtype=np.uint64))
-                self.data[cid].append(np.frombuffer(payload, dtype=dtype))
+                self.loose_t[cid].append(log_time)
+                self.loose[cid].append(payload)
+
+    def _packed_layout(self):
+        ids = sorted(self.layouts)
+        return mcap_file.PackedLayout(ids, [self.layouts[cid] for cid in ids])
 
     def take_packed(self, data: bytes) -> bool:
-        """All of a chunk at once if it is in the recorder's tick-major layout."""
-        ids = sorted(self.layouts)
-        ticks = mcap_file.unpack_ticks(data, ids, [self.layouts[cid] for cid in ids]) if ids else None
-        if ticks is None:
+        """Keep a chunk whole if it is in the recorder's tick-major layout."""
+        if self.layout is None or not self.layout.matches(data):
             return False
-        for j, cid in enumerate(ids):
-            self.stamps[cid].append(ticks[f"log_time{j}"])
-            self.data[cid].append(ticks[f"data{j}"])
+        self.packed.append(data)
         return True
 
     def signals(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        ticks = self.layout.unpack(b"".join(self.packed)) if self.packed else None
         times, values = {}, {}
         for cid, channel in self.channels.items():
-            t = np.concatenate(self.stamps[cid]).astype(np.int64) / 1e9 if self.stamps[cid] else np.empty(0)
-            messages = np.concatenate(self.data[cid]) if self.data[cid] else np.empty(0, dtype=self.layouts[cid])
+            dtype = self.layouts[cid]
+            t = np.asarray(self.loose_t[cid], dtype=np.uint64)
+            messages = np.frombuffer(b"".join(self.loose[cid]), dtype=dtype)
+            if ticks is not None:
+                j = self.layout.channel_ids.index(cid)
+                t, messages = np.concatenate([ticks[f"log_time{j}"], t]), np.concatenate([ticks[f"data{j}"], messages])
+                if len(self.loose_t[cid]):  # both kinds in one file: back into time order
+                    order = np.argsort(t, kind="stable")
+                    t, messages = t[order], messages[order]
             for name, (_, v) in decode_channel(channel.metadata, messages).items():
-                times[name], values[name] = t, v
+                times[name], values[name] = t.astype(np.int64) / 1e9, v
         return times, values
