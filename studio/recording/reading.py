@@ -1,0 +1,202 @@
+"""Reading a session folder, whether it was closed cleanly or killed (an MCAP without footer).
+
+The MCAP file is read front to back (the seeking reader needs the footer), with mcap's record
+classes; a record cut short by a kill ends the reading, and everything before it counts.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import struct
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from mcap.opcode import Opcode
+
+from studio.recording import folder as files
+from studio.recording import mcap_file
+from studio.recording.signals import SignalSpec, channel_layout, decode_channel
+
+
+class SessionError(ValueError):
+    """A folder that is not a readable session; the message names the file and the problem."""
+
+
+@dataclass(frozen=True)
+class Event:
+    t: float
+    kind: str
+    payload: dict
+
+
+class Session:
+    """One recorded session (read-only). `signals[name]` -> (t (N,), values (N, size))."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+        path = folder / files.METADATA
+        if not path.is_file():
+            raise SessionError(f"{folder}: not a session folder (no {files.METADATA})")
+        try:
+            self.metadata = json.loads(path.read_text(encoding="utf-8"))
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise SessionError(f"{path}: not valid JSON ({exc})") from None
+        if self.metadata.get("format") != files.FORMAT:
+            raise SessionError(f"{path}: format: must be {files.FORMAT!r}, got {self.metadata.get('format')!r}")
+        summary = folder / files.SUMMARY
+        self.summary = json.loads(summary.read_text(encoding="utf-8")) if summary.is_file() else None
+        self.specs = [SignalSpec.from_json(s) for s in self.metadata["signals"]]
+
+    @property
+    def status(self) -> str:
+        """completed, interrupted or faulted; a session that was never closed reads as interrupted."""
+        return self.summary["status"] if self.summary else "interrupted"
+
+    @property
+    def details(self) -> dict:
+        """The closing figures the session gave (`Recording.close(details=...)`), e.g. lateness."""
+        return dict((self.summary or {}).get("details") or {})
+
+    @property
+    def closed_cleanly(self) -> bool:
+        return bool(self.summary and self.summary.get("closed_cleanly"))
+
+    @property
+    def names(self) -> list[str]:
+        return [s.name for s in self.specs]
+
+    @property
+    def units(self) -> dict[str, str]:
+        return {s.name: s.unit for s in self.specs}
+
+    @property
+    def task(self) -> dict | None:
+        return self.metadata.get("task")
+
+    def signal(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        if name not in self.signals:
+            raise SessionError(f"{self.folder}: signal {name!r}: not recorded (has {', '.join(self.names)})")
+        return self.signals[name]
+
+    @cached_property
+    def signals(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        times, values = read_mcap(self.folder / files.SIGNALS)
+        out = {}
+        for s in self.specs:
+            if s.name in values:
+                out[s.name] = (times[s.name], values[s.name])
+            else:  # killed before its first chunk: no rows, but the signal exists
+                out[s.name] = (np.empty(0), np.empty((0, s.size)))
+        return out
+
+    @property
+    def time(self) -> np.ndarray:
+        """The common clock of all signals (they are written together, one row per tick)."""
+        return self.signals[self.names[0]][0]
+
+    def events(self, kind: str | None = None) -> list[Event]:
+        path = self.folder / files.EVENTS
+        if not path.is_file():
+            return []
+        db = sqlite3.connect(path)
+        try:
+            query = "SELECT t, kind, payload FROM events"
+            rows = db.execute(query + " WHERE kind = ? ORDER BY t, id" if kind else query + " ORDER BY t, id",
+                              (kind,) if kind else ()).fetchall()
+        except sqlite3.DatabaseError as exc:
+            raise SessionError(f"{path}: not a readable events database ({exc})") from None
+        finally:
+            db.close()
+        return [Event(t, k, json.loads(p)) for t, k, p in rows]
+
+
+def open_session(folder) -> Session:
+    """Open a session folder for reading (cleanly closed or killed)."""
+    return Session(Path(folder))
+
+
+def read_mcap(path: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(times by signal, values by signal) from a session's MCAP, footer or not.
+
+    Front to back (`mcap_file.records`): a record cut short by a kill ends the reading. Chunks in
+    the recorder's packed layout decode with one numpy view each; others record by record."""
+    if not path.is_file():
+        return {}, {}
+    found = _Messages(path)
+    try:
+        with open(path, "rb") as f:
+            for opcode, body in mcap_file.records(f):
+                if opcode == Opcode.CHUNK:
+                    data = mcap_file.chunk_data(body)
+                    if not found.take_packed(data):
+                        for inner, inner_body in mcap_file.chunk_records(data):
+                            found.take(inner, inner_body)
+                else:
+                    found.take(opcode, body)
+    except SessionError:
+        raise
+    except (ValueError, struct.error, EOFError) as exc:  # bad magic, a broken chunk, a bad record
+        raise SessionError(f"{path}: not a readable MCAP file ({exc})") from None
+    return found.signals()
+
+
+class _Messages:
+    """Messages by channel, as the reading finds them; decoded in one go at the end."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.channels, self.layouts = {}, {}
+        self.packed: list[bytes] = []          # chunks in the recorder's layout
+        self.layout: mcap_file.PackedLayout | None = None
+        self.loose_t: dict[int, list[int]] = {}  # messages of any other layout
+        self.loose: dict[int, list[bytes]] = {}
+
+    def take(self, opcode: int, body: bytes) -> None:
+        if opcode == Opcode.CHANNEL:  # (the summary section repeats them)
+            channel = mcap_file.channel_record(body)
+            if channel.id not in self.channels:
+                try:
+                    self.layouts[channel.id] = channel_layout(channel.metadata)[2]
+                except (KeyError, ValueError, TypeError) as exc:
+                    raise SessionError(f"{self.path}: channel {channel.topic}: not a rehab-studio signal "
+                                       f"channel ({exc})") from None
+                self.channels[channel.id] = channel
+                self.loose_t[channel.id], self.loose[channel.id] = [], []
+                self.layout = None if self.packed else self._packed_layout()
+        elif opcode == Opcode.MESSAGE and (message := mcap_file.message_record(body)):
+            cid, log_time, payload = message
+            dtype = self.layouts.get(cid)
+            if dtype is not None and len(payload) == dtype.itemsize:
+                self.loose_t[cid].append(log_time)
+                self.loose[cid].append(payload)
+
+    def _packed_layout(self):
+        ids = sorted(self.layouts)
+        return mcap_file.PackedLayout(ids, [self.layouts[cid] for cid in ids])
+
+    def take_packed(self, data: bytes) -> bool:
+        """Keep a chunk whole if it is in the recorder's tick-major layout."""
+        if self.layout is None or not self.layout.matches(data):
+            return False
+        self.packed.append(data)
+        return True
+
+    def signals(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        ticks = self.layout.unpack(b"".join(self.packed)) if self.packed else None
+        times, values = {}, {}
+        for cid, channel in self.channels.items():
+            dtype = self.layouts[cid]
+            t = np.asarray(self.loose_t[cid], dtype=np.uint64)
+            messages = np.frombuffer(b"".join(self.loose[cid]), dtype=dtype)
+            if ticks is not None:
+                j = self.layout.channel_ids.index(cid)
+                t, messages = np.concatenate([ticks[f"log_time{j}"], t]), np.concatenate([ticks[f"data{j}"], messages])
+                if len(self.loose_t[cid]):  # both kinds in one file: back into time order
+                    order = np.argsort(t, kind="stable")
+                    t, messages = t[order], messages[order]
+            for name, (_, v) in decode_channel(channel.metadata, messages).items():
+                times[name], values[name] = t.astype(np.int64) / 1e9, v
+        return times, values

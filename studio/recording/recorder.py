@@ -1,0 +1,211 @@
+"""The recorder process: drains the ring into the session folder.
+
+Signals go to MCAP (`mcap_file.McapFile`) in chunks of `chunk_seconds` of session time; each
+finished chunk is written straight to the OS (the file is unbuffered), so a kill -9 of any process
+loses at most the chunk being built. A chunk is also closed when it has waited `chunk_seconds` of wall time (a
+stalled or killed producer). Events go to SQLite (WAL), one transaction per batch. A thread of
+its own fsyncs the file about once a second, for power loss (the drain never waits on the disk).
+
+It ends when the owner asks (`CLOSE_REQUEST`), on SIGTERM, or when its parent is gone (the owner
+was killed): then it drains what is left and closes every file as `interrupted`. SIGINT is ignored:
+Ctrl-C reaches the whole process group, and the owner closes the recording itself.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+import traceback
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from studio.recording import folder as files
+from studio.recording.mcap_file import McapFile, pack_messages
+from studio.recording.ring import RecorderState, RingLayout, RingReader
+from studio.recording.signals import MESSAGE_ENCODING, SCHEMA_ENCODING, SignalSpec, channels
+
+POLL_S = 0.002  # each wake-up costs ~30 us of CPU (timer, switches); 2 ms keeps a chunk on disk within ~12 ms
+FSYNC_EVERY_S = float(os.environ.get("REHAB_FSYNC_S", "1.0"))
+
+
+class McapSink:
+    """The session's MCAP file: one channel per signal group, chunks closed by session time."""
+
+    def __init__(self, path: Path, specs, metadata: dict, chunk_seconds: float, compression: str):
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, files.FILE_MODE)
+        self.file = os.fdopen(fd, "wb", buffering=0)  # unbuffered: a finished chunk is at once the OS's
+        self.mcap = McapFile(self.file, compression)
+        self.mcap.add_metadata("rehab-studio", {"metadata.json": json.dumps(metadata, sort_keys=True)})
+        self.channels = []
+        for c in channels(specs):
+            schema = self.mcap.add_schema(c.schema_name, SCHEMA_ENCODING, c.schema_text().encode())
+            self.channels.append((self.mcap.add_channel(c.topic, MESSAGE_ENCODING, schema, c.metadata()), c))
+        self.chunk_ns = int(round(chunk_seconds * 1e9))
+        self.chunk_seconds = chunk_seconds
+        self.pending: list[np.ndarray] = []  # rows of the chunk being built
+        self.pending_since = 0.0
+        self.ticks = 0
+        self.first_t = self.last_t = None
+        self._stop_sync = threading.Event()
+        self._syncer = threading.Thread(target=self._sync_every_second, name="fsync", daemon=True)
+        self._syncer.start()
+
+    def _sync_every_second(self) -> None:
+        # fsync can block for seconds on a busy disk: never in the draining thread (the ring would fill)
+        while not self._stop_sync.wait(FSYNC_EVERY_S):
+            os.fsync(self.file.fileno())
+
+    def add(self, block: np.ndarray) -> None:
+        """Rows (n, 1 + width), time first: kept until they span a chunk, then written."""
+        if not len(block):
+            return
+        if not self.pending:
+            self.pending_since = time.monotonic()
+        self.pending.append(block)
+        self.first_t = float(block[0, 0]) if self.first_t is None else self.first_t
+        self.last_t = float(block[-1, 0])
+        rows = np.concatenate(self.pending) if len(self.pending) > 1 else block
+        times = _nanoseconds(rows[:, 0])
+        start = 0
+        while True:  # every full chunk's worth: [t0, t0 + chunk)
+            cut = start + int(np.searchsorted(times[start:], times[start] + self.chunk_ns))
+            if cut >= len(rows):
+                break
+            self._write(rows[start:cut], times[start:cut])
+            start = cut
+        self.pending = [rows[start:]] if start else [rows]
+        if start:
+            self.pending_since = time.monotonic()
+
+    def end_chunk_if_old(self) -> None:
+        """Write the chunk being built if it has waited a chunk's time (a stalled or killed producer)."""
+        if self.pending and time.monotonic() - self.pending_since >= self.chunk_seconds:
+            self.end_chunk()
+
+    def end_chunk(self) -> None:
+        if self.pending:
+            rows = np.concatenate(self.pending)
+            self.pending = []
+            self._write(rows, _nanoseconds(rows[:, 0]))
+
+    def _write(self, rows: np.ndarray, times: np.ndarray) -> None:
+        ids = [cid for cid, _ in self.channels]
+        messages = pack_messages(ids, [c.encode(rows[:, 1:]) for _, c in self.channels], times, self.ticks)
+        self.mcap.add_chunk(messages, ids)
+        self.ticks += len(rows)
+
+    def finish(self) -> None:
+        self.end_chunk()
+        self._stop_sync.set()
+        self._syncer.join()
+        self.mcap.finish()  # summary, footer
+        os.fsync(self.file.fileno())
+        self.file.close()
+
+
+def _nanoseconds(t: np.ndarray) -> np.ndarray:
+    return np.maximum(np.rint(t * 1e9), 0).astype(np.uint64)
+
+
+class EventSink:
+    def __init__(self, path: Path):
+        self.db = files.open_events(path)
+        self.count = 0
+        self.details: dict = {}  # the owner's closing figures (`Recording.close(details=...)`)
+
+    def add(self, events) -> None:
+        if not events:
+            return
+        rows = [(t, kind, json.dumps(payload, separators=(",", ":"), allow_nan=False)) for t, kind, payload in events]
+        for _, kind, payload in events:
+            if kind == files.DETAILS_EVENT:
+                self.details.update(payload)
+        with self.db:
+            self.db.execute("BEGIN")
+            self.db.executemany("INSERT INTO events (t, kind, payload) VALUES (?, ?, ?)", rows)
+        self.count += len(rows)
+
+    def close(self) -> None:
+        self.db.close()
+
+
+def main(config: dict) -> str:
+    """Entry point of the recorder process (`config` from `studio.recording.start_recording`)."""
+    os.umask(0o077)
+    _raise_priority()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    stop = {"status": None}
+    signal.signal(signal.SIGTERM, lambda *_: stop.update(status="interrupted"))
+    layout = RingLayout(**config["layout"])
+    folder = Path(config["folder"])
+    reader = RingReader(layout)
+    try:
+        status = _record(reader, folder, config, stop)
+    except BaseException:
+        reader.set_state(RecorderState.FAILED)
+        (folder / "recorder-error.txt").write_text(traceback.format_exc())
+        raise
+    finally:
+        reader.close()
+    return status
+
+
+def _raise_priority() -> bool:
+    """nice -10 where allowed (root or CAP_SYS_NICE): on a busy machine a wake-up then comes soon, so
+    a finished chunk reaches the disk within the crash-safety bound. Elsewhere it runs as it is."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, max(-10, os.getpriority(os.PRIO_PROCESS, 0) - 10))
+        return True
+    except OSError:
+        return False
+
+
+def _record(reader: RingReader, folder: Path, config: dict, stop: dict) -> str:
+    specs = [SignalSpec.from_json(s) for s in config["signals"]]  # checked by the owner
+    metadata = json.loads((folder / files.METADATA).read_text())
+    sink = McapSink(folder / files.SIGNALS, specs, metadata, config["chunk_seconds"], config["compression"])
+    events = EventSink(folder / files.EVENTS)
+    parent = os.getppid()
+    dropped_seen = 0
+    reader.set_state(RecorderState.READY)
+    while True:
+        block = reader.take_rows()
+        sink.add(block)
+        batch = reader.take_events()
+        if reader.dropped != dropped_seen:  # say when the ring overflowed, at the time it did
+            dropped_seen = reader.dropped
+            batch.append((sink.last_t if sink.last_t is not None else 0.0, "recording.dropped",
+                          {"rows_dropped_total": dropped_seen}))
+        events.add(batch)
+        sink.end_chunk_if_old()
+        status = stop["status"] or reader.close_request()
+        if status is None and os.getppid() != parent:
+            status = "interrupted"  # the owner was killed: keep what we have
+        if status is not None and reader.pending_rows() == 0:
+            break
+        if not len(block):
+            time.sleep(POLL_S)
+    events.add(reader.take_events())
+    sink.finish()
+    events.close()
+    summary = {
+        "status": status, "closed_cleanly": True, "ended_at": datetime.now(timezone.utc).isoformat(),
+        "ticks": sink.ticks, "dropped": reader.dropped, "events": events.count,
+        "events_dropped": reader.events_dropped, "recorder_cpu_s": time.process_time(),
+        "first_t": sink.first_t, "last_t": sink.last_t, "details": events.details,
+        "bytes": {name: (folder / name).stat().st_size for name in (files.SIGNALS, files.EVENTS, files.METADATA)},
+    }
+    files.write_private_json(folder / files.SUMMARY, summary)
+    reader.set_state(RecorderState.FINISHED)
+    return status
+
+
+if __name__ == "__main__":
+    import sys
+
+    main(json.loads(sys.argv[1]))
