@@ -52,11 +52,14 @@ class ClinicStore:
                 yield session
         except IntegrityError as exc:
             raise ClinicError(f"{what}: refused by the database ({_first_line(exc.orig)}); nothing was written") from None
-        except (OperationalError, DBAPIError) as exc:
-            if isinstance(exc, OperationalError) or exc.connection_invalidated:
-                raise ClinicError(f"database: connection lost during {what} ({_first_line(exc.orig)}); "
-                                  f"the transaction was rolled back, nothing was written") from None
-            raise
+        except DBAPIError as exc:
+            if not isinstance(exc, OperationalError) and not exc.connection_invalidated:
+                raise
+            reason = _first_line(exc.orig)
+            lost = exc.connection_invalidated or any(w in reason.lower() for w in ("closed", "terminat", "lost"))
+            problem = "connection lost during" if lost else "failed:"
+            raise ClinicError(f"database: {problem} {what} ({reason}); the transaction was rolled back, "
+                              f"nothing was written") from None
 
 
 def _first_line(exc) -> str:
