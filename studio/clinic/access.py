@@ -20,7 +20,8 @@ from argon2.exceptions import InvalidHashError, VerificationError
 from studio.clinic.errors import AccessDenied, AuthenticationFailed
 
 TOKEN_LIFETIME = timedelta(hours=12)
-_hasher = PasswordHasher()  # Argon2id, RFC 9106 low-memory profile: 64 MiB, t=3, p=4
+PRODUCTION_HASHER = PasswordHasher()  # Argon2id, RFC 9106 low-memory profile: 64 MiB, t=3, p=4
+_hasher = PRODUCTION_HASHER
 MIN_PASSWORD_LENGTH = 8
 
 # action -> roles allowed; "own clinic" / "own record" are checked by `require`

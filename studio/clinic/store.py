@@ -53,10 +53,10 @@ class ClinicStore:
         except IntegrityError as exc:
             raise ClinicError(f"{what}: refused by the database ({_first_line(exc.orig)}); nothing was written") from None
         except DBAPIError as exc:
-            if not isinstance(exc, OperationalError) and not exc.connection_invalidated:
-                raise
             reason = _first_line(exc.orig)
             lost = exc.connection_invalidated or any(w in reason.lower() for w in ("closed", "terminat", "lost"))
+            if not (lost or isinstance(exc, OperationalError)):
+                raise
             problem = "connection lost during" if lost else "failed:"
             raise ClinicError(f"database: {problem} {what} ({reason}); the transaction was rolled back, "
                               f"nothing was written") from None

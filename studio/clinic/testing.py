@@ -103,11 +103,13 @@ class TemporaryPostgres:
 def write_session_folder(path: str | Path, *, task: dict | None = None, mode: str = "assist",
                          duration_s: float = 10.0, rate_hz: float = 100.0, seed: int = 0,
                          started_at: datetime | None = None, amplitude_m: float = 0.2,
-                         metadata_extra: dict | None = None, block: int = 100) -> Path:
+                         metadata_extra: dict | None = None, block: int = 100,
+                         extra_signals: dict[str, np.ndarray] | None = None) -> Path:
     """A session folder as `studio.recording` writes one: metadata.json and signals.mcap.
 
     The hand moves along a reach (`amplitude_m` along x with a sideways arc); the robot's force is a
-    spring towards the target. Signals are MCAP messages of JSON sample blocks, times absolute (s).
+    spring towards the target; `extra_signals` adds more, each (n, D) with
+    n = duration_s * rate_hz + 1. Signals are MCAP messages of JSON sample blocks, times absolute (s).
     """
     from mcap.writer import Writer
 
@@ -136,7 +138,8 @@ def write_session_folder(path: str | Path, *, task: dict | None = None, mode: st
         writer = Writer(stream)
         writer.start()
         schema = writer.register_schema("rehab-studio.samples", "jsonschema", b"{}")
-        for name, values in (("patient.position", position), ("robot.force", force)):
+        streams = {"patient.position": position, "robot.force": force, **(extra_signals or {})}
+        for name, values in streams.items():
             channel = writer.register_channel(name, "json", schema)
             for i in range(0, n, block):
                 stamp = int((t0 + t[i]) * 1e9)
