@@ -57,6 +57,7 @@ def verify(db: Session) -> tuple[int, list[AuditProblem]]:
     rows = db.scalars(select(AuditEvent).order_by(AuditEvent.seq)).all()
     stored_at = {row.hash: row.seq for row in rows}
     problems: list[AuditProblem] = []
+    moved: set[int] = set()
     expected_seq, expected_prev = 1, GENESIS
     for row in rows:
         if row.seq != expected_seq:
@@ -68,6 +69,10 @@ def verify(db: Session) -> tuple[int, list[AuditProblem]]:
                                          f"its content no longer matches its hash)"))
         elif row.prev_hash != expected_prev and row.seq == expected_seq:
             if row.prev_hash in stored_at:
+                if stored_at[row.prev_hash] in moved:  # follows a moved event: a consequence, not a move
+                    expected_seq, expected_prev = row.seq + 1, row.hash
+                    continue
+                moved.add(row.seq)
                 problems.append(AuditProblem(row.seq, "reordered",
                                              f"event {row.seq} reordered (in the chain it follows event "
                                              f"{stored_at[row.prev_hash]}, but is stored after event {row.seq - 1})"))
