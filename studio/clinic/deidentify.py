@@ -11,7 +11,8 @@
 |     account, licence       | digit run of 6+, any letter-digit code of 5+ characters)              |
 | L-M vehicle, device serial | scrubbed (the same code patterns); recording metadata kept by allow-list |
 | N-O URLs, IP addresses     | scrubbed from free text                                               |
-| P-Q biometrics, face images| image, video, audio and biometric channels are not exported           |
+| P-Q biometrics, face images| image, video, audio and biometric channels are not exported; image,   |
+|                            | video and audio file names are scrubbed from free text                |
 | R any other unique code    | patient and session codes are new, random and local to each export    |
 
 Free-text scrubbing is pattern-based: it removes every identifier the clinic recorded for the
@@ -45,6 +46,7 @@ IDENTIFYING_KEY_WORDS = frozenset({"name", "serial", "sn", "host", "hostname", "
 _PATTERNS = [
     ("email", re.compile(r"[\w.+-]+@[\w-]+(\.[\w-]+)+")),
     ("url", re.compile(r"\b(?:https?|ftp)://\S+|\bwww\.\S+", re.IGNORECASE)),
+    ("file", re.compile(r"[\w.-]+\.(?:png|jpe?g|gif|bmp|tiff?|heic|webp|mp4|mov|avi|mkv|wav|mp3|dcm)\b", re.IGNORECASE)),
     ("ip", re.compile(r"\b(?:\d{1,3}\.){3}\d{1,3}\b|\b(?:[0-9a-f]{1,4}:){2,7}[0-9a-f]{1,4}\b", re.IGNORECASE)),
     ("date", re.compile(r"\b\d{4}-\d{1,2}-\d{1,2}(?:[T ][\d:.]+(?:Z|[+-]\d{2}:?\d{2})?)?\b|\b\d{1,2}[/.-]\d{1,2}[/.-]\d{2,4}\b|"
                         r"\b(?:jan|feb|mar|apr|may|jun|jul|aug|sep|sept|oct|nov|dec)[a-z]*\.?\s+\d{1,2}(?:st|nd|rd|th)?,?"

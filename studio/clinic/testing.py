@@ -135,7 +135,7 @@ def write_session_folder(path: str | Path, *, task: dict | None = None, mode: st
                 **(metadata_extra or {})}
     (path / "metadata.json").write_text(json.dumps(metadata, indent=2), encoding="utf-8")
     with open(path / "signals.mcap", "wb") as stream:
-        writer = Writer(stream)
+        writer = Writer(stream, chunk_size=64 * 1024)  # small chunks: a killed writer loses little
         writer.start()
         schema = writer.register_schema("rehab-studio.samples", "jsonschema", b"{}")
         streams = {"patient.position": position, "robot.force": force, **(extra_signals or {})}

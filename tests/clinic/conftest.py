@@ -126,3 +126,21 @@ def user_count(store) -> int:
 
 
 __all__ = ["db", "user_count", "PASSWORD"]
+
+
+@pytest.fixture
+def gmr_model_file(tmp_path):
+    """A real lfd GMR model file (position -> force) whose training names a patient's file path."""
+    import numpy as np
+
+    import lfd
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0, 0.3, (300, 1))
+    data = np.column_stack([x, -40.0 * x + 0.2 * rng.standard_normal((300, 1))])
+    mixture = lfd.fit_gmm(data, 3, seed=0)
+    model = lfd.LearntModel(mixture, lfd.SignalMapping(("patient.position",), ("robot.force",), ("m", "N")),
+                            {"demonstrations": ["/data/Margaret Hollister/2026-03-14.csv"], "n_components": 3})
+    path = tmp_path / "model.json"
+    lfd.save_model(path, model)
+    return path
