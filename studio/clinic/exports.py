@@ -31,7 +31,7 @@ from studio.clinic.store import ClinicStore
 
 FORMAT = "rehab-studio.clinic-export"
 VERSION = 1
-METADATA_KEPT = ("mode", "parameters", "units", "format", "version")  # recording metadata allow-list
+METADATA_KEPT = ("format", "format_version", "mode", "parameters", "rate_hz")  # recording metadata allow-list
 
 
 def signals_npz(signals: dict[str, Signal]) -> bytes:
@@ -69,6 +69,10 @@ def deidentified_session(row: Session, task: Task, code: str, patient_code: str,
     units = row.metadata_doc.get("units")
     if isinstance(units, dict):  # keys are signal names, not identifiers
         metadata["units"] = {k: scrub.text(str(v)) for k, v in units.items() if exportable_signal(k)}
+    signals = row.metadata_doc.get("signals")
+    if isinstance(signals, list):
+        metadata["signals"] = [{k: s.get(k) for k in ("name", "size", "unit")} for s in signals
+                               if isinstance(s, dict) and exportable_signal(str(s.get("name")))]
     metrics = {scrub.text(k): v for k, v in (row.metrics or {}).items() if isinstance(v, (int, float))}
     return {"code": code, "patient": patient_code, "year": as_utc(row.started_at).year, "mode": row.mode,
             "duration_s": row.duration_s, "metrics": metrics, "metadata": metadata,

@@ -1,14 +1,15 @@
-"""Reading a patient session folder (written by `studio.recording`) for ingestion, export and publishing.
+"""A patient session folder (written by `studio.recording`) as the clinic store needs it.
 
-A session folder holds `metadata.json` (the task and its hash, mode, parameters, units, start time,
-outcome metrics), `signals.mcap` (every signal) and `events.sqlite`. This module needs only the
-metadata and the signals; a missing or corrupt folder raises ClinicError naming the file.
+`studio.recording.open_session` reads the folder (metadata.json, signals.mcap, events.sqlite,
+summary.json); this adapter adds what ingestion, exports and publishing need: the checked task,
+mode, start time and outcome metrics, signals with their units, the hand trajectory, and errors as
+ClinicError naming the file. Outcome metrics are metadata.json's `metrics` (if the session runtime
+wrote them) plus the last progress of each goal from the events (`goal_progress`).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
+import struct
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -16,9 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from studio.clinic.errors import ClinicError
+from studio.recording import SessionError, open_session
+from studio.recording import folder as recording_files
 
-METADATA = "metadata.json"
-SIGNALS = "signals.mcap"
 # preferred trajectory signals, first found wins (patient hand, then the robot's tool)
 POSITION_SIGNALS = ("patient.position", "robot.tool_position", "robot.position", "tool.position")
 
@@ -34,103 +35,74 @@ class Signal:
 class SessionFolder:
     path: Path
     metadata: dict
+    task: dict
+    mode: str
+    started_at: datetime
+    metrics: dict
+    _session: object = field(repr=False)
     _signals: dict[str, Signal] | None = field(default=None, repr=False)
-
-    @property
-    def task(self) -> dict:
-        return self.metadata["task"]
-
-    @property
-    def mode(self) -> str:
-        return self.metadata["mode"]
-
-    @property
-    def started_at(self) -> datetime:
-        return self.metadata["_started_at"]
-
-    @property
-    def metrics(self) -> dict:
-        return self.metadata.get("metrics", {})
 
     def signals(self) -> dict[str, Signal]:
         if self._signals is None:
-            self._signals = read_signals(self.path / SIGNALS, self.metadata.get("units", {}))
+            try:
+                raw = self._session.signals
+            except SessionError as exc:
+                raise ClinicError(f"session folder: {exc}") from None
+            except struct.error:  # studio.recording's reader on a record torn inside its header
+                raise ClinicError(f"session folder: {self.path / recording_files.SIGNALS}: a record is cut "
+                                  f"short inside its header (a killed writer); the reader cannot recover "
+                                  f"the data before it") from None
+            units = self._session.units
+            self._signals = {n: Signal(np.asarray(t, dtype=np.float64), np.asarray(v).reshape(len(t), -1),
+                                       units.get(n, "")) for n, (t, v) in raw.items()}
+            if not any(len(s.time_s) for s in self._signals.values()):
+                raise ClinicError(f"session folder: {self.path / recording_files.SIGNALS} holds no samples")
         return self._signals
 
     def position_signal(self) -> str | None:
         names = self.signals()
         for name in POSITION_SIGNALS:
-            if name in names:
+            if name in names and len(names[name].time_s) >= 2:
                 return name
-        wide = [n for n, s in names.items() if s.values.shape[1] == 3]
+        wide = [n for n, s in names.items() if s.values.shape[1] == 3 and len(s.time_s) >= 2]
         return wide[0] if wide else None
 
 
 def task_hash(document: dict) -> str:
-    """SHA-256 of the task's canonical JSON (sorted keys, no spaces): the task's version identity."""
-    text = json.dumps(document, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+    """SHA-256 (hex) of the task's canonical JSON, as `studio.recording` stamps it in metadata.json."""
+    return recording_files.task_hash(document).removeprefix("sha256:")
 
 
 def open_session_folder(path: str | Path) -> SessionFolder:
     path = Path(path)
     if not path.is_dir():
         raise ClinicError(f"session folder: {path} does not exist or is not a folder")
-    meta_path = path / METADATA
+    meta_path = path / recording_files.METADATA
+    if not meta_path.is_file():
+        raise ClinicError(f"session folder: {meta_path} is missing")
+    if not (path / recording_files.SIGNALS).is_file():
+        raise ClinicError(f"session folder: {path / recording_files.SIGNALS} is missing")
     try:
-        metadata = json.loads(meta_path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ClinicError(f"session folder: {meta_path} is missing") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ClinicError(f"session folder: {meta_path} is not valid JSON ({exc})") from None
-    if not isinstance(metadata, dict):
-        raise ClinicError(f"{meta_path}: must be a JSON object")
-    for key, kind in (("task", dict), ("mode", str), ("started_at", str)):
-        if not isinstance(metadata.get(key), kind):
-            raise ClinicError(f"{meta_path}: {key}: must be a JSON {kind.__name__}")
+        session = open_session(path)
+        events = session.events("goal_progress")
+        mode_events = session.events("mode")
+    except (SessionError, KeyError, TypeError) as exc:
+        raise ClinicError(f"session folder: {exc}") from None
+    metadata = session.metadata
+    task = metadata.get("task")
+    if not isinstance(task, dict):
+        raise ClinicError(f"{meta_path}: task: must be the task document (a JSON object)")
     try:
-        started = datetime.fromisoformat(metadata["started_at"])
+        started = datetime.fromisoformat(str(metadata.get("started_at")))
     except ValueError:
-        raise ClinicError(f"{meta_path}: started_at: must be an ISO 8601 time, got {metadata['started_at']!r}") from None
-    metadata["_started_at"] = started if started.tzinfo else started.replace(tzinfo=timezone.utc)
-    if not (path / SIGNALS).is_file():
-        raise ClinicError(f"session folder: {path / SIGNALS} is missing")
-    return SessionFolder(path.resolve(), metadata)
-
-
-def read_signals(path: Path, units: dict) -> dict[str, Signal]:
-    """Signals from the MCAP file, times made relative to the first sample of the session.
-
-    Each channel is one signal; each message a block of samples, JSON {"t": [s...], "values": [[...]...]}
-    with absolute times in seconds. A file cut short by a crash is read up to its last whole message.
-    """
-    from mcap.exceptions import McapError
-    from mcap.stream_reader import StreamReader
-    from mcap.records import Channel, Message
-
-    blocks: dict[int, list] = {}
-    topics: dict[int, str] = {}
-    try:
-        with open(path, "rb") as stream:
-            for record in StreamReader(stream).records:
-                if isinstance(record, Channel):
-                    topics[record.id] = record.topic
-                elif isinstance(record, Message):
-                    blocks.setdefault(record.channel_id, []).append(json.loads(record.data))
-    except (McapError, ValueError, KeyError, EOFError) as exc:
-        if not blocks:
-            raise ClinicError(f"session folder: {path} is not a readable MCAP file ({type(exc).__name__}: {exc})") from None
-    signals: dict[str, Signal] = {}
-    for channel, parts in blocks.items():
-        try:
-            t = np.concatenate([np.asarray(p["t"], dtype=np.float64) for p in parts])
-            v = np.concatenate([np.asarray(p["values"], dtype=np.float64).reshape(len(p["t"]), -1) for p in parts])
-        except (KeyError, TypeError, ValueError):
-            raise ClinicError(f"session folder: {path}: channel {topics.get(channel, channel)!r} holds "
-                              f"messages that are not sample blocks") from None
-        name = topics.get(channel, str(channel))
-        signals[name] = Signal(t, v, str(units.get(name, "")))
-    if not signals:
-        raise ClinicError(f"session folder: {path} holds no signals")
-    start = min(float(s.time_s[0]) for s in signals.values() if len(s.time_s))
-    return {n: Signal(s.time_s - start, s.values, s.unit) for n, s in signals.items()}
+        raise ClinicError(f"{meta_path}: started_at: must be an ISO 8601 time, got {metadata.get('started_at')!r}") from None
+    mode = metadata.get("mode") or (mode_events[0].payload.get("mode") if mode_events else None) or "unknown"
+    if not isinstance(mode, str):
+        raise ClinicError(f"{meta_path}: mode: must be a string")
+    metrics = dict(metadata.get("metrics") or {})
+    for event in events:  # later progress of a goal overwrites earlier
+        goal, progress = event.payload.get("goal"), event.payload.get("progress")
+        if isinstance(goal, str) and isinstance(progress, (int, float)):
+            metrics[f"goal.{goal}.progress"] = float(progress)
+    return SessionFolder(path.resolve(), metadata, task, mode,
+                         started if started.tzinfo else started.replace(tzinfo=timezone.utc), metrics, session)

@@ -8,7 +8,6 @@ user `nobody` (or REHAB_STUDIO_PG_USER).
 from __future__ import annotations
 
 import glob
-import json
 import os
 import pwd
 import shutil
@@ -103,47 +102,51 @@ class TemporaryPostgres:
 def write_session_folder(path: str | Path, *, task: dict | None = None, mode: str = "assist",
                          duration_s: float = 10.0, rate_hz: float = 100.0, seed: int = 0,
                          started_at: datetime | None = None, amplitude_m: float = 0.2,
-                         metadata_extra: dict | None = None, block: int = 100,
-                         extra_signals: dict[str, np.ndarray] | None = None) -> Path:
-    """A session folder as `studio.recording` writes one: metadata.json and signals.mcap.
+                         metadata_extra: dict | None = None,
+                         extra_signals: dict[str, np.ndarray] | None = None, goal_progress: bool = True) -> Path:
+    """A synthetic session folder written with `studio.recording`'s own sinks (its MCAP encoding,
+    events database and metadata), in this process and without the ring: fast and deterministic.
 
-    The hand moves along a reach (`amplitude_m` along x with a sideways arc); the robot's force is a
-    spring towards the target; `extra_signals` adds more, each (n, D) with
-    n = duration_s * rate_hz + 1. Signals are MCAP messages of JSON sample blocks, times absolute (s).
+    The hand (`patient.position`, m) reaches `amplitude_m` along x and back with a sideways arc;
+    `robot.force` (N) is a spring towards the target; `extra_signals` adds more, each (n, D) with
+    n = duration_s * rate_hz + 1. Goal progress events rise to 1.
     """
-    from mcap.writer import Writer
+    from studio.recording import SignalSpec
+    from studio.recording import folder as files
+    from studio.recording.recorder import EventSink, McapSink
+    from studio.recording.signals import channels
 
     path = Path(path)
-    path.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     started_at = started_at or datetime(2026, 3, 14, 9, 30, tzinfo=timezone.utc) + timedelta(days=seed)
-    t0 = started_at.timestamp()
-    n = int(duration_s * rate_hz) + 1
+    n = int(round(duration_s * rate_hz)) + 1
     t = np.linspace(0.0, duration_s, n)
     phase = 0.5 - 0.5 * np.cos(2 * np.pi * t / min(duration_s, 5.0))
     position = np.column_stack([amplitude_m * phase, 0.05 * np.sin(np.pi * phase), 0.01 * phase])
     position += 0.001 * rng.standard_normal(position.shape)
     force = -50.0 * (position - [amplitude_m, 0.0, 0.0])
+    streams = {"patient.position": (position, "m"), "robot.force": (force, "N")}
+    streams.update({name: (np.asarray(v, dtype=float).reshape(n, -1), "") for name, v in (extra_signals or {}).items()})
+    specs = [SignalSpec(name, values.shape[1], unit) for name, (values, unit) in streams.items()]
     task = task or {"schema": "rehab-studio.task", "version": 1,
                     "metadata": {"name": "Reach to shelf", "author": "", "purpose": "ADL", "notes": ""},
                     "objects": [], "goals": []}
-    metadata = {"format": "rehab-studio.session", "version": 1, "task": task, "mode": mode,
-                "started_at": started_at.isoformat(), "parameters": {"admittance": {"mass_kg": 2.0}},
-                "units": {"patient.position": "m", "robot.force": "N"},
-                "metrics": {"repetitions": 2, "coverage": 0.8, "mean_speed_m_per_s": float(
+    metadata = {"task": task, "mode": mode, "parameters": {"admittance": {"mass_kg": 2.0}},
+                "metrics": {"repetitions": 2, "mean_speed_m_per_s": float(
                     np.mean(np.linalg.norm(np.diff(position, axis=0), axis=1)) * rate_hz)},
                 **(metadata_extra or {})}
-    (path / "metadata.json").write_text(json.dumps(metadata, indent=2), encoding="utf-8")
-    with open(path / "signals.mcap", "wb") as stream:
-        writer = Writer(stream, chunk_size=64 * 1024)  # small chunks: a killed writer loses little
-        writer.start()
-        schema = writer.register_schema("rehab-studio.samples", "jsonschema", b"{}")
-        streams = {"patient.position": position, "robot.force": force, **(extra_signals or {})}
-        for name, values in streams.items():
-            channel = writer.register_channel(name, "json", schema)
-            for i in range(0, n, block):
-                stamp = int((t0 + t[i]) * 1e9)
-                data = json.dumps({"t": (t0 + t[i:i + block]).tolist(), "values": values[i:i + block].tolist()})
-                writer.add_message(channel, log_time=stamp, data=data.encode(), publish_time=stamp)
-        writer.finish()
+    files.check_new_folder(path)
+    document = files.build_metadata(specs, channels(specs), metadata, started_at.isoformat(), rate_hz)
+    files.make_private_dir(path)
+    files.write_private_json(path / files.METADATA, document)
+    sink = McapSink(path / files.SIGNALS, specs, document, chunk_seconds=0.01, compression="zstd")
+    block = np.column_stack([t] + [values for values, _ in streams.values()])
+    for i in range(0, n, 1000):
+        sink.add(block[i:i + 1000])
+    sink.finish()
+    events = EventSink(path / files.EVENTS)
+    events.add([(0.0, "mode", {"mode": mode})] +
+               ([(float(ti), "goal_progress", {"goal": "reach", "progress": float(ti / duration_s)})
+                 for ti in np.linspace(0, duration_s, 5)] if goal_progress else []))
+    events.close()
     return path

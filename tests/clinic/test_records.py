@@ -5,13 +5,13 @@ from datetime import date
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
 from sqlalchemy import func, select
 
 from studio.clinic import features, records, store as clinic_store
 from studio.clinic.errors import ClinicError
 from studio.clinic.models import Demonstration, Patient, Session
 from studio.clinic.testing import write_session_folder
+from studio.recording import open_session
 
 
 def _count(store, model):
@@ -55,14 +55,9 @@ def test_bad_patient_fields_are_named(clinic, field, value, rule):
 
 
 def _positions(folder):
-    """patient.position straight from the MCAP file (independent of the clinic's reader)."""
-    t, v = [], []
-    with open(folder / "signals.mcap", "rb") as stream:
-        for _, channel, message in make_reader(stream).iter_messages(topics=["patient.position"]):
-            block = json.loads(message.data)
-            t += block["t"]
-            v += block["values"]
-    return np.array(t) - t[0], np.array(v)
+    """patient.position as studio.recording reads it (independent of the clinic's adapter)."""
+    t, v = open_session(folder).signal("patient.position")
+    return t, v
 
 
 def test_a_session_folder_is_indexed_with_its_task_version_and_trajectory(clinic, tmp_path):
@@ -99,11 +94,18 @@ def test_the_same_folder_is_not_indexed_twice(clinic, tmp_path):
     assert _count(store, Session) == 1
 
 
+def _edit_metadata(folder, **changes):
+    path = folder / "metadata.json"
+    path.write_text(json.dumps({**json.loads(path.read_text()), **changes}))
+
+
 @pytest.mark.parametrize("damage, rule", [
     (lambda f: __import__("shutil").rmtree(f), "does not exist"),
     (lambda f: (f / "metadata.json").unlink(), "metadata.json is missing"),
     (lambda f: (f / "metadata.json").write_text("{not json"), "not valid JSON"),
-    (lambda f: (f / "metadata.json").write_text('{"task": {}, "mode": 3, "started_at": "x"}'), "mode: must be"),
+    (lambda f: (f / "metadata.json").write_text('{"task": {}, "mode": 3}'), "format: must be"),
+    (lambda f: _edit_metadata(f, task="a string"), "task: must be the task document"),
+    (lambda f: _edit_metadata(f, started_at="yesterday"), "started_at: must be an ISO 8601"),
     (lambda f: (f / "signals.mcap").unlink(), "signals.mcap is missing"),
     (lambda f: (f / "signals.mcap").write_bytes(b"garbage" * 100), "not a readable MCAP"),
 ])
@@ -117,14 +119,38 @@ def test_a_missing_or_corrupt_session_folder_is_refused_and_nothing_is_written(c
     assert clinic_store.verify_audit(store, seed.admin)[1] == []
 
 
-def test_a_recording_cut_short_by_a_crash_is_read_up_to_its_last_whole_message(clinic, tmp_path):
+def _chunk_offsets(path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        return [c.chunk_start_offset for c in make_reader(stream).get_summary().chunk_indexes]
+
+
+def test_a_recording_killed_between_chunks_is_read_up_to_its_last_chunk(clinic, tmp_path):
     store, seed = clinic
     folder = write_session_folder(tmp_path / "s", duration_s=10.0)
     data = (folder / "signals.mcap").read_bytes()
-    (folder / "signals.mcap").write_bytes(data[: len(data) * 2 // 3])  # no footer, a torn last record
-    result = records.add_session(store, seed.therapist, str(folder), seed.patient_id)
-    assert 0 < records.list_sessions(store, seed.therapist)[0]["duration_s"] < 10.0
-    assert result["task_version"] == 1
+    offsets = _chunk_offsets(folder / "signals.mcap")
+    (folder / "signals.mcap").write_bytes(data[:offsets[len(offsets) // 2]])  # no footer: a killed writer
+    records.add_session(store, seed.therapist, str(folder), seed.patient_id)
+    duration = records.list_sessions(store, seed.therapist)[0]["duration_s"]
+    assert 3.0 < duration < 7.0
+
+
+def test_a_recording_torn_inside_a_record_gives_a_clear_answer(clinic, tmp_path):
+    """Either the whole records before the tear are read, or a one-line error names the file."""
+    store, seed = clinic
+    folder = write_session_folder(tmp_path / "s", duration_s=10.0)
+    data = (folder / "signals.mcap").read_bytes()
+    offsets = _chunk_offsets(folder / "signals.mcap")
+    (folder / "signals.mcap").write_bytes(data[:offsets[len(offsets) // 2] + 7])  # mid record header
+    try:
+        records.add_session(store, seed.therapist, str(folder), seed.patient_id)
+    except ClinicError as exc:
+        assert "signals.mcap" in str(exc) and "\n" not in str(exc)
+        assert _count(store, Session) == 0
+    else:
+        assert 3.0 < records.list_sessions(store, seed.therapist)[0]["duration_s"] < 7.0
 
 
 def test_consent_latest_decision_counts(clinic):
