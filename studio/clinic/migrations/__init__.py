@@ -1,0 +1,1 @@
+"""Alembic migrations of the clinic database (run by studio.clinic.db.upgrade)."""
