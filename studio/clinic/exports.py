@@ -11,37 +11,25 @@ Layout: manifest.json, patients.json, sessions.json, signals/<session code>.npz 
 
 from __future__ import annotations
 
-import io
 import json
 import secrets
 import zipfile
 from pathlib import Path
 
-import numpy as np
 from sqlalchemy import select
 
 from studio.clinic import audit
 from studio.clinic.access import Principal, require
 from studio.clinic.deidentify import IDENTIFIER_CLASSES, Scrubber, exportable_signal, zip3
 from studio.clinic.errors import ClinicError
-from studio.clinic.models import Clinic, Patient, Session, Task, User
+from studio.clinic.models import Clinic, Demonstration, Patient, Session, Task, User
 from studio.clinic.records import as_utc, patient_record
-from studio.clinic.session_folder import SessionFolder, Signal, open_session_folder
+from studio.clinic.session_folder import open_session_folder, signals_npz
 from studio.clinic.store import ClinicStore
 
 FORMAT = "rehab-studio.clinic-export"
 VERSION = 1
 METADATA_KEPT = ("format", "format_version", "mode", "parameters", "rate_hz")  # recording metadata allow-list
-
-
-def signals_npz(signals: dict[str, Signal]) -> bytes:
-    arrays = {}
-    for name, signal in signals.items():
-        arrays[name] = signal.values
-        arrays[f"{name}.time_s"] = signal.time_s
-    buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
-    return buffer.getvalue()
 
 
 def scrubber_for(db, patient: Patient) -> Scrubber:
@@ -81,10 +69,6 @@ def deidentified_session(row: Session, task: Task, code: str, patient_code: str,
             "signals": f"signals/{code}.npz"}
 
 
-def exportable_signals(folder: SessionFolder) -> dict[str, Signal]:
-    return {n: s for n, s in folder.signals().items() if exportable_signal(n)}
-
-
 def export(store: ClinicStore, principal: Principal, output: str | Path, *, deidentified: bool,
            patient_ids: list[int] | None = None) -> dict:
     """Write the export zip; returns a summary. Every included patient is audited."""
@@ -122,11 +106,13 @@ def _members(db, patients, rows, deidentified: bool) -> tuple[dict[str, bytes], 
                             else patient_record(p))
     for row, task in rows:
         code = f"E-{secrets.token_hex(4)}" if deidentified else f"session-{row.id}"
-        try:
-            folder = open_session_folder(row.folder)
-            signals = exportable_signals(folder) if deidentified else folder.signals()
-        except ClinicError as exc:
-            raise ClinicError(f"export: session {row.id}: {exc}") from None
+        if deidentified:  # the numeric signals, as stored at ingestion
+            data = db.scalar(select(Demonstration.data).where(Demonstration.session_id == row.id))
+        else:
+            try:
+                data = signals_npz(open_session_folder(row.folder).signals())
+            except ClinicError as exc:
+                raise ClinicError(f"export: session {row.id}: {exc}") from None
         if deidentified:
             session_docs.append(deidentified_session(row, task, code, codes[row.patient_id], scrubbers[row.patient_id]))
         else:
@@ -135,7 +121,7 @@ def _members(db, patients, rows, deidentified: bool) -> tuple[dict[str, bytes], 
                                  "duration_s": row.duration_s, "metrics": row.metrics, "metadata": row.metadata_doc,
                                  "task": {"hash": task.content_hash, "version": task.version, "name": task.name},
                                  "signals": f"signals/{code}.npz"})
-        members[f"signals/{code}.npz"] = signals_npz(signals)
+        members[f"signals/{code}.npz"] = data
     manifest = {"format": FORMAT, "version": VERSION, "deidentified": deidentified,
                 "n_patients": len(patient_docs), "n_sessions": len(session_docs)}
     if deidentified:

@@ -30,11 +30,10 @@ from studio.clinic import audit, bundles, features
 from studio.clinic.access import Principal, require
 from studio.clinic.deidentify import Scrubber
 from studio.clinic.errors import ClinicError
-from studio.clinic.exports import exportable_signals, scrubber_for, signals_npz
+from studio.clinic.exports import scrubber_for
 from studio.clinic.models import (Demonstration, LearntModel, LibraryDemonstration, LibraryEntry, Patient,
                                   PatientDescriptor, Session, Task)
 from studio.clinic.records import has_consent, session_for, task_row
-from studio.clinic.session_folder import open_session_folder
 from studio.clinic.store import ClinicStore, utcnow
 
 PAYLOAD_FORMAT = "rehab-studio.interaction"
@@ -114,7 +113,7 @@ def publish(store: ClinicStore, principal: Principal, model: str | Path | dict, 
                              created_by=principal.user_id, created_at=utcnow(), demonstrations=list(demos))
         db.add(record)
         db.flush()
-        bundle = _bundle(sessions, demos, task, patient.descriptor, _shareable_model(document, scrub), scrub, key)
+        bundle = _bundle(demos, task, patient.descriptor, _shareable_model(document, scrub), scrub, key)
         record.origin = bundle.entry_id
         if bundle_path is not None:
             _write_atomically(Path(bundle_path), bundle.data)
@@ -128,22 +127,17 @@ def publish(store: ClinicStore, principal: Principal, model: str | Path | dict, 
                          library.url if library else None, len(demos))
 
 
-def _bundle(sessions: list[Session], demos: list[Demonstration], task: Task, descriptor: PatientDescriptor,
+def _bundle(demos: list[Demonstration], task: Task, descriptor: PatientDescriptor,
             model: dict, scrub: Scrubber, key) -> bundles.Bundle:
     descriptors = {"age_band": descriptor.age_band, "affected_side": descriptor.affected_side,
                    "diagnosis_code": descriptor.diagnosis_code, "impairment": scrub.value(descriptor.impairment)}
     desc_vector = features.descriptor_features(descriptors)
     files, records = {}, []
-    folders = {s.id: s.folder for s in sessions}
     for i, demo in enumerate(demos):
-        try:
-            signals = exportable_signals(open_session_folder(folders[demo.session_id]))
-        except ClinicError as exc:
-            raise ClinicError(f"publish: session {demo.session_id}: {exc}") from None
         name = f"demonstrations/{i}.npz"
-        files[name] = signals_npz(signals)
+        files[name] = demo.data  # numeric signals only, times from the session start
         trajectory = features.vector_from_bytes(demo.features) if demo.features else None
-        records.append({"file": name, "signals": sorted(signals), "duration_s": demo.duration_s,
+        records.append({"file": name, "signals": demo.signals, "duration_s": demo.duration_s,
                         "position_signal": demo.position_signal,
                         "trajectory": trajectory.tolist() if trajectory is not None else None})
     payload = {"format": PAYLOAD_FORMAT, "task": {"hash": task.content_hash, "name": scrub.text(task.name),

@@ -139,7 +139,10 @@ class Demonstration(Base):
     position_signal: Mapped[str | None] = mapped_column(String(200))  # the one the trajectory features come from
     n_samples: Mapped[int] = mapped_column(Integer)
     duration_s: Mapped[float] = mapped_column(Float)
-    features: Mapped[bytes] = mapped_column(LargeBinary)  # float32 trajectory embedding (library.trajectory_features)
+    features: Mapped[bytes] = mapped_column(LargeBinary)  # float32 trajectory embedding (features.trajectory_features)
+    # the signals (npz, session_folder.signals_npz; no image/biometric channels), read once at ingestion so
+    # that exports and publishing need not decode the MCAP again
+    data: Mapped[bytes] = mapped_column(LargeBinary)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
 
 

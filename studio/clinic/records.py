@@ -14,7 +14,7 @@ from studio.clinic.access import Principal, require
 from studio.clinic.errors import ClinicError
 from studio.clinic.models import (AFFECTED_SIDES, CONSENT_SCOPES, Consent, Demonstration, Patient,
                                   PatientDescriptor, PatientIdentity, Session, Task)
-from studio.clinic.session_folder import SessionFolder, open_session_folder, task_hash
+from studio.clinic.session_folder import SessionFolder, exportable, open_session_folder, signals_npz, task_hash
 from studio.clinic.store import ClinicStore, utcnow
 
 ICD10 = re.compile(r"^[A-TV-Z][0-9][0-9A-Z](\.[0-9A-Z]{1,4})?$")
@@ -201,8 +201,9 @@ def _demonstration(folder: SessionFolder) -> dict:
             vector = features.vector_bytes(features.trajectory_features(signal.time_s, signal.values))
         except ValueError as exc:
             raise ClinicError(f"session folder: {folder.path}: {name}: {exc}") from None
-    return {"signals": sorted(signals), "position_signal": name, "n_samples": n, "duration_s": duration,
-            "features": vector}
+    kept = exportable(signals)
+    return {"signals": sorted(kept), "position_signal": name, "n_samples": n, "duration_s": duration,
+            "features": vector, "data": signals_npz(kept)}
 
 
 def session_record(row: Session, task: Task) -> dict:

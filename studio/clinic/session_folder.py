@@ -9,6 +9,7 @@ wrote them) plus the last progress of each goal from the events (`goal_progress`
 
 from __future__ import annotations
 
+import io
 import struct
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -66,6 +67,24 @@ class SessionFolder:
                 return name
         wide = [n for n, s in names.items() if s.values.shape[1] == 3 and len(s.time_s) >= 2]
         return wide[0] if wide else None
+
+
+def exportable(signals: dict[str, Signal]) -> dict[str, Signal]:
+    """The signals without image, video, audio or biometric channels (see `deidentify`)."""
+    from studio.clinic.deidentify import exportable_signal
+
+    return {n: s for n, s in signals.items() if exportable_signal(n)}
+
+
+def signals_npz(signals: dict[str, Signal]) -> bytes:
+    """Signals as npz bytes: arrays `NAME` (N, D) and `NAME.time_s` (N,), times from the session start."""
+    arrays = {}
+    for name, signal in signals.items():
+        arrays[name] = signal.values
+        arrays[f"{name}.time_s"] = signal.time_s
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
 
 
 def task_hash(document: dict) -> str:

@@ -194,6 +194,7 @@ def upgrade() -> None:
     sa.Column('n_samples', sa.Integer(), nullable=False),
     sa.Column('duration_s', sa.Float(), nullable=False),
     sa.Column('features', sa.LargeBinary(), nullable=False),
+    sa.Column('data', sa.LargeBinary(), nullable=False),
     sa.Column('created_at', sa.DateTime(timezone=True), nullable=False),
     sa.ForeignKeyConstraint(['session_id'], ['sessions.id'], ondelete='CASCADE'),
     sa.PrimaryKeyConstraint('id')
