@@ -32,6 +32,15 @@ def postgres_bin() -> Path | None:
     return Path(initdb).parent if initdb else None
 
 
+def _memory_folder(min_free: int = 2 << 30) -> str | None:
+    """/dev/shm when it has room: a throwaway server's files need no disk (nor its slow deletes)."""
+    try:
+        stats = os.statvfs("/dev/shm")
+    except OSError:
+        return None
+    return "/dev/shm" if stats.f_bavail * stats.f_frsize >= min_free and os.access("/dev/shm", os.W_OK) else None
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -48,7 +57,7 @@ class TemporaryPostgres:
                                "scripts/setup --dev installs it)")
         self.superuser = superuser
         self.port = _free_port()
-        self.folder = Path(tempfile.mkdtemp(prefix="rehab-pg-"))
+        self.folder = Path(tempfile.mkdtemp(prefix="rehab-pg-", dir=_memory_folder()))
         self.data = self.folder / "data"
         self._run_as = None
         if os.geteuid() == 0:
@@ -91,6 +100,12 @@ class TemporaryPostgres:
             clause = f" TEMPLATE {template}" if template else ""
             connection.execute(f'CREATE DATABASE "{name}"{clause}')
         return self.url(name)
+
+    def drop_database(self, name: str) -> None:
+        import psycopg
+
+        with psycopg.connect(self.url(), autocommit=True) as connection:
+            connection.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
     def __enter__(self):
         return self.start()

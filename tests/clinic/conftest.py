@@ -110,6 +110,8 @@ def clinic(request, engine_name, tmp_path):
     store = clinic_store.ClinicStore(url)
     yield store, seed
     store.close()
+    if engine_name == "postgresql":
+        request.getfixturevalue("postgres").drop_database(store.engine.url.database)
 
 
 @pytest.fixture
