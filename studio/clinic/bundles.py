@@ -96,8 +96,22 @@ def build(payload: dict, files: dict[str, bytes], key: Ed25519PrivateKey) -> Bun
     return Bundle(hashlib.sha256(manifest).hexdigest(), fingerprint(public), payload, dict(files), buffer.getvalue())
 
 
-def read(data: bytes, source: str = "bundle", trusted: set[str] | None = None) -> Bundle:
-    """Verify and unpack a bundle; any change after signing, or a newer schema, is refused."""
+def head(bundle: Bundle) -> bytes:
+    """The bundle without its demonstration files: manifest, signature and payload, still verifiable
+    (`read(..., partial=True)`); what importing a model needs, at a fraction of the size."""
+    with zipfile.ZipFile(io.BytesIO(bundle.data)) as archive:
+        members = {name: archive.read(name) for name in (MANIFEST, SIGNATURE, PAYLOAD)}
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_STORED) as out:
+        for name, data in members.items():
+            out.writestr(name, data)
+    return buffer.getvalue()
+
+
+def read(data: bytes, source: str = "bundle", trusted: set[str] | None = None, partial: bool = False) -> Bundle:
+    """Verify and unpack a bundle; any change after signing, or a newer schema, is refused.
+
+    partial: accept signed members that are absent (a `head`); those present are still checked."""
     try:
         archive = zipfile.ZipFile(io.BytesIO(data))
         members = {info.filename: archive.read(info) for info in archive.infolist()}
@@ -125,11 +139,11 @@ def read(data: bytes, source: str = "bundle", trusted: set[str] | None = None) -
                           f"update rehab-studio to import it")
     listed = manifest.get("files", {})
     present = set(members) - {MANIFEST, SIGNATURE}
-    if set(listed) != present:
+    if set(listed) != present and not (partial and present <= set(listed)):
         extra = sorted(present - set(listed)) or sorted(set(listed) - present)
         raise ClinicError(f"{source}: member {extra[0]} is not what was signed (added or removed); refused")
     for name, digest in listed.items():
-        if hashlib.sha256(members[name]).hexdigest() != digest:
+        if name in members and hashlib.sha256(members[name]).hexdigest() != digest:
             raise ClinicError(f"{source}: {name} was changed after signing (hash mismatch); refused")
     origin = fingerprint(public)
     if trusted is not None and origin not in trusted:

@@ -8,8 +8,8 @@ PostgreSQL server (`--library URL`), else the clinic's own database. Entries are
   the task and the patient's descriptors; needs the patient's consent to library sharing;
 - search: the most similar entries for a patient and a task: candidates are entries of the same
   task (by name, any version), ranked by Euclidean distance between [descriptor, trajectory]
-  vectors (`studio.clinic.features`) with scikit-learn's NearestNeighbors over an in-memory index
-  that is topped up from the database before each query;
+  vectors (`studio.clinic.features`): exact k-nearest neighbours over an in-memory index that is
+  topped up from the database before each query;
 - import: verify an entry and write its model as an lfd model file, usable at once with
   `rehab-studio run --mode assist --model FILE`.
 """
@@ -165,7 +165,8 @@ def _add_entry(db, bundle: bundles.Bundle) -> bool:
         return False
     db.add(LibraryEntry(id=bundle.entry_id, origin=bundle.origin, task_hash=payload["task"]["hash"],
                         task_name=payload["task"]["name"], kind=payload["model"].get("kind", "gmr"),
-                        descriptors=payload["descriptors"], bundle=bundle.data, published_at=utcnow()))
+                        descriptors=payload["descriptors"], head=bundles.head(bundle), bundle=bundle.data,
+                        published_at=utcnow()))
     db.flush()
     for vector in entry_vectors(payload):
         db.add(LibraryDemonstration(entry_id=bundle.entry_id, vector=features.vector_bytes(vector)))
@@ -193,7 +194,7 @@ class LibraryIndex:
         self._task_hashes: list[str] = []
         self._chunks: list[np.ndarray] = []
         self._matrix = np.zeros((0, features.DESCRIPTOR_DIM + features.TRAJECTORY_DIM), dtype=np.float32)
-        self._groups: dict[tuple[str, bool], tuple[np.ndarray, object]] = {}
+        self._groups: dict[tuple[str, bool], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def refresh(self, library: ClinicStore) -> int:
         """Load rows added since the last refresh; returns how many."""
@@ -215,27 +216,36 @@ class LibraryIndex:
             return len(rows)
 
     def _group(self, task_name: str, with_trajectory: bool):
-        from sklearn.neighbors import NearestNeighbors
-
+        """(matrix rows, their vectors, squared norms) of one task; descriptor columns only if asked."""
         key = (task_name, with_trajectory)
         if key not in self._groups:
             rows = np.flatnonzero(np.asarray(self._task_names, dtype=object) == task_name)
-            columns = self._matrix[rows] if with_trajectory else self._matrix[rows, :features.DESCRIPTOR_DIM]
-            index = NearestNeighbors(algorithm="brute").fit(columns) if len(rows) else None
-            self._groups[key] = (rows, index)
+            vectors = self._matrix[rows] if with_trajectory else self._matrix[rows, :features.DESCRIPTOR_DIM]
+            vectors = np.ascontiguousarray(vectors, dtype=np.float32)
+            self._groups[key] = (rows, vectors, np.einsum("ij,ij->i", vectors, vectors, dtype=np.float64))
         return self._groups[key]
 
     def query(self, task_name: str, vector: np.ndarray, k: int) -> list[tuple[str, float, int]]:
-        """[(entry id, distance, matrix row)] of the k nearest entries (best demonstration of each)."""
+        """[(entry id, distance, matrix row)] of the k nearest entries (best demonstration of each).
+
+        Exact brute-force Euclidean k-NN, as scikit-learn's NearestNeighbors(algorithm="brute")
+        computes it (the tests check against it), as one float32 matrix-vector product with
+        precomputed squared norms: the fastest exact search at this size on one core.
+        """
         with_trajectory = len(vector) == self._matrix.shape[1]
-        rows, index = self._group(task_name, with_trajectory)
-        if index is None:
+        rows, vectors, norms = self._group(task_name, with_trajectory)
+        if not len(rows):
             return []
+        q = np.asarray(vector, dtype=np.float32)
+        squared = norms - 2.0 * (vectors @ q) + float(q.astype(np.float64) @ q)
         n = min(len(rows), max(4 * k, k + 8))
         while True:
-            distances, found = index.kneighbors(vector[None, :].astype(np.float32), n_neighbors=n)
+            nearest = np.argpartition(squared, n - 1)[:n] if n < len(rows) else np.arange(len(rows))
+            # exact distances of the candidates (the expansion above loses digits near zero)
+            exact = np.linalg.norm(vectors[nearest].astype(np.float64) - q.astype(np.float64), axis=1)
+            order = np.argsort(exact, kind="stable")
             best: dict[str, tuple[float, int]] = {}
-            for d, i in zip(distances[0], found[0]):
+            for i, d in zip(nearest[order], exact[order]):
                 entry = self._entry_ids[rows[i]]
                 if entry not in best:
                     best[entry] = (float(d), int(rows[i]))
@@ -306,8 +316,9 @@ def search(store: ClinicStore, principal: Principal, *, task: str, patient_id: i
                         "same_task_version": task_hash is not None and index.task_hash_of(row) == task_hash})
     if results:
         with library.unit("library search") as db:
-            rows = {e.id: e for e in db.scalars(select(LibraryEntry).where(
-                LibraryEntry.id.in_([r["entry"] for r in results])))}
+            rows = {r.id: r for r in db.execute(
+                select(LibraryEntry.id, LibraryEntry.task_name, LibraryEntry.kind, LibraryEntry.origin,
+                       LibraryEntry.descriptors).where(LibraryEntry.id.in_([r["entry"] for r in results])))}
         for result in results:
             entry = rows[result["entry"]]
             result.update(task=entry.task_name, kind=entry.kind, origin=entry.origin, descriptors=entry.descriptors)
@@ -353,8 +364,8 @@ def import_model(store: ClinicStore, principal: Principal, source: str, output: 
                 if len(matches) != 1:
                     raise ClinicError(f"import: {source!r} is neither a bundle file nor a library entry id")
                 entry = db.get(LibraryEntry, matches[0])
-            data = entry.bundle
-        bundle = bundles.read(data, f"library entry {entry.id}", trusted)
+            data = entry.head  # the model needs no demonstration files: skip reading them
+        bundle = bundles.read(data, f"library entry {entry.id}", trusted, partial=True)
     document = _model_document(bundle.payload["model"])
     document = {**document, "training": {**document.get("training", {}), "library_entry": bundle.entry_id,
                                          "library_origin": bundle.origin}}

@@ -142,7 +142,7 @@ class Demonstration(Base):
     features: Mapped[bytes] = mapped_column(LargeBinary)  # float32 trajectory embedding (features.trajectory_features)
     # the signals (npz, session_folder.signals_npz; no image/biometric channels), read once at ingestion so
     # that exports and publishing need not decode the MCAP again
-    data: Mapped[bytes] = mapped_column(LargeBinary)
+    data: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)  # loaded only when asked for
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
 
 
@@ -206,7 +206,8 @@ class LibraryEntry(Base):
     task_name: Mapped[str] = mapped_column(String(200), index=True)
     kind: Mapped[str] = mapped_column(String(20))
     descriptors: Mapped[dict] = mapped_column(JSON)
-    bundle: Mapped[bytes] = mapped_column(LargeBinary)
+    head: Mapped[bytes] = mapped_column(LargeBinary)  # the bundle's signed part without demonstrations (bundles.head)
+    bundle: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
     published_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
 
 

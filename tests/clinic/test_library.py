@@ -6,6 +6,7 @@ import zipfile
 
 import numpy as np
 import pytest
+from sklearn.neighbors import NearestNeighbors
 
 import lfd
 from studio.clinic import bundles, features, library, records
@@ -62,6 +63,12 @@ def test_a_bundle_round_trips_and_any_tampering_is_refused(key):
             bundles.read(_rezip(built.data, change))
     with pytest.raises(ClinicError, match="not a bundle file"):
         bundles.read(b"PK\x03\x04 not really")
+    head = bundles.head(built)  # the signed part without demonstration files, as the library keeps it
+    assert bundles.read(head, partial=True).payload == built.payload
+    with pytest.raises(ClinicError, match="demonstrations/0.npz is not what was signed"):
+        bundles.read(head)
+    with pytest.raises(ClinicError, match="payload.json was changed"):
+        bundles.read(_rezip(head, payload), partial=True)
     with pytest.raises(ClinicError, match="not among the trusted"):
         bundles.read(built.data, trusted={"ed25519:" + "0" * 32})
     assert bundles.read(built.data, trusted={built.origin}).entry_id == built.entry_id
@@ -161,11 +168,14 @@ def test_search_ranks_like_brute_force_over_descriptors_and_trajectories(clinic,
     query_desc = _descriptors("60-69", "right", "I63.9", 30)
     query_traj = rng.normal(0, 0.1, features.TRAJECTORY_DIM).astype(np.float32)
     query = np.concatenate([features.descriptor_features(query_desc), query_traj])
-    expected = sorted(vectors, key=lambda e: np.linalg.norm(vectors[e] - query))[:5]
+    ids = list(vectors)
+    reference = NearestNeighbors(n_neighbors=5).fit(np.array([vectors[e] for e in ids]))
+    distances, found = reference.kneighbors(query[None, :])
     index = library.index_for(store)
     index.refresh(store)
-    got = [e for e, _, _ in index.query("Reach to shelf", query, 5)]
-    assert got == expected  # NearestNeighbors over the grouped index = brute force within the task
+    got = index.query("Reach to shelf", query, 5)
+    assert [e for e, _, _ in got] == [ids[i] for i in found[0]]  # the same as scikit-learn's exact k-NN
+    np.testing.assert_allclose([d for _, d, _ in got], distances[0], rtol=1e-4)
     by_descriptors = library.search(store, seed.researcher, task="Reach to shelf", descriptors=query_desc, k=3)
     assert all(r["task"] == "Reach to shelf" and r["trajectory_distance"] is None for r in by_descriptors)
     best = min(np.linalg.norm(v[:features.DESCRIPTOR_DIM] - query[:features.DESCRIPTOR_DIM]) for v in vectors.values())

@@ -49,6 +49,7 @@ def upgrade() -> None:
     sa.Column('task_name', sa.String(length=200), nullable=False),
     sa.Column('kind', sa.String(length=20), nullable=False),
     sa.Column('descriptors', sa.JSON(), nullable=False),
+    sa.Column('head', sa.LargeBinary(), nullable=False),
     sa.Column('bundle', sa.LargeBinary(), nullable=False),
     sa.Column('published_at', sa.DateTime(timezone=True), nullable=False),
     sa.PrimaryKeyConstraint('id')
