@@ -45,7 +45,7 @@ def fill_library(store, rng) -> None:
              "impairment": {"fugl_meyer_ue": float(rng.integers(5, 66))}}
         entry_id = f"{i:064x}"
         entries.append({"id": entry_id, "origin": "ed25519:benchmark", "task_hash": "0" * 64, "task_name": TASK,
-                        "kind": "gmr", "descriptors": d, "bundle": b"", "published_at": now})
+                        "kind": "gmr", "descriptors": d, "head": b"", "bundle": b"", "published_at": now})
         desc = features.descriptor_features(d)
         for _ in range(DEMOS_PER_ENTRY):
             trajectory = rng.normal(0, 0.1, features.TRAJECTORY_DIM).astype(np.float32)

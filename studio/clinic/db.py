@@ -41,7 +41,8 @@ def create_clinic_engine(url: str | None = None) -> Engine:
         _sqlite_pragmas(engine)
         return engine
     if backend == "postgresql":
-        return create_engine(parsed.set(drivername="postgresql+psycopg"), pool_pre_ping=True)
+        # no pool_pre_ping: a round trip per transaction; a connection found dead is dropped from the pool anyway
+        return create_engine(parsed.set(drivername="postgresql+psycopg"))
     raise ClinicError(f"--db: unsupported database {backend!r} (use sqlite:///PATH or postgresql://...)")
 
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import func, select
 
 from studio.clinic import audit, bundles, features
 from studio.clinic.access import Principal, require
@@ -196,9 +196,12 @@ class LibraryIndex:
         self._matrix = np.zeros((0, features.DESCRIPTOR_DIM + features.TRAJECTORY_DIM), dtype=np.float32)
         self._groups: dict[tuple[str, bool], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def refresh(self, library: ClinicStore) -> int:
-        """Load rows added since the last refresh; returns how many."""
-        with self._lock, library.unit("library search") as db:
+    def refresh(self, db) -> int:
+        """Load rows added since the last refresh (in the caller's transaction); returns how many."""
+        with self._lock:
+            newest = db.scalar(select(func.max(LibraryDemonstration.id)))  # an index lookup: cheap when nothing is new
+            if newest is None or newest <= self._last_id:
+                return 0
             rows = db.execute(select(LibraryDemonstration.id, LibraryDemonstration.vector, LibraryEntry.id,
                                      LibraryEntry.task_name, LibraryEntry.task_hash)
                               .join(LibraryEntry, LibraryEntry.id == LibraryDemonstration.entry_id)
@@ -283,7 +286,7 @@ def search(store: ClinicStore, principal: Principal, *, task: str, patient_id: i
         raise ClinicError(f"-k: must be >= 1, got {k}")
     library = library or store
     trajectory = None
-    with store.unit("library search") as db:
+    with store.unit("library search") as db:  # one transaction (and round trip set) when the library is local
         task_row_ = db.scalar(select(Task).where(Task.content_hash == task))
         task_name, task_hash = (task_row_.name, task_row_.content_hash) if task_row_ else (task, None)
         if patient_id is not None:
@@ -296,16 +299,23 @@ def search(store: ClinicStore, principal: Principal, *, task: str, patient_id: i
                            "diagnosis_code": d.diagnosis_code, "impairment": d.impairment}
             trajectory = _patient_trajectory(db, principal, patient_id, session_id, task_row_)
             audit.append(db, principal.username, "library.search", f"patient/{patient_id}", {"task": task_name})
-    if descriptors is None:
-        raise ClinicError("search: give --patient, or the descriptors --age-band, --affected-side, --diagnosis")
-    try:
-        query = features.descriptor_features(descriptors)
-    except (KeyError, ValueError) as exc:
-        raise ClinicError(f"search: descriptors: {exc}") from None
-    if trajectory is not None:
-        query = np.concatenate([query, trajectory])
-    index = index_for(library)
-    index.refresh(library)
+        if descriptors is None:
+            raise ClinicError("search: give --patient, or the descriptors --age-band, --affected-side, --diagnosis")
+        try:
+            query = features.descriptor_features(descriptors)
+        except (KeyError, ValueError) as exc:
+            raise ClinicError(f"search: descriptors: {exc}") from None
+        if trajectory is not None:
+            query = np.concatenate([query, trajectory])
+        if library.url == store.url:
+            return _nearest(db, index_for(store), task_name, task_hash, query, trajectory, k)
+    with library.unit("library search") as db:
+        return _nearest(db, index_for(library), task_name, task_hash, query, trajectory, k)
+
+
+def _nearest(db, index: LibraryIndex, task_name: str, task_hash: str | None, query: np.ndarray,
+             trajectory: np.ndarray | None, k: int) -> list[dict]:
+    index.refresh(db)
     results = []
     for entry, distance, row in index.query(task_name, query, k):
         stored = index.vector_of(row)
@@ -315,10 +325,9 @@ def search(store: ClinicStore, principal: Principal, *, task: str, patient_id: i
                                                 if trajectory is not None else None),
                         "same_task_version": task_hash is not None and index.task_hash_of(row) == task_hash})
     if results:
-        with library.unit("library search") as db:
-            rows = {r.id: r for r in db.execute(
-                select(LibraryEntry.id, LibraryEntry.task_name, LibraryEntry.kind, LibraryEntry.origin,
-                       LibraryEntry.descriptors).where(LibraryEntry.id.in_([r["entry"] for r in results])))}
+        rows = {r.id: r for r in db.execute(
+            select(LibraryEntry.id, LibraryEntry.task_name, LibraryEntry.kind, LibraryEntry.origin,
+                   LibraryEntry.descriptors).where(LibraryEntry.id.in_([r["entry"] for r in results])))}
         for result in results:
             entry = rows[result["entry"]]
             result.update(task=entry.task_name, kind=entry.kind, origin=entry.origin, descriptors=entry.descriptors)

@@ -172,7 +172,8 @@ def test_search_ranks_like_brute_force_over_descriptors_and_trajectories(clinic,
     reference = NearestNeighbors(n_neighbors=5).fit(np.array([vectors[e] for e in ids]))
     distances, found = reference.kneighbors(query[None, :])
     index = library.index_for(store)
-    index.refresh(store)
+    with store.unit("refresh") as session:
+        index.refresh(session)
     got = index.query("Reach to shelf", query, 5)
     assert [e for e, _, _ in got] == [ids[i] for i in found[0]]  # the same as scikit-learn's exact k-NN
     np.testing.assert_allclose([d for _, d, _ in got], distances[0], rtol=1e-4)
