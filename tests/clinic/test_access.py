@@ -88,6 +88,13 @@ def test_a_patient_sees_only_their_own_record_and_sessions(clinic, tmp_path):
                             affected_side="left", diagnosis="I63.9")
     with pytest.raises(AccessDenied):
         records.add_session(store, seed.patient_user, str(folder), seed.patient_id)
+    for forbidden in (lambda: exports.export(store, seed.patient_user, tmp_path / "x.zip", deidentified=False),
+                      lambda: exports.export(store, seed.patient_user, tmp_path / "y.zip", deidentified=True),
+                      lambda: library.search(store, seed.patient_user, task="t", patient_id=seed.patient_id),
+                      lambda: clinic_store.verify_audit(store, seed.patient_user),
+                      lambda: records.record_consent(store, seed.patient_user, seed.patient_id, "library", True)):
+        with pytest.raises(AccessDenied, match="role patient"):
+            forbidden()
 
 
 def test_a_therapist_sees_only_their_own_clinics_patients(clinic, tmp_path):

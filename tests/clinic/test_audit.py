@@ -128,3 +128,30 @@ def test_verification_does_not_change_the_chain(clinic):
     before = len(_events(store))
     assert _problems(store, seed) == []
     assert len(_events(store)) == before
+
+
+def test_concurrent_writers_keep_one_valid_chain(clinic):
+    """Two threads write at once (own connections): the head lock / BEGIN IMMEDIATE serialise the appends."""
+    import threading
+
+    store, seed = clinic
+    errors = []
+
+    def add(prefix):
+        try:
+            for i in range(4):
+                records.add_patient(store, seed.therapist, name=f"{prefix} Person{i}", birth_date="1970-01-01",
+                                    mrn=f"{prefix}-{i}", affected_side="left", diagnosis="I63.9")
+                records.list_patients(store, seed.therapist)
+        except Exception as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=add, args=(p,)) for p in ("A", "B")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    count, problems = clinic_store.verify_audit(store, seed.admin)
+    assert problems == []
+    assert sum(e.action == "patient.add" for e in _events(store)) == 2 + 8
