@@ -40,18 +40,21 @@ def test_values_come_back_exactly_with_units_events_and_metadata(tmp_path):
     writer.event(0.5, "mode", {"mode": "assist"})
     writer.event(1.0, "goal_progress", {"goal": "open", "progress": 0.25})
     rec.event(1.5, "fault", {"reason": "test"})
-    summary = rec.close("faulted")
-    assert (summary.ticks, summary.dropped, summary.events, summary.status) == (2500, 0, 3, "faulted")
+    lateness = {"p50_s": 1e-5, "p99_s": 4e-5, "max_s": 2e-4, "late_ticks": 0}
+    summary = rec.close("faulted", details={"lateness": lateness})
+    assert (summary.ticks, summary.dropped, summary.events, summary.status) == (2500, 0, 4, "faulted")
 
     session = open_session(tmp_path / "s")
     assert session.status == "faulted" and session.closed_cleanly
+    assert session.details == {"lateness": lateness} and summary.details == {"lateness": lateness}
     cols = rec.columns
     for spec in SPECS:
         st, values = session.signal(spec.name)
         np.testing.assert_allclose(st, t, atol=1e-12, rtol=0)
         np.testing.assert_array_equal(values, rows[:, cols[spec.name]])  # float64 is lossless
     assert session.units["sensor.wrench"] == "N"
-    assert [(e.t, e.kind) for e in session.events()] == [(0.5, "mode"), (1.0, "goal_progress"), (1.5, "fault")]
+    assert [(e.t, e.kind) for e in session.events()] == [(0.5, "mode"), (1.0, "goal_progress"), (1.5, "fault"),
+                                                         (2.499, "session.details")]
     meta = json.loads((tmp_path / "s" / "metadata.json").read_text())
     assert meta["task"] == {"name": "drawer"} and meta["parameters"] == {"k": 3.0}
     assert meta["task_hash"].startswith("sha256:") and meta["software"]["name"] == "rehab-studio"
@@ -78,6 +81,23 @@ def test_mcap_is_standard_one_channel_per_group_cdr_float64(tmp_path):
     data = robot[7][1]
     assert data[:4] == b"\x00\x01\x00\x00" and len(data) == 4 + 8 * 9
     np.testing.assert_array_equal(np.frombuffer(data[4:], "<f8"), rows[7, :9])
+
+
+def test_rerun_decodes_the_mcap_by_its_ros2msg_schemas(tmp_path):
+    """An independent decoder (Rerun's MCAP reader) finds every field where the schema says."""
+    from rerun.chunk import McapReader
+
+    t, rows = _rows(30)
+    rec = start_recording(tmp_path / "s", SPECS, {})
+    _write(rec.writer(), t, rows)
+    rec.close()
+    decoded = []
+    for chunk in McapReader(tmp_path / "s" / "signals.mcap").stream():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path == "/sensor" and "rehab_studio.msg.Sensor:message" in batch.schema.names:
+            decoded += batch.column("rehab_studio.msg.Sensor:message").to_pylist()
+    wrench = np.array([d[0]["wrench"] if isinstance(d, list) else d["wrench"] for d in decoded])
+    np.testing.assert_array_equal(wrench, rows[:, 9:15])
 
 
 def test_float32_storage_halves_the_bytes_and_keeps_float32_precision(tmp_path):
@@ -179,6 +199,14 @@ def test_session_files_are_private(tmp_path):
 def test_bad_signals_are_refused_naming_the_field(tmp_path, signals, message):
     with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
         start_recording(tmp_path / "s", signals, {})
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("metadata, message", [(["task"], "metadata: must be a JSON object"),
+                                               ({"parameters": {"k": float("nan")}}, "metadata: must be JSON")])
+def test_bad_metadata_is_refused_before_anything_is_written(tmp_path, metadata, message):
+    with pytest.raises(ValueError, match=message):
+        start_recording(tmp_path / "s", SPECS, metadata)
     assert not (tmp_path / "s").exists()
 
 
