@@ -37,6 +37,9 @@ from studio.clinic.records import has_consent, session_for, task_row
 from studio.clinic.store import ClinicStore, utcnow
 
 PAYLOAD_FORMAT = "rehab-studio.interaction"
+# training fields kept verbatim: a task content hash identifies a task document, not a person, and
+# `run --mode assist` checks a model against its task by it
+KEPT_TRAINING_KEYS = ("task_hash", "mode")
 
 
 def _model_document(model: str | Path | dict) -> dict:
@@ -68,7 +71,8 @@ def _shareable_model(document: dict, scrub: Scrubber) -> dict:
         training["n_demonstrations"] = {k: len(v) for k, v in demos.items() if isinstance(v, list)}
     elif isinstance(demos, list):
         training["n_demonstrations"] = len(demos)
-    shared["training"] = scrub.value(training)
+    kept = {k: training[k] for k in KEPT_TRAINING_KEYS if isinstance(training.get(k), str)}
+    shared["training"] = {**scrub.value(training), **kept}
     return shared
 
 

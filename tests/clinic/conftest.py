@@ -142,7 +142,8 @@ def gmr_model_file(tmp_path):
     data = np.column_stack([x, -40.0 * x + 0.2 * rng.standard_normal((300, 1))])
     mixture = lfd.fit_gmm(data, 3, seed=0)
     model = lfd.LearntModel(mixture, lfd.SignalMapping(("patient.position",), ("robot.force",), ("m", "N")),
-                            {"demonstrations": ["/data/Margaret Hollister/2026-03-14.csv"], "n_components": 3})
+                            {"demonstrations": ["/data/Margaret Hollister/2026-03-14.csv"], "n_components": 3,
+                             "task_hash": "sha256:" + "0a1b2c3d" * 8})
     path = tmp_path / "model.json"
     lfd.save_model(path, model)
     return path

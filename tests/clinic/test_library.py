@@ -121,6 +121,7 @@ def test_publish_records_provenance_and_import_gives_a_usable_model(clinic, tmp_
     assert imported.mapping == original.mapping and result["entry"] == published.entry_id
     assert imported.training["library_entry"] == published.entry_id
     assert "demonstrations" not in imported.training  # the patient's file paths stayed home
+    assert imported.training["task_hash"] == original.training["task_hash"]  # run --mode assist checks it
     with bundles.zipfile.ZipFile(tmp_path / "b.zip") as archive:
         payload = json.loads(archive.read("payload.json"))
     signals = library.demonstration_signals(bundles.read_file(tmp_path / "b.zip"), 0)
