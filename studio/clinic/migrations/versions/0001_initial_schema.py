@@ -207,6 +207,10 @@ def upgrade() -> None:
     sa.ForeignKeyConstraint(['model_id'], ['learnt_models.id'], ondelete='CASCADE'),
     sa.PrimaryKeyConstraint('model_id', 'demonstration_id')
     )
+    if op.get_bind().dialect.name == "postgresql":
+        # recorded signals hardly compress: spare the server pglz on every large value (TOAST stays out of line)
+        for table, column in (("demonstrations", "data"), ("library_entries", "bundle")):
+            op.execute(f"ALTER TABLE {table} ALTER COLUMN {column} SET STORAGE EXTERNAL")
 
 
 def downgrade() -> None:
