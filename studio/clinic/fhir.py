@@ -14,7 +14,7 @@ from datetime import timedelta
 from sqlalchemy import select
 
 from studio.clinic import audit
-from studio.clinic.access import Principal, require
+from studio.clinic.access import Principal
 from studio.clinic.models import Demonstration, LearntModel, Patient, Session, Task, User, model_demonstrations
 from studio.clinic.records import as_utc, session_for
 from studio.clinic.store import ClinicStore

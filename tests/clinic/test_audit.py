@@ -2,7 +2,7 @@
 
 import psycopg
 import pytest
-from sqlalchemy import delete, func, select, text, update
+from sqlalchemy import func, select, text
 
 from studio.clinic import audit, records, store as clinic_store
 from studio.clinic.errors import ClinicError
