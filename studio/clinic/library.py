@@ -194,6 +194,7 @@ class LibraryIndex:
         self._lock = threading.Lock()
         self._last_id = 0
         self._entry_ids: list[str] = []
+        self._entries: dict[str, dict] = {}  # entry id -> task, kind, origin, descriptors
         self._task_names: list[str] = []
         self._task_hashes: list[str] = []
         self._chunks: list[np.ndarray] = []
@@ -213,6 +214,14 @@ class LibraryIndex:
                               .order_by(LibraryDemonstration.id)).all()
             if not rows:
                 return 0
+            new_entries = {r[2] for r in rows} - self._entries.keys()
+            for start in range(0, len(new_entries), 5000):  # what results show, so a query needs no lookup
+                chunk = sorted(new_entries)[start:start + 5000]
+                for e in db.execute(select(LibraryEntry.id, LibraryEntry.task_name, LibraryEntry.kind,
+                                           LibraryEntry.origin, LibraryEntry.descriptors)
+                                    .where(LibraryEntry.id.in_(chunk))):
+                    self._entries[e.id] = {"task": e.task_name, "kind": e.kind, "origin": e.origin,
+                                           "descriptors": e.descriptors}
             block = np.frombuffer(b"".join(r[1] for r in rows), dtype="<f4").reshape(len(rows), -1)
             self._matrix = np.vstack([self._matrix, block]) if len(self._matrix) else block
             self._entry_ids += [r[2] for r in rows]
@@ -262,6 +271,9 @@ class LibraryIndex:
         ranked = sorted(best.items(), key=lambda item: item[1][0])[:k]
         return [(entry, d, row) for entry, (d, row) in ranked]
 
+    def entry(self, entry_id: str) -> dict:
+        return dict(self._entries[entry_id])
+
     def task_hash_of(self, row: int) -> str:
         return self._task_hashes[row]
 
@@ -291,7 +303,8 @@ def search(store: ClinicStore, principal: Principal, *, task: str, patient_id: i
     library = library or store
     trajectory = None
     with store.unit("library search") as db:  # one transaction (and round trip set) when the library is local
-        task_row_ = db.scalar(select(Task).where(Task.content_hash == task))
+        looks_like_hash = len(task) == 64 and all(c in "0123456789abcdef" for c in task)
+        task_row_ = db.scalar(select(Task).where(Task.content_hash == task)) if looks_like_hash else None
         task_name, task_hash = (task_row_.name, task_row_.content_hash) if task_row_ else (task, None)
         if patient_id is not None:
             require(principal, "patient.read", patient_id=patient_id)
@@ -328,13 +341,8 @@ def _nearest(db, index: LibraryIndex, task_name: str, task_hash: str | None, que
                         "trajectory_distance": (float(np.linalg.norm(stored[features.DESCRIPTOR_DIM:] - trajectory))
                                                 if trajectory is not None else None),
                         "same_task_version": task_hash is not None and index.task_hash_of(row) == task_hash})
-    if results:
-        rows = {r.id: r for r in db.execute(
-            select(LibraryEntry.id, LibraryEntry.task_name, LibraryEntry.kind, LibraryEntry.origin,
-                   LibraryEntry.descriptors).where(LibraryEntry.id.in_([r["entry"] for r in results])))}
-        for result in results:
-            entry = rows[result["entry"]]
-            result.update(task=entry.task_name, kind=entry.kind, origin=entry.origin, descriptors=entry.descriptors)
+    for result in results:
+        result.update(index.entry(result["entry"]))
     return results
 
 
