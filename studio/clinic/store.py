@@ -73,7 +73,8 @@ def initialise(url: str | None, clinic_name: str, admin: str, password: str) -> 
         db.upgrade(store.engine)
         with store.unit("init") as session:
             if session.scalar(select(func.count()).select_from(User)):
-                raise ClinicError("init --admin: the database already has users; use `clinic user add`")
+                raise ClinicError("init --admin: the database already has users (its schema is now up to date); "
+                                  "add more with `clinic user add`")
             clinic = Clinic(name=clinic_name, created_at=utcnow())
             session.add(clinic)
             session.flush()

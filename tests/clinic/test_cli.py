@@ -82,6 +82,8 @@ def test_forbidden_and_broken_input_exit_2_with_one_line(cli, tmp_path):
         assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
     code, _, err = cli("patient", "list", user=None)
     assert code == 2 and "clinic --user NAME login" in err
+    code, _, err = cli("init", "--admin", "second-admin", user=None)
+    assert code == 2 and "already has users" in err
     code, _, err = cli("import", tmp_path / "missing.zip", "-o", tmp_path / "m.json")
     assert code == 2 and "neither a bundle file nor a library entry" in err
     (tmp_path / "bad.zip").write_bytes(b"not a zip at all")
