@@ -84,8 +84,30 @@ def _read_csv_table(path, numeric: list[str] | None) -> tuple[dict[str, np.ndarr
             values.append(_number(cell, path, line, name) if name in numeric else cell)
         table[name] = np.array(values, dtype=float if name in numeric else object)
         if name in numeric and units[name]:
-            table[name] = table[name] * _scale(units[name], f"{path}: column {name!r}")
+            where = f"{path}: column {name!r}"
+            table[name] = (table[name] * _scale(units[name], where) if _is_coordinate(name)
+                           else _to_si(table[name], units[name], where))
     return table, units
+
+
+def _is_coordinate(name: str) -> bool:
+    """Columns named x, y, z or NAME_x, NAME_y, NAME_z hold positions: their unit must be a length."""
+    key = name.lower()
+    return key in COORDINATES or key[-2:] in ("_x", "_y", "_z")
+
+
+def _to_si(values: np.ndarray, unit: str, where: str) -> np.ndarray:
+    """Values of a column converted to SI by its header unit: lengths (m, cm, mm) exactly as the
+    coordinate reader does; other units (s, N, ms, deg, ...) by the LfD reader's table."""
+    from lfd import LfdInputError
+    from lfd.demonstrations import to_si
+
+    if unit.strip().lower() in UNIT_SCALE:
+        return values * _scale(unit, where)
+    try:
+        return to_si(values, unit.strip())[0]
+    except LfdInputError as exc:
+        raise BiomechInputError(f"{where}: {exc}") from None
 
 
 def _looks_numeric(cells) -> bool:
@@ -136,14 +158,11 @@ def read_labelled_points_csv(path, label_column: str | None) -> tuple[np.ndarray
 
 
 def _split_header(cell: str, path: Path, line: int) -> tuple[str, str]:
-    """"x (mm)" -> ("x", "mm"); a unit must be a known length unit."""
+    """"x (mm)" -> ("x", "mm"); the unit is checked where the column is used."""
     match = _HEADER_CELL.match(cell.strip())
     if not match or not match["name"]:
         raise BiomechInputError(f"{path}: row {line}: header cell {cell!r}: must be NAME or NAME (UNIT)")
-    unit = (match["unit"] or "").strip()
-    if unit:
-        _scale(unit, f"{path}: row {line}, column {match['name']!r}")
-    return match["name"], unit
+    return match["name"], (match["unit"] or "").strip()
 
 
 def read_coordinates_csv(path, columns: list[str] | None = None,
@@ -184,8 +203,10 @@ def read_coordinates_csv(path, columns: list[str] | None = None,
     label_at = names.index(label_column) if label_column else -1
     width = len(names)
     units = tuple(header[j][1] for j in at) if header else ("",) * len(at)
+    factors = [_scale(u, f"{path}: column {names[j]!r}") if u else 1.0
+               for u, j in zip(units, at)]
     # converted in decimal, so the same points written in mm and in m give the same floats
-    scale = [Decimal(str(_scale(u, "unit"))) if u and _scale(u, "unit") != 1 else None for u in units]
+    scale = [Decimal(str(f)) if f != 1 else None for f in factors]
     out = np.empty((len(rows), len(at)))
     labels = []
     for k, (line, r) in enumerate(rows):

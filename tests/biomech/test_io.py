@@ -58,3 +58,20 @@ def test_trc_errors(tmp_path):
     p.write_text("hello\n" * 6)
     with pytest.raises(ValueError, match="row 1: not a TRC file"):
         io.read_trc(p)
+
+
+def test_csv_table_converts_every_header_unit_and_refuses_unknown_ones(tmp_path):
+    # recordings exported as CSV carry time and force columns next to positions
+    path = tmp_path / "t.csv"
+    path.write_text("time (ms),hand_x (mm),force (kN),angle (deg)\n0,1000,0.5,180\n10,2000,1.5,90\n")
+    table = io.read_csv_table(path)
+    np.testing.assert_allclose(table["time"], [0.0, 0.01])
+    np.testing.assert_allclose(table["hand_x"], [1.0, 2.0])
+    np.testing.assert_allclose(table["force"], [500.0, 1500.0])
+    np.testing.assert_allclose(table["angle"], [np.pi, np.pi / 2])
+    path.write_text("time (fortnight),x (m)\n0,1\n")
+    with pytest.raises(io.BiomechInputError, match="column 'time'.*'fortnight'"):
+        io.read_csv_table(path)
+    path.write_text("time (s),hand_x (N)\n0,1\n")
+    with pytest.raises(io.BiomechInputError, match="column 'hand_x'.*unknown length unit 'N'"):
+        io.read_csv_table(path)

@@ -58,7 +58,7 @@ def test_csv_goes_round_trip_through_the_learn_and_compare_readers(session, tmp_
         np.testing.assert_array_equal(demo[spec.name].time, session.time)
         assert demo[spec.name].unit == spec.unit
     table = read_csv_table(path)
-    assert list(table)[:4] == ["time (s)", "robot.position[0] (m)", "robot.position[1] (m)", "robot.position[2] (m)"]
+    assert list(table)[:4] == ["time", "robot.position[0]", "robot.position[1]", "robot.position[2]"]  # units leave the names
     np.testing.assert_array_equal(table["goal.progress"], session.signal("goal.progress")[1][:, 0])
     assert stat.S_IMODE(path.stat().st_mode) == 0o600
 
