@@ -7,7 +7,16 @@ compiler from a task to a MuJoCo scene (`mujoco.MjSpec`).
     tasks.save(task, "drawer.json")          # stable layout, atomic write
     tasks.validate(data)                     # raises tasks.TaskValidationError(.errors=[(path, rule)])
     editor = tasks.TaskEditor(task)          # undoable editing (see tasks.editing)
-    scene = tasks.compile_task(task)         # -> CompiledScene (MjSpec, MjModel, MJCF text, name maps)
+    scene = tasks.compile_task(task)         # -> CompiledScene (MjSpec, MjModel, MJCF text, names, ids)
+
+The typed model (read these, not `task.data[...]`):
+
+    task.spec                                # tasks.model.TaskSpec (frozen dataclasses), once per version
+    task.spec.robot.base.pos, task.spec.objects[0].params, task.spec.goals[0].min_fraction
+    task.resolved                            # tasks.resolved.ResolvedTask: .objects[id].params/.affordances/
+                                             #   .world, .tool, .base, .held_affordance(id), .support_frames
+    scene.spec, scene.resolved, scene.ids    # what a scene was compiled from; MuJoCo ids (tasks.scene_ids)
+    tasks.goals.goal_type("paint_coverage")  # the goal-type registry: schema, needs, tracker, describe, form
 """
 
 from tasks.document import MIGRATIONS, Task, copy_json, diff, dumps, load, loads, migration, new_task_data, save

@@ -56,12 +56,57 @@ def migrate(data: dict) -> dict:
 
 
 class Task:
-    """A task document: `data` is the plain JSON dict (see `tasks.schema`)."""
+    """A task document: `data` is the plain JSON dict (see `tasks.schema`); `spec` is its typed view.
 
-    __slots__ = ("data",)
+        task.spec                 # tasks.model.TaskSpec: frozen dataclasses, parsed once per version
+        task.spec.robot.base.pos  # read typed fields, not task.data[...]
+        task.resolved             # tasks.resolved.ResolvedTask: assets resolved, difficulty applied
+        task.spec.goals[0]        # the goal type's dataclass (tasks.goals), e.g. .min_fraction
+
+    `spec` and `resolved` are built on first use and kept while the document stays the same: a
+    change through `tasks.editing.TaskEditor` bumps `version` (`touch()`), and a document changed in
+    place any other way is noticed by comparing it with the copy the view was built from. Building
+    `spec` validates the document (raises `TaskValidationError`), so `validate()` of an unchanged
+    document costs nothing. Treat `data` as read-only outside `tasks.editing`."""
+
+    __slots__ = ("data", "version", "_views")
 
     def __init__(self, data: dict):
         self.data = data
+        self.version = 0
+        self._views = None  # (data it was built from, its copy, version, spec, resolved or None)
+
+    def touch(self) -> None:
+        """The document changed (called by `TaskEditor` on every primitive edit)."""
+        self.version += 1
+
+    def _fresh_views(self):
+        views = self._views
+        if views is not None and views[0] is self.data and views[2] == self.version and views[1] == self.data:
+            return views
+        return None
+
+    @property
+    def spec(self):
+        """The typed document (`tasks.model.TaskSpec`), validated and parsed once per version."""
+        views = self._fresh_views()
+        if views is None:
+            from tasks.model import TaskSpec
+
+            validate(self.data)
+            views = self._views = [self.data, copy_json(self.data), self.version, TaskSpec.from_json(self.data), None]
+        return views[3]
+
+    @property
+    def resolved(self):
+        """The spec resolved against the asset library (`tasks.resolved.ResolvedTask`), once per version."""
+        spec = self.spec
+        views = self._views
+        if views[4] is None:
+            from tasks.resolved import resolve
+
+            views[4] = resolve(spec)
+        return views[4]
 
     @classmethod
     def from_json(cls, data: Any) -> "Task":
@@ -75,13 +120,17 @@ class Task:
         return copy_json(self.data)
 
     def copy(self) -> "Task":
-        return Task(copy_json(self.data))
+        twin = Task(copy_json(self.data))
+        if self._fresh_views() is not None:  # the same document: share its (immutable) views
+            twin._views = [twin.data, self._views[1], 0, self._views[3], self._views[4]]
+        return twin
 
     def dumps(self) -> str:
         return dumps(self)
 
     def validate(self) -> "Task":
-        validate(self.data)
+        """Raise `TaskValidationError` unless the document is valid (free when already checked)."""
+        self.spec
         return self
 
     def __eq__(self, other: object) -> bool:

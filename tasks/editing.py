@@ -416,6 +416,7 @@ class TaskEditor:
             listener(change)
 
     def _apply(self, op: _Op) -> None:
+        self._task.touch()  # the typed view (task.spec) is rebuilt on next use
         if not op.path:
             self._task.data = op.new
             return

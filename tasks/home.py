@@ -30,8 +30,9 @@ from functools import lru_cache
 import numpy as np
 
 import assets
-from tasks.frames import FLIP_ABOUT_X, ROBOT_PREFIX, held_affordance, matrix_to_quat, pose_matrix, tool_point
+from tasks.frames import ROBOT_PREFIX, matrix_to_quat, pose_matrix
 from tasks.document import Task
+from tasks.targets import face_points
 
 STANDOFFS_M = (0.05, 0.08, 0.12)  # how far from its start point the tool waits, nearest first
 CLEARANCE_M = 0.01  # the least gap between a moving part of the arm or tool and anything else
@@ -88,20 +89,24 @@ class HomeConfiguration:
 
 # ---------------------------------------------------------------- start points
 
-def start_points(task: Task, params: dict[str, dict]) -> list[tuple[str, np.ndarray]]:
+def _rt(task):
+    return task.resolved if isinstance(task, Task) else task
+
+
+def start_points(task, params: dict[str, dict] | None = None) -> list[tuple[str, np.ndarray]]:
     """Candidate world frames (4x4) for the tool's working point, z along the tool's approach, in
     order of preference: for each goal, each of its start points at each standoff."""
-    return [point for group in _start_groups(task, params) for point in group]
+    return [point for group in _start_groups(_rt(task)) for point in group]
 
 
-def _start_groups(task: Task, params: dict[str, dict]) -> list[list[tuple[str, np.ndarray]]]:
+def _start_groups(rt) -> list[list[tuple[str, np.ndarray]]]:
     """The start points by (anchor, way of retreating), each group nearest first."""
-    base = np.asarray(task.data["robot"]["base"]["pos"], float)
+    base = rt.base[:3, 3]
     groups = []
-    for goal in task.goals:
-        for name, frame, retreats in _goal_anchors(task, goal, params):
+    for goal in rt.spec.goals:
+        for name, frame, retreats in _goal_anchors(rt, goal):
             for label, retreat, *standoffs in retreats:
-                groups.append([(f"{goal['id']}:{name}{label}+{standoff:g}m", retreat(frame, standoff, base))
+                groups.append([(f"{goal.id}:{name}{label}+{standoff:g}m", retreat(frame, standoff, base))
                                for standoff in (standoffs[0] if standoffs else STANDOFFS_M)])
     return groups
 
@@ -163,59 +168,47 @@ _BACK_OFF = (("", _back_off), ("/tilted", _tilted_back_off))
 _ABOVE = (("/above", _raise), ("", _back_off))
 
 
-def _goal_anchors(task: Task, goal: dict, params: dict[str, dict]):
+def _goal_anchors(rt, goal):
     """(name, world frame, how to retreat from it) of the points a goal's work starts from."""
-    oid = goal.get("object")
-    if oid is None or oid not in params:
+    oid = getattr(goal, "object", None)
+    if oid is None or oid not in rt.objects:
         return []
-    obj = task.object(oid)
-    world = pose_matrix(obj["pose"]["pos"], obj["pose"]["quat"])
-    if goal["type"] == "paint_coverage":
-        return [(name, frame, (("", _back_off),)) for name, frame in _corners(task, goal, world, params)]
-    aff = held_affordance(task, oid, params)
+    if goal.type == "paint_coverage":
+        return [(name, frame, (("", _back_off),)) for name, frame in _corners(rt, goal)]
+    aff = rt.held_affordance(oid)
     if aff is None:
         return []
-    frame = world @ pose_matrix(aff.pos, aff.quat)
-    retreats = _ABOVE if goal["type"] == "crate_transfer" else _BACK_OFF
+    frame = rt.objects[oid].frame(aff)
+    retreats = _ABOVE if goal.type == "crate_transfer" else _BACK_OFF
     if frame[2, 2] < -0.9:  # approached from straight above: an arm reaches down onto it leaning over
         retreats = retreats[::-1]
-    if goal["type"] == "drawer_open":
-        retreats = _out_of_the_way(task, frame, goal)
+    if goal.type == "drawer_open":
+        retreats = _out_of_the_way(rt, frame, goal)
     return [(f"{oid}/{aff.kind}/{aff.name}", frame, retreats)]
 
 
-def _out_of_the_way(task: Task, frame: np.ndarray, goal: dict) -> tuple:
+def _out_of_the_way(rt, frame: np.ndarray, goal) -> tuple:
     """Retreats from a drawer's handle that stay out of its way up to the goal opening: in front of
     the handle beyond the goal opening (on the approach the work starts from), else beside the front
     (the side away from the patient first), else above it."""
-    stance = np.asarray(task.data["patient"]["stance"]["pos"], float)
+    stance = np.asarray(rt.spec.patient.stance.pos, float)
     sides = [(f"/side_{'left' if sign > 0 else 'right'}", _sideways(sign), OUT_OF_THE_WAY_M) for sign in (1.0, -1.0)]
     sides.sort(key=lambda side: -np.linalg.norm(side[1](frame, 0.1)[:3, 3] - stance))
-    opening = goal["min_distance_m"]
+    opening = goal.min_distance_m
 
     def beyond(frame, distance, base=None):
         return _back_off(frame, opening + distance)
     return (("/beyond_goal", beyond), *sides, ("/above", _raise, OUT_OF_THE_WAY_M))
 
 
-def _corners(task: Task, goal: dict, world: np.ndarray, params: dict[str, dict]):
+def _corners(rt, goal):
     """The paintable face's corners, top ones first, inset by the tool's footprint, facing into the face."""
-    tool = task.data["robot"]["tool"]
-    tool_asset = assets.get(tool["asset"])
-    footprint = next((a.size for a in tool_asset.affordances(tool_asset.resolve(tool.get("params", {})))
-                      if a.kind == "contact" and len(a.size) >= 2), (0.0, 0.0))
-    for aff in assets.get(task.object(goal["object"])["asset"]).affordances(params[goal["object"]]):
-        if aff.kind == "paintable" and aff.name == goal["face"] and len(aff.size) >= 2:
-            inward = world @ pose_matrix(aff.pos, aff.quat) @ FLIP_ABOUT_X  # y runs down the face
-            hw = max(aff.size[0] / 2 - footprint[0] / 2, 0.0)
-            hh = max(aff.size[1] / 2 - footprint[1] / 2, 0.0)
-            corners = []
-            for label, u, v in (("top_left", -hw, -hh), ("top_right", hw, -hh),
-                                ("bottom_left", -hw, hh), ("bottom_right", hw, hh)):
-                offset = np.eye(4)
-                offset[:3, 3] = [u, v, 0.0]
-                corners.append((f"{goal['object']}/{aff.name}/{label}", inward @ offset))
-            return corners
+    obj = rt.objects[goal.object]
+    for aff in obj.of_kind("paintable"):
+        if aff.name == goal.face and len(aff.size) >= 2:
+            points = face_points(obj.frame(aff), aff.size, rt.tool_footprint)
+            return [(f"{goal.object}/{aff.name}/{label}", points[label])
+                    for label in ("top_left", "top_right", "bottom_left", "bottom_right")]
     return []
 
 
@@ -244,12 +237,12 @@ def _solve_cached(flange_base: tuple[float, ...], restarts: int = IK_RESTARTS) -
 class _Solver:
     """IK of tool frames for the task's arm, with a budget of solves."""
 
-    def __init__(self, task: Task):
+    def __init__(self, task):
         from haptics.robot import SIA5
 
-        base = task.data["robot"]["base"]
-        self.base_inv = np.linalg.inv(pose_matrix(base["pos"], base["quat"]))
-        self.tcp_inv = np.linalg.inv(tool_point(task)[0])
+        rt = _rt(task)
+        self.base_inv = np.linalg.inv(rt.base)
+        self.tcp_inv = np.linalg.inv(rt.tool_point[0])
         self.arm = SIA5
         self.solves = 0
 
@@ -350,19 +343,19 @@ class ClearanceCheck:
         return self.model.body(body).name or self.model.geom(geom).name or "world"
 
 
-def goal_states(task: Task, params: dict[str, dict], model) -> tuple[tuple[str, dict[str, float]], ...]:
+def goal_states(task, params: dict[str, dict] | None, model) -> tuple[tuple[str, dict[str, float]], ...]:
     """The object states a task's goals reach that the robot's start must also be clear of: each
     drawer_open goal's slide at its goal opening (the drawer comes out towards whatever waits in
     front of it)."""
+    rt = _rt(task)
     states = []
-    for goal in task.goals:
-        if goal["type"] != "drawer_open" or goal.get("object") not in params:
+    for goal in rt.spec.goals:
+        if goal.type != "drawer_open" or goal.object not in rt.objects:
             continue
-        oid = goal["object"]
-        for aff in assets.get(task.object(oid)["asset"]).affordances(params[oid]):
-            if aff.kind == "joint" and aff.joint and aff.data.get("type", "slide") == "slide":
-                joint = model.joint(f"{oid}/{aff.joint}")
-                opening = float(np.clip(goal["min_distance_m"], *joint.range))
+        for aff in rt.objects[goal.object].of_kind("joint"):
+            if aff.joint and aff.data.get("type", "slide") == "slide":
+                joint = model.joint(f"{goal.object}/{aff.joint}")
+                opening = float(np.clip(goal.min_distance_m, *joint.range))
                 states.append(("at the goal opening", {joint.name: opening}))
                 break
     return tuple(states)
@@ -370,20 +363,22 @@ def goal_states(task: Task, params: dict[str, dict], model) -> tuple[tuple[str, 
 
 # ---------------------------------------------------------------- the home configuration
 
-def home_configuration(task: Task, params: dict[str, dict], model) -> HomeConfiguration:
-    """The start of `task`'s arm, checked on `model` (the task's compiled scene at qpos0, with the
-    arm, and its tool if it has one): the document's choice, else derived, else a safe default."""
-    check = ClearanceCheck(model, goal_states(task, params, model))
-    solver = _Solver(task)
+def home_configuration(task, params: dict[str, dict] | None, model) -> HomeConfiguration:
+    """The start of `task`'s arm (a Task or its ResolvedTask), checked on `model` (the task's compiled
+    scene at qpos0, with the arm, and its tool if it has one): the document's choice, else derived,
+    else a safe default."""
+    rt = _rt(task)
+    check = ClearanceCheck(model, goal_states(rt, None, model))
+    solver = _Solver(rt)
     notes: list[str] = []
-    stated = task.data["robot"].get("home")
-    if stated and "joints_rad" in stated:
-        q = tuple(float(v) for v in stated["joints_rad"])
+    stated = rt.spec.robot.home
+    if stated is not None and stated.joints_rad is not None:
+        q = tuple(float(v) for v in stated.joints_rad)
         near = check.touching(q)
         note = (f"robot.home.joints_rad: the arm starts within {CLEARANCE_M * 100:g} cm of {', '.join(near)}",) if near else ()
         return HomeConfiguration(q, "document", clear=not near, notes=note)
-    if stated and "tool_pose" in stated:
-        frame = pose_matrix(stated["tool_pose"]["pos"], stated["tool_pose"]["quat"])
+    if stated is not None and stated.tool_pose is not None:
+        frame = pose_matrix(stated.tool_pose.pos, stated.tool_pose.quat)
         q, why = solver.solve(frame)
         if q is not None:
             near = check.touching(q)
@@ -391,11 +386,11 @@ def home_configuration(task: Task, params: dict[str, dict], model) -> HomeConfig
                 return HomeConfiguration(q, "document_pose", "robot.home.tool_pose", frame)
             why = f"the arm would be within {CLEARANCE_M * 100:g} cm of {', '.join(near)}"
         notes.append(f"robot.home.tool_pose: {why}")
-    return _derived(task, params, check, solver, notes)
+    return _derived(rt, check, solver, notes)
 
 
-def _derived(task: Task, params, check: ClearanceCheck, solver: _Solver, notes: list[str]) -> HomeConfiguration:
-    groups = _start_groups(task, params)
+def _derived(rt, check: ClearanceCheck, solver: _Solver, notes: list[str]) -> HomeConfiguration:
+    groups = _start_groups(rt)
     if not groups:
         notes.append("no goal gives a start point")
     rejected: dict[str, str] = {}

@@ -1,14 +1,21 @@
-"""The JSON Schema (draft 2020-12) of a task document, version 1.
+"""The JSON Schema (draft 2020-12) of a task document, version 1: the one statement of its rules.
 
 Every object forbids unknown fields (`additionalProperties: false`). Rules that need the asset
 library (parameter ranges, paintable faces, support levels) are semantic checks in
 `tasks.validation`, not here. Units are SI; poses are `pos` (m) + `quat` (wxyz).
+
+Each goal type states its own fields (`tasks.goals`); the schema gathers the registered types, so
+`task_schema()`, `GOAL_SCHEMAS` and `GOAL_TYPES` follow the registry (`tasks.goals.generation()`).
 """
 
 from __future__ import annotations
 
 import copy
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, Iterator
+
+from tasks import goals as goal_registry
+from tasks.schema_blocks import ID_PATTERN, LEVEL, PARAMS, POSE, REF, obj as _obj, num as _num, text as _text, vec as _vec
 
 SCHEMA_ID = "rehab-studio/task"
 VERSION = 1
@@ -18,52 +25,6 @@ PURPOSES = ("FCE", "ADL", "gait")
 SIDES = ("left", "right", "none")
 HANDS = ("left", "right")
 ROBOT_MODELS = ("sia5",)
-GOAL_TYPES = ("paint_coverage", "drawer_open", "crate_transfer", "bar_hold", "gait_steps")
-
-ID_PATTERN = "^[a-z][a-z0-9_]{0,63}$"
-
-
-def _obj(properties: dict[str, Any], required: list[str] | tuple[str, ...] = (), **extra) -> dict:
-    schema = {"type": "object", "properties": properties, "additionalProperties": False}
-    if required:
-        schema["required"] = list(required)
-    schema.update(extra)
-    return schema
-
-
-def _num(minimum: float | None = None, maximum: float | None = None, exclusive_min: float | None = None,
-         description: str = "") -> dict:
-    schema: dict[str, Any] = {"type": "number"}
-    if minimum is not None:
-        schema["minimum"] = minimum
-    if maximum is not None:
-        schema["maximum"] = maximum
-    if exclusive_min is not None:
-        schema["exclusiveMinimum"] = exclusive_min
-    if description:
-        schema["description"] = description
-    return schema
-
-
-def _vec(n: int, item: dict | None = None, description: str = "") -> dict:
-    schema = {"type": "array", "items": item or {"type": "number"}, "minItems": n, "maxItems": n}
-    if description:
-        schema["description"] = description
-    return schema
-
-
-def _text(max_length: int = 200, **extra) -> dict:
-    return {"type": "string", "maxLength": max_length, **extra}
-
-
-POSE = _obj({"pos": _vec(3, description="position [m]"),
-             "quat": _vec(4, description="orientation, unit quaternion wxyz")}, ["pos", "quat"])
-PARAMS = {"type": "object", "propertyNames": {"pattern": "^[a-z][a-z0-9_]{0,63}$"},
-          "additionalProperties": {"type": ["number", "boolean", "string"]},
-          "description": "parameter overrides by name; ranges come from the asset's ParamSpec"}
-REF = {"type": "string", "pattern": ID_PATTERN}
-LEVEL = {"type": "string", "pattern": "^(floor|[a-z][a-z0-9_]{0,63}(/[A-Za-z0-9_]{1,64})?)$",
-         "description": "'floor', an object id (its first support surface) or 'object_id/support_name'"}
 
 _META = _obj({
     "name": _text(120, minLength=1),
@@ -113,34 +74,6 @@ _OBJECT = _obj({
 }, ["id", "asset", "pose", "params"])
 
 
-def _goal(kind: str, properties: dict, required: list[str]) -> dict:
-    props = {"id": REF, "type": {"const": kind}, **properties}
-    return _obj(props, ["id", "type", *required])
-
-
-GOAL_SCHEMAS = {
-    "paint_coverage": _goal("paint_coverage", {
-        "object": REF, "face": _text(64, minLength=1),
-        "min_fraction": _num(0, 1, description="fraction of the face to paint"),
-        "min_force_n": _num(minimum=0, description="normal force a touch needs to count [N]"),
-    }, ["object", "face", "min_fraction", "min_force_n"]),
-    "drawer_open": _goal("drawer_open", {
-        "object": REF, "min_distance_m": _num(exclusive_min=0),
-    }, ["object", "min_distance_m"]),
-    "crate_transfer": _goal("crate_transfer", {
-        "object": REF, "from_level": LEVEL, "to_level": LEVEL,
-        "repetitions": {"type": "integer", "minimum": 1, "maximum": 1000},
-    }, ["object", "from_level", "to_level", "repetitions"]),
-    "bar_hold": _goal("bar_hold", {
-        "object": REF, "angle_rad": _num(-3.1416, 3.1416), "tolerance_rad": _num(exclusive_min=0, maximum=1.0),
-        "seconds": _num(exclusive_min=0, maximum=600),
-    }, ["object", "angle_rad", "tolerance_rad", "seconds"]),
-    "gait_steps": _goal("gait_steps", {
-        "object": REF, "steps": {"type": "integer", "minimum": 1, "maximum": 100000},
-        "min_toe_clearance_m": _num(minimum=0, maximum=0.5),
-    }, ["steps", "min_toe_clearance_m"]),
-}
-
 _DIFFICULTY = _obj({
     "active": {"type": "string", "minLength": 1, "maxLength": 64},
     "levels": {"type": "object", "minProperties": 1,
@@ -172,31 +105,73 @@ _AR = _obj({
     }, ["eye_height_m", "ipd_m"]),
 })
 
-TASK_SCHEMA: dict[str, Any] = {
-    "$schema": "https://json-schema.org/draft/2020-12/schema",
-    "$id": SCHEMA_URI,
-    "title": "Rehab Studio task",
-    "description": "A therapy or FCE task: robot, patient, objects, goals, difficulty, AR settings.",
-    **_obj({
-        "schema": {"const": SCHEMA_ID},
-        "version": {"const": VERSION},
-        "metadata": _META,
-        "robot": _ROBOT,
-        "patient": _PATIENT,
-        "objects": {"type": "array", "items": _OBJECT, "maxItems": 2000},
-        "goals": {"type": "array", "maxItems": 200, "items": {
-            "type": "object", "required": ["type"], "additionalProperties": False,
-            "properties": {"type": {"enum": list(GOAL_TYPES)},
-                           **{k: True for g in GOAL_SCHEMAS.values() for k in g["properties"] if k != "type"}},
-            "allOf": [{"if": {"properties": {"type": {"const": k}}, "required": ["type"]}, "then": v}
-                      for k, v in GOAL_SCHEMAS.items()],
-        }},
-        "difficulty": _DIFFICULTY,
-        "ar": _AR,
-    }, ["schema", "version", "metadata", "robot", "patient", "objects", "goals", "difficulty"]),
-}
+
+class _GoalSchemas(Mapping):
+    """goal type -> the JSON Schema of one goal of that type, live from the registry."""
+
+    def __getitem__(self, kind: str) -> dict:
+        if kind not in goal_registry.names():
+            raise KeyError(kind)
+        return goal_registry.goal_type(kind).schema()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(goal_registry.names())
+
+    def __len__(self) -> int:
+        return len(goal_registry.names())
+
+
+GOAL_SCHEMAS: Mapping[str, dict] = _GoalSchemas()
+
+
+def _goals_schema() -> dict:
+    schemas = {kind: GOAL_SCHEMAS[kind] for kind in GOAL_SCHEMAS}
+    return {"type": "array", "maxItems": 200, "items": {
+        "type": "object", "required": ["type"], "additionalProperties": False,
+        "properties": {"type": {"enum": list(schemas)},
+                       **{k: True for g in schemas.values() for k in g["properties"] if k != "type"}},
+        "allOf": [{"if": {"properties": {"type": {"const": k}}, "required": ["type"]}, "then": v}
+                  for k, v in schemas.items()],
+    }}
+
+
+_CACHE: dict[int, dict] = {}
+
+
+def current_schema() -> dict[str, Any]:
+    """The published JSON Schema for the goal types registered now (shared: do not modify)."""
+    generation = goal_registry.generation()
+    if generation not in _CACHE:
+        _CACHE.clear()
+        _CACHE[generation] = {
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "$id": SCHEMA_URI,
+            "title": "Rehab Studio task",
+            "description": "A therapy or FCE task: robot, patient, objects, goals, difficulty, AR settings.",
+            **_obj({
+                "schema": {"const": SCHEMA_ID},
+                "version": {"const": VERSION},
+                "metadata": _META,
+                "robot": _ROBOT,
+                "patient": _PATIENT,
+                "objects": {"type": "array", "items": _OBJECT, "maxItems": 2000},
+                "goals": _goals_schema(),
+                "difficulty": _DIFFICULTY,
+                "ar": _AR,
+            }, ["schema", "version", "metadata", "robot", "patient", "objects", "goals", "difficulty"]),
+        }
+    return _CACHE[generation]
 
 
 def task_schema() -> dict[str, Any]:
     """A copy of the published JSON Schema (safe to modify)."""
-    return copy.deepcopy(TASK_SCHEMA)
+    return copy.deepcopy(current_schema())
+
+
+def __getattr__(name: str):
+    # TASK_SCHEMA and GOAL_TYPES as module attributes, current with the goal registry
+    if name == "TASK_SCHEMA":
+        return current_schema()
+    if name == "GOAL_TYPES":
+        return goal_registry.names()
+    raise AttributeError(f"module 'tasks.schema' has no attribute {name!r}")

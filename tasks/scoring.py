@@ -17,6 +17,7 @@ Each scorer returns a `GoalScore(progress in [0, 1], done, details)`.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -78,6 +79,7 @@ class CoverageGrid:
         # cell centres, from the face's lower-left corner
         self._u = (np.arange(self.nx) + 0.5) * (width / self.nx) - width / 2
         self._v = (np.arange(self.ny) + 0.5) * (height / self.ny) - height / 2
+        self._u_list, self._v_list = self._u.tolist(), self._v.tolist()
 
     def add(self, points_uv, forces_n, min_force_n: float) -> None:
         """Paint with samples at `points_uv` (N, 2) m pressing with `forces_n` (N,) N."""
@@ -103,6 +105,15 @@ class CoverageGrid:
             np.add.at(diff, (a[keep], b[keep]), -1)
         self.painted |= np.cumsum(np.cumsum(diff, axis=0), axis=1)[:-1, :-1] > 0
 
+    def paint(self, u: float, v: float) -> None:
+        """Paint one pressing sample at face coordinates (u, v) m: the cells whose centres lie in
+        the footprint around it (as `add`, without arrays: cheap enough for every 1 kHz tick)."""
+        fw, fh = self.footprint[0] / 2, self.footprint[1] / 2
+        i0, i1 = bisect_left(self._u_list, u - fw - 1e-12), bisect_right(self._u_list, u + fw + 1e-12)
+        j0, j1 = bisect_left(self._v_list, v - fh - 1e-12), bisect_right(self._v_list, v + fh + 1e-12)
+        if i1 > i0 and j1 > j0:
+            self.painted[j0:j1, i0:i1] = True
+
     @property
     def fraction(self) -> float:
         return float(self.painted.mean())
@@ -113,10 +124,10 @@ def paint_coverage(points_uv, forces_n, face_size, footprint, min_force_n: float
     """Coverage of a face of `face_size` (w, h) m by roller samples (see `CoverageGrid`)."""
     grid = CoverageGrid(face_size, footprint, cell_m)
     grid.add(points_uv, forces_n, min_force_n)
-    return _coverage_score(grid, min_fraction)
+    return coverage_score(grid, min_fraction)
 
 
-def _coverage_score(grid: CoverageGrid, min_fraction: float) -> GoalScore:
+def coverage_score(grid: CoverageGrid, min_fraction: float) -> GoalScore:
     fraction = grid.fraction
     progress = 1.0 if min_fraction <= 0 else min(1.0, fraction / min_fraction)
     return GoalScore(progress, fraction >= min_fraction, {"coverage": fraction, "cells": int(grid.painted.size)})
@@ -124,36 +135,64 @@ def _coverage_score(grid: CoverageGrid, min_fraction: float) -> GoalScore:
 
 # ---------------------------------------------------------------- drawer
 
+def drawer_score(max_opening_m: float, final_opening_m: float, min_distance_m: float) -> GoalScore:
+    return GoalScore(max(0.0, min(1.0, max_opening_m / min_distance_m)), max_opening_m >= min_distance_m,
+                     {"max_opening_m": max_opening_m, "final_opening_m": final_opening_m})
+
+
 def drawer_open(positions_m, min_distance_m: float) -> GoalScore:
     """`positions_m` (N,): the drawer's opening over time (0 = closed)."""
     pos = _series(positions_m, "positions_m")
-    best = float(pos.max()) if pos.size else 0.0
-    return GoalScore(max(0.0, min(1.0, best / min_distance_m)), best >= min_distance_m,
-                     {"max_opening_m": best, "final_opening_m": float(pos[-1]) if pos.size else 0.0})
+    return drawer_score(float(pos.max()) if pos.size else 0.0, float(pos[-1]) if pos.size else 0.0, min_distance_m)
 
 
 # ---------------------------------------------------------------- crate transfers
 
+class LevelVisits:
+    """The support level an object's height rests at, sample by sample, with hysteresis: a level is
+    entered when the height stays within `band_m` of it for `dwell_s`, and kept until another level
+    is entered. `add` returns the level just entered, else None. Fixed-size state."""
+
+    def __init__(self, levels_m: dict[str, float], band_m: float = 0.03, dwell_s: float = 0.25):
+        self.levels = [(name, float(h)) for name, h in levels_m.items()]
+        self.band_m, self.dwell_s = float(band_m), float(dwell_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self.last: str | None = None
+        self.candidate: str | None = None
+        self.since = 0.0
+
+    def add(self, t: float, height: float) -> str | None:
+        near, best = None, math.inf
+        for name, level in self.levels:  # the nearest level (the first of equals)
+            dist = abs(level - height)
+            if dist < best:
+                near, best = name, dist
+        if best > self.band_m:
+            near = None
+        if near != self.candidate:
+            self.candidate, self.since = near, t
+        if self.candidate is not None and t - self.since >= self.dwell_s and self.last != self.candidate:
+            self.last = self.candidate
+            return self.candidate
+        return None
+
+
 def level_sequence(times_s, heights_m, levels_m: dict[str, float], band_m: float = 0.03,
                    dwell_s: float = 0.25) -> list[str]:
-    """The support levels the object rests at, in order, with hysteresis: a level is entered when the
-    height stays within `band_m` of it for `dwell_s` (carrying it past a level does not count) and is
-    kept until another level is entered."""
+    """The support levels the object rests at, in order, with hysteresis (see `LevelVisits`):
+    carrying it past a level does not count."""
     t, heights = _series(times_s, "times_s"), _series(heights_m, "heights_m")
     if len(t) != len(heights):
         raise ValueError("heights_m: must have one value per time")
-    names = list(levels_m)
-    level_heights = np.array([levels_m[n] for n in names], dtype=float)
-    visits: list[str] = []
-    candidate, since = None, 0.0
-    for ti, h in zip(t, heights):
-        dist = np.abs(level_heights - h)
-        near = names[int(np.argmin(dist))] if dist.min() <= band_m else None
-        if near != candidate:
-            candidate, since = near, ti
-        if candidate is not None and ti - since >= dwell_s and (not visits or visits[-1] != candidate):
-            visits.append(candidate)
-    return visits
+    visits = LevelVisits(levels_m, band_m, dwell_s)
+    entered = (visits.add(float(ti), float(h)) for ti, h in zip(t, heights))
+    return [level for level in entered if level is not None]
+
+
+def transfers_score(count: int, repetitions: int) -> GoalScore:
+    return GoalScore(min(1.0, count / repetitions), count >= repetitions, {"transfers": count})
 
 
 def crate_transfers(times_s, heights_m, from_height_m: float, to_height_m: float, repetitions: int,
@@ -161,45 +200,87 @@ def crate_transfers(times_s, heights_m, from_height_m: float, to_height_m: float
     """Count moves from the `from` level to the `to` level in the object's height signal (N,)
     (its base's height; see `level_sequence`)."""
     visits = level_sequence(times_s, heights_m, {"from": from_height_m, "to": to_height_m}, band_m, dwell_s)
-    count = sum(1 for a, b in zip(visits, visits[1:]) if a == "from" and b == "to")
-    return GoalScore(min(1.0, count / repetitions), count >= repetitions, {"transfers": count})
+    return transfers_score(sum(1 for a, b in zip(visits, visits[1:]) if a == "from" and b == "to"), repetitions)
 
 
 # ---------------------------------------------------------------- bar hold
 
+class LongestHold:
+    """The longest continuous stretch of samples within `tolerance` of `target`, sample by sample;
+    a stretch lasts from its first sample's time to the last one's. Fixed-size state."""
+
+    def __init__(self, target: float, tolerance: float):
+        self.target, self.tolerance = float(target), float(tolerance)
+        self.reset()
+
+    def reset(self) -> None:
+        self.best = 0.0
+        self.start: float | None = None
+
+    def add(self, t: float, value: float) -> None:
+        if abs(value - self.target) <= self.tolerance:
+            if self.start is None:
+                self.start = t
+            if t - self.start > self.best:
+                self.best = t - self.start
+        else:
+            self.start = None
+
+
+def bar_hold_score(longest_hold_s: float, seconds: float) -> GoalScore:
+    return GoalScore(min(1.0, longest_hold_s / seconds), longest_hold_s >= seconds, {"longest_hold_s": longest_hold_s})
+
+
 def bar_hold(times_s, angles_rad, angle_rad: float, tolerance_rad: float, seconds: float) -> GoalScore:
-    """Longest continuous stretch of `angles_rad` (N,) within tolerance of `angle_rad`; a stretch lasts
-    from its first sample's time to the last one's."""
+    """Longest continuous stretch of `angles_rad` (N,) within tolerance of `angle_rad` (see `LongestHold`)."""
     t, a = _series(times_s, "times_s"), _series(angles_rad, "angles_rad")
     if len(t) != len(a):
         raise ValueError("angles_rad: must have one value per time")
-    inside = np.abs(a - angle_rad) <= tolerance_rad
-    best, start = 0.0, None
-    for i, ok in enumerate(inside):
-        if ok and start is None:
-            start = t[i]
-        if ok:
-            best = max(best, t[i] - start)
-        else:
-            start = None
-    return GoalScore(min(1.0, best / seconds), best >= seconds, {"longest_hold_s": best})
+    hold = LongestHold(angle_rad, tolerance_rad)
+    for ti, ai in zip(t.tolist(), a.tolist()):
+        hold.add(ti, ai)
+    return bar_hold_score(hold.best, seconds)
 
 
 # ---------------------------------------------------------------- gait
 
+class Swings:
+    """Swings of one toe, sample by sample: a swing starts above `contact_m + hysteresis_m` and ends
+    back below `contact_m`; `add` returns its peak height when one ends, else None."""
+
+    def __init__(self, contact_m: float = 0.01, hysteresis_m: float = 0.005):
+        self.contact_m, self.hysteresis_m = float(contact_m), float(hysteresis_m)
+        self.reset()
+
+    def reset(self) -> None:
+        self.in_swing, self.peak = False, 0.0
+
+    def add(self, height: float) -> float | None:
+        if not self.in_swing:
+            if height > self.contact_m + self.hysteresis_m:
+                self.in_swing, self.peak = True, height
+            return None
+        if height > self.peak:
+            self.peak = height
+        if height < self.contact_m:
+            self.in_swing = False
+            return float(self.peak)
+        return None
+
+
 def swings(toe_heights_m, contact_m: float = 0.01, hysteresis_m: float = 0.005) -> list[float]:
     """Peak toe height of each complete swing in a toe-height signal (N,) (height above the belt)."""
     h = _series(toe_heights_m, "toe_heights_m")
-    peaks, peak, in_swing = [], 0.0, False
-    for value in h:
-        if not in_swing and value > contact_m + hysteresis_m:
-            in_swing, peak = True, value
-        elif in_swing:
-            peak = max(peak, value)
-            if value < contact_m:
-                peaks.append(float(peak))
-                in_swing = False
-    return peaks
+    counter = Swings(contact_m, hysteresis_m)
+    peaks = (counter.add(value) for value in h.tolist())
+    return [p for p in peaks if p is not None]
+
+
+def gait_score(peaks: int, good: int, peak_sum_m: float, steps: int) -> GoalScore:
+    """The gait goal's score from its swing counts: `good` of `peaks` swings cleared the minimum."""
+    return GoalScore(min(1.0, good / steps), good >= steps,
+                     {"steps": peaks, "steps_with_clearance": good,
+                      "mean_peak_clearance_m": peak_sum_m / peaks if peaks else 0.0})
 
 
 def gait_steps(toe_heights_m, steps: int, min_toe_clearance_m: float, contact_m: float = 0.01,
@@ -210,9 +291,7 @@ def gait_steps(toe_heights_m, steps: int, min_toe_clearance_m: float, contact_m:
     columns = arr.reshape(len(arr), -1).T if arr.ndim > 1 else [arr]
     peaks = [p for col in columns for p in swings(col, contact_m, hysteresis_m)]
     good = sum(1 for p in peaks if p >= min_toe_clearance_m)
-    return GoalScore(min(1.0, good / steps), good >= steps,
-                     {"steps": len(peaks), "steps_with_clearance": good,
-                      "mean_peak_clearance_m": float(np.mean(peaks)) if peaks else 0.0})
+    return gait_score(len(peaks), good, float(np.sum(peaks)) if peaks else 0.0, steps)
 
 
 # ---------------------------------------------------------------- signals from MuJoCo
@@ -254,25 +333,11 @@ def body_height(model, data, body: str) -> float:
 
 # ---------------------------------------------------------------- in words
 
-def describe(goal: dict, score: dict) -> str:
+def describe(goal, score: dict) -> str:
     """One line a therapist reads: what was reached against the goal, e.g. "drawer opened up to
-    18.3 cm of the 28 cm goal". `goal` is the document's goal, `score` a `GoalScore.to_json()`."""
-    kind = goal["type"]
-    if kind == "paint_coverage":
-        return (f"painted {100 * score.get('coverage', 0.0):.0f}% of the face "
-                f"(goal {100 * goal['min_fraction']:.0f}%, with at least {goal['min_force_n']:g} N)")
-    if kind == "drawer_open":
-        return (f"drawer opened up to {100 * score.get('max_opening_m', 0.0):.1f} cm "
-                f"of the {100 * goal['min_distance_m']:g} cm goal")
-    if kind == "crate_transfer":
-        return (f"crate moved from {goal['from_level']} to {goal['to_level']} "
-                f"{score.get('transfers', 0)} of {goal['repetitions']} times")
-    if kind == "bar_hold":
-        return (f"bar held within {math.degrees(goal['tolerance_rad']):.0f} deg of "
-                f"{math.degrees(goal['angle_rad']):.0f} deg for {score.get('longest_hold_s', 0.0):.1f} s "
-                f"of the {goal['seconds']:g} s goal")
-    if kind == "gait_steps":
-        return (f"{score.get('steps_with_clearance', 0)} of {goal['steps']} steps cleared the floor by "
-                f"{100 * goal['min_toe_clearance_m']:g} cm (mean swing peak "
-                f"{100 * score.get('mean_peak_clearance_m', 0.0):.1f} cm)")
-    return kind
+    18.3 cm of the 28 cm goal". `goal` is the document's goal (a dict or its typed `GoalSpec`),
+    `score` a `GoalScore.to_json()`; the words come from the goal's type (`tasks.goals`)."""
+    from tasks.goals import goal_type
+
+    kind = goal_type(goal["type"] if isinstance(goal, dict) else goal.type)
+    return kind.describe(kind.spec.from_json(goal) if isinstance(goal, dict) else goal, score)

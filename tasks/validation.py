@@ -9,7 +9,9 @@ import re
 from functools import lru_cache
 from typing import Any, Iterable, Iterator
 
-from tasks.schema import TASK_SCHEMA
+from tasks import goals as goal_registry
+from tasks.goals.base import ObjectInfo
+from tasks.schema import current_schema
 
 Error = tuple[str, str]  # (JSON path such as "objects[2].params.mass_kg", rule)
 
@@ -51,13 +53,18 @@ def _quote(text: str) -> str:
 
 # ---------------------------------------------------------------- JSON Schema
 
-@lru_cache(maxsize=1)
 def _validator():
+    return _validator_for(goal_registry.generation())
+
+
+@lru_cache(maxsize=1)
+def _validator_for(generation: int):
     import jsonschema
 
-    cls = jsonschema.validators.validator_for(TASK_SCHEMA)
-    cls.check_schema(TASK_SCHEMA)
-    return cls(TASK_SCHEMA)
+    schema = current_schema()
+    cls = jsonschema.validators.validator_for(schema)
+    cls.check_schema(schema)
+    return cls(schema)
 
 
 _TYPE_WORDS = {"object": "an object", "array": "a list", "string": "a string", "number": "a number",
@@ -306,19 +313,25 @@ def _object_table(objects: Any, errors: list[Error]) -> dict[str, tuple[Any, dic
     return table
 
 
-def _affordances(asset, obj: dict) -> list:
-    """The affordances of an object at its own (valid) parameters, or [] when they are invalid."""
+def _affordances(asset, obj: dict) -> tuple:
+    """The affordances of an object at its own (valid) parameters, or () when they are invalid."""
     try:
-        return asset.affordances(asset.resolve(obj.get("params") or {}))
+        return tuple(asset.affordances(asset.resolve(obj.get("params") or {})))
     except ValueError:
-        return []
-
-
-_GOAL_NEEDS = {"drawer_open": "joint", "bar_hold": "joint", "crate_transfer": "grasp"}
+        return ()
 
 
 def _goal_errors(goals: Any, objects: dict) -> list[Error]:
     errors, seen = [], set()
+    infos: dict[str, ObjectInfo] = {}
+
+    def info(oid: str) -> ObjectInfo | None:
+        if oid not in infos and oid in objects and objects[oid][0] is not None:
+            asset, obj = objects[oid]
+            infos[oid] = ObjectInfo(asset, obj, _affordances(asset, obj))
+        return infos.get(oid)
+
+    table = _InfoTable(objects, info)
     for i, goal in enumerate(goals if isinstance(goals, list) else []):
         if not isinstance(goal, dict):
             continue
@@ -328,48 +341,36 @@ def _goal_errors(goals: Any, objects: dict) -> list[Error]:
             if gid in seen:
                 errors.append((f"{path}.id", f"duplicate goal id {gid!r}"))
             seen.add(gid)
+        if goal.get("type") not in goal_registry.names():
+            continue  # the schema names the bad type
         ref = goal.get("object")
-        if not isinstance(ref, str):
-            continue
-        if ref not in objects:
+        if isinstance(ref, str) and ref not in objects:
             errors.append((f"{path}.object", f"no object with id {ref!r}"))
             continue
-        asset, obj = objects[ref]
-        if asset is None:
-            continue
-        affs = _affordances(asset, obj)
-        kind = goal.get("type")
-        if kind == "paint_coverage" and isinstance(goal.get("face"), str):
-            faces = [a.name for a in affs if a.kind == "paintable"]
-            if goal["face"] not in faces:
-                errors.append((f"{path}.face", f"{ref!r} has no paintable face {goal['face']!r} "
-                                               f"(faces: {', '.join(faces) or 'none'})"))
-        elif kind in _GOAL_NEEDS and affs and not any(a.kind == _GOAL_NEEDS[kind] for a in affs):
-            errors.append((f"{path}.object", f"{ref!r} ({asset.id}) has no {_GOAL_NEEDS[kind]} for {kind}"))
-        if kind == "crate_transfer":
-            errors += _level_errors(goal, path, objects)
+        item = info(ref) if isinstance(ref, str) else None
+        errors += goal_registry.goal_type(goal["type"]).check(goal, path, item, table)
     return errors
 
 
-def _level_errors(goal: dict, path: str, objects: dict) -> list[Error]:
-    errors = []
-    for key in ("from_level", "to_level"):
-        level = goal.get(key)
-        if not isinstance(level, str) or level == "floor":
-            continue
-        oid, _, support = level.partition("/")
-        if oid not in objects:
-            errors.append((f"{path}.{key}", f"no object with id {oid!r}"))
-            continue
-        asset, obj = objects[oid]
-        supports = [a.name for a in _affordances(asset, obj) if a.kind == "support"] if asset else []
-        if asset is not None and not supports:
-            errors.append((f"{path}.{key}", f"{oid!r} has no support surface"))
-        elif support and asset is not None and support not in supports:
-            errors.append((f"{path}.{key}", f"{oid!r} has no support {support!r} (supports: {', '.join(supports)})"))
-    if goal.get("from_level") == goal.get("to_level") and isinstance(goal.get("to_level"), str):
-        errors.append((f"{path}.to_level", "must differ from from_level"))
-    return errors
+class _InfoTable(dict):
+    """object id -> ObjectInfo, built on first look-up (a goal type's `check` reads other objects)."""
+
+    def __init__(self, objects: dict, info):
+        super().__init__()
+        self._objects, self._info = objects, info
+
+    def __contains__(self, oid) -> bool:
+        return oid in self._objects
+
+    def get(self, oid, default=None):
+        found = self._info(oid) if oid in self._objects else None
+        return default if found is None else found
+
+    def __getitem__(self, oid):
+        found = self.get(oid)
+        if found is None:
+            raise KeyError(oid)
+        return found
 
 
 def _difficulty_errors(difficulty: Any, objects: dict) -> list[Error]:

@@ -29,7 +29,7 @@ def run(args) -> int:
     model = scene.model
     emit(args, {"file": args.file, "output": str(path), "bodies": model.nbody, "geoms": model.ngeom,
                 "joints": model.njnt, "actuators": model.nu, "objects": scene.bodies,
-                "goals": {k: vars(v) for k, v in scene.goals.items()},
+                "goals": {k: v.to_json() for k, v in scene.goals.items()},
                 "home": scene.home.to_json() if scene.home is not None else None},
          lambda d: f"wrote {d['output']} ({d['bodies']} bodies, {d['geoms']} geoms, {d['actuators']} actuators)\n"
                    f"robot start: {scene.home.describe() if scene.home is not None else 'no robot'}")

@@ -1,7 +1,8 @@
-"""The Task tab's goals: one form per goal, its inputs generated from the goal type's JSON schema
-(`tasks.schema.GOAL_SCHEMAS`: numbers with their ranges and units, object references as a list of
-the scene's objects, paintable faces of the chosen object), and a picker that adds a goal of any
-type the schema has. A refused goal keeps the document as it was and shows the rule under its form.
+"""The Task tab's goals: one form per goal, its inputs generated from the goal type's declaration
+in the registry (`tasks.goals`: its JSON schema for numbers with their ranges, its form hints for
+labels and widgets: object references as a list of the scene's objects, paintable faces of the
+chosen object), and a picker that adds a goal of any registered type. A refused goal keeps the
+document as it was and shows the rule under its form.
 """
 
 from __future__ import annotations
@@ -10,8 +11,8 @@ from typing import Any
 
 import assets
 import tasks
+from tasks import goals as goal_registry
 from tasks.editing import EditError
-from tasks.schema import GOAL_SCHEMAS
 
 from studio.editor.labels import friendly_label
 
@@ -20,7 +21,7 @@ NO_OBJECT = "(none)"
 
 def goal_fields(kind: str) -> list[tuple[str, dict, bool]]:
     """(name, schema, required) of every field of a goal of type `kind` a therapist sets."""
-    schema = GOAL_SCHEMAS[kind]
+    schema = goal_registry.goal_type(kind).schema()
     required = set(schema.get("required", ()))
     return [(name, sub, name in required) for name, sub in schema["properties"].items() if name not in ("id", "type")]
 
@@ -54,45 +55,26 @@ def paintable_faces(task: tasks.Task, object_id: str) -> list[str]:
     return [a.name for a in affordances if a.kind == "paintable"]
 
 
-def _has_support(task: tasks.Task, object_id: str) -> bool:
-    item = assets.get(task.object(object_id)["asset"])
-    try:
-        return any(a.kind == "support" for a in item.affordances(item.resolve(task.object_params(object_id))))
-    except ValueError:
-        return False
-
-
-def _template_goal(kind: str) -> dict:
-    """The goal of this type in the built-in templates: its numbers are the starting values."""
-    for name in tasks.templates.names():
-        for goal in tasks.templates.make(name).goals:
-            if goal["type"] == kind:
-                return dict(goal)
-    raise EditError("goals", f"no template has a {kind} goal to start from")
+def goal_types() -> tuple[str, ...]:
+    """The goal types the picker offers: every registered one."""
+    return goal_registry.names()
 
 
 def new_goal(task: tasks.Task, kind: str, object_id: str | None) -> dict:
-    """A goal of type `kind` about `object_id`, starting from the template's values; the id is
-    unique in the task."""
-    if kind not in GOAL_SCHEMAS:
-        raise EditError("goals", "goal type must be one of " + ", ".join(GOAL_SCHEMAS))
-    goal = _template_goal(kind)
-    needs_object = "object" in GOAL_SCHEMAS[kind].get("required", ())
-    if object_id is None and needs_object:
+    """A goal of type `kind` about `object_id`, from the type's starting values fitted to the task
+    (`GoalType.new_goal`); the id is unique in the task."""
+    if kind not in goal_registry.names():
+        raise EditError("goals", "goal type must be one of " + ", ".join(goal_registry.names()))
+    goal_kind = goal_registry.goal_type(kind)
+    if object_id is None and "object" in goal_kind.required:
         raise EditError("goals", f"select the object the {kind} goal is about first")
-    if object_id is None:
-        goal.pop("object", None)
-    else:
+    goal = {"id": goal_kind.id_stem, "type": kind, **goal_kind.defaults}
+    if object_id is not None and "object" in goal_kind.properties:
         goal["object"] = object_id
-    if kind == "paint_coverage":
-        faces = paintable_faces(task, object_id)
-        if not faces:
-            raise EditError("goals", f"{object_id} has no paintable face")
-        goal["face"] = faces[0]
-    if kind == "crate_transfer":
-        shelves = [oid for oid in task.object_ids() if oid != object_id and _has_support(task, oid)]
-        if goal["to_level"].split("/")[0] not in task.object_ids() and shelves:
-            goal["to_level"] = shelves[0]  # onto the first thing that has a surface to put it on
+    try:
+        goal = goal_kind.new_goal(goal, task, object_id)
+    except ValueError as exc:
+        raise EditError("goals", str(exc)) from None
     taken = {g["id"] for g in task.goals}
     stem = f"{goal['id']}_{object_id}"[:60] if object_id else goal["id"]
     goal["id"] = next(c for c in [stem, *(f"{stem}_{i}" for i in range(2, 1000))] if c not in taken)
@@ -106,7 +88,8 @@ class GoalPanel:
         self.gui, self.session, self._guarded = gui, session, guarded
         self.folder = gui.add_folder("Goals")
         with gui.add_folder("Add a goal"):
-            self.kind = gui.add_dropdown("Goal type", tuple(GOAL_SCHEMAS), initial_value=tuple(GOAL_SCHEMAS)[0],
+            kinds = goal_types()
+            self.kind = gui.add_dropdown("Goal type", kinds, initial_value=kinds[0],
                                          hint="about the selected object")
             add = gui.add_button("Add goal for selected object")
         add.on_click(lambda e: self._guarded(e.client, lambda: self.add(self.kind.value)))
@@ -138,7 +121,8 @@ class GoalPanel:
     def _form(self, goal: dict):
         task = self.session.task
         inputs: dict[str, Any] = {}
-        with self.gui.add_folder(f"{goal['id']} ({goal['type']})") as form:
+        title = goal_registry.goal_type(goal["type"]).title
+        with self.gui.add_folder(f"{goal['id']} ({title})") as form:
             for name, sub, required in goal_fields(goal["type"]):
                 inputs[name] = self._input(task, goal, name, sub, required)
             apply = self.gui.add_button("Apply goal")
@@ -152,24 +136,27 @@ class GoalPanel:
     def _input(self, task, goal: dict, name: str, sub: dict, required: bool):
         value = goal.get(name)
         hint = field_rule(sub) or None
-        if name == "object":
+        field = goal_registry.goal_type(goal["type"]).form.get(name)
+        widget = field.widget if field else ("object" if name == "object" else "face" if name == "face" else None)
+        label = field.label if field else friendly_label(name)
+        if widget == "object":
             options = list(task.object_ids())
             if not required:
                 options.insert(0, NO_OBJECT)
             if value is not None and value not in options:
                 options.append(value)
             current = value if value is not None else options[0] if options else NO_OBJECT
-            return self.gui.add_dropdown("object", tuple(options) or (NO_OBJECT,), initial_value=current, hint=hint)
-        if name == "face":
+            return self.gui.add_dropdown(label, tuple(options) or (NO_OBJECT,), initial_value=current, hint=hint)
+        if widget == "face":
             faces = paintable_faces(task, goal.get("object", ""))
             options = tuple(dict.fromkeys([*(faces or []), *([value] if value else [])])) or ("",)
-            return self.gui.add_dropdown("face", options, initial_value=value or options[0],
+            return self.gui.add_dropdown(label, options, initial_value=value or options[0],
                                          hint="a paintable face of the object")
         if sub.get("type") in ("number", "integer"):
             # no min/max on the widget: the browser would clamp silently; the schema's rule refuses
             step = 1 if sub["type"] == "integer" else 0.001
-            return self.gui.add_number(friendly_label(name), value if value is not None else 0, step=step, hint=hint)
-        return self.gui.add_text(friendly_label(name), "" if value is None else str(value), hint=hint)
+            return self.gui.add_number(label, value if value is not None else 0, step=step, hint=hint)
+        return self.gui.add_text(label, "" if value is None else str(value), hint=hint)
 
     def values(self, goal_id: str) -> dict:
         """The goal as its form shows it now (the document's goal with the inputs' values)."""
@@ -179,7 +166,7 @@ class GoalPanel:
             if name == "object" and value == NO_OBJECT:
                 goal.pop("object", None)
                 continue
-            if GOAL_SCHEMAS[goal["type"]]["properties"][name].get("type") == "integer":
+            if goal_registry.goal_type(goal["type"]).properties[name].get("type") == "integer":
                 value = int(value) if float(value).is_integer() else float(value)
             goal[name] = value
         return goal

@@ -151,7 +151,7 @@ class PreviewPanel:
                 self.back_button.visible = self._current(generation) and self._view is not None
 
     def _show(self, frame, scene, seconds: float, generation: int, done: bool) -> None:
-        from tasks.simulate import PaintTracker
+        from tasks.goals.paint_coverage import PaintTracker
 
         with self._lock, self.server.atomic():
             if not self._current(generation) or self._view is None:
