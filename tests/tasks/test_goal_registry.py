@@ -1,0 +1,183 @@
+"""The goal-type registry: a toy goal type registered from this test module at run time validates,
+compiles, tracks, scores and appears in the editor's goal form; the live trackers agree with the
+pure scorers on the same samples and keep a fixed-size state."""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+import tasks
+import tasks.simulate
+from tasks import goals, scoring
+from tasks.compile import compile_task
+from tasks.goals import FieldHint, GoalSpec, GoalState, GoalType, SceneNeeds, Tracker
+from tasks.schema_blocks import num
+from tasks.templates import make
+
+
+@dataclass(frozen=True)
+class ReachHeight(GoalSpec):
+    min_height_m: float
+
+
+class HeightTracker(Tracker):
+    """The highest the tool's working point has been."""
+
+    def __init__(self, goal, scene):
+        super().__init__(goal)
+        self.reset()
+
+    def reset(self):
+        self.best = 0.0
+
+    def update(self, state, t):
+        self.best = max(self.best, float(state.tool_pos[2]))
+
+    def score(self):
+        return scoring.GoalScore(min(1.0, self.best / self.goal.min_height_m), self.best >= self.goal.min_height_m,
+                                 {"highest_m": self.best})
+
+
+class ReachHeightType(GoalType):
+    name = "reach_height"
+    title = "Raise the tool"
+    spec = ReachHeight
+    properties = {"min_height_m": num(exclusive_min=0, maximum=3.0, description="height to reach [m]")}
+    required = ("min_height_m",)
+    needs = SceneNeeds()
+    form = {"min_height_m": FieldHint("height [m]")}
+    defaults = {"min_height_m": 1.0}
+    id_stem = "raise"
+
+    def tracker(self, goal, scene):
+        return HeightTracker(goal, scene)
+
+    def describe(self, goal, score):
+        return f"tool raised to {100 * score['highest_m']:.0f} cm of {100 * goal.min_height_m:.0f} cm"
+
+
+@pytest.fixture
+def toy():
+    goals.register(ReachHeightType())
+    yield
+    goals.unregister("reach_height")
+
+
+def with_toy_goal(height_m) -> dict:
+    doc = make("bar_lift").to_json()
+    doc["goals"] = [{"id": "raise", "type": "reach_height", "min_height_m": height_m}]
+    return doc
+
+
+def test_a_toy_goal_type_validates_compiles_tracks_and_scores(toy):
+    assert "reach_height" in tasks.schema.GOAL_TYPES and "reach_height" in tasks.schema.GOAL_SCHEMAS
+    assert tasks.validation_errors(with_toy_goal(5.0)) == [("goals[0].min_height_m", "must be <= 3")]
+    task = tasks.Task.from_json(with_toy_goal(2.0))
+    assert type(task.spec.goals[0]) is ReachHeight and tasks.dumps(task.spec.to_json()) == tasks.dumps(task)
+    scene = compile_task(task)
+    summary = tasks.simulate.simulate(scene, 0.3, "idle")
+    # independent: MuJoCo's forward kinematics of the start, by the tool site's name (the arm holds it)
+    start_height = float(scene.make_data().site_xpos[scene.model.site("tool/grasp/grip").id][2])
+    assert scene.resolved.tool_site == "tool/grasp/grip"
+    goal = summary.goals["raise"]
+    assert goal["type"] == "reach_height" and goal["highest_m"] == pytest.approx(start_height, abs=0.02)
+    assert goal["progress"] == pytest.approx(start_height / 2.0, abs=0.01) and not goal["done"]
+    assert goal["summary"] == f"tool raised to {100 * goal['highest_m']:.0f} cm of 200 cm"
+
+
+def test_without_the_toy_its_goals_are_refused(toy):
+    goals.unregister("reach_height")
+    assert ("goals[0].type", "must be one of " + ", ".join(goals.names())) in tasks.validation_errors(with_toy_goal(1.0))
+    goals.register(ReachHeightType())
+    assert tasks.validation_errors(with_toy_goal(1.0)) == []
+
+
+def test_the_toy_goal_appears_in_the_editors_goal_form(toy, tmp_path):
+    from studio.editor.server import EditorServer
+    from studio.editor.session import EditorSession
+    from studio.editor.storage import TaskFolder
+
+    session = EditorSession(TaskFolder(tmp_path), make("bar_lift"), None, autosave_delay_s=None)
+    server = EditorServer(session, host="127.0.0.1", port=0).start()
+    try:
+        panel = server.app.goals
+        assert "reach_height" in panel.kind.options
+        session.select(None)
+        panel.add("reach_height")  # needs no object
+        goal = session.task.goals[-1]
+        assert goal == {"id": "raise", "type": "reach_height", "min_height_m": 1.0}
+        panel.refresh()
+        form = panel.forms["raise"]["inputs"]
+        assert list(form) == ["min_height_m"] and form["min_height_m"].label == "height [m]"
+        assert "at most 3" in form["min_height_m"].hint
+        form["min_height_m"].value = 4.0
+        panel.apply("raise")
+        assert "goals[1].min_height_m: must be <= 3" in panel.forms["raise"]["error"].content
+    finally:
+        server.stop()
+
+
+# ---------------------------------------------------------------- trackers against the pure scorers
+
+class FakeData:
+    def __init__(self, nq=1, nbody=2):
+        self.qpos = np.zeros(nq)
+        self.xpos = np.zeros((nbody, 3))
+
+
+def _scene_for(name):
+    return compile_task(make(name))
+
+
+def test_trackers_agree_with_the_scorers_on_the_same_samples():
+    """Random walks through each tracker and through the pure scorer give the same score."""
+    rng = np.random.default_rng(3)
+    t = np.arange(2000) * 0.01
+    drawer = _scene_for("drawer")
+    bar = _scene_for("bar_lift")
+    crate = _scene_for("crate_lift")
+    gait = _scene_for("treadmill_gait")
+    cases = []
+    opening = np.clip(np.cumsum(rng.normal(0, 0.01, len(t))), -0.05, 0.3)
+    goal = drawer.spec.goals[0]
+    cases.append((drawer, goal, "qpos", drawer.goals[goal.id].joint_qpos[0], opening,
+                  scoring.drawer_open(opening, goal.min_distance_m)))
+    angle = np.cumsum(rng.normal(0, 0.02, len(t))) * 0.3
+    goal = bar.spec.goals[0]
+    adr = bar.model.jnt_qposadr[goal_hinge(bar, goal)]
+    cases.append((bar, goal, "qpos", adr, angle,
+                  scoring.bar_hold(t, angle, goal.angle_rad, goal.tolerance_rad, goal.seconds)))
+    goal = crate.spec.goals[0]
+    lo, hi = crate.resolved.level_height(goal.from_level), crate.resolved.level_height(goal.to_level)
+    height = np.where((t // 1.5) % 2 == 0, lo, hi) + rng.normal(0, 0.01, len(t))
+    cases.append((crate, goal, "xpos", crate.ids.bodies[goal.object], height,
+                  scoring.crate_transfers(t, height, lo, hi, goal.repetitions)))
+    for scene, goal, field, index, series, expected in cases:
+        tracker = goals.goal_type(goal.type).tracker(goal, scene)
+        state = GoalState(scene.model, FakeData(scene.model.nq, scene.model.nbody))
+        for ti, value in zip(t, series):
+            if field == "qpos":
+                state.data.qpos[index] = value
+            else:
+                state.data.xpos[index, 2] = value
+            tracker.update(state, float(ti))
+        assert tracker.score().to_json() == expected.to_json(), goal.type
+    # gait: both toes, scored on the affected one (left)
+    goal = gait.spec.goals[0]
+    toes = np.clip(np.sin(t[:, None] * 4 + [0, 1.5]) * 0.06 + rng.normal(0, 0.003, (len(t), 2)), 0, None)
+    tracker = goals.goal_type(goal.type).tracker(goal, gait)
+    state = GoalState(gait.model, FakeData())
+    for ti, row in zip(t, toes):
+        state.toe_heights_m[:] = row
+        tracker.update(state, float(ti))
+    expected = scoring.gait_steps(toes[:, 0], goal.steps, goal.min_toe_clearance_m)
+    assert tracker.score().to_json() == pytest.approx(expected.to_json())
+    tracker.reset()
+    assert tracker.score().progress == 0.0
+
+
+def goal_hinge(scene, goal):
+    from tasks.goals.bar_hold import hinge_joint
+
+    return hinge_joint(scene, goal)
