@@ -25,22 +25,15 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence
 
 from tasks.document import Task, copy_json, new_task_data
-from tasks.schema import GOAL_SCHEMAS, HANDS, ID_PATTERN, PURPOSES, SIDES
-from tasks.validation import (Error, TaskValidationError, json_path, lookup_asset, param_errors,
-                              validation_errors)
+from tasks.edit_checks import EditError, check_goal, check_params, new_object_id, normalize_pose
+from tasks.edit_checks import finite_vector as _finite_vector, level_objects as _level_object
+from tasks.schema import HANDS, PURPOSES, SIDES
+from tasks.validation import Error, json_path, lookup_asset, validation_errors
 
 __all__ = ["Change", "EditError", "TaskEditor", "normalize_pose"]
 
 DUPLICATE_OFFSET_M = (0.1, 0.1, 0.0)
 _MISSING = object()
-
-
-class EditError(TaskValidationError):
-    """An edit was refused; `errors` = [(path, rule)]. The document and history are unchanged."""
-
-    def __init__(self, path: str, rule: str):
-        super().__init__([(path, rule)])
-        self.path, self.rule = path, rule
 
 
 @dataclass(frozen=True)
@@ -440,33 +433,6 @@ class TaskEditor:
                 return i
         raise EditError("objects", f"no object with id {object_id!r}")
 
-    def _new_id(self, wanted: str | None, asset_id: str) -> str:
-        import re
-
-        taken = {o["id"] for o in self._task.objects}
-        if wanted is not None:
-            if not isinstance(wanted, str) or not re.fullmatch(ID_PATTERN, wanted):
-                raise EditError("objects[].id", "must be lowercase letters, digits and _, starting with a letter")
-            if wanted in taken:
-                raise EditError("objects[].id", f"duplicate id {wanted!r}")
-            return wanted
-        base = re.sub(r"[^a-z0-9_]+", "_", asset_id.lower()).strip("_") or "object"
-        if not base[0].isalpha():
-            base = "o_" + base
-        base = base[:56]
-        n = 1
-        while f"{base}_{n}" in taken:
-            n += 1
-        return f"{base}_{n}"
-
-    @staticmethod
-    def _check_params(item, params: dict, path: str) -> None:
-        if item is None:
-            raise EditError(path, "the object's asset is not in the library")
-        errors = param_errors(item, params, path)
-        if errors:
-            raise EditError(*errors[0])
-
     def _set_fields(self, section: tuple, fields: dict, rules: dict, path: str) -> None:
         current = self._task.data
         for key in section:
@@ -485,53 +451,10 @@ class TaskEditor:
             ops.append(_Op("set", section + (key,), copy_json(current.get(key, _MISSING)), value))
         self._run(f"edit {path}", ops)
 
+    def _new_id(self, wanted: str | None, asset_id: str) -> str:
+        return new_object_id(self._task, wanted, asset_id)
+
+    _check_params = staticmethod(check_params)
+
     def _check_goal(self, goal: dict, index: int) -> None:
-        path = f"goals[{index}]"
-        kind = goal.get("type")
-        if kind not in GOAL_SCHEMAS:
-            raise EditError(f"{path}.type", "must be one of " + ", ".join(GOAL_SCHEMAS))
-        trial = copy_json(self._task.data)
-        goals = trial["goals"]
-        if index < len(goals):
-            goals[index] = goal
-        else:
-            goals.append(goal)
-        # only the goal's own errors: the rest of the document is not this edit's business
-        errors = [e for e in validation_errors(trial) if e[0].startswith(path)]
-        if errors:
-            raise EditError(*errors[0])
-
-
-def _level_object(goal: dict) -> set[str]:
-    return {goal[k].split("/")[0] for k in ("from_level", "to_level") if isinstance(goal.get(k), str)} - {"floor"}
-
-
-def _finite_vector(value: Any, n: int, path: str) -> list[float]:
-    try:
-        vec = [float(v) for v in value]
-    except (TypeError, ValueError):
-        raise EditError(path, f"must be {n} numbers") from None
-    if len(vec) != n or any(isinstance(v, bool) for v in value):
-        raise EditError(path, f"must be {n} numbers")
-    if not all(math.isfinite(v) for v in vec):
-        raise EditError(path, "must be finite numbers")
-    return vec
-
-
-def normalize_pose(pose: Any, path: str = "pose") -> dict:
-    """A pose as {"pos": [x, y, z], "quat": [w, x, y, z]} with a normalised quaternion, from None
-    (origin), a dict with `pos` and optional `quat`, or a (pos, quat) pair. Raises EditError."""
-    if pose is None:
-        return {"pos": [0.0, 0.0, 0.0], "quat": [1.0, 0.0, 0.0, 0.0]}
-    if isinstance(pose, dict):
-        pos, quat = pose.get("pos"), pose.get("quat", (1.0, 0.0, 0.0, 0.0))
-    elif isinstance(pose, (list, tuple)) and len(pose) == 2:
-        pos, quat = pose
-    else:
-        raise EditError(path, "must be (pos, quat) or {pos, quat}")
-    pos = _finite_vector(pos, 3, f"{path}.pos")
-    quat = _finite_vector(quat, 4, f"{path}.quat")
-    norm = math.sqrt(sum(q * q for q in quat))
-    if norm < 1e-9:
-        raise EditError(f"{path}.quat", "must not be zero")
-    return {"pos": pos, "quat": [q / norm for q in quat]}
+        check_goal(self._task, goal, index)

@@ -34,8 +34,9 @@ def describe() -> list[dict]:
     out = []
     for name in names():
         task = make(name)
-        out.append({"name": name, "summary": _TEMPLATES[name][0], "purpose": task.data["metadata"]["purpose"],
-                    "objects": [o["asset"] for o in task.objects], "goals": [g["type"] for g in task.goals]})
+        spec = task.spec
+        out.append({"name": name, "summary": _TEMPLATES[name][0], "purpose": spec.metadata.purpose,
+                    "objects": [o.asset for o in spec.objects], "goals": [g.type for g in spec.goals]})
     return out
 
 

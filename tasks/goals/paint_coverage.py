@@ -40,44 +40,55 @@ class PaintTracker(Tracker):
         import mujoco
 
         self._contact_force = mujoco.mj_contactForce
-        model = scene.model
         targets = scene.goals[goal.id]
-        self.site_id = targets.site_ids[0]
+        self.site_id = int(targets.site_ids[0])
         self.size = face_size(scene.resolved, goal)
         self.footprint = roller_footprint(scene.resolved)
-        self.face = np.zeros(model.ngeom, bool)
-        self.face[targets.geom_ids] = True
-        self.tool = np.zeros(model.ngeom, bool)
-        self.tool[scene.ids.tool_geoms] = True
+        # the geom pairs that count, as one set of (a, b) both ways: a tick tests membership only
+        tool, face = scene.ids.tool_geoms.tolist(), targets.geom_ids.tolist()
+        self.pairs = frozenset((a, b) for a in tool for b in face) | frozenset((b, a) for a in tool for b in face)
         self.min_force_n, self.min_fraction = float(goal.min_force_n), float(goal.min_fraction)
         self._wrench = np.zeros(6)
+        # a face welded to the world (a wall, a table's top) keeps its frame: read it once
+        self.face_moves = bool(scene.model.body_weldid[scene.model.site_bodyid[self.site_id]] != 0)
+        self._face_frame = None
         self.reset()
 
     def reset(self) -> None:
         self.grid = scoring.CoverageGrid(self.size, self.footprint)
 
     def update(self, state, t: float) -> None:
+        # plain Python over the few contacts of a tick: cheaper than numpy on arrays this small
         data = state.data
         ncon = data.ncon
         if not ncon:
             return
-        geom = data.contact.geom[:ncon]
-        a, b = geom[:, 0], geom[:, 1]
-        hits = np.flatnonzero((self.tool[a] & self.face[b]) | (self.tool[b] & self.face[a]))
-        if not len(hits):
+        contact = data.contact
+        pairs = self.pairs
+        hits = [i for i, (a, b) in enumerate(contact.geom[:ncon].tolist()) if (a, b) in pairs]
+        if not hits:
             return
-        total, weighted = 0.0, np.zeros(3)
-        positions = data.contact.pos
+        total = wx = wy = wz = 0.0
+        positions = contact.pos
         for i in hits:
-            self._contact_force(state.model, data, int(i), self._wrench)
-            force = abs(self._wrench[0])  # the contact frame's first axis is the normal
+            self._contact_force(state.model, data, i, self._wrench)
+            force = abs(float(self._wrench[0]))  # the contact frame's first axis is the normal
+            x, y, z = positions[i].tolist()
             total += force
-            weighted += force * positions[i]
+            wx, wy, wz = wx + force * x, wy + force * y, wz + force * z
         if total < self.min_force_n:
             return
-        centre = weighted / total if total > 0 else positions[hits].mean(axis=0)
-        local = (centre - data.site_xpos[self.site_id]) @ data.site_xmat[self.site_id].reshape(3, 3)
-        self.grid.paint(float(local[0]), float(local[1]))
+        if total > 0:
+            cx, cy, cz = wx / total, wy / total, wz / total
+        else:
+            cx, cy, cz = positions[hits].mean(axis=0).tolist()
+        frame = self._face_frame
+        if frame is None or self.face_moves:
+            # origin, then the row-major 3x3 rotation: u, v are along the face's axes x, y
+            frame = self._face_frame = (data.site_xpos[self.site_id].tolist(), data.site_xmat[self.site_id].tolist())
+        (sx, sy, sz), r = frame
+        dx, dy, dz = cx - sx, cy - sy, cz - sz
+        self.grid.paint(dx * r[0] + dy * r[3] + dz * r[6], dx * r[1] + dy * r[4] + dz * r[7])
 
     def score(self) -> scoring.GoalScore:
         return scoring.coverage_score(self.grid, self.min_fraction)
