@@ -39,17 +39,21 @@ def painted_points(tracker, data) -> np.ndarray:
     return (local @ rotation.T + origin).astype(np.float32)
 
 
-def progress_markdown(frame, task: tasks.Task, seconds: float, done: bool) -> str:
+def progress_markdown(frame, spec, seconds: float, done: bool) -> str:
+    """The run's progress in words: each goal (`spec`: the scene's typed task) by its type's title
+    and its own sentence with units (`GoalType.describe`)."""
+    from tasks.goals import goal_type
+
     lines = [f"**{'Finished' if done else 'Running'}**: {frame.time:.1f} s of {seconds:.1f} s simulated"]
-    for goal in task.goals:
-        score = frame.scores.get(goal["id"])
+    for goal in spec.goals:
+        score = frame.scores.get(goal.id)
         if score is None:
             continue
-        details = ", ".join(f"{k} {v:.3g}" for k, v in score.details.items() if isinstance(v, (int, float)))
+        kind = goal_type(goal.type)
         mark = "✓" if score.done else "…"
-        lines.append(f"- {mark} **{goal['id']}** ({goal['type']}): {100 * score.progress:.0f} %"
-                     + (f" ({details})" if details else ""))
-    if not task.goals:
+        lines.append(f"- {mark} **{goal.id}** ({kind.title}): {100 * score.progress:.0f} % – "
+                     f"{kind.describe(goal, score.to_json())}")
+    if not spec.goals:
         lines.append("- the task has no goals: the robot holds its pose")
     return "\n".join(lines)
 
@@ -164,7 +168,7 @@ class PreviewPanel:
                         self._paint[goal_id] = self.server.scene.add_point_cloud(f"/preview/paint_{goal_id}", points, colors=PAINT_RGB,
                                                           point_size=0.012, point_shape="square")
             self.progress.value = min(100.0, 100.0 * frame.time / seconds)
-            self.report.content = progress_markdown(frame, scene.task, seconds, done)
+            self.report.content = progress_markdown(frame, scene.spec, seconds, done)
 
     def request_stop(self) -> None:
         self._stop.set()

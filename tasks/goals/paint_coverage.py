@@ -65,15 +65,16 @@ class PaintTracker(Tracker):
             return
         contact = data.contact
         pairs = self.pairs
-        hits = [i for i, (a, b) in enumerate(contact.geom[:ncon].tolist()) if (a, b) in pairs]
+        hits = [i for i, (a, b) in enumerate(contact.geom.tolist()) if (a, b) in pairs]  # ncon rows
         if not hits:
             return
         total = wx = wy = wz = 0.0
-        positions = contact.pos
+        positions = contact.pos.tolist()
+        wrench = self._wrench
         for i in hits:
-            self._contact_force(state.model, data, i, self._wrench)
-            force = abs(float(self._wrench[0]))  # the contact frame's first axis is the normal
-            x, y, z = positions[i].tolist()
+            self._contact_force(state.model, data, i, wrench)
+            force = abs(wrench.item(0))  # the contact frame's first axis is the normal
+            x, y, z = positions[i]
             total += force
             wx, wy, wz = wx + force * x, wy + force * y, wz + force * z
         if total < self.min_force_n:
@@ -81,7 +82,7 @@ class PaintTracker(Tracker):
         if total > 0:
             cx, cy, cz = wx / total, wy / total, wz / total
         else:
-            cx, cy, cz = positions[hits].mean(axis=0).tolist()
+            cx, cy, cz = np.mean([positions[i] for i in hits], axis=0).tolist()
         frame = self._face_frame
         if frame is None or self.face_moves:
             # origin, then the row-major 3x3 rotation: u, v are along the face's axes x, y

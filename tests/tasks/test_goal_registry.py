@@ -181,3 +181,16 @@ def goal_hinge(scene, goal):
     from tasks.goals.bar_hold import hinge_joint
 
     return hinge_joint(scene, goal)
+
+
+def test_one_sample_paint_matches_the_array_path():
+    """`CoverageGrid.paint` (the tracker's per-tick path) paints exactly the cells `add` paints."""
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        size = rng.uniform(0.1, 1.0, 2)
+        footprint = rng.uniform(0.005, 0.2, 2)
+        u, v = rng.uniform(-0.7, 0.7, 2) * size
+        one, many = scoring.CoverageGrid(size, footprint), scoring.CoverageGrid(size, footprint)
+        one.paint(float(u), float(v))
+        many.add([[u, v]], [1.0], 0.5)
+        assert np.array_equal(one.painted, many.painted)
