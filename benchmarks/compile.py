@@ -29,12 +29,12 @@ def fifty_object_task() -> tasks.Task:
     return editor.task
 
 
-def timed(func, repeats: int) -> list[float]:
+def timed(func, repeats: int, clock=time.perf_counter) -> list[float]:
     out = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         func()
-        out.append(time.perf_counter() - start)
+        out.append(clock() - start)
     return out
 
 
@@ -50,10 +50,12 @@ def main() -> None:
     compile_task(task)  # warm-up: imports, JIT of nothing, caches of the schema validator
     times = timed(lambda: compile_task(task), 10)
     cold_times = timed(cold(lambda: compile_task(task)), 5)
+    cpu = timed(lambda: compile_task(task), 10, time.thread_time)  # without the time other processes took
     validate = timed(lambda: tasks.validate(task.data), 10)
     scene = compile_task(task)
     print(f"50-object task ({scene.model.nbody} bodies, {scene.model.ngeom} geoms): compile median "
-          f"{1000 * statistics.median(times):.1f} ms, min {1000 * min(times):.1f} ms (goal <= 200 ms); "
+          f"{1000 * statistics.median(times):.1f} ms, min {1000 * min(times):.1f} ms, CPU min {1000 * min(cpu):.1f} ms "
+          f"(goal <= 200 ms); "
           f"of which validation {1000 * statistics.median(validate):.1f} ms; cold (start solved afresh) "
           f"median {1000 * statistics.median(cold_times):.1f} ms")
     collide = timed(lambda: collisions(task), 5)

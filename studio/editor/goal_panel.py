@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import assets
 import tasks
 from tasks import goals as goal_registry
 from tasks.editing import EditError
@@ -44,15 +43,13 @@ def field_rule(sub: dict) -> str:
 
 
 def paintable_faces(task: tasks.Task, object_id: str) -> list[str]:
-    if object_id not in task.object_ids():
-        return []
-    obj = task.object(object_id)
-    item = assets.get(obj["asset"])
+    """The paintable faces of an object at its current parameters ([] when it has none or the
+    document does not resolve)."""
     try:
-        affordances = item.affordances(item.resolve(task.object_params(object_id)))
+        obj = task.resolved.objects.get(object_id)
     except ValueError:
         return []
-    return [a.name for a in affordances if a.kind == "paintable"]
+    return [a.name for a in obj.of_kind("paintable")] if obj is not None else []
 
 
 def goal_types() -> tuple[str, ...]:

@@ -147,7 +147,8 @@ class PaintCoverageType(GoalType):
                 f"(goal {100 * goal.min_fraction:.0f}%, with at least {goal.min_force_n:g} N)")
 
     def new_goal(self, goal, task, object_id):
-        faces = [a.name for a in task.resolved.objects[object_id].of_kind("paintable")] if object_id else []
+        obj = task.resolved.objects.get(object_id)
+        faces = [a.name for a in obj.of_kind("paintable")] if obj is not None else []
         if not faces:
             raise ValueError(f"{object_id} has no paintable face")
         return {**goal, "face": faces[0]}

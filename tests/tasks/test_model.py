@@ -159,86 +159,73 @@ def test_every_field_is_in_the_types_and_in_the_schema_alike():
 
 
 def _numeric_bounds(schema, path=()):
-    """(path of keys, bound name, bound value) of every number with a bound in the schema."""
-    if isinstance(schema, dict):
-        if schema.get("type") in ("number", "integer"):
-            for bound in ("minimum", "maximum", "exclusiveMinimum"):
-                if bound in schema:
-                    yield path, bound, schema[bound]
-        for key in ("properties",):
-            for name, sub in schema.get(key, {}).items():
-                yield from _numeric_bounds(sub, path + (name,))
-        if "items" in schema and isinstance(schema["items"], dict):
-            yield from _numeric_bounds(schema["items"], path + (0,))
+    """(path of keys, bound name, bound value) of every number with a bound in a schema (list items
+    as index 0)."""
+    if schema.get("type") in ("number", "integer"):
+        for bound in ("minimum", "maximum", "exclusiveMinimum"):
+            if bound in schema:
+                yield path, bound, schema[bound]
+    for name, sub in schema.get("properties", {}).items():
+        if isinstance(sub, dict):
+            yield from _numeric_bounds(sub, path + (name,))
+    if isinstance(schema.get("items"), dict):
+        yield from _numeric_bounds(schema["items"], path + (0,))
 
 
-def _bounded_documents():
-    """(document, path, bound, value) for each bounded number a template holds, set to its bound."""
-    schema = current_schema()
+def _bound_cases():
+    """(document, path, bound, value) for every bounded number of the schema that a document with
+    every optional field (or a template with that goal type first) holds."""
     base = every_optional_field()
-    for path, bound, value in _numeric_bounds({k: v for k, v in schema.items() if k != "properties"} |
-                                               {"properties": {k: v for k, v in schema["properties"].items()
-                                                               if k != "goals"}}):
-        yield base, path, bound, value
+    for path, bound, value in _numeric_bounds(current_schema()):
+        if path[0] != "goals":
+            yield base, path, bound, value
     for kind in goal_registry.names():
+        doc = next(make(n).to_json() for n in names() if make(n).spec.goals[0].type == kind)
         for path, bound, value in _numeric_bounds(current_schema_goal(kind)):
-            yield kind, ("goals", 0) + path, bound, value
+            yield doc, ("goals", 0) + path, bound, value
 
 
-def _goal_document(kind: str) -> dict:
-    for name in names():
-        doc = make(name).to_json()
-        if doc["goals"] and doc["goals"][0]["type"] == kind:
-            return doc
-    raise LookupError(kind)
+def _get(value, path):
+    for key in path:
+        value = value[key] if isinstance(key, int) or isinstance(value, (dict, collections.abc.Mapping)) \
+            else getattr(value, key)
+    return value
+
+
+def _holds(doc, path) -> bool:
+    try:
+        _get(doc, path)
+        return True
+    except (KeyError, IndexError):
+        return False
 
 
 def _set(doc, path, value):
-    for key in path[:-1]:
-        doc = doc[key]
-    doc[path[-1]] = value
+    _get(doc, path[:-1])[path[-1]] = value
 
 
 def test_the_typed_model_accepts_exactly_the_schemas_bounds():
     """Every bounded number: at its bound the document types and round-trips that very value; just
-    beyond it, no spec is made and the refusal names the field."""
-    checked = 0
-    for doc, path, bound, value in _bounded_documents():
-        doc = _goal_document(doc) if isinstance(doc, str) else tasks.copy_json(doc)
-        try:
-            _get = doc
-            for key in path[:-1]:
-                _get = _get[key]
-            if path[-1] not in _get:
-                continue
-        except (KeyError, IndexError, TypeError):
-            continue
-        at = value + (1e-9 if bound == "exclusiveMinimum" else 0)
-        if isinstance(value, int) and bound != "exclusiveMinimum":
-            at = value
-        _set(doc, path, at)
-        errors = [e for e in tasks.validation_errors(doc) if e[0].startswith(_json(path))]
-        if errors:  # a semantic rule beyond the schema (e.g. the drawer's travel) refuses it too
-            continue
-        spec = Task.from_json(doc).spec
-        typed = spec
-        for key in path:
-            typed = typed[key] if isinstance(key, int) else getattr(typed, key) if not isinstance(typed, collections.abc.Mapping) else typed[key]
-        assert typed == at, path
-        beyond = at - 1e-6 if bound in ("minimum", "exclusiveMinimum") else at + 1e-6
-        if bound == "exclusiveMinimum":
-            beyond = value
-        _set(doc, path, beyond)
-        with pytest.raises(tasks.TaskValidationError, match=_json(path).replace("[", r"\[").replace("]", r"\]")):
-            Task.from_json(doc).spec
-        checked += 1
-    assert checked >= 20
-
-
-def _json(path) -> str:
+    beyond it no spec is made and the refusal names the field."""
     from tasks.validation import json_path
 
-    return json_path(path)
+    checked = []
+    for doc, path, bound, value in _bound_cases():
+        if not _holds(doc, path):
+            continue
+        doc = tasks.copy_json(doc)
+        at = value + 1e-9 if bound == "exclusiveMinimum" else value
+        beyond = value if bound == "exclusiveMinimum" else value - 1e-6 if bound == "minimum" else value + 1e-6
+        _set(doc, path, at)
+        if tasks.validation_errors(doc):  # a rule beyond the schema refuses the bound too (a drawer's travel)
+            continue
+        assert _get(Task.from_json(doc).spec, path) == at, path
+        _set(doc, path, beyond)
+        with pytest.raises(tasks.TaskValidationError) as refused:
+            Task.from_json(doc).spec
+        assert json_path(path) in [p for p, _ in refused.value.errors], path
+        checked.append(json_path(path))
+    assert len(checked) >= 25 and "goals[0].min_fraction" in checked and "ar.viewer.ipd_m" in checked
 
 
 # ---------------------------------------------------------------- parsed and resolved once per version
