@@ -18,6 +18,7 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+from tasks.goals import generation as goal_generation
 from tasks.schema import SCHEMA_ID, VERSION
 from tasks.validation import TaskValidationError, validate
 
@@ -74,7 +75,7 @@ class Task:
     def __init__(self, data: dict):
         self.data = data
         self.version = 0
-        self._views = None  # (data it was built from, its copy, version, spec, resolved or None)
+        self._views = None  # [data it was built from, its copy, (version, goal registry), spec, resolved or None]
 
     def touch(self) -> None:
         """The document changed (called by `TaskEditor` on every primitive edit)."""
@@ -82,7 +83,8 @@ class Task:
 
     def _fresh_views(self):
         views = self._views
-        if views is not None and views[0] is self.data and views[2] == self.version and views[1] == self.data:
+        if (views is not None and views[0] is self.data and views[2] == (self.version, goal_generation())
+                and views[1] == self.data):
             return views
         return None
 
@@ -94,7 +96,8 @@ class Task:
             from tasks.model import TaskSpec
 
             validate(self.data)
-            views = self._views = [self.data, copy_json(self.data), self.version, TaskSpec.from_json(self.data), None]
+            key = (self.version, goal_generation())  # a goal type (un)registered changes what is valid
+            views = self._views = [self.data, copy_json(self.data), key, TaskSpec.from_json(self.data), None]
         return views[3]
 
     @property
@@ -122,7 +125,7 @@ class Task:
     def copy(self) -> "Task":
         twin = Task(copy_json(self.data))
         if self._fresh_views() is not None:  # the same document: share its (immutable) views
-            twin._views = [twin.data, self._views[1], 0, self._views[3], self._views[4]]
+            twin._views = [twin.data, self._views[1], (0, self._views[2][1]), self._views[3], self._views[4]]
         return twin
 
     def dumps(self) -> str:

@@ -194,3 +194,14 @@ def test_one_sample_paint_matches_the_array_path():
         one.paint(float(u), float(v))
         many.add([[u, v]], [1.0], 0.5)
         assert np.array_equal(one.painted, many.painted)
+
+
+def test_a_cached_spec_follows_the_registry(toy):
+    task = tasks.Task.from_json(with_toy_goal(1.0))
+    assert task.spec.goals[0].type == "reach_height"
+    goals.unregister("reach_height")
+    with pytest.raises(tasks.TaskValidationError) as refused:
+        task.validate()
+    assert "goals[0].type" in [path for path, _ in refused.value.errors]
+    goals.register(ReachHeightType())
+    assert task.validate().spec.goals[0].min_height_m == 1.0
