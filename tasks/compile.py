@@ -114,6 +114,8 @@ def compile_task(task: Task, *, robot: bool = True, tool: bool = True) -> Compil
     goals = {g.id: _goal_targets(g, rt) for g in rt.spec.goals}
     if robot and tool:
         _add_attachments(spec, rt, goals)
+        for goal in rt.spec.goals:
+            goal_type(goal.type).add_sensors(spec, goal, goals[goal.id])
     try:
         model = spec.compile()
     except ValueError as exc:  # MuJoCo's compiler reports a bad combination as ValueError

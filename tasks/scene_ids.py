@@ -27,6 +27,7 @@ class GoalTargets:
     joints: list[str] = field(default_factory=list)
     attach: str | None = None  # an inactive connect equality: the tool's working point to the held site
     held_site: str | None = None  # the object's site the robot holds for this goal
+    sensors: list[str] = field(default_factory=list)  # sensors the goal type added for its tracker
     object_body_id: int = field(default=-1, repr=False)
     geom_ids: np.ndarray = field(default_factory=lambda: _NONE, repr=False)
     site_ids: np.ndarray = field(default_factory=lambda: _NONE, repr=False)
@@ -34,8 +35,9 @@ class GoalTargets:
     joint_qpos: np.ndarray = field(default_factory=lambda: _NONE, repr=False)
     attach_id: int = field(default=-1, repr=False)
     held_site_id: int = field(default=-1, repr=False)
+    sensor_adrs: np.ndarray = field(default_factory=lambda: _NONE, repr=False)  # their `sensordata` addresses
 
-    NAMES = ("object_body", "geoms", "sites", "joints", "attach", "held_site")
+    NAMES = ("object_body", "geoms", "sites", "joints", "attach", "held_site", "sensors")
 
     def to_json(self) -> dict:
         return {k: getattr(self, k) for k in self.NAMES}
@@ -49,6 +51,7 @@ class GoalTargets:
         self.joint_qpos = np.array([model.jnt_qposadr[j] for j in self.joint_ids], dtype=int)
         self.attach_id = model.equality(self.attach).id if self.attach else -1
         self.held_site_id = model.site(self.held_site).id if self.held_site else -1
+        self.sensor_adrs = np.array([model.sensor_adr[model.sensor(n).id] for n in self.sensors], dtype=int)
 
 
 @dataclass(frozen=True, eq=False)

@@ -162,6 +162,10 @@ class GoalType(abc.ABC):
             if self.needs.joints and aff.kind == "joint" and aff.joint:
                 targets.joints.append(prefix + aff.joint)
 
+    def add_sensors(self, spec, goal: GoalSpec, targets: "GoalTargets") -> None:
+        """Add the MuJoCo sensors its tracker reads to the scene's `spec` (a `mujoco.MjSpec`, with the
+        robot and its tool), naming them in `targets.sensors` (default: none)."""
+
     def _wants(self, goal: GoalSpec, aff) -> bool:
         """Whether an affordance of a wanted kind is this goal's (default: all of them)."""
         return True

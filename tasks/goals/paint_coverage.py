@@ -1,16 +1,14 @@
 """paint_coverage: paint a share of an object's paintable face with the tool (thesis ch. 7's wall).
 
-The tracker keeps the face's occupancy grid (`tasks.scoring.CoverageGrid`): each tick, the contacts
-between the tool's geoms and the face's geom are summed into one sample (force-weighted centre,
-total normal force); a sample pressing with at least `min_force_n` paints the cells under the
-roller's footprint.
+The tracker keeps the face's occupancy grid (`tasks.scoring.CoverageGrid`): each tick, MuJoCo's
+contact sensor between the tool and the face (added to the scene by `add_sensors`) gives one
+sample, the contacts' force-weighted centre and net force; a sample pressing along the face's
+normal with at least `min_force_n` paints the cells under the roller's footprint.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-
-import numpy as np
 
 from tasks import scoring
 from tasks.goals import register
@@ -29,26 +27,29 @@ class PaintCoverage(GoalSpec):
     min_force_n: float
 
 
+# A MuJoCo contact sensor (MJCF `<contact data="found force pos" reduce="netforce">`): one synthetic
+# contact per tick at the force-weighted centroid of every tool-face contact, force in world axes.
+CONTACT_DATA = (1 << 0) | (1 << 1) | (1 << 4)  # mjCONDATA_FOUND, _FORCE, _POS: 1 + 3 + 3 numbers
+CONTACT_NETFORCE = 3  # the sensor's reduce="netforce"
+CONTACT_SIZE = 7
+
+
 class PaintTracker(Tracker):
     """Paints the face's grid where the tool touches it hard enough. `grid` is the coverage grid,
-    `site_id` the face's site (its frame: u along x, v along y, from the centre)."""
+    `site_id` the face's site (its frame: u along x, v along y, from the centre). Each tick reads
+    the scene's tool-face contact sensor (`needs.sensors`): whether they touch, the net contact force
+    and where it acts; the force along the face's normal is the press."""
 
     contact_every_tick = True
 
     def __init__(self, goal: PaintCoverage, scene):
         super().__init__(goal)
-        import mujoco
-
-        self._contact_force = mujoco.mj_contactForce
         targets = scene.goals[goal.id]
         self.site_id = int(targets.site_ids[0])
         self.size = face_size(scene.resolved, goal)
         self.footprint = roller_footprint(scene.resolved)
-        # the geom pairs that count, as one set of (a, b) both ways: a tick tests membership only
-        tool, face = scene.ids.tool_geoms.tolist(), targets.geom_ids.tolist()
-        self.pairs = frozenset((a, b) for a in tool for b in face) | frozenset((b, a) for a in tool for b in face)
+        self.sensors = [(int(adr), int(adr) + CONTACT_SIZE) for adr in targets.sensor_adrs]  # none without a tool
         self.min_force_n, self.min_fraction = float(goal.min_force_n), float(goal.min_fraction)
-        self._wrench = np.zeros(6)
         # a face welded to the world (a wall, a table's top) keeps its frame: read it once
         self.face_moves = bool(scene.model.body_weldid[scene.model.site_bodyid[self.site_id]] != 0)
         self._face_frame = None
@@ -58,37 +59,24 @@ class PaintTracker(Tracker):
         self.grid = scoring.CoverageGrid(self.size, self.footprint)
 
     def update(self, state, t: float) -> None:
-        # plain Python over the few contacts of a tick: cheaper than numpy on arrays this small
+        # plain Python floats: cheaper than numpy on a handful of numbers
         data = state.data
-        ncon = data.ncon
-        if not ncon:
+        sensed = [data.sensordata[a:b].tolist() for a, b in self.sensors]
+        if not any(values[0] > 0 for values in sensed):
             return
-        contact = data.contact
-        pairs = self.pairs
-        hits = [i for i, (a, b) in enumerate(contact.geom.tolist()) if (a, b) in pairs]  # ncon rows
-        if not hits:
-            return
-        total = wx = wy = wz = 0.0
-        positions = contact.pos.tolist()
-        wrench = self._wrench
-        for i in hits:
-            self._contact_force(state.model, data, i, wrench)
-            force = abs(wrench.item(0))  # the contact frame's first axis is the normal
-            x, y, z = positions[i]
-            total += force
-            wx, wy, wz = wx + force * x, wy + force * y, wz + force * z
-        if total < self.min_force_n:
-            return
-        if total > 0:
-            cx, cy, cz = wx / total, wy / total, wz / total
-        else:
-            cx, cy, cz = np.mean([positions[i] for i in hits], axis=0).tolist()
         frame = self._face_frame
         if frame is None or self.face_moves:
-            # origin, then the row-major 3x3 rotation: u, v are along the face's axes x, y
+            # origin, then the row-major 3x3 rotation: u, v, normal are the face's axes x, y, z
             frame = self._face_frame = (data.site_xpos[self.site_id].tolist(), data.site_xmat[self.site_id].tolist())
         (sx, sy, sz), r = frame
-        dx, dy, dz = cx - sx, cy - sy, cz - sz
+        total = cx = cy = cz = 0.0
+        for found, fx, fy, fz, px, py, pz in sensed:
+            if found > 0:
+                press = abs(fx * r[2] + fy * r[5] + fz * r[8])
+                total, cx, cy, cz = total + press, cx + press * px, cy + press * py, cz + press * pz
+        if total < self.min_force_n or total <= 0:
+            return
+        dx, dy, dz = cx / total - sx, cy / total - sy, cz / total - sz
         self.grid.paint(dx * r[0] + dy * r[3] + dz * r[6], dx * r[1] + dy * r[4] + dz * r[7])
 
     def score(self) -> scoring.GoalScore:
@@ -121,7 +109,8 @@ class PaintCoverageType(GoalType):
         "min_force_n": num(minimum=0, description="normal force a touch needs to count [N]"),
     }
     required = ("object", "face", "min_fraction", "min_force_n")
-    needs = SceneNeeds(affordance="paintable", sites=("paintable",), geoms=("paintable",))
+    needs = SceneNeeds(affordance="paintable", sites=("paintable",), geoms=("paintable",),
+                       sensors=("contact between the tool and the face",))
     form = {"object": FieldHint("object", "object"), "face": FieldHint("face", "face"),
             "min_fraction": FieldHint("share to paint [0..1]"), "min_force_n": FieldHint("least press [N]")}
     defaults = {"min_fraction": 0.9, "min_force_n": 2.0}
@@ -138,6 +127,19 @@ class PaintCoverageType(GoalType):
 
     def _wants(self, goal, aff) -> bool:
         return aff.name == goal.face
+
+    def add_sensors(self, spec, goal, targets):
+        """A contact sensor between the tool (everything on the flange) and each face geom."""
+        import mujoco
+
+        from tasks.frames import ROBOT_PREFIX
+
+        for i, geom in enumerate(targets.geoms):
+            name = f"goal/{goal.id}/contact{i or ''}"
+            spec.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_XBODY,
+                            objname=f"{ROBOT_PREFIX}flange", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=geom,
+                            intprm=[CONTACT_DATA, CONTACT_NETFORCE, 1])
+            targets.sensors.append(name)
 
     def tracker(self, goal, scene):
         return PaintTracker(goal, scene)

@@ -205,3 +205,36 @@ def test_a_cached_spec_follows_the_registry(toy):
     assert "goals[0].type" in [path for path, _ in refused.value.errors]
     goals.register(ReachHeightType())
     assert task.validate().spec.goals[0].min_height_m == 1.0
+
+
+def test_the_paint_sensor_sees_what_the_contacts_say():
+    """Independent: MuJoCo's own contact list (`mj_contactForce` of each tool-face contact) gives the
+    press and the force-weighted point the paint tracker reads from its contact sensor."""
+    import mujoco
+
+    from tasks.goals.paint_coverage import CONTACT_SIZE
+
+    scene = compile_task(make("painting_wall"))
+    model, targets = scene.model, scene.goals["paint"]
+    tool, face = set(scene.ids.tool_geoms.tolist()), set(targets.geom_ids.tolist())
+    normal_axis = None
+    compared = 0
+    wrench = np.zeros(6)
+    for frame in tasks.simulate.frames(scene, 2.5, "scripted", every=25):
+        data = frame.data
+        if normal_axis is None:
+            normal_axis = data.site_xmat[targets.site_ids[0]].reshape(3, 3)[:, 2]
+        press, point = 0.0, np.zeros(3)
+        for i in range(data.ncon):
+            g1, g2 = data.contact.geom[i]
+            if (g1 in tool and g2 in face) or (g2 in tool and g1 in face):
+                mujoco.mj_contactForce(model, data, i, wrench)
+                press += abs(wrench[0])
+                point += abs(wrench[0]) * data.contact.pos[i]
+        found, *force, px, py, pz = data.sensordata[targets.sensor_adrs[0]:targets.sensor_adrs[0] + CONTACT_SIZE]
+        assert (found > 0) == (press > 0), frame.time
+        if press > 1.0:
+            assert abs(np.dot(force, normal_axis)) == pytest.approx(press, rel=0.05)
+            assert np.linalg.norm(point / press - [px, py, pz]) < 0.01
+            compared += 1
+    assert compared > 20
