@@ -51,6 +51,7 @@ __all__ = ["FieldHint", "GoalSpec", "GoalState", "GoalType", "ObjectInfo", "Scen
 
 _TYPES: dict[str, GoalType] = {}
 _generation = 0
+_discovered = False
 _BUILT_IN = ("paint_coverage", "drawer_open", "crate_transfer", "bar_hold", "gait_steps")  # the document's order
 
 
@@ -61,6 +62,7 @@ class UnknownGoalTypeError(ValueError):
 def register(kind: GoalType) -> GoalType:
     """Add a goal type (its `name` must be new)."""
     global _generation
+    _discover()  # the built-in types first (a no-op while they register themselves)
     if not getattr(kind, "name", "") or kind.name in _TYPES:
         raise ValueError(f"goal type {getattr(kind, 'name', '')!r} is empty or registered twice")
     _TYPES[kind.name] = kind
@@ -70,16 +72,19 @@ def register(kind: GoalType) -> GoalType:
 
 def unregister(name: str) -> None:
     global _generation
+    _discover()
     _TYPES.pop(name, None)
     _generation += 1
 
 
 def generation() -> int:
     """Changes whenever a type is registered or removed (caches of the schema key on it)."""
+    _discover()
     return _generation
 
 
 def goal_type(name: str) -> GoalType:
+    _discover()
     try:
         return _TYPES[name]
     except KeyError:
@@ -87,10 +92,12 @@ def goal_type(name: str) -> GoalType:
 
 
 def names() -> tuple[str, ...]:
+    _discover()
     return tuple(_TYPES)
 
 
 def all_types() -> list[GoalType]:
+    _discover()
     return list(_TYPES.values())
 
 
@@ -100,10 +107,12 @@ def make_trackers(scene) -> dict[str, Tracker]:
 
 
 def _discover() -> None:
-    """Import every module of this package (built-in ones first, in the document's order)."""
+    """On first use, import every module of this package (built-in ones first, in the document's
+    order): each registers its type. Deferred so that `import tasks` stays cheap for the CLI."""
+    global _discovered
+    if _discovered:
+        return
+    _discovered = True
     found = [m.name for m in pkgutil.iter_modules(__path__) if m.name != "base" and not m.name.startswith("_")]
     for name in sorted(found, key=lambda n: (_BUILT_IN.index(n) if n in _BUILT_IN else len(_BUILT_IN), n)):
         importlib.import_module(f"{__name__}.{name}")
-
-
-_discover()

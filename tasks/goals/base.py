@@ -8,15 +8,15 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
-import numpy as np
-
 from tasks.model import Section
 from tasks.schema_blocks import goal as goal_schema
-from tasks.scoring import GoalScore
 
 if TYPE_CHECKING:  # pragma: no cover
+    import numpy as np
+
     from tasks.compile import CompiledScene, GoalTargets
     from tasks.resolved import ResolvedTask
+    from tasks.scoring import GoalScore
 
 Error = tuple[str, str]
 
@@ -77,10 +77,16 @@ class GoalState:
 
     model: Any
     data: Any
-    tool_pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    tool_quat: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
-    tool_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    toe_heights_m: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    tool_pos: "np.ndarray" = field(default_factory=lambda: _array([0.0, 0.0, 0.0]))
+    tool_quat: "np.ndarray" = field(default_factory=lambda: _array([1.0, 0.0, 0.0, 0.0]))
+    tool_force: "np.ndarray" = field(default_factory=lambda: _array([0.0, 0.0, 0.0]))
+    toe_heights_m: "np.ndarray" = field(default_factory=lambda: _array([float("nan")] * 2))
+
+
+def _array(values):
+    import numpy as np  # here, not at import: `import tasks` stays free of numpy
+
+    return np.array(values, dtype=float)
 
 
 class Tracker(abc.ABC):
@@ -102,7 +108,7 @@ class Tracker(abc.ABC):
         """Take one sample of the goal's signal at time `t` (s)."""
 
     @abc.abstractmethod
-    def score(self) -> GoalScore:
+    def score(self) -> "GoalScore":
         """The goal's progress so far: progress 0..1, done, details with units in their names."""
 
     def progress(self) -> float:
