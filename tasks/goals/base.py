@@ -73,7 +73,10 @@ class GoalState:
     tool_force (3,) N: the force the tool applies to the task, world frame (F/T sensor after bias and
       gravity compensation, or the simulated contact force);
     toe_heights_m (2,) m: the patient's left and right toe heights over the floor or belt (a gait
-      model in simulation, markers in a session; NaN when not measured)."""
+      model in simulation, markers in a session; NaN when not measured);
+    simulated: True when MuJoCo steps `data` (its contacts and sensors are live, as in `tasks.runner`);
+      False when a runtime only mirrors poses into it and renders contact itself (a patient session):
+      contact-driven trackers then read `tool_pos` and `tool_force` instead."""
 
     model: Any
     data: Any
@@ -81,6 +84,7 @@ class GoalState:
     tool_quat: "np.ndarray" = field(default_factory=lambda: _array([1.0, 0.0, 0.0, 0.0]))
     tool_force: "np.ndarray" = field(default_factory=lambda: _array([0.0, 0.0, 0.0]))
     toe_heights_m: "np.ndarray" = field(default_factory=lambda: _array([float("nan")] * 2))
+    simulated: bool = True
 
 
 def _array(values):

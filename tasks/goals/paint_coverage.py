@@ -38,7 +38,8 @@ class PaintTracker(Tracker):
     """Paints the face's grid where the tool touches it hard enough. `grid` is the coverage grid,
     `site_id` the face's site (its frame: u along x, v along y, from the centre). Each tick reads
     the scene's tool-face contact sensor (`needs.sensors`): whether they touch, the net contact force
-    and where it acts; the force along the face's normal is the press."""
+    and where it acts; the force along the face's normal is the press. A runtime that renders the
+    contact itself (`GoalState.simulated` False) gives the tool's point and force instead."""
 
     contact_every_tick = True
 
@@ -48,7 +49,8 @@ class PaintTracker(Tracker):
         self.site_id = int(targets.site_ids[0])
         self.size = face_size(scene.resolved, goal)
         self.footprint = roller_footprint(scene.resolved)
-        self.sensors = [(int(adr), int(adr) + CONTACT_SIZE) for adr in targets.sensor_adrs]  # none without a tool
+        adrs = targets.sensor_adrs  # none in a scene without the tool
+        self.sensor = (int(adrs[0]), int(adrs[0]) + CONTACT_SIZE) if len(adrs) else None
         self.min_force_n, self.min_fraction = float(goal.min_force_n), float(goal.min_fraction)
         # a face welded to the world (a wall, a table's top) keeps its frame: read it once
         self.face_moves = bool(scene.model.body_weldid[scene.model.site_bodyid[self.site_id]] != 0)
@@ -61,22 +63,23 @@ class PaintTracker(Tracker):
     def update(self, state, t: float) -> None:
         # plain Python floats: cheaper than numpy on a handful of numbers
         data = state.data
-        sensed = [data.sensordata[a:b].tolist() for a, b in self.sensors]
-        if not any(values[0] > 0 for values in sensed):
-            return
+        if state.simulated:  # MuJoCo's contact sensor: whether, how hard and where they touch
+            if self.sensor is None:
+                return
+            found, fx, fy, fz, px, py, pz = data.sensordata[self.sensor[0]:self.sensor[1]].tolist()
+            if found <= 0:
+                return
+        else:  # a runtime that renders contact itself: the tool's working point and its force
+            (fx, fy, fz), (px, py, pz) = state.tool_force.tolist(), state.tool_pos.tolist()
         frame = self._face_frame
         if frame is None or self.face_moves:
             # origin, then the row-major 3x3 rotation: u, v, normal are the face's axes x, y, z
             frame = self._face_frame = (data.site_xpos[self.site_id].tolist(), data.site_xmat[self.site_id].tolist())
         (sx, sy, sz), r = frame
-        total = cx = cy = cz = 0.0
-        for found, fx, fy, fz, px, py, pz in sensed:
-            if found > 0:
-                press = abs(fx * r[2] + fy * r[5] + fz * r[8])
-                total, cx, cy, cz = total + press, cx + press * px, cy + press * py, cz + press * pz
-        if total < self.min_force_n or total <= 0:
+        press = abs(fx * r[2] + fy * r[5] + fz * r[8])  # along the face's normal
+        if press < self.min_force_n or press <= 0:
             return
-        dx, dy, dz = cx / total - sx, cy / total - sy, cz / total - sz
+        dx, dy, dz = px - sx, py - sy, pz - sz
         self.grid.paint(dx * r[0] + dy * r[3] + dz * r[6], dx * r[1] + dy * r[4] + dz * r[7])
 
     def score(self) -> scoring.GoalScore:
@@ -129,17 +132,18 @@ class PaintCoverageType(GoalType):
         return aff.name == goal.face
 
     def add_sensors(self, spec, goal, targets):
-        """A contact sensor between the tool (everything on the flange) and each face geom."""
+        """A contact sensor between the tool (everything on the flange) and the face's geom."""
         import mujoco
 
         from tasks.frames import ROBOT_PREFIX
 
-        for i, geom in enumerate(targets.geoms):
-            name = f"goal/{goal.id}/contact{i or ''}"
-            spec.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_XBODY,
-                            objname=f"{ROBOT_PREFIX}flange", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=geom,
-                            intprm=[CONTACT_DATA, CONTACT_NETFORCE, 1])
-            targets.sensors.append(name)
+        if not targets.geoms:
+            return
+        name = f"goal/{goal.id}/contact"
+        spec.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_XBODY,
+                        objname=f"{ROBOT_PREFIX}flange", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=targets.geoms[0],
+                        intprm=[CONTACT_DATA, CONTACT_NETFORCE, 1])
+        targets.sensors.append(name)
 
     def tracker(self, goal, scene):
         return PaintTracker(goal, scene)

@@ -238,3 +238,24 @@ def test_the_paint_sensor_sees_what_the_contacts_say():
             assert np.linalg.norm(point / press - [px, py, pz]) < 0.01
             compared += 1
     assert compared > 20
+
+
+def test_paint_from_a_rendered_contact():
+    """A runtime that renders contact itself (a session: `simulated=False`) paints where the tool's
+    working point presses along the face's normal, and not when it presses too lightly."""
+    scene = compile_task(make("painting_wall"))
+    goal = scene.spec.goals[0]
+    tracker = goals.goal_type(goal.type).tracker(goal, scene)
+    data = scene.make_data()
+    state = GoalState(scene.model, data, simulated=False)
+    site = scene.goals["paint"].site_ids[0]
+    rot, origin = data.site_xmat[site].reshape(3, 3), data.site_xpos[site]
+    state.tool_pos[:] = origin + rot @ [0.1, -0.2, 0.0]  # on the face, 10 cm along u, 20 cm down v
+    state.tool_force[:] = -rot[:, 2] * (goal.min_force_n / 2)
+    tracker.update(state, 0.0)
+    assert not tracker.grid.painted.any()
+    state.tool_force[:] = -rot[:, 2] * (2 * goal.min_force_n)
+    tracker.update(state, 0.001)
+    rows, cols = np.nonzero(tracker.grid.painted)
+    u, v = tracker.grid._u[cols], tracker.grid._v[rows]
+    assert abs(u.mean() - 0.1) < 0.01 and abs(v.mean() + 0.2) < 0.01
