@@ -40,8 +40,8 @@ def painted_points(tracker, data) -> np.ndarray:
 
 
 def progress_markdown(frame, spec, seconds: float, done: bool) -> str:
-    """The run's progress in words: each goal (`spec`: the scene's typed task) by its type's title
-    and its own sentence with units (`GoalType.describe`)."""
+    """The run's progress: each goal (`spec`: the scene's typed task) with its type's own sentence
+    in words and units (`GoalType.describe`)."""
     from tasks.goals import goal_type
 
     lines = [f"**{'Finished' if done else 'Running'}**: {frame.time:.1f} s of {seconds:.1f} s simulated"]
@@ -51,7 +51,7 @@ def progress_markdown(frame, spec, seconds: float, done: bool) -> str:
             continue
         kind = goal_type(goal.type)
         mark = "✓" if score.done else "…"
-        lines.append(f"- {mark} **{goal.id}** ({kind.title}): {100 * score.progress:.0f} % – "
+        lines.append(f"- {mark} **{goal.id}** ({goal.type}): {100 * score.progress:.0f} % – "
                      f"{kind.describe(goal, score.to_json())}")
     if not spec.goals:
         lines.append("- the task has no goals: the robot holds its pose")
