@@ -29,12 +29,6 @@ MODES = ("idle", "scripted")
 MAX_SECONDS = 3600
 
 
-def mujoco_quat(out: np.ndarray, xmat: np.ndarray) -> None:
-    import mujoco
-
-    mujoco.mju_mat2Quat(out, xmat)
-
-
 @dataclass
 class Frame:
     """A snapshot every `every` steps: simulated time, steps, goal scores, and the live trackers
@@ -121,9 +115,11 @@ def frames(scene: CompiledScene | Task, seconds: float, mode: str = "scripted", 
 
 def _read_state(state: GoalState, data, tcp_site: int) -> None:
     """The tool's pose into the goal state (in place); the force stays as the runtime measured it."""
+    import mujoco
+
     if tcp_site >= 0:
         state.tool_pos[:] = data.site_xpos[tcp_site]
-        mujoco_quat(state.tool_quat, data.site_xmat[tcp_site])
+        mujoco.mju_mat2Quat(state.tool_quat, data.site_xmat[tcp_site])
 
 
 def simulate(scene: CompiledScene | Task, seconds: float, mode: str = "scripted",
