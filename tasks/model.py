@@ -96,11 +96,8 @@ def _emit(value):
     return value
 
 
-class _GoalList:
+class GoalList:
     """Annotation marker: a tuple of goals, each parsed by its goal type's own dataclass."""
-
-
-GoalList = _GoalList
 
 
 # ---------------------------------------------------------------- sections

@@ -98,7 +98,7 @@ def frames(scene: CompiledScene | Task, seconds: float, mode: str = "scripted", 
         sampled = step % sample_every == 0
         if every_step or sampled:
             t = float(data.time)
-            _read_state(state, data, tcp)
+            _read_state(state, data, tcp, mujoco.mju_mat2Quat)
             for m in measure:
                 m.fill(state, t)
             for tracker in every_step:
@@ -113,13 +113,11 @@ def frames(scene: CompiledScene | Task, seconds: float, mode: str = "scripted", 
                 return
 
 
-def _read_state(state: GoalState, data, tcp_site: int) -> None:
+def _read_state(state: GoalState, data, tcp_site: int, mat2quat) -> None:
     """The tool's pose into the goal state (in place); the force stays as the runtime measured it."""
-    import mujoco
-
     if tcp_site >= 0:
         state.tool_pos[:] = data.site_xpos[tcp_site]
-        mujoco.mju_mat2Quat(state.tool_quat, data.site_xmat[tcp_site])
+        mat2quat(state.tool_quat, data.site_xmat[tcp_site])
 
 
 def simulate(scene: CompiledScene | Task, seconds: float, mode: str = "scripted",
