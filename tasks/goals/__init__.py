@@ -27,6 +27,8 @@ scoring (`GoalType.tracker`, `describe`) and the editor's goal form (`form`, `de
 The live tracker contract, for a 1 kHz runtime (the simulator `tasks.runner`, a patient session):
 
     state = GoalState(scene.model, data)        # allocate once; arrays overwritten in place
+                                                # (simulated=False when `data` is only mirrored and
+                                                #  contact is rendered elsewhere: see GoalState)
     trackers = make_trackers(scene)             # goal id -> Tracker, ids resolved once
     every tick:  (write the robot/scene state into `data`, fill state.tool_pos/tool_quat/tool_force,
                   state.toe_heights_m if measured), then  tracker.update(state, t)
