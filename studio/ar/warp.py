@@ -1,0 +1,97 @@
+"""The curved-screen warp: the second pass that textures the user's view onto the screen's mesh as
+the projector sees it.
+
+Once: every projector pixel's ray is cast onto the screen mesh (a MuJoCo depth render of the mesh
+from the projector), giving the surface point S it lights. Each frame: the eye's off-axis view gives
+the 3×4 matrix taking S to the pixel of the user's view that shows it; one `cv2.perspectiveTransform`
+turns the fixed points into the frame's map, one `cv2.convertMaps` into CV_16SC2 fixed point, and
+one `cv2.remap` fills the projector image. With a fixed eye the map is built once and only the remap
+runs per frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from studio.ar.projection import OffAxis, pinhole_view
+from studio.ar.setup import Projector
+
+MISS_OFFSET_M = 1e3  # rays that miss the screen point here: far outside every view, so they stay black
+
+
+def projector_view(projector: Projector, near: float = 0.05, far: float = 20.0) -> OffAxis:
+    return pinhole_view(projector.K, projector.world_from_projector, projector.width, projector.height, near, far)
+
+
+def cast_projector_rays(mesh, projector: Projector) -> tuple[np.ndarray, np.ndarray]:
+    """Surface points (H, W, 3) world and a hit mask (H, W) for every projector pixel, by rendering the
+    mesh's depth from the projector with MuJoCo."""
+    import mujoco
+
+    from studio.ar.render import ViewRenderer
+
+    spec = mujoco.MjSpec()
+    spec.add_mesh(name="screen", uservert=np.asarray(mesh.vertices, float).ravel().tolist(),
+                  userface=np.asarray(mesh.faces, int).ravel().tolist(), inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="screen", contype=0, conaffinity=0)
+    T = projector.world_from_projector
+    dist = np.linalg.norm(np.asarray(mesh.vertices) - T[:3, 3], axis=1)
+    near, far = max(0.01, 0.5 * dist.min()), 2.0 * dist.max()
+    model = spec.compile()
+    model.stat.extent = 1.0
+    model.vis.map.znear, model.vis.map.zfar = near, far
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    with ViewRenderer(model, projector.width, projector.height) as renderer:
+        depth = renderer.render(data, projector_view(projector, near, far), mode="depth").astype(float)
+    hit = depth < 0.999 * far
+    u, v = np.meshgrid(np.arange(projector.width, dtype=float), np.arange(projector.height, dtype=float))
+    rays = np.stack([u, v, np.ones_like(u)], axis=-1) @ np.linalg.inv(projector.K).T
+    points = (rays * depth[..., None]) @ T[:3, :3].T + T[:3, 3]
+    return points, hit
+
+
+class CurvedScreenWarp:
+    """`warp(view_image, view)` → the projector image (H, W, 3). `view` is the OffAxis the user's image
+    was rendered with, `view_size` its (width, height)."""
+
+    def __init__(self, mesh, projector: Projector, view_size: tuple[int, int]):
+        import cv2
+
+        self.projector, self.view_size = projector, (int(view_size[0]), int(view_size[1]))
+        points, self.hit = cast_projector_rays(mesh, projector)
+        if not self.hit.any():
+            raise ValueError("ar.projector: the projector does not see the screen (no projector ray meets it)")
+        points[~self.hit] = points[self.hit].mean(axis=0) + MISS_OFFSET_M
+        rows, cols = np.flatnonzero(self.hit.any(axis=1)), np.flatnonzero(self.hit.any(axis=0))
+        # only the projector pixels inside the screen's bounding box get a map; the rest stay black
+        self.box = (rows[0], rows[-1] + 1, cols[0], cols[-1] + 1)
+        y0, y1, x0, x1 = self.box
+        self.points = np.ascontiguousarray(points[y0:y1, x0:x1].reshape(-1, 1, 3), dtype=np.float32)
+        self._cv2 = cv2
+        self._cached: tuple[bytes, tuple] | None = None
+
+    def float_map(self, view: OffAxis) -> np.ndarray:
+        """(h, w, 2) float32 over `box`: the user-view pixel (cv2.remap convention) each projector pixel
+        shows."""
+        M = view.pixel_from_world(*self.view_size)
+        y0, y1, x0, x1 = self.box
+        return self._cv2.perspectiveTransform(self.points, M).reshape(y1 - y0, x1 - x0, 2)
+
+    def maps(self, view: OffAxis) -> tuple:
+        """CV_16SC2 maps for `view`; rebuilt only when the view changes."""
+        key = view.view.tobytes() + view.projection.tobytes()
+        if self._cached is None or self._cached[0] != key:
+            fmap = self.float_map(view)
+            self._cached = (key, self._cv2.convertMaps(fmap, None, self._cv2.CV_16SC2))
+        return self._cached[1]
+
+    def warp(self, view_image: np.ndarray, view: OffAxis, out: np.ndarray | None = None) -> np.ndarray:
+        """The projector image; `out` (H, W, channels), when given, is reused (its outside stays as is)."""
+        map1, map2 = self.maps(view)
+        if out is None:
+            out = np.zeros((self.projector.height, self.projector.width) + view_image.shape[2:], view_image.dtype)
+        y0, y1, x0, x1 = self.box
+        out[y0:y1, x0:x1] = self._cv2.remap(view_image, map1, map2, self._cv2.INTER_LINEAR,
+                                            borderMode=self._cv2.BORDER_CONSTANT, borderValue=0)
+        return out
