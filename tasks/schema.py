@@ -170,6 +170,9 @@ _AR = _obj({
         "ipd_m": _num(minimum=0, maximum=0.1, description="interpupillary distance [m]"),
         "tracker_pose": POSE,
     }, ["eye_height_m", "ipd_m"]),
+    "calibration_file": _text(255, minLength=1, pattern="^[^/\\\\].*\\.json$",
+                              description="projector calibration written by `rehab-studio calibrate`, relative "
+                                          "to the task file (.json)"),
 })
 
 TASK_SCHEMA: dict[str, Any] = {

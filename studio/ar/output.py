@@ -1,0 +1,346 @@
+"""The projection loop and where its frames go.
+
+`Projection(model, setup, stereo)` turns one `ArFrame` (what a frame source gives) into the
+projector's image(s): for each eye, an off-axis render of the scene for the screen (the chord plane of
+a curved screen, widened by `VIEW_MARGIN`), the goal feedback drawn in, then the curved-screen warp.
+A frame whose eye is unusable (behind the screen, not finite) reuses the last good eye and is
+flagged; a failing frame is counted and the last image shown again: the loop never raises.
+
+Sinks: `FolderSink` (PNG files), `BrowserSink` (an MJPEG page on 127.0.0.1), `WindowSink`
+(fullscreen GLFW, imported only when used).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from studio.ar.feedback import draw_feedback
+from studio.ar.projection import OffAxis, ProjectionError, off_axis
+from studio.ar.setup import ArSetup
+from studio.ar.stereo import STEREO_MODES, eye_positions, eye_size, sequential_eye, side_by_side
+from studio.ar.warp import CurvedScreenWarp
+
+NEAR_M, FAR_M = 0.05, 20.0
+VIEW_MARGIN = 0.15  # of the screen's width and height, each side: covers a curved screen seen off-axis
+
+
+@dataclass
+class ArFrame:
+    """One frame's input. `qpos` (None: the scene as it is), the head (eyes' midpoint, world),
+    whether the tracker lost it and since when, and goal progress {goal id: (type, fraction)}."""
+
+    t: float
+    head: np.ndarray
+    qpos: np.ndarray | None = None
+    lost_for_s: float = 0.0
+    progress: dict = field(default_factory=dict)
+
+
+FrameSource = Callable[[float], ArFrame]
+
+
+def view_corners(setup: ArSetup, margin: float = VIEW_MARGIN) -> np.ndarray:
+    c = setup.screen.corners()
+    if not setup.screen.curved:
+        return c
+    right, up = c[1] - c[0], c[2] - c[0]
+    ll = c[0] - margin * (right + up)
+    return np.array([ll, ll + (1 + 2 * margin) * right, ll + (1 + 2 * margin) * up])
+
+
+class Projection:
+    def __init__(self, model, setup: ArSetup, stereo: str = "off", data=None):
+        import mujoco
+
+        from studio.ar.render import ViewRenderer
+
+        if stereo not in STEREO_MODES:
+            raise ValueError(f"--stereo: must be one of {', '.join(STEREO_MODES)}, got {stereo!r}")
+        p = setup.projector
+        self.model, self.setup, self.stereo = model, setup, stereo
+        self.data = data if data is not None else mujoco.MjData(model)
+        self.eye_w, self.eye_h = eye_size(stereo, p.width, p.height)
+        self.corners = view_corners(setup)
+        m = VIEW_MARGIN / (1 + 2 * VIEW_MARGIN) if setup.screen.curved else 0.0
+        self.screen_region = (int(m * self.eye_w), int(m * self.eye_h), int((1 - m) * self.eye_w), int((1 - m) * self.eye_h))
+        self.renderer = ViewRenderer(model, self.eye_w, self.eye_h)
+        sub = _sub_projector(p, self.eye_w, self.eye_h)
+        self.warp = CurvedScreenWarp(setup.screen.mesh(), sub, (self.eye_w, self.eye_h))
+        self.frames = 0
+        self.failed = 0
+        self.held = 0
+        self.last_error = ""
+        self._last_views: tuple[OffAxis, OffAxis] | None = None
+        self._last_image: np.ndarray | None = None
+
+    def views(self, frame: ArFrame) -> tuple[tuple[OffAxis, OffAxis], bool]:
+        """(left, right) views (the same one twice for mono) and whether the last good ones were held."""
+        try:
+            ipd = self.setup.ipd_m if self.stereo != "off" else 0.0
+            left, right = eye_positions(frame.head, self.corners, ipd)
+            views = (off_axis(self.corners, left, NEAR_M, FAR_M), off_axis(self.corners, right, NEAR_M, FAR_M))
+            self._last_views = views
+            return views, False
+        except (ProjectionError, ValueError) as exc:
+            self.last_error = str(exc)
+            if self._last_views is None:
+                raise
+            return self._last_views, True
+
+    def eye_image(self, view: OffAxis, frame: ArFrame) -> np.ndarray:
+        image = self.renderer.render(self.data, view)
+        draw_feedback(image, frame.progress, frame.lost_for_s, self.screen_region)
+        return self.warp.warp(image, view)
+
+    def render(self, frame: ArFrame) -> np.ndarray:
+        """The projector image of this frame (H, W, 3); never raises."""
+        import mujoco
+
+        try:
+            if frame.qpos is not None:
+                self.data.qpos[:] = frame.qpos
+            mujoco.mj_forward(self.model, self.data)
+            (left, right), held = self.views(frame)
+            self.held += held
+            if self.stereo == "off":
+                image = self.eye_image(left, frame)
+            elif self.stereo == "sbs":
+                image = side_by_side(self.eye_image(left, frame), self.eye_image(right, frame))
+            else:
+                image = self.eye_image((left, right)[sequential_eye(self.frames)], frame)
+            self._last_image = image
+        except Exception as exc:  # noqa: BLE001 - a projector keeps showing; the error is counted and kept
+            self.failed += 1
+            self.last_error = f"{type(exc).__name__}: {exc}"
+            image = self._last_image if self._last_image is not None else np.zeros(
+                (self.setup.projector.height, self.setup.projector.width, 3), np.uint8)
+        self.frames += 1
+        return image
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def _sub_projector(p, width: int, height: int):
+    """The projector as seen by one eye's image: side-by-side halves the columns (the projector
+    stretches each half back to the full width)."""
+    from dataclasses import replace
+
+    if width == p.width:
+        return p
+    K = p.K.copy()
+    K[0, 0] *= width / p.width
+    K[0, 2] = (K[0, 2] + 0.5) * width / p.width - 0.5
+    return replace(p, width=width, height=height, K=K)
+
+
+# ------------------------------------------------------------------ frame sources
+
+def fixed_source(setup: ArSetup, progress: dict | None = None) -> FrameSource:
+    return lambda t: ArFrame(t, setup.default_eye.copy(), progress=dict(progress or {}))
+
+
+def replay_source(path, progress: dict | None = None, latency_s: float = 0.0) -> FrameSource:
+    """Head positions from a CSV file (time_s, x, y, z in metres), fed through the head estimator
+    (one-euro filter + prediction), as a tracker would deliver them."""
+    from studio.ar.tracking import HeadEstimator
+    from studio.biomech.io import read_csv_table
+
+    table = read_csv_table(path)
+    try:
+        times, pos = table["time_s"], np.c_[table["x"], table["y"], table["z"]]
+    except KeyError as exc:
+        raise ValueError(f"{path}: missing column {exc.args[0]!r} (need time_s, x, y, z in metres)") from None
+    if len(times) < 1:
+        raise ValueError(f"{path}: no samples")
+    estimator = HeadEstimator()
+    state = {"next": 0}
+
+    def source(t: float) -> ArFrame:
+        t_file = times[0] + t
+        while state["next"] < len(times) and times[state["next"]] + latency_s <= t_file:
+            i = state["next"]
+            estimator.measure(times[i], pos[i])
+            state["next"] += 1
+        head = estimator.predict(t_file)
+        eye = pos[0] if head is None else head.position
+        return ArFrame(t, eye, lost_for_s=0.0 if head is None else head.lost_for_s, progress=dict(progress or {}))
+
+    return source
+
+
+def static_progress(task) -> dict:
+    return {g["id"]: (g["type"], 0.0) for g in task.goals}
+
+
+# ------------------------------------------------------------------ sinks
+
+class FolderSink:
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.count = 0
+
+    def show(self, image: np.ndarray) -> None:
+        import cv2
+
+        cv2.imwrite(str(self.folder / f"frame_{self.count:05d}.png"), image[..., ::-1])
+        self.count += 1
+
+    def close(self) -> None:
+        pass
+
+
+class BrowserSink:
+    """The latest frame as an MJPEG stream at http://127.0.0.1:PORT/ (a page with one <img>)."""
+
+    PAGE = (b"<!doctype html><title>Rehab Studio projector view</title>"
+            b"<body style='margin:0;background:#000'><img id='view' src='/stream' style='width:100%'></body>")
+
+    def __init__(self, port: int = 0, host: str = "127.0.0.1"):
+        self._jpeg = b""
+        self._cond = threading.Condition()
+        sink = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *args):
+                pass
+
+            def do_GET(self):
+                if self.path == "/":
+                    self.send_response(200)
+                    self.send_header("Content-Type", "text/html")
+                    self.end_headers()
+                    self.wfile.write(sink.PAGE)
+                elif self.path == "/frame.jpg":
+                    with sink._cond:
+                        data = sink._jpeg
+                    self.send_response(200)
+                    self.send_header("Content-Type", "image/jpeg")
+                    self.end_headers()
+                    self.wfile.write(data)
+                elif self.path == "/stream":
+                    self.send_response(200)
+                    self.send_header("Content-Type", "multipart/x-mixed-replace; boundary=frame")
+                    self.end_headers()
+                    try:
+                        while True:
+                            with sink._cond:
+                                sink._cond.wait(timeout=1.0)
+                                data = sink._jpeg
+                            self.wfile.write(b"--frame\r\nContent-Type: image/jpeg\r\n\r\n" + data + b"\r\n")
+                    except (BrokenPipeError, ConnectionResetError):
+                        return
+                else:
+                    self.send_error(404)
+
+        self.server = ThreadingHTTPServer((host, port), Handler)
+        self.server.daemon_threads = True
+        self.url = f"http://{host}:{self.server.server_address[1]}/"
+        threading.Thread(target=self.server.serve_forever, daemon=True).start()
+
+    def show(self, image: np.ndarray) -> None:
+        import cv2
+
+        ok, buf = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 85])
+        with self._cond:
+            self._jpeg = buf.tobytes()
+            self._cond.notify_all()
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+
+
+class WindowSink:
+    """A fullscreen window on the projector's monitor (GLFW; needs a display and a GPU)."""
+
+    def __init__(self, width: int, height: int, monitor_index: int = -1):
+        try:
+            import glfw
+        except ImportError as exc:
+            raise RuntimeError("the projector window needs glfw (pip install glfw)") from exc
+        if not glfw.init():
+            raise RuntimeError("GLFW cannot start: no display here; use --output FOLDER or --serve")
+        monitors = glfw.get_monitors()
+        monitor = monitors[monitor_index] if monitors else None
+        self.glfw = glfw
+        self.window = glfw.create_window(width, height, "Rehab Studio projector", monitor, None)
+        if not self.window:
+            glfw.terminate()
+            raise RuntimeError("GLFW could not open the projector window")
+        glfw.make_context_current(self.window)
+        self.width, self.height = width, height
+
+    def show(self, image: np.ndarray) -> None:
+        from OpenGL import GL  # PyOpenGL comes with MuJoCo's viewer dependencies
+
+        GL.glRasterPos2f(-1, 1)
+        GL.glPixelZoom(1, -1)
+        GL.glDrawPixels(image.shape[1], image.shape[0], GL.GL_RGB, GL.GL_UNSIGNED_BYTE, np.ascontiguousarray(image))
+        self.glfw.swap_buffers(self.window)
+        self.glfw.poll_events()
+
+    @property
+    def closed(self) -> bool:
+        return bool(self.glfw.window_should_close(self.window))
+
+    def close(self) -> None:
+        self.glfw.terminate()
+
+
+def run(projection: Projection, source: FrameSource, sink, frames: int | None, rate_hz: float,
+        realtime: bool = True) -> int:
+    """Render `frames` frames (None: until the sink closes or Ctrl+C) at `rate_hz`."""
+    start = time.monotonic()
+    i = 0
+    try:
+        while frames is None or i < frames:
+            t = i / rate_hz
+            if realtime:
+                time.sleep(max(0.0, start + t - time.monotonic()))
+            sink.show(projection.render(source(t)))
+            i += 1
+            if getattr(sink, "closed", False):
+                break
+    except KeyboardInterrupt:
+        pass
+    return i
+
+
+def tracker_source(setup: ArSetup, camera_index: int, K: np.ndarray, dist: np.ndarray | None,
+                   marker_size_m: float, progress: dict | None = None) -> FrameSource:
+    """Head from the glasses' ArUco marker seen by camera `camera_index` (pose: ar.viewer.tracker_pose).
+    An unreadable camera frame counts as a lost marker."""
+    import cv2
+
+    from studio.ar.tracking import HeadTracker, MarkerTracker
+
+    if setup.world_from_tracker is None:
+        raise ValueError("ar.viewer.tracker_pose: the tracker camera's pose is needed for --eye-from tracker")
+    capture = cv2.VideoCapture(camera_index)
+    if not capture.isOpened():
+        raise ValueError(f"--tracker-camera {camera_index}: no camera with that index")
+    tracker = HeadTracker(MarkerTracker(K, dist, marker_size_m, setup.world_from_tracker))
+    start = time.monotonic()
+
+    def source(t: float) -> ArFrame:
+        ok, image = capture.read()
+        now = time.monotonic() - start
+        if ok:
+            tracker.update(now, cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
+        else:
+            tracker.estimator.measure(now, None)
+        head = tracker.head(now)
+        if head is None:
+            return ArFrame(t, setup.default_eye.copy(), lost_for_s=now, progress=dict(progress or {}))
+        return ArFrame(t, head.position, lost_for_s=head.lost_for_s, progress=dict(progress or {}))
+
+    return source
