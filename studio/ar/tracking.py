@@ -59,14 +59,17 @@ class HeadEstimator:
     `predict(t_display)`: the filtered head moved on by its filtered velocity to `t_display`
     (capped at `max_lead_s`); when lost, the last pose held, flagged."""
 
-    def __init__(self, min_cutoff_hz: float = 1.0, beta: float = 2.0, max_lead_s: float = 0.1):
+    def __init__(self, min_cutoff_hz: float = 1.0, beta: float = 200.0, max_lead_s: float = 0.1,
+                 velocity_cutoff_hz: float = 5.0):
+        # beta is per (m/s): at a 0.3 m/s head the cut-off rises to ~60 Hz, so the filter adds no lag in
+        # motion; at rest it is 1 Hz (tracker noise of 0.3 mm comes out at ~0.2 mm)
         self.filter = OneEuroFilter(min_cutoff_hz, beta)
         self.max_lead_s = max_lead_s
         self.last: np.ndarray | None = None
         self.velocity = np.zeros(3)
         self.t_seen: float | None = None
         self.t_last: float | None = None
-        self._v = OneEuroFilter(min_cutoff_hz=2.0, beta=0.0)
+        self._v = OneEuroFilter(min_cutoff_hz=velocity_cutoff_hz, beta=0.0)
 
     def measure(self, t: float, position) -> None:
         self.t_last = t
@@ -92,8 +95,7 @@ def _detector():
     import cv2
 
     params = cv2.aruco.DetectorParameters()
-    # AprilTag's edge refinement: the least depth bias on small (50–60 px) markers of the refiners
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_APRILTAG
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE  # refined by `refine_corners`
     dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, DICTIONARY))
     return cv2.aruco.ArucoDetector(dictionary, params)
 
@@ -105,6 +107,53 @@ def marker_image(marker_id: int, side_px: int, border_px: int = 0) -> np.ndarray
     dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, DICTIONARY))
     image = cv2.aruco.generateImageMarker(dictionary, marker_id, side_px)
     return cv2.copyMakeBorder(image, border_px, border_px, border_px, border_px, cv2.BORDER_CONSTANT, value=255)
+
+
+EDGE_SAMPLES = 24
+EDGE_REACH_PX = 3.0
+
+
+def refine_corners(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Sub-pixel corners (4, 2) from the marker's four outer edges: along each edge, the edge's place
+    on profiles across it (the area under the normalized profile); a line fitted through those; the
+    corners where adjacent lines meet. Unbiased for a symmetric blur, unlike a corner detector on a
+    50-px marker (cv2's SUBPIX refinement left ~4 mm of depth bias at 1.2 m here)."""
+    from scipy.ndimage import map_coordinates
+
+    c = np.asarray(corners, float).reshape(4, 2)
+    centre = c.mean(axis=0)
+    s = np.linspace(0.15, 0.85, EDGE_SAMPLES)
+    offsets = np.linspace(-EDGE_REACH_PX, EDGE_REACH_PX, 25)
+    lines = []
+    for i in range(4):
+        a, b = c[i], c[(i + 1) % 4]
+        direction = (b - a) / np.linalg.norm(b - a)
+        normal = np.array([-direction[1], direction[0]])
+        if normal @ (centre - a) > 0:
+            normal = -normal  # pointing out of the (dark) marker
+        base = a + s[:, None] * (b - a)
+        pts = base[:, None, :] + offsets[None, :, None] * normal
+        profile = map_coordinates(gray.astype(np.float32), [pts[..., 1].ravel(), pts[..., 0].ravel()], order=1,
+                                  mode="nearest").reshape(pts.shape[:2])
+        dark, bright = profile[:, :3].mean(axis=1), profile[:, -3:].mean(axis=1)
+        ok = bright - dark > 20
+        if ok.sum() < 4:
+            return c
+        g = np.clip((profile[ok] - dark[ok, None]) / (bright - dark)[ok, None], 0, 1)
+        # a step at e has ∫ g = reach - e: exact for pixel-area sampling and any symmetric blur
+        integral = np.sum(0.5 * (g[:, 1:] + g[:, :-1]), axis=1) * (offsets[1] - offsets[0])
+        t = offsets[-1] - integral
+        edge = base[ok] + t[:, None] * normal
+        mean = edge.mean(axis=0)
+        direction = np.linalg.svd(edge - mean)[2][0]
+        lines.append((mean, direction))
+    refined = []
+    for i in range(4):  # corner i lies on the edges i-1 and i
+        (p, d), (q, e) = lines[i - 1], lines[i]
+        t = np.linalg.solve(np.c_[d, -e], q - p)
+        refined.append(p + t[0] * d)
+    refined = np.array(refined)
+    return refined if np.all(np.linalg.norm(refined - c, axis=1) < 2 * EDGE_REACH_PX) else c
 
 
 class MarkerTracker:
@@ -137,7 +186,7 @@ class MarkerTracker:
         if ids is None:
             return found
         for c, marker_id in zip(corners, ids.ravel()):
-            ok, rvec, tvec = cv2.solvePnP(self._object, c.reshape(4, 2), self.K, self.dist,
+            ok, rvec, tvec = cv2.solvePnP(self._object, refine_corners(img, c).astype(np.float32), self.K, self.dist,
                                           flags=cv2.SOLVEPNP_IPPE_SQUARE)
             if ok:
                 T = self.world_from_camera
@@ -183,11 +232,17 @@ def render_marker_view(K: np.ndarray, size: tuple[int, int], marker_id: int, mar
     Ks[:2, 2] = (Ks[:2, 2] + 0.5) * supersample - 0.5
     uv = cam @ Ks.T
     uv = (uv[:, :2] / uv[:, 2:3]).astype(np.float32)
-    src = np.array([[-0.5, -0.5], [side - 0.5, -0.5], [side - 0.5, side - 0.5], [-0.5, side - 0.5]], np.float32)
-    H = cv2.getPerspectiveTransform(src, uv)
-    big = cv2.warpPerspective(marker, H, (w * supersample, h * supersample), flags=cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=110)
-    img = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA)
+    img = np.full((h, w), 110.0, np.float32)
+    # only the marker's bounding box is rendered at `supersample`×, in whole camera pixels
+    x0, y0 = (np.floor(uv.min(axis=0) / supersample).astype(int) - 1).clip(0, [w - 1, h - 1])
+    x1, y1 = (np.ceil(uv.max(axis=0) / supersample).astype(int) + 2).clip(1, [w, h])
+    if x1 > x0 and y1 > y0:
+        uv_roi = uv - np.array([x0, y0], np.float32) * supersample
+        src = np.array([[-0.5, -0.5], [side - 0.5, -0.5], [side - 0.5, side - 0.5], [-0.5, side - 0.5]], np.float32)
+        H = cv2.getPerspectiveTransform(src, uv_roi.astype(np.float32))
+        big = cv2.warpPerspective(marker, H, ((x1 - x0) * supersample, (y1 - y0) * supersample),
+                                  flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=110)
+        img[y0:y1, x0:x1] = cv2.resize(big, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA)
     if noise:
         img = img + (rng or np.random.default_rng(0)).normal(0, noise, img.shape)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
