@@ -246,3 +246,21 @@ def render_marker_view(K: np.ndarray, size: tuple[int, int], marker_id: int, mar
     if noise:
         img = img + (rng or np.random.default_rng(0)).normal(0, noise, img.shape)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+class ArmMarkers:
+    """Hand, elbow and shoulder from one camera image, as the Appendix D stream carries them: a marker
+    not seen keeps its last position with visible = False (zeros before it was ever seen)."""
+
+    def __init__(self, tracker: MarkerTracker, ids: dict[str, int] | None = None):
+        self.tracker = tracker
+        self.ids = dict(ids or ARM_MARKER_IDS)
+        self.positions = np.zeros((len(self.ids), 3))
+
+    def sample(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        found = self.tracker.detect(image)
+        visible = np.array([self.ids[n] in found for n in self.ids])
+        for i, name in enumerate(self.ids):
+            if visible[i]:
+                self.positions[i] = found[self.ids[name]]
+        return self.positions.copy(), visible

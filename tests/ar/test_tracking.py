@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from studio.ar.feedback import draw_feedback
 from studio.ar.projection import off_axis
-from studio.ar.tracking import (ARM_MARKER_IDS, HeadEstimator, HeadTracker, MarkerTracker, OneEuroFilter,
+from studio.ar.tracking import (ARM_MARKER_IDS, ArmMarkers, HeadEstimator, HeadTracker, MarkerTracker, OneEuroFilter,
                                 render_marker_view)
 
 K = np.array([[900.0, 0, 639.5], [0, 900.0, 359.5], [0, 0, 1]])
@@ -132,6 +132,11 @@ def test_arm_markers_are_found_by_their_ids():
     found = tracker.detect(image)
     for name, pos in truth.items():
         assert np.linalg.norm(found[ARM_MARKER_IDS[name]] - pos) <= 0.003
+    arm = ArmMarkers(tracker)
+    positions, visible = arm.sample(image)
+    assert visible.all() and np.allclose(positions, list(truth.values()), atol=0.003)
+    held, visible = arm.sample(np.full_like(image, 110))  # all hidden: last positions, flagged
+    assert not visible.any() and np.array_equal(held, positions)
 
 
 def test_goal_feedback_draws_the_fill_indicator_and_progress_bars():

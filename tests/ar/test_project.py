@@ -1,0 +1,128 @@
+"""`rehab-studio project`: frames to a folder, stereo layouts, replayed eyes, bad input, the browser
+stream, and the projection loop that never raises."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+
+import cv2
+import numpy as np
+import pytest
+
+import tasks
+from tasks.compile import compile_task
+from tasks.templates import make
+
+from studio.ar.output import ArFrame, Projection, fixed_source, replay_source
+from studio.ar.setup import ArSetup
+from studio.cli import main
+
+SMALL = [320, 200]
+
+
+@pytest.fixture(scope="module")
+def small_task(tmp_path_factory):
+    """The painting wall with a small projector above the screen, covering it."""
+    data = make("painting_wall").to_json()
+    data["ar"]["projector"].update(resolution=SMALL, throw_ratio=0.9,
+                                   pose={"pos": [0.55, 0.0, 2.6], "quat": [0.0, 1.0, 0.0, 0.0]})
+    path = tmp_path_factory.mktemp("task") / "wall.json"
+    tasks.save(tasks.Task.from_json(data), path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def projection(small_task):
+    task = tasks.load(small_task)
+    scene = compile_task(task)
+    setup = ArSetup.from_task(task, small_task)
+    p = Projection(scene.model, setup, "sbs", scene.make_data())
+    yield p, setup
+    p.close()
+
+
+def test_side_by_side_shows_each_eye_in_its_half_with_parallax(projection):
+    p, setup = projection
+    image = p.render(ArFrame(0.0, setup.default_eye, progress={"paint": ("paint_coverage", 0.5)}))
+    assert image.shape == (SMALL[1], SMALL[0], 3) and p.failed == 0
+    left, right = image[:, :SMALL[0] // 2], image[:, SMALL[0] // 2:]
+    assert left.max() > 0 and right.max() > 0 and not np.array_equal(left, right)
+
+
+def test_an_eye_behind_the_screen_holds_the_last_view_and_is_counted(projection):
+    p, setup = projection
+    good = p.render(ArFrame(0.0, setup.default_eye))
+    held_before = p.held
+    behind = setup.screen.world_from_screen[:3, 3] - 1.0 * setup.screen.world_from_screen[:3, 0]
+    again = p.render(ArFrame(0.1, behind))
+    assert p.held == held_before + 1 and "behind the screen" in p.last_error
+    assert np.array_equal(good, again)
+    nan = p.render(ArFrame(0.2, np.array([np.nan, 0, 1])))  # never raises
+    assert nan.shape == good.shape and p.held == held_before + 2
+
+
+def test_replayed_eyes_go_through_the_head_estimator(tmp_path, projection):
+    _, setup = projection
+    t = np.arange(0, 1, 1 / 30)
+    eye = setup.default_eye + np.c_[np.zeros_like(t), 0.1 * t, np.zeros_like(t)]
+    path = tmp_path / "head.csv"
+    path.write_text("time_s,x,y,z\n" + "".join(f"{a},{b},{c},{d}\n" for a, (b, c, d) in zip(t, eye)))
+    source = replay_source(path)
+    frames = [source(s) for s in np.arange(0, 0.9, 1 / 120)]
+    assert np.linalg.norm(frames[-1].head - eye[-4]) < 0.01  # follows the file
+    assert fixed_source(setup)(0.0).head.tolist() == setup.default_eye.tolist()
+
+
+def test_project_writes_frame_sequential_frames_alternating_eyes(small_task, tmp_path, capsys):
+    out = tmp_path / "frames"
+    assert main(["project", str(small_task), "--stereo", "sequential", "--output", str(out), "--frames", "4",
+                 "--json"]) == 0
+    files = sorted(out.glob("*.png"))
+    assert len(files) == 4
+    f = [cv2.imread(str(x)) for x in files]
+    assert f[0].shape == (SMALL[1], SMALL[0], 3)
+    assert np.array_equal(f[0], f[2]) and np.array_equal(f[1], f[3]) and not np.array_equal(f[0], f[1])
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--eye-from", "sideways"], "--eye-from: must be 'tracker', 'replay FILE' or 'fixed'"),
+    (["--eye-from", "replay"], "--eye-from: must be"),
+    (["--eye-from", "replay", "missing.csv"], "missing.csv"),
+    (["--eye-from", "tracker"], "--camera-intrinsics"),
+    (["--frames", "0", "--output", "x"], "--frames: must be"),
+])
+def test_bad_project_arguments_exit_2_naming_the_problem(small_task, argv, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["project", str(small_task), *argv]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_a_task_without_an_ar_section_is_refused(tmp_path, capsys):
+    path = tmp_path / "drawer.json"
+    tasks.save(make("drawer"), path)
+    assert main(["project", str(path), "--output", str(tmp_path / "f")]) == 2
+    assert "ar: the task has no AR set-up" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_serve_streams_the_projected_view_to_a_page_on_localhost(small_task):
+    proc = subprocess.Popen([sys.executable, "-m", "studio", "project", str(small_task), "--serve", "0",
+                             "--rate", "20"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "MUJOCO_GL": "egl"})
+    try:
+        line = proc.stdout.readline()
+        assert "projector view at http://127.0.0.1:" in line
+        url = line.split(" at ")[1].strip()
+        assert b"<img" in urllib.request.urlopen(url, timeout=10).read()
+        deadline, jpeg = time.monotonic() + 60, b""
+        while time.monotonic() < deadline and not jpeg:
+            jpeg = urllib.request.urlopen(url + "frame.jpg", timeout=10).read()
+            time.sleep(0.2)
+        frame = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+        assert frame.shape == (SMALL[1], SMALL[0], 3)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
