@@ -168,12 +168,14 @@ class MarkerTracker:
         self.size = float(marker_size_m)
         self.world_from_camera = np.eye(4) if world_from_camera is None else np.asarray(world_from_camera, float)
         self._detector = _detector()
+        self.corners: dict[int, np.ndarray] = {}
         h = self.size / 2
         self._object = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], np.float32)
 
-    def detect(self, image: np.ndarray) -> dict[int, np.ndarray]:
-        """{marker id: (3,) world position of its centre} for every marker seen. An unreadable image
-        (not 2-D/3-channel uint8) is a ValueError."""
+    def detect(self, image: np.ndarray, roi: tuple[int, int, int, int] | None = None) -> dict[int, np.ndarray]:
+        """{marker id: (3,) world position of its centre} for every marker seen, searching only
+        `roi` (x0, y0, x1, y1) when given. Their corners (full-image pixels) are kept in `corners`.
+        An unreadable image (not 2-D/3-channel uint8) is a ValueError."""
         import cv2
 
         img = np.asarray(image)
@@ -181,16 +183,20 @@ class MarkerTracker:
             raise ValueError(f"image: must be a uint8 grey or colour image, got {img.dtype} shape {img.shape}")
         if img.ndim == 3:
             img = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
-        corners, ids, _ = self._detector.detectMarkers(img)
-        found = {}
+        x0, y0, x1, y1 = roi if roi is not None else (0, 0, img.shape[1], img.shape[0])
+        crop = np.ascontiguousarray(img[y0:y1, x0:x1])
+        corners, ids, _ = self._detector.detectMarkers(crop)
+        found, self.corners = {}, {}
         if ids is None:
             return found
         for c, marker_id in zip(corners, ids.ravel()):
-            ok, rvec, tvec = cv2.solvePnP(self._object, refine_corners(img, c).astype(np.float32), self.K, self.dist,
+            refined = refine_corners(crop, c) + [x0, y0]
+            ok, rvec, tvec = cv2.solvePnP(self._object, refined.astype(np.float32), self.K, self.dist,
                                           flags=cv2.SOLVEPNP_IPPE_SQUARE)
             if ok:
                 T = self.world_from_camera
                 found[int(marker_id)] = T[:3, :3] @ tvec.ravel() + T[:3, 3]
+                self.corners[int(marker_id)] = refined
         return found
 
 
@@ -203,10 +209,25 @@ class HeadTracker:
         self.markers, self.marker_id = markers, marker_id
         self.eye_offset = np.zeros(3) if eye_offset is None else np.asarray(eye_offset, float)
         self.estimator = estimator or HeadEstimator()
+        self._window: tuple[int, int, int, int] | None = None
 
     def update(self, t: float, image: np.ndarray) -> bool:
-        """True when the marker was seen."""
-        found = self.markers.detect(image).get(self.marker_id)
+        """True when the marker was seen. Searches around where it was last seen first (a window of
+        three marker sizes), the whole image when it is not there."""
+        found = None
+        if self._window is not None:
+            found = self.markers.detect(image, self._window).get(self.marker_id)
+        if found is None:
+            found = self.markers.detect(image).get(self.marker_id)
+        self._window = None
+        if found is not None:
+            c = self.markers.corners[self.marker_id]
+            lo, hi = c.min(axis=0), c.max(axis=0)
+            pad = hi - lo
+            h, w = np.asarray(image).shape[:2]
+            x0, y0 = np.maximum(lo - pad, 0).astype(int)
+            x1, y1 = np.minimum(hi + pad, [w, h]).astype(int)
+            self._window = (x0, y0, x1, y1)
         self.estimator.measure(t, None if found is None else found + self.eye_offset)
         return found is not None
 

@@ -3,10 +3,10 @@ the projector sees it.
 
 Once: every projector pixel's ray is cast onto the screen mesh (a MuJoCo depth render of the mesh
 from the projector), giving the surface point S it lights. Each frame: the eye's off-axis view gives
-the 3×4 matrix taking S to the pixel of the user's view that shows it; one `cv2.perspectiveTransform`
-turns the fixed points into the frame's map, one `cv2.convertMaps` into CV_16SC2 fixed point, and
-one `cv2.remap` fills the projector image. With a fixed eye the map is built once and only the remap
-runs per frame.
+the 3×4 matrix taking S to the pixel of the user's view that shows it; one compiled pass writes the
+CV_16SC2 fixed-point maps straight from the fixed points (what `cv2.perspectiveTransform` followed by
+`cv2.convertMaps` computes, without the float map in between), and one `cv2.remap` fills the
+projector image. With a fixed eye the maps are built once and only the remap runs per frame.
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ import numpy as np
 
 from studio.ar.projection import OffAxis, pinhole_view
 from studio.ar.setup import Projector
+
+from numba import njit
 
 MISS_OFFSET_M = 1e3  # rays that miss the screen point here: far outside every view, so they stay black
 
@@ -51,6 +53,27 @@ def cast_projector_rays(mesh, projector: Projector) -> tuple[np.ndarray, np.ndar
     return points, hit
 
 
+INTER_BITS = 5  # OpenCV's fixed-point maps: 1/32 pixel
+INTER_TAB = 1 << INTER_BITS
+
+
+@njit(cache=True, fastmath=False)
+def _fixed_point_maps(points, M, xy, frac):  # pragma: no cover - compiled
+    """points (N, 3) float32, M (3, 4) → xy (N, 2) int16, frac (N,) uint16 as cv2.convertMaps(CV_16SC2)."""
+    for i in range(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        w = M[2, 0] * x + M[2, 1] * y + M[2, 2] * z + M[2, 3]
+        w = 1.0 / w if w != 0.0 else 0.0
+        u = (M[0, 0] * x + M[0, 1] * y + M[0, 2] * z + M[0, 3]) * w * INTER_TAB
+        v = (M[1, 0] * x + M[1, 1] * y + M[1, 2] * z + M[1, 3]) * w * INTER_TAB
+        u = min(max(u, -2.0e9), 2.0e9)
+        v = min(max(v, -2.0e9), 2.0e9)
+        iu, iv = int(np.rint(u)), int(np.rint(v))
+        xy[i, 0] = min(max(iu >> INTER_BITS, -32768), 32767)
+        xy[i, 1] = min(max(iv >> INTER_BITS, -32768), 32767)
+        frac[i] = (iv & (INTER_TAB - 1)) * INTER_TAB + (iu & (INTER_TAB - 1))
+
+
 class CurvedScreenWarp:
     """`warp(view_image, view)` → the projector image (H, W, 3). `view` is the OffAxis the user's image
     was rendered with, `view_size` its (width, height)."""
@@ -68,6 +91,7 @@ class CurvedScreenWarp:
         self.box = (rows[0], rows[-1] + 1, cols[0], cols[-1] + 1)
         y0, y1, x0, x1 = self.box
         self.points = np.ascontiguousarray(points[y0:y1, x0:x1].reshape(-1, 1, 3), dtype=np.float32)
+        self._points_flat = self.points.reshape(-1, 3)
         self._cv2 = cv2
         self._cached: tuple[bytes, tuple] | None = None
 
@@ -79,11 +103,16 @@ class CurvedScreenWarp:
         return self._cv2.perspectiveTransform(self.points, M).reshape(y1 - y0, x1 - x0, 2)
 
     def maps(self, view: OffAxis) -> tuple:
-        """CV_16SC2 maps for `view`; rebuilt only when the view changes."""
+        """CV_16SC2 maps (xy int16 (h, w, 2), interpolation index uint16 (h, w)) for `view`; rebuilt
+        only when the view changes."""
         key = view.view.tobytes() + view.projection.tobytes()
         if self._cached is None or self._cached[0] != key:
-            fmap = self.float_map(view)
-            self._cached = (key, self._cv2.convertMaps(fmap, None, self._cv2.CV_16SC2))
+            y0, y1, x0, x1 = self.box
+            n = self.points.shape[0]
+            xy, frac = np.empty((n, 2), np.int16), np.empty(n, np.uint16)
+            M = np.ascontiguousarray(view.pixel_from_world(*self.view_size), dtype=np.float64)
+            _fixed_point_maps(self._points_flat, M, xy, frac)
+            self._cached = (key, (xy.reshape(y1 - y0, x1 - x0, 2), frac.reshape(y1 - y0, x1 - x0)))
         return self._cached[1]
 
     def warp(self, view_image: np.ndarray, view: OffAxis, out: np.ndarray | None = None) -> np.ndarray:

@@ -100,3 +100,17 @@ def test_a_projector_that_misses_the_screen_is_refused():
     away = Projector(w, h, K, look_at([3.0, 0, 0], [6.0, 0, 0]))
     with pytest.raises(ValueError, match="does not see the screen"):
         CurvedScreenWarp(screen.mesh(), away, (64, 40))
+
+
+def test_the_fused_fixed_point_maps_equal_cv2_convert_maps_of_the_float_map(rig):
+    setup, _, warp = rig
+    view = off_axis(view_corners(setup), EYES[2], 0.05, 10)
+    xy, frac = warp.maps(view)
+    ref_xy, ref_frac = cv2.convertMaps(warp.float_map(view), None, cv2.CV_16SC2)
+
+    def fixed(a, f):  # position in 1/32 px
+        return np.stack([a[..., 0].astype(int) * 32 + (f & 31), a[..., 1].astype(int) * 32 + (f >> 5)], -1)
+
+    inside = np.all(np.abs(ref_xy) < 30000, axis=-1)
+    assert inside.mean() > 0.3
+    assert np.max(np.abs(fixed(xy, frac) - fixed(ref_xy, ref_frac))[inside]) <= 1  # float32 vs float64 rounding
