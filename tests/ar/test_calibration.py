@@ -13,6 +13,7 @@ from studio.ar.setup import ArSetup, ArSetupError, load_calibration, save_calibr
 from studio.ar.synthetic import calibration_rig
 
 PROJ = (256, 160)
+pytestmark = pytest.mark.xdist_group("ar_calibration")  # one worker builds the rendered rig once
 
 
 def test_patterns_are_white_black_then_bit_pairs_and_decode_themselves():

@@ -114,3 +114,23 @@ def test_the_fused_fixed_point_maps_equal_cv2_convert_maps_of_the_float_map(rig)
     inside = np.all(np.abs(ref_xy) < 30000, axis=-1)
     assert inside.mean() > 0.3
     assert np.max(np.abs(fixed(xy, frac) - fixed(ref_xy, ref_frac))[inside]) <= 1  # float32 vs float64 rounding
+
+
+def test_on_a_flat_screen_the_warp_is_a_homography():
+    screen = Screen(0.8, 0.5, 0.0, pose_matrix({"pos": [0.0, 0.0, 1.0], "quat": [1, 0, 0, 0]}))
+    w, h = 320, 200
+    K = np.array([[300.0, 0, 170], [0, 300.0, 95], [0, 0, 1]])
+    projector = Projector(w, h, K, look_at([1.5, 0.3, 2.0], [0.0, 0.0, 1.0]))
+    setup = ArSetup(screen, projector)
+    warp = CurvedScreenWarp(screen.mesh(), projector, (320, 200))
+    view = off_axis(view_corners(setup), np.array([1.2, -0.2, 1.1]), 0.05, 10)
+    fmap = warp.float_map(view)
+    y0, y1, x0, x1 = warp.box
+    v, u = np.mgrid[y0:y1, x0:x1]
+    hit = warp.hit[y0:y1, x0:x1]
+    hit[1:-1, 1:-1] &= hit[:-2, 1:-1] & hit[2:, 1:-1] & hit[1:-1, :-2] & hit[1:-1, 2:]  # away from the edge
+    src = np.c_[u[hit], v[hit]].astype(np.float64)
+    dst = fmap[hit].astype(np.float64)
+    H, _ = cv2.findHomography(src, dst, 0)
+    fitted = cv2.perspectiveTransform(src[:, None], H)[:, 0]
+    assert len(src) > 1000 and np.max(np.linalg.norm(fitted - dst, axis=1)) <= 0.01
