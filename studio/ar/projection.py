@@ -105,9 +105,8 @@ def off_axis(corners: np.ndarray, eye: np.ndarray, near: float, far: float) -> O
     right, up, normal = basis
     d = -(normal @ va)
     if d < MIN_EYE_DISTANCE_M:
-        where = "on" if abs(d) < MIN_EYE_DISTANCE_M else "behind"
-        raise ProjectionError(f"eye: is {where} the screen plane ({d * 1000:.1f} mm in front of it); "
-                              "the eye must be in front of the screen")
+        where = "on the screen plane" if abs(d) < MIN_EYE_DISTANCE_M else f"{-d * 1000:.1f} mm behind the screen plane"
+        raise ProjectionError(f"eye: is {where}; the eye must be in front of the screen")
     s = near / d
     frustum = Frustum(float(right @ va * s), float(right @ vb * s), float(up @ va * s), float(up @ vc * s),
                       float(near), float(far))
