@@ -75,3 +75,31 @@ def test_replay_from_a_file_sends_every_sample_and_the_file_reads_as_marker_colu
     (tmp_path / "bad.csv").write_text("time_s,hand_x\n0,1\n")
     with pytest.raises(ValueError, match="missing column 'hand_y'"):
         markers.read_marker_csv(tmp_path / "bad.csv")
+
+
+def test_listen_records_a_replayed_stream_that_compare_arm_reads(tmp_path):
+    import subprocess
+    import sys
+
+    from studio.biomech.io import read_arm_csv
+    from studio.cli import main
+
+    t = np.arange(25) / markers.RATE_HZ
+    pos = np.random.default_rng(1).uniform(-1, 1, (25, 3, 3))
+    source = markers.write_marker_csv(tmp_path / "source.csv", t, pos, np.ones((25, 3), bool))
+    out = tmp_path / "received.csv"
+    listener = subprocess.Popen([sys.executable, "-m", "studio", "markers", "listen", "--port", "0", "-o", str(out),
+                                 "--samples", "25", "--seconds", "60", "--json"], stdout=subprocess.PIPE, text=True)
+    try:
+        port = int(listener.stdout.readline().rsplit(":", 1)[1])
+        sender = markers.MarkerSender(port=port)
+        sender.sock.sendto(b"\x01" * 10, sender.address)  # malformed: counted, not fatal
+        sender.close()
+        assert main(["markers", "replay", str(source), "--to", f"127.0.0.1:{port}", "--fast"]) == 0
+        report = __import__("json").loads(listener.communicate(timeout=60)[0])
+    finally:
+        listener.kill()
+    assert report["samples"] == 25 and report["rejected"] == 1
+    recording = read_arm_csv(out)
+    assert np.allclose(recording.elbow, pos[:, 1], atol=1e-6)
+    assert main(["markers", "replay", str(source), "--to", "nowhere"]) == 2
