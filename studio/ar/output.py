@@ -94,10 +94,10 @@ class Projection:
                 raise
             return self._last_views, True
 
-    def eye_image(self, view: OffAxis, frame: ArFrame) -> np.ndarray:
+    def eye_image(self, view: OffAxis, frame: ArFrame, eye: int) -> np.ndarray:
         image = self.renderer.render(self.data, view)
         draw_feedback(image, frame.progress, frame.lost_for_s, self.screen_region)
-        return self.warp.warp(image, view)
+        return self.warp.warp(image, view, slot=eye)
 
     def render(self, frame: ArFrame) -> np.ndarray:
         """The projector image of this frame (H, W, 3); never raises."""
@@ -110,11 +110,12 @@ class Projection:
             (left, right), held = self.views(frame)
             self.held += held
             if self.stereo == "off":
-                image = self.eye_image(left, frame)
+                image = self.eye_image(left, frame, 0)
             elif self.stereo == "sbs":
-                image = side_by_side(self.eye_image(left, frame), self.eye_image(right, frame))
+                image = side_by_side(self.eye_image(left, frame, 0), self.eye_image(right, frame, 1))
             else:
-                image = self.eye_image((left, right)[sequential_eye(self.frames)], frame)
+                eye = sequential_eye(self.frames)
+                image = self.eye_image((left, right)[eye], frame, eye)
             self._last_image = image
         except Exception as exc:  # noqa: BLE001 - a projector keeps showing; the error is counted and kept
             self.failed += 1

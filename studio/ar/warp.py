@@ -93,7 +93,8 @@ class CurvedScreenWarp:
         self.points = np.ascontiguousarray(points[y0:y1, x0:x1].reshape(-1, 1, 3), dtype=np.float32)
         self._points_flat = self.points.reshape(-1, 3)
         self._cv2 = cv2
-        self._cached: tuple[bytes, tuple] | None = None
+        self._cached: dict[int, tuple[bytes, tuple]] = {}
+        self._out: dict[int, np.ndarray] = {}
 
     def float_map(self, view: OffAxis) -> np.ndarray:
         """(h, w, 2) float32 over `box`: the user-view pixel (cv2.remap convention) each projector pixel
@@ -102,25 +103,36 @@ class CurvedScreenWarp:
         y0, y1, x0, x1 = self.box
         return self._cv2.perspectiveTransform(self.points, M).reshape(y1 - y0, x1 - x0, 2)
 
-    def maps(self, view: OffAxis) -> tuple:
-        """CV_16SC2 maps (xy int16 (h, w, 2), interpolation index uint16 (h, w)) for `view`; rebuilt
-        only when the view changes."""
+    def maps(self, view: OffAxis, slot: int = 0) -> tuple:
+        """CV_16SC2 maps (xy int16 (h, w, 2), interpolation index uint16 (h, w)) for `view`, in the
+        buffers of `slot` (one per eye: each keeps its maps while its eye stays put). Rebuilt only
+        when the slot's view changes; valid until the slot's next rebuild."""
         key = view.view.tobytes() + view.projection.tobytes()
-        if self._cached is None or self._cached[0] != key:
-            y0, y1, x0, x1 = self.box
+        cached = self._cached.get(slot)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        y0, y1, x0, x1 = self.box
+        if cached is None:  # buffers allocated once: fresh pages each frame cost more than the maths
             n = self.points.shape[0]
-            xy, frac = np.empty((n, 2), np.int16), np.empty(n, np.uint16)
-            M = np.ascontiguousarray(view.pixel_from_world(*self.view_size), dtype=np.float64)
-            _fixed_point_maps(self._points_flat, M, xy, frac)
-            self._cached = (key, (xy.reshape(y1 - y0, x1 - x0, 2), frac.reshape(y1 - y0, x1 - x0)))
-        return self._cached[1]
+            buffers = (np.empty((n, 2), np.int16), np.empty(n, np.uint16))
+        else:
+            buffers = (cached[1][0].reshape(-1, 2), cached[1][1].reshape(-1))
+        M = np.ascontiguousarray(view.pixel_from_world(*self.view_size), dtype=np.float64)
+        _fixed_point_maps(self._points_flat, M, *buffers)
+        maps = (buffers[0].reshape(y1 - y0, x1 - x0, 2), buffers[1].reshape(y1 - y0, x1 - x0))
+        self._cached[slot] = (key, maps)
+        return maps
 
-    def warp(self, view_image: np.ndarray, view: OffAxis, out: np.ndarray | None = None) -> np.ndarray:
+    def warp(self, view_image: np.ndarray, view: OffAxis, out: np.ndarray | None = None, slot: int = 0) -> np.ndarray:
         """The projector image; `out` (H, W, channels), when given, is reused (its outside stays as is)."""
-        map1, map2 = self.maps(view)
+        map1, map2 = self.maps(view, slot)
         if out is None:
             out = np.zeros((self.projector.height, self.projector.width) + view_image.shape[2:], view_image.dtype)
         y0, y1, x0, x1 = self.box
-        out[y0:y1, x0:x1] = self._cv2.remap(view_image, map1, map2, self._cv2.INTER_LINEAR,
-                                            borderMode=self._cv2.BORDER_CONSTANT, borderValue=0)
+        box = self._out.get(slot)
+        if box is None or box.shape[2:] != view_image.shape[2:] or box.dtype != view_image.dtype:
+            box = self._out[slot] = np.empty((y1 - y0, x1 - x0) + view_image.shape[2:], view_image.dtype)
+        self._cv2.remap(view_image, map1, map2, self._cv2.INTER_LINEAR, dst=box,
+                        borderMode=self._cv2.BORDER_CONSTANT, borderValue=0)
+        out[y0:y1, x0:x1] = box
         return out

@@ -87,10 +87,12 @@ def test_the_eye_sees_its_image_again_through_projector_and_screen(rig):
 def test_the_maps_are_cv_16sc2_built_once_per_eye_pose(rig):
     setup, mesh, warp = rig
     view = off_axis(view_corners(setup), EYES[0], 0.05, 10)
-    m1 = warp.maps(view)
-    assert m1[0].dtype == np.int16 and m1[0].shape[2] == 2
-    assert warp.maps(view) is m1  # the same eye: no rebuild
-    assert warp.maps(off_axis(view_corners(setup), EYES[2], 0.05, 10)) is not m1
+    m1 = warp.maps(view, slot=5)
+    assert m1[0].dtype == np.int16 and m1[0].shape[2] == 2 and m1[1].dtype == np.uint16
+    assert warp.maps(view, slot=5) is m1  # the same eye: no rebuild
+    before = m1[0].copy()
+    m2 = warp.maps(off_axis(view_corners(setup), EYES[2], 0.05, 10), slot=5)
+    assert not np.array_equal(m2[0], before)  # another eye: rebuilt in the slot's buffers
 
 
 def test_a_projector_that_misses_the_screen_is_refused():
