@@ -177,6 +177,32 @@ def replay_source(path, progress: dict | None = None, latency_s: float = 0.0) ->
     return source
 
 
+def simulated_source(scene, eyes: FrameSource, max_steps_per_frame: int = 2000) -> FrameSource:
+    """The task's scene stepping in MuJoCo with the robot idle (its actuators hold the start), goal
+    progress from the task's live goal trackers (`tasks.simulate`), the eye from `eyes`."""
+    import mujoco
+
+    from tasks.simulate import make_trackers
+
+    model, data = scene.model, scene.make_data()
+    trackers = make_trackers(scene, model)
+    kinds = {g["id"]: g["type"] for g in scene.task.goals}
+
+    def source(t: float) -> ArFrame:
+        steps = 0
+        while data.time < t and steps < max_steps_per_frame:  # a slow frame lets the scene lag, not pile up
+            mujoco.mj_step(model, data)
+            steps += 1
+        for tracker in trackers.values():
+            tracker.update(model, data)
+        frame = eyes(t)
+        frame.qpos = data.qpos.copy()
+        frame.progress = {gid: (kinds[gid], float(tr.score().progress)) for gid, tr in trackers.items()}
+        return frame
+
+    return source
+
+
 def static_progress(task) -> dict:
     return {g["id"]: (g["type"], 0.0) for g in task.goals}
 

@@ -20,6 +20,8 @@ def register(subparsers) -> None:
     parser.add_argument("--eye-from", nargs="+", default=["fixed"], metavar="SOURCE",
                         help="tracker | replay FILE (CSV time_s,x,y,z in metres) | fixed [fixed: the patient's "
                              "stance at ar.viewer.eye_height_m]")
+    parser.add_argument("--simulate", action="store_true",
+                        help="step the scene in MuJoCo (robot idle) and show live goal progress [a still scene]")
     out = parser.add_mutually_exclusive_group()
     out.add_argument("--output", metavar="FOLDER", help="write the frames as PNG files")
     out.add_argument("--serve", metavar="PORT", type=int, nargs="?", const=0,
@@ -67,6 +69,8 @@ def run(args) -> int:
         raise ValueError(f"--rate: must be > 0, got {rate}")
     source = eye_source(args, setup, output.static_progress(task))
     scene = compile_task(task)
+    if args.simulate:
+        source = output.simulated_source(scene, source)
     projection = output.Projection(scene.model, setup, args.stereo, scene.make_data())
     frames = args.frames
     if args.output:

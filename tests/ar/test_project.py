@@ -87,6 +87,22 @@ def test_project_writes_frame_sequential_frames_alternating_eyes(small_task, tmp
     assert np.array_equal(f[0], f[2]) and np.array_equal(f[1], f[3]) and not np.array_equal(f[0], f[1])
 
 
+def test_a_simulated_scene_steps_and_reports_live_goal_progress(small_task, tmp_path):
+    from studio.ar.output import simulated_source
+
+    task = tasks.load(small_task)
+    scene = compile_task(task)
+    setup = ArSetup.from_task(task, small_task)
+    source = simulated_source(scene, fixed_source(setup))
+    first, later = source(0.0), source(0.05)
+    assert later.progress == {"paint": ("paint_coverage", 0.0)}  # the idle robot paints nothing
+    assert later.qpos.shape == (scene.model.nq,) and np.all(np.isfinite(later.qpos))
+    assert not np.array_equal(first.qpos, later.qpos)  # the scene moved on (it settles under gravity)
+    out = tmp_path / "sim"
+    assert main(["project", str(small_task), "--simulate", "--output", str(out), "--frames", "2"]) == 0
+    assert len(list(out.glob("*.png"))) == 2
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--eye-from", "sideways"], "--eye-from: must be 'tracker', 'replay FILE' or 'fixed'"),
     (["--eye-from", "replay"], "--eye-from: must be"),
