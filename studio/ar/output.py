@@ -342,10 +342,12 @@ def run(projection: Projection, source: FrameSource, sink, frames: int | None, r
     return i
 
 
-def tracker_source(setup: ArSetup, camera_index: int, K: np.ndarray, dist: np.ndarray | None,
+def tracker_source(setup: ArSetup, camera_index: int | str, K: np.ndarray, dist: np.ndarray | None,
                    marker_size_m: float, progress: dict | None = None) -> FrameSource:
-    """Head from the glasses' ArUco marker seen by camera `camera_index` (pose: ar.viewer.tracker_pose).
-    An unreadable camera frame counts as a lost marker."""
+    """Head from the glasses' ArUco marker seen by camera `camera_index` (or a video file; pose:
+    ar.viewer.tracker_pose).
+    The camera is read on a thread of its own, so a frame never waits for the camera; an unreadable
+    camera frame counts as a lost marker."""
     import cv2
 
     from studio.ar.tracking import HeadTracker, MarkerTracker
@@ -356,17 +358,28 @@ def tracker_source(setup: ArSetup, camera_index: int, K: np.ndarray, dist: np.nd
     if not capture.isOpened():
         raise ValueError(f"--tracker-camera {camera_index}: no camera with that index")
     tracker = HeadTracker(MarkerTracker(K, dist, marker_size_m, setup.world_from_tracker))
+    lock = threading.Lock()
     start = time.monotonic()
 
+    def read_camera() -> None:
+        while capture.isOpened():
+            ok, image = capture.read()
+            now = time.monotonic() - start
+            with lock:
+                if ok:
+                    tracker.update(now, cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
+                else:
+                    tracker.estimator.measure(now, None)
+            if not ok:
+                time.sleep(0.01)
+
+    threading.Thread(target=read_camera, daemon=True).start()
+
     def source(t: float) -> ArFrame:
-        ok, image = capture.read()
         now = time.monotonic() - start
-        if ok:
-            tracker.update(now, cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
-        else:
-            tracker.estimator.measure(now, None)
-        head = tracker.head(now)
-        if head is None:
+        with lock:
+            head = tracker.head(now)
+        if head is None:  # not seen yet
             return ArFrame(t, setup.default_eye.copy(), lost_for_s=now, progress=dict(progress or {}))
         return ArFrame(t, head.position, lost_for_s=head.lost_for_s, progress=dict(progress or {}))
 

@@ -142,3 +142,30 @@ def test_serve_streams_the_projected_view_to_a_page_on_localhost(small_task):
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
+
+
+def test_the_tracker_source_follows_the_glasses_marker_in_a_camera_stream(small_task, tmp_path):
+    from studio.ar.output import tracker_source
+    from studio.ar.tracking import render_marker_view
+
+    setup = ArSetup.from_task(tasks.load(small_task), small_task)
+    K = np.array([[900.0, 0, 319.5], [0, 900.0, 239.5], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # facing the camera
+    T[:3, 3] = [0.02, -0.01, 1.0]
+    video = tmp_path / "camera.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (640, 480))
+    frame = cv2.cvtColor(render_marker_view(K, (640, 480), 0, 0.06, T), cv2.COLOR_GRAY2BGR)
+    for _ in range(10):
+        writer.write(frame)
+    writer.release()
+    source = tracker_source(setup, str(video), K, None, 0.06)
+    deadline, head = time.monotonic() + 20, None
+    while time.monotonic() < deadline:
+        head = source(0.0)
+        if head.lost_for_s > 0.1:  # the file has ended: the last pose is held and flagged
+            break
+        time.sleep(0.05)
+    expected = setup.world_from_tracker[:3, :3] @ T[:3, 3] + setup.world_from_tracker[:3, 3]
+    assert np.linalg.norm(head.head - expected) <= 0.005
+    assert head.lost_for_s > 0.1
