@@ -28,6 +28,7 @@ from studio.ar.stereo import STEREO_MODES, eye_positions, eye_size, sequential_e
 from studio.ar.warp import CurvedScreenWarp
 
 NEAR_M, FAR_M = 0.05, 20.0
+REAL_THINGS = ("robot/", "floor", "patient/")  # present in the room: projected over, they would double
 VIEW_MARGIN = 0.15  # of the screen's width and height, each side: covers a curved screen seen off-axis
 
 
@@ -57,6 +58,8 @@ def view_corners(setup: ArSetup, margin: float = VIEW_MARGIN) -> np.ndarray:
 
 class Projection:
     def __init__(self, model, setup: ArSetup, stereo: str = "off", data=None):
+        """The robot arm, the floor and the stance marks are real and not drawn; the tool and the task's
+        objects are."""
         import mujoco
 
         from studio.ar.render import ViewRenderer
@@ -70,7 +73,7 @@ class Projection:
         self.corners = view_corners(setup)
         m = VIEW_MARGIN / (1 + 2 * VIEW_MARGIN) if setup.screen.curved else 0.0
         self.screen_region = (int(m * self.eye_w), int(m * self.eye_h), int((1 - m) * self.eye_w), int((1 - m) * self.eye_h))
-        self.renderer = ViewRenderer(model, self.eye_w, self.eye_h)
+        self.renderer = ViewRenderer(model, self.eye_w, self.eye_h, hidden_prefixes=REAL_THINGS)
         sub = _sub_projector(p, self.eye_w, self.eye_h)
         self.warp = CurvedScreenWarp(setup.screen.mesh(), sub, (self.eye_w, self.eye_h))
         self.frames = 0

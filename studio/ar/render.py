@@ -6,6 +6,8 @@ import numpy as np
 
 from studio.ar.projection import OffAxis, apply_to_mujoco
 
+HIDDEN_GROUP = 5
+
 
 def ensure_offscreen_size(model, width: int, height: int) -> None:
     """Grow the model's offscreen buffer to hold a `width` × `height` render."""
@@ -19,13 +21,23 @@ class ViewRenderer:
     so mono rendering does not average two eyes). The clip planes are the model's (`vis.map.znear`,
 `zfar` × `stat.extent`), the ones MuJoCo's depth read-back assumes."""
 
-    def __init__(self, model, width: int, height: int):
+    def __init__(self, model, width: int, height: int, hidden_prefixes: tuple[str, ...] = ()):
+        """`hidden_prefixes`: geoms whose names start with one of these are not drawn (the real
+        things a projection must not paint over: the robot arm, the floor), on a copy of the model."""
+        import copy
+
         import mujoco
 
+        if hidden_prefixes:
+            model = copy.copy(model)
+            for i in range(model.ngeom):
+                if model.geom(i).name.startswith(tuple(hidden_prefixes)):
+                    model.geom_group[i] = HIDDEN_GROUP
         ensure_offscreen_size(model, width, height)
         self.model, self.width, self.height = model, int(width), int(height)
         self._renderer = mujoco.Renderer(model, self.height, self.width)
         self._option = mujoco.MjvOption()
+        self._option.geomgroup[HIDDEN_GROUP] = 0
 
     def render(self, data, view: OffAxis, mode: str = "rgb") -> np.ndarray:
         r = self._renderer

@@ -169,3 +169,19 @@ def test_the_tracker_source_follows_the_glasses_marker_in_a_camera_stream(small_
     expected = setup.world_from_tracker[:3, :3] @ T[:3, 3] + setup.world_from_tracker[:3, 3]
     assert np.linalg.norm(head.head - expected) <= 0.005
     assert head.lost_for_s > 0.1
+
+
+def test_the_real_robot_arm_is_not_projected_but_its_tool_is(projection):
+    import mujoco
+
+    p, setup = projection
+    model = p.renderer.model
+    hidden = {model.geom(i).name for i in range(model.ngeom) if model.geom_group[i] == 5}
+    assert "robot/base_geom" in hidden and "floor" in hidden
+    assert not any(name.startswith(("tool/", "wall/", "table/")) for name in hidden)
+    view = p.views(ArFrame(0.0, setup.default_eye))[0][0]
+    seg = p.renderer.render(p.data, view, mode="segmentation")
+    geoms = seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)
+    seen = {model.geom(int(i)).name for i in np.unique(seg[..., 0][geoms])}
+    assert not (seen & hidden) and "wall/paint_face" in seen
+    assert p.model.geom_group[mujoco.mj_name2id(p.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")] == 0  # the task's model is untouched
