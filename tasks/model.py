@@ -208,6 +208,7 @@ class Ar(Section):
     screen: Screen | None = None
     projector: Projector | None = None
     viewer: Viewer | None = None
+    calibration_file: str | None = None  # relative to the task file (studio.ar reads it)
 
 
 @dataclasses.dataclass(frozen=True)

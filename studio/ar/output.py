@@ -182,13 +182,15 @@ def replay_source(path, progress: dict | None = None, latency_s: float = 0.0) ->
 
 def simulated_source(scene, eyes: FrameSource, max_steps_per_frame: int = 2000) -> FrameSource:
     """The task's scene stepping in MuJoCo with the robot idle (its actuators hold the start), goal
-    progress from the task's live goal trackers (`tasks.simulate`), the eye from `eyes`."""
+    progress from the task's live goal trackers (`tasks.goals`), the eye from `eyes`."""
     import mujoco
 
-    from tasks.simulate import make_trackers
+    from tasks.goals import make_trackers
+    from tasks.goals.base import GoalState
 
     model, data = scene.model, scene.make_data()
-    trackers = make_trackers(scene, model)
+    trackers = make_trackers(scene)
+    state = GoalState(model, data)
     kinds = {g["id"]: g["type"] for g in scene.task.goals}
 
     def source(t: float) -> ArFrame:
@@ -197,7 +199,7 @@ def simulated_source(scene, eyes: FrameSource, max_steps_per_frame: int = 2000) 
             mujoco.mj_step(model, data)
             steps += 1
         for tracker in trackers.values():
-            tracker.update(model, data)
+            tracker.update(state, float(data.time))
         frame = eyes(t)
         frame.qpos = data.qpos.copy()
         frame.progress = {gid: (kinds[gid], float(tr.score().progress)) for gid, tr in trackers.items()}
