@@ -29,7 +29,7 @@ from tasks.schema import GOAL_SCHEMAS, HANDS, ID_PATTERN, PURPOSES, SIDES
 from tasks.validation import (Error, TaskValidationError, json_path, lookup_asset, param_errors,
                               validation_errors)
 
-__all__ = ["Change", "EditError", "TaskEditor", "normalize_pose"]
+__all__ = ["ACTIONS", "Change", "EditError", "TaskEditor", "normalize_pose"]
 
 DUPLICATE_OFFSET_M = (0.1, 0.1, 0.0)
 _MISSING = object()
@@ -50,7 +50,9 @@ class Change:
     kind: "do", "undo" or "redo"; label: the command's name ("add crate_2", "move crate_2", ...);
     object_ids: ids of objects added/removed/changed (empty for metadata-only edits);
     sections: top-level document keys touched ("objects", "goals", "metadata", ...; "*" = everything);
-    counter: the editor's change counter after this change.
+    counter: the editor's change counter after this change;
+    actions: what the command did, read off its primitive changes (a subset of `ACTIONS`; undo and
+    redo report the command's own actions, e.g. undoing an "add" reports "add").
     """
 
     kind: str
@@ -58,6 +60,31 @@ class Change:
     object_ids: frozenset[str]
     sections: frozenset[str]
     counter: int
+    actions: frozenset[str] = frozenset()
+
+    @property
+    def action(self) -> str:
+        """The most far-reaching of `actions` (in `ACTIONS` order): "replace" beats "add", ..."""
+        return next((a for a in ACTIONS if a in self.actions), "edit")
+
+
+# What a command can do, most far-reaching first; `_action_of` tells one primitive change's.
+ACTIONS = ("replace", "add", "remove", "rename", "param", "move", "difficulty", "goal", "tool", "robot",
+           "patient", "metadata", "edit")
+_SECTION_ACTIONS = {"goals": "goal", "difficulty": "difficulty", "patient": "patient", "metadata": "metadata"}
+
+
+def _action_of(op: "_Op") -> str:
+    path = op.path
+    if not path:
+        return "replace"
+    if path[0] == "objects":
+        if len(path) == 1:
+            return "add" if op.kind == "insert" else "remove"
+        return {"pose": "move", "params": "param", "id": "rename"}.get(path[2] if len(path) > 2 else "", "edit")
+    if path[0] == "robot":
+        return "tool" if path[1:2] == ("tool",) else "robot"
+    return _SECTION_ACTIONS.get(path[0], "edit")
 
 
 @dataclass
@@ -411,7 +438,8 @@ class TaskEditor:
     def _notify(self, kind: str, command: _Command) -> None:
         self.counter += 1
         sections = frozenset(op.path[0] if op.path else "*" for op in command.ops)
-        change = Change(kind, command.label, frozenset(command.object_ids), sections, self.counter)
+        actions = frozenset(_action_of(op) for op in command.ops)
+        change = Change(kind, command.label, frozenset(command.object_ids), sections, self.counter, actions)
         for listener in list(self._listeners):
             listener(change)
 

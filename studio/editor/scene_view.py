@@ -24,6 +24,10 @@ FLOOR_RGB = (214, 214, 208)
 WALL_RGB = (236, 234, 228)
 STANCE_RGB = (60, 130, 220)
 ROOM_HALF_M = 2.5
+# The standing patient drawn at the stance and seen by the collision check: a capsule (stance frame, m).
+PATIENT_RADIUS_M = 0.16
+PATIENT_HALF_LENGTH_M = 0.6  # half the cylinder between the two half-spheres
+PATIENT_CENTRE_Z_M = 0.81
 
 
 @lru_cache(maxsize=512)
@@ -128,9 +132,9 @@ def add_stance(scene, pose: dict):
     for side, y in (("left", 0.11), ("right", -0.11)):
         scene.add_box(f"/patient/foot_{side}", color=STANCE_RGB, dimensions=(0.26, 0.1, 0.01),
                       position=(0.03, y, 0.005))
-    body = trimesh.creation.capsule(height=1.2, radius=0.16, count=[16, 16])
+    body = trimesh.creation.capsule(height=2 * PATIENT_HALF_LENGTH_M, radius=PATIENT_RADIUS_M, count=[16, 16])
     scene.add_mesh_simple("/patient/figure", body.vertices, body.faces, color=STANCE_RGB, opacity=0.18,
-                          position=(0.0, 0.0, 0.16 + 0.6 + 0.05), cast_shadow=False)
+                          position=(0.0, 0.0, PATIENT_CENTRE_Z_M), cast_shadow=False)
     scene.add_label("/patient/label", "patient", position=(0.0, 0.0, 1.95))
     return frame
 
@@ -169,3 +173,116 @@ class RobotView:
         self.view = ModelView(self.scene, "/robot", model)
         self.view.update(data)
         self.model, self.key = model, key
+
+
+def _json_key(params: dict) -> str:
+    return json.dumps(params, sort_keys=True)
+
+
+class EditScene:
+    """The 3-D view of the task under edit: room, robot, stance, one node per object (tinted for the
+    selection and for problems the checks found) and the move gizmo on the selection. Objects are
+    moved in the document on the gizmo's release (live feedback only while dragging)."""
+
+    def __init__(self, server, session, guarded):
+        self.server, self.session, self._guarded = server, session, guarded
+        self.scene = server.scene
+        self.nodes: dict[str, ObjectNode] = {}
+        self.problem_ids: set[str] = set()
+        self.dragging = False
+        # Shadows cost several render passes; software WebGL (no GPU) becomes sluggish with them.
+        self.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        add_room(self.scene)
+        server.initial_camera.position = (-1.4, -2.4, 2.0)
+        server.initial_camera.look_at = (0.5, 0.0, 0.6)
+        self.robot = RobotView(self.scene)
+        self.stance = add_stance(self.scene, session.task.data["patient"]["stance"])
+        self.gizmo = self.scene.add_transform_controls("/gizmo", scale=0.45, visible=False, depth_test=False)
+        self.gizmo.on_update(self._on_gizmo)
+
+    # -- following the document ------------------------------------------------------------------
+
+    def sync_objects(self, object_ids=None) -> None:
+        """Bring the object nodes in line with the document (all of them, or `object_ids`)."""
+        task = self.session.task
+        present = {obj["id"]: obj for obj in task.objects}
+        wanted = set(present) | set(self.nodes) if object_ids is None else set(object_ids)
+        for object_id in sorted(wanted):
+            obj = present.get(object_id)
+            node = self.nodes.get(object_id)
+            if obj is None:
+                if node is not None:
+                    node.remove()
+                    del self.nodes[object_id]
+                continue
+            params = task.object_params(object_id)
+            key = (obj["asset"], _json_key(params))
+            if node is not None and node.key != key:
+                if node.same_geometry(key):
+                    node.key = key
+                else:
+                    node.remove()
+                    node = None
+            if node is None:
+                self.nodes[object_id] = ObjectNode(self.scene, object_id, obj["asset"], params, obj["pose"],
+                                                   self._on_click)
+            else:
+                node.set_pose(obj["pose"])
+        self.colour()
+
+    def sync_robot(self) -> None:
+        self.robot.show(self.session.task.data["robot"])
+
+    def sync_stance(self) -> None:
+        pose = self.session.task.data["patient"]["stance"]
+        self.stance.position, self.stance.wxyz = tuple(pose["pos"]), tuple(pose["quat"])
+
+    def colour(self) -> None:
+        for object_id, node in self.nodes.items():
+            if object_id == self.session.selection:
+                node.set_state("selected")
+            elif object_id in self.problem_ids:
+                node.set_state("problem")
+            else:
+                node.set_state("normal")
+
+    def place_gizmo(self) -> None:
+        object_id = self.session.selection
+        if object_id is None or object_id not in self.session.task.object_ids():
+            self.gizmo.visible = False
+            return
+        if not self.dragging:
+            pose = self.session.task.object(object_id)["pose"]
+            self.gizmo.position = tuple(pose["pos"])
+            self.gizmo.wxyz = tuple(pose["quat"])
+        self.gizmo.visible = True
+
+    def set_visible(self, visible: bool) -> None:
+        """Hide the edit scene (while a preview shows its own bodies) or show it again."""
+        for node in self.nodes.values():
+            node.frame.visible = visible
+        if self.robot.view is not None:
+            self.robot.view.set_visible(visible)
+        self.gizmo.visible = visible and self.session.selection is not None
+
+    # -- pointer ---------------------------------------------------------------------------------
+
+    def _on_click(self, object_id: str, event) -> None:
+        with self.session.lock:
+            if object_id in self.session.task.object_ids():
+                self.session.select(object_id)
+
+    def _on_gizmo(self, event) -> None:
+        object_id = self.session.selection
+        if object_id is None or object_id not in self.nodes:
+            return
+        pose = {"pos": list(self.gizmo.position), "quat": list(self.gizmo.wxyz)}
+        if event.phase == "start":
+            self.dragging = True
+        elif event.phase == "update":
+            self.nodes[object_id].set_pose(pose)  # live feedback only; the document moves on release
+        else:
+            self.dragging = False
+            self._guarded(event.client, lambda: self.session.move(object_id, pose["pos"], pose["quat"], snap=True))
+            with self.session.lock:
+                self.place_gizmo()

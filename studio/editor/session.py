@@ -10,7 +10,6 @@ tabs edit the same session. Refused edits raise `tasks.editing.EditError` (a Val
 from __future__ import annotations
 
 import json
-import math
 import threading
 from functools import lru_cache
 from pathlib import Path
@@ -20,14 +19,18 @@ import assets
 import tasks
 from tasks.editing import EditError, TaskEditor
 
-from studio.editor import snapping
+from studio.editor import placement, snapping
 from studio.editor.storage import Autosaver, TaskFolder, safe_name
 
-# Where a new item from the palette is put: in front of the robot, stepping sideways so that
-# items added one after another do not land inside each other (m).
-DROP_POINT_M = (0.7, 0.0, 0.0)
-DROP_STEP_M = 0.35
 MAX_UPLOAD_BYTES = 5 * 1024 * 1024
+
+
+class OverwriteRefused(EditError):
+    """Saving would replace a file that holds another task; save again with `overwrite=True`."""
+
+    def __init__(self, file_name: str, other_name: str):
+        super().__init__("file", f"{file_name} holds another task ({other_name!r}); confirm to replace it")
+        self.file_name, self.other_name = file_name, other_name
 
 
 @lru_cache(maxsize=1024)
@@ -40,6 +43,30 @@ def _supports(asset_id: str, params_json: str) -> tuple:
     except ValueError:
         return ()  # invalid parameters: a validation error, shown elsewhere; nothing to stand on
     return tuple(a for a in affordances if a.kind == "support")
+
+
+@lru_cache(maxsize=1)
+def _template_signatures() -> tuple[tuple[str, str, tuple], ...]:
+    """(template, task name, (item ids, goal types)) of every built-in template."""
+    result = []
+    for name in tasks.templates.names():
+        task = tasks.templates.make(name)
+        result.append((name, task.name, _signature(task)))
+    return tuple(result)
+
+
+def _signature(task: tasks.Task) -> tuple:
+    return (tuple(sorted(o["asset"] for o in task.objects)), tuple(sorted(g["type"] for g in task.goals)))
+
+
+def templates_like(task: tasks.Task) -> str | None:
+    """The built-in template `task` was made from, by its name, else by its items and goal types."""
+    known = _template_signatures()
+    by_name = [name for name, task_name, _ in known if task_name == task.name]
+    if by_name:
+        return by_name[0]
+    signature = _signature(task)
+    return next((name for name, _, sig in known if sig == signature and task.objects), None)
 
 
 class EditorSession:
@@ -108,38 +135,20 @@ class EditorSession:
 
     # -- editing --------------------------------------------------------------------------------
 
-    def add_from_palette(self, asset_id: str) -> str | None:
+    def add_from_palette(self, asset_id: str, near: tuple[float, float] | None = None) -> str | None:
         """Add a library item: a tool goes on the robot's flange (returns None), anything else is
-        placed at a free spot in front of the robot, dropped onto the surface under it, and
-        selected (returns its id)."""
+        placed at a free spot the arm reaches, as near `near` (x, y: e.g. the middle of the view) as
+        there is one, facing the robot, and selected (returns its id)."""
         with self.lock:
             item = assets.get(asset_id)
             if item.is_tool:
                 self.editor.set_tool(asset_id)
                 return None
-            pos = self._free_spot()
-            height, _ = snapping.drop_height((*pos[:2], 2.0), self.surfaces())
-            quat = self._facing_robot(pos)
-            object_id = self.editor.add_object(asset_id, pose=((pos[0], pos[1], height), quat))
+            x, y, quat = placement.free_spot(self.task, asset_id, near, self.snap.angle_deg)
+            height, _ = snapping.drop_height((x, y, 2.0), self.surfaces())
+            object_id = self.editor.add_object(asset_id, pose=((x, y, height), quat))
             self.select(object_id)
             return object_id
-
-    def _free_spot(self) -> tuple[float, float, float]:
-        taken = [obj["pose"]["pos"] for obj in self.task.objects]
-        x, y, z = DROP_POINT_M
-        for step in range(200):
-            offset = ((step + 1) // 2) * DROP_STEP_M * (1 if step % 2 else -1)
-            candidate = (x, y + offset, z)
-            if all(abs(p[0] - candidate[0]) + abs(p[1] - candidate[1]) > DROP_STEP_M / 2 for p in taken):
-                return candidate
-        return DROP_POINT_M
-
-    def _facing_robot(self, pos) -> tuple[float, float, float, float]:
-        """Yaw that turns an item's front (+x: paintable faces, handles) towards the robot's base."""
-        base = self.task.data["robot"]["base"]["pos"]
-        yaw = math.atan2(base[1] - pos[1], base[0] - pos[0])
-        quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-        return snapping.snap_angles(quat, self.snap.angle_deg)
 
     def move(self, object_id: str, pos, quat=None, snap: bool = True) -> dict:
         """Move an object; with `snap`, the pose is snapped (grid, angles, onto a surface) first.
@@ -154,15 +163,22 @@ class EditorSession:
 
     def set_params(self, object_id: str, values: dict[str, Any]) -> list[str]:
         """Set several parameters as one undo step (all or none). Values equal to the current
-        effective value are skipped. Returns the names changed."""
+        effective value (the active difficulty level's, where it sets one) are skipped; a parameter
+        the active level sets is changed in that level. Returns the names changed."""
         with self.lock:
             item = assets.get(self.task.object(object_id)["asset"])
-            current = item.resolve(self.task.object(object_id)["params"])
+            current = item.resolve(self.task.object_params(object_id))
             changed = [name for name, value in values.items() if current.get(name) != value]
+            level_sets = self.task.active_overrides().get(object_id, {})
             if changed:
                 with self.editor.batch(f"set {object_id} " + ", ".join(changed)):
                     for name in changed:
-                        self.editor.set_param(object_id, name, values[name])
+                        if name not in level_sets:
+                            self.editor.set_param(object_id, name, values[name])
+                    in_level = {name: values[name] for name in changed if name in level_sets}
+                    if in_level:
+                        overrides = {**self.task.active_overrides(), object_id: {**level_sets, **in_level}}
+                        self.editor.set_difficulty(self.task.data["difficulty"]["active"], overrides)
             return changed
 
     def reset_params(self, object_id: str) -> None:
@@ -197,8 +213,16 @@ class EditorSession:
             return self.editor.redo()
 
     def apply_template(self, name: str) -> None:
+        """Open template `name` as a new, unsaved task (no file name: Save asks for one)."""
         with self.lock:
+            self.selection = None
             self.editor.apply_template(name)
+            self._set_file(None)
+
+    def template_of_task(self) -> str | None:
+        """The template the task under edit was made from: the one with its name, else the one with
+        its objects' items and goal types; None if none fits."""
+        return templates_like(self.task)
 
     def new_empty(self) -> None:
         with self.lock:
@@ -211,16 +235,31 @@ class EditorSession:
         self.file_name = safe_name(name) if name else None
         self._emit("file", self.file_name)
 
-    def save(self, name: str | None = None) -> Path:
-        """Validate and write the task to the folder (as `name`, else its current file name)."""
+    def save(self, name: str | None = None, overwrite: bool = False) -> Path:
+        """Validate and write the task to the folder (as `name`, else its current file name). A file
+        other than the task's own that holds another task is replaced only with `overwrite`
+        (else `OverwriteRefused`)."""
         with self.lock:
             name = name or self.file_name
             if not name:
                 raise EditError("file", "give the task a file name before saving")
+            if not overwrite and safe_name(name) != self.file_name:
+                self._refuse_overwrite(name)
             path = tasks.save(self.task, self.folder.path(name))
             self.editor.mark_saved()
             self._set_file(name)
             return path
+
+    def _refuse_overwrite(self, name: str) -> None:
+        path = self.folder.path(name)
+        if not path.is_file():
+            return
+        try:
+            other = tasks.loads(path.read_bytes())
+        except (OSError, ValueError):
+            raise OverwriteRefused(path.name, "an unreadable task") from None
+        if other.to_json() != self.task.to_json():
+            raise OverwriteRefused(path.name, other.name)
 
     def load(self, name: str) -> None:
         """Open a task file from the folder (validated) in place of the current one, undoably."""

@@ -26,7 +26,7 @@ def served(tmp_path):
 def test_opening_a_template_is_not_an_edit(served):
     server = served(tasks.templates.make("painting_wall"))
     assert not server.session.editor.modified and not server.session.editor.can_undo
-    assert server.app.level_choice.value == "standard"
+    assert server.app.task_panel.level_choice.value == "standard"
     assert set(server.app.nodes) == {"table", "wall"}
 
 
@@ -48,17 +48,17 @@ def test_scene_nodes_follow_edits_and_history(served):
     session.delete_selected()
     assert crate not in app.nodes
     session.undo()
-    assert crate in app.nodes and crate in app._outliner_buttons
+    assert crate in app.nodes and crate in app.scene_panel.buttons
 
 
 def test_patient_and_robot_panel_follow_document(served):
     server = served()
     server.session.editor.set_patient(stance=((0.3, -0.9, 0.0), (1, 0, 0, 0)), affected_side="left")
-    assert tuple(server.app.stance.position) == pytest.approx((0.3, -0.9, 0.0))
-    assert server.app._people["stance y"].value == pytest.approx(-0.9)
-    assert server.app._people["side"].value == "left"
+    assert tuple(server.app.view.stance.position) == pytest.approx((0.3, -0.9, 0.0))
+    assert server.app.task_panel.people["stance y"].value == pytest.approx(-0.9)
+    assert server.app.task_panel.people["side"].value == "left"
     server.session.editor.set_robot_base((0.0, 0.2, 0.0))
-    assert server.app._people["base y"].value == pytest.approx(0.2)
+    assert server.app.task_panel.people["base y"].value == pytest.approx(0.2)
 
 
 def test_checks_mark_colliding_objects(served, tmp_path):
@@ -73,11 +73,11 @@ def test_checks_mark_colliding_objects(served, tmp_path):
     assert {a, b} <= report.problem_ids and report.collisions
     session.select(a)
     server.app._show_checks(report)
-    assert f"overlaps {b}" in server.app._object_problems.content  # in the inspector of the selection
+    assert f"overlaps {b}" in server.app.object_panel.problems.content  # in the inspector of the selection
     session.select(None)
     server.app._show_checks(report)
-    assert server.app.nodes[a].state == "problem" and server.app._outliner_buttons[a].color == "red"
-    assert "collision" in server.app.check_summary.content
+    assert server.app.nodes[a].state == "problem" and server.app.scene_panel.buttons[a].color == "red"
+    assert "collision" in server.app.checks_panel.summary.content
 
 
 def test_autosave_shown_in_files_tab(tmp_path):
@@ -89,9 +89,9 @@ def test_autosave_shown_in_files_tab(tmp_path):
     try:
         session.add_from_palette("table")
         deadline = time.monotonic() + 30
-        while "Autosaved" not in server.app.autosave_info.content and time.monotonic() < deadline:
+        while "Autosaved" not in server.app.files.autosave_info.content and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert ".autosave/mine.json" in server.app.autosave_info.content
+        assert ".autosave/mine.json" in server.app.files.autosave_info.content
         assert json.loads((tmp_path / ".autosave" / "mine.json").read_text()) == session.task.data
         assert session.editor.modified  # an autosave is not a save
     finally:
@@ -106,7 +106,7 @@ def test_robot_view_is_the_compiled_robot(served):
 
     server = served(tasks.templates.make("painting_wall"))
     server.session.editor.set_robot_base((0.0, 0.1, 0.3))
-    shown = server.app.robot.model
+    shown = server.app.view.robot.model
     compiled = tasks.compile_task(server.session.task).model
     shown_data, compiled_data = mujoco.MjData(shown), mujoco.MjData(compiled)  # qpos0: joints at zero
     mujoco.mj_forward(shown, shown_data)
@@ -237,7 +237,7 @@ def test_an_edit_stops_and_clears_the_preview(served):
     assert not app.nodes["wall"].frame.visible and preview.running
     session.move("wall", (1.0, 0.0, 0.0), snap=False)  # e.g. another tab moves the wall
     assert preview._view is None and not preview._paint  # gone at once
-    assert app.nodes["wall"].frame.visible and app.robot.view is not None
+    assert app.nodes["wall"].frame.visible and app.view.robot.view is not None
     assert "scene was edited" in preview.report.content
     _wait(lambda: not preview.running)  # the run ends by itself
     assert preview._view is None
@@ -265,11 +265,11 @@ def test_checks_mark_unreachable_targets(served):
     assert "wall" in report.problem_ids and "out of reach" in report.summary_markdown()
     session.select("wall")
     app._show_checks(report)
-    assert "robot cannot reach" in app._object_problems.content
+    assert "robot cannot reach" in app.object_panel.problems.content
     assert server.viser.scene.get_handle_by_name("/checks/unreachable") is not None
     session.select(None)
     app._show_checks(report)
-    assert app.nodes["wall"].state == "problem" and app._outliner_buttons["wall"].color == "red"
+    assert app.nodes["wall"].state == "problem" and app.scene_panel.buttons["wall"].color == "red"
 
 
 def test_palette_thumbnails_by_category(served):
@@ -282,7 +282,7 @@ def test_palette_thumbnails_by_category(served):
     import numpy as np
     from PIL import Image
 
-    from studio.editor.app import CATEGORY_TITLES, thumbnail_html
+    from studio.editor.library_panel import CATEGORY_TITLES, thumbnail_html
 
     server = served()
     gui = server.viser.gui
@@ -299,17 +299,17 @@ def test_palette_thumbnails_by_category(served):
 def test_difficulty_panel_levels_and_overrides(served):
     server = served(tasks.templates.make("painting_wall"))
     session, app = server.session, server.app
-    app.level_name.value = "harder"
+    app.task_panel.level_name.value = "harder"
     session.editor.set_difficulty("harder", {}, activate=True)  # what "Add level" does
-    assert "harder" in app.level_choice.options and app.level_choice.value == "harder"
+    assert "harder" in app.task_panel.level_choice.options and app.task_panel.level_choice.value == "harder"
     session.select("wall")
     session.set_params("wall", {"height_m": 1.2})
-    app._store_level_overrides()
+    app.task_panel.store_level_overrides()
     level = session.task.data["difficulty"]["levels"]["harder"]
     assert level["overrides"]["wall"]["height_m"] == pytest.approx(1.2)
-    assert "**harder** (active): wall:" in app.level_info.content and "height_m=1.2" in app.level_info.content
+    assert "**harder** (active): wall:" in app.task_panel.level_info.content and "height_m=1.2" in app.task_panel.level_info.content
     session.editor.set_active_difficulty("standard")
-    assert app.level_choice.value == "standard"
+    assert app.task_panel.level_choice.value == "standard"
 
 
 def test_two_hundred_objects_open_and_a_move_touches_one_node(served, tmp_path):
@@ -325,7 +325,7 @@ def test_two_hundred_objects_open_and_a_move_touches_one_node(served, tmp_path):
     session.folder = TaskFolder(tmp_path)
     session.load("many")
     ids = session.task.object_ids()
-    assert len(ids) == 200 and set(app.nodes) == set(ids) and set(app._outliner_buttons) == set(ids)
+    assert len(ids) == 200 and set(app.nodes) == set(ids) and set(app.scene_panel.buttons) == set(ids)
     before = {oid: (node, tuple(node.frame.position)) for oid, node in app.nodes.items()}
     session.move(ids[7], (0.9, 0.3, 0.0), snap=False)
     assert tuple(app.nodes[ids[7]].frame.position) == pytest.approx((0.9, 0.3, 0.0))
@@ -349,4 +349,4 @@ def test_checks_show_validation_errors_on_the_object(served):
     assert "objects[1].params.mass_kg" in report.details_markdown()
     session.select("wall")
     app._show_checks(report)
-    assert "mass_kg" in app._object_problems.content and app._object_problems.visible
+    assert "mass_kg" in app.object_panel.problems.content and app.object_panel.problems.visible

@@ -85,11 +85,11 @@ def test_gizmo_drag_then_out_of_range_parameter_refused(editor_server, open_page
     page = open_page(server)
     page.click("Add Wall panel")
     wall = until(lambda: _wall(server), message="wall added")
-    until(lambda: server.app.gizmo.visible, message="gizmo on the selection")
+    until(lambda: server.app.view.gizmo.visible, message="gizmo on the selection")
     page.synced()  # the tab has drawn the wall and the gizmo before the pointer grabs it
     start = np.array(wall["pose"]["pos"], float)
     x_axis = np.array([-1.0, 0.0, 0.0])  # the wall faces the robot: its x points back at it
-    grip = start + 0.5 * server.app.gizmo.scale * x_axis  # middle of the x arrow
+    grip = start + 0.5 * server.app.view.gizmo.scale * x_axis  # middle of the x arrow
     page.drag(page.screen_point(grip), page.screen_point(grip + 0.33 * x_axis))
     moved = until(lambda: _wall(server)["pose"]["pos"] if _wall(server)["pose"] != wall["pose"] else None,
                   message="wall dragged")
