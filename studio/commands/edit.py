@@ -53,7 +53,11 @@ def run(args) -> int:
     task, folder, file_name = _initial(args)
     session = EditorSession(TaskFolder(folder), task, file_name,
                             autosave_delay_s=None if args.no_autosave else 2.0)
-    server = EditorServer(session, host=args.host, port=args.port).start()
+    try:
+        server = EditorServer(session, host=args.host, port=args.port).start()  # a busy port: PortInUse, exit 2
+    except BaseException:
+        session.close()
+        raise
     try:  # from here on, Ctrl+C (even during the first lines) stops the server cleanly
         print(f"Rehab Studio editor: {server.url}", flush=True)
         if server.gated:

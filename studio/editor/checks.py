@@ -1,5 +1,6 @@
 """Live checks of the task under edit, run off the GUI thread: validation errors (JSON path and rule),
-collisions between objects and the arm, and the arm's reach of every grasp and contact target (IK).
+collisions between objects, the arm and the standing patient (the capsule the scene draws at the
+stance), and the arm's reach of every grasp and contact target (IK).
 Results are shown in the panel's summary line, the Checks tab, and in the scene (problem objects
 tinted red, unreachable targets marked where they are).
 
@@ -112,7 +113,7 @@ def run_checks(task: tasks.Task, counter: int = -1) -> CheckReport:
     from tasks import compile as task_compile
 
     try:
-        report.collisions = task_compile.collisions(task)
+        report.collisions = task_compile.collisions(task) + patient_collisions(task)
         report.reach = task_compile.reachability(task)
         report.target_points = {name: np.asarray(frame)[:3, 3] for name, frame in task_compile.contact_targets(task)}
     except (ValueError, RuntimeError) as exc:
@@ -126,6 +127,43 @@ def run_checks(task: tasks.Task, counter: int = -1) -> CheckReport:
         if owner in ids:
             report.problem_ids.add(owner)
     return report
+
+
+def patient_collisions(task: tasks.Task, tolerance_m: float = 1e-3) -> list:
+    """Objects that overlap the standing patient (by more than `tolerance_m`): the patient as the
+    capsule the editor draws at the stance, measured with `mujoco.mj_geomDistance` against every
+    colliding geom of the objects' compiled bodies. `tasks.compile.Collision(object, "patient", depth)`."""
+    import mujoco
+
+    from tasks.compile import Collision
+
+    from studio.editor.scene_view import PATIENT_CENTRE_Z_M, PATIENT_HALF_LENGTH_M, PATIENT_RADIUS_M
+
+    scene = tasks.compile_task(task, robot=False, tool=False)
+    stance = task.data["patient"]["stance"]
+    body = scene.spec.worldbody.add_body(name="editor/patient", pos=list(stance["pos"]), quat=list(stance["quat"]))
+    body.add_geom(name="editor/patient", type=mujoco.mjtGeom.mjGEOM_CAPSULE, pos=[0.0, 0.0, PATIENT_CENTRE_Z_M],
+                  size=[PATIENT_RADIUS_M, PATIENT_HALF_LENGTH_M, 0.0])
+    model = scene.spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    patient = model.geom("editor/patient").id
+    object_of = {model.body(name).id: object_id for object_id, name in scene.bodies.items()}
+    depths: dict[str, float] = {}
+    fromto = np.zeros(6)
+    for geom in range(model.ngeom):
+        if geom == patient or not (model.geom_contype[geom] | model.geom_conaffinity[geom]):
+            continue
+        owner = int(model.geom_bodyid[geom])
+        while owner not in object_of and owner != 0:
+            owner = int(model.body_parentid[owner])
+        if owner == 0:
+            continue  # the floor and the stance marker
+        distance = mujoco.mj_geomDistance(model, data, geom, patient, tolerance_m, fromto)
+        if distance < -tolerance_m:
+            object_id = object_of[owner]
+            depths[object_id] = max(depths.get(object_id, 0.0), -distance)
+    return [Collision(object_id, "patient", depth) for object_id, depth in sorted(depths.items())]
 
 
 class CheckRunner:

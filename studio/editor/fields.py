@@ -27,6 +27,22 @@ _SECTION_LABELS = {"metadata.name": "Name", "metadata.purpose": "Purpose", "pati
                    "difficulty.active": "Active level"}
 
 
+_CHAPTER_NOTES = (  # thesis references: for the notes, not for what a therapist reads
+    (re.compile(r"\s*\([^)]*\bch\. ?\d[^)]*\)"), ""),
+    (re.compile(r"(?i)\b(?:of )?(?:the )?thesis(?:'s)? ch\. ?\d+(?:\s*(?:/|and)\s*\d+)*:?\s*"), ""),
+    (re.compile(r"(?i)\bch\. ?\d+(?:\s*(?:/|and)\s*\d+)*:\s*"), ""),
+    (re.compile(r"(?i)\bthe thesis(?:'s)? "), "the "),
+)
+
+
+def plain_words(text: str) -> str:
+    """`text` without thesis chapter references ("Thesis ch. 3: a bar ..." -> "A bar ...")."""
+    for pattern, replacement in _CHAPTER_NOTES:
+        text = pattern.sub(replacement, text)
+    text = " ".join(text.split())
+    return text[:1].upper() + text[1:]
+
+
 def rule_text(exc: Exception) -> str:
     return " ".join(str(exc).split())
 

@@ -9,6 +9,8 @@ import base64
 import assets
 import tasks
 
+from studio.editor.fields import plain_words
+
 CATEGORY_TITLES = {"FCE": "FCE items", "ADL": "Daily-living items", "tool": "Tools (robot flange)",
                    "furniture": "Furniture"}
 THUMBNAIL_PX = 96
@@ -66,7 +68,8 @@ class LibraryPanel:
                     html = thumbnail_html(item)
                     if html:
                         self.gui.add_html(html)
-                    button = self.gui.add_button(f"Add {item.display_name}", hint=item.description or None)
+                    hint = plain_words(item.description) if item.description else None
+                    button = self.gui.add_button(f"Add {item.display_name}", hint=hint)
                     button.on_click(lambda e, asset_id=item.id: self._guarded(
                         e.client, lambda: self.session.add_from_palette(asset_id, near=view_centre(e.client))))
 

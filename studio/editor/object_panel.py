@@ -114,8 +114,18 @@ class ObjectPanel:
                 self.inputs[f"pos{i}"] = NumberField(self.gui, f"{axis} [m]")
             self.inputs["yaw"] = NumberField(self.gui, "yaw [deg]", hint="turn about the vertical axis")
             apply = self.gui.add_button("Apply position")
-        apply.on_click(lambda e: self._commit(e.client, lambda: self._move(object_id)))
+        apply.on_click(lambda e: self.apply_position(e.client))
         return [form]
+
+    def apply_position(self, client=None):
+        """Move the inspected object to the form's position and yaw; returns the refusal, if any."""
+        object_id = self.inspected[0]
+        return self._commit(client, lambda: self._move(object_id))
+
+    def apply_params(self, client=None):
+        """Store the form's parameters (one undo step); returns the refusal, if any."""
+        object_id, asset_id = self.inspected
+        return self._commit(client, lambda: self.session.set_params(object_id, self.param_values(assets.get(asset_id))))
 
     def _move(self, object_id: str) -> None:
         half = math.radians(self.inputs["yaw"].value) / 2
@@ -139,16 +149,22 @@ class ObjectPanel:
             apply = self.gui.add_button("Apply parameters")
             defaults = self.gui.add_button("Reset to defaults", color="gray")
         self.error = self.gui.add_markdown("", visible=False)
-        apply.on_click(lambda e: self._commit(e.client, lambda: self.session.set_params(
-            object_id, self.param_values(item))))
+        apply.on_click(lambda e: self.apply_params(e.client))
         defaults.on_click(lambda e: self._commit(e.client, lambda: self.session.reset_params(object_id)))
         return [form, self.error]
 
     def param_values(self, item: assets.Asset) -> dict[str, Any]:
-        """The parameters as the form shows them, in the document's units (refused: EditError)."""
+        """The parameters as the form shows them, in the document's units (refused: EditError). A
+        field still showing the document's value gives the document's value exactly (an angle shown
+        in rounded degrees does not come back as a slightly different radian)."""
+        current = item.resolve(self.session.task.object_params(self.inspected[0]))
         values = {}
         for spec in item.params:
-            value = self.inputs[f"param:{spec.name}"].value
+            key = f"param:{spec.name}"
+            value = self.inputs[key].value
+            if spec.name in current and self._shown.get(key) == value:
+                values[spec.name] = current[spec.name]
+                continue
             if is_angle(spec):
                 check_angle_range(spec, value)
             values[spec.name] = stored(spec, value)

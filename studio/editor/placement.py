@@ -3,8 +3,11 @@ which the arm reaches the item.
 
 Free: the item's footprint (its meshes' bounding box, turned to face the robot) keeps a gap from
 every other object's footprint, from the standing patient and from the robot's base. Reachable:
-the point of the item nearest the arm's shoulder is within the arm's reach bound
-(`haptics.robot.SIA5.max_reach_m`). Candidates lie on rings around the centre, nearest first.
+the flange poses the item's targets need (one of its grasps, every other target) are within the arm's reach bound
+(`haptics.robot.SIA5.max_reach_m`), and then, for the first few such spots, the arm reaches them
+within its joint limits (`tasks.compile.reachability`, IK). An item without targets is reachable
+when its nearest point is within the bound plus the tool. Candidates lie on rings around the
+centre, nearest first.
 """
 
 from __future__ import annotations
@@ -23,8 +26,10 @@ from studio.editor.scene_view import PATIENT_RADIUS_M
 GAP_M = 0.05  # kept between footprints
 ROBOT_BASE_RADIUS_M = 0.2  # the arm's base (or pedestal) on the floor
 RING_STEP_M = 0.1
-MAX_RADIUS_M = 3.0
+MAX_RADIUS_M = 1.5
 DEFAULT_CENTRE_M = (0.7, 0.0)  # in front of the robot, when the view's centre is not known
+TURNS = (0.0, math.pi / 2, -math.pi / 2, math.pi)  # yaws tried at a spot, from facing the robot
+IK_TRIES = 6  # spots within the reach bound tried with IK before taking the nearest one
 
 
 @lru_cache(maxsize=1024)
@@ -53,18 +58,6 @@ def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
     return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
 
-def _overlaps_any(lo, hi, boxes_lo: np.ndarray, boxes_hi: np.ndarray) -> bool:
-    """True if the footprint lo..hi comes closer than the gap to any footprint (rows of the boxes)."""
-    if not len(boxes_lo):
-        return False
-    return bool(np.any(np.all((lo[:2] < boxes_hi + GAP_M) & (boxes_lo < hi[:2] + GAP_M), axis=1)))
-
-
-def _overlaps_disc(lo, hi, centre, radius: float) -> bool:
-    nearest = np.clip(np.asarray(centre[:2], float), lo[:2], hi[:2])
-    return float(np.linalg.norm(nearest - np.asarray(centre[:2], float))) < radius + GAP_M
-
-
 def shoulder_world(task) -> np.ndarray:
     from haptics.robot import SIA5
 
@@ -72,46 +65,131 @@ def shoulder_world(task) -> np.ndarray:
     return np.asarray(base["pos"], float) + snapping._matrix(base["quat"]) @ SIA5.shoulder_m
 
 
-def reach_m() -> float:
+def reach_m(task) -> float:
+    """How far from the shoulder the tool's working point can be: the arm's reach bound plus the
+    tool's length."""
     from haptics.robot import SIA5
 
-    return float(SIA5.max_reach_m)
+    try:
+        from tasks.compile import tool_point
+
+        tool = float(np.linalg.norm(np.asarray(tool_point(task)[0])[:3, 3]))
+    except (ValueError, KeyError):
+        tool = 0.0
+    return float(SIA5.max_reach_m) + tool
 
 
-def candidates(centre, step: float = RING_STEP_M, max_radius: float = MAX_RADIUS_M):
-    """Points on rings around `centre` (x, y), nearest first; the first is the centre itself."""
-    yield float(centre[0]), float(centre[1])
+def candidates(centre, step: float = RING_STEP_M, max_radius: float = MAX_RADIUS_M) -> np.ndarray:
+    """Points (N, 2) on rings around `centre` (x, y), nearest first; the first is the centre."""
+    points = [np.zeros((1, 2))]
     for ring in range(1, int(max_radius / step) + 1):
         radius = ring * step
-        count = max(6, int(2 * math.pi * radius / step))
-        for k in range(count):
-            angle = 2 * math.pi * k / count
-            yield float(centre[0] + radius * math.cos(angle)), float(centre[1] + radius * math.sin(angle))
+        angles = np.linspace(0.0, 2 * np.pi, max(6, int(2 * np.pi * radius / step)), endpoint=False)
+        points.append(radius * np.column_stack([np.cos(angles), np.sin(angles)]))
+    return np.concatenate(points) + np.asarray(centre, float)[:2]
+
+
+def _disc_clear(lo, hi, centre, radius: float) -> np.ndarray:
+    """Which footprints (rows of lo, hi; xy) keep the gap from a disc on the floor."""
+    centre = np.asarray(centre, float)[:2]
+    nearest = np.clip(centre, lo, hi)
+    return np.linalg.norm(nearest - centre, axis=1) >= radius + GAP_M
+
+
+def _with_only(task, asset_id: str, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)):
+    """A copy of `task` (robot, tool, patient) holding only the new item, at (pos, quat)."""
+    import tasks
+
+    data = dict(task.data)
+    data["objects"] = [{"id": "placed", "asset": asset_id, "pose": {"pos": list(pos), "quat": list(quat)},
+                        "params": {}}]
+    data["goals"] = []
+    data["difficulty"] = {"active": "default", "levels": {"default": {"description": "", "overrides": {}}}}
+    return tasks.Task(data)
+
+
+def flange_points(task, asset_id: str) -> tuple[np.ndarray, np.ndarray]:
+    """Where the flange must be (K, 3; the item's frame, item at the origin) for each of the item's
+    grasp and contact targets with the task's tool, and which of them are grasps (K,)."""
+    from tasks.compile import contact_targets, flange_pose_for
+
+    alone = _with_only(task, asset_id)
+    try:
+        frames = contact_targets(alone)
+    except (ValueError, KeyError):
+        return np.zeros((0, 3)), np.zeros(0, bool)
+    points = np.array([flange_pose_for(alone, frame)[:3, 3] for _, frame in frames]).reshape(-1, 3)
+    return points, np.array([_is_grasp(name) for name, _ in frames], bool)
+
+
+def _is_grasp(target_name: str) -> bool:
+    return "/grasp/" in target_name
+
+
+def reached(results) -> bool:
+    """Reach results of one item's targets: the arm needs one of its grasps (it holds it by one)
+    and every other target (a paint face's centre and corners, a mount)."""
+    grasps = [r.reachable for r in results if _is_grasp(r.name)]
+    return all(r.reachable for r in results if not _is_grasp(r.name)) and (not grasps or any(grasps))
+
+
+def _reached(task, asset_id: str, x: float, y: float, quat) -> bool:
+    from tasks.compile import reachability
+
+    try:
+        return reached(reachability(_with_only(task, asset_id, (x, y, 0.0), quat)))
+    except (ValueError, KeyError):
+        return False
 
 
 def free_spot(task, asset_id: str, near=None, angle_step_deg: float = 0.0):
-    """(x, y, quat wxyz) for a new `asset_id` with default parameters: free, reachable, facing the
-    robot (its front, +x, towards the base), as near `near` (x, y) as there is such a spot. When
-    none is found within `MAX_RADIUS_M`, the nearest free spot, else `near` itself."""
+    """(x, y, quat wxyz) for a new `asset_id` with default parameters on the floor: free, reachable,
+    facing the robot (its front, +x, towards the base), as near `near` (x, y) as there is such a
+    spot (searched out to `MAX_RADIUS_M` beyond the robot; at each spot the item may also be turned
+    by `TURNS`). When none is reachable, the nearest free spot, else `near`."""
     centre = DEFAULT_CENTRE_M if near is None else near
     base = np.asarray(task.data["robot"]["base"]["pos"], float)
-    shoulder, reach = shoulder_world(task), reach_m()
-    taken = [world_box(o["asset"], task.object_params(o["id"]), o["pose"]["pos"], o["pose"]["quat"])
-             for o in task.objects]
-    taken_lo = np.array([box[0][:2] for box in taken]).reshape(-1, 2)
-    taken_hi = np.array([box[1][:2] for box in taken]).reshape(-1, 2)
-    patient = task.data["patient"]["stance"]["pos"]
-    first_free = None
-    for x, y in candidates(centre):
-        yaw = math.atan2(base[1] - y, base[0] - x)
-        quat = snapping.snap_angles(_yaw_quat(yaw), angle_step_deg)
-        lo, hi = world_box(asset_id, {}, (x, y, 0.0), quat)
-        if _overlaps_any(lo, hi, taken_lo, taken_hi) or _overlaps_disc(lo, hi, patient, PATIENT_RADIUS_M) \
-                or _overlaps_disc(lo, hi, base, ROBOT_BASE_RADIUS_M):
-            continue
-        if float(np.linalg.norm(np.clip(shoulder, lo, hi) - shoulder)) <= reach:
-            return x, y, quat
-        first_free = first_free or (x, y, quat)
-    if first_free is not None:
-        return first_free
-    return float(centre[0]), float(centre[1]), snapping.snap_angles(_yaw_quat(0.0), angle_step_deg)
+    spots = candidates(centre, max_radius=MAX_RADIUS_M + float(np.linalg.norm(np.asarray(centre[:2]) - base[:2])))
+    # at every spot: facing the robot, then turned a quarter either way (handles at the sides), then back
+    points = np.repeat(spots, len(TURNS), axis=0)
+    yaw = np.arctan2(base[1] - points[:, 1], base[0] - points[:, 0]) + np.tile(TURNS, len(spots))
+    if angle_step_deg > 0:
+        step = math.radians(angle_step_deg)
+        yaw = np.round(yaw / step) * step
+    # the item's footprint at every candidate: its box turned by the yaw (world-aligned bounds)
+    lo, hi = local_box(asset_id, "{}")
+    middle, half = (lo + hi) / 2, (hi - lo) / 2
+    cos, sin = np.cos(yaw), np.sin(yaw)
+    centres = points + np.column_stack([cos * middle[0] - sin * middle[1], sin * middle[0] + cos * middle[1]])
+    halves = np.column_stack([np.abs(cos) * half[0] + np.abs(sin) * half[1], np.abs(sin) * half[0] + np.abs(cos) * half[1]])
+    foot_lo, foot_hi = centres - halves, centres + halves
+    free = _disc_clear(foot_lo, foot_hi, task.data["patient"]["stance"]["pos"], PATIENT_RADIUS_M)
+    free &= _disc_clear(foot_lo, foot_hi, base, ROBOT_BASE_RADIUS_M)
+    for obj in task.objects:
+        box_lo, box_hi = world_box(obj["asset"], task.object_params(obj["id"]), obj["pose"]["pos"], obj["pose"]["quat"])
+        free &= ~np.all((foot_lo < box_hi[:2] + GAP_M) & (box_lo[:2] < foot_hi + GAP_M), axis=1)
+    shoulder = shoulder_world(task)
+    flange, grasp = flange_points(task, asset_id)
+    if len(flange):  # the targets' flange poses within the reach bound (one grasp of them is enough)
+        world = np.stack([cos[:, None] * flange[:, 0] - sin[:, None] * flange[:, 1] + points[:, :1],
+                          sin[:, None] * flange[:, 0] + cos[:, None] * flange[:, 1] + points[:, 1:],
+                          np.broadcast_to(flange[:, 2], (len(points), len(flange)))], axis=2)
+        from haptics.robot import SIA5
+
+        near_enough = np.linalg.norm(world - shoulder, axis=2) <= SIA5.max_reach_m
+        within = np.all(near_enough[:, ~grasp], axis=1)
+        if grasp.any():
+            within &= np.any(near_enough[:, grasp], axis=1)
+    else:  # nothing to grasp or touch: the item's nearest point within reach of the tool
+        box3_lo = np.column_stack([foot_lo, np.full(len(points), lo[2])])
+        box3_hi = np.column_stack([foot_hi, np.full(len(points), hi[2])])
+        within = np.linalg.norm(np.clip(shoulder, box3_lo, box3_hi) - shoulder, axis=1) <= reach_m(task)
+    good = np.flatnonzero(free & within)
+    if len(good) and len(flange):
+        confirmed = [i for i in good[:IK_TRIES] if _reached(task, asset_id, *points[i], _yaw_quat(float(yaw[i])))]
+        good = np.asarray(confirmed[:1] or good)
+    if not len(good):
+        good = np.flatnonzero(free)
+    index = int(good[0]) if len(good) else 0
+    x, y = (float(v) for v in points[index])
+    return x, y, _yaw_quat(float(yaw[index]))

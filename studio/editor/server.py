@@ -18,6 +18,15 @@ from studio.editor.auth import TokenGate, is_loopback, new_token
 from studio.editor.session import EditorSession
 
 
+class PortInUse(ValueError):
+    """The port asked for is taken (viser itself would quietly move to the next free one)."""
+
+    def __init__(self, host: str, port: int):
+        super().__init__(f"--port: {port} is already in use on {host} (another program listens there); "
+                         "stop it or choose another port with --port")
+        self.host, self.port = host, port
+
+
 class EditorServer:
     def __init__(self, session: EditorSession, host: str = "127.0.0.1", port: int = 8080,
                  token: str | None = None, verbose: bool = False):
@@ -39,11 +48,16 @@ class EditorServer:
             self.gate = TokenGate(self.host, self.requested_port, self.viser.get_port(), self.token)
             try:
                 self.gate.start()
-            except OSError:
+            except OSError as exc:
                 self.viser.stop()
+                if self.requested_port and _port_taken(exc):
+                    raise PortInUse(self.host, self.requested_port) from None
                 raise
         else:
             self.viser = self._viser(viser, self.host, self.requested_port)
+            if self.requested_port and self.viser.get_port() != self.requested_port:
+                self.viser.stop()
+                raise PortInUse(self.host, self.requested_port)
         self.app = EditorApp(self.viser, self.session)
         return self
 
@@ -78,3 +92,9 @@ class EditorServer:
         if self.viser is not None:
             self.viser.stop()
         self.session.close()
+
+
+def _port_taken(exc: OSError) -> bool:
+    import errno
+
+    return exc.errno in (errno.EADDRINUSE, errno.EACCES)

@@ -150,11 +150,17 @@ class EditorSession:
             self.select(object_id)
             return object_id
 
+    def _object(self, object_id: str) -> dict:
+        """The object, or EditError when it is gone (e.g. deleted from another tab meanwhile)."""
+        if object_id not in self.task.object_ids():
+            raise EditError("objects", f"no object with id {object_id!r}")
+        return self.task.object(object_id)
+
     def move(self, object_id: str, pos, quat=None, snap: bool = True) -> dict:
         """Move an object; with `snap`, the pose is snapped (grid, angles, onto a surface) first.
         Returns the pose stored."""
         with self.lock:
-            current = self.task.object(object_id)["pose"]
+            current = self._object(object_id)["pose"]
             quat = current["quat"] if quat is None else quat
             if snap:
                 pos, quat, _ = snapping.snap_pose(pos, quat, self.surfaces(exclude=object_id), self.snap)
@@ -166,7 +172,7 @@ class EditorSession:
         effective value (the active difficulty level's, where it sets one) are skipped; a parameter
         the active level sets is changed in that level. Returns the names changed."""
         with self.lock:
-            item = assets.get(self.task.object(object_id)["asset"])
+            item = assets.get(self._object(object_id)["asset"])
             current = item.resolve(self.task.object_params(object_id))
             changed = [name for name, value in values.items() if current.get(name) != value]
             level_sets = self.task.active_overrides().get(object_id, {})
@@ -183,7 +189,7 @@ class EditorSession:
 
     def reset_params(self, object_id: str) -> None:
         with self.lock:
-            names = list(self.task.object(object_id)["params"])
+            names = list(self._object(object_id)["params"])
             if names:
                 with self.editor.batch(f"defaults for {object_id}"):
                     for name in names:
