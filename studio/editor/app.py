@@ -55,10 +55,11 @@ REFRESH: dict[str, frozenset[str]] = {
     "edit": frozenset(),  # admittance, robot home: nothing on the page shows them
 }
 assert set(REFRESH) == set(ACTIONS)
-# Shown in the browser tab's title: a hidden element the page copies into `document.title`.
+# Shown in the browser tab's title: a hidden element's attribute the page copies into `document.title`
+# (an attribute, not text, so that the page's visible text does not hold the title twice).
 TITLE_ID = "rehab-studio-title"
-_TITLE_SCRIPT = (f"setInterval(function(){{var e=document.getElementById({json.dumps(TITLE_ID)});"
-                 "if(e&&document.title!==e.textContent)document.title=e.textContent;}},250);")
+_TITLE_SCRIPT = ("setInterval(function () { var e = document.getElementById(" + json.dumps(TITLE_ID) + ");"
+                 " if (e && document.title !== e.dataset.title) document.title = e.dataset.title; }, 250);")
 
 
 def parts_for(change) -> frozenset[str]:
@@ -227,7 +228,7 @@ class EditorApp:
         title = f"{'● ' if editor.modified else ''}{session.task.name or name} – Rehab Studio"
         if title != self._title:
             self._title = title
-            self.title.content = f'<span id="{TITLE_ID}" hidden>{_html_text(title)}</span>'
+            self.title.content = f'<span id="{TITLE_ID}" data-title="{_html_text(title)}" hidden></span>'
 
     def close(self) -> None:
         self.checks.stop()

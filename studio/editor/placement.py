@@ -29,7 +29,7 @@ RING_STEP_M = 0.1
 MAX_RADIUS_M = 1.5
 DEFAULT_CENTRE_M = (0.7, 0.0)  # in front of the robot, when the view's centre is not known
 TURNS = (0.0, math.pi / 2, -math.pi / 2, math.pi)  # yaws tried at a spot, from facing the robot
-IK_TRIES = 6  # spots within the reach bound tried with IK before taking the nearest one
+IK_TRIES = 2  # spots within the reach bound tried with IK (a failed IK costs ~0.5 s) before the nearest
 
 
 @lru_cache(maxsize=1024)
@@ -186,8 +186,9 @@ def free_spot(task, asset_id: str, near=None, angle_step_deg: float = 0.0):
         within = np.linalg.norm(np.clip(shoulder, box3_lo, box3_hi) - shoulder, axis=1) <= reach_m(task)
     good = np.flatnonzero(free & within)
     if len(good) and len(flange):
-        confirmed = [i for i in good[:IK_TRIES] if _reached(task, asset_id, *points[i], _yaw_quat(float(yaw[i])))]
-        good = np.asarray(confirmed[:1] or good)
+        confirmed = next((i for i in good[:IK_TRIES] if _reached(task, asset_id, *points[i], _yaw_quat(float(yaw[i])))),
+                         None)
+        good = good if confirmed is None else np.asarray([confirmed])
     if not len(good):
         good = np.flatnonzero(free)
     index = int(good[0]) if len(good) else 0

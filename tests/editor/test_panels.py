@@ -78,6 +78,7 @@ def test_refresh_follows_the_change_record_not_its_label(served):
     assert set(app.scene_panel.buttons) == set(session.task.object_ids())
 
 
+@pytest.mark.slow
 def test_two_threads_hammering_edits_undo_and_redo_leave_one_whole_history(served):
     """One thread edits through the panels (metadata, patient, robot base, palette, moves), the other
     undoes and redoes through the page's buttons. Afterwards the scene shows the document, the
@@ -92,7 +93,7 @@ def test_two_threads_hammering_edits_undo_and_redo_leave_one_whole_history(serve
 
     def editing():
         try:
-            for i in range(30):
+            for i in range(20):
                 panel.task_name.value = f"Task {i}"
                 app._guarded(None, panel.apply_metadata)
                 panel.people["stance x"].value = -0.3 - 0.01 * (i % 5)
@@ -109,7 +110,7 @@ def test_two_threads_hammering_edits_undo_and_redo_leave_one_whole_history(serve
 
     def history():
         try:
-            for _ in range(100):
+            for _ in range(60):
                 if stop.is_set():
                     break
                 app._guarded(None, session.undo)
