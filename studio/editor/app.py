@@ -175,6 +175,7 @@ class EditorApp:
                 self.view.colour()
                 self.scene_panel.mark()
                 self.object_panel.refresh()
+                self.goals.suggest()
                 self.view.place_gizmo()
             elif kind == "autosave":
                 self.files.on_autosave(detail)

@@ -140,11 +140,11 @@ def patient_collisions(task: tasks.Task, tolerance_m: float = 1e-3) -> list:
     from studio.editor.scene_view import PATIENT_CENTRE_Z_M, PATIENT_HALF_LENGTH_M, PATIENT_RADIUS_M
 
     scene = tasks.compile_task(task, robot=False, tool=False)
-    stance = task.data["patient"]["stance"]
-    body = scene.spec.worldbody.add_body(name="editor/patient", pos=list(stance["pos"]), quat=list(stance["quat"]))
+    stance = scene.spec.patient.stance
+    body = scene.mjspec.worldbody.add_body(name="editor/patient", pos=list(stance.pos), quat=list(stance.quat))
     body.add_geom(name="editor/patient", type=mujoco.mjtGeom.mjGEOM_CAPSULE, pos=[0.0, 0.0, PATIENT_CENTRE_Z_M],
                   size=[PATIENT_RADIUS_M, PATIENT_HALF_LENGTH_M, 0.0])
-    model = scene.spec.compile()
+    model = scene.mjspec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     patient = model.geom("editor/patient").id

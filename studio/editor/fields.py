@@ -165,11 +165,21 @@ def field_label(path: str, task) -> str:
         return "position"
     match = _GOAL_FIELD.match(path)
     if match:
-        return friendly_label(match.group(2))
+        return _goal_label(task, int(match.group(1)), match.group(2))
     if path in _SECTION_LABELS:
         return _SECTION_LABELS[path]
     last = path.rsplit(".", 1)[-1]
     return friendly_label(re.sub(r"\[\d*\]", "", last)) if last else path
+
+
+def _goal_label(task, index: int, name: str) -> str:
+    """The goal form's label of a field (its goal type's hint), else the name in words."""
+    from tasks import goals as goal_registry
+
+    kind = task.goals[index].get("type") if index < len(task.goals) else None
+    if kind in goal_registry.names():
+        return goal_registry.goal_type(kind).field_hint(name).label
+    return friendly_label(name)
 
 
 def _spec(asset_id: str | None, name: str):

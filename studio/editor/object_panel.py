@@ -15,6 +15,7 @@ import assets
 from studio.editor import snapping
 from studio.editor.fields import (FieldError, NumberField, check_angle_range, is_angle, param_hint,
                                   param_label, refusal, shown, stored)
+from studio.editor.spec_view import spec_of
 
 EMPTY_TEXT = "Select an object: click it in the scene or in the **Scene** tab's list."
 
@@ -97,10 +98,10 @@ class ObjectPanel:
             return
         task = self.session.task
         object_id, asset_id = self.inspected
-        level = task.data["difficulty"]["active"]
         names = list(task.active_overrides().get(object_id, {}))
         specs = assets.get(asset_id).param_specs()
         if names:
+            level = spec_of(task).difficulty.active
             labels = ", ".join(param_label(specs[n]) if n in specs else n for n in names)
             self.overrides_note.content = (f"Difficulty level **{level}** sets: {labels}. "
                                            "The values shown are that level's; applying changes them there.")

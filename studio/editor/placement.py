@@ -22,6 +22,7 @@ import assets
 
 from studio.editor import snapping
 from studio.editor.scene_view import PATIENT_RADIUS_M
+from studio.editor.spec_view import spec_of
 
 GAP_M = 0.05  # kept between footprints
 ROBOT_BASE_RADIUS_M = 0.2  # the arm's base (or pedestal) on the floor
@@ -61,8 +62,8 @@ def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
 def shoulder_world(task) -> np.ndarray:
     from haptics.robot import SIA5
 
-    base = task.data["robot"]["base"]
-    return np.asarray(base["pos"], float) + snapping._matrix(base["quat"]) @ SIA5.shoulder_m
+    base = spec_of(task).robot.base
+    return np.asarray(base.pos, float) + snapping._matrix(base.quat) @ SIA5.shoulder_m
 
 
 def reach_m(task) -> float:
@@ -100,12 +101,12 @@ def _with_only(task, asset_id: str, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.
     """A copy of `task` (robot, tool, patient) holding only the new item, at (pos, quat)."""
     import tasks
 
-    data = dict(task.data)
-    data["objects"] = [{"id": "placed", "asset": asset_id, "pose": {"pos": list(pos), "quat": list(quat)},
-                        "params": {}}]
-    data["goals"] = []
-    data["difficulty"] = {"active": "default", "levels": {"default": {"description": "", "overrides": {}}}}
-    return tasks.Task(data)
+    spec = spec_of(task)
+    return tasks.Task({
+        "schema": spec.schema, "version": spec.version, "metadata": spec.metadata.to_json(),
+        "robot": spec.robot.to_json(), "patient": spec.patient.to_json(),
+        "objects": [{"id": "placed", "asset": asset_id, "pose": {"pos": list(pos), "quat": list(quat)}, "params": {}}],
+        "goals": [], "difficulty": {"active": "default", "levels": {"default": {"description": "", "overrides": {}}}}})
 
 
 def flange_points(task, asset_id: str) -> tuple[np.ndarray, np.ndarray]:
@@ -148,7 +149,7 @@ def free_spot(task, asset_id: str, near=None, angle_step_deg: float = 0.0):
     spot (searched out to `MAX_RADIUS_M` beyond the robot; at each spot the item may also be turned
     by `TURNS`). When none is reachable, the nearest free spot, else `near`."""
     centre = DEFAULT_CENTRE_M if near is None else near
-    base = np.asarray(task.data["robot"]["base"]["pos"], float)
+    base = np.asarray(spec_of(task).robot.base.pos, float)
     spots = candidates(centre, max_radius=MAX_RADIUS_M + float(np.linalg.norm(np.asarray(centre[:2]) - base[:2])))
     # at every spot: facing the robot, then turned a quarter either way (handles at the sides), then back
     points = np.repeat(spots, len(TURNS), axis=0)
@@ -163,7 +164,7 @@ def free_spot(task, asset_id: str, near=None, angle_step_deg: float = 0.0):
     centres = points + np.column_stack([cos * middle[0] - sin * middle[1], sin * middle[0] + cos * middle[1]])
     halves = np.column_stack([np.abs(cos) * half[0] + np.abs(sin) * half[1], np.abs(sin) * half[0] + np.abs(cos) * half[1]])
     foot_lo, foot_hi = centres - halves, centres + halves
-    free = _disc_clear(foot_lo, foot_hi, task.data["patient"]["stance"]["pos"], PATIENT_RADIUS_M)
+    free = _disc_clear(foot_lo, foot_hi, spec_of(task).patient.stance.pos, PATIENT_RADIUS_M)
     free &= _disc_clear(foot_lo, foot_hi, base, ROBOT_BASE_RADIUS_M)
     for obj in task.objects:
         box_lo, box_hi = world_box(obj["asset"], task.object_params(obj["id"]), obj["pose"]["pos"], obj["pose"]["quat"])

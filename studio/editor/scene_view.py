@@ -18,6 +18,8 @@ import trimesh
 
 import assets
 
+from studio.editor.spec_view import spec_of
+
 SELECTED_RGB = (255, 150, 30)
 PROBLEM_RGB = (230, 40, 40)
 FLOOR_RGB = (214, 214, 208)
@@ -126,9 +128,10 @@ def add_room(scene) -> None:
                    section_size=0.5, position=(0.0, 0.0, 0.001))
 
 
-def add_stance(scene, pose: dict):
-    """The patient's stance: two footprints and a translucent standing figure, facing the stance's x."""
-    frame = scene.add_frame("/patient", show_axes=False, position=tuple(pose["pos"]), wxyz=tuple(pose["quat"]))
+def add_stance(scene, pose):
+    """The patient's stance (a `tasks.model.Pose`): two footprints and a translucent standing
+    figure, facing the stance's x."""
+    frame = scene.add_frame("/patient", show_axes=False, position=tuple(pose.pos), wxyz=tuple(pose.quat))
     for side, y in (("left", 0.11), ("right", -0.11)):
         scene.add_box(f"/patient/foot_{side}", color=STANCE_RGB, dimensions=(0.26, 0.1, 0.01),
                       position=(0.03, y, 0.005))
@@ -150,8 +153,9 @@ class RobotView:
         self.model = None  # the MjModel drawn
         self.key = None
 
-    def show(self, robot: dict) -> None:
-        key = json.dumps(robot["base"], sort_keys=True) + json.dumps(robot["tool"], sort_keys=True)
+    def show(self, robot) -> None:
+        """Draw the task's `robot` section (a `tasks.model.Robot`) unless it is the one shown."""
+        key = json.dumps([robot.base.to_json(), robot.tool.to_json()], sort_keys=True)
         if key == self.key:
             return
         import mujoco
@@ -196,7 +200,7 @@ class EditScene:
         server.initial_camera.position = (-1.4, -2.4, 2.0)
         server.initial_camera.look_at = (0.5, 0.0, 0.6)
         self.robot = RobotView(self.scene)
-        self.stance = add_stance(self.scene, session.task.data["patient"]["stance"])
+        self.stance = add_stance(self.scene, spec_of(session.task).patient.stance)
         self.gizmo = self.scene.add_transform_controls("/gizmo", scale=0.45, visible=False, depth_test=False)
         self.gizmo.on_update(self._on_gizmo)
 
@@ -231,11 +235,11 @@ class EditScene:
         self.colour()
 
     def sync_robot(self) -> None:
-        self.robot.show(self.session.task.data["robot"])
+        self.robot.show(spec_of(self.session.task).robot)
 
     def sync_stance(self) -> None:
-        pose = self.session.task.data["patient"]["stance"]
-        self.stance.position, self.stance.wxyz = tuple(pose["pos"]), tuple(pose["quat"])
+        pose = spec_of(self.session.task).patient.stance
+        self.stance.position, self.stance.wxyz = tuple(pose.pos), tuple(pose.quat)
 
     def colour(self) -> None:
         for object_id, node in self.nodes.items():

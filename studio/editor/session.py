@@ -20,6 +20,7 @@ import tasks
 from tasks.editing import EditError, TaskEditor
 
 from studio.editor import placement, snapping
+from studio.editor.spec_view import spec_of
 from studio.editor.storage import Autosaver, TaskFolder, safe_name
 
 MAX_UPLOAD_BYTES = 5 * 1024 * 1024
@@ -184,7 +185,7 @@ class EditorSession:
                     in_level = {name: values[name] for name in changed if name in level_sets}
                     if in_level:
                         overrides = {**self.task.active_overrides(), object_id: {**level_sets, **in_level}}
-                        self.editor.set_difficulty(self.task.data["difficulty"]["active"], overrides)
+                        self.editor.set_difficulty(spec_of(self.task).difficulty.active, overrides)
             return changed
 
     def reset_params(self, object_id: str) -> None:

@@ -10,6 +10,7 @@ from tasks.editing import EditError
 from studio.editor import snapping
 from studio.editor.fields import NumberField
 from studio.editor.goal_panel import GoalPanel
+from studio.editor.spec_view import spec_of
 
 
 def yaw_quat(degrees: float) -> tuple[float, float, float, float]:
@@ -20,10 +21,10 @@ def yaw_quat(degrees: float) -> tuple[float, float, float, float]:
 class TaskPanel:
     def __init__(self, gui, session, guarded):
         self.gui, self.session, self._guarded = gui, session, guarded
-        meta = session.task.data["metadata"]
+        meta = spec_of(session.task).metadata
         with gui.add_folder("Task"):
-            self.task_name = gui.add_text("Name", meta["name"])
-            self.task_purpose = gui.add_dropdown("Purpose", ("FCE", "ADL", "gait"), initial_value=meta["purpose"])
+            self.task_name = gui.add_text("Name", meta.name)
+            self.task_purpose = gui.add_dropdown("Purpose", ("FCE", "ADL", "gait"), initial_value=meta.purpose)
             apply = gui.add_button("Apply")
         apply.on_click(lambda e: self._guarded(e.client, self.apply_metadata))
         self._build_people()
@@ -70,13 +71,14 @@ class TaskPanel:
                                                yaw_quat(p["base yaw"].value))
 
     def refresh_people(self, change=None) -> None:
-        data = self.session.task.data
-        stance, base = data["patient"]["stance"], data["robot"]["base"]
-        values = {"stance x": round(stance["pos"][0], 4), "stance y": round(stance["pos"][1], 4),
-                  "stance yaw": round(math.degrees(snapping.yaw_of(stance["quat"])), 2),
-                  "side": data["patient"]["affected_side"], "hand": data["patient"]["handedness"],
-                  "base x": round(base["pos"][0], 4), "base y": round(base["pos"][1], 4),
-                  "base z": round(base["pos"][2], 4), "base yaw": round(math.degrees(snapping.yaw_of(base["quat"])), 2)}
+        spec = spec_of(self.session.task)
+        patient, base = spec.patient, spec.robot.base
+        stance = patient.stance
+        values = {"stance x": round(stance.pos[0], 4), "stance y": round(stance.pos[1], 4),
+                  "stance yaw": round(math.degrees(snapping.yaw_of(stance.quat)), 2),
+                  "side": patient.affected_side, "hand": patient.handedness,
+                  "base x": round(base.pos[0], 4), "base y": round(base.pos[1], 4),
+                  "base z": round(base.pos[2], 4), "base yaw": round(math.degrees(snapping.yaw_of(base.quat)), 2)}
         for name, value in values.items():
             handle = self.people[name]
             if isinstance(handle, NumberField) or handle.value != value:
@@ -107,7 +109,7 @@ class TaskPanel:
 
         def activate() -> None:
             with self.session.lock:
-                if level != self.session.task.data["difficulty"]["active"]:
+                if level != spec_of(self.session.task).difficulty.active:
                     self.session.editor.set_active_difficulty(level)
 
         self._guarded(event.client, activate)
@@ -117,27 +119,27 @@ class TaskPanel:
             object_id = self.session.selection
             if object_id is None:
                 raise EditError("difficulty", "select an object first")
-            difficulty = self.session.task.data["difficulty"]
-            overrides = dict(difficulty["levels"][difficulty["active"]]["overrides"])
-            overrides[object_id] = dict(self.session.task.object(object_id)["params"])
-            self.session.editor.set_difficulty(difficulty["active"], overrides)
+            difficulty = spec_of(self.session.task).difficulty
+            overrides = {oid: dict(params) for oid, params in difficulty.levels[difficulty.active].overrides.items()}
+            overrides[object_id] = dict(spec_of(self.session.task).object(object_id).params)
+            self.session.editor.set_difficulty(difficulty.active, overrides)
 
     def refresh(self, change=None) -> None:
         """Levels, the active one, and the name and purpose, as the document has them."""
-        difficulty = self.session.task.data["difficulty"]
-        levels = tuple(difficulty["levels"])
+        spec = spec_of(self.session.task)
+        difficulty = spec.difficulty
+        levels = tuple(difficulty.levels)
         if tuple(self.level_choice.options) != levels:
             self.level_choice.options = levels
-        if self.level_choice.value != difficulty["active"]:
-            self.level_choice.value = difficulty["active"]
+        if self.level_choice.value != difficulty.active:
+            self.level_choice.value = difficulty.active
         lines = []
-        for name, level in difficulty["levels"].items():
+        for name, level in difficulty.levels.items():
             overrides = "; ".join(f"{oid}: " + ", ".join(f"{k}={v}" for k, v in params.items())
-                                  for oid, params in level["overrides"].items()) or "no overrides"
-            lines.append(f"- **{name}**{' (active)' if name == difficulty['active'] else ''}: {overrides}")
+                                  for oid, params in level.overrides.items()) or "no overrides"
+            lines.append(f"- **{name}**{' (active)' if name == difficulty.active else ''}: {overrides}")
         self.level_info.content = "\n".join(lines)
-        meta = self.session.task.data["metadata"]
-        if self.task_name.value != meta["name"]:
-            self.task_name.value = meta["name"]
-        if self.task_purpose.value != meta["purpose"]:
-            self.task_purpose.value = meta["purpose"]
+        if self.task_name.value != spec.metadata.name:
+            self.task_name.value = spec.metadata.name
+        if self.task_purpose.value != spec.metadata.purpose:
+            self.task_purpose.value = spec.metadata.purpose

@@ -188,3 +188,39 @@ def test_a_busy_port_is_an_error_that_names_it(tmp_path):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and str(port) in lines[0] and "in use" in lines[0]
     assert "Rehab Studio editor:" not in result.stdout  # no URL on another port
+
+
+def test_goals_in_words_and_degrees_with_a_type_that_fits(served):
+    import re
+
+    from tasks import goals as goal_registry
+
+    server = served(tasks.templates.make("bar_lift"))
+    session, panel = server.session, server.app.goals
+    titles = panel.kind.handle.options
+    assert set(titles) == {goal_registry.goal_type(k).title for k in goal_registry.names()}
+    assert not [t for t in titles if "_" in t]  # words, not type names
+    assert panel.kind.value == "bar_hold"  # the task's bar: not a painting goal
+    session.add_from_palette("drawer_cabinet")
+    assert panel.kind.value == "drawer_open"  # the new drawer is selected: a drawer goal fits
+    session.select("bar")
+    assert panel.kind.value == "bar_hold"
+    form = panel.forms["level"]["inputs"]
+    angle, tolerance = form["angle_rad"], form["tolerance_rad"]
+    assert angle.label == "angle [deg]" and tolerance.label == "tolerance [deg]"
+    assert tolerance.value == pytest.approx(math.degrees(0.087), abs=1e-3)
+    assert "at most 57.3" in tolerance.hint  # the schema's 1 rad, in degrees
+    angle.value = 30
+    assert not isinstance(panel.apply("level"), Exception)
+    goal = session.task.goals[0]
+    assert goal["angle_rad"] == pytest.approx(math.radians(30)) and goal["tolerance_rad"] == 0.087  # kept exactly
+    before = session.task.to_json()
+    form = panel.forms["level"]["inputs"]
+    form["seconds"].handle.value = "abc"
+    panel.apply("level")
+    error = panel.forms["level"]["error"]
+    assert error.visible and re.search(r"hold for \[s\]: must be a number", error.content)
+    assert session.task.to_json() == before
+    form["seconds"].value = 900
+    panel.apply("level")
+    assert panel.forms["level"]["error"].content.startswith("**Refused:** hold for [s]: must be <= 600")
