@@ -22,7 +22,7 @@ import assets
 
 from studio.editor import snapping
 from studio.editor.scene_view import PATIENT_RADIUS_M
-from studio.editor.spec_view import spec_of
+from studio.editor.spec_view import params_by_object, spec_of
 
 GAP_M = 0.05  # kept between footprints
 ROBOT_BASE_RADIUS_M = 0.2  # the arm's base (or pedestal) on the floor
@@ -49,10 +49,22 @@ def local_box(asset_id: str, params_json: str) -> tuple[np.ndarray, np.ndarray]:
 
 def world_box(asset_id: str, params: dict, pos, quat) -> tuple[np.ndarray, np.ndarray]:
     """The item's world-aligned bounding box at pose (pos, quat wxyz)."""
-    lo, hi = local_box(asset_id, json.dumps(params, sort_keys=True))
+    return _world_box(asset_id, json.dumps(params, sort_keys=True), tuple(pos), tuple(quat))
+
+
+@lru_cache(maxsize=4096)
+def _world_box(asset_id: str, params_json: str, pos: tuple, quat: tuple) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = local_box(asset_id, params_json)
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
     world = corners @ snapping._matrix(quat).T + np.asarray(pos, float)
     return world.min(axis=0), world.max(axis=0)
+
+
+def _footprints(task) -> tuple[np.ndarray, np.ndarray]:
+    """Every object's footprint on the floor (lower, upper xy corners; (M, 2) each)."""
+    params = params_by_object(task)
+    boxes = [world_box(o["asset"], params[o["id"]], o["pose"]["pos"], o["pose"]["quat"]) for o in task.objects]
+    return (np.array([b[0][:2] for b in boxes]).reshape(-1, 2), np.array([b[1][:2] for b in boxes]).reshape(-1, 2))
 
 
 def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
@@ -71,13 +83,27 @@ def reach_m(task) -> float:
     tool's length."""
     from haptics.robot import SIA5
 
-    try:
-        from tasks.compile import tool_point
+    return float(SIA5.max_reach_m) + _tool_length(json.dumps(spec_of(task).robot.tool.to_json(), sort_keys=True))
 
-        tool = float(np.linalg.norm(np.asarray(tool_point(task)[0])[:3, 3]))
+
+@lru_cache(maxsize=64)
+def _tool_length(tool_json: str) -> float:
+    """Flange to the tool's working point (m), from a task holding only the tool (resolving the
+    task under edit would resolve all its objects)."""
+    from tasks.compile import tool_point
+
+    try:
+        return float(np.linalg.norm(np.asarray(tool_point(_tool_only(tool_json))[0])[:3, 3]))
     except (ValueError, KeyError):
-        tool = 0.0
-    return float(SIA5.max_reach_m) + tool
+        return 0.0
+
+
+def _tool_only(tool_json: str):
+    import tasks
+
+    data = tasks.new_task_data()
+    data["robot"]["tool"] = json.loads(tool_json)
+    return tasks.Task(data)
 
 
 def candidates(centre, step: float = RING_STEP_M, max_radius: float = MAX_RADIUS_M) -> np.ndarray:
@@ -112,9 +138,15 @@ def _with_only(task, asset_id: str, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.
 def flange_points(task, asset_id: str) -> tuple[np.ndarray, np.ndarray]:
     """Where the flange must be (K, 3; the item's frame, item at the origin) for each of the item's
     grasp and contact targets with the task's tool, and which of them are grasps (K,)."""
+    return _flange_points(asset_id, json.dumps(spec_of(task).robot.tool.to_json(), sort_keys=True))
+
+
+@lru_cache(maxsize=256)
+def _flange_points(asset_id: str, tool_json: str) -> tuple[np.ndarray, np.ndarray]:
+    """`flange_points` of an item with default parameters for a tool: the same in any task."""
     from tasks.compile import contact_targets, flange_pose_for
 
-    alone = _with_only(task, asset_id)
+    alone = _with_only(_tool_only(tool_json), asset_id)
     try:
         frames = contact_targets(alone)
     except (ValueError, KeyError):
@@ -143,14 +175,32 @@ def _reached(task, asset_id: str, x: float, y: float, quat) -> bool:
         return False
 
 
+def _clear_of_objects(boxes, foot_lo, foot_hi, wanted: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """Indices of the `wanted` candidates whose footprint keeps the gap from every object's, the
+    nearest first: tested a chunk at a time, stopping at the first chunk that has some (a spot is
+    usually found in the first rings). `boxes`: the objects' footprints (`_footprints`)."""
+    boxes_lo, boxes_hi = boxes
+    for start in range(0, len(wanted), chunk):
+        index = start + np.flatnonzero(wanted[start:start + chunk])
+        if len(index) and len(boxes_lo):
+            lo, hi = foot_lo[index, None, :], foot_hi[index, None, :]
+            touching = np.all((lo < boxes_hi[None] + GAP_M) & (boxes_lo[None] < hi + GAP_M), axis=2).any(axis=1)
+            index = index[~touching]
+        if len(index):
+            return index
+    return np.zeros(0, int)
+
+
 def free_spot(task, asset_id: str, near=None, angle_step_deg: float = 0.0):
     """(x, y, quat wxyz) for a new `asset_id` with default parameters on the floor: free, reachable,
     facing the robot (its front, +x, towards the base), as near `near` (x, y) as there is such a
-    spot (searched out to `MAX_RADIUS_M` beyond the robot; at each spot the item may also be turned
-    by `TURNS`). When none is reachable, the nearest free spot, else `near`."""
+    spot (searched out to `MAX_RADIUS_M` around `near` and over the arm's reach around the robot; at
+    each spot the item may also be turned by `TURNS`). When none is reachable, the nearest free spot, else `near`."""
     centre = DEFAULT_CENTRE_M if near is None else near
     base = np.asarray(spec_of(task).robot.base.pos, float)
-    spots = candidates(centre, max_radius=MAX_RADIUS_M + float(np.linalg.norm(np.asarray(centre[:2]) - base[:2])))
+    # spots around the centre, and around the robot (where the arm reaches), nearest the centre first
+    spots = np.concatenate([candidates(centre), candidates(base[:2], max_radius=reach_m(task) + MAX_RADIUS_M / 2)])
+    spots = spots[np.argsort(np.linalg.norm(spots - np.asarray(centre[:2], float), axis=1), kind="stable")]
     # at every spot: facing the robot, then turned a quarter either way (handles at the sides), then back
     points = np.repeat(spots, len(TURNS), axis=0)
     yaw = np.arctan2(base[1] - points[:, 1], base[0] - points[:, 0]) + np.tile(TURNS, len(spots))
@@ -166,9 +216,6 @@ def free_spot(task, asset_id: str, near=None, angle_step_deg: float = 0.0):
     foot_lo, foot_hi = centres - halves, centres + halves
     free = _disc_clear(foot_lo, foot_hi, spec_of(task).patient.stance.pos, PATIENT_RADIUS_M)
     free &= _disc_clear(foot_lo, foot_hi, base, ROBOT_BASE_RADIUS_M)
-    for obj in task.objects:
-        box_lo, box_hi = world_box(obj["asset"], task.object_params(obj["id"]), obj["pose"]["pos"], obj["pose"]["quat"])
-        free &= ~np.all((foot_lo < box_hi[:2] + GAP_M) & (box_lo[:2] < foot_hi + GAP_M), axis=1)
     shoulder = shoulder_world(task)
     flange, grasp = flange_points(task, asset_id)
     if len(flange):  # the targets' flange poses within the reach bound (one grasp of them is enough)
@@ -185,13 +232,14 @@ def free_spot(task, asset_id: str, near=None, angle_step_deg: float = 0.0):
         box3_lo = np.column_stack([foot_lo, np.full(len(points), lo[2])])
         box3_hi = np.column_stack([foot_hi, np.full(len(points), hi[2])])
         within = np.linalg.norm(np.clip(shoulder, box3_lo, box3_hi) - shoulder, axis=1) <= reach_m(task)
-    good = np.flatnonzero(free & within)
+    boxes = _footprints(task)
+    good = _clear_of_objects(boxes, foot_lo, foot_hi, free & within)
     if len(good) and len(flange):
         confirmed = next((i for i in good[:IK_TRIES] if _reached(task, asset_id, *points[i], _yaw_quat(float(yaw[i])))),
                          None)
         good = good if confirmed is None else np.asarray([confirmed])
     if not len(good):
-        good = np.flatnonzero(free)
+        good = _clear_of_objects(boxes, foot_lo, foot_hi, free)
     index = int(good[0]) if len(good) else 0
     x, y = (float(v) for v in points[index])
     return x, y, _yaw_quat(float(yaw[index]))

@@ -20,7 +20,7 @@ import tasks
 from tasks.editing import EditError, TaskEditor
 
 from studio.editor import placement, snapping
-from studio.editor.spec_view import spec_of
+from studio.editor.spec_view import params_by_object, spec_of
 from studio.editor.storage import Autosaver, TaskFolder, safe_name
 
 MAX_UPLOAD_BYTES = 5 * 1024 * 1024
@@ -125,10 +125,11 @@ class EditorSession:
     def surfaces(self, exclude: str | None = None) -> list[snapping.Surface]:
         """Support surfaces of every object except `exclude`, in world coordinates."""
         result = []
+        params = params_by_object(self.task)
         for obj in self.task.objects:
             if obj["id"] == exclude:
                 continue
-            supports = _supports(obj["asset"], json.dumps(self.task.object_params(obj["id"]), sort_keys=True))
+            supports = _supports(obj["asset"], json.dumps(params[obj["id"]], sort_keys=True))
             for surface in snapping.surfaces_of(obj["pose"]["pos"], obj["pose"]["quat"], supports):
                 result.append(snapping.Surface(f"{obj['id']}/{surface.name}", surface.center,
                                                surface.yaw_rad, surface.size))

@@ -27,3 +27,10 @@ def spec_of(task) -> TaskSpec:
     with _lock:
         _last = (data, version, spec)
     return spec
+
+
+def params_by_object(task) -> dict[str, dict]:
+    """Every object's own parameters with the active difficulty level's on top, by id, in one pass
+    (`Task.object_params` looks its object up by id: quadratic over all objects)."""
+    level = task.active_overrides()
+    return {o["id"]: {**o["params"], **level.get(o["id"], {})} for o in task.objects}
