@@ -7,11 +7,14 @@
     server.stop()
 
 Modules: `session` (state without the browser: the `tasks.TaskEditor` history, selection, snapping,
-files), `app` (the page: panels and scene), `scene_view` (room, robot, stance, object nodes),
-`checks` (validation, collisions, reach, off the GUI thread), `preview` (MuJoCo run with a
-scripted patient), `snapping`, `storage` (task folder, autosave), `mjgeom` (MuJoCo geoms in
-viser), `auth` (the token gate for non-loopback binding), `server` (wiring). `rehab-studio edit`
-starts it (`studio.commands.edit`).
+files), `app` (the page: the panels wired by one refresh table), one module per tab
+(`library_panel`, `scene_panel`, `object_panel`, `task_panel` with `goal_panel`, `checks_panel`,
+`preview`, `files_panel`), `scene_view` (room, robot, stance, object nodes, the gizmo), `fields`
+(number fields, degrees, refusals in words), `placement` (where a new item goes), `spec_view` (the
+typed document for the page's reads), `checks` (validation, collisions, reach, off the GUI
+thread), `snapping`, `storage` (task folder, autosave), `mjgeom` (MuJoCo geoms in viser), `auth`
+(the token gate for non-loopback binding), `server` (wiring). `rehab-studio edit` starts it
+(`studio.commands.edit`).
 """
 
 from studio.editor.server import EditorServer

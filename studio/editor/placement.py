@@ -19,8 +19,8 @@ from functools import lru_cache
 import numpy as np
 
 import assets
+from tasks.frames import quat_to_matrix
 
-from studio.editor import snapping
 from studio.editor.scene_view import PATIENT_RADIUS_M
 from studio.editor.spec_view import params_by_object, spec_of
 
@@ -56,7 +56,7 @@ def world_box(asset_id: str, params: dict, pos, quat) -> tuple[np.ndarray, np.nd
 def _world_box(asset_id: str, params_json: str, pos: tuple, quat: tuple) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = local_box(asset_id, params_json)
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    world = corners @ snapping._matrix(quat).T + np.asarray(pos, float)
+    world = corners @ quat_to_matrix(quat).T + np.asarray(pos, float)
     return world.min(axis=0), world.max(axis=0)
 
 
@@ -75,7 +75,7 @@ def shoulder_world(task) -> np.ndarray:
     from haptics.robot import SIA5
 
     base = spec_of(task).robot.base
-    return np.asarray(base.pos, float) + snapping._matrix(base.quat) @ SIA5.shoulder_m
+    return np.asarray(base.pos, float) + quat_to_matrix(base.quat) @ SIA5.shoulder_m
 
 
 def reach_m(task) -> float:

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from tasks.frames import quat_to_matrix as _matrix  # plain numpy: per object on every snapped move
+
 # How far above a surface an origin may be dropped from, and how far below it may already sit,
 # and still land on it (m).
 DROP_HEIGHT_M = 0.6
@@ -70,15 +72,6 @@ def yaw_of(quat_wxyz) -> float:
     """Rotation about world z (rad) of the item's x axis."""
     x_axis = _rotation(quat_wxyz).apply([1.0, 0.0, 0.0])
     return float(np.arctan2(x_axis[1], x_axis[0]))
-
-
-def _matrix(quat_wxyz) -> np.ndarray:
-    # Plain numpy: this runs for every object on every snapped move, where scipy's per-call
-    # overhead would dominate.
-    w, x, y, z = np.asarray(quat_wxyz, float) / np.linalg.norm(quat_wxyz)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def surfaces_of(pos, quat_wxyz, supports) -> list[Surface]:
