@@ -129,7 +129,7 @@ def _with_only(task, asset_id: str, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.
 
     spec = spec_of(task)
     return tasks.Task({
-        "schema": spec.schema, "version": spec.version, "metadata": spec.metadata.to_json(),
+        **tasks.new_task_data(), "metadata": spec.metadata.to_json(),
         "robot": spec.robot.to_json(), "patient": spec.patient.to_json(),
         "objects": [{"id": "placed", "asset": asset_id, "pose": {"pos": list(pos), "quat": list(quat)}, "params": {}}],
         "goals": [], "difficulty": {"active": "default", "levels": {"default": {"description": "", "overrides": {}}}}})
@@ -182,9 +182,15 @@ def _clear_of_objects(boxes, foot_lo, foot_hi, wanted: np.ndarray, chunk: int = 
     boxes_lo, boxes_hi = boxes
     for start in range(0, len(wanted), chunk):
         index = start + np.flatnonzero(wanted[start:start + chunk])
-        if len(index) and len(boxes_lo):
-            lo, hi = foot_lo[index, None, :], foot_hi[index, None, :]
-            touching = np.all((lo < boxes_hi[None] + GAP_M) & (boxes_lo[None] < hi + GAP_M), axis=2).any(axis=1)
+        if not len(index):
+            continue
+        lo, hi = foot_lo[index], foot_hi[index]
+        # only the objects near this chunk's spots can touch them
+        near = np.all((boxes_lo < hi.max(axis=0) + GAP_M) & (lo.min(axis=0) < boxes_hi + GAP_M), axis=1)
+        if near.any():
+            near_lo, near_hi = boxes_lo[near], boxes_hi[near]
+            touching = np.all((lo[:, None] < near_hi[None] + GAP_M) & (near_lo[None] < hi[:, None] + GAP_M),
+                              axis=2).any(axis=1)
             index = index[~touching]
         if len(index):
             return index

@@ -46,7 +46,7 @@ class ScenePanel:
                     button = self.gui.add_button(object_id, order=order)
                     button.on_click(lambda e, oid=object_id: self._guarded(e.client, lambda: self.session.select(oid)))
                     self.buttons[object_id] = button
-                else:
+                elif button.order != order:  # each assignment is a message to every tab
                     button.order = order
         self.mark()
 

@@ -26,6 +26,14 @@ from studio.editor.storage import Autosaver, TaskFolder, safe_name
 MAX_UPLOAD_BYTES = 5 * 1024 * 1024
 
 
+@lru_cache(maxsize=4096)
+def _world_surfaces(object_id: str, asset_id: str, params_json: str, pos: tuple, quat: tuple) -> tuple:
+    """One object's support surfaces in world coordinates, named `object/surface`; cached because
+    every snapped move and every add looks at all the other objects, most of which did not move."""
+    return tuple(snapping.Surface(f"{object_id}/{surface.name}", surface.center, surface.yaw_rad, surface.size)
+                 for surface in snapping.surfaces_of(pos, quat, _supports(asset_id, params_json)))
+
+
 class OverwriteRefused(EditError):
     """Saving would replace a file that holds another task; save again with `overwrite=True`."""
 
@@ -127,12 +135,9 @@ class EditorSession:
         result = []
         params = params_by_object(self.task)
         for obj in self.task.objects:
-            if obj["id"] == exclude:
-                continue
-            supports = _supports(obj["asset"], json.dumps(params[obj["id"]], sort_keys=True))
-            for surface in snapping.surfaces_of(obj["pose"]["pos"], obj["pose"]["quat"], supports):
-                result.append(snapping.Surface(f"{obj['id']}/{surface.name}", surface.center,
-                                               surface.yaw_rad, surface.size))
+            if obj["id"] != exclude:
+                result += _world_surfaces(obj["id"], obj["asset"], json.dumps(params[obj["id"]], sort_keys=True),
+                                          tuple(obj["pose"]["pos"]), tuple(obj["pose"]["quat"]))
         return result
 
     # -- editing --------------------------------------------------------------------------------

@@ -121,7 +121,7 @@ class TaskPanel:
                 raise EditError("difficulty", "select an object first")
             difficulty = spec_of(self.session.task).difficulty
             overrides = {oid: dict(params) for oid, params in difficulty.levels[difficulty.active].overrides.items()}
-            overrides[object_id] = dict(spec_of(self.session.task).object(object_id).params)
+            overrides[object_id] = dict(spec_of(self.session.task).spec.object(object_id).params)
             self.session.editor.set_difficulty(difficulty.active, overrides)
 
     def refresh(self, change=None) -> None:
