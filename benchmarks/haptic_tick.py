@@ -13,6 +13,7 @@ across runs, so noise from other processes on the shared machine shows as such):
 - mesh contact: one `MeshSurface.closest` query on a concave ~4,600-face mesh near its surface
   (beside trimesh.proximity.closest_point for the same point, the query it replaced);
 - real-time mode: how late the 1 kHz ticks start, p50/p99/max;
+- the cost of an authenticated packet (HMAC-SHA256): encode + sign, decode + verify + replay filter;
 - UDP round trip to the loopback controller process (command sent -> first state acknowledging it).
 """
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 
 from haptics import (Admittance, Command, ContactMaterial, ContactRenderer, HapticLoop, SafetyInput, SafetyLimits,
                      SafetyMonitor, Tool, ToolLoad, WrenchProcessing, WrenchProcessor)
-from haptics.contact import rotation_matrix
+from haptics.robot.rotations import rotation_rows
 from haptics.drivers.sim import SimDriver
 from haptics.drivers.udp import UdpDriver
 from haptics.robot import SIA5, add_arm
@@ -92,7 +93,7 @@ def recorded_states(seconds: float):
 
 def compute_tick(loop, s, t: float) -> None:
     """The issue's compute: wrench processing + contact + admittance + safety, for one state."""
-    hand = loop.wrench_processor.step(s.wrench_sensor, rotation_matrix(s.flange_quat))
+    hand = loop.wrench_processor.step(s.wrench_sensor, np.array(rotation_rows(s.flange_quat)))
     contact = loop.renderer.render(s.flange_pos, s.flange_quat, s.flange_twist)
     v = loop.admittance.step(hand + contact)
     loop.safety.check(t, Command.cartesian_velocity(v), SafetyInput(hand, s.flange_pos, s.flange_twist, s.q, s.dq,
@@ -122,14 +123,12 @@ def compute_only(states, repeats: int) -> None:
 
 def stage_medians(states) -> None:
     """Each stage timed on its own (timer overhead of ~0.1 us per stage included)."""
-    from haptics.contact import rotation_matrix as rotation
-
     loop, _ = wall_session()
     clock = time.perf_counter_ns
     times = np.empty((len(states), len(STAGES)))
     for i, s in enumerate(states):
         t0 = clock()
-        rot = rotation(s.flange_quat)
+        rot = np.array(rotation_rows(s.flange_quat))
         t1 = clock()
         hand = loop.wrench_processor.step(s.wrench_sensor, rot)
         t2 = clock()
@@ -218,12 +217,38 @@ def realtime(seconds: float, repeats: int) -> None:
                                   f"> 1 ms late" for r in reports))
 
 
+def packet_cost(samples: int) -> None:
+    """What authenticating a packet costs: encode + HMAC-SHA256 sign, and decode + verify + filter."""
+    from haptics.drivers.protocol import TYPE_STATE, LinkKey, ReceiveFilter, encode, state_fields
+
+    key = LinkKey(bytes(32))
+    state = wall_session()[1].read()
+    fields = state_fields(state)
+    sign, admit = np.empty(samples), np.empty(samples)
+    receiver = ReceiveFilter(key, session=1, max_age_s=1e9)
+    for i in range(samples):
+        start = time.perf_counter_ns()
+        raw = encode(TYPE_STATE, i + 1, 0.0, fields, key, 2, 1)
+        mid = time.perf_counter_ns()
+        assert receiver.admit(raw, 0.0, TYPE_STATE) is not None
+        sign[i], admit[i] = mid - start, time.perf_counter_ns() - mid
+    print(f"UDP state packet ({len(raw)} bytes), per packet: encode + sign {percentiles_us(sign * 1e-9)}")
+    print(f"  decode + verify + replay filter {percentiles_us(admit * 1e-9)}")
+
+
 def udp_round_trip(samples: int) -> None:
-    proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--port", "0"], stdout=subprocess.PIPE,
-                            text=True)
+    import tempfile
+    from pathlib import Path
+
+    from haptics.drivers.protocol import new_key_file
+
+    folder = tempfile.TemporaryDirectory()
+    key = new_key_file(Path(folder.name) / "robot.key")
+    proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0"],
+                            stdout=subprocess.PIPE, text=True)
     try:
         port = int(proc.stdout.readline().rsplit(":", 1)[1])
-        driver = UdpDriver(("127.0.0.1", port))
+        driver = UdpDriver(("127.0.0.1", port), key)
         driver.wait_for_state(20.0)
         rtts = []
         for _ in range(samples):
@@ -239,6 +264,7 @@ def udp_round_trip(samples: int) -> None:
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+        folder.cleanup()
 
 
 def main() -> None:
@@ -253,6 +279,7 @@ def main() -> None:
     with_physics(args.seconds, args.repeats)
     mesh_contact(5000)
     realtime(args.seconds, max(1, args.repeats // 2))
+    packet_cost(20000)
     udp_round_trip(1000)
 
 

@@ -29,8 +29,8 @@ from functools import lru_cache
 
 import numpy as np
 
-import assets
 from tasks.frames import ROBOT_PREFIX, matrix_to_quat, pose_matrix
+from haptics.robot.rotations import axis_angle_matrix
 from tasks.document import Task
 from tasks.targets import face_points
 
@@ -137,15 +137,10 @@ def _tilted_back_off(frame: np.ndarray, distance: float, base: np.ndarray) -> np
         return _back_off(frame, distance)
     axis /= np.linalg.norm(axis)
     turn = np.eye(4)
-    turn[:3, :3] = _axis_angle(axis, TILT_RAD)
+    turn[:3, :3] = axis_angle_matrix(axis, TILT_RAD)
     out = frame.copy()
     out[:3, :3] = turn[:3, :3] @ frame[:3, :3]
     return _back_off(out, distance)
-
-
-def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
 
 
 def _sideways(sign: float):

@@ -1,37 +1,47 @@
 """The `udp` driver: talks to a robot controller over UDP with the packet format of PROTOCOL.md.
 
-State packets from the controller are filtered (malformed, bad checksum or version, duplicated,
-out-of-order and stale packets are rejected and counted in `counts`); `read()` returns the newest
+Every packet is authenticated with HMAC-SHA256 under the link's key (`key`: a `LinkKey`, or the
+path of a key file only its owner can read). State packets from the controller are filtered
+(malformed, forged, other versions, replayed, duplicated, out-of-order and stale packets are
+rejected and counted in `counts`); `read()` returns the newest
 accepted state, whose `stamp` is its sequence number, so a silent or garbled link shows up to the
-safety monitor's watchdog as a repeated stamp. `send()` sends one command packet.
+safety monitor's watchdog as a repeated stamp. `send()` sends one command packet. A link that
+fails (a socket error) or brings no valid state for `lost_after_s` raises `DriverLost`: the loop
+then makes a safe stop.
 """
 from __future__ import annotations
 
 import math
 import socket
 import time
+from pathlib import Path
 from typing import Callable
 
-from .base import Command, RobotState
-from .protocol import TYPE_COMMAND, TYPE_STATE, ReceiveFilter, command_fields, encode, state_from
+from .base import Command, DriverLost, RobotState
+from .protocol import (TYPE_COMMAND, TYPE_STATE, LinkKey, ReceiveFilter, command_fields, encode, new_session_id,
+                       state_from)
 
 
 class UdpDriver:
-    def __init__(self, controller: tuple[str, int], bind: tuple[str, int] = ("127.0.0.1", 0),
-                 max_age_s: float = 0.05, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, controller: tuple[str, int], key: LinkKey | str | Path, bind: tuple[str, int] = ("127.0.0.1", 0),
+                 max_age_s: float = 0.05, clock: Callable[[], float] = time.monotonic, lost_after_s: float = 0.25):
         self.controller = (controller[0], int(controller[1]))
+        self.key = key if isinstance(key, LinkKey) else LinkKey.from_file(key)
+        self.session = new_session_id()
         self.clock = clock
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind(bind)
         self.sock.setblocking(False)
-        self.filter = ReceiveFilter(max_age_s)
+        self.filter = ReceiveFilter(self.key, self.session, max_age_s)
         self._state: RobotState | None = None
         self._sequence = 0
         self.controller_rejected = 0  # bad command packets the controller has counted
         self.controller_ack = 0  # sequence number of the newest command the controller accepted
         self.rejected_commands = 0  # non-finite commands replaced by hold before sending
         self._t0 = clock()
+        self.lost_after_s = float(lost_after_s)
+        self._last_accepted = None  # receiver clock when the newest state was accepted
 
     @property
     def address(self) -> tuple[str, int]:
@@ -53,15 +63,22 @@ class UdpDriver:
                 raw = self.sock.recv(2048)
             except (BlockingIOError, InterruptedError):
                 return accepted
-            packet = self.filter.admit(raw, self.clock(), TYPE_STATE)
+            except OSError as err:  # e.g. the controller's port closed (ICMP port unreachable)
+                raise DriverLost(f"udp: link to {self.controller} failed: {err}") from err
+            now = self.clock()
+            packet = self.filter.admit(raw, now, TYPE_STATE)
             if packet is not None:
-                self._state = state_from(packet)
+                self._state, self._last_accepted = state_from(packet), now
                 self.controller_rejected, self.controller_ack = packet.fields[34], packet.fields[35]
                 accepted += 1
 
     def advance_to(self, t: float) -> None:
-        """Real hardware keeps its own time: take in what has arrived."""
+        """Real hardware keeps its own time: take in what has arrived. Raises `DriverLost` when no
+        valid state has come for `lost_after_s` since the last one."""
         self.poll()
+        if self._last_accepted is not None and self.clock() - self._last_accepted > self.lost_after_s:
+            raise DriverLost(f"udp: no valid state from {self.controller} for "
+                             f"{self.clock() - self._last_accepted:.3f} s (limit {self.lost_after_s:g} s)")
 
     def wait_for_state(self, timeout_s: float = 5.0) -> RobotState:
         """Block until a first valid state arrives (sending hold commands so the controller knows us)."""
@@ -86,7 +103,12 @@ class UdpDriver:
             self.rejected_commands += 1
             command = Command.hold()
         self._sequence = (self._sequence + 1) & 0xFFFFFFFF
-        self.sock.sendto(encode(TYPE_COMMAND, self._sequence, self.clock(), command_fields(command)), self.controller)
+        try:
+            packet = encode(TYPE_COMMAND, self._sequence, self.clock(), command_fields(command), self.key, self.session,
+                            self.filter.stream or 0)
+            self.sock.sendto(packet, self.controller)
+        except OSError as err:
+            raise DriverLost(f"udp: cannot send to {self.controller}: {err}") from err
 
     def close(self) -> None:
         self.sock.close()

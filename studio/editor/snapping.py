@@ -12,7 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from tasks.frames import quat_to_matrix as _matrix  # plain numpy: per object on every snapped move
+from haptics.robot.rotations import quat_from_scipy as _wxyz
+from haptics.robot.rotations import quat_to_matrix as _matrix
+from haptics.robot.rotations import scipy_rotation as _rotation
 
 # How far above a surface an origin may be dropped from, and how far below it may already sit,
 # and still land on it (m).
@@ -37,18 +39,6 @@ class Surface:
 
 
 FLOOR = Surface("floor", (0.0, 0.0, 0.0), 0.0, (float("inf"), float("inf")))
-
-
-def _rotation(quat_wxyz) -> Rotation:
-    w, x, y, z = quat_wxyz
-    return Rotation.from_quat([x, y, z, w])
-
-
-def _wxyz(rotation: Rotation) -> tuple[float, float, float, float]:
-    x, y, z, w = rotation.as_quat()
-    if w < 0:  # one canonical sign, so snapped poses compare equal
-        w, x, y, z = -w, -x, -y, -z
-    return (float(w), float(x), float(y), float(z))
 
 
 def snap_to_grid(pos, grid_m: float) -> tuple[float, float, float]:
