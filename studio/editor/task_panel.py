@@ -93,7 +93,8 @@ class TaskPanel:
             self.level_choice.on_update(self._on_level_choice)
             self.level_name = gui.add_text("New level", "harder")
             add_level = gui.add_button("Add level")
-            store = gui.add_button("Store the selected object's parameters in the active level")
+            store = gui.add_button("Keep object's values in level",
+                                   hint="store the selected object's parameters in the active level")
             self.level_info = gui.add_markdown("")
         add_level.on_click(lambda e: self._guarded(e.client, self.add_level))
         store.on_click(lambda e: self._guarded(e.client, self.store_level_overrides))

@@ -7,11 +7,13 @@ import tasks
 
 pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("browser")]
 
-# Elements the page shortens with an ellipsis when they are wider than their box, and that are.
+# Text the page cuts: an element that hides its overflow (a button's caption does) or ends it with an
+# ellipsis, and whose text is wider than its box.
 CUT_OFF_JS = """() => Array.from(document.querySelectorAll('*')).filter(e => {
-    if (!e.offsetParent || e.children.length) return false;
+    if (!e.offsetParent || e.children.length || !e.textContent.trim()) return false;
     const style = getComputedStyle(e);
-    return style.textOverflow === 'ellipsis' && e.scrollWidth > e.clientWidth + 1;
+    const hides = ['hidden', 'clip'].includes(style.overflowX) || style.textOverflow === 'ellipsis';
+    return hides && e.scrollWidth > e.clientWidth + 1;
 }).map(e => e.textContent)"""
 
 
