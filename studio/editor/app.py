@@ -84,7 +84,7 @@ class EditorApp:
             self._build_gui()
             self.checks = CheckRunner(self._show_checks)
             self._parts: dict[str, Callable[[Any], None]] = {
-                "objects": lambda change: self.view.sync_objects(change.object_ids or None if change else None),
+                "objects": lambda change: self.view.sync_objects((change.object_ids or None) if change else None),
                 "robot": lambda change: self.view.sync_robot(),
                 "stance": lambda change: self.view.sync_stance(),
                 "people": self.task_panel.refresh_people,
@@ -158,10 +158,11 @@ class EditorApp:
 
     def _refresh(self, change) -> None:
         """Refresh the parts `change` touched (None: everything), then ask for new checks."""
+        wanted = parts_for(change)
         with self.server.atomic():
-            for name in self._parts:  # in the table's order: the scene first, then the panels
-                if name in parts_for(change):
-                    self._parts[name](change)
+            for name, refresh in self._parts.items():  # the scene first, then the panels
+                if name in wanted:
+                    refresh(change)
             self.view.place_gizmo()
             self._refresh_status()
         self.checks.request(self.session.task, self.session.editor.counter)
