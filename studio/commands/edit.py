@@ -80,4 +80,17 @@ def run(args) -> int:
         pass
     finally:
         server.stop()
+        _let_threads_finish(timeout_s=15.0)
     return 0
+
+
+def _let_threads_finish(timeout_s: float) -> None:
+    """Wait (bounded) for the server's threads to end before the interpreter does: under load viser's
+    loop or a running check can outlive stop()'s own short joins, and a daemon thread still printing
+    at interpreter shutdown aborts the process instead of exiting 0."""
+    import threading
+
+    deadline = time.monotonic() + timeout_s
+    for thread in threading.enumerate():
+        if thread is not threading.main_thread():
+            thread.join(max(0.0, deadline - time.monotonic()))

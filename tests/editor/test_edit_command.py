@@ -51,7 +51,8 @@ def started():
     for proc in procs:  # Ctrl+C, even right after the URL was printed, stops the editor cleanly
         proc.send_signal(signal.SIGINT)
         try:
-            assert proc.wait(timeout=30) == 0
+            code = proc.wait(timeout=30)
+            assert code == 0, f"exit {code} after Ctrl+C; the editor printed:\n{proc.stdout.read()}"
         except subprocess.TimeoutExpired:
             proc.kill()
             hung.append(proc.args)
