@@ -196,3 +196,23 @@ def open_page(chromium, request, tmp_path):
 @pytest.fixture
 def until():
     return wait_until
+
+
+@pytest.fixture
+def served(tmp_path):
+    """start(task=None, file_name=None) -> an EditorServer on a free 127.0.0.1 port, stopped after the test."""
+    from studio.editor.server import EditorServer
+    from studio.editor.session import EditorSession
+    from studio.editor.storage import TaskFolder
+
+    servers = []
+
+    def start(task=None, file_name=None):
+        session = EditorSession(TaskFolder(tmp_path), task, file_name, autosave_delay_s=None)
+        server = EditorServer(session, port=0).start()
+        servers.append(server)
+        return server
+
+    yield start
+    for server in servers:
+        server.stop()

@@ -9,18 +9,6 @@ from studio.editor.session import EditorSession
 from studio.editor.storage import TaskFolder
 
 
-@pytest.fixture
-def served(tmp_path):
-    servers = []
-
-    def start(task=None):
-        server = EditorServer(EditorSession(TaskFolder(tmp_path), task, autosave_delay_s=None), port=0).start()
-        servers.append(server)
-        return server
-
-    yield start
-    for server in servers:
-        server.stop()
 
 
 def test_opening_a_template_is_not_an_edit(served):

@@ -12,24 +12,8 @@ import pytest
 import tasks
 
 from studio.editor.checks import patient_collisions, run_checks
-from studio.editor.server import EditorServer
-from studio.editor.session import EditorSession, OverwriteRefused
+from studio.editor.session import OverwriteRefused
 from studio.editor.storage import TaskFolder
-
-
-@pytest.fixture
-def served(tmp_path):
-    servers = []
-
-    def start(task=None, file_name=None):
-        session = EditorSession(TaskFolder(tmp_path), task, file_name, autosave_delay_s=None)
-        server = EditorServer(session, port=0).start()
-        servers.append(server)
-        return server
-
-    yield start
-    for server in servers:
-        server.stop()
 
 
 # ---------------------------------------------------------------- 15: a template is a new task
@@ -92,7 +76,6 @@ def test_checks_see_object_object_and_object_patient_overlaps(served):
     session.move(table, (stance[0], stance[1], 0.0), snap=False)  # the patient through the tabletop
     found = patient_collisions(session.task)
     assert [(c.a, c.b) for c in found] == [(table, "patient")] and found[0].depth_m > 0.05
-    drawer = session.task.object("drawer")["pose"]["pos"]
     session.move(table, (0.6, 0.3, 0.0), snap=False)  # a table leg through the drawer
     report = run_checks(session.task, session.editor.counter)
     assert (("drawer", table) in {(c.a, c.b) for c in report.collisions})

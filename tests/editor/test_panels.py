@@ -9,23 +9,8 @@ import tasks
 from tasks.editing import ACTIONS, TaskEditor
 
 from studio.editor.app import REFRESH, parts_for
-from studio.editor.server import EditorServer
-from studio.editor.session import EditorSession
-from studio.editor.storage import TaskFolder
 
 
-@pytest.fixture
-def served(tmp_path):
-    servers = []
-
-    def start(task=None):
-        server = EditorServer(EditorSession(TaskFolder(tmp_path), task, autosave_delay_s=None), port=0).start()
-        servers.append(server)
-        return server
-
-    yield start
-    for server in servers:
-        server.stop()
 
 
 def test_change_actions_name_what_each_edit_did():
