@@ -13,7 +13,7 @@ objects whose geometry overlaps at their initial poses, via `mujoco.mj_geomDista
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np

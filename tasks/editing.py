@@ -19,7 +19,6 @@ delete from a list) with the old values kept, so undo and redo cost what the edi
 
 from __future__ import annotations
 
-import math
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Sequence

@@ -3,8 +3,6 @@ the browser task editor."""
 
 from __future__ import annotations
 
-import os
-import sys
 import time
 from pathlib import Path
 
