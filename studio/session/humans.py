@@ -1,0 +1,162 @@
+"""Virtual humans for simulated sessions. They act on the robot only through a force at the
+handle (what the F/T sensor measures); everything they achieve comes from the admittance and the
+rendered task.
+
+A `Hand` is an impedance-controlled human hand: a spring-damper (stiffness may differ along and
+across a direction) pulling the handle towards a reference, plus a feedforward force it learns by
+integrating its own position error (how a person comes to hold up a load), limited to a maximum
+force that fatigue lowers over time, with force noise (tremor). A `Reach` plan gives the reference:
+minimum-jerk moves (Flash and Hogan) between waypoints, each with a duration from the distance and
+the person's speed; an affected side is weaker and slower.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def minimum_jerk(tau: float) -> tuple[float, float]:
+    """Position and velocity (per unit duration) of the minimum-jerk profile at phase tau in [0, 1]."""
+    tau = min(max(tau, 0.0), 1.0)
+    t2 = tau * tau
+    return t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2), 30.0 * t2 * (1.0 - tau) ** 2
+
+
+@dataclass(frozen=True)
+class Abilities:
+    """What a virtual person can do. max_force_n: strongest push; fatigue_per_min: fraction of that
+    lost per minute of work; speed_m_s: mean speed of a reach; noise_n: force noise SD (tremor).
+    affected: this person's working arm is the affected (weaker, slower) side."""
+
+    max_force_n: float = 40.0
+    fatigue_per_min: float = 0.05
+    speed_m_s: float = 0.15
+    noise_n: float = 0.5
+    affected: bool = False
+    affected_strength: float = 0.6  # fraction of max force on the affected side
+    affected_speed: float = 0.7  # fraction of speed on the affected side
+
+    @property
+    def strength(self) -> float:
+        return self.max_force_n * (self.affected_strength if self.affected else 1.0)
+
+    @property
+    def speed(self) -> float:
+        return self.speed_m_s * (self.affected_speed if self.affected else 1.0)
+
+
+@dataclass
+class Waypoint:
+    """Move to `point` (base frame), then stay `dwell_s`; `press_n` is a feedforward force (3,)
+    the person adds while moving to and staying at it (e.g. pressing a roller into a wall)."""
+
+    point: np.ndarray
+    dwell_s: float = 0.0
+    press_n: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+class Reach:
+    """A reference through waypoints by minimum-jerk moves, each taking distance / speed (at least
+    `min_move_s`); `repeat` from waypoint `loop_from` on after the last one."""
+
+    def __init__(self, start, waypoints: list[Waypoint], speed_m_s: float, start_time: float = 0.0,
+                 repeat: bool = False, loop_from: int = 0, min_move_s: float = 0.6):
+        self.segments = []  # (t0, t_move_end, t_end, a, b, press)
+        self._build(np.asarray(start, dtype=float), waypoints, speed_m_s, start_time, min_move_s)
+        self.repeat, self.loop_from = repeat, loop_from
+        self._loop_t0 = self.segments[loop_from][0] if self.segments else 0.0
+        self._i = 0
+
+    def _build(self, start, waypoints, speed, t, min_move_s):
+        a = start
+        for w in waypoints:
+            b = np.asarray(w.point, dtype=float)
+            move = max(min_move_s, 1.875 * float(np.linalg.norm(b - a)) / speed)  # peak speed 1.875 x mean
+            self.segments.append((t, t + move, t + move + w.dwell_s, a, b, np.asarray(w.press_n, dtype=float)))
+            t, a = t + move + w.dwell_s, b
+
+    @property
+    def end_time(self) -> float:
+        return self.segments[-1][2] if self.segments else 0.0
+
+    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(position, velocity, feedforward force) of the reference at time t."""
+        if self.repeat and t >= self.end_time and self.end_time > self._loop_t0:
+            t = self._loop_t0 + (t - self._loop_t0) % (self.end_time - self._loop_t0)
+            if t < self.segments[self._i][0]:
+                self._i = self.loop_from
+        segs = self.segments
+        while self._i < len(segs) - 1 and t >= segs[self._i][2]:
+            self._i += 1
+        t0, t1, _, a, b, press = segs[self._i]
+        if t <= t0:
+            return a.copy(), np.zeros(3), press
+        s, ds = minimum_jerk((t - t0) / (t1 - t0))
+        return a + (b - a) * s, (b - a) * (ds / (t1 - t0)), press
+
+
+class Hand:
+    """Impedance-controlled hand. stiffness_n_per_m / damping: across `axis`; along `axis` (a unit
+    vector, or None for isotropic) `axial_stiffness` and `axial_damping` when given. integral_per_s:
+    rate (1/s) at which the hand turns its steady position error into feedforward force."""
+
+    def __init__(self, abilities: Abilities, stiffness_n_per_m: float = 400.0, damping_n_s_per_m: float = 25.0,
+                 axis=None, axial_stiffness: float | None = None, axial_damping: float | None = None,
+                 integral_per_s: float = 0.0, seed: int = 0):
+        self.abilities = abilities
+        self.k, self.b = float(stiffness_n_per_m), float(damping_n_s_per_m)
+        self.axis = None if axis is None else np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+        self.k_axial = self.k if axial_stiffness is None else float(axial_stiffness)
+        self.b_axial = self.b if axial_damping is None else float(axial_damping)
+        self.ki = float(integral_per_s)
+        self.rng = np.random.default_rng(seed)
+        self.learnt = np.zeros(3)
+        self.work_s = 0.0
+        self.effort_n_s = 0.0  # integral of |force| over time: the person's effort
+        self.force = np.zeros(3)
+
+    def max_force(self) -> float:
+        return self.abilities.strength * max(0.2, 1.0 - self.abilities.fatigue_per_min * self.work_s / 60.0)
+
+    def _spring(self, error, rate) -> np.ndarray:
+        if self.axis is None:
+            return self.k * error + self.b * rate
+        a = self.axis
+        ea, ra = float(error @ a), float(rate @ a)
+        return self.k * (error - ea * a) + self.b * (rate - ra * a) + (self.k_axial * ea + self.b_axial * ra) * a
+
+    def step(self, dt: float, x, v, x_ref, v_ref, press=None, active: bool = True) -> np.ndarray:
+        """The force (3,) on the handle this tick, from the handle's position and velocity."""
+        error = np.asarray(x_ref, dtype=float) - x
+        force = self._spring(error, np.asarray(v_ref, dtype=float) - v) + self.learnt
+        if press is not None:
+            force = force + press
+        if self.ki:
+            self.learnt += self.ki * self._spring(error, np.zeros(3)) * dt
+            self.learnt *= min(1.0, self.max_force() / max(float(np.linalg.norm(self.learnt)), 1e-9))
+        if self.abilities.noise_n:
+            force = force + self.rng.normal(0.0, self.abilities.noise_n, 3)
+        limit = self.max_force()
+        norm = float(np.linalg.norm(force))
+        if norm > limit:
+            force *= limit / norm
+        if not active:
+            force = np.zeros(3)
+        self.work_s += dt
+        self.effort_n_s += float(np.linalg.norm(force)) * dt
+        self.force = force
+        return force
+
+
+def timing_error(rng: np.random.Generator, sd_s: float) -> float:
+    """A therapist's timing error: a normally distributed delay (s), never below -sd."""
+    return float(max(-sd_s, rng.normal(0.0, sd_s)))
+
+
+def swing_profile(t: float, period_s: float, offset: float, swing_share: float) -> float:
+    """0..1 height shape of a foot's swing (a half sine over the first `swing_share` of each
+    stride), the stride shifted by `offset` (a fraction of the period)."""
+    phase = ((t / period_s) + offset) % 1.0
+    return math.sin(math.pi * phase / swing_share) if phase < swing_share else 0.0

@@ -1,0 +1,370 @@
+"""Building a patient session from a task, and running it on one clock.
+
+    session = studio.session.build(task, robot="sim", mode="practice")
+    session.run(60.0)                      # simulated seconds (fast), or realtime=True
+    session.progress()                     # {goal id: GoalScore}
+
+The builder joins the engines (DESIGN.md, "One patient session, as data"): the compiled scene, a
+`haptics.Admittance` from the task's `robot.admittance`, a `ContactRenderer` of the task's virtual
+objects (`studio.session.world`), a `WrenchProcessor` with the tool's mass, the `SafetyMonitor`
+(last before every command), the driver (`sim`: the arm in MuJoCo; `udp`: a real controller),
+the goal trackers, the virtual humans and, in `assist`, the learnt model. Inputs and outputs are
+explicit on the `HapticLoop`'s scheduler: per tick the driver is read, the hand wrench processed,
+contact rendered, the admittance stepped, safety checked, the command sent; then the humans (a
+virtual patient, and a therapist in `demonstrate`) choose their force for the next tick from what
+they feel and see; goals update at `GOAL_RATE_HZ`; every tick goes to the recording.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from haptics.admittance import Admittance
+from haptics.contact import ContactRenderer, Tool
+from haptics.drivers.base import Command
+from haptics.forces import ToolLoad, WrenchProcessing, WrenchProcessor
+from haptics.loop import HapticLoop
+from haptics.safety import SafetyLimits, SafetyMonitor
+
+from .world import SCENARIOS, Place
+
+MODES = ("practice", "demonstrate", "assist", "unassisted")
+ROBOTS = ("sim", "udp")
+HAPTIC_RATE_HZ = 1000.0
+GOAL_RATE_HZ = 100.0
+ROTATIONS_BLOCKED = (True, True, True, False, False, False)  # the thesis's tasks: translations only
+
+
+class SessionError(ValueError):
+    """A session that cannot be built as asked (names the field and the rule)."""
+
+
+@dataclass
+class TickSample:
+    """What one tick saw and did (base frame, SI): for the recording and the live view."""
+
+    t: float = 0.0
+    tool_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    tool_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    patient_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    therapist_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    assist_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+class Session:
+    """A built session: `loop` (the haptic chain on its scheduler), `scenarios` (goal id -> the
+    virtual task of that goal), `mode`, and the virtual humans' forces of the last tick."""
+
+    def __init__(self, task, scene, loop: HapticLoop, scenarios: dict, mode: str, base_rot: np.ndarray,
+                 humans: bool, assist=None):
+        self.task, self.scene, self.loop, self.scenarios, self.mode = task, scene, loop, scenarios, mode
+        self.base_rot = base_rot
+        self.humans = humans
+        self.assist = assist
+        self.primary = next(iter(scenarios.values())) if scenarios else None
+        self.sample = TickSample()
+        self.listeners: list = []  # callables (session) run every tick after the humans
+        self.stopped: str | None = None
+        sched = loop.scheduler
+        sched.add("humans", HAPTIC_RATE_HZ, self._humans_tick)
+        sched.add("goals", GOAL_RATE_HZ, self._goals_tick)
+
+    # --- the clock ---------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self.loop.scheduler.time
+
+    def step(self) -> float:
+        return self.loop.scheduler.step()
+
+    def run(self, seconds: float, realtime: bool = False, callback=None, every_s: float = 0.5):
+        """Run `seconds` more (simulated; paced against the wall clock with `realtime`), calling
+        `callback(session)` every `every_s`. Returns the lateness report in real time."""
+        if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and 0 < seconds <= 24 * 3600):
+            raise SessionError("seconds: must be a number between 0 and 86400")
+        chunk = max(1, int(round(every_s * HAPTIC_RATE_HZ)))
+        total = int(round(seconds * HAPTIC_RATE_HZ))
+        reports = []
+        done = 0
+        while done < total and self.stopped is None:
+            n = min(chunk, total - done)
+            report = self.loop.scheduler.run(n / HAPTIC_RATE_HZ, realtime)
+            if report is not None:
+                reports.append(report)
+            done += n
+            if callback is not None:
+                callback(self)
+        return reports
+
+    # --- ticks -------------------------------------------------------------------------------
+    def _humans_tick(self, t: float) -> None:
+        tool = self.loop.renderer.tool_state
+        x, v = tool.position, tool.velocity
+        s = self.sample
+        s.t, s.tool_position, s.tool_velocity = t, x, v
+        scenario = self.primary
+        if scenario is not None:
+            demonstrating = self.mode == "demonstrate"
+            scenario.before_tick(t, x, v, therapist=demonstrating)
+            if self.assist is not None:
+                self.assist.before_tick(t, x, v)
+            if self.humans:
+                s.patient_force = scenario.patient_force(t, x, v)
+                s.therapist_force = scenario.therapist_force(t, x, v) if demonstrating else np.zeros(3)
+                self._push(s.patient_force + s.therapist_force)
+            if self.assist is not None:
+                s.assist_force = self.assist.element.force
+        for listener in self.listeners:
+            listener(self)
+
+    def _push(self, force_base: np.ndarray) -> None:
+        driver = self.loop.driver
+        if hasattr(driver, "set_patient_wrench"):
+            driver.set_patient_wrench(np.concatenate([self.base_rot @ force_base, np.zeros(3)]))
+
+    def _goals_tick(self, t: float) -> None:
+        for scenario in self.scenarios.values():
+            scenario.update(t)
+
+    # --- results -----------------------------------------------------------------------------
+    def progress(self) -> dict:
+        """Goal id -> `tasks.scoring.GoalScore` so far."""
+        return {gid: sc.score() for gid, sc in self.scenarios.items()}
+
+    def mean_progress(self) -> float:
+        scores = self.progress()
+        return float(np.mean([s.progress for s in scores.values()])) if scores else 0.0
+
+    def effort_n_s(self) -> float:
+        """The virtual patient's effort so far: the integral of the magnitude of their force (N s)."""
+        hand = getattr(self.primary, "hand", None)
+        return float(hand.effort_n_s) if hand is not None else 0.0
+
+    def estop(self) -> None:
+        """Stop and hold from the next command tick (within one tick)."""
+        self.loop.safety.estop(self.time)
+
+    def stop(self, reason: str = "stopped") -> None:
+        self.stopped = reason
+        self.loop.safety.estop(self.time)
+        self.loop.driver.send(Command.hold())
+
+    def close(self) -> None:
+        self.loop.driver.close()
+
+
+# ------------------------------------------------------------------------------- building
+
+def build(task, robot: str = "sim", mode: str = "practice", model=None, human: str | None = "virtual",
+          seed: int = 0, controller: tuple[str, int] | None = None, key_file=None, remove: tuple[str, ...] = ()) -> Session:
+    """A session of `task` (a `tasks.Task`). robot: "sim" (MuJoCo) or "udp" (the controller at
+    `controller`, HMAC key in `key_file`). mode: one of MODES. model: a learnt model
+    (`lfd.LearntModel`, for `assist`). human: "virtual" for the simulated patient (and therapist in
+    `demonstrate`), None for a real person. remove: parts to leave out for a test that proves they
+    matter ("admittance", "contact")."""
+    from tasks.compile import compile_task
+
+    if robot not in ROBOTS:
+        raise SessionError(f"robot: must be one of {', '.join(ROBOTS)}")
+    if mode not in MODES:
+        raise SessionError(f"mode: must be one of {', '.join(MODES)}")
+    if mode == "assist" and model is None:
+        raise SessionError("model: the assist mode needs a learnt model (--model)")
+    if human not in ("virtual", None):
+        raise SessionError("human: must be 'virtual' or None")
+    if not task.goals:
+        raise SessionError("goals: the task has no goal to practise")
+    scene = compile_task(task)
+    dt = 1.0 / HAPTIC_RATE_HZ
+    base = task.data["robot"]["base"]
+    from tasks.compile import quat_to_matrix
+
+    base_pos, base_rot = np.asarray(base["pos"], float), quat_to_matrix(base["quat"])
+    tool = _tool(task, scene)
+    data0 = scene.make_data()
+    if robot == "sim":
+        driver = _sim_driver(task, scene)
+    else:
+        driver = _udp_driver(controller, key_file)
+    place = Place(scene, data0, base_pos, base_rot, np.zeros(3), dt, seed)
+    start = driver.read()
+    probe = ContactRenderer([], dt, 0.0, tool)
+    place.tool_start = probe.tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
+    scenarios = {}
+    for goal in task.goals:
+        scenario = _scenario(goal, place, scene, tool)
+        if robot == "sim" and scenario.held_site and not scenarios:
+            held, _ = place.site(scenario.held_site)
+            _hold_from_start(driver, start, tool, held)
+            start = driver.read()
+            place.tool_start = probe.tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
+            scenario = _scenario(goal, place, scene, tool)
+        scenarios[goal["id"]] = scenario
+    admittance = admittance_from_task(task.data["robot"]["admittance"], dt)
+    if "admittance" in remove:  # for tests: a stiff arm that ignores the wrench (nothing moves it)
+        admittance = Admittance(1.0, 1e9, dt=dt, axes=ROTATIONS_BLOCKED)
+    elements = [el for sc in scenarios.values() for el in sc.elements] if "contact" not in remove else []
+    assist = None
+    if mode == "assist":
+        from .assist import make_assist
+
+        assist = make_assist(model, task, next(iter(scenarios.values())), dt)
+        if assist.element is not None:
+            elements.append(assist.element)
+    device_damping = float(np.min(admittance.damping[:3]))
+    holder = {}
+    admittance = OrientationHold(admittance, lambda: holder["loop"].state, start.flange_quat)
+    renderer = ContactRenderer(elements, dt, device_damping, tool)
+    processor = WrenchProcessor(WrenchProcessing(tool=_tool_load(driver), on_nan="flag"))
+    safety = SafetyMonitor(safety_limits(task, scene))
+    loop = HapticLoop(driver, admittance, safety, renderer, processor, haptic_rate_hz=HAPTIC_RATE_HZ,
+                      command_rate_hz=HAPTIC_RATE_HZ)
+    loop.state = start
+    holder["loop"] = loop
+    safety.enable(0.0)
+    return Session(task, scene, loop, scenarios, mode, base_rot, humans=human == "virtual" and robot == "sim",
+                   assist=assist)
+
+
+class OrientationHold:
+    """The admittance with its blocked rotations holding the flange's start orientation: the
+    angular command closes the orientation error (small-angle, base axes) with time constant
+    `time_constant_s`, so velocity-integration drift never turns the tool."""
+
+    def __init__(self, admittance: Admittance, loop_state, target_quat, time_constant_s: float = 0.1):
+        self.admittance, self.loop_state = admittance, loop_state
+        self.output = admittance.output
+        w, x, y, z = (float(c) for c in target_quat)
+        self._target = (w, x, y, z)
+        self.gain = 1.0 / time_constant_s
+
+    damping = property(lambda self: self.admittance.damping)
+
+    def reset(self) -> None:
+        self.admittance.reset()
+
+    def step(self, wrench) -> np.ndarray:
+        out = self.admittance.step(wrench)
+        state = self.loop_state()
+        if state is None:
+            return out
+        tw, tx, ty, tz = self._target
+        cw, cx, cy, cz = (float(c) for c in state.flange_quat)
+        # q_err = q_target * conj(q_current): the rotation still to go, base axes
+        ew = tw * cw + tx * cx + ty * cy + tz * cz
+        ex = -tw * cx + tx * cw - ty * cz + tz * cy
+        ey = -tw * cy + tx * cz + ty * cw - tz * cx
+        ez = -tw * cz - tx * cy + ty * cx + tz * cw
+        k = 2.0 * self.gain * (1.0 if ew >= 0 else -1.0)
+        out = out.copy()
+        out[3:] = (k * ex, k * ey, k * ez)
+        return out
+
+
+def admittance_from_task(section: dict, dt: float) -> Admittance:
+    """The task's `robot.admittance` (SI, per axis) as a velocity-output `haptics.Admittance`, the
+    rotations blocked (the thesis's tasks are translational)."""
+    mass = list(section["mass_kg"]) + list(section["inertia_kg_m2"])
+    damping = list(section["damping_n_s_per_m"]) + list(section["rot_damping_n_m_s_per_rad"])
+    stiffness = list(section["stiffness_n_per_m"]) + list(section["rot_stiffness_n_m_per_rad"])
+    return Admittance(mass, damping, stiffness, dt=dt, output="velocity", axes=ROTATIONS_BLOCKED)
+
+
+def safety_limits(task, scene) -> SafetyLimits:
+    """The arm's joint ranges, and a hand-force limit above what the task's loads need (a carried
+    crate's weight plus a margin), never above the robot's hard limit."""
+    from haptics.robot import SIA5
+
+    force = 100.0
+    for goal in task.goals:
+        if goal["type"] == "crate_transfer":
+            force = max(force, 9.81 * scene.params[goal["object"]]["mass_kg"] * 1.5 + 30.0)
+    return SafetyLimits.for_arm(SIA5, max_force_n=min(force, HARD_FORCE_LIMIT_N), ramp_time_s=0.2)
+
+
+HARD_FORCE_LIMIT_N = 400.0
+
+
+def _scenario(goal, place, scene, tool: Tool):
+    kind = goal["type"]
+    if kind not in SCENARIOS:
+        raise SessionError(f"goals[{goal['id']}].type: no session scenario for {kind!r}")
+    if kind == "paint_coverage":
+        roller_width = scene.tool_params.get("roller_width_m", 0.1)
+        friction = scene.params[goal["object"]].get("friction", 0.6)
+        return SCENARIOS[kind](goal, place, tool.radius_m, roller_width, friction)
+    return SCENARIOS[kind](goal, place)
+
+
+def _tool(task, scene) -> Tool:
+    """The tool point in the flange frame: a roller's axis centre (radius = roller radius, spin axis
+    flange x), else the tool's working point."""
+    from tasks.compile import tool_point
+
+    frame, name = tool_point(task)
+    offset = frame[:3, 3].copy()
+    radius = float(scene.tool_params.get("roller_radius_m", 0.0))
+    if radius > 0:
+        offset[2] -= radius
+        return Tool(tuple(offset), radius, (1.0, 0.0, 0.0))
+    return Tool(tuple(offset))
+
+
+def _sim_driver(task, scene):
+    import mujoco
+
+    from haptics.drivers.sim_limits import LimitAvoidingSimDriver
+    from tasks.compile import robot_spec, tool_site
+
+    spec = robot_spec(task.data["robot"])
+    spec.option.timestep = 1.0 / HAPTIC_RATE_HZ
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    model = spec.compile()
+    driver = LimitAvoidingSimDriver(model, handle_site=tool_site(task))
+    driver.set_joint_positions(np.asarray(scene.home.q, float))
+    return driver
+
+
+def _udp_driver(controller, key_file):
+    from haptics.drivers.udp import UdpDriver
+
+    if controller is None:
+        raise SessionError("controller: the udp robot needs the controller's address (host, port)")
+    kwargs = {"key_file": key_file} if key_file is not None else {}
+    try:
+        return UdpDriver(controller, **kwargs)
+    except TypeError:
+        return UdpDriver(controller)
+
+
+def _hold_from_start(driver, state, tool: Tool, held_base: np.ndarray) -> None:
+    """Start with the tool at the held site (a drawer handle, a harness rope): IK for the flange
+    keeping its start orientation; the start pose stays if the arm cannot get there."""
+    from haptics.robot import SIA5, build_pinocchio, inverse_kinematics
+    from haptics.contact import rotation_matrix
+
+    rot = rotation_matrix(state.flange_quat)
+    target = held_base - rot @ np.asarray(tool.offset_m, float)
+    margin = 0.3  # rad: start well inside every joint range
+    lo, hi = np.asarray(SIA5.lower) + margin, np.asarray(SIA5.upper) - margin
+    fit = inverse_kinematics(build_pinocchio(SIA5), target, state.flange_quat, q0=np.clip(state.q, lo, hi),
+                             restarts=8, lower=lo, upper=hi, posture=(lo + hi) / 2)
+    if fit.success:
+        driver.set_joint_positions(fit.q)
+
+
+def _tool_load(driver) -> ToolLoad:
+    """The tool's mass and centre of mass below the F/T sensor (sensor frame), from the model."""
+    model, data = getattr(driver, "model", None), getattr(driver, "data", None)
+    if model is None:
+        return ToolLoad()
+    import mujoco
+
+    flange = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "robot/flange")
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "robot/ft_site")
+    mass = float(model.body_subtreemass[flange])
+    rot = data.site_xmat[site].reshape(3, 3)
+    com = rot.T @ (data.subtree_com[flange] - data.site_xpos[site])
+    return ToolLoad(mass, tuple(float(c) for c in com))

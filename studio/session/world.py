@@ -1,0 +1,474 @@
+"""The virtual task a session renders, one scenario per goal type: the contact elements the robot
+renders at the tool (surfaces, rails, loads), the goal's live progress read from their state, and
+what a virtual patient and therapist do in it.
+
+Everything is in the robot's base frame (the frame of the driver's state), SI units. A scenario
+is built from a `Place`: the compiled scene's initial state and where the tool starts.
+Progress comes only from the elements' physics: the coverage a roller pressed, the drawer's
+opening, the crate's resting level, the bar's angle, the harness's lift.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from haptics.contact import ContactMaterial, Coupling, OneDofParams, PrismaticObject, SurfaceContact, \
+    surfaces_from_model
+from haptics.task_loads import CarriedLoad, Latch, Support, TiltingBar
+from tasks import scoring
+
+from .humans import Abilities, Hand, Reach, Waypoint, swing_profile, timing_error
+
+
+@dataclass
+class Place:
+    """Where a session happens: the compiled scene at its initial state (`data`), the base pose,
+    the tool point's start (base frame), the haptic period and the admittance's damping."""
+
+    scene: object
+    data: object
+    base_pos: np.ndarray
+    base_rot: np.ndarray
+    tool_start: np.ndarray
+    dt: float
+    seed: int = 0
+
+    def to_base(self, p_world) -> np.ndarray:
+        return self.base_rot.T @ (np.asarray(p_world, dtype=float) - self.base_pos)
+
+    def dir_to_base(self, d_world) -> np.ndarray:
+        return self.base_rot.T @ np.asarray(d_world, dtype=float)
+
+    def site(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """A site's position and rotation (3x3) in the base frame."""
+        sid = self.scene.model.site(name).id
+        return self.to_base(self.data.site_xpos[sid]), self.base_rot.T @ self.data.site_xmat[sid].reshape(3, 3)
+
+    def params(self, object_id: str) -> dict:
+        return self.scene.params[object_id]
+
+    def affected(self) -> bool:
+        patient = self.scene.task.data["patient"]
+        return patient["affected_side"] not in ("none",) and patient["affected_side"] == patient["handedness"]
+
+
+class Scenario:
+    """One goal in a session. Subclasses set `elements` (contact elements for the renderer) and
+    `held_site` (a site the tool should hold from the start, or None) and implement the goal."""
+
+    held_site: str | None = None
+    assist_kind = "force"  # what a learnt model drives: "force" at the handle, or "pivot" (bar)
+
+    def __init__(self, goal: dict, place: Place):
+        self.goal, self.place, self.dt = goal, place, place.dt
+        self.elements: list = []
+        self.rng = np.random.default_rng(place.seed)
+
+    # --- the humans: force (3,) on the handle, base frame -----------------------------------
+    def patient_force(self, t: float, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def therapist_force(self, t: float, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return np.zeros(3)
+
+    def before_tick(self, t: float, x: np.ndarray, v: np.ndarray, therapist: bool) -> None:
+        """Anything the scenario moves itself before the physics tick (the bar's far end)."""
+
+    def therapist_position(self) -> np.ndarray:
+        return np.zeros(3)
+
+    # --- the goal ---------------------------------------------------------------------------
+    def update(self, t: float) -> None:
+        raise NotImplementedError
+
+    def score(self) -> scoring.GoalScore:
+        raise NotImplementedError
+
+
+def _abilities(place: Place, **kw) -> Abilities:
+    return Abilities(affected=place.affected(), **kw)
+
+
+# ------------------------------------------------------------------------ painting
+
+ROLLER_BAND_M = 0.02  # height of the band a roller paints at one instant
+PRESS_DEPTH_M = 0.02  # how far behind the face the hand aims, so its stiffness presses
+
+
+class PaintScenario(Scenario):
+    """Up-down strokes over the paintable face, column by column; a touch paints the roller's
+    footprint where the rendered normal force reaches the goal's minimum."""
+
+    def __init__(self, goal, place: Place, tool_radius: float, roller_width: float, friction: float):
+        super().__init__(goal, place)
+        scene = place.scene
+        targets = scene.goals[goal["id"]]
+        self.face_pos, rot = place.site(targets.sites[0])
+        self.u, self.v, self.normal = rot[:, 0], rot[:, 1], rot[:, 2]
+        if float((place.tool_start - self.face_pos) @ self.normal) < 0:
+            self.normal = -self.normal
+        size = _paint_size(scene, goal)
+        self.grid = scoring.CoverageGrid(size, (roller_width, ROLLER_BAND_M))
+        material = ContactMaterial(stiffness_n_per_m=3000.0, damping_n_s_per_m=5.0, static_friction=friction,
+                                   rolling_resistance=0.02)
+        surfaces = surfaces_from_model(scene.model, place.data, prefix=f"{goal['object']}/", frame_body="robot/base")
+        self.elements = [SurfaceContact(s, material, tool_radius) for s in surfaces]
+        self.radius = tool_radius
+        self.hand = Hand(_abilities(place), stiffness_n_per_m=300.0, damping_n_s_per_m=20.0, seed=place.seed)
+        self.plan = Reach(place.tool_start, self._strokes(size, roller_width), _abilities(place).speed,
+                          start_time=0.3, repeat=True, loop_from=2)
+
+    def _strokes(self, size, roller_width) -> list[Waypoint]:
+        width, height = size
+        half = max(width / 2 - roller_width / 2, 0.0)
+        n = max(1, int(math.ceil(2 * half / (0.8 * roller_width))) + 1)
+        columns = np.linspace(-half, half, n) if n > 1 else [0.0]
+        top, bottom = height / 2 - ROLLER_BAND_M, -height / 2 + ROLLER_BAND_M
+        on_face = lambda u, v, depth: self.face_pos + u * self.u + v * self.v + self.normal * (self.radius - depth)
+        press = -self.normal * 2.0  # a little feedforward into the wall
+        out = [Waypoint(on_face(columns[0], top, -0.05), 0.2), Waypoint(on_face(columns[0], top, PRESS_DEPTH_M), 0.2, press)]
+        for k, u in enumerate(columns):
+            ends = (top, bottom) if k % 2 == 0 else (bottom, top)
+            out += [Waypoint(on_face(u, ends[0], PRESS_DEPTH_M), 0.1, press),
+                    Waypoint(on_face(u, ends[1], PRESS_DEPTH_M), 0.1, press)]
+        return out
+
+    def patient_force(self, t, x, v):
+        ref, ref_v, press = self.plan.reference(t)
+        return self.hand.step(self.dt, x, v, ref, ref_v, press)
+
+    def update(self, t):
+        for el in self.elements:
+            if el.in_contact:
+                point = el.proxy - el.normal * self.radius - self.face_pos
+                self.grid.add([[float(point @ self.u), float(point @ self.v)]], [float(np.linalg.norm(el.force))],
+                              self.goal["min_force_n"])
+
+    def score(self):
+        fraction = self.grid.fraction
+        target = self.goal["min_fraction"]
+        progress = 1.0 if target <= 0 else min(1.0, fraction / target)
+        return scoring.GoalScore(progress, fraction >= target, {"coverage": fraction})
+
+
+def _paint_size(scene, goal) -> tuple[float, float]:
+    import assets
+
+    obj = scene.task.object(goal["object"])
+    for aff in assets.get(obj["asset"]).affordances(scene.params[goal["object"]]):
+        if aff.kind == "paintable" and aff.name == goal["face"]:
+            return float(aff.size[0]), float(aff.size[1])
+    raise ValueError(f"goals[{goal['id']}].face: no paintable face {goal['face']!r} on {goal['object']!r}")
+
+
+# ------------------------------------------------------------------------ drawer (ch. 5)
+
+class DrawerScenario(Scenario):
+    """The drawer held at its handle from the start. The ch. 5 patient is spring-like: a spring
+    pulling the handle open that relaxes before the drawer is fully open (the drawer's
+    patient_spring_*; a default weak spring when the drawer has none). The therapist pulls along a
+    minimum-jerk opening with a timing error and noise (kinesthetic teaching)."""
+
+    def __init__(self, goal, place: Place):
+        super().__init__(goal, place)
+        p = place.params(goal["object"])
+        self.held_site = place.scene.goals[goal["id"]].held_site
+        self.handle, rot = place.site(self.held_site)
+        obj = place.scene.task.object(goal["object"])
+        from tasks.frames import quat_to_matrix
+
+        self.axis = place.dir_to_base(quat_to_matrix(obj["pose"]["quat"]) @ np.array([1.0, 0.0, 0.0]))
+        self.drawer = PrismaticObject(self.handle, self.axis, OneDofParams(
+            mass=p["drawer_mass_kg"] + p["load_mass_kg"], stiffness=p["return_spring_n_per_m"],
+            rest=-p["return_spring_preload_m"] if p["return_spring_preload_m"] else 0.0,
+            damping=p["damping_n_s_per_m"], static_friction=p["rail_friction_n"], lower=0.0, upper=p["travel_m"]),
+            Coupling(3000.0, 20.0), dt=place.dt, name="drawer")
+        self.elements = [self.drawer]
+        spring = p["patient_spring_n_per_m"] or 100.0
+        self.patient_rest = p["patient_spring_rest_m"]
+        self.hand = Hand(_abilities(place), stiffness_n_per_m=600.0, damping_n_s_per_m=40.0, axis=self.axis,
+                         axial_stiffness=spring, axial_damping=5.0, seed=place.seed)
+        self.therapist = Hand(Abilities(max_force_n=60.0, noise_n=1.0), stiffness_n_per_m=0.0, damping_n_s_per_m=0.0,
+                              axis=self.axis, axial_stiffness=400.0, axial_damping=30.0, seed=place.seed + 1)
+        travel = min(p["travel_m"], goal["min_distance_m"] + 0.03)
+        delay = 0.5 + timing_error(self.rng, 0.3)
+        self.therapist_plan = Reach(self.handle, [Waypoint(self.handle + self.axis * travel, 1e9)],
+                                    speed_m_s=0.012 * (1.0 + 0.1 * self.rng.normal()), start_time=delay)
+        self.best = 0.0
+
+    def opening(self) -> float:
+        return float(self.drawer.dynamics.s)
+
+    def patient_force(self, t, x, v):
+        # the spring pulls open until it relaxes at `patient_rest`; across the rail the hand holds the line
+        along = float((x - self.handle) @ self.axis)
+        ref = self.handle + self.axis * max(self.patient_rest, along)
+        force = self.hand.step(self.dt, x, v, ref + self.axis * (self.patient_rest - max(self.patient_rest, along)),
+                               np.zeros(3))
+        return force
+
+    def therapist_force(self, t, x, v):
+        ref, ref_v, _ = self.therapist_plan.reference(t)
+        force = self.therapist.step(self.dt, x, v, ref, ref_v)
+        return self.axis * max(0.0, float(force @ self.axis))  # a therapist's hand pulls, never pushes it shut
+
+    def therapist_position(self):
+        return self.drawer.handle_position()
+
+    def update(self, t):
+        self.best = max(self.best, self.opening())
+
+    def score(self):
+        need = self.goal["min_distance_m"]
+        return scoring.GoalScore(min(1.0, self.best / need), self.best >= need,
+                                 {"max_opening_m": self.best, "final_opening_m": self.opening()})
+
+
+# ------------------------------------------------------------------------ crate (PILE-like)
+
+class CrateScenario(Scenario):
+    """The crate grasped at its handle once the tool gets there, its weight and inertia rendered;
+    it rests on the floor and on the table top. The patient reaches it, lifts it onto the
+    destination level, sets it down, and brings it back, again and again."""
+
+    LIFT_CLEARANCE_M = 0.1
+
+    def __init__(self, goal, place: Place):
+        super().__init__(goal, place)
+        from tasks.compile import contact_targets, support_frames
+
+        scene, p = place.scene, place.params(goal["object"])
+        targets = scene.goals[goal["id"]]
+        handle, _ = place.site(targets.held_site)
+        crate_bottom = place.to_base(place.data.xpos[scene.model.body(goal["object"]).id])[2]
+        offset = float(handle[2] - crate_bottom)
+        frames = support_frames(scene.task, scene.params)
+        supports, self.levels = [], {}
+        for key in ("from_level", "to_level"):
+            name = goal[key]
+            frame = frames.get(name, np.eye(4))
+            height = float(place.to_base(frame[:3, 3])[2])
+            self.levels[key] = height
+            if name == "floor":
+                supports.append(Support(height))
+            else:
+                size = _support_size(scene, name)
+                centre = place.to_base(frame[:3, 3])
+                axis = place.dir_to_base(frame[:3, 0])
+                supports.append(Support(height, (float(centre[0]), float(centre[1])), (size[0] / 2, size[1] / 2),
+                                        (float(axis[0]), float(axis[1]))))
+        self.load = CarriedLoad(handle, p["mass_kg"], supports, offset, place.dt, Coupling(3000.0, 30.0),
+                                friction=p["friction"], name="crate")
+        self.held_site = targets.held_site
+        self.latch = Latch(self.load, gap_m=0.02, engaged=bool(np.linalg.norm(place.tool_start - handle) < 0.02))
+        self.elements = [self.latch]
+        placed = next(f for n, f in contact_targets(scene.task, scene.params) if n.endswith(f"@{goal['to_level']}"))
+        self.handle, self.offset = handle, offset
+        self.place_point = place.to_base(placed[:3, 3])
+        up = np.array([0.0, 0.0, 1.0])
+        high = max(self.levels.values()) + offset + self.LIFT_CLEARANCE_M
+        lift = np.array([handle[0], handle[1], high])
+        over = np.array([self.place_point[0], self.place_point[1], high])
+        down = self.place_point + up * 0.003
+        back = handle + up * 0.003
+        self.hand = Hand(_abilities(place, max_force_n=120.0), stiffness_n_per_m=500.0, damping_n_s_per_m=40.0,
+                         integral_per_s=3.0, seed=place.seed)
+        self.plan = Reach(place.tool_start, [Waypoint(handle, 0.6), Waypoint(lift, 0.2), Waypoint(over, 0.2),
+                                             Waypoint(down, 1.0), Waypoint(over, 0.2), Waypoint(lift, 0.2),
+                                             Waypoint(back, 1.0)],
+                          _abilities(place).speed, start_time=0.3, repeat=True, loop_from=1)
+        self.visits: list[str] = []
+        self._candidate, self._since = None, 0.0
+
+    def patient_force(self, t, x, v):
+        ref, ref_v, _ = self.plan.reference(t)
+        return self.hand.step(self.dt, x, v, ref, ref_v)
+
+    def update(self, t):
+        """The levels the crate comes to rest on, in order (resting there 0.25 s counts)."""
+        h = self.load.bottom_height
+        near = None
+        if self.load.resting:
+            near = min(self.levels, key=lambda k: abs(self.levels[k] - h))
+            near = near if abs(self.levels[near] - h) <= 0.03 else None
+        if near != self._candidate:
+            self._candidate, self._since = near, t
+        if near is not None and t - self._since >= 0.25 and (not self.visits or self.visits[-1] != near):
+            self.visits.append(near)
+
+    def score(self):
+        count = sum(1 for a, b in zip(self.visits, self.visits[1:]) if a == "from_level" and b == "to_level")
+        reps = self.goal["repetitions"]
+        return scoring.GoalScore(min(1.0, count / reps), count >= reps,
+                                 {"transfers": count, "crate_height_m": self.load.bottom_height - self.levels["from_level"]})
+
+
+def _support_size(scene, level: str) -> tuple[float, float]:
+    import assets
+
+    obj_id, _, name = level.partition("/")
+    obj = scene.task.object(obj_id)
+    for aff in assets.get(obj["asset"]).affordances(scene.params[obj_id]):
+        if aff.kind == "support" and (not name or aff.name == name) and len(aff.size) >= 2:
+            return float(aff.size[0]), float(aff.size[1])
+    return math.inf, math.inf
+
+
+# ------------------------------------------------------------------------ bar lift (ch. 3)
+
+BAR_REST_ANGLE_RAD = 0.25  # the patient's end rests on a support this far below level
+
+
+class BarScenario(Scenario):
+    """The ch. 3 bar with the patient's end at the robot's handle and the therapist's end at a
+    pivot whose height the therapist (through the master device), a learnt model (GMR of the
+    therapist's height on the patient's height and velocity) or nobody sets. The patient lifts their
+    end from its rest to level and keeps it there; the therapist lowers their end when the patient
+    is slow or going back (assistance) and raises it when fast (resistance), with a lag and noise."""
+
+    assist_kind = "pivot"
+
+    def __init__(self, goal, place: Place):
+        super().__init__(goal, place)
+        from tasks.frames import quat_to_matrix
+
+        p = place.params(goal["object"])
+        obj = place.scene.task.object(goal["object"])
+        direction = place.dir_to_base(quat_to_matrix(obj["pose"]["quat"]) @ np.array([0.0, -1.0, 0.0]))
+        direction[2] = 0.0
+        direction /= np.linalg.norm(direction)
+        length = p["bar_length_m"]
+        grip = place.tool_start
+        pivot = grip - direction * length * math.cos(BAR_REST_ANGLE_RAD) + np.array(
+            [0.0, 0.0, length * math.sin(BAR_REST_ANGLE_RAD)])
+        import assets
+
+        travel = assets.get(obj["asset"]).slider_travel(p)
+        self.bar = TiltingBar(pivot, direction, length, p["bar_mass_kg"], p["sliding_mass_kg"], p["spring_n_per_m"],
+                              travel, place.dt, angle0_rad=BAR_REST_ANGLE_RAD, angle_limit_rad=p["angle_limit_rad"],
+                              rest_angle_rad=BAR_REST_ANGLE_RAD, slider_damping_n_s_per_m=p["slider_damping_n_s_per_m"],
+                              coupling=Coupling(3000.0, 20.0))
+        self.elements = [self.bar]
+        self.pivot_z0 = float(pivot[2])
+        self.level_point = pivot + direction * length
+        self.hand = Hand(_abilities(place), stiffness_n_per_m=250.0, damping_n_s_per_m=20.0, integral_per_s=1.0,
+                         seed=place.seed)
+        self.plan = Reach(grip, [Waypoint(self.level_point, 1e9)], _abilities(place).speed * 0.5, start_time=0.5)
+        self.therapist_lag_s = 0.3 + abs(timing_error(self.rng, 0.1))
+        self.therapist_z = self.pivot_z0
+        self.pivot_target = None  # set by a learnt model (assist)
+        self.held_s, self.best_s = 0.0, 0.0
+        self.longest = 0.0
+
+    def patient_force(self, t, x, v):
+        ref, ref_v, _ = self.plan.reference(t)
+        # keep the bar level: aim for the far end's current height once the lift is under way
+        s = min(1.0, max(0.0, (ref[2] - self.plan.segments[0][3][2]) / max(self.level_point[2] - self.plan.segments[0][3][2], 1e-6)))
+        ref = ref.copy()
+        ref[2] += s * (self.bar.pivot[2] - self.pivot_z0)
+        return self.hand.step(self.dt, x, v, ref, ref_v)
+
+    def before_tick(self, t, x, v, therapist):
+        if therapist:  # ch. 3 behaviours on the patient's vertical speed, through the master's lag
+            speed = float(v[2])
+            want = self.pivot_z0 - 0.12 * min(1.0, max(-0.4, (0.06 - speed) / 0.06))
+            want += self.rng.normal(0.0, 0.002)
+            self.therapist_z += (want - self.therapist_z) * (self.dt / self.therapist_lag_s)
+            self.bar.set_pivot_height(self.therapist_z)
+        elif self.pivot_target is not None:  # the learnt far-end height, tracked by the robot's impedance
+            self.bar.set_pivot_height(self.bar.pivot[2] + (self.pivot_target - self.bar.pivot[2]) * (self.dt / 0.2))
+
+    def therapist_position(self):
+        return self.bar.pivot.copy()
+
+    def update(self, t):
+        ok = abs(self.bar.angle - self.goal["angle_rad"]) <= self.goal["tolerance_rad"]
+        self.held_s = self.held_s + 0.01 if ok else 0.0
+        self.longest = max(self.longest, self.held_s)
+
+    def score(self):
+        need = self.goal["seconds"]
+        return scoring.GoalScore(min(1.0, self.longest / need), self.longest >= need,
+                                 {"longest_hold_s": self.longest, "angle_rad": self.bar.angle})
+
+
+# ------------------------------------------------------------------------ treadmill gait (ch. 4)
+
+FOOT_DROP_CLEARANCE_M = 0.033  # the affected foot's swing peak without lift (ch. 4 order of magnitude)
+HEALTHY_CLEARANCE_M = 0.09
+STEP_LENGTH_M = 0.6
+SWING_SHARE = 0.4
+HIP_HIKE_M = 0.03  # how far the patient hikes the pelvis during the affected swing (compensation)
+
+
+class GaitScenario(Scenario):
+    """The robot holds the harness rope from the start; the harness (its mass on the hoist rail)
+    hangs from it. The patient walks on the belt; during the affected leg's swing they hike the
+    pelvis, pushing the harness and the compliant robot up, and the affected foot's toe clears by
+    the foot-drop clearance plus the harness's lift. The therapist (ch. 4) lifts the robot's end
+    during the affected swing, with a timing error and noise."""
+
+    def __init__(self, goal, place: Place):
+        super().__init__(goal, place)
+        scene = place.scene
+        p = place.params(goal["object"]) if goal.get("object") else {}
+        self.held_site = scene.goals[goal["id"]].held_site
+        rope, _ = place.site(self.held_site) if self.held_site else (place.tool_start, None)
+        mass = p.get("harness_mass_kg", 1.0)
+        self.harness = PrismaticObject(rope, (0.0, 0.0, 1.0), OneDofParams(
+            mass=mass, bias=-9.81 * mass, damping=2.0, lower=0.0, upper=p.get("hoist_travel_m", 0.15)),
+            Coupling(3000.0, 20.0), dt=place.dt, name="harness")
+        self.elements = [self.harness]
+        self.rope = rope
+        speed = max(p.get("belt_speed_m_per_s", 0.8), 0.05)
+        self.period = 2 * STEP_LENGTH_M / speed
+        side = scene.task.data["patient"]["affected_side"]
+        self.affected_offset = 0.0 if side != "right" else 0.5
+        self.hand = Hand(Abilities(max_force_n=60.0, noise_n=0.5, affected=False), stiffness_n_per_m=1500.0,
+                         damping_n_s_per_m=40.0, integral_per_s=2.0, seed=place.seed)
+        self.therapist = Hand(Abilities(max_force_n=60.0, noise_n=1.0), stiffness_n_per_m=0.0, damping_n_s_per_m=0.0,
+                              axis=(0, 0, 1), axial_stiffness=1200.0, axial_damping=30.0, seed=place.seed + 1)
+        self.therapist_delay = timing_error(self.rng, 0.05)
+        self.swings, self._peak, self._in_swing = [], 0.0, False
+
+    def profile(self, t: float) -> float:
+        return swing_profile(t, self.period, self.affected_offset, SWING_SHARE)
+
+    def patient_force(self, t, x, v):
+        ref = self.rope + np.array([0.0, 0.0, HIP_HIKE_M * self.profile(t)])
+        return self.hand.step(self.dt, x, v, ref, np.zeros(3))
+
+    def therapist_force(self, t, x, v):
+        ref = self.rope + np.array([0.0, 0.0, 0.06 * self.profile(t - self.therapist_delay)])
+        force = self.therapist.step(self.dt, x, v, ref, np.zeros(3))
+        return np.array([0.0, 0.0, max(0.0, float(force[2]))])
+
+    def therapist_position(self):
+        return self.harness.handle_position()
+
+    def toe_height(self, t: float) -> float:
+        """The affected foot's toe height above the belt: its swing lifted by the harness."""
+        return (FOOT_DROP_CLEARANCE_M + float(self.harness.dynamics.s)) * self.profile(t)
+
+    def update(self, t):
+        h = self.toe_height(t)
+        if not self._in_swing and h > 0.015:
+            self._in_swing, self._peak = True, h
+        elif self._in_swing:
+            self._peak = max(self._peak, h)
+            if h < 0.01:
+                self.swings.append(self._peak)
+                self._in_swing = False
+
+    def score(self):
+        good = sum(1 for p in self.swings if p >= self.goal["min_toe_clearance_m"])
+        need = self.goal["steps"]
+        return scoring.GoalScore(min(1.0, good / need), good >= need,
+                                 {"steps": len(self.swings), "steps_with_clearance": good,
+                                  "mean_peak_clearance_m": float(np.mean(self.swings)) if self.swings else 0.0})
+
+
+SCENARIOS = {"paint_coverage": PaintScenario, "drawer_open": DrawerScenario, "crate_transfer": CrateScenario,
+             "bar_hold": BarScenario, "gait_steps": GaitScenario}
