@@ -61,11 +61,16 @@ class Session:
                  humans: bool, assist=None):
         self.task, self.scene, self.loop, self.scenarios, self.mode = task, scene, loop, scenarios, mode
         self.base_rot = base_rot
+        self.base_pos = np.asarray(task.data["robot"]["base"]["pos"], float)
         self.humans = humans
         self.assist = assist
         self.primary = next(iter(scenarios.values())) if scenarios else None
         self.sample = TickSample()
         self.listeners: list = []  # callables (session) run every tick after the humans
+        from tasks.goals import GoalState
+
+        self.scene_data = scene.make_data()  # the scene as the goals see it: arm and mirrored objects
+        self.goal_state = GoalState(scene.model, self.scene_data)
         self.stopped: str | None = None
         sched = loop.scheduler
         sched.add("humans", HAPTIC_RATE_HZ, self._humans_tick)
@@ -125,8 +130,17 @@ class Session:
             driver.set_patient_wrench(np.concatenate([self.base_rot @ force_base, np.zeros(3)]))
 
     def _goals_tick(self, t: float) -> None:
+        import mujoco
+
+        data, state = self.scene_data, self.goal_state
+        if self.loop.state is not None and self.scene.ids is not None and len(self.scene.ids.arm_qpos):
+            data.qpos[self.scene.ids.arm_qpos] = self.loop.state.q
         for scenario in self.scenarios.values():
-            scenario.update(t)
+            scenario.mirror(data, state)
+        mujoco.mj_kinematics(self.scene.model, data)
+        state.tool_pos[:] = self.base_pos + self.base_rot @ self.sample.tool_position
+        for scenario in self.scenarios.values():
+            scenario.update(t, state)
 
     # --- results -----------------------------------------------------------------------------
     def progress(self) -> dict:
@@ -202,6 +216,12 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
             place.tool_start = probe.tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
             scenario = _scenario(goal, place, scene, tool)
         scenarios[goal["id"]] = scenario
+    from tasks.goals import make_trackers
+
+    trackers = make_trackers(scene)
+    for gid, scenario in scenarios.items():
+        if scenario.tracker is None and not getattr(scenario, "scores_itself", False):
+            scenario.tracker = trackers[gid]
     admittance = admittance_from_task(task.data["robot"]["admittance"], dt)
     if "admittance" in remove:  # for tests: a stiff arm that ignores the wrench (nothing moves it)
         admittance = Admittance(1.0, 1e9, dt=dt, axes=ROTATIONS_BLOCKED)
@@ -215,7 +235,12 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
             elements.append(assist.element)
     device_damping = float(np.min(admittance.damping[:3]))
     holder = {}
-    admittance = OrientationHold(admittance, lambda: holder["loop"].state, start.flange_quat)
+    free = getattr(next(iter(scenarios.values())), "free_rotation_flange", None)
+    if free is not None and hasattr(driver, "set_free_rotation"):
+        driver.set_free_rotation(free)
+    else:
+        free = None
+    admittance = OrientationHold(admittance, lambda: holder["loop"].state, start.flange_quat, free_axis_flange=free)
     renderer = ContactRenderer(elements, dt, device_damping, tool)
     processor = WrenchProcessor(WrenchProcessing(tool=_tool_load(driver), on_nan="flag"))
     safety = SafetyMonitor(safety_limits(task, scene))
@@ -233,8 +258,11 @@ class OrientationHold:
     angular command closes the orientation error (small-angle, base axes) with time constant
     `time_constant_s`, so velocity-integration drift never turns the tool."""
 
-    def __init__(self, admittance: Admittance, loop_state, target_quat, time_constant_s: float = 0.1):
+    def __init__(self, admittance: Admittance, loop_state, target_quat, time_constant_s: float = 0.1,
+                 free_axis_flange=None):
         self.admittance, self.loop_state = admittance, loop_state
+        self.free = free_axis_flange if free_axis_flange is None or isinstance(free_axis_flange, str) else \
+            np.asarray(free_axis_flange, float)
         self.output = admittance.output
         w, x, y, z = (float(c) for c in target_quat)
         self._target = (w, x, y, z)
@@ -260,6 +288,13 @@ class OrientationHold:
         k = 2.0 * self.gain * (1.0 if ew >= 0 else -1.0)
         out = out.copy()
         out[3:] = (k * ex, k * ey, k * ez)
+        if isinstance(self.free, str):  # "all": no orientation held
+            out[3:] = 0.0
+        elif self.free is not None:  # no hold about the free axis (the arm's self-motion uses it)
+            from haptics.contact import rotation_matrix
+
+            axis = rotation_matrix(state.flange_quat) @ self.free
+            out[3:] -= float(out[3:] @ axis) * axis
         return out
 
 
@@ -339,20 +374,32 @@ def _udp_driver(controller, key_file):
         return UdpDriver(controller)
 
 
-def _hold_from_start(driver, state, tool: Tool, held_base: np.ndarray) -> None:
-    """Start with the tool at the held site (a drawer handle, a harness rope): IK for the flange
-    keeping its start orientation; the start pose stays if the arm cannot get there."""
-    from haptics.robot import SIA5, build_pinocchio, inverse_kinematics
-    from haptics.contact import rotation_matrix
+DOWN_QUAT = (0.0, 1.0, 0.0, 0.0)  # flange z (the approach) pointing down
 
-    rot = rotation_matrix(state.flange_quat)
-    target = held_base - rot @ np.asarray(tool.offset_m, float)
-    margin = 0.3  # rad: start well inside every joint range
-    lo, hi = np.asarray(SIA5.lower) + margin, np.asarray(SIA5.upper) - margin
-    fit = inverse_kinematics(build_pinocchio(SIA5), target, state.flange_quat, q0=np.clip(state.q, lo, hi),
-                             restarts=8, lower=lo, upper=hi, posture=(lo + hi) / 2)
-    if fit.success:
-        driver.set_joint_positions(fit.q)
+
+def _hold_from_start(driver, state, tool: Tool, held_base: np.ndarray) -> None:
+    """Start with the tool at the held site (a drawer handle, a crate's handle, a harness rope):
+    IK for the flange with its start orientation or pointing down, whichever leaves the joints the
+    most room; the start pose stays if the arm cannot get there."""
+    from haptics.contact import rotation_matrix
+    from haptics.robot import SIA5, build_pinocchio, inverse_kinematics
+
+    model = build_pinocchio(SIA5)
+    lower, upper = np.asarray(SIA5.lower), np.asarray(SIA5.upper)
+    best, room = None, -np.inf
+    for quat in (np.asarray(state.flange_quat, float), np.asarray(DOWN_QUAT)):
+        target = held_base - rotation_matrix(quat) @ np.asarray(tool.offset_m, float)
+        for margin in (0.3, 0.15, 0.0):  # rad: as far inside the joint ranges as the arm allows
+            lo, hi = lower + margin, upper - margin
+            fit = inverse_kinematics(model, target, quat, q0=np.clip(state.q, lo, hi), restarts=8,
+                                     lower=lo, upper=hi, posture=(lo + hi) / 2)
+            if fit.success:
+                free = float(np.min(np.minimum(fit.q - lower, upper - fit.q)))
+                if free > room:
+                    best, room = fit.q, free
+                break
+    if best is not None:
+        driver.set_joint_positions(best)
 
 
 def _tool_load(driver) -> ToolLoad:

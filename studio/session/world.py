@@ -79,12 +79,22 @@ class Scenario:
     def therapist_position(self) -> np.ndarray:
         return np.zeros(3)
 
-    # --- the goal ---------------------------------------------------------------------------
-    def update(self, t: float) -> None:
-        raise NotImplementedError
+    # --- the goal: the registry's tracker on the scene, with the virtual objects mirrored into it
+    tracker = None  # a `tasks.goals.Tracker`, or None where the scenario scores the goal itself
+
+    def mirror(self, data, state) -> None:
+        """Write the virtual objects' state into the scene's `data` (and `state`) for the tracker."""
+
+    def update(self, t: float, state=None) -> None:
+        if self.tracker is not None and state is not None:
+            self.tracker.update(state, t)
 
     def score(self) -> scoring.GoalScore:
-        raise NotImplementedError
+        return self.tracker.score()
+
+
+def _qpos(scene, joint: str) -> int:
+    return int(scene.model.jnt_qposadr[scene.model.joint(joint).id])
 
 
 def _abilities(place: Place, **kw) -> Abilities:
@@ -99,7 +109,11 @@ PRESS_DEPTH_M = 0.02  # how far behind the face the hand aims, so its stiffness 
 
 class PaintScenario(Scenario):
     """Up-down strokes over the paintable face, column by column; a touch paints the roller's
-    footprint where the rendered normal force reaches the goal's minimum."""
+    footprint where the rendered normal force reaches the goal's minimum. It scores itself: the
+    registry's paint tracker reads MuJoCo contacts, and here the wall is rendered, not simulated."""
+
+    scores_itself = True
+    free_rotation_flange = (1.0, 0.0, 0.0)  # the roller's spin axis: turning about it changes nothing
 
     def __init__(self, goal, place: Place, tool_radius: float, roller_width: float, friction: float):
         super().__init__(goal, place)
@@ -113,7 +127,9 @@ class PaintScenario(Scenario):
         self.grid = scoring.CoverageGrid(size, (roller_width, ROLLER_BAND_M))
         material = ContactMaterial(stiffness_n_per_m=3000.0, damping_n_s_per_m=5.0, static_friction=friction,
                                    rolling_resistance=0.02)
-        surfaces = surfaces_from_model(scene.model, place.data, prefix=f"{goal['object']}/", frame_body="robot/base")
+        faces = set(targets.geoms)  # the paintable face's geoms: the rest of the item is out of the roller's way
+        surfaces = [s for s in surfaces_from_model(scene.model, place.data, prefix=f"{goal['object']}/",
+                                                   frame_body="robot/base") if s.name in faces]
         self.elements = [SurfaceContact(s, material, tool_radius) for s in surfaces]
         self.radius = tool_radius
         self.hand = Hand(_abilities(place), stiffness_n_per_m=300.0, damping_n_s_per_m=20.0, seed=place.seed)
@@ -139,7 +155,7 @@ class PaintScenario(Scenario):
         ref, ref_v, press = self.plan.reference(t)
         return self.hand.step(self.dt, x, v, ref, ref_v, press)
 
-    def update(self, t):
+    def update(self, t, state=None):
         for el in self.elements:
             if el.in_contact:
                 point = el.proxy - el.normal * self.radius - self.face_pos
@@ -196,7 +212,7 @@ class DrawerScenario(Scenario):
         delay = 0.5 + timing_error(self.rng, 0.3)
         self.therapist_plan = Reach(self.handle, [Waypoint(self.handle + self.axis * travel, 1e9)],
                                     speed_m_s=0.012 * (1.0 + 0.1 * self.rng.normal()), start_time=delay)
-        self.best = 0.0
+        self.slide_qpos = _qpos(place.scene, place.scene.goals[goal["id"]].joints[0])
 
     def opening(self) -> float:
         return float(self.drawer.dynamics.s)
@@ -217,13 +233,8 @@ class DrawerScenario(Scenario):
     def therapist_position(self):
         return self.drawer.handle_position()
 
-    def update(self, t):
-        self.best = max(self.best, self.opening())
-
-    def score(self):
-        need = self.goal["min_distance_m"]
-        return scoring.GoalScore(min(1.0, self.best / need), self.best >= need,
-                                 {"max_opening_m": self.best, "final_opening_m": self.opening()})
+    def mirror(self, data, state):
+        data.qpos[self.slide_qpos] = self.opening()
 
 
 # ------------------------------------------------------------------------ crate (PILE-like)
@@ -233,7 +244,8 @@ class CrateScenario(Scenario):
     it rests on the floor and on the table top. The patient reaches it, lifts it onto the
     destination level, sets it down, and brings it back, again and again."""
 
-    LIFT_CLEARANCE_M = 0.1
+    LIFT_CLEARANCE_M = 0.05
+    free_rotation_flange = "all"  # a crate hangs from its handle the same however the hand turns
 
     def __init__(self, goal, place: Place):
         super().__init__(goal, place)
@@ -269,40 +281,38 @@ class CrateScenario(Scenario):
         self.place_point = place.to_base(placed[:3, 3])
         up = np.array([0.0, 0.0, 1.0])
         high = max(self.levels.values()) + offset + self.LIFT_CLEARANCE_M
-        lift = np.array([handle[0], handle[1], high])
+        # lift clear of the start level, swing round in front of the arm (not over its base, where
+        # the arm would stretch straight up), over the destination, and down
+        lift = np.array([handle[0], handle[1], min(high, handle[2] + 0.3)])
+        swing = self._swing_point(handle, self.place_point, high)
         over = np.array([self.place_point[0], self.place_point[1], high])
         down = self.place_point + up * 0.003
         back = handle + up * 0.003
         self.hand = Hand(_abilities(place, max_force_n=120.0), stiffness_n_per_m=500.0, damping_n_s_per_m=40.0,
                          integral_per_s=3.0, seed=place.seed)
-        self.plan = Reach(place.tool_start, [Waypoint(handle, 0.6), Waypoint(lift, 0.2), Waypoint(over, 0.2),
-                                             Waypoint(down, 1.0), Waypoint(over, 0.2), Waypoint(lift, 0.2),
-                                             Waypoint(back, 1.0)],
+        there = [Waypoint(lift, 0.1), Waypoint(swing, 0.1), Waypoint(over, 0.2), Waypoint(down, 1.0)]
+        again = [Waypoint(over, 0.2), Waypoint(swing, 0.1), Waypoint(lift, 0.1), Waypoint(back, 1.0)]
+        self.plan = Reach(place.tool_start, [Waypoint(handle, 0.6)] + there + again,
                           _abilities(place).speed, start_time=0.3, repeat=True, loop_from=1)
-        self.visits: list[str] = []
-        self._candidate, self._since = None, 0.0
+        body = scene.model.body(goal["object"]).id
+        self.free_qpos = int(scene.model.jnt_qposadr[scene.model.body_jntadr[body]])
+        self.body_from_handle = place.data.xpos[body] - place.data.site_xpos[targets.held_site_id]
+
+    @staticmethod
+    def _swing_point(a, b, height: float, reach_out_m: float = 0.55) -> np.ndarray:
+        """Halfway between a and b horizontally, pushed out to `reach_out_m` from the arm's axis."""
+        mid = (a[:2] + b[:2]) / 2
+        r = float(np.linalg.norm(mid))
+        mid = mid * (max(r, reach_out_m) / r) if r > 1e-6 else np.array([reach_out_m, 0.0])
+        return np.array([mid[0], mid[1], height])
 
     def patient_force(self, t, x, v):
         ref, ref_v, _ = self.plan.reference(t)
         return self.hand.step(self.dt, x, v, ref, ref_v)
 
-    def update(self, t):
-        """The levels the crate comes to rest on, in order (resting there 0.25 s counts)."""
-        h = self.load.bottom_height
-        near = None
-        if self.load.resting:
-            near = min(self.levels, key=lambda k: abs(self.levels[k] - h))
-            near = near if abs(self.levels[near] - h) <= 0.03 else None
-        if near != self._candidate:
-            self._candidate, self._since = near, t
-        if near is not None and t - self._since >= 0.25 and (not self.visits or self.visits[-1] != near):
-            self.visits.append(near)
-
-    def score(self):
-        count = sum(1 for a, b in zip(self.visits, self.visits[1:]) if a == "from_level" and b == "to_level")
-        reps = self.goal["repetitions"]
-        return scoring.GoalScore(min(1.0, count / reps), count >= reps,
-                                 {"transfers": count, "crate_height_m": self.load.bottom_height - self.levels["from_level"]})
+    def mirror(self, data, state):
+        handle_world = self.place.base_pos + self.place.base_rot @ self.load.position
+        data.qpos[self.free_qpos:self.free_qpos + 3] = handle_world + self.body_from_handle
 
 
 def _support_size(scene, level: str) -> tuple[float, float]:
@@ -318,7 +328,7 @@ def _support_size(scene, level: str) -> tuple[float, float]:
 
 # ------------------------------------------------------------------------ bar lift (ch. 3)
 
-BAR_REST_ANGLE_RAD = 0.25  # the patient's end rests on a support this far below level
+BAR_REST_ANGLE_RAD = 0.15  # the patient's end rests on a support this far below level
 
 
 class BarScenario(Scenario):
@@ -359,8 +369,9 @@ class BarScenario(Scenario):
         self.therapist_lag_s = 0.3 + abs(timing_error(self.rng, 0.1))
         self.therapist_z = self.pivot_z0
         self.pivot_target = None  # set by a learnt model (assist)
-        self.held_s, self.best_s = 0.0, 0.0
-        self.longest = 0.0
+        joints = place.scene.goals[goal["id"]].joints
+        self.tilt_qpos = _qpos(place.scene, next(j for j in joints if j.endswith("tilt")))
+        self.slide_qpos = _qpos(place.scene, next(j for j in joints if j.endswith("slide")))
 
     def patient_force(self, t, x, v):
         ref, ref_v, _ = self.plan.reference(t)
@@ -383,15 +394,9 @@ class BarScenario(Scenario):
     def therapist_position(self):
         return self.bar.pivot.copy()
 
-    def update(self, t):
-        ok = abs(self.bar.angle - self.goal["angle_rad"]) <= self.goal["tolerance_rad"]
-        self.held_s = self.held_s + 0.01 if ok else 0.0
-        self.longest = max(self.longest, self.held_s)
-
-    def score(self):
-        need = self.goal["seconds"]
-        return scoring.GoalScore(min(1.0, self.longest / need), self.longest >= need,
-                                 {"longest_hold_s": self.longest, "angle_rad": self.bar.angle})
+    def mirror(self, data, state):
+        data.qpos[self.tilt_qpos] = self.bar.angle
+        data.qpos[self.slide_qpos] = -self.bar.slider  # the asset's slide runs towards the robot's end
 
 
 # ------------------------------------------------------------------------ treadmill gait (ch. 4)
@@ -431,7 +436,9 @@ class GaitScenario(Scenario):
         self.therapist = Hand(Abilities(max_force_n=60.0, noise_n=1.0), stiffness_n_per_m=0.0, damping_n_s_per_m=0.0,
                               axis=(0, 0, 1), axial_stiffness=1200.0, axial_damping=30.0, seed=place.seed + 1)
         self.therapist_delay = timing_error(self.rng, 0.05)
-        self.swings, self._peak, self._in_swing = [], 0.0, False
+        joints = scene.goals[goal["id"]].joints
+        self.hoist_qpos = _qpos(scene, joints[0]) if joints else None
+        self.affected_foot = 1 if side == "right" else 0
 
     def profile(self, t: float) -> float:
         return swing_profile(t, self.period, self.affected_offset, SWING_SHARE)
@@ -448,26 +455,21 @@ class GaitScenario(Scenario):
     def therapist_position(self):
         return self.harness.handle_position()
 
-    def toe_height(self, t: float) -> float:
-        """The affected foot's toe height above the belt: its swing lifted by the harness."""
-        return (FOOT_DROP_CLEARANCE_M + float(self.harness.dynamics.s)) * self.profile(t)
+    def toe_heights(self, t: float) -> tuple[float, float]:
+        """(left, right) toe heights over the belt: the affected foot's swing (foot drop) lifted by
+        the harness, the other foot's healthy swing half a stride later."""
+        affected = (FOOT_DROP_CLEARANCE_M + float(self.harness.dynamics.s)) * self.profile(t)
+        other = HEALTHY_CLEARANCE_M * swing_profile(t, self.period, self.affected_offset + 0.5, SWING_SHARE)
+        return (affected, other) if self.affected_foot == 0 else (other, affected)
 
-    def update(self, t):
-        h = self.toe_height(t)
-        if not self._in_swing and h > 0.015:
-            self._in_swing, self._peak = True, h
-        elif self._in_swing:
-            self._peak = max(self._peak, h)
-            if h < 0.01:
-                self.swings.append(self._peak)
-                self._in_swing = False
+    def mirror(self, data, state):
+        if self.hoist_qpos is not None:
+            data.qpos[self.hoist_qpos] = self.harness.dynamics.s
 
-    def score(self):
-        good = sum(1 for p in self.swings if p >= self.goal["min_toe_clearance_m"])
-        need = self.goal["steps"]
-        return scoring.GoalScore(min(1.0, good / need), good >= need,
-                                 {"steps": len(self.swings), "steps_with_clearance": good,
-                                  "mean_peak_clearance_m": float(np.mean(self.swings)) if self.swings else 0.0})
+    def update(self, t, state=None):
+        if state is not None:
+            state.toe_heights_m[:] = self.toe_heights(t)
+        super().update(t, state)
 
 
 SCENARIOS = {"paint_coverage": PaintScenario, "drawer_open": DrawerScenario, "crate_transfer": CrateScenario,
