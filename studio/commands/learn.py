@@ -10,7 +10,8 @@ Three modes (thesis ch. 3-6, 8.2.4):
 - seds: `learn --mode seds DEMO... --position P [--velocity V]` fits a globally stable dynamical
   system xdot = f(x) that ends at the mean final position (Khansari-Zadeh and Billard 2011).
 
-DEMO files are CSV or NPZ recordings of named signals (format: `lfd.demonstrations`). Each is
+DEMO files are CSV or NPZ recordings of named signals (format: `lfd.demonstrations`), or session
+folders written by `rehab-studio run` (read by signal name; the model then records the task's hash). Each is
 resampled to --samples points (thesis default 100). A column is a signal name, NAME[i] for one
 component of a vector signal, or NAME.dot for its filtered time derivative.
 """
@@ -127,11 +128,16 @@ def run(args) -> int:
     import lfd
 
     _check_options(args)
+    _TASK_HASHES.clear()
     k = _components(args.components)
     learn = {"simultaneous": _learn_simultaneous, "consecutive": _learn_consecutive, "seds": _learn_seds}[args.mode]
     model, X, result = learn(args, k)
     training = {"mode": args.mode, **model.training, "n_samples_per_demonstration": args.samples,
                 "reg": args.reg, "tol": 1e-4, "seed": args.seed}
+    if len(_TASK_HASHES) > 1:
+        raise ValueError("DEMO: the assisted and unassisted sessions were recorded on different tasks")
+    if _TASK_HASHES:
+        training["task_hash"] = next(iter(_TASK_HASHES))  # `run --mode assist` refuses other tasks
     model = lfd.LearntModel(model.behaviour, model.mapping, training)
     lfd.save_model(args.output, model)
     mapping = model.mapping
@@ -143,9 +149,17 @@ def run(args) -> int:
 
 
 def _read(paths):
-    import lfd
+    """Demonstrations from files or session folders (`studio.session.demos`); notes the task the
+    sessions were recorded on, for the model file."""
+    from studio.session.demos import read_demonstrations
 
-    return [lfd.read_demonstration(path) for path in paths]
+    demos, task_hash = read_demonstrations(paths)
+    if task_hash is not None:
+        _TASK_HASHES.add(task_hash)
+    return demos
+
+
+_TASK_HASHES: set = set()  # task hashes of the session folders read by this run
 
 
 def _learn_simultaneous(args, k):

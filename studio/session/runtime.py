@@ -72,6 +72,11 @@ class Session:
         self.scene_data = scene.make_data()  # the scene as the goals see it: arm and mirrored objects
         self.goal_state = GoalState(scene.model, self.scene_data)
         self.stopped: str | None = None
+        self.recorder = None  # a studio.session.record.SessionRecorder once recording
+        self.lateness = 0.0  # how late the current tick started (s; 0 on simulated time)
+        self.lateness_log: list = []  # per real-time tick
+        self.mean_progress_cached = 0.0
+        self._goal_ticks = 0
         sched = loop.scheduler
         sched.add("humans", HAPTIC_RATE_HZ, self._humans_tick)
         sched.add("goals", GOAL_RATE_HZ, self._goals_tick)
@@ -84,24 +89,48 @@ class Session:
     def step(self) -> float:
         return self.loop.scheduler.step()
 
-    def run(self, seconds: float, realtime: bool = False, callback=None, every_s: float = 0.5):
-        """Run `seconds` more (simulated; paced against the wall clock with `realtime`), calling
-        `callback(session)` every `every_s`. Returns the lateness report in real time."""
+    def run(self, seconds: float, realtime: bool = False, callback=None, every_s: float = 0.5) -> None:
+        """Run `seconds` more: on simulated time as fast as it goes, or paced against the wall clock
+        (`realtime`: each tick's lateness is kept in `lateness_log`, a run of late ticks puts the
+        robot in a safe hold), calling `callback(session)` every `every_s` of session time."""
         if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and 0 < seconds <= 24 * 3600):
             raise SessionError("seconds: must be a number between 0 and 86400")
-        chunk = max(1, int(round(every_s * HAPTIC_RATE_HZ)))
-        total = int(round(seconds * HAPTIC_RATE_HZ))
-        reports = []
+        sched = self.loop.scheduler
+        chunk = max(1, int(round(every_s * sched.base_rate_hz)))
+        total = int(round(seconds * sched.base_rate_hz))
+        clock = realtime_clock(sched.dt) if realtime else None
         done = 0
         while done < total and self.stopped is None:
-            n = min(chunk, total - done)
-            report = self.loop.scheduler.run(n / HAPTIC_RATE_HZ, realtime)
-            if report is not None:
-                reports.append(report)
-            done += n
+            for _ in range(min(chunk, total - done)):
+                if clock is not None:
+                    self.lateness = clock.wait()
+                    self.lateness_log.append(self.lateness)
+                    self._watch_lateness(clock)
+                sched.step()
+                done += 1
+                if self.stopped is not None:
+                    break
             if callback is not None:
                 callback(self)
-        return reports
+
+    LATE_TICKS_LIMIT = 50  # consecutive ticks more than a period late: the loop is not keeping up
+
+    def _watch_lateness(self, clock) -> None:
+        if clock.consecutive_late >= self.LATE_TICKS_LIMIT and self.loop.safety.tripped is None:
+            self.loop.safety.estop(self.time)
+            self.fault("late_ticks", {"consecutive": clock.consecutive_late})
+
+    def fault(self, reason: str, payload: dict | None = None) -> None:
+        """Record a fault of the session itself (the safety monitor's trips are recorded as they latch)."""
+        if self.recorder is not None:
+            self.recorder.writer.event(self.time, "fault", {"reason": reason, **(payload or {})})
+
+    def lateness_report(self) -> dict | None:
+        if not self.lateness_log:
+            return None
+        late = np.asarray(self.lateness_log)
+        return {"ticks": int(late.size), "p50_s": float(np.percentile(late, 50)), "p99_s": float(np.percentile(late, 99)),
+                "max_s": float(late.max()), "late_ticks": int(np.sum(late > self.loop.dt))}
 
     # --- ticks -------------------------------------------------------------------------------
     def _humans_tick(self, t: float) -> None:
@@ -141,6 +170,12 @@ class Session:
         state.tool_pos[:] = self.base_pos + self.base_rot @ self.sample.tool_position
         for scenario in self.scenarios.values():
             scenario.update(t, state)
+        self._goal_ticks += 1
+        if self._goal_ticks % 10 == 0:  # progress every 0.1 s: scoring costs more than a tick
+            scores = self.progress()
+            self.mean_progress_cached = float(np.mean([sc.progress for sc in scores.values()]))
+            if self.recorder is not None:
+                self.recorder.progress_events(t, scores)
 
     # --- results -----------------------------------------------------------------------------
     def progress(self) -> dict:
@@ -167,6 +202,27 @@ class Session:
 
     def close(self) -> None:
         self.loop.driver.close()
+
+
+class realtime_clock:
+    """Paces ticks of period `dt` against `time.perf_counter` (`haptics.loop.wait_until`): `wait()`
+    sleeps to the next tick and returns how late it woke (s); counts late ticks in a row."""
+
+    def __init__(self, dt: float):
+        import time
+
+        self.dt, self.start, self.i, self.consecutive_late = dt, time.perf_counter(), 0, 0
+        self._now = time.perf_counter
+
+    def wait(self) -> float:
+        from haptics.loop import wait_until
+
+        target = self.start + self.i * self.dt
+        self.i += 1
+        wait_until(target)
+        late = self._now() - target
+        self.consecutive_late = self.consecutive_late + 1 if late > self.dt else 0
+        return late
 
 
 # ------------------------------------------------------------------------------- building

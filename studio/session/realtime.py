@@ -1,0 +1,36 @@
+"""Setting the loop's process up for real time: the garbage collector frozen and off (a collection
+in the 1 kHz loop costs milliseconds), the process pinned to one CPU, and SCHED_FIFO where the
+system allows it (root or CAP_SYS_NICE); where it does not, one note says so."""
+from __future__ import annotations
+
+import gc
+import os
+
+FIFO_PRIORITY = 50
+
+
+def prepare() -> list[str]:
+    """Make this process fit for the 1 kHz loop. Returns notes on what could not be done."""
+    notes = []
+    gc.collect()
+    gc.freeze()  # everything alive now is never scanned again
+    gc.disable()
+    if hasattr(os, "sched_setaffinity"):
+        cpus = sorted(os.sched_getaffinity(0))
+        try:
+            os.sched_setaffinity(0, {cpus[-1]})
+        except OSError as exc:
+            notes.append(f"cpu affinity not set ({exc.strerror})")
+    if hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+        except (PermissionError, OSError) as exc:
+            notes.append(f"SCHED_FIFO not allowed here ({getattr(exc, 'strerror', exc)}); running at normal priority")
+    else:
+        notes.append("SCHED_FIFO not available on this system; running at normal priority")
+    return notes
+
+
+def restore() -> None:
+    gc.enable()
+    gc.unfreeze()

@@ -1,0 +1,102 @@
+"""A session's recording: every tick's signals into the shared-memory ring of `studio.recording`
+(the recorder process writes the MCAP), the mode, goal progress and faults as events.
+
+Signal names are what `rehab-studio learn` and `compare` read (base frame, SI):
+
+    robot.tool_position, robot.tool_velocity (3)   the tool's working point
+    robot.q (7)                                    joint angles
+    robot.command_velocity (3)                     the linear velocity sent (after safety)
+    sensor.force, sensor.torque (3 each)           the raw F/T load, sensor frame
+    hand.force (3)                                 the processed hand force (bias, tool gravity removed), base axes
+    contact.force (3)                              what the virtual task rendered at the tool
+    patient.position, patient.velocity (3)         the patient's hand (the handle)
+    patient.force, therapist.force (3)             the virtual humans' own forces (NaN with real people)
+    therapist.position (3)                         the therapist's end (bar pivot, drawer handle, harness)
+    assist.force (3)                               the learnt model's force at the handle
+    goal.progress (1), safety.hold (1), loop.lateness (1)
+"""
+from __future__ import annotations
+
+import numpy as np
+
+SIGNALS = (
+    ("robot.tool_position", 3, "m"), ("robot.tool_velocity", 3, "m/s"), ("robot.q", 7, "rad"),
+    ("robot.command_velocity", 3, "m/s"), ("sensor.force", 3, "N"), ("sensor.torque", 3, "N*m"),
+    ("hand.force", 3, "N"), ("contact.force", 3, "N"), ("patient.position", 3, "m"),
+    ("patient.velocity", 3, "m/s"), ("patient.force", 3, "N"), ("therapist.position", 3, "m"),
+    ("therapist.force", 3, "N"), ("assist.force", 3, "N"), ("goal.progress", 1, ""), ("safety.hold", 1, ""),
+    ("loop.lateness", 1, "s"),
+)
+PROGRESS_EVENT_STEP = 0.01  # a goal_progress event whenever a goal's progress moved this much
+
+
+class SessionRecorder:
+    """Feeds one `studio.recording.Recording` from a `Session`: `attach` adds a 1 kHz scheduler
+    task after the humans; `close(status)` ends it."""
+
+    def __init__(self, recording, session):
+        self.recording, self.session = recording, session
+        self.writer = recording.writer()
+        self.row = np.zeros(recording.width)
+        cols = self.writer.columns
+        self._slices = [cols[name] for name, _, _ in SIGNALS]
+        self._last_progress: dict[str, float] = {}
+        self._tripped = None
+        self.writer.event(0.0, "mode", {"mode": session.mode})
+
+    def attach(self) -> None:
+        self.session.loop.scheduler.add("record", self.session.loop.scheduler.base_rate_hz, self.tick)
+
+    def tick(self, t: float) -> None:
+        s, loop = self.session, self.session.loop
+        state, sample = loop.state, s.sample
+        humans = s.humans
+        values = (
+            sample.tool_position, sample.tool_velocity, state.q, loop.sent.values[:3] if len(loop.sent.values) >= 3
+            else np.zeros(3), state.wrench_sensor[:3], state.wrench_sensor[3:], loop.hand_wrench[:3],
+            loop.contact_wrench[:3], sample.tool_position, sample.tool_velocity,
+            sample.patient_force if humans else np.full(3, np.nan),
+            s.primary.therapist_position() if s.primary is not None else np.zeros(3),
+            sample.therapist_force if humans else np.full(3, np.nan), sample.assist_force,
+            (s.mean_progress_cached,), (1.0 if loop.sent.mode == "hold" else 0.0,), (s.lateness,),
+        )
+        row = self.row
+        for sl, value in zip(self._slices, values):
+            row[sl] = value
+        self.writer.write(t, row)
+        tripped = loop.safety.tripped
+        if tripped != self._tripped:
+            self._tripped = tripped
+            if tripped is not None:
+                self.writer.event(t, "fault", {"reason": tripped})
+
+    def progress_events(self, t: float, scores: dict) -> None:
+        for gid, score in scores.items():
+            last = self._last_progress.get(gid)
+            if last is None or abs(score.progress - last) >= PROGRESS_EVENT_STEP or (score.done and last < 1.0):
+                self._last_progress[gid] = score.progress
+                self.writer.event(t, "goal_progress", {"goal": gid, "progress": round(score.progress, 4),
+                                                       "done": bool(score.done)})
+
+    def close(self, status: str):
+        s = self.session
+        self.progress_events(s.time, s.progress())
+        self.recording.event(s.time, "end", {"status": status, "progress": {k: v.to_json() for k, v in
+                                                                             s.progress().items()}})
+        return self.recording.close(status)
+
+
+def start(folder, session, parameters: dict):
+    """Start recording `session` into `folder` (new or empty) with its task, hash and parameters."""
+    import studio
+    from studio.recording import start_recording
+    from studio.recording.folder import task_hash
+
+    document = session.task.to_json()
+    metadata = {"task": document, "task_hash": task_hash(document),
+                "software": {"rehab-studio": getattr(studio, "__version__", "")}, "parameters": parameters}
+    recording = start_recording(folder, list(SIGNALS), metadata)
+    recorder = SessionRecorder(recording, session)
+    recorder.attach()
+    session.recorder = recorder
+    return recorder
