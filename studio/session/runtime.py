@@ -148,7 +148,7 @@ class Session:
                 s.patient_force = scenario.patient_force(t, x, v)
                 s.therapist_force = scenario.therapist_force(t, x, v) if demonstrating else np.zeros(3)
                 self._push(s.patient_force + s.therapist_force)
-            if self.assist is not None:
+            if self.assist is not None and self.assist.element is not None:
                 s.assist_force = self.assist.element.force
         for listener in self.listeners:
             listener(self)
