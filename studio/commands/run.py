@@ -41,8 +41,8 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from studio.session import build
     from studio.session import realtime as rt
-    from studio.session import record
     from studio.session.assist import load_checked_model
+    from studio.session.runtime import run_recorded
 
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= 24 * 3600):
         raise ValueError(f"--seconds: must be between 0 and 86400 (got {args.seconds:g})")
@@ -57,32 +57,20 @@ def run(args) -> int:
     folder = Path(args.output or f"sessions/{_slug(task.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
     parameters = {"mode": args.mode, "robot": args.robot, "seconds": args.seconds, "realtime": args.realtime,
                   "seed": args.seed, "model": str(args.model) if args.model else None}
-    recorder = record.start(folder, session, parameters)
     notes = rt.prepare() if args.realtime else []
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     bar = _ProgressBar(args.seconds, enabled=not args.json)
-    status, started = "completed", time.perf_counter()
+    started = time.perf_counter()
     try:
-        session.run(args.seconds, realtime=args.realtime, callback=bar.show)
-        if session.stopped is not None:
-            status = "interrupted"
-    except KeyboardInterrupt:
-        session.stop("ctrl-c")
-        status = "interrupted"
-    except (OSError, RuntimeError) as exc:  # the driver lost: stop safe, keep what was recorded
-        session.stop("driver lost")
-        session.fault("driver_lost", {"error": str(exc)})
-        status = "interrupted"
+        status, summary = run_recorded(session, folder, args.seconds, parameters, realtime=args.realtime,
+                                       callback=bar.show)
     finally:
         if args.realtime:
             rt.restore()
         bar.done()
     wall = time.perf_counter() - started
     lateness = session.lateness_report()
-    if lateness is not None:
-        recorder.recording.event(session.time, "lateness", lateness)
-    summary = recorder.close(status)
     session.close()
     result = {"task": task.name, "mode": args.mode, "robot": args.robot, "status": status,
               "simulated_s": round(session.time, 6), "wall_s": round(wall, 3),
@@ -92,7 +80,8 @@ def run(args) -> int:
               "safety": session.loop.safety.tripped, "lateness": lateness, "notes": notes,
               "recorded": str(folder), "ticks": summary.ticks, "dropped": summary.dropped}
     emit(args, result, as_text)
-    return 0 if status == "completed" else 1
+    # a stop asked for (Ctrl-C) is not an error; a lost driver is
+    return 1 if session.loop.stop_reason is not None else 0
 
 
 def _task(name: str):

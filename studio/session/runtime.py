@@ -26,7 +26,7 @@ from haptics.contact import ContactRenderer, Tool
 from haptics.drivers.base import Command
 from haptics.forces import ToolLoad, WrenchProcessing, WrenchProcessor
 from haptics.loop import HapticLoop
-from haptics.safety import SafetyLimits, SafetyMonitor
+from haptics.safety import LimitSet, SafetyLimits, SafetyMonitor, exceeded
 
 from .world import SCENARIOS, Place
 
@@ -105,20 +105,15 @@ class Session:
                 if clock is not None:
                     self.lateness = clock.wait()
                     self.lateness_log.append(self.lateness)
-                    self._watch_lateness(clock)
+                    self.loop.safety.note_lateness(self.time, self.lateness)  # a run of late ticks holds
                 sched.step()
                 done += 1
+                if self.loop.stop_reason is not None:  # the driver was lost: the loop stopped safe
+                    self.stopped = self.loop.stop_reason
                 if self.stopped is not None:
                     break
             if callback is not None:
                 callback(self)
-
-    LATE_TICKS_LIMIT = 50  # consecutive ticks more than a period late: the loop is not keeping up
-
-    def _watch_lateness(self, clock) -> None:
-        if clock.consecutive_late >= self.LATE_TICKS_LIMIT and self.loop.safety.tripped is None:
-            self.loop.safety.estop(self.time)
-            self.fault("late_ticks", {"consecutive": clock.consecutive_late})
 
     def fault(self, reason: str, payload: dict | None = None) -> None:
         """Record a fault of the session itself (the safety monitor's trips are recorded as they latch)."""
@@ -196,9 +191,13 @@ class Session:
         self.loop.safety.estop(self.time)
 
     def stop(self, reason: str = "stopped") -> None:
+        """A clean stop: hold now (safety latches an e-stop), and end the run."""
         self.stopped = reason
         self.loop.safety.estop(self.time)
-        self.loop.driver.send(Command.hold())
+        try:
+            self.loop.driver.send(Command.hold())
+        except (OSError, RuntimeError):  # a driver already gone: the loop has stopped safe
+            pass
 
     def close(self) -> None:
         self.loop.driver.close()
@@ -206,12 +205,12 @@ class Session:
 
 class realtime_clock:
     """Paces ticks of period `dt` against `time.perf_counter` (`haptics.loop.wait_until`): `wait()`
-    sleeps to the next tick and returns how late it woke (s); counts late ticks in a row."""
+    sleeps to the next tick and returns how late it woke (s)."""
 
     def __init__(self, dt: float):
         import time
 
-        self.dt, self.start, self.i, self.consecutive_late = dt, time.perf_counter(), 0, 0
+        self.dt, self.start, self.i = dt, time.perf_counter(), 0
         self._now = time.perf_counter
 
     def wait(self) -> float:
@@ -220,19 +219,43 @@ class realtime_clock:
         target = self.start + self.i * self.dt
         self.i += 1
         wait_until(target)
-        late = self._now() - target
-        self.consecutive_late = self.consecutive_late + 1 if late > self.dt else 0
-        return late
+        return self._now() - target
+
+
+def run_recorded(session: Session, folder, seconds: float, parameters: dict, realtime: bool = False,
+                 callback=None):
+    """Run `session` for `seconds` into the session folder `folder` and close the recording:
+    status "completed"; "interrupted" on Ctrl-C (a clean stop: hold, then close) or when the driver
+    is lost (the loop's safe stop; the fault is recorded). Returns (status, RecordingSummary)."""
+    from . import record
+
+    recorder = record.start(folder, session, parameters)
+    status = "completed"
+    try:
+        session.run(seconds, realtime=realtime, callback=callback)
+    except KeyboardInterrupt:
+        session.stop("ctrl-c")
+        session.fault("stopped", {"by": "ctrl-c"})
+    if session.stopped is not None:
+        status = "interrupted"
+        if session.loop.stop_reason is not None:
+            session.fault("driver_lost", {"detail": session.loop.stop_reason})
+    lateness = session.lateness_report()
+    if lateness is not None:
+        recorder.recording.event(session.time, "lateness", lateness)
+    return status, recorder.close(status)
 
 
 # ------------------------------------------------------------------------------- building
 
 def build(task, robot: str = "sim", mode: str = "practice", model=None, human: str | None = "virtual",
-          seed: int = 0, controller: tuple[str, int] | None = None, key_file=None, remove: tuple[str, ...] = ()) -> Session:
+          seed: int = 0, controller: tuple[str, int] | None = None, key_file=None, patient_limits: LimitSet | None = None,
+          remove: tuple[str, ...] = ()) -> Session:
     """A session of `task` (a `tasks.Task`). robot: "sim" (MuJoCo) or "udp" (the controller at
     `controller`, HMAC key in `key_file`). mode: one of MODES. model: a learnt model
     (`lfd.LearntModel`, for `assist`). human: "virtual" for the simulated patient (and therapist in
-    `demonstrate`), None for a real person. remove: parts to leave out for a test that proves they
+    `demonstrate`), None for a real person. patient_limits: the therapist's limits for this patient
+    (`haptics.safety.LimitSet`; a task needing more is refused). remove: parts to leave out for a test that proves they
     matter ("admittance", "contact")."""
     from tasks.compile import compile_task
 
@@ -247,9 +270,10 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     if not task.goals:
         raise SessionError("goals: the task has no goal to practise")
     scene = compile_task(task)
+    limits = safety_limits(task, scene, patient_limits)  # refuses before anything moves
     dt = 1.0 / HAPTIC_RATE_HZ
     base = task.data["robot"]["base"]
-    from tasks.compile import quat_to_matrix
+    from haptics.robot.rotations import quat_to_matrix
 
     base_pos, base_rot = np.asarray(base["pos"], float), quat_to_matrix(base["quat"])
     tool = _tool(task, scene)
@@ -299,7 +323,7 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     admittance = OrientationHold(admittance, lambda: holder["loop"].state, start.flange_quat, free_axis_flange=free)
     renderer = ContactRenderer(elements, dt, device_damping, tool)
     processor = WrenchProcessor(WrenchProcessing(tool=_tool_load(driver), on_nan="flag"))
-    safety = SafetyMonitor(safety_limits(task, scene))
+    safety = SafetyMonitor(limits)
     loop = HapticLoop(driver, admittance, safety, renderer, processor, haptic_rate_hz=HAPTIC_RATE_HZ,
                       command_rate_hz=HAPTIC_RATE_HZ)
     loop.state = start
@@ -347,7 +371,7 @@ class OrientationHold:
         if isinstance(self.free, str):  # "all": no orientation held
             out[3:] = 0.0
         elif self.free is not None:  # no hold about the free axis (the arm's self-motion uses it)
-            from haptics.contact import rotation_matrix
+            from haptics.robot.rotations import quat_to_matrix as rotation_matrix
 
             axis = rotation_matrix(state.flange_quat) @ self.free
             out[3:] -= float(out[3:] @ axis) * axis
@@ -363,18 +387,42 @@ def admittance_from_task(section: dict, dt: float) -> Admittance:
     return Admittance(mass, damping, stiffness, dt=dt, output="velocity", axes=ROTATIONS_BLOCKED)
 
 
-def safety_limits(task, scene) -> SafetyLimits:
-    """The arm's joint ranges, and a hand-force limit above what the task's loads need (a carried
-    crate's weight plus a margin), never above the robot's hard limit."""
+def task_loads(task, scene) -> list[float]:
+    """The forces (N) the task renders at the hand at most: a carried crate's weight, a drawer's
+    return spring at full travel plus rail friction, a bar's weight, a harness's weight."""
+    loads = []
+    for goal in task.goals:
+        p = scene.params.get(goal.get("object"), {})
+        if goal["type"] == "crate_transfer":
+            loads.append(9.81 * p["mass_kg"])
+        elif goal["type"] == "drawer_open":
+            loads.append(p["return_spring_n_per_m"] * p["travel_m"] + p["rail_friction_n"])
+        elif goal["type"] == "bar_hold":
+            loads.append(9.81 * (p["bar_mass_kg"] + p["sliding_mass_kg"]))
+        elif goal["type"] == "gait_steps":
+            loads.append(9.81 * p.get("harness_mass_kg", 1.0))
+    return loads
+
+
+def safety_limits(task, scene, patient: LimitSet | None = None) -> SafetyLimits:
+    """The robot's hard limits (joint ranges, `HARD_FORCE_LIMIT_N`) lowered by the task's (a person's
+    push, or 1.5 x the largest load it renders if more: a 25 kg crate needs more than 100 N) and the
+    patient's (set by the therapist); the lowest wins (`SafetyLimits.combine`). A task whose loads
+    need more than the patient's limits allow is refused, naming both numbers."""
     from haptics.robot import SIA5
 
-    force = 100.0
-    for goal in task.goals:
-        if goal["type"] == "crate_transfer":
-            force = max(force, 9.81 * scene.params[goal["object"]]["mass_kg"] * 1.5 + 30.0)
-    return SafetyLimits.for_arm(SIA5, max_force_n=min(force, HARD_FORCE_LIMIT_N), ramp_time_s=0.2)
+    loads = task_loads(task, scene)
+    needs = LimitSet(max_force_n=max(loads), source="task") if loads and max(loads) > 0 else None
+    if patient is not None and needs is not None:
+        problems = exceeded(needs, patient)
+        if problems:
+            raise SessionError("patient limits: " + "; ".join(problems))
+    task_limits = LimitSet(max_force_n=max([PERSON_PUSH_N] + [1.5 * x for x in loads]), source="task")
+    robot = SafetyLimits.for_arm(SIA5, max_force_n=HARD_FORCE_LIMIT_N, ramp_time_s=0.2)
+    return robot.combine(task_limits, patient)
 
 
+PERSON_PUSH_N = 100.0  # what a person may push with at the hand before the monitor steps in
 HARD_FORCE_LIMIT_N = 400.0
 
 
@@ -423,11 +471,9 @@ def _udp_driver(controller, key_file):
 
     if controller is None:
         raise SessionError("controller: the udp robot needs the controller's address (host, port)")
-    kwargs = {"key_file": key_file} if key_file is not None else {}
-    try:
-        return UdpDriver(controller, **kwargs)
-    except TypeError:
-        return UdpDriver(controller)
+    if key_file is None:
+        raise SessionError("key: the udp robot needs the link's HMAC key file (--key)")
+    return UdpDriver(controller, key_file)
 
 
 DOWN_QUAT = (0.0, 1.0, 0.0, 0.0)  # flange z (the approach) pointing down
@@ -437,7 +483,7 @@ def _hold_from_start(driver, state, tool: Tool, held_base: np.ndarray) -> None:
     """Start with the tool at the held site (a drawer handle, a crate's handle, a harness rope):
     IK for the flange with its start orientation or pointing down, whichever leaves the joints the
     most room; the start pose stays if the arm cannot get there."""
-    from haptics.contact import rotation_matrix
+    from haptics.robot.rotations import quat_to_matrix as rotation_matrix
     from haptics.robot import SIA5, build_pinocchio, inverse_kinematics
 
     model = build_pinocchio(SIA5)

@@ -193,7 +193,7 @@ class DrawerScenario(Scenario):
         self.held_site = place.scene.goals[goal["id"]].held_site
         self.handle, rot = place.site(self.held_site)
         obj = place.scene.task.object(goal["object"])
-        from tasks.frames import quat_to_matrix
+        from haptics.robot.rotations import quat_to_matrix
 
         self.axis = place.dir_to_base(quat_to_matrix(obj["pose"]["quat"]) @ np.array([1.0, 0.0, 0.0]))
         self.drawer = PrismaticObject(self.handle, self.axis, OneDofParams(
@@ -342,7 +342,7 @@ class BarScenario(Scenario):
 
     def __init__(self, goal, place: Place):
         super().__init__(goal, place)
-        from tasks.frames import quat_to_matrix
+        from haptics.robot.rotations import quat_to_matrix
 
         p = place.params(goal["object"])
         obj = place.scene.task.object(goal["object"])
