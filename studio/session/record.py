@@ -38,8 +38,10 @@ class SessionRecorder:
         self.recording, self.session = recording, session
         self.writer = recording.writer()
         self.row = np.zeros(recording.width)
-        cols = self.writer.columns
-        self._slices = [cols[name] for name, _, _ in SIGNALS]
+        self._zeros, self._nan = np.zeros(3), np.full(3, np.nan)
+        order = [name for name, _, _ in SIGNALS]
+        if [n for n, _ in sorted(self.writer.columns.items(), key=lambda kv: kv[1].start)] != order:
+            raise RuntimeError("recording: the ring's columns are not in SIGNALS' order")
         self._last_progress: dict[str, float] = {}
         self._tripped = None
         self.writer.event(0.0, "mode", {"mode": session.mode})
@@ -50,22 +52,18 @@ class SessionRecorder:
     def tick(self, t: float) -> None:
         s, loop = self.session, self.session.loop
         state, sample = loop.state, s.sample
-        humans = s.humans
-        values = (
-            sample.tool_position, sample.tool_velocity, state.q, loop.sent.values[:3] if len(loop.sent.values) >= 3
-            else np.zeros(3), state.wrench_sensor[:3], state.wrench_sensor[3:], loop.hand_wrench[:3],
-            loop.contact_wrench[:3], sample.tool_position, sample.tool_velocity,
-            sample.patient_force if humans else np.full(3, np.nan),
-            s.primary.therapist_position() if s.primary is not None else np.zeros(3),
-            sample.therapist_force if humans else np.full(3, np.nan), sample.assist_force,
-            (s.mean_progress_cached,), (1.0 if loop.sent.mode == "hold" else 0.0,), (s.lateness,),
-        )
-        row = self.row
-        for sl, value in zip(self._slices, values):
-            row[sl] = value
-        self.writer.write(t, row)
+        humans, sent = s.humans, loop.sent.values
+        wrench = state.wrench_sensor
+        # one concatenate into the preallocated row: SIGNALS' order
+        np.concatenate((
+            sample.tool_position, sample.tool_velocity, state.q, sent[:3] if len(sent) >= 3 else self._zeros,
+            wrench, loop.hand_wrench[:3], loop.contact_wrench[:3], sample.tool_position, sample.tool_velocity,
+            sample.patient_force if humans else self._nan, s.therapist_position,
+            sample.therapist_force if humans else self._nan, sample.assist_force,
+            (s.mean_progress_cached, 1.0 if loop.sent.mode == "hold" else 0.0, s.lateness)), out=self.row)
+        self.writer.write(t, self.row)
         tripped = loop.safety.tripped
-        if tripped != self._tripped:
+        if tripped is not self._tripped:
             self._tripped = tripped
             if tripped is not None:
                 self.writer.event(t, "fault", {"reason": tripped})

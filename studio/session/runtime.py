@@ -128,6 +128,10 @@ class Session:
                 "max_s": float(late.max()), "late_ticks": int(np.sum(late > self.loop.dt))}
 
     # --- ticks -------------------------------------------------------------------------------
+    @property
+    def therapist_position(self) -> np.ndarray:
+        return self.primary.therapist_position() if self.primary is not None else np.zeros(3)
+
     def _humans_tick(self, t: float) -> None:
         tool = self.loop.renderer.tool_state
         x, v = tool.position, tool.velocity
