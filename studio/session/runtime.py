@@ -99,6 +99,10 @@ class Session:
         chunk = max(1, int(round(every_s * sched.base_rate_hz)))
         total = int(round(seconds * sched.base_rate_hz))
         clock = realtime_clock(sched.dt) if realtime else None
+        if clock is not None and self.recorder is not None:  # aligns this clock with other recordings
+            import time as _time
+
+            self.recorder.writer.event(self.time, "clock", {"wall_time_s": _time.time(), "t": self.time})
         done = 0
         while done < total and self.stopped is None:
             for _ in range(min(chunk, total - done)):
