@@ -12,7 +12,8 @@ import studio.session as session_api
 TEMPLATES = ("painting_wall", "drawer", "crate_lift", "bar_lift", "treadmill_gait")
 # how far each patient gets in 60 s at least (the drawer's ch. 5 patient cannot finish alone)
 AT_LEAST = {"painting_wall": 0.5, "drawer": 0.1, "crate_lift": 0.25, "bar_lift": 1.0, "treadmill_gait": 0.5}
-CHECK_AT_S = 20.0
+# when the removal variants are compared with the full session (the crate's first transfer takes ~25 s)
+CHECK_AT_S = {"painting_wall": 12.0, "drawer": 12.0, "crate_lift": 30.0, "bar_lift": 12.0, "treadmill_gait": 12.0}
 
 
 def _progress(session) -> float:
@@ -26,7 +27,7 @@ def practised(request):
     early = {}
 
     def note(s):
-        if "p" not in early and s.time >= CHECK_AT_S - 1e-9:
+        if "p" not in early and s.time >= CHECK_AT_S[request.param] - 1e-9:
             early["p"] = _progress(s)
     session.run(60.0, callback=note, every_s=1.0)
     return request.param, early["p"], _progress(session), session
@@ -48,9 +49,9 @@ def test_sixty_seconds_of_practice_make_progress_through_force_alone(practised):
 @pytest.mark.parametrize("removed", ["admittance", "contact"])
 def test_without_the_admittance_or_the_rendered_task_the_same_patient_gets_nowhere(practised, removed):
     name, early, _, _ = practised
-    assert early > 0.05, f"{name}: the full session had progressed by {CHECK_AT_S:g} s"
+    assert early > 0.05, f"{name}: the full session had progressed by {CHECK_AT_S[name]:g} s"
     session = session_api.build(templates.make(name), mode="practice", remove=(removed,))
-    session.run(CHECK_AT_S)
+    session.run(CHECK_AT_S[name])
     assert _progress(session) < 0.5 * early
 
 
