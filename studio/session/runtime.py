@@ -481,7 +481,12 @@ def _udp_driver(controller, key_file):
         raise SessionError("controller: the udp robot needs the controller's address (host, port)")
     if key_file is None:
         raise SessionError("key: the udp robot needs the link's HMAC key file (--key)")
-    return UdpDriver(controller, key_file)
+    driver = UdpDriver(controller, key_file)
+    driver.wait_for_state(timeout_s=UDP_FIRST_STATE_S)  # the session starts from the arm's real pose
+    return driver
+
+
+UDP_FIRST_STATE_S = 10.0
 
 
 DOWN_QUAT = (0.0, 1.0, 0.0, 0.0)  # flange z (the approach) pointing down
