@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import re
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -126,14 +127,18 @@ class Channel:
                   for s, f in zip(self.signals, self.fields)]
         return "\n".join(lines) + "\n"
 
-    def encode(self, values: np.ndarray) -> list[bytes]:
-        """Message data for each row of `values` (n, width of the ring row, without the time)."""
-        record = np.empty(len(values), dtype=record_dtype(self.signals, self.fields))
+    @cached_property
+    def message_dtype(self) -> np.dtype:
+        return np.dtype([("cdr", "V4"), ("fields", record_dtype(self.signals, self.fields))])
+
+    def encode(self, values: np.ndarray) -> np.ndarray:
+        """Message data for each row of `values` (n, width of the ring row, without the time), as an
+        (n,) structured array: the CDR header, then the fields."""
+        record = np.empty(len(values), dtype=self.message_dtype)
+        record["cdr"] = np.void(CDR_LE_HEADER)
         for s, f in zip(self.signals, self.fields):
-            record[f] = values[:, self.index[f]].reshape(len(values), s.size)
-        raw = record.tobytes()
-        size = record.dtype.itemsize
-        return [CDR_LE_HEADER + raw[i * size:(i + 1) * size] for i in range(len(values))]
+            record["fields"][f] = values[:, self.index[f]].reshape(len(values), s.size)
+        return record
 
     def metadata(self) -> dict[str, str]:
         return {"signals": json.dumps([{**s.to_json(), "field": f} for s, f in zip(self.signals, self.fields)])}
@@ -162,13 +167,17 @@ def record_dtype(specs, fields) -> np.dtype:
     return np.dtype([(f, DTYPES[s.dtype], (s.size,)) for s, f in zip(specs, fields)])
 
 
-def decode_channel(metadata: dict[str, str], payloads: list[bytes]) -> dict[str, tuple[SignalSpec, np.ndarray]]:
-    """Signals of one channel from its messages' data: name -> (spec, values (N, size) float64)."""
+def channel_layout(metadata: dict[str, str]) -> tuple[list[SignalSpec], list[str], np.dtype]:
+    """(specs, schema fields, message dtype) of a channel from its metadata `signals`."""
     described = json.loads(metadata["signals"])
     specs = [SignalSpec.from_json(d) for d in described]
     fields = [d["field"] for d in described]
-    dtype = record_dtype(specs, fields)
-    if any(len(p) != 4 + dtype.itemsize for p in payloads):
-        raise ValueError(f"messages must hold 4 + {dtype.itemsize} bytes")
-    record = np.frombuffer(b"".join(p[4:] for p in payloads), dtype=dtype)
-    return {s.name: (s, record[f].astype(np.float64).reshape(len(payloads), s.size)) for s, f in zip(specs, fields)}
+    return specs, fields, np.dtype([("cdr", "V4"), ("fields", record_dtype(specs, fields))])
+
+
+def decode_channel(metadata: dict[str, str], messages: np.ndarray) -> dict[str, tuple[SignalSpec, np.ndarray]]:
+    """Signals of one channel from its messages (n,) in the channel's message dtype:
+    name -> (spec, values (n, size) float64)."""
+    specs, fields, _ = channel_layout(metadata)
+    values = messages["fields"]
+    return {s.name: (s, values[f].astype(np.float64).reshape(len(messages), s.size)) for s, f in zip(specs, fields)}

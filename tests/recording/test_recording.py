@@ -40,18 +40,21 @@ def test_values_come_back_exactly_with_units_events_and_metadata(tmp_path):
     writer.event(0.5, "mode", {"mode": "assist"})
     writer.event(1.0, "goal_progress", {"goal": "open", "progress": 0.25})
     rec.event(1.5, "fault", {"reason": "test"})
-    summary = rec.close("faulted")
-    assert (summary.ticks, summary.dropped, summary.events, summary.status) == (2500, 0, 3, "faulted")
+    lateness = {"p50_s": 1e-5, "p99_s": 4e-5, "max_s": 2e-4, "late_ticks": 0}
+    summary = rec.close("faulted", details={"lateness": lateness})
+    assert (summary.ticks, summary.dropped, summary.events, summary.status) == (2500, 0, 4, "faulted")
 
     session = open_session(tmp_path / "s")
     assert session.status == "faulted" and session.closed_cleanly
+    assert session.details == {"lateness": lateness} and summary.details == {"lateness": lateness}
     cols = rec.columns
     for spec in SPECS:
         st, values = session.signal(spec.name)
         np.testing.assert_allclose(st, t, atol=1e-12, rtol=0)
         np.testing.assert_array_equal(values, rows[:, cols[spec.name]])  # float64 is lossless
     assert session.units["sensor.wrench"] == "N"
-    assert [(e.t, e.kind) for e in session.events()] == [(0.5, "mode"), (1.0, "goal_progress"), (1.5, "fault")]
+    assert [(e.t, e.kind) for e in session.events()] == [(0.5, "mode"), (1.0, "goal_progress"), (1.5, "fault"),
+                                                         (2.499, "session.details")]
     meta = json.loads((tmp_path / "s" / "metadata.json").read_text())
     assert meta["task"] == {"name": "drawer"} and meta["parameters"] == {"k": 3.0}
     assert meta["task_hash"].startswith("sha256:") and meta["software"]["name"] == "rehab-studio"
@@ -78,6 +81,23 @@ def test_mcap_is_standard_one_channel_per_group_cdr_float64(tmp_path):
     data = robot[7][1]
     assert data[:4] == b"\x00\x01\x00\x00" and len(data) == 4 + 8 * 9
     np.testing.assert_array_equal(np.frombuffer(data[4:], "<f8"), rows[7, :9])
+
+
+def test_rerun_decodes_the_mcap_by_its_ros2msg_schemas(tmp_path):
+    """An independent decoder (Rerun's MCAP reader) finds every field where the schema says."""
+    from rerun.chunk import McapReader
+
+    t, rows = _rows(30)
+    rec = start_recording(tmp_path / "s", SPECS, {})
+    _write(rec.writer(), t, rows)
+    rec.close()
+    decoded = []
+    for chunk in McapReader(tmp_path / "s" / "signals.mcap").stream():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path == "/sensor" and "rehab_studio.msg.Sensor:message" in batch.schema.names:
+            decoded += batch.column("rehab_studio.msg.Sensor:message").to_pylist()
+    wrench = np.array([d[0]["wrench"] if isinstance(d, list) else d["wrench"] for d in decoded])
+    np.testing.assert_array_equal(wrench, rows[:, 9:15])
 
 
 def test_float32_storage_halves_the_bytes_and_keeps_float32_precision(tmp_path):
@@ -182,6 +202,14 @@ def test_bad_signals_are_refused_naming_the_field(tmp_path, signals, message):
     assert not (tmp_path / "s").exists()
 
 
+@pytest.mark.parametrize("metadata, message", [(["task"], "metadata: must be a JSON object"),
+                                               ({"parameters": {"k": float("nan")}}, "metadata: must be JSON")])
+def test_bad_metadata_is_refused_before_anything_is_written(tmp_path, metadata, message):
+    with pytest.raises(ValueError, match=message):
+        start_recording(tmp_path / "s", SPECS, metadata)
+    assert not (tmp_path / "s").exists()
+
+
 def test_a_session_folder_is_never_reused(tmp_path):
     rec = start_recording(tmp_path / "s", SPECS, {})
     rec.close()
@@ -207,3 +235,50 @@ def test_ring_layout_keeps_counters_on_their_own_cache_lines():
     finally:
         shm.close()
         shm.unlink()
+
+
+def test_a_file_cut_anywhere_reads_as_a_prefix_of_the_whole(tmp_path):
+    """A kill can stop the file at any byte: reading never fails and yields whole ticks from the start."""
+    from studio.recording.reading import read_mcap
+
+    t, rows = _rows(300)
+    rec = start_recording(tmp_path / "s", SPECS, {})
+    _write(rec.writer(), t, rows)
+    rec.close()
+    raw = (tmp_path / "s" / "signals.mcap").read_bytes()
+    cut_file = tmp_path / "cut.mcap"
+    previous = 0
+    for cut in sorted(np.random.default_rng(5).integers(8, len(raw), 60)):
+        cut_file.write_bytes(raw[:cut])
+        times, values = read_mcap(cut_file)  # cut before the channels: no signals yet
+        n = len(times.get("robot.position", ()))
+        assert all(len(v) == n for v in values.values()) and n >= previous
+        if values:
+            np.testing.assert_array_equal(values["sensor.wrench"], rows[:n, 9:15])
+        previous = n
+    assert previous <= 300
+
+
+def test_other_writers_chunk_layouts_read_message_by_message(tmp_path):
+    """A file whose chunks hold one channel's messages after another's (not the recorder's tick-major
+    packing) is read record by record, to the same values."""
+    from mcap.writer import Writer
+
+    from studio.recording.reading import read_mcap
+
+    t, rows = _rows(40)
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        ids = []
+        for c in channels(SPECS):
+            schema = writer.register_schema(c.schema_name, "ros2msg", c.schema_text().encode())
+            ids.append((writer.register_channel(c.topic, "cdr", schema, c.metadata()), c))
+        for cid, c in reversed(ids):  # channel-major
+            for i, message in enumerate(c.encode(rows)):
+                writer.add_message(cid, int(i * 1e6), message.tobytes(), int(i * 1e6))
+        writer.finish()
+    times, values = read_mcap(path)
+    np.testing.assert_array_equal(values["patient.position"], rows[:, 15:18])
+    np.testing.assert_allclose(times["loop.lateness"], t, atol=1e-12)
