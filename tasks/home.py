@@ -29,11 +29,10 @@ from functools import lru_cache
 
 import numpy as np
 
-import assets
 from tasks.frames import ROBOT_PREFIX, matrix_to_quat, pose_matrix
+from haptics.robot.rotations import axis_angle_matrix
 from tasks.document import Task
 from tasks.targets import face_points
-from haptics.robot.rotations import axis_angle_matrix
 
 STANDOFFS_M = (0.05, 0.08, 0.12)  # how far from its start point the tool waits, nearest first
 CLEARANCE_M = 0.01  # the least gap between a moving part of the arm or tool and anything else

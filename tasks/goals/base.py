@@ -8,15 +8,15 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
-import numpy as np
-
 from tasks.model import Section
 from tasks.schema_blocks import goal as goal_schema
-from tasks.scoring import GoalScore
 
 if TYPE_CHECKING:  # pragma: no cover
+    import numpy as np
+
     from tasks.compile import CompiledScene, GoalTargets
     from tasks.resolved import ResolvedTask
+    from tasks.scoring import GoalScore
 
 Error = tuple[str, str]
 
@@ -73,14 +73,24 @@ class GoalState:
     tool_force (3,) N: the force the tool applies to the task, world frame (F/T sensor after bias and
       gravity compensation, or the simulated contact force);
     toe_heights_m (2,) m: the patient's left and right toe heights over the floor or belt (a gait
-      model in simulation, markers in a session; NaN when not measured)."""
+      model in simulation, markers in a session; NaN when not measured);
+    simulated: True when MuJoCo steps `data` (its contacts and sensors are live, as in `tasks.runner`);
+      False when a runtime only mirrors poses into it and renders contact itself (a patient session):
+      contact-driven trackers then read `tool_pos` and `tool_force` instead."""
 
     model: Any
     data: Any
-    tool_pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    tool_quat: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
-    tool_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    toe_heights_m: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    tool_pos: "np.ndarray" = field(default_factory=lambda: _array([0.0, 0.0, 0.0]))
+    tool_quat: "np.ndarray" = field(default_factory=lambda: _array([1.0, 0.0, 0.0, 0.0]))
+    tool_force: "np.ndarray" = field(default_factory=lambda: _array([0.0, 0.0, 0.0]))
+    toe_heights_m: "np.ndarray" = field(default_factory=lambda: _array([float("nan")] * 2))
+    simulated: bool = True
+
+
+def _array(values):
+    import numpy as np  # here, not at import: `import tasks` stays free of numpy
+
+    return np.array(values, dtype=float)
 
 
 class Tracker(abc.ABC):
@@ -102,7 +112,7 @@ class Tracker(abc.ABC):
         """Take one sample of the goal's signal at time `t` (s)."""
 
     @abc.abstractmethod
-    def score(self) -> GoalScore:
+    def score(self) -> "GoalScore":
         """The goal's progress so far: progress 0..1, done, details with units in their names."""
 
     def progress(self) -> float:
@@ -161,6 +171,10 @@ class GoalType(abc.ABC):
                 targets.geoms.append(prefix + aff.data["geom"])
             if self.needs.joints and aff.kind == "joint" and aff.joint:
                 targets.joints.append(prefix + aff.joint)
+
+    def add_sensors(self, spec, goal: GoalSpec, targets: "GoalTargets") -> None:
+        """Add the MuJoCo sensors its tracker reads to the scene's `spec` (a `mujoco.MjSpec`, with the
+        robot and its tool), naming them in `targets.sensors` (default: none)."""
 
     def _wants(self, goal: GoalSpec, aff) -> bool:
         """Whether an affordance of a wanted kind is this goal's (default: all of them)."""

@@ -1,16 +1,14 @@
 """paint_coverage: paint a share of an object's paintable face with the tool (thesis ch. 7's wall).
 
-The tracker keeps the face's occupancy grid (`tasks.scoring.CoverageGrid`): each tick, the contacts
-between the tool's geoms and the face's geom are summed into one sample (force-weighted centre,
-total normal force); a sample pressing with at least `min_force_n` paints the cells under the
-roller's footprint.
+The tracker keeps the face's occupancy grid (`tasks.scoring.CoverageGrid`): each tick, MuJoCo's
+contact sensor between the tool and the face (added to the scene by `add_sensors`) gives one
+sample, the contacts' force-weighted centre and net force; a sample pressing along the face's
+normal with at least `min_force_n` paints the cells under the roller's footprint.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-
-import numpy as np
 
 from tasks import scoring
 from tasks.goals import register
@@ -29,55 +27,60 @@ class PaintCoverage(GoalSpec):
     min_force_n: float
 
 
+# A MuJoCo contact sensor (MJCF `<contact data="found force pos" reduce="netforce">`): one synthetic
+# contact per tick at the force-weighted centroid of every tool-face contact, force in world axes.
+CONTACT_DATA = (1 << 0) | (1 << 1) | (1 << 4)  # mjCONDATA_FOUND, _FORCE, _POS: 1 + 3 + 3 numbers
+CONTACT_NETFORCE = 3  # the sensor's reduce="netforce"
+CONTACT_SIZE = 7
+
+
 class PaintTracker(Tracker):
     """Paints the face's grid where the tool touches it hard enough. `grid` is the coverage grid,
-    `site_id` the face's site (its frame: u along x, v along y, from the centre)."""
+    `site_id` the face's site (its frame: u along x, v along y, from the centre). Each tick reads
+    the scene's tool-face contact sensor (`needs.sensors`): whether they touch, the net contact force
+    and where it acts; the force along the face's normal is the press. A runtime that renders the
+    contact itself (`GoalState.simulated` False) gives the tool's point and force instead."""
 
     contact_every_tick = True
 
     def __init__(self, goal: PaintCoverage, scene):
         super().__init__(goal)
-        import mujoco
-
-        self._contact_force = mujoco.mj_contactForce
-        model = scene.model
         targets = scene.goals[goal.id]
-        self.site_id = targets.site_ids[0]
+        self.site_id = int(targets.site_ids[0])
         self.size = face_size(scene.resolved, goal)
         self.footprint = roller_footprint(scene.resolved)
-        self.face = np.zeros(model.ngeom, bool)
-        self.face[targets.geom_ids] = True
-        self.tool = np.zeros(model.ngeom, bool)
-        self.tool[scene.ids.tool_geoms] = True
+        adrs = targets.sensor_adrs  # none in a scene without the tool
+        self.sensor = (int(adrs[0]), int(adrs[0]) + CONTACT_SIZE) if len(adrs) else None
         self.min_force_n, self.min_fraction = float(goal.min_force_n), float(goal.min_fraction)
-        self._wrench = np.zeros(6)
+        # a face welded to the world (a wall, a table's top) keeps its frame: read it once
+        self.face_moves = bool(scene.model.body_weldid[scene.model.site_bodyid[self.site_id]] != 0)
+        self._face_frame = None
         self.reset()
 
     def reset(self) -> None:
         self.grid = scoring.CoverageGrid(self.size, self.footprint)
 
     def update(self, state, t: float) -> None:
+        # plain Python floats: cheaper than numpy on a handful of numbers
         data = state.data
-        ncon = data.ncon
-        if not ncon:
+        if state.simulated:  # MuJoCo's contact sensor: whether, how hard and where they touch
+            if self.sensor is None:
+                return
+            found, fx, fy, fz, px, py, pz = data.sensordata[self.sensor[0]:self.sensor[1]].tolist()
+            if found <= 0:
+                return
+        else:  # a runtime that renders contact itself: the tool's working point and its force
+            (fx, fy, fz), (px, py, pz) = state.tool_force.tolist(), state.tool_pos.tolist()
+        frame = self._face_frame
+        if frame is None or self.face_moves:
+            # origin, then the row-major 3x3 rotation: u, v, normal are the face's axes x, y, z
+            frame = self._face_frame = (data.site_xpos[self.site_id].tolist(), data.site_xmat[self.site_id].tolist())
+        (sx, sy, sz), r = frame
+        press = abs(fx * r[2] + fy * r[5] + fz * r[8])  # along the face's normal
+        if press < self.min_force_n or press <= 0:
             return
-        geom = data.contact.geom[:ncon]
-        a, b = geom[:, 0], geom[:, 1]
-        hits = np.flatnonzero((self.tool[a] & self.face[b]) | (self.tool[b] & self.face[a]))
-        if not len(hits):
-            return
-        total, weighted = 0.0, np.zeros(3)
-        positions = data.contact.pos
-        for i in hits:
-            self._contact_force(state.model, data, int(i), self._wrench)
-            force = abs(self._wrench[0])  # the contact frame's first axis is the normal
-            total += force
-            weighted += force * positions[i]
-        if total < self.min_force_n:
-            return
-        centre = weighted / total if total > 0 else positions[hits].mean(axis=0)
-        local = (centre - data.site_xpos[self.site_id]) @ data.site_xmat[self.site_id].reshape(3, 3)
-        self.grid.paint(float(local[0]), float(local[1]))
+        dx, dy, dz = px - sx, py - sy, pz - sz
+        self.grid.paint(dx * r[0] + dy * r[3] + dz * r[6], dx * r[1] + dy * r[4] + dz * r[7])
 
     def score(self) -> scoring.GoalScore:
         return scoring.coverage_score(self.grid, self.min_fraction)
@@ -109,7 +112,8 @@ class PaintCoverageType(GoalType):
         "min_force_n": num(minimum=0, description="normal force a touch needs to count [N]"),
     }
     required = ("object", "face", "min_fraction", "min_force_n")
-    needs = SceneNeeds(affordance="paintable", sites=("paintable",), geoms=("paintable",))
+    needs = SceneNeeds(affordance="paintable", sites=("paintable",), geoms=("paintable",),
+                       sensors=("contact between the tool and the face",))
     form = {"object": FieldHint("object", "object"), "face": FieldHint("face", "face"),
             "min_fraction": FieldHint("share to paint [0..1]"), "min_force_n": FieldHint("least press [N]")}
     defaults = {"min_fraction": 0.9, "min_force_n": 2.0}
@@ -127,6 +131,20 @@ class PaintCoverageType(GoalType):
     def _wants(self, goal, aff) -> bool:
         return aff.name == goal.face
 
+    def add_sensors(self, spec, goal, targets):
+        """A contact sensor between the tool (everything on the flange) and the face's geom."""
+        import mujoco
+
+        from tasks.frames import ROBOT_PREFIX
+
+        if not targets.geoms:
+            return
+        name = f"goal/{goal.id}/contact"
+        spec.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_XBODY,
+                        objname=f"{ROBOT_PREFIX}flange", reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=targets.geoms[0],
+                        intprm=[CONTACT_DATA, CONTACT_NETFORCE, 1])
+        targets.sensors.append(name)
+
     def tracker(self, goal, scene):
         return PaintTracker(goal, scene)
 
@@ -135,7 +153,8 @@ class PaintCoverageType(GoalType):
                 f"(goal {100 * goal.min_fraction:.0f}%, with at least {goal.min_force_n:g} N)")
 
     def new_goal(self, goal, task, object_id):
-        faces = [a.name for a in task.resolved.objects[object_id].of_kind("paintable")] if object_id else []
+        obj = task.resolved.objects.get(object_id)
+        faces = [a.name for a in obj.of_kind("paintable")] if obj is not None else []
         if not faces:
             raise ValueError(f"{object_id} has no paintable face")
         return {**goal, "face": faces[0]}
