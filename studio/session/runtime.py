@@ -61,7 +61,7 @@ class Session:
                  humans: bool, assist=None):
         self.task, self.scene, self.loop, self.scenarios, self.mode = task, scene, loop, scenarios, mode
         self.base_rot = base_rot
-        self.base_pos = np.asarray(task.data["robot"]["base"]["pos"], float)
+        self.base_pos = np.asarray(task.spec.robot.base.pos, float)
         self.humans = humans
         self.assist = assist
         self.primary = next(iter(scenarios.values())) if scenarios else None
@@ -280,10 +280,10 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     scene = compile_task(task)
     limits = safety_limits(task, scene, patient_limits)  # refuses before anything moves
     dt = 1.0 / HAPTIC_RATE_HZ
-    base = task.data["robot"]["base"]
+    base = task.spec.robot.base
     from haptics.robot.rotations import quat_to_matrix
 
-    base_pos, base_rot = np.asarray(base["pos"], float), quat_to_matrix(base["quat"])
+    base_pos, base_rot = np.asarray(base.pos, float), quat_to_matrix(base.quat)
     tool = _tool(task, scene)
     data0 = scene.make_data()
     if robot == "sim":
@@ -310,7 +310,7 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     for gid, scenario in scenarios.items():
         if scenario.tracker is None and not getattr(scenario, "scores_itself", False):
             scenario.tracker = trackers[gid]
-    admittance = admittance_from_task(task.data["robot"]["admittance"], dt)
+    admittance = admittance_from_task(task.spec.robot.admittance, dt)
     if "admittance" in remove:  # for tests: a stiff arm that ignores the wrench (nothing moves it)
         admittance = Admittance(1.0, 1e9, dt=dt, axes=ROTATIONS_BLOCKED)
     elements = [el for sc in scenarios.values() for el in sc.elements] if "contact" not in remove else []
@@ -386,12 +386,12 @@ class OrientationHold:
         return out
 
 
-def admittance_from_task(section: dict, dt: float) -> Admittance:
-    """The task's `robot.admittance` (SI, per axis) as a velocity-output `haptics.Admittance`, the
-    rotations blocked (the thesis's tasks are translational)."""
-    mass = list(section["mass_kg"]) + list(section["inertia_kg_m2"])
-    damping = list(section["damping_n_s_per_m"]) + list(section["rot_damping_n_m_s_per_rad"])
-    stiffness = list(section["stiffness_n_per_m"]) + list(section["rot_stiffness_n_m_per_rad"])
+def admittance_from_task(section, dt: float) -> Admittance:
+    """The task's `robot.admittance` (a `tasks.model.Admittance`: SI, per axis) as a velocity-output
+    `haptics.Admittance`, the rotations blocked (the thesis's tasks are translational)."""
+    mass = list(section.mass_kg) + list(section.inertia_kg_m2)
+    damping = list(section.damping_n_s_per_m) + list(section.rot_damping_n_m_s_per_rad)
+    stiffness = list(section.stiffness_n_per_m) + list(section.rot_stiffness_n_m_per_rad)
     return Admittance(mass, damping, stiffness, dt=dt, output="velocity", axes=ROTATIONS_BLOCKED)
 
 
@@ -465,7 +465,7 @@ def _sim_driver(task, scene):
     from haptics.drivers.sim_limits import LimitAvoidingSimDriver
     from tasks.compile import robot_spec, tool_site
 
-    spec = robot_spec(task.data["robot"])
+    spec = robot_spec(task.spec.robot)
     spec.option.timestep = 1.0 / HAPTIC_RATE_HZ
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     model = spec.compile()

@@ -50,8 +50,8 @@ class Place:
         return self.scene.params[object_id]
 
     def affected(self) -> bool:
-        patient = self.scene.task.data["patient"]
-        return patient["affected_side"] not in ("none",) and patient["affected_side"] == patient["handedness"]
+        patient = self.scene.spec.patient
+        return patient.affected_side != "none" and patient.affected_side == patient.handedness
 
 
 class Scenario:
@@ -429,7 +429,7 @@ class GaitScenario(Scenario):
         self.rope = rope
         speed = max(p.get("belt_speed_m_per_s", 0.8), 0.05)
         self.period = 2 * STEP_LENGTH_M / speed
-        side = scene.task.data["patient"]["affected_side"]
+        side = scene.spec.patient.affected_side
         self.affected_offset = 0.0 if side != "right" else 0.5
         self.hand = Hand(Abilities(max_force_n=60.0, noise_n=0.5, affected=False), stiffness_n_per_m=1500.0,
                          damping_n_s_per_m=40.0, integral_per_s=2.0, seed=place.seed)
