@@ -65,8 +65,12 @@ def pile_loads(sex: str, stages: int, start_kg: float | None = None) -> list[flo
     return [first + i * step for i in range(stages)]
 
 
-def pile_progression(stages: list[LiftStage], body_mass_kg: float, age_years: float) -> PileResult:
-    """Score a PILE-style progression: the first endpoint reached, and the heaviest safe lift."""
+def pile_progression(stages: list[LiftStage], body_mass_kg: float, age_years: float,
+                     lifts_per_stage: int = PILE_LIFTS_PER_STAGE) -> PileResult:
+    """Score a PILE-style progression: the first endpoint reached, and the heaviest safe lift.
+    `lifts_per_stage`: the lifts a stage asks for (PILE's 4, or what the task prescribes)."""
+    if not (isinstance(lifts_per_stage, int) and lifts_per_stage >= 1):
+        raise ValueError(f"lifts_per_stage: must be an integer >= 1, got {lifts_per_stage!r}")
     if not (np.isfinite(body_mass_kg) and body_mass_kg > 0):
         raise ValueError(f"body_mass_kg: must be > 0, got {body_mass_kg}")
     if not (np.isfinite(age_years) and 0 < age_years < 120):
@@ -75,18 +79,18 @@ def pile_progression(stages: list[LiftStage], body_mass_kg: float, age_years: fl
     safety_limit_kg = SAFETY_FRACTION_OF_BODY_MASS * body_mass_kg
     heaviest = 0.0
     for i, stage in enumerate(stages):
-        endpoint = _endpoint(stage, heart_rate_limit, safety_limit_kg)
+        endpoint = _endpoint(stage, heart_rate_limit, safety_limit_kg, lifts_per_stage)
         if endpoint is not None:
             return PileResult(heaviest, endpoint, i, i, physical_demand_level(heaviest))
         heaviest = max(heaviest, stage.load_kg)
     return PileResult(heaviest, None, None, len(stages), physical_demand_level(heaviest))
 
 
-def _endpoint(stage: LiftStage, heart_rate_limit: float, safety_limit_kg: float) -> str | None:
+def _endpoint(stage: LiftStage, heart_rate_limit: float, safety_limit_kg: float, lifts_per_stage: int) -> str | None:
     # The safety endpoint is checked first: a load past it is never offered, whatever was lifted.
     if stage.load_kg >= safety_limit_kg:
         return "safety"
-    if stage.stopped_by_patient or stage.lifts_completed < PILE_LIFTS_PER_STAGE:
+    if stage.stopped_by_patient or stage.lifts_completed < lifts_per_stage:
         return "psychophysical"
     if stage.peak_heart_rate_bpm is not None and stage.peak_heart_rate_bpm >= heart_rate_limit:
         return "aerobic"
