@@ -18,7 +18,8 @@ therapist stopping) or a safety fault ends the test at its stage, like a failed 
 completed is the psychophysical endpoint (`studio.dashboard.fce.pile_progression` also applies
 the safety endpoint, 55 % of body mass; heart rate is not recorded, so the aerobic endpoint is
 not assessed). Effort consistency is the CV of the peak hand force of the repeated lifts of a
-stage (each lift: the recorded movement of a session with the largest rise), flagged above 15 %.
+stage (each lift: from the session's first movement to its first recorded transfer), flagged
+above 15 %.
 """
 from __future__ import annotations
 
@@ -35,7 +36,6 @@ from studio.dashboard.progress import (METRICS, ProgressTable, SessionMetrics, b
 from studio.private_files import write_private_bytes, write_private_text
 
 PLOT_RATE_HZ = 50.0  # plotted signals are averaged into 20 ms bins (a 10 min session: 30 000 points)
-LIFT_RISE_M = 0.1  # a movement that raises the hand this much is a lift
 
 
 @dataclass(frozen=True)
@@ -254,7 +254,7 @@ class LiftTrial:
     lifts_completed: int
     status: str
     faults: tuple[str, ...]
-    lift_peak_force_n: float | None  # the largest-rise movement's peak hand force
+    lift_peak_force_n: float | None  # the peak hand force of the lift (`_lift_peak_force`)
     lift_range_m: tuple[float, float]  # the from and to levels' heights (base frame)
 
 
@@ -306,10 +306,24 @@ def lift_trial(folder) -> LiftTrial:
     metrics = session_metrics(folder)
     score = metrics.goals.get(goal["id"], {})
     lifts = int(score.get("transfers", round(float(score.get("progress", 0.0)) * goal["repetitions"])))
-    lifts_moves = [m for m in metrics.movements if m.rise_m >= LIFT_RISE_M]
-    peak = max(lifts_moves, key=lambda m: m.rise_m).peak_force_n if lifts_moves else None
+    peak = _lift_peak_force(rec, goal["id"], metrics)
     heights = (float(resolved.level_height(goal["from_level"])), float(resolved.level_height(goal["to_level"])))
     return LiftTrial(str(folder), load, int(goal["repetitions"]), lifts, metrics.status, metrics.faults, peak, heights)
+
+
+def _lift_peak_force(rec, goal_id: str, metrics: SessionMetrics) -> float | None:
+    """Peak |hand.force| from the first movement to the first recorded transfer (the whole
+    session after the first movement if none): the effort of the lift."""
+    if not metrics.movements:
+        return None
+    start = metrics.movements[0].start_s
+    ends = [e.t for e in rec.events("goal_progress") if e.payload.get("goal") == goal_id
+            and float(e.payload.get("progress", 0)) > 0]
+    t, f = rec.signal("hand.force")
+    window = (t >= start) & (t <= (ends[0] if ends else t[-1]))
+    magnitude = np.linalg.norm(f[window], axis=1)
+    magnitude = magnitude[np.isfinite(magnitude)]
+    return float(magnitude.max()) if len(magnitude) else None
 
 
 def fce_assessment(folders, sex: str, body_mass_kg: float, age_years: float) -> FceAssessment:
@@ -328,13 +342,11 @@ def fce_assessment(folders, sex: str, body_mass_kg: float, age_years: float) -> 
         peaks = [t.lift_peak_force_n for t in group if t.lift_peak_force_n is not None]
         consistency = fcelib.effort_consistency(peaks) if len(peaks) >= 2 and np.mean(peaks) > 0 else None
         stages.append(StageResult(load, tuple(group), required, done, _clean(group) and done >= required, consistency))
-    required = {s.lifts_required for s in stages}
-    if len(required) > 1:
-        raise FceError(f"SESSION: the stages ask for different numbers of lifts ({sorted(required)}): give each load "
-                       "the same sessions of the same task")
-    lift_stages = [fcelib.LiftStage(s.load_kg, s.lifts_completed, stopped_by_patient=not _clean(s.trials))
-                   for s in stages]
-    pile = fcelib.pile_progression(lift_stages, body_mass_kg, age_years, lifts_per_stage=required.pop())
+    # A stage's lifts may span several sessions: pile_progression sees each stage as one unit of
+    # work, all its lifts done or not (lifts_per_stage=1); a stop or a fault ends the test there.
+    lift_stages = [fcelib.LiftStage(s.load_kg, int(s.lifts_completed >= s.lifts_required),
+                                    stopped_by_patient=not _clean(s.trials)) for s in stages]
+    pile = fcelib.pile_progression(lift_stages, body_mass_kg, age_years, lifts_per_stage=1)
     return FceAssessment(tuple(stages), pile, sex, float(body_mass_kg), float(age_years),
                          any(s.consistency is not None and s.consistency.flagged for s in stages))
 
