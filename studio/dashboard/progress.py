@@ -21,8 +21,9 @@ What is measured (signal names of `studio.session.record`; base frame, SI):
   that box (m).
 - force: peak and mean of |hand.force| (the processed hand force at the sensor, what a real
   patient gives) over the session.
-- assistance: `assistance_setting`, the time-weighted mean of the assistance level the therapist
-  set (events `assistance` {level} or `command` {assistance}; None if never set); and
+- assistance: `assistance_setting`, the time-weighted mean of the assistance level in effect (the
+  learnt behaviour's share the therapist set, 0..1, while in assist mode; 0 in the other modes),
+  from the `mode` and `command` events the dashboard records; and
   `assistance_share`, the measured share of the help in the force at the handle:
   mean(|assist.force| + |therapist.force|) / mean(|assist.force| + |therapist.force| + |patient|),
   with the patient's own force where the virtual patient recorded it, else the hand force.
@@ -104,7 +105,7 @@ class SessionMetrics:
     peak_force_n: float
     mean_force_n: float
     assistance_share: float
-    assistance_setting: float | None
+    assistance_setting: float
     faults: tuple[str, ...] = field(default=())
 
     def row(self) -> dict:
@@ -160,7 +161,7 @@ def session_metrics(folder, patient: str | None = None) -> SessionMetrics:
         folder=str(folder), task=str(task.get("metadata", {}).get("name") or "unnamed task"),
         task_hash=rec.metadata.get("task_hash"), patient=patient if patient is not None else _patient(rec),
         started_at=str(rec.metadata.get("started_at", "")), mode=_first_mode(rec), status=rec.status,
-        difficulty=(task.get("difficulty") or {}).get("active"), duration_s=float(t[-1] - t[0]),
+        difficulty=(task.get("difficulty") or {}).get("active") or (rec.metadata.get("parameters") or {}).get("difficulty"), duration_s=float(t[-1] - t[0]),
         goals=goals, goal_completion=completion, completed=completed,
         completion_time_s=max(done_at.values()) if completed and done_at else None, movements=moves,
         sparc=_median([m.sparc for m in moves]), path_length_ratio=_median([m.path_length_ratio for m in moves]),
@@ -179,8 +180,9 @@ def _signal(rec, name: str) -> tuple[np.ndarray, np.ndarray]:
 
 def _patient(rec) -> str | None:
     for where in (rec.metadata, rec.metadata.get("parameters") or {}):
-        if where.get("patient") not in (None, ""):
-            return str(where["patient"])
+        for key in ("patient", "patient_id"):
+            if where.get(key) not in (None, ""):
+                return str(where[key])
     return None
 
 
@@ -284,21 +286,36 @@ def assistance_share(rec) -> float:
     return float(np.mean(helper)) / total if total > 0 else 0.0
 
 
-def assistance_setting(rec, end_s: float) -> float | None:
-    """Time-weighted mean of the assistance level set during the session, None if never set."""
-    changes = []
+def assistance_setting(rec, end_s: float) -> float:
+    """Time-weighted mean of the assistance level in effect: the learnt behaviour's share the
+    therapist set (1 when a session starts in assist, changed by `command` {kind: assistance,
+    value} events without an error, or `assistance` {level} events), and 0 whenever the mode is
+    not assist."""
+    mode, level = None, None
+    changes: list[tuple[float, float]] = []
     for e in rec.events():
-        level = e.payload.get("level") if e.kind == "assistance" else \
-            e.payload.get("assistance") if e.kind == "command" else None
-        if isinstance(level, (int, float)) and math.isfinite(level):
-            changes.append((float(e.t), float(level)))
+        p = e.payload
+        if e.kind == "mode":
+            mode = p.get("mode", mode)
+        elif e.kind == "command" and "error" not in p and p.get("kind") in ("mode", "assistance"):
+            if p["kind"] == "mode":
+                mode = p.get("value", mode)
+            elif isinstance(p.get("value"), (int, float)):
+                level = float(p["value"])
+        elif e.kind == "assistance" and isinstance(p.get("level"), (int, float)):
+            level = float(p["level"])
+        else:
+            continue
+        if level is None:
+            level = 1.0 if mode == "assist" else 0.0
+        changes.append((float(e.t), level if mode == "assist" else 0.0))
     if not changes:
-        return None
+        return 0.0
     times = [c[0] for c in changes] + [max(end_s, changes[-1][0])]
     span = times[-1] - times[0]
     if span <= 0:
         return changes[-1][1]
-    return float(sum(level * (times[i + 1] - times[i]) for i, (_, level) in enumerate(changes)) / span)
+    return float(sum(value * (times[i + 1] - times[i]) for i, (_, value) in enumerate(changes)) / span)
 
 
 # ---------------------------------------------------------------------------------- across sessions

@@ -4,7 +4,8 @@ the plotting library we already use, so no second renderer). Reports are patient
 0700, files 0600 (`studio.private_files`); a report folder is written whole or left as it was.
 
     files = session_report("sessions/s1", "out/s1")      # report.html, metrics.csv, movements.csv, report.pdf
-    html_text = session_report_html("sessions/s1")        # the page alone (the dashboard serves it)
+    html_text = session_report_html("sessions/s1")        # the page alone (the dashboard serves it);
+                                                          #   also progress_report_html(table), fce_report_html(a)
     progress_report(progress(folders), "out/progress")   # trend figures + progress.csv
     fce = fce_assessment(crate_folders, sex="male", body_mass_kg=80, age_years=40)
     fce_report(fce, "out/fce")                            # PILE progression, consistency, demand level
@@ -116,8 +117,8 @@ def _summary_rows(metrics: SessionMetrics) -> list[dict]:
     return rows
 
 
-def _session_sections(metrics: SessionMetrics, figures) -> list[tuple[str, list]]:
-    goals = [{"goal": gid, **{k: v for k, v in g.items()}} for gid, g in metrics.goals.items()]
+def _session_sections(metrics: SessionMetrics) -> list[tuple[str, list]]:
+    goals = [{"goal": gid, **g} for gid, g in metrics.goals.items()]
     about = (f"Task {metrics.task} ({metrics.difficulty or 'default level'}), mode {metrics.mode}, "
              f"{metrics.duration_s:.1f} s, recording {metrics.status}. Started {metrics.started_at}."
              + (f" Patient {metrics.patient}." if metrics.patient else ""))
@@ -125,33 +126,46 @@ def _session_sections(metrics: SessionMetrics, figures) -> list[tuple[str, list]
     return [("Session", [about, *faults]), ("Metrics", [_summary_rows(metrics)]), ("Goals", [goals]),
             ("Movements", ["Movements are cut where the hand speed stays above 5 % of the session's peak "
                            "(at least 0.02 m/s); SPARC, path-length ratio and movement time are per movement, "
-                           "the metrics above their median.", [asdict(m) for m in metrics.movements]])] + \
-        [(caption, [png]) for caption, png in figures]
+                           "the metrics above their median.", [asdict(m) for m in metrics.movements]])]
+
+
+def _render(title: str, sections: list, figures, pdf_rows: list[dict], pdf: bool) -> tuple[str, bytes | None]:
+    """The HTML page (sections, then the figures inline) and, if asked, the PDF; closes the figures."""
+    pdf_bytes = _pdf(title, pdf_rows, [f for _, f in figures]) if pdf else None
+    page = html_report(title, sections + [(caption, [figure_png(fig)]) for caption, fig in figures])
+    return page, pdf_bytes
+
+
+def _write(out_dir, page: str, data: dict[str, str], pdf_bytes: bytes | None) -> ReportFiles:
+    """report.html, the data files (the first is the report's CSV) and report.pdf, all or nothing."""
+    with staged_directory(out_dir) as stage:
+        write_private_text(stage / "report.html", page)
+        for name, text in data.items():
+            write_private_text(stage / name, text)
+        if pdf_bytes is not None:
+            write_private_bytes(stage / "report.pdf", pdf_bytes)
+    out, names = Path(out_dir), list(data)
+    return ReportFiles(out, out / "report.html", out / names[0], out / "report.pdf" if pdf_bytes is not None else None,
+                       tuple(out / n for n in names[1:]))
+
+
+def _session(folder_or_metrics, pdf: bool) -> tuple[SessionMetrics, str, bytes | None]:
+    metrics = _metrics(folder_or_metrics)
+    page, pdf_bytes = _render(f"Session report: {metrics.task}", _session_sections(metrics), session_figures(metrics),
+                              _summary_rows(metrics), pdf)
+    return metrics, page, pdf_bytes
 
 
 def session_report_html(folder_or_metrics) -> str:
-    """The session report page (self-contained HTML)."""
-    metrics = _metrics(folder_or_metrics)
-    figures = [(caption, figure_png(fig)) for caption, fig in session_figures(metrics)]
-    return html_report(f"Session report: {metrics.task}", _session_sections(metrics, figures))
+    """The session report page (self-contained HTML), for the dashboard to serve."""
+    return _session(folder_or_metrics, pdf=False)[1]
 
 
 def session_report(folder_or_metrics, out_dir, pdf: bool = True) -> ReportFiles:
     """report.html, metrics.csv (one row), movements.csv and (pdf) report.pdf in `out_dir`."""
-    metrics = _metrics(folder_or_metrics)
-    figures = session_figures(metrics)
-    pdf_bytes = _pdf(f"Session report: {metrics.task}", _summary_rows(metrics), [f for _, f in figures]) if pdf else None
-    pngs = [(caption, figure_png(fig)) for caption, fig in figures]
-    page = html_report(f"Session report: {metrics.task}", _session_sections(metrics, pngs))
-    with staged_directory(out_dir) as stage:
-        write_private_text(stage / "report.html", page)
-        write_private_text(stage / "metrics.csv", rows_csv([metrics.row()]))
-        write_private_text(stage / "movements.csv", rows_csv([asdict(m) for m in metrics.movements]))
-        if pdf_bytes is not None:
-            write_private_bytes(stage / "report.pdf", pdf_bytes)
-    out = Path(out_dir)
-    return ReportFiles(out, out / "report.html", out / "metrics.csv", out / "report.pdf" if pdf else None,
-                       (out / "movements.csv",))
+    metrics, page, pdf_bytes = _session(folder_or_metrics, pdf)
+    return _write(out_dir, page, {"metrics.csv": rows_csv([metrics.row()]),
+                                  "movements.csv": rows_csv([asdict(m) for m in metrics.movements])}, pdf_bytes)
 
 
 def _metrics(folder_or_metrics) -> SessionMetrics:
@@ -221,23 +235,22 @@ def _trend_rows(table: ProgressTable) -> list[dict]:
     return rows
 
 
-def progress_report(table: ProgressTable, out_dir, pdf: bool = True) -> ReportFiles:
-    """report.html (trend figures and tables), progress.csv (one row a session), trends.csv, report.pdf."""
-    figures = progress_figures(table)
+def _progress(table: ProgressTable, pdf: bool) -> tuple[list[dict], str, bytes | None]:
     trends = _trend_rows(table)
-    pdf_bytes = _pdf("Progress across sessions", trends, [f for _, f in figures]) if pdf else None
     sections = [("Sessions", [table.rows()]), ("Trends", ["Slope: least squares against the session number; "
                                                           "improving: moved the better way.", trends])]
-    sections += [(caption, [figure_png(fig)]) for caption, fig in figures]
-    with staged_directory(out_dir) as stage:
-        write_private_text(stage / "report.html", html_report("Progress across sessions", sections))
-        write_private_text(stage / "progress.csv", table.csv_text())
-        write_private_text(stage / "trends.csv", rows_csv(trends))
-        if pdf_bytes is not None:
-            write_private_bytes(stage / "report.pdf", pdf_bytes)
-    out = Path(out_dir)
-    return ReportFiles(out, out / "report.html", out / "progress.csv", out / "report.pdf" if pdf else None,
-                       (out / "trends.csv",))
+    return (trends, *_render("Progress across sessions", sections, progress_figures(table), trends, pdf))
+
+
+def progress_report_html(table: ProgressTable) -> str:
+    """The progress page (self-contained HTML), for the dashboard to serve."""
+    return _progress(table, pdf=False)[1]
+
+
+def progress_report(table: ProgressTable, out_dir, pdf: bool = True) -> ReportFiles:
+    """report.html (trend figures and tables), progress.csv (one row a session), trends.csv, report.pdf."""
+    trends, page, pdf_bytes = _progress(table, pdf)
+    return _write(out_dir, page, {"progress.csv": table.csv_text(), "trends.csv": rows_csv(trends)}, pdf_bytes)
 
 
 # ---------------------------------------------------------------------------------- FCE
@@ -379,7 +392,7 @@ def fce_figures(assessment: FceAssessment) -> list[tuple[str, object]]:
     return out
 
 
-def _fce_sections(assessment: FceAssessment, pngs) -> list[tuple[str, list]]:
+def _fce_sections(assessment: FceAssessment) -> list[tuple[str, list]]:
     pile = assessment.pile
     low, high = assessment.stages[0].trials[0].lift_range_m
     summary = [
@@ -395,21 +408,20 @@ def _fce_sections(assessment: FceAssessment, pngs) -> list[tuple[str, list]]:
         "A stage is the sessions at one load; completed when every lift its task prescribes was recorded onto the "
         "destination level with no safety fault and no early stop.",
     ]
-    return [("Result", summary), ("Stages", [assessment.rows()])] + [(c, [p]) for c, p in pngs]
+    return [("Result", summary), ("Stages", [assessment.rows()])]
+
+
+def fce_report_html(assessment: FceAssessment) -> str:
+    """The FCE page (self-contained HTML), for the dashboard to serve."""
+    return _render("FCE: progressive lift", _fce_sections(assessment), fce_figures(assessment), [], False)[0]
 
 
 def fce_report(assessment: FceAssessment, out_dir, pdf: bool = True) -> ReportFiles:
-    """report.html, fce.csv (one row a stage) and report.pdf of an FCE assessment."""
-    figures = fce_figures(assessment)
-    pdf_bytes = _pdf("FCE: progressive lift", assessment.rows(), [f for _, f in figures]) if pdf else None
-    pngs = [(c, figure_png(f)) for c, f in figures]
+    """report.html, fce.csv (one row a stage), fce.json and report.pdf of an FCE assessment."""
     import json
 
-    with staged_directory(out_dir) as stage:
-        write_private_text(stage / "report.html", html_report("FCE: progressive lift", _fce_sections(assessment, pngs)))
-        write_private_text(stage / "fce.csv", rows_csv(assessment.rows()))
-        write_private_text(stage / "fce.json", json.dumps(assessment.to_json(), indent=2, allow_nan=False) + "\n")
-        if pdf_bytes is not None:
-            write_private_bytes(stage / "report.pdf", pdf_bytes)
-    out = Path(out_dir)
-    return ReportFiles(out, out / "report.html", out / "fce.csv", out / "report.pdf" if pdf else None, (out / "fce.json",))
+    page, pdf_bytes = _render("FCE: progressive lift", _fce_sections(assessment), fce_figures(assessment),
+                              assessment.rows(), pdf)
+    return _write(out_dir, page, {"fce.csv": rows_csv(assessment.rows()),
+                                  "fce.json": json.dumps(assessment.to_json(), indent=2, allow_nan=False) + "\n"},
+                  pdf_bytes)

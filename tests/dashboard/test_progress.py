@@ -53,7 +53,7 @@ def _reaches(submovement: bool) -> np.ndarray:
     return np.vstack([_pause(START), reach(START, END), _pause(END), reach(END, START), _pause(START)])
 
 
-def _record(folder, positions, force=None, assist=None, patient=None, events=(), metadata=None):
+def _record(folder, positions, force=None, assist=None, patient=None, events=(), metadata=None, mode="practice"):
     """A session folder with these 1 kHz signals (others zero), via the real recorder."""
     n = len(positions)
     t = np.arange(n) / RATE
@@ -64,7 +64,7 @@ def _record(folder, positions, force=None, assist=None, patient=None, events=(),
     cols = writer.columns
     row = np.zeros(recording.width)
     events = sorted(events, key=lambda e: e[0])
-    writer.event(0.0, "mode", {"mode": "practice"})
+    writer.event(0.0, "mode", {"mode": mode})
     for i in range(n):
         row[:] = 0.0
         row[cols["patient.position"]] = positions[i]
@@ -88,11 +88,15 @@ def smooth(tmp_path_factory):
     n = len(x)
     force = np.tile([0.0, 0.0, 10.0], (n, 1))
     force[2500] = [0.0, 30.0, 40.0]  # one 50 N sample: the peak
-    events = [(0.0, "assistance", {"level": 0.8}), (2.0, "command", {"assistance": 0.4}),
+    # as the dashboard records them: started in assist (level 1), turned down to 0.4 at 2 s, a
+    # refused change at 3 s, practice (no assistance) from 4 s
+    events = [(2.0, "command", {"kind": "assistance", "value": 0.4, "by": "ann"}),
+              (3.0, "command", {"kind": "assistance", "value": 5.0, "error": "assistance: must be between 0 and 1"}),
+              (4.0, "command", {"kind": "mode", "value": "practice"}),
               (2.0, "goal_progress", {"goal": "g", "progress": 0.5, "done": False}),
               (4.0, "goal_progress", {"goal": "g", "progress": 1.0, "done": True})]
     folder = _record(tmp_path_factory.mktemp("s") / "smooth", x, force=force, assist=np.tile([5.0, 0, 0], (n, 1)),
-                     patient=np.tile([0, 15.0, 0], (n, 1)), events=events, metadata={"patient": "P-1"})
+                     patient=np.tile([0, 15.0, 0], (n, 1)), events=events, metadata={"patient": "P-1"}, mode="assist")
     return pg.session_metrics(folder), force
 
 
@@ -140,11 +144,10 @@ def test_range_of_motion_forces_assistance_and_goals(smooth):
     assert m.mean_force_n == pytest.approx(magnitude.mean())
     assert m.peak_force_n >= m.mean_force_n
     assert m.assistance_share == pytest.approx(5.0 / (5.0 + 15.0))
-    # 0.8 from 0 to 2 s, then 0.4 to the end
-    end = m.duration_s
-    assert m.assistance_setting == pytest.approx((0.8 * 2 + 0.4 * (end - 2)) / end, abs=1e-6)
+    # 1 from 0 to 2 s, 0.4 to 4 s, then 0 in practice to the end
+    assert m.assistance_setting == pytest.approx((1.0 * 2 + 0.4 * 2) / m.duration_s, abs=1e-3)
     assert m.goal_completion == 1.0 and m.completed and m.completion_time_s == pytest.approx(4.0, abs=1e-3)
-    assert m.patient == "P-1" and m.task == "Synthetic reach" and m.mode == "practice"
+    assert m.patient == "P-1" and m.task == "Synthetic reach" and m.mode == "assist"
 
 
 def test_a_semicircle_has_a_path_length_ratio_of_half_pi():
@@ -182,7 +185,7 @@ def test_progress_table_trends_and_csv(smooth, corrected, tmp_path):
     assert os.stat(path).st_mode & 0o777 == 0o600
     rows = list(csv.DictReader(io.StringIO(path.read_text())))
     assert [float(r["sparc"]) for r in rows] == pytest.approx([first.sparc, second.sparc])
-    assert rows[0]["completion_time_s"] == "" and float(rows[1]["assistance_share"]) == pytest.approx(0.25)
+    assert rows[0]["completion_time_s"] == "" and rows[0]["assistance_setting"] == "0.0" and float(rows[1]["assistance_share"]) == pytest.approx(0.25)
     assert set(pg.METRIC_KEYS) <= set(rows[0])
 
 

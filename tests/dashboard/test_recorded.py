@@ -63,7 +63,7 @@ def test_a_session_that_completes_shows_completion_rising_and_consistent_metrics
     assert all(mv.movement_time_s <= mv.end_s - mv.start_s + 0.011 for mv in m.movements)
     assert all(0 < mv.peak_force_n <= m.peak_force_n for mv in m.movements)
     assert m.range_of_motion_m > 0.05  # the bar's end rises by a hand's reach
-    assert m.assistance_share == 0.0 and m.assistance_setting is None  # practice: nobody helps
+    assert m.assistance_share == 0.0 and m.assistance_setting == 0.0  # practice: nobody helps
     assert m.status == "completed" and m.mode == "practice" and m.task == "Cooperative bar lift"
 
 
@@ -98,6 +98,7 @@ def test_fce_progression_consistency_and_demand_level_from_the_recordings(record
     assert [float(r["load_kg"]) for r in rows] == [5.0, 20.0] and rows[0]["completed"] == "True"
     assert json.loads(files.extra[0].read_text())["pile"]["demand_level"] == "light"
     _private(files)
+    assert _self_contained(reports.fce_report_html(a))
     with pytest.raises(reports.FceError, match="crate_transfer"):
         reports.fce_assessment([recorded[0]], "male", 80.0, 40.0)
 
@@ -158,6 +159,7 @@ def test_progress_across_sessions_from_the_clinic_index(recorded, tmp_path):
         assert s.scalars(select(AuditEvent.action).where(AuditEvent.actor == "ann")).all()[-1] == "session.read"
     files = reports.progress_report(table, tmp_path / "progress", pdf=False)
     assert files.pdf is None and _self_contained(files.html.read_text())
+    assert reports.progress_report_html(table).count("data:image/png;base64,") == 2  # one figure a (patient, task)
     assert len(list(csv.DictReader(io.StringIO(files.csv.read_text())))) == 4
     _private(files)
 
