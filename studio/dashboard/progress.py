@@ -142,12 +142,14 @@ def session_metrics(folder, patient: str | None = None) -> SessionMetrics:
 
     try:
         rec = open_session(folder)
-        t, hand = _signal(rec, "patient.position")
+        t, hand = rec.signal("patient.position")
+        _, force = rec.signal("hand.force")
     except SessionError as exc:
         raise ProgressError(str(exc)) from None
-    if len(t) < 2:
-        raise ProgressError(f"{folder}: patient.position: fewer than 2 samples recorded")
-    _, force = _signal(rec, "hand.force")
+    keep = np.all(np.isfinite(hand), axis=1)
+    if keep.sum() < 2:
+        raise ProgressError(f"{folder}: patient.position: fewer than 2 finite samples recorded")
+    t, hand, force = t[keep], hand[keep], np.nan_to_num(force[keep])  # a lost force sample reads as 0
     goals, done_at = goal_results(rec)
     completion = float(np.mean([g["progress"] for g in goals.values()])) if goals else 0.0
     completed = bool(goals) and all(g["done"] for g in goals.values())
@@ -170,12 +172,6 @@ def session_metrics(folder, patient: str | None = None) -> SessionMetrics:
         peak_force_n=float(magnitude.max()), mean_force_n=float(magnitude.mean()),
         assistance_share=assistance_share(rec), assistance_setting=assistance_setting(rec, float(t[-1])),
         faults=tuple(str(e.payload.get("reason", "")) for e in rec.events("fault")))
-
-
-def _signal(rec, name: str) -> tuple[np.ndarray, np.ndarray]:
-    t, values = rec.signal(name)
-    keep = np.all(np.isfinite(values), axis=1)
-    return t[keep], values[keep]
 
 
 def _patient(rec) -> str | None:
@@ -262,7 +258,7 @@ def _measure(t, x, f, a: int, b: int) -> Movement:
     return Movement(start_s=float(t[a]), end_s=float(t[b - 1]), sparc=mv.sparc(speed, ANALYSIS_RATE_HZ),
                     path_length_ratio=mv.path_length_ratio(seg), movement_time_s=mv.movement_time(seg, ANALYSIS_RATE_HZ),
                     peak_speed_m_per_s=float(speed.max()),
-                    peak_force_n=float(np.linalg.norm(f[a:b], axis=1).max()) if len(f) >= b else float("nan"),
+                    peak_force_n=float(np.linalg.norm(f[a:b], axis=1).max()),
                     rise_m=float(seg[-1, 2] - seg[0, 2]) if seg.shape[1] >= 3 else 0.0)
 
 
@@ -337,6 +333,7 @@ class Trend:
 @dataclass
 class ProgressTable:
     sessions: list[SessionMetrics]
+    skipped: list[tuple[str, str]] = field(default_factory=list)  # (folder, why) left out
 
     def groups(self) -> dict[tuple[str, str], list[SessionMetrics]]:
         """(patient, task) -> its sessions, oldest first."""
@@ -366,7 +363,7 @@ class ProgressTable:
         return write_private_text(path, self.csv_text())
 
     def to_json(self) -> dict:
-        return {"sessions": [m.to_json() for m in self.sessions],
+        return {"sessions": [m.to_json() for m in self.sessions], "skipped": [list(x) for x in self.skipped],
                 "trends": [{"patient": p, "task": t, "metrics": {k: json_safe(asdict(v)) for k, v in tr.items()}}
                            for (p, t), tr in self.trends().items()]}
 
@@ -395,16 +392,26 @@ def rows_csv(rows: list[dict]) -> str:
     return buffer.getvalue()
 
 
-def progress(folders, patients: dict | None = None) -> ProgressTable:
+def progress(folders, patients: dict | None = None, skip_unreadable: bool = False) -> ProgressTable:
     """The ProgressTable of these session folders; `patients` maps a folder to its patient's label
-    (else the folder's metadata `patient`, if the session recorded one)."""
+    (else the folder's metadata `patient`/`patient_id`, if the session recorded one).
+    `skip_unreadable`: a folder that cannot be measured (a session that died before recording a
+    movement's worth) goes to `table.skipped` with the reason instead of raising."""
     patients = {str(k): v for k, v in (patients or {}).items()}
-    return ProgressTable([session_metrics(f, patients.get(str(f))) for f in folders])
+    sessions, skipped = [], []
+    for folder in folders:
+        try:
+            sessions.append(session_metrics(folder, patients.get(str(folder))))
+        except ProgressError as exc:
+            if not skip_unreadable:
+                raise
+            skipped.append((str(folder), str(exc)))
+    return ProgressTable(sessions, skipped)
 
 
-def patient_progress(store, principal, patient_id: int) -> ProgressTable:
+def patient_progress(store, principal, patient_id: int, skip_unreadable: bool = True) -> ProgressTable:
     """A patient's progress from the clinic's sessions index (the listing is audited there)."""
     from studio.clinic import records
 
     rows = records.list_sessions(store, principal, patient_id=patient_id)
-    return progress([r["folder"] for r in rows], {r["folder"]: str(r["patient_id"]) for r in rows})
+    return progress([r["folder"] for r in rows], {r["folder"]: str(r["patient_id"]) for r in rows}, skip_unreadable)

@@ -192,3 +192,13 @@ def test_progress_table_trends_and_csv(smooth, corrected, tmp_path):
 def test_a_folder_that_is_not_a_session_is_named(tmp_path):
     with pytest.raises(pg.ProgressError, match="not a session folder"):
         pg.session_metrics(tmp_path)
+
+
+def test_a_session_with_nothing_measurable_is_refused_or_skipped_by_name(smooth, tmp_path):
+    empty = _record(tmp_path / "empty", np.zeros((1, 3)))  # died after its first tick
+    with pytest.raises(pg.ProgressError, match="patient.position: fewer than 2 finite samples"):
+        pg.session_metrics(empty)
+    table = pg.progress([smooth[0].folder, empty], skip_unreadable=True)
+    assert [m.folder for m in table.sessions] == [smooth[0].folder]
+    (folder, why), = table.skipped
+    assert folder == str(empty) and "fewer than 2 finite samples" in why
