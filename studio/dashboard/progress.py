@@ -136,12 +136,13 @@ def json_safe(value):
 
 # ---------------------------------------------------------------------------------- one session
 
-def session_metrics(folder, patient: str | None = None) -> SessionMetrics:
-    """Everything `METRICS` lists for one recorded session folder."""
+def session_metrics(folder, patient: str | None = None, recording=None) -> SessionMetrics:
+    """Everything `METRICS` lists for one recorded session folder (`recording`: the folder already
+    opened with `studio.recording.open_session`, to read its signals once)."""
     from studio.recording import SessionError, open_session
 
     try:
-        rec = open_session(folder)
+        rec = recording if recording is not None else open_session(folder)
         t, hand = rec.signal("patient.position")
         _, force = rec.signal("hand.force")
     except SessionError as exc:

@@ -56,11 +56,11 @@ def _recording(folder):
     return open_session(folder)
 
 
-def session_figures(metrics: SessionMetrics) -> list[tuple[str, object]]:
+def session_figures(metrics: SessionMetrics, recording=None) -> list[tuple[str, object]]:
     """(caption, matplotlib figure) of one session: goal progress, hand speed with the segmented
-    movements, hand force, and the hand's path."""
+    movements, hand force, and the hand's path (`recording`: the folder already opened)."""
     plt = _pyplot()
-    rec = _recording(metrics.folder)
+    rec = recording if recording is not None else _recording(metrics.folder)
     figures = []
     t, p = rec.signal("goal.progress")
     tb, pb = bin_mean(t, p, PLOT_RATE_HZ)
@@ -150,9 +150,12 @@ def _write(out_dir, page: str, data: dict[str, str], pdf_bytes: bytes | None) ->
 
 
 def _session(folder_or_metrics, pdf: bool) -> tuple[SessionMetrics, str, bytes | None]:
-    metrics = _metrics(folder_or_metrics)
-    page, pdf_bytes = _render(f"Session report: {metrics.task}", _session_sections(metrics), session_figures(metrics),
-                              _summary_rows(metrics), pdf)
+    metrics = folder_or_metrics if isinstance(folder_or_metrics, SessionMetrics) else None
+    rec = _recording(metrics.folder if metrics else folder_or_metrics)  # read once for metrics and figures
+    if metrics is None:
+        metrics = session_metrics(folder_or_metrics, recording=rec)
+    page, pdf_bytes = _render(f"Session report: {metrics.task}", _session_sections(metrics),
+                              session_figures(metrics, rec), _summary_rows(metrics), pdf)
     return metrics, page, pdf_bytes
 
 
@@ -166,10 +169,6 @@ def session_report(folder_or_metrics, out_dir, pdf: bool = True) -> ReportFiles:
     metrics, page, pdf_bytes = _session(folder_or_metrics, pdf)
     return _write(out_dir, page, {"metrics.csv": rows_csv([metrics.row()]),
                                   "movements.csv": rows_csv([asdict(m) for m in metrics.movements])}, pdf_bytes)
-
-
-def _metrics(folder_or_metrics) -> SessionMetrics:
-    return folder_or_metrics if isinstance(folder_or_metrics, SessionMetrics) else session_metrics(folder_or_metrics)
 
 
 def _pdf(title: str, rows: list[dict], figures) -> bytes:
@@ -316,7 +315,7 @@ def lift_trial(folder) -> LiftTrial:
     task = Task.from_json(rec.task)
     resolved = task.resolved
     load = float(resolved.objects[goal["object"]].params["mass_kg"])
-    metrics = session_metrics(folder)
+    metrics = session_metrics(folder, recording=rec)
     score = metrics.goals.get(goal["id"], {})
     lifts = int(score.get("transfers", round(float(score.get("progress", 0.0)) * goal["repetitions"])))
     peak = _lift_peak_force(rec, goal["id"], metrics)
