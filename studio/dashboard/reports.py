@@ -18,7 +18,9 @@ all recorded as transfers onto the destination level. An interrupted session (th
 therapist stopping) or a safety fault ends the test at its stage, like a failed lift. Stages run lightest first; the first one not
 completed is the psychophysical endpoint (`studio.dashboard.fce.pile_progression` also applies
 the safety endpoint, 55 % of body mass; heart rate is not recorded, so the aerobic endpoint is
-not assessed). Effort consistency is the CV of the peak hand force of the repeated lifts of a
+not assessed). Sessions where anyone helped (not practice/unassisted mode, an assistance level set,
+or more than 1 % of the handle force from a therapist or learnt model) are left out, named in
+`excluded`: an FCE measures the patient's own capacity. Effort consistency is the CV of the peak hand force of the repeated lifts of a
 stage (each lift: from the session's first movement to its first recorded transfer), flagged
 above 15 %.
 """
@@ -36,6 +38,7 @@ from studio.dashboard.progress import (METRICS, ProgressTable, SessionMetrics, b
                                        session_metrics)
 from studio.private_files import write_private_bytes, write_private_text
 
+HELP_SHARE = 0.01  # an FCE trial with more of the force at the handle from a helper is not the patient's own
 PLOT_RATE_HZ = 50.0  # plotted signals are averaged into 20 ms bins (a 10 min session: 30 000 points)
 
 
@@ -268,6 +271,7 @@ class LiftTrial:
     faults: tuple[str, ...]
     lift_peak_force_n: float | None  # the peak hand force of the lift (`_lift_peak_force`)
     lift_range_m: tuple[float, float]  # the from and to levels' heights (base frame)
+    helped: bool = False  # a therapist or a learnt model assisted (not in practice/unassisted, or help measured)
 
 
 @dataclass(frozen=True)
@@ -288,6 +292,7 @@ class FceAssessment:
     body_mass_kg: float
     age_years: float
     consistency_flagged: bool
+    excluded: tuple[tuple[str, str], ...] = ()  # (folder, why) sessions left out
 
     def rows(self) -> list[dict]:
         return [{"stage": i + 1, "load_kg": s.load_kg, "sessions": len(s.trials), "lifts_required": s.lifts_required,
@@ -301,6 +306,7 @@ class FceAssessment:
     def to_json(self) -> dict:
         return {"pile": self.pile.to_json(), "sex": self.sex, "body_mass_kg": self.body_mass_kg,
                 "age_years": self.age_years, "consistency_flagged": self.consistency_flagged, "stages": self.rows(),
+                "excluded": [list(x) for x in self.excluded],
                 "pile_loads_kg": fcelib.pile_loads(self.sex, len(self.stages))}
 
 
@@ -320,7 +326,10 @@ def lift_trial(folder) -> LiftTrial:
     lifts = int(score.get("transfers", round(float(score.get("progress", 0.0)) * goal["repetitions"])))
     peak = _lift_peak_force(rec, goal["id"], metrics)
     heights = (float(resolved.level_height(goal["from_level"])), float(resolved.level_height(goal["to_level"])))
-    return LiftTrial(str(folder), load, int(goal["repetitions"]), lifts, metrics.status, metrics.faults, peak, heights)
+    helped = (metrics.mode not in ("practice", "unassisted") or metrics.assistance_setting > 0
+              or metrics.assistance_share > HELP_SHARE)
+    return LiftTrial(str(folder), load, int(goal["repetitions"]), lifts, metrics.status, metrics.faults, peak, heights,
+                     helped)
 
 
 def _lift_peak_force(rec, goal_id: str, metrics: SessionMetrics) -> float | None:
@@ -341,9 +350,21 @@ def _lift_peak_force(rec, goal_id: str, metrics: SessionMetrics) -> float | None
 def fce_assessment(folders, sex: str, body_mass_kg: float, age_years: float) -> FceAssessment:
     """The PILE-style progression, effort consistency and physical demand level of crate-lift sessions."""
     folders = list(folders)
+    if sex not in fcelib.PILE_INCREMENT_KG:
+        raise FceError(f"sex: must be one of {', '.join(sorted(fcelib.PILE_INCREMENT_KG))} (sets the PILE load "
+                       f"increment), got {sex!r}")
     if not folders:
         raise FceError("SESSION: give at least one crate-lift session folder")
-    trials = [lift_trial(f) for f in folders]
+    trials, excluded = [], []
+    for folder in folders:
+        trial = lift_trial(folder)
+        if trial.helped:
+            excluded.append((str(folder), "helped (a therapist or a learnt model assisted): not the patient's own capacity"))
+        else:
+            trials.append(trial)
+    if not trials:
+        raise FceError("SESSION: every crate-lift session was assisted; an FCE needs the patient lifting alone "
+                       "(practice or unassisted mode)")
     by_load: dict[float, list[LiftTrial]] = {}
     for trial in trials:
         by_load.setdefault(round(trial.load_kg, 6), []).append(trial)
@@ -360,7 +381,7 @@ def fce_assessment(folders, sex: str, body_mass_kg: float, age_years: float) -> 
                                     stopped_by_patient=not _clean(s.trials)) for s in stages]
     pile = fcelib.pile_progression(lift_stages, body_mass_kg, age_years, lifts_per_stage=1)
     return FceAssessment(tuple(stages), pile, sex, float(body_mass_kg), float(age_years),
-                         any(s.consistency is not None and s.consistency.flagged for s in stages))
+                         any(s.consistency is not None and s.consistency.flagged for s in stages), tuple(excluded))
 
 
 def _clean(trials) -> bool:
@@ -406,7 +427,7 @@ def _fce_sections(assessment: FceAssessment) -> list[tuple[str, list]]:
         "not recorded: the aerobic endpoint was not assessed.",
         "A stage is the sessions at one load; completed when every lift its task prescribes was recorded onto the "
         "destination level with no safety fault and no early stop.",
-    ]
+    ] + [f"Left out: {folder}: {why}." for folder, why in assessment.excluded]
     return [("Result", summary), ("Stages", [assessment.rows()])]
 
 

@@ -26,9 +26,9 @@ pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("dashboard-recorded")]
 CRATE_RUNS = (("stage_2", 0, 13.5), ("stage_2", 1, 13.5), ("stage_6", 0, 6.0))  # level, seed, seconds
 
 
-def _run(task, folder, seconds, seed=0):
-    session = session_api.build(task, mode="practice", seed=seed)
-    run_recorded(session, folder, seconds, {"mode": "practice", "seed": seed})
+def _run(task, folder, seconds, seed=0, mode="practice"):
+    session = session_api.build(task, mode=mode, seed=seed)
+    run_recorded(session, folder, seconds, {"mode": mode, "seed": seed})
     session.close()
     return folder
 
@@ -46,11 +46,12 @@ def recorded(tmp_path_factory):
     bar = _run(templates.make("bar_lift"), root / "bar", 6.0)
     crates = [_run(_crate(level), root / f"crate-{level}-{seed}", seconds, seed)
               for level, seed, seconds in CRATE_RUNS]
-    return bar, crates
+    helped = _run(_crate("stage_2"), root / "crate-demonstrated", 2.0, mode="demonstrate")
+    return bar, crates, helped
 
 
 def test_a_session_that_completes_shows_completion_rising_and_consistent_metrics(recorded):
-    bar, _ = recorded
+    bar = recorded[0]
     m = pg.session_metrics(bar)
     assert m.completed and m.goal_completion == 1.0
     assert 0 < m.completion_time_s < m.duration_s
@@ -68,7 +69,7 @@ def test_a_session_that_completes_shows_completion_rising_and_consistent_metrics
 
 
 def test_lifting_a_crate_takes_at_least_its_weight(recorded):
-    _, crates = recorded
+    crates = recorded[1]
     trial = reports.lift_trial(crates[0])
     assert trial.load_kg == 5.0 and trial.lifts_completed == 1 == trial.lifts_required
     assert trial.lift_peak_force_n >= 0.95 * 5.0 * 9.81
@@ -78,7 +79,7 @@ def test_lifting_a_crate_takes_at_least_its_weight(recorded):
 
 
 def test_fce_progression_consistency_and_demand_level_from_the_recordings(recorded, tmp_path):
-    _, crates = recorded
+    crates = recorded[1]
     a = reports.fce_assessment(crates, sex="male", body_mass_kg=80.0, age_years=40.0)
     light, heavy = a.stages
     assert (light.load_kg, len(light.trials), light.lifts_completed, light.completed) == (5.0, 2, 2, True)
@@ -99,6 +100,15 @@ def test_fce_progression_consistency_and_demand_level_from_the_recordings(record
     assert json.loads(files.extra[0].read_text())["pile"]["demand_level"] == "light"
     _private(files)
     assert _self_contained(reports.fce_report_html(a))
+    # a session where the therapist helped is not the patient's capacity: left out, by name
+    helped = recorded[2]
+    with_help = reports.fce_assessment([*crates, helped], sex="male", body_mass_kg=80.0, age_years=40.0)
+    assert with_help.rows() == a.rows() and [f for f, _ in with_help.excluded] == [str(helped)]
+    assert "Left out" in reports.fce_report_html(with_help)
+    with pytest.raises(reports.FceError, match="every crate-lift session was assisted"):
+        reports.fce_assessment([helped], "male", 80.0, 40.0)
+    with pytest.raises(reports.FceError, match="sex: must be one of female, male"):
+        reports.fce_assessment(crates, "", 80.0, 40.0)
     with pytest.raises(reports.FceError, match="crate_transfer"):
         reports.fce_assessment([recorded[0]], "male", 80.0, 40.0)
 
@@ -116,7 +126,7 @@ def _private(files):
 
 
 def test_session_report_html_csv_and_pdf(recorded, tmp_path):
-    bar, _ = recorded
+    bar = recorded[0]
     m = pg.session_metrics(bar)
     files = reports.session_report(m, tmp_path / "report")
     page = files.html.read_text()
@@ -145,7 +155,7 @@ def test_progress_across_sessions_from_the_clinic_index(recorded, tmp_path):
     therapist = store.add_user(db, admin, "ann", "therapist", "correct horse battery")
     patient = records.add_patient(db, therapist, name="Pat Self", birth_date="1960-05-06", mrn="MRN-1",
                                   affected_side="right", diagnosis="I63.9")
-    bar, crates = recorded
+    bar, crates, _ = recorded
     for folder in [bar, *crates]:
         records.add_session(db, therapist, str(folder), patient["id"])
     table = pg.patient_progress(db, therapist, patient["id"])
@@ -165,7 +175,7 @@ def test_progress_across_sessions_from_the_clinic_index(recorded, tmp_path):
 
 
 def test_the_report_command(recorded, tmp_path):
-    bar, crates = recorded
+    bar, crates, _ = recorded
 
     def cli(*args):
         return subprocess.run([sys.executable, "-m", "studio", "report", *map(str, args)], capture_output=True,
