@@ -95,5 +95,6 @@ def _fce_text(d: dict) -> str:
         cv = "" if s["cv_percent"] is None else f", CV {s['cv_percent']:.1f}%{' FLAGGED' if s['cv_flagged'] else ''}"
         lines.append(f"  stage {s['stage']}: {s['load_kg']:g} kg, {s['lifts_completed']}/{s['lifts_required']} lifts"
                      f"{' completed' if s['completed'] else ''}{cv}")
+    lines += [f"  left out {folder}: {why}" for folder, why in d["fce"]["excluded"]]
     lines.append(f"wrote {d['files']['html']}")
     return "\n".join(lines)

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from studio.biomech.report import figure_png, html_report, staged_directory, _pyplot
+from studio.biomech.report import figure_png, html_report, staged_directory
 from studio.dashboard import fce as fcelib
 from studio.dashboard.progress import (METRICS, ProgressTable, SessionMetrics, bin_mean, rows_csv,
                                        session_metrics)
@@ -53,6 +53,14 @@ class ReportFiles:
 
 # ---------------------------------------------------------------------------------- session report
 
+def _subplots(*grid, figsize, **kw):
+    """A figure outside pyplot's global state (each report draws its own; threads need no lock)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*grid, **kw)
+
+
 def _recording(folder):
     from studio.recording import open_session
 
@@ -62,12 +70,11 @@ def _recording(folder):
 def session_figures(metrics: SessionMetrics, recording=None) -> list[tuple[str, object]]:
     """(caption, matplotlib figure) of one session: goal progress, hand speed with the segmented
     movements, hand force, and the hand's path (`recording`: the folder already opened)."""
-    plt = _pyplot()
     rec = recording if recording is not None else _recording(metrics.folder)
     figures = []
     t, p = rec.signal("goal.progress")
     tb, pb = bin_mean(t, p, PLOT_RATE_HZ)
-    fig, ax = plt.subplots(figsize=(8, 2.6))
+    fig, ax = _subplots(figsize=(8, 2.6))
     ax.plot(tb, 100 * pb[:, 0], color="tab:green")
     if metrics.completion_time_s is not None:
         ax.axvline(metrics.completion_time_s, color="k", ls="--", lw=0.8, label="goals done")
@@ -78,7 +85,7 @@ def session_figures(metrics: SessionMetrics, recording=None) -> list[tuple[str, 
     t, x = rec.signal("patient.position")
     keep = np.all(np.isfinite(x), axis=1)
     tb, xb = bin_mean(t[keep], x[keep], PLOT_RATE_HZ)
-    fig, ax = plt.subplots(figsize=(8, 2.6))
+    fig, ax = _subplots(figsize=(8, 2.6))
     if len(xb) > 2:
         ax.plot(tb, np.linalg.norm(np.gradient(xb, 1 / PLOT_RATE_HZ, axis=0), axis=1), color="tab:blue", lw=0.9)
     for k, m in enumerate(metrics.movements):
@@ -88,7 +95,7 @@ def session_figures(metrics: SessionMetrics, recording=None) -> list[tuple[str, 
     ax.set(xlabel="time (s)", ylabel="hand speed (m/s)")
     figures.append((f"Hand speed, {len(metrics.movements)} movements segmented", fig))
 
-    fig, ax = plt.subplots(figsize=(8, 2.6))
+    fig, ax = _subplots(figsize=(8, 2.6))
     for name, colour in (("hand.force", "tab:red"), ("assist.force", "tab:purple"), ("therapist.force", "tab:gray")):
         t, f = rec.signal(name)
         keep = np.all(np.isfinite(f), axis=1)
@@ -100,7 +107,7 @@ def session_figures(metrics: SessionMetrics, recording=None) -> list[tuple[str, 
     ax.legend(fontsize=8, loc="upper right")
     figures.append((f"Force at the handle: peak {metrics.peak_force_n:.1f} N, mean {metrics.mean_force_n:.1f} N", fig))
 
-    fig, (top, side) = plt.subplots(1, 2, figsize=(8, 3.2))
+    fig, (top, side) = _subplots(1, 2, figsize=(8, 3.2))
     if len(xb):
         top.plot(xb[:, 0], xb[:, 1], lw=0.9)
         top.set_aspect("equal", adjustable="datalim")
@@ -175,15 +182,15 @@ def session_report(folder_or_metrics, out_dir, pdf: bool = True) -> ReportFiles:
 
 
 def _pdf(title: str, rows: list[dict], figures) -> bytes:
-    """A table page, then one page a figure (matplotlib PdfPages). Closes the figures."""
+    """A table page, then one page a figure (matplotlib PdfPages)."""
     import io
 
     from matplotlib.backends.backend_pdf import PdfPages
+    from matplotlib.figure import Figure
 
-    plt = _pyplot()
     buffer = io.BytesIO()
     with PdfPages(buffer, metadata={"Title": title, "Creator": "rehab-studio"}) as pages:
-        fig = plt.figure(figsize=(8.27, 11.69))  # A4 portrait
+        fig = Figure(figsize=(8.27, 11.69))  # A4 portrait
         fig.text(0.08, 0.95, title, fontsize=14, weight="bold")
         lines = [" | ".join(_cell(v) for v in row.values()) for row in rows]
         if rows:
@@ -191,7 +198,6 @@ def _pdf(title: str, rows: list[dict], figures) -> bytes:
         for i, line in enumerate(lines[:60]):
             fig.text(0.08, 0.91 - 0.014 * i, line, fontsize=7, family="monospace")
         pages.savefig(fig)
-        plt.close(fig)
         for fig in figures:
             pages.savefig(fig, bbox_inches="tight")
     return buffer.getvalue()
@@ -207,11 +213,10 @@ def _cell(value) -> str:
 
 def progress_figures(table: ProgressTable) -> list[tuple[str, object]]:
     """One figure per (patient, task): each metric against the session number."""
-    plt = _pyplot()
     out = []
     for (patient, task), sessions in table.groups().items():
         n = len(METRICS)
-        fig, axes = plt.subplots(math.ceil(n / 2), 2, figsize=(9, 1.9 * math.ceil(n / 2)), sharex=True)
+        fig, axes = _subplots(math.ceil(n / 2), 2, figsize=(9, 1.9 * math.ceil(n / 2)), sharex=True)
         index = np.arange(1, len(sessions) + 1)
         for ax, (key, label, unit, _) in zip(axes.ravel(), METRICS):
             values = np.array([np.nan if getattr(m, key) is None else getattr(m, key) for m in sessions], float)
@@ -390,8 +395,7 @@ def _clean(trials) -> bool:
 
 
 def fce_figures(assessment: FceAssessment) -> list[tuple[str, object]]:
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 3))
+    fig, ax = _subplots(figsize=(8, 3))
     loads = [s.load_kg for s in assessment.stages]
     colours = ["tab:green" if s.completed else "tab:red" for s in assessment.stages]
     ax.bar(range(1, len(loads) + 1), loads, color=colours)
@@ -403,7 +407,7 @@ def fce_figures(assessment: FceAssessment) -> list[tuple[str, object]]:
     ax.set(xlabel="stage", ylabel="load (kg)", xticks=range(1, len(loads) + 1))
     ax.legend(fontsize=8, loc="upper left")
     out = [("Lift progression floor to table: green completed, red not", fig)]
-    fig, ax = plt.subplots(figsize=(8, 3))
+    fig, ax = _subplots(figsize=(8, 3))
     for i, s in enumerate(assessment.stages):
         peaks = [t.lift_peak_force_n for t in s.trials if t.lift_peak_force_n is not None]
         ax.plot([i + 1] * len(peaks), peaks, "o", color="tab:blue")

@@ -138,7 +138,13 @@ def test_session_report_html_csv_and_pdf(recorded, tmp_path):
     pdf = files.pdf.read_bytes()
     assert pdf.startswith(b"%PDF") and len(re.findall(rb"/Type\s*/Page\b", pdf)) == 1 + 4  # table + figures
     _private(files)
-    assert reports.session_report_html(bar).startswith("<!doctype html>")
+    # figures are drawn outside pyplot's global state: pages drawn in threads at once are the same
+    from concurrent.futures import ThreadPoolExecutor
+
+    alone = reports.session_report_html(m)
+    with ThreadPoolExecutor(2) as pool:
+        together = list(pool.map(reports.session_report_html, [m, bar]))
+    assert alone.startswith("<!doctype html>") and together == [alone, alone]
 
 
 def test_progress_across_sessions_from_the_clinic_index(recorded, tmp_path):
