@@ -225,8 +225,11 @@ def progress_figures(table: ProgressTable) -> list[tuple[str, object]]:
             ax.tick_params(labelsize=7)
         for ax in axes.ravel()[n:]:
             ax.set_visible(False)
+        from matplotlib.ticker import MaxNLocator
+
         for ax in axes[-1]:
             ax.set_xlabel("session", fontsize=8)
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         fig.tight_layout()
         out.append((f"{task} - patient {patient or 'unnamed'}", fig))
     return out
