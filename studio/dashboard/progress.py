@@ -164,7 +164,7 @@ def session_metrics(folder, patient: str | None = None, recording=None) -> Sessi
         folder=str(folder), task=str(task.get("metadata", {}).get("name") or "unnamed task"),
         task_hash=rec.metadata.get("task_hash"), patient=patient if patient is not None else _patient(rec),
         started_at=str(rec.metadata.get("started_at", "")), mode=_first_mode(rec), status=rec.status,
-        difficulty=(task.get("difficulty") or {}).get("active") or (rec.metadata.get("parameters") or {}).get("difficulty"), duration_s=float(t[-1] - t[0]),
+        difficulty=_difficulty(rec), duration_s=float(t[-1] - t[0]),
         goals=goals, goal_completion=completion, completed=completed,
         completion_time_s=max(done_at.values()) if completed and done_at else None, movements=moves,
         sparc=_median([m.sparc for m in moves]), path_length_ratio=_median([m.path_length_ratio for m in moves]),
@@ -181,6 +181,12 @@ def _patient(rec) -> str | None:
             if where.get(key) not in (None, ""):
                 return str(where[key])
     return None
+
+
+def _difficulty(rec) -> str | None:
+    """The task's active difficulty level as recorded, else the one the dashboard started it at."""
+    level = ((rec.task or {}).get("difficulty") or {}).get("active")
+    return level or (rec.metadata.get("parameters") or {}).get("difficulty")
 
 
 def _first_mode(rec) -> str:

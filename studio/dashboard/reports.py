@@ -10,19 +10,19 @@ the plotting library we already use, so no second renderer). Reports are patient
     fce = fce_assessment(crate_folders, sex="male", body_mass_kg=80, age_years=40)
     fce_report(fce, "out/fce")                            # PILE progression, consistency, demand level
 
-FCE from crate-lift recordings (`fce_assessment`): each session of a `crate_transfer` goal is
-one trial at the load its task rendered (the crate's mass after the difficulty level). A stage is
-the sessions at one load; it asks for the lifts the task prescribes (the goal's `repetitions`,
-4 in the PILE template, summed over the stage's sessions) and counts as completed when they were
-all recorded as transfers onto the destination level. An interrupted session (the patient or
-therapist stopping) or a safety fault ends the test at its stage, like a failed lift. Stages run lightest first; the first one not
-completed is the psychophysical endpoint (`studio.dashboard.fce.pile_progression` also applies
-the safety endpoint, 55 % of body mass; heart rate is not recorded, so the aerobic endpoint is
-not assessed). Sessions where anyone helped (not practice/unassisted mode, an assistance level set,
-or more than 1 % of the handle force from a therapist or learnt model) are left out, named in
-`excluded`: an FCE measures the patient's own capacity. Effort consistency is the CV of the peak hand force of the repeated lifts of a
-stage (each lift: from the session's first movement to its first recorded transfer), flagged
-above 15 %.
+FCE from crate-lift recordings (`fce_assessment`): each session of a `crate_transfer` goal is one
+trial at the load its task rendered (the crate's mass after the difficulty level). A stage is the
+sessions at one load; it asks for the lifts the task prescribes (the goal's `repetitions`, 4 in the
+PILE template, summed over the stage's sessions) and counts as completed when they were all recorded
+as transfers onto the destination level. An interrupted session (the patient or therapist stopping)
+or a safety fault ends the test at its stage, like a failed lift. Stages run lightest first; the
+first one not completed is the psychophysical endpoint (`studio.dashboard.fce.pile_progression` also
+applies the safety endpoint, 55 % of body mass; heart rate is not recorded, so the aerobic endpoint
+is not assessed). Sessions where anyone helped (not practice/unassisted mode, an assistance level
+set, or more than 1 % of the handle force from a therapist or learnt model) are left out, named in
+`excluded`: an FCE measures the patient's own capacity. Effort consistency is the CV of the peak
+hand force of the repeated lifts of a stage (each lift: from the session's first movement to its
+first recorded transfer), flagged above 15 %.
 """
 from __future__ import annotations
 

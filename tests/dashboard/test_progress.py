@@ -185,7 +185,8 @@ def test_progress_table_trends_and_csv(smooth, corrected, tmp_path):
     assert os.stat(path).st_mode & 0o777 == 0o600
     rows = list(csv.DictReader(io.StringIO(path.read_text())))
     assert [float(r["sparc"]) for r in rows] == pytest.approx([first.sparc, second.sparc])
-    assert rows[0]["completion_time_s"] == "" and rows[0]["assistance_setting"] == "0.0" and float(rows[1]["assistance_share"]) == pytest.approx(0.25)
+    assert rows[0]["completion_time_s"] == "" and rows[0]["assistance_setting"] == "0.0"
+    assert float(rows[1]["assistance_share"]) == pytest.approx(0.25)
     assert set(pg.METRIC_KEYS) <= set(rows[0])
 
 
