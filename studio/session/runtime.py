@@ -1,0 +1,519 @@
+"""Building a patient session from a task, and running it on one clock.
+
+    session = studio.session.build(task, robot="sim", mode="practice")
+    session.run(60.0)                      # simulated seconds (fast), or realtime=True
+    session.progress()                     # {goal id: GoalScore}
+
+The builder joins the engines (DESIGN.md, "One patient session, as data"): the compiled scene, a
+`haptics.Admittance` from the task's `robot.admittance`, a `ContactRenderer` of the task's virtual
+objects (`studio.session.world`), a `WrenchProcessor` with the tool's mass, the `SafetyMonitor`
+(last before every command), the driver (`sim`: the arm in MuJoCo; `udp`: a real controller),
+the goal trackers, the virtual humans and, in `assist`, the learnt model. Inputs and outputs are
+explicit on the `HapticLoop`'s scheduler: per tick the driver is read, the hand wrench processed,
+contact rendered, the admittance stepped, safety checked, the command sent; then the humans (a
+virtual patient, and a therapist in `demonstrate`) choose their force for the next tick from what
+they feel and see; goals update at `GOAL_RATE_HZ`; every tick goes to the recording.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from haptics.admittance import Admittance
+from haptics.contact import ContactRenderer, Tool
+from haptics.drivers.base import Command
+from haptics.forces import ToolLoad, WrenchProcessing, WrenchProcessor
+from haptics.loop import HapticLoop
+from haptics.safety import LimitSet, SafetyLimits, SafetyMonitor, exceeded
+
+from .world import SCENARIOS, Place
+
+MODES = ("practice", "demonstrate", "assist", "unassisted")
+ROBOTS = ("sim", "udp")
+HAPTIC_RATE_HZ = 1000.0
+GOAL_RATE_HZ = 100.0
+ROTATIONS_BLOCKED = (True, True, True, False, False, False)  # the thesis's tasks: translations only
+
+
+class SessionError(ValueError):
+    """A session that cannot be built as asked (names the field and the rule)."""
+
+
+@dataclass
+class TickSample:
+    """What one tick saw and did (base frame, SI): for the recording and the live view."""
+
+    t: float = 0.0
+    tool_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    tool_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    patient_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    therapist_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    assist_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+class Session:
+    """A built session: `loop` (the haptic chain on its scheduler), `scenarios` (goal id -> the
+    virtual task of that goal), `mode`, and the virtual humans' forces of the last tick."""
+
+    def __init__(self, task, scene, loop: HapticLoop, scenarios: dict, mode: str, base_rot: np.ndarray,
+                 humans: bool, assist=None):
+        self.task, self.scene, self.loop, self.scenarios, self.mode = task, scene, loop, scenarios, mode
+        self.base_rot = base_rot
+        self.base_pos = np.asarray(task.data["robot"]["base"]["pos"], float)
+        self.humans = humans
+        self.assist = assist
+        self.primary = next(iter(scenarios.values())) if scenarios else None
+        self.sample = TickSample()
+        self.listeners: list = []  # callables (session) run every tick after the humans
+        from tasks.goals import GoalState
+
+        self.scene_data = scene.make_data()  # the scene as the goals see it: arm and mirrored objects
+        self.goal_state = GoalState(scene.model, self.scene_data)
+        self.stopped: str | None = None
+        self.recorder = None  # a studio.session.record.SessionRecorder once recording
+        self.lateness = 0.0  # how late the current tick started (s; 0 on simulated time)
+        self.lateness_log: list = []  # per real-time tick
+        self.mean_progress_cached = 0.0
+        self._goal_ticks = 0
+        sched = loop.scheduler
+        sched.add("humans", HAPTIC_RATE_HZ, self._humans_tick)
+        sched.add("goals", GOAL_RATE_HZ, self._goals_tick)
+
+    # --- the clock ---------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self.loop.scheduler.time
+
+    def step(self) -> float:
+        return self.loop.scheduler.step()
+
+    def run(self, seconds: float, realtime: bool = False, callback=None, every_s: float = 0.5) -> None:
+        """Run `seconds` more: on simulated time as fast as it goes, or paced against the wall clock
+        (`realtime`: each tick's lateness is kept in `lateness_log`, a run of late ticks puts the
+        robot in a safe hold), calling `callback(session)` every `every_s` of session time."""
+        if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and 0 < seconds <= 24 * 3600):
+            raise SessionError("seconds: must be a number between 0 and 86400")
+        sched = self.loop.scheduler
+        chunk = max(1, int(round(every_s * sched.base_rate_hz)))
+        total = int(round(seconds * sched.base_rate_hz))
+        clock = realtime_clock(sched.dt) if realtime else None
+        done = 0
+        while done < total and self.stopped is None:
+            for _ in range(min(chunk, total - done)):
+                if clock is not None:
+                    self.lateness = clock.wait()
+                    self.lateness_log.append(self.lateness)
+                    self.loop.safety.note_lateness(self.time, self.lateness)  # a run of late ticks holds
+                sched.step()
+                done += 1
+                if self.loop.stop_reason is not None:  # the driver was lost: the loop stopped safe
+                    self.stopped = self.loop.stop_reason
+                if self.stopped is not None:
+                    break
+            if callback is not None:
+                callback(self)
+
+    def fault(self, reason: str, payload: dict | None = None) -> None:
+        """Record a fault of the session itself (the safety monitor's trips are recorded as they latch)."""
+        if self.recorder is not None:
+            self.recorder.writer.event(self.time, "fault", {"reason": reason, **(payload or {})})
+
+    def lateness_report(self) -> dict | None:
+        if not self.lateness_log:
+            return None
+        late = np.asarray(self.lateness_log)
+        return {"ticks": int(late.size), "p50_s": float(np.percentile(late, 50)), "p99_s": float(np.percentile(late, 99)),
+                "max_s": float(late.max()), "late_ticks": int(np.sum(late > self.loop.dt))}
+
+    # --- ticks -------------------------------------------------------------------------------
+    def _humans_tick(self, t: float) -> None:
+        tool = self.loop.renderer.tool_state
+        x, v = tool.position, tool.velocity
+        s = self.sample
+        s.t, s.tool_position, s.tool_velocity = t, x, v
+        scenario = self.primary
+        if scenario is not None:
+            demonstrating = self.mode == "demonstrate"
+            scenario.before_tick(t, x, v, therapist=demonstrating)
+            if self.assist is not None:
+                self.assist.before_tick(t, x, v)
+            if self.humans:
+                s.patient_force = scenario.patient_force(t, x, v)
+                s.therapist_force = scenario.therapist_force(t, x, v) if demonstrating else np.zeros(3)
+                self._push(s.patient_force + s.therapist_force)
+            if self.assist is not None and self.assist.element is not None:
+                s.assist_force = self.assist.element.force
+        for listener in self.listeners:
+            listener(self)
+
+    def _push(self, force_base: np.ndarray) -> None:
+        driver = self.loop.driver
+        if hasattr(driver, "set_patient_wrench"):
+            driver.set_patient_wrench(np.concatenate([self.base_rot @ force_base, np.zeros(3)]))
+
+    def _goals_tick(self, t: float) -> None:
+        import mujoco
+
+        data, state = self.scene_data, self.goal_state
+        if self.loop.state is not None and self.scene.ids is not None and len(self.scene.ids.arm_qpos):
+            data.qpos[self.scene.ids.arm_qpos] = self.loop.state.q
+        for scenario in self.scenarios.values():
+            scenario.mirror(data, state)
+        mujoco.mj_kinematics(self.scene.model, data)
+        state.tool_pos[:] = self.base_pos + self.base_rot @ self.sample.tool_position
+        for scenario in self.scenarios.values():
+            scenario.update(t, state)
+        self._goal_ticks += 1
+        if self._goal_ticks % 10 == 0:  # progress every 0.1 s: scoring costs more than a tick
+            scores = self.progress()
+            self.mean_progress_cached = float(np.mean([sc.progress for sc in scores.values()]))
+            if self.recorder is not None:
+                self.recorder.progress_events(t, scores)
+
+    # --- results -----------------------------------------------------------------------------
+    def progress(self) -> dict:
+        """Goal id -> `tasks.scoring.GoalScore` so far."""
+        return {gid: sc.score() for gid, sc in self.scenarios.items()}
+
+    def mean_progress(self) -> float:
+        scores = self.progress()
+        return float(np.mean([s.progress for s in scores.values()])) if scores else 0.0
+
+    def effort_n_s(self) -> float:
+        """The virtual patient's effort so far: the integral of the magnitude of their force (N s)."""
+        hand = getattr(self.primary, "hand", None)
+        return float(hand.effort_n_s) if hand is not None else 0.0
+
+    def estop(self) -> None:
+        """Stop and hold from the next command tick (within one tick)."""
+        self.loop.safety.estop(self.time)
+
+    def stop(self, reason: str = "stopped") -> None:
+        """A clean stop: hold now (safety latches an e-stop), and end the run."""
+        self.stopped = reason
+        self.loop.safety.estop(self.time)
+        try:
+            self.loop.driver.send(Command.hold())
+        except (OSError, RuntimeError):  # a driver already gone: the loop has stopped safe
+            pass
+
+    def close(self) -> None:
+        self.loop.driver.close()
+
+
+class realtime_clock:
+    """Paces ticks of period `dt` against `time.perf_counter` (`haptics.loop.wait_until`): `wait()`
+    sleeps to the next tick and returns how late it woke (s)."""
+
+    def __init__(self, dt: float):
+        import time
+
+        self.dt, self.start, self.i = dt, time.perf_counter(), 0
+        self._now = time.perf_counter
+
+    def wait(self) -> float:
+        from haptics.loop import wait_until
+
+        target = self.start + self.i * self.dt
+        self.i += 1
+        wait_until(target)
+        return self._now() - target
+
+
+def run_recorded(session: Session, folder, seconds: float, parameters: dict, realtime: bool = False,
+                 callback=None):
+    """Run `session` for `seconds` into the session folder `folder` and close the recording:
+    status "completed"; "interrupted" on Ctrl-C (a clean stop: hold, then close) or when the driver
+    is lost (the loop's safe stop; the fault is recorded). Returns (status, RecordingSummary)."""
+    from . import record
+
+    recorder = record.start(folder, session, parameters)
+    status = "completed"
+    try:
+        session.run(seconds, realtime=realtime, callback=callback)
+    except KeyboardInterrupt:
+        session.stop("ctrl-c")
+        session.fault("stopped", {"by": "ctrl-c"})
+    if session.stopped is not None:
+        status = "interrupted"
+        if session.loop.stop_reason is not None:
+            session.fault("driver_lost", {"detail": session.loop.stop_reason})
+    lateness = session.lateness_report()
+    if lateness is not None:
+        recorder.recording.event(session.time, "lateness", lateness)
+    return status, recorder.close(status)
+
+
+# ------------------------------------------------------------------------------- building
+
+def build(task, robot: str = "sim", mode: str = "practice", model=None, human: str | None = "virtual",
+          seed: int = 0, controller: tuple[str, int] | None = None, key_file=None, patient_limits: LimitSet | None = None,
+          remove: tuple[str, ...] = ()) -> Session:
+    """A session of `task` (a `tasks.Task`). robot: "sim" (MuJoCo) or "udp" (the controller at
+    `controller`, HMAC key in `key_file`). mode: one of MODES. model: a learnt model
+    (`lfd.LearntModel`, for `assist`). human: "virtual" for the simulated patient (and therapist in
+    `demonstrate`), None for a real person. patient_limits: the therapist's limits for this patient
+    (`haptics.safety.LimitSet`; a task needing more is refused). remove: parts to leave out for a test that proves they
+    matter ("admittance", "contact")."""
+    from tasks.compile import compile_task
+
+    if robot not in ROBOTS:
+        raise SessionError(f"robot: must be one of {', '.join(ROBOTS)}")
+    if mode not in MODES:
+        raise SessionError(f"mode: must be one of {', '.join(MODES)}")
+    if mode == "assist" and model is None:
+        raise SessionError("model: the assist mode needs a learnt model (--model)")
+    if human not in ("virtual", None):
+        raise SessionError("human: must be 'virtual' or None")
+    if not task.goals:
+        raise SessionError("goals: the task has no goal to practise")
+    scene = compile_task(task)
+    limits = safety_limits(task, scene, patient_limits)  # refuses before anything moves
+    dt = 1.0 / HAPTIC_RATE_HZ
+    base = task.data["robot"]["base"]
+    from haptics.robot.rotations import quat_to_matrix
+
+    base_pos, base_rot = np.asarray(base["pos"], float), quat_to_matrix(base["quat"])
+    tool = _tool(task, scene)
+    data0 = scene.make_data()
+    if robot == "sim":
+        driver = _sim_driver(task, scene)
+    else:
+        driver = _udp_driver(controller, key_file)
+    place = Place(scene, data0, base_pos, base_rot, np.zeros(3), dt, seed)
+    start = driver.read()
+    probe = ContactRenderer([], dt, 0.0, tool)
+    place.tool_start = probe.tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
+    scenarios = {}
+    for goal in task.goals:
+        scenario = _scenario(goal, place, scene, tool)
+        if robot == "sim" and scenario.held_site and not scenarios:
+            held, _ = place.site(scenario.held_site)
+            _hold_from_start(driver, start, tool, held)
+            start = driver.read()
+            place.tool_start = probe.tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
+            scenario = _scenario(goal, place, scene, tool)
+        scenarios[goal["id"]] = scenario
+    from tasks.goals import make_trackers
+
+    trackers = make_trackers(scene)
+    for gid, scenario in scenarios.items():
+        if scenario.tracker is None and not getattr(scenario, "scores_itself", False):
+            scenario.tracker = trackers[gid]
+    admittance = admittance_from_task(task.data["robot"]["admittance"], dt)
+    if "admittance" in remove:  # for tests: a stiff arm that ignores the wrench (nothing moves it)
+        admittance = Admittance(1.0, 1e9, dt=dt, axes=ROTATIONS_BLOCKED)
+    elements = [el for sc in scenarios.values() for el in sc.elements] if "contact" not in remove else []
+    assist = None
+    if mode == "assist":
+        from .assist import make_assist
+
+        assist = make_assist(model, task, next(iter(scenarios.values())), dt)
+        if assist.element is not None:
+            elements.append(assist.element)
+    device_damping = float(np.min(admittance.damping[:3]))
+    holder = {}
+    free = getattr(next(iter(scenarios.values())), "free_rotation_flange", None)
+    if free is not None and hasattr(driver, "set_free_rotation"):
+        driver.set_free_rotation(free)
+    else:
+        free = None
+    admittance = OrientationHold(admittance, lambda: holder["loop"].state, start.flange_quat, free_axis_flange=free)
+    renderer = ContactRenderer(elements, dt, device_damping, tool)
+    processor = WrenchProcessor(WrenchProcessing(tool=_tool_load(driver), on_nan="flag"))
+    safety = SafetyMonitor(limits)
+    loop = HapticLoop(driver, admittance, safety, renderer, processor, haptic_rate_hz=HAPTIC_RATE_HZ,
+                      command_rate_hz=HAPTIC_RATE_HZ)
+    loop.state = start
+    holder["loop"] = loop
+    safety.enable(0.0)
+    return Session(task, scene, loop, scenarios, mode, base_rot, humans=human == "virtual" and robot == "sim",
+                   assist=assist)
+
+
+class OrientationHold:
+    """The admittance with its blocked rotations holding the flange's start orientation: the
+    angular command closes the orientation error (small-angle, base axes) with time constant
+    `time_constant_s`, so velocity-integration drift never turns the tool."""
+
+    def __init__(self, admittance: Admittance, loop_state, target_quat, time_constant_s: float = 0.1,
+                 free_axis_flange=None):
+        self.admittance, self.loop_state = admittance, loop_state
+        self.free = free_axis_flange if free_axis_flange is None or isinstance(free_axis_flange, str) else \
+            np.asarray(free_axis_flange, float)
+        self.output = admittance.output
+        w, x, y, z = (float(c) for c in target_quat)
+        self._target = (w, x, y, z)
+        self.gain = 1.0 / time_constant_s
+
+    damping = property(lambda self: self.admittance.damping)
+
+    def reset(self) -> None:
+        self.admittance.reset()
+
+    def step(self, wrench) -> np.ndarray:
+        out = self.admittance.step(wrench)
+        state = self.loop_state()
+        if state is None:
+            return out
+        tw, tx, ty, tz = self._target
+        cw, cx, cy, cz = (float(c) for c in state.flange_quat)
+        # q_err = q_target * conj(q_current): the rotation still to go, base axes
+        ew = tw * cw + tx * cx + ty * cy + tz * cz
+        ex = -tw * cx + tx * cw - ty * cz + tz * cy
+        ey = -tw * cy + tx * cz + ty * cw - tz * cx
+        ez = -tw * cz - tx * cy + ty * cx + tz * cw
+        k = 2.0 * self.gain * (1.0 if ew >= 0 else -1.0)
+        out = out.copy()
+        out[3:] = (k * ex, k * ey, k * ez)
+        if isinstance(self.free, str):  # "all": no orientation held
+            out[3:] = 0.0
+        elif self.free is not None:  # no hold about the free axis (the arm's self-motion uses it)
+            from haptics.robot.rotations import quat_to_matrix as rotation_matrix
+
+            axis = rotation_matrix(state.flange_quat) @ self.free
+            out[3:] -= float(out[3:] @ axis) * axis
+        return out
+
+
+def admittance_from_task(section: dict, dt: float) -> Admittance:
+    """The task's `robot.admittance` (SI, per axis) as a velocity-output `haptics.Admittance`, the
+    rotations blocked (the thesis's tasks are translational)."""
+    mass = list(section["mass_kg"]) + list(section["inertia_kg_m2"])
+    damping = list(section["damping_n_s_per_m"]) + list(section["rot_damping_n_m_s_per_rad"])
+    stiffness = list(section["stiffness_n_per_m"]) + list(section["rot_stiffness_n_m_per_rad"])
+    return Admittance(mass, damping, stiffness, dt=dt, output="velocity", axes=ROTATIONS_BLOCKED)
+
+
+def task_loads(task, scene) -> list[float]:
+    """The forces (N) the task renders at the hand at most: a carried crate's weight, a drawer's
+    return spring at full travel plus rail friction, a bar's weight, a harness's weight."""
+    loads = []
+    for goal in task.goals:
+        p = scene.params.get(goal.get("object"), {})
+        if goal["type"] == "crate_transfer":
+            loads.append(9.81 * p["mass_kg"])
+        elif goal["type"] == "drawer_open":
+            loads.append(p["return_spring_n_per_m"] * p["travel_m"] + p["rail_friction_n"])
+        elif goal["type"] == "bar_hold":
+            loads.append(9.81 * (p["bar_mass_kg"] + p["sliding_mass_kg"]))
+        elif goal["type"] == "gait_steps":
+            loads.append(9.81 * p.get("harness_mass_kg", 1.0))
+    return loads
+
+
+def safety_limits(task, scene, patient: LimitSet | None = None) -> SafetyLimits:
+    """The robot's hard limits (joint ranges, `HARD_FORCE_LIMIT_N`) lowered by the task's (a person's
+    push, or 1.5 x the largest load it renders if more: a 25 kg crate needs more than 100 N) and the
+    patient's (set by the therapist); the lowest wins (`SafetyLimits.combine`). A task whose loads
+    need more than the patient's limits allow is refused, naming both numbers."""
+    from haptics.robot import SIA5
+
+    loads = task_loads(task, scene)
+    needs = LimitSet(max_force_n=max(loads), source="task") if loads and max(loads) > 0 else None
+    if patient is not None and needs is not None:
+        problems = exceeded(needs, patient)
+        if problems:
+            raise SessionError("patient limits: " + "; ".join(problems))
+    task_limits = LimitSet(max_force_n=max([PERSON_PUSH_N] + [1.5 * x for x in loads]), source="task")
+    robot = SafetyLimits.for_arm(SIA5, max_force_n=HARD_FORCE_LIMIT_N, ramp_time_s=0.2)
+    return robot.combine(task_limits, patient)
+
+
+PERSON_PUSH_N = 100.0  # what a person may push with at the hand before the monitor steps in
+HARD_FORCE_LIMIT_N = 400.0
+
+
+def _scenario(goal, place, scene, tool: Tool):
+    kind = goal["type"]
+    if kind not in SCENARIOS:
+        raise SessionError(f"goals[{goal['id']}].type: no session scenario for {kind!r}")
+    if kind == "paint_coverage":
+        roller_width = scene.tool_params.get("roller_width_m", 0.1)
+        friction = scene.params[goal["object"]].get("friction", 0.6)
+        return SCENARIOS[kind](goal, place, tool.radius_m, roller_width, friction)
+    return SCENARIOS[kind](goal, place)
+
+
+def _tool(task, scene) -> Tool:
+    """The tool point in the flange frame: a roller's axis centre (radius = roller radius, spin axis
+    flange x), else the tool's working point."""
+    from tasks.compile import tool_point
+
+    frame, name = tool_point(task)
+    offset = frame[:3, 3].copy()
+    radius = float(scene.tool_params.get("roller_radius_m", 0.0))
+    if radius > 0:
+        offset[2] -= radius
+        return Tool(tuple(offset), radius, (1.0, 0.0, 0.0))
+    return Tool(tuple(offset))
+
+
+def _sim_driver(task, scene):
+    import mujoco
+
+    from haptics.drivers.sim_limits import LimitAvoidingSimDriver
+    from tasks.compile import robot_spec, tool_site
+
+    spec = robot_spec(task.data["robot"])
+    spec.option.timestep = 1.0 / HAPTIC_RATE_HZ
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    model = spec.compile()
+    driver = LimitAvoidingSimDriver(model, handle_site=tool_site(task))
+    driver.set_joint_positions(np.asarray(scene.home.q, float))
+    return driver
+
+
+def _udp_driver(controller, key_file):
+    from haptics.drivers.udp import UdpDriver
+
+    if controller is None:
+        raise SessionError("controller: the udp robot needs the controller's address (host, port)")
+    if key_file is None:
+        raise SessionError("key: the udp robot needs the link's HMAC key file (--key)")
+    return UdpDriver(controller, key_file)
+
+
+DOWN_QUAT = (0.0, 1.0, 0.0, 0.0)  # flange z (the approach) pointing down
+
+
+def _hold_from_start(driver, state, tool: Tool, held_base: np.ndarray) -> None:
+    """Start with the tool at the held site (a drawer handle, a crate's handle, a harness rope):
+    IK for the flange with its start orientation or pointing down, whichever leaves the joints the
+    most room; the start pose stays if the arm cannot get there."""
+    from haptics.robot.rotations import quat_to_matrix as rotation_matrix
+    from haptics.robot import SIA5, build_pinocchio, inverse_kinematics
+
+    model = build_pinocchio(SIA5)
+    lower, upper = np.asarray(SIA5.lower), np.asarray(SIA5.upper)
+    best, room = None, -np.inf
+    for quat in (np.asarray(state.flange_quat, float), np.asarray(DOWN_QUAT)):
+        target = held_base - rotation_matrix(quat) @ np.asarray(tool.offset_m, float)
+        for margin in (0.3, 0.15, 0.0):  # rad: as far inside the joint ranges as the arm allows
+            lo, hi = lower + margin, upper - margin
+            fit = inverse_kinematics(model, target, quat, q0=np.clip(state.q, lo, hi), restarts=8,
+                                     lower=lo, upper=hi, posture=(lo + hi) / 2)
+            if fit.success:
+                free = float(np.min(np.minimum(fit.q - lower, upper - fit.q)))
+                if free > room:
+                    best, room = fit.q, free
+                break
+    if best is not None:
+        driver.set_joint_positions(best)
+
+
+def _tool_load(driver) -> ToolLoad:
+    """The tool's mass and centre of mass below the F/T sensor (sensor frame), from the model."""
+    model, data = getattr(driver, "model", None), getattr(driver, "data", None)
+    if model is None:
+        return ToolLoad()
+    import mujoco
+
+    flange = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "robot/flange")
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "robot/ft_site")
+    mass = float(model.body_subtreemass[flange])
+    rot = data.site_xmat[site].reshape(3, 3)
+    com = rot.T @ (data.subtree_com[flange] - data.site_xpos[site])
+    return ToolLoad(mass, tuple(float(c) for c in com))
