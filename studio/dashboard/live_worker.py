@@ -1,0 +1,290 @@
+"""One live session's process: builds the session, runs its 1 kHz loop, obeys commands at tick
+boundaries, and sends its state back at most `STATE_RATE_HZ` (the dashboard's plots never see more).
+
+The loop never waits on the web server: commands arrive in a `multiprocessing` queue that is read
+without blocking between chunks of `CHUNK_TICKS` ticks (2 ms at 1 kHz), and the state goes out
+through another queue, put without blocking. The server owns the recording (`studio.recording`);
+this process only writes rows and events through the recording's picklable ring writer, so a
+killed worker loses at most the rows not yet drained and the server closes the folder as faulted.
+
+Messages out, (session id, dict): {"kind": "built", "levels": ..., "assist": bool} once the session
+is built, {"kind": "failed", "error": message} when it cannot be, {"kind": "state", ...} while it
+runs, {"kind": "ack", "change": ...} for each command applied, {"kind": "ended", "status": ...}.
+"""
+from __future__ import annotations
+
+import math
+import queue
+import time
+
+import numpy as np
+
+CHUNK_TICKS = 2
+STATE_RATE_HZ = 30.0
+ASSISTANCE_RANGE = (0.0, 1.0)  # the learnt behaviour's share: 0 = none, 1 = as learnt (the task's most)
+
+
+class ScaledAssist:
+    """A learnt model's contact element with its force scaled by the assistance level."""
+
+    def __init__(self, element, level: float = 1.0):
+        self.element, self.level = element, level
+        self.force = np.zeros(3)
+
+    def __getattr__(self, name):
+        return getattr(self.element, name)
+
+    def reset(self) -> None:
+        self.element.reset()
+        self.force = np.zeros(3)
+
+    def render(self, tool) -> np.ndarray:
+        self.force = self.level * np.asarray(self.element.render(tool), float)
+        return self.force
+
+
+class _RingRecording:
+    """What `studio.session.record.SessionRecorder` needs of a recording, on the worker's side of
+    the ring: the writer and its events. The server, which owns the recording, closes it."""
+
+    def __init__(self, writer):
+        self._writer = writer
+        self.width = max(sl.stop for sl in writer.columns.values())
+
+    def writer(self):
+        return self._writer
+
+    def event(self, t: float, kind: str, payload: dict | None = None) -> bool:
+        return self._writer.event(t, kind, payload or {})
+
+    def close(self, status: str):
+        return None
+
+
+def build_live(spec: dict):
+    """The `studio.session.Session` for a spec (see `studio.dashboard.live.SessionSpec.to_worker`),
+    with its assist element scaled. Raises ValueError/RuntimeError/OSError with a clear message."""
+    from tasks.document import Task
+
+    import studio.session as session_api
+    from studio.session.assist import load_checked_model
+
+    task = Task.from_json(spec["task"])
+    if spec.get("difficulty"):
+        task.data["difficulty"]["active"] = spec["difficulty"]
+    model = load_checked_model(spec["model_path"], task) if spec.get("model_path") else None
+    build_mode = "assist" if model is not None else spec["mode"]
+    if spec["mode"] == "assist" and model is None:
+        raise ValueError("model: the assist mode needs a learnt model (learn one from good demonstrations)")
+    controller = tuple(spec["controller"]) if spec.get("controller") else None
+    session = session_api.build(task, robot=spec["robot"], mode=build_mode, model=model,
+                                human="virtual" if spec["robot"] == "sim" else None, seed=spec.get("seed", 0),
+                                controller=controller, key_file=spec.get("key_file"))
+    session.mode = spec["mode"]
+    elements = session.loop.renderer.elements
+    if session.assist is not None and session.assist.element is not None:
+        scaled = ScaledAssist(session.assist.element, 1.0 if spec["mode"] == "assist" else 0.0)
+        elements[elements.index(session.assist.element)] = scaled
+        session.assist.element = scaled
+    return session
+
+
+def _scaled(session):
+    element = session.assist.element if session.assist is not None else None
+    return element if isinstance(element, ScaledAssist) else None
+
+
+def state_of(session, status: str, assistance: float) -> dict:
+    loop = session.loop
+    scores = session.progress()
+    hand = np.asarray(loop.hand_wrench[:3], float)
+    return {"kind": "state", "status": status, "t": round(session.time, 4), "mode": session.mode,
+            "progress": {gid: round(float(s.progress), 4) for gid, s in scores.items()},
+            "mean_progress": round(float(np.mean([s.progress for s in scores.values()])) if scores else 0.0, 4),
+            "force_n": round(float(np.linalg.norm(hand)), 3),
+            "assist_force_n": round(float(np.linalg.norm(session.sample.assist_force)), 3),
+            "assistance": assistance, "safety": loop.safety.tripped,
+            "hold": loop.sent.mode == "hold", "lateness_s": round(float(session.lateness), 6),
+            "wall": time.time()}
+
+
+class _Worker:
+    def __init__(self, sid: str, session, spec: dict, outbox):
+        self.sid, self.session, self.spec, self.out = sid, session, spec, outbox
+        self.status = "ready"
+        self.assistance = 1.0 if spec["mode"] == "assist" else 0.0
+        self.clock = None
+        self.seconds = float(spec["seconds"])
+        self.realtime = bool(spec.get("realtime"))
+        self.recorder = None
+        self.estop_at = None  # wall time of an e-stop command, until the robot holds
+
+    def send(self, message: dict) -> None:
+        try:
+            self.out.put_nowait((self.sid, message))
+        except queue.Full:  # the server is behind: a state is dropped, never waited for
+            pass
+
+    def event(self, kind: str, payload: dict) -> None:
+        if self.recorder is not None:
+            self.recorder.writer.event(self.session.time, kind, payload)
+
+    # --- commands, at a tick boundary ----------------------------------------------------------
+    def apply(self, command: dict) -> None:
+        kind, value = command["kind"], command.get("value")
+        s = self.session
+        error = None
+        if kind == "record":
+            from studio.session.record import SessionRecorder
+
+            self.recorder = SessionRecorder(_RingRecording(value), s)
+            self.recorder.attach()
+            s.recorder = self.recorder
+            return
+        if kind == "start":
+            if self.status in ("ready", "paused"):
+                self.status, self.clock = "running", None
+        elif kind == "pause":
+            if self.status == "running":
+                self.status = "paused"
+                self._hold()
+        elif kind == "stop":
+            s.stop("stopped by " + str(command.get("by", "therapist")))
+            self.status = "stopped"
+        elif kind == "estop":
+            s.estop()
+            self.estop_at = command.get("wall", time.time())
+            self.status = "e-stopped"
+            self._hold_ticks()
+        elif kind == "mode":
+            if value not in ("practice", "demonstrate", "assist", "unassisted"):
+                error = "mode: must be practice, demonstrate, assist or unassisted"
+            elif value == "assist" and s.assist is None:
+                error = "mode: assist needs a learnt model; this session was started without one"
+            else:
+                s.mode = value
+                scaled = _scaled(s)
+                if scaled is not None:
+                    scaled.level = self.assistance if value == "assist" else 0.0
+        elif kind == "assistance":
+            low, high = ASSISTANCE_RANGE
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
+                error = f"assistance: must be between {low:g} and {high:g} (the learnt behaviour's share)"
+            elif s.assist is None:
+                error = "assistance: this session has no learnt model to scale"
+            else:
+                self.assistance = float(value)
+                scaled = _scaled(s)
+                if scaled is not None and s.mode == "assist":
+                    scaled.level = self.assistance
+        else:
+            error = f"command: unknown {kind!r}"
+        change = {k: command.get(k) for k in ("kind", "value", "by", "change_id")}
+        change["t"] = round(s.time, 4)
+        if error is not None:
+            change["error"] = error
+        self.event("command", change)
+        self.send({"kind": "ack", "change": change})
+
+    def _hold(self) -> None:
+        from haptics.drivers.base import Command
+
+        try:
+            self.session.loop.driver.send(Command.hold())
+        except (OSError, RuntimeError):
+            pass
+
+    def _hold_ticks(self) -> None:
+        """Tick until the safety monitor's hold has gone to the robot (one command tick)."""
+        loop = self.session.loop
+        for _ in range(5):
+            self.session.step()
+            if loop.sent.mode == "hold":
+                break
+        self.send({"kind": "held", "estop_wall": self.estop_at, "held_wall": time.time(),
+                   "hold": loop.sent.mode == "hold", "t": self.session.time})
+
+    # --- the loop ------------------------------------------------------------------------------
+    def run(self, inbox) -> None:
+        from studio.session.runtime import realtime_clock
+
+        s, last_state = self.session, 0.0
+        period = 1.0 / STATE_RATE_HZ
+        while True:
+            try:
+                while True:
+                    command = inbox.get_nowait()
+                    if command["kind"] == "quit":
+                        return
+                    self.apply(command)
+            except queue.Empty:
+                pass
+            if self.status == "running":
+                if self.realtime and self.clock is None:
+                    self.clock = realtime_clock(s.loop.dt)
+                for _ in range(CHUNK_TICKS):
+                    if self.clock is not None:
+                        s.lateness = self.clock.wait()
+                        s.lateness_log.append(s.lateness)
+                        s.loop.safety.note_lateness(s.time, s.lateness)
+                    s.step()
+                if s.loop.stop_reason is not None:
+                    self.status = "faulted"
+                    self.event("fault", {"reason": "driver_lost", "detail": s.loop.stop_reason})
+                elif s.time >= self.seconds - 1e-9:
+                    self.status = "completed"
+            else:
+                try:  # idle: wait for a command, a little
+                    command = inbox.get(timeout=0.01)
+                    if command["kind"] == "quit":
+                        return
+                    self.apply(command)
+                except queue.Empty:
+                    pass
+            now = time.monotonic()
+            if now - last_state >= period or self.status not in ("running",):
+                last_state = now
+                self.send(state_of(s, self.status, self.assistance))
+            if self.status in ("completed", "stopped", "faulted"):
+                self.finish()
+                return
+
+    def finish(self) -> None:
+        s = self.session
+        if self.recorder is not None:
+            self.recorder.progress_events(s.time, s.progress())
+            lateness = s.lateness_report()
+            if lateness is not None:
+                self.event("lateness", lateness)
+        self.send({"kind": "ended", "status": self.status, "t": s.time,
+                   "progress": {k: v.to_json() for k, v in s.progress().items()},
+                   "lateness": s.lateness_report()})
+
+
+def worker_main(sid: str, spec: dict, inbox, outbox) -> None:
+    """The process entry point: build, report, run until stopped or done."""
+    import gc
+
+    try:
+        session = build_live(spec)
+    except (ValueError, RuntimeError, OSError, KeyError, TimeoutError) as exc:
+        outbox.put((sid, {"kind": "failed", "error": _message(exc, spec)}))
+        return
+    levels = sorted(session.task.data.get("difficulty", {}).get("levels", {}))
+    outbox.put((sid, {"kind": "built", "levels": levels, "assist": session.assist is not None,
+                      "goals": list(session.scenarios)}))
+    gc.collect()
+    gc.freeze()  # the loop's garbage is short-lived; an old-generation sweep mid-run costs milliseconds
+    worker = _Worker(sid, session, spec, outbox)
+    try:
+        worker.run(inbox)
+    finally:
+        session.close()
+
+
+def _message(exc: BaseException, spec: dict) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    if spec.get("robot") == "udp" and not isinstance(exc, KeyError) and not text.startswith(("model", "mode")):
+        host, port = (spec.get("controller") or ("?", "?"))
+        return f"robot: the udp controller at {host}:{port} is unreachable ({text}); nothing was started"
+    return text
