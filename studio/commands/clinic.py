@@ -12,6 +12,7 @@
       import ENTRY|BUNDLE -o MODEL.json        then: rehab-studio run --mode assist --model MODEL.json
       verify-audit
       fhir SESSION [-o FILE]
+      serve [--host H] [--port N]              the therapist's dashboard in the browser (login required)
 
 --db (or REHAB_STUDIO_DB) is sqlite:///PATH (default sqlite:///rehab-studio.db) or
 postgresql://USER@HOST:PORT/DB. The caller's password comes from REHAB_STUDIO_PASSWORD when set,
@@ -133,6 +134,10 @@ def register(subparsers) -> None:
     p.add_argument("session", type=int, metavar="SESSION")
     p.add_argument("-o", "--output", type=Path, help="file to write (default: print)")
     p.set_defaults(run=_fhir)
+
+    from studio.commands import _clinic_serve
+
+    _clinic_serve.register(commands)
 
 
 def _password(prompt: str, env: str, confirm: bool = False) -> str:

@@ -1,0 +1,139 @@
+"""The dashboard's server side: login and tokens, roles, and the bad input of issue 13 (an unknown
+task, a robot unreachable at start, a session that dies mid-run, two therapists changing one
+session), each refused or marked with a clear message while nothing recorded is lost."""
+import os
+import signal
+from datetime import timedelta
+
+import httpx
+import pytest
+from sqlalchemy import update
+
+from studio.clinic import audit
+from studio.clinic.models import AuditEvent, AuthToken
+from studio.clinic.store import utcnow
+from studio.recording import open_session
+
+from .conftest import PASSWORD, wait_for
+
+
+def _live(client, sid):
+    return next(s for s in client.get("/api/live").json() if s["id"] == sid)
+
+
+def _start(client, patient, task="drawer", seconds=30.0, **extra):
+    reply = client.post("/api/live", json={"patient_id": patient, "task": task, "seconds": seconds, **extra})
+    assert reply.status_code == 200, reply.text
+    return reply.json()["id"]
+
+
+def test_no_token_a_wrong_password_and_an_expired_token_are_refused(dashboard, clinic, login):
+    anonymous = httpx.Client(base_url=dashboard.url)
+    reply = anonymous.get("/api/patients")
+    assert reply.status_code == 401 and "needs a login" in reply.json()["error"]
+    assert anonymous.get("/", follow_redirects=False).headers["location"] == "/login"
+    reply = anonymous.post("/api/login", json={"username": "ann", "password": "not the password"})
+    assert reply.status_code == 401 and "wrong user name or password" in reply.json()["error"]
+    ann = login(dashboard, "ann")
+    assert ann.get("/api/patients").status_code == 200
+    with clinic["store"].unit("expire") as db:  # the token's 12 hours are over
+        db.execute(update(AuthToken).values(expires_at=utcnow() - timedelta(seconds=1)))
+    reply = ann.get("/api/patients")
+    assert reply.status_code == 401 and "expired" in reply.json()["error"]
+    anonymous.close()
+
+
+def test_a_patient_sees_only_their_own_record_and_cannot_control(dashboard, clinic, login):
+    p1, p2 = clinic["patients"]
+    pat = login(dashboard, "pat")
+    assert [p["id"] for p in pat.get("/api/patients").json()] == [p1]
+    reply = pat.get(f"/api/sessions?patient={p2}")
+    assert reply.status_code == 403 and "only their own" in reply.json()["error"]
+    reply = pat.post("/api/live", json={"patient_id": p1, "task": "drawer", "seconds": 1})
+    assert reply.status_code == 403
+
+
+def test_an_unknown_task_and_bad_fields_are_refused_naming_the_field(dashboard, clinic, login):
+    p1, _ = clinic["patients"]
+    ann = login(dashboard, "ann")
+    reply = ann.post("/api/live", json={"patient_id": p1, "task": "juggling"})
+    assert reply.status_code == 400
+    assert reply.json()["error"].startswith("task: no task 'juggling'") and "drawer" in reply.json()["error"]
+    assert "seconds:" in ann.post("/api/live", json={"patient_id": p1, "task": "drawer", "seconds": -1}).json()["error"]
+    assert "patient_id: no patient 999" in ann.post("/api/live", json={"patient_id": 999, "task": "drawer"}).json()["error"]
+    reply = ann.post("/api/live", json={"patient_id": p1, "task": "drawer", "mode": "assist"})
+    assert "model_id: the assist mode needs a learnt model" in reply.json()["error"]
+    assert dashboard.dash.live.sessions == {}  # nothing was started
+
+
+def test_a_robot_unreachable_at_start_is_reported_and_nothing_runs(dashboard, clinic, login, tmp_path):
+    p1, _ = clinic["patients"]
+    key = tmp_path / "link.key"
+    key.write_text(os.urandom(32).hex())
+    key.chmod(0o600)
+    ann = login(dashboard, "ann")
+    with __import__("socket").socket() as s:  # a port nothing answers on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    sid = _start(ann, p1, robot="udp", controller=f"127.0.0.1:{port}", key_file=str(key))
+    live = wait_for(lambda: (s := _live(ann, sid))["status"] in ("failed",) and s, message="the start to fail")
+    assert live["error"].startswith(f"robot: the udp controller at 127.0.0.1:{port} is unreachable")
+    assert not (dashboard.dash.live.get(sid).folder / "signals.mcap").exists()  # nothing recorded, nothing lost
+
+
+@pytest.mark.slow
+def test_a_session_that_dies_is_marked_the_other_goes_on_and_its_recording_is_kept(dashboard, clinic, login):
+    p1, p2 = clinic["patients"]
+    ann = login(dashboard, "ann")
+    doomed, other = _start(ann, p1), _start(ann, p2)
+    wait_for(lambda: all(_live(ann, s)["state"].get("t", 0) > 0.3 for s in (doomed, other)), 90,
+             "both sessions to run")
+    os.kill(dashboard.dash.live.get(doomed).process.pid, signal.SIGKILL)
+    dead = wait_for(lambda: (s := _live(ann, doomed))["status"] == "died" and s, message="the death to be marked")
+    assert "ended unexpectedly" in dead["error"] and "recorded until then is kept" in dead["error"]
+    t_other = _live(ann, other)["state"]["t"]
+    wait_for(lambda: _live(ann, other)["state"]["t"] > t_other + 0.2, message="the other session to go on")
+    assert _live(ann, other)["status"] == "running"
+    # the dead session's recording is closed as faulted, with the rows it had and the fault
+    live = dashboard.dash.live.get(doomed)
+    wait_for(lambda: (live.folder / "summary.json").exists(), message="the recording to close")
+    recording = open_session(live.folder)
+    t, _ = recording.signal("robot.tool_position")
+    assert recording.status == "faulted" and t[-1] > 0.25
+    assert any(e.payload.get("reason") == "loop process lost" for e in recording.events("fault"))
+    ann.post(f"/api/live/{other}/stop", json={})
+
+
+@pytest.mark.slow
+def test_two_therapists_changing_one_session_last_wins_both_audited_both_see_it(dashboard, clinic, login):
+    p1, _ = clinic["patients"]
+    ann, bob = login(dashboard, "ann"), login(dashboard, "bob")
+    sid = _start(ann, p1)
+    wait_for(lambda: _live(ann, sid)["status"] == "running", 90, "the session to run")
+    first = ann.post(f"/api/live/{sid}/mode", json={"value": "demonstrate"}).json()
+    second = bob.post(f"/api/live/{sid}/mode", json={"value": "unassisted"}).json()
+    for client in (ann, bob):  # both screens show the last change, and who made it
+        live = wait_for(lambda: (s := _live(client, sid))["state"].get("mode") == "unassisted" and s,
+                        message="the last change to win")
+        assert live["changes"][-1]["by"] == "bob" and live["changes"][-2]["by"] == "ann"
+    with clinic["store"].unit("read audit") as db:
+        controls = [(e.actor, e.detail["value"], e.detail["change_id"]) for e in
+                    db.query(AuditEvent).filter(AuditEvent.action == "session.control").order_by(AuditEvent.seq)]
+        assert audit.verify(db)[1] == []
+    assert ("ann", "demonstrate", first["change_id"]) in controls and ("bob", "unassisted", second["change_id"]) in controls
+    ann.post(f"/api/live/{sid}/stop", json={})
+    live = dashboard.dash.live.get(sid)
+    wait_for(lambda: (live.folder / "summary.json").exists(), message="the recording to close")
+    recorded = [e.payload for e in open_session(live.folder).events("command")]
+    assert [c["by"] for c in recorded if c["kind"] == "mode"] == ["ann", "bob"]  # in the session too
+    wait_for(lambda: _live(ann, sid)["clinic_session_id"], message="the session to be indexed")
+    assert any(s["id"] == _live(ann, sid)["clinic_session_id"] for s in ann.get(f"/api/sessions?patient={p1}").json())
+
+
+def test_commands_to_an_unknown_session_or_of_an_unknown_kind_are_refused(dashboard, clinic, login):
+    p1, _ = clinic["patients"]
+    ann = login(dashboard, "ann")
+    reply = ann.post("/api/live/nope/estop", json={})
+    assert reply.status_code == 404 and "no live session 'nope'" in reply.json()["error"]
+    reply = ann.post("/api/live/nope/jump", json={})
+    assert reply.status_code == 400 and reply.json()["error"].startswith("command: must be one of")
