@@ -7,7 +7,8 @@ decimated state out, the recordings owned here so that a worker that dies loses 
     manager.snapshot()                                   # [{id, status, state, changes, ...}]
     manager.close()
 
-Statuses: building -> ready -> running <-> paused -> completed | stopped | e-stopped | faulted;
+Statuses: building -> ready -> running <-> paused -> completed | stopped | faulted; e-stopped (the
+robot holds; only `stop` is taken, and the session ends as e-stopped);
 failed (could not be built: `error` says why); died (the worker process ended unasked: marked, its
 recording closed as faulted with a `fault` event, the others unaffected).
 """
@@ -22,7 +23,6 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-ENDED = ("completed", "stopped", "e-stopped", "faulted", "failed", "died")
 RECORDING_STATUS = {"completed": "completed", "stopped": "interrupted", "e-stopped": "interrupted",
                     "faulted": "faulted", "died": "faulted"}
 CHANGES_KEPT = 20
@@ -72,6 +72,7 @@ class LiveSession:
     process: object = field(default=None, repr=False)
     inbox: object = field(default=None, repr=False)
     recording: object = field(default=None, repr=False)
+    ended: bool = False  # the worker has ended (or failed, or died): it takes no more commands
     ended_handled: bool = field(default=False, repr=False)
 
     def public(self) -> dict:
@@ -81,7 +82,7 @@ class LiveSession:
                 "status": self.status, "error": self.error, "state": self.state, "changes": self.changes[-5:],
                 "held": self.held, "goals": self.goals, "has_model": self.has_model, "model_id": spec.model_id,
                 "folder": str(self.folder), "started_by": self.started_by,
-                "clinic_session_id": self.clinic_session_id}
+                "clinic_session_id": self.clinic_session_id, "ended": self.ended}
 
 
 class LiveManager:
@@ -126,8 +127,10 @@ class LiveManager:
         live = self.get(sid)
         if kind not in CONTROLS:
             raise ValueError(f"command: must be one of {', '.join(CONTROLS)}, got {kind!r}")
-        if live.status in ENDED:
+        if live.ended:
             raise ValueError(f"session {sid}: already {live.status}; it takes no more commands")
+        if live.status == "e-stopped" and kind != "stop":
+            raise ValueError(f"session {sid}: e-stopped; the robot holds until the session is stopped")
         change = {"kind": kind, "value": value, "by": by, "change_id": secrets.token_hex(4),
                   "wall": time.time() if client_wall is None else float(client_wall)}
         live.inbox.put(change)
@@ -136,7 +139,7 @@ class LiveManager:
     def stop_all(self, by: str) -> list[str]:
         stopped = []
         for live in list(self.sessions.values()):
-            if live.status not in ENDED and live.status != "building":
+            if not live.ended and live.status != "building":
                 self.command(live.id, "stop", by=by)
                 stopped.append(live.id)
         return stopped
@@ -161,7 +164,7 @@ class LiveManager:
         """Stop every session, wait for the recordings to close, end the workers."""
         self.stop_all("server shutdown")
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and any(not s.ended_handled and s.status not in ("failed",)
+        while time.monotonic() < deadline and any(not s.ended_handled and s.status != "failed"
                                                   for s in self.sessions.values()):
             time.sleep(0.05)
         self._closing = True
@@ -197,7 +200,7 @@ class LiveManager:
         with self.lock:
             if kind == "state":
                 live.state = message
-                if live.status not in ENDED:
+                if not live.ended:
                     live.status = message["status"]
             elif kind == "ack":
                 live.changes.append(message["change"])
@@ -208,20 +211,21 @@ class LiveManager:
                 live.status, live.goals, live.has_model = "ready", message["goals"], message["assist"]
                 threading.Thread(target=self._begin_recording, args=(live,), daemon=True).start()
             elif kind == "failed":
-                live.status, live.error = "failed", message["error"]
+                live.status, live.error, live.ended = "failed", message["error"], True
             elif kind == "ended":
                 status = message["status"]
                 live.status = "e-stopped" if status == "stopped" and live.held is not None else status
+                live.ended = True
                 threading.Thread(target=self._end_recording, args=(live, None), daemon=True).start()
             self._bump()
 
     def _check_alive(self) -> None:
         for live in list(self.sessions.values()):
             proc = live.process
-            if proc is None or proc.is_alive() or live.status in ENDED:
+            if proc is None or proc.is_alive() or live.ended:
                 continue
             with self.lock:  # gone without saying "ended" or "failed": it died
-                live.status = "died"
+                live.status, live.ended = "died", True
                 live.error = f"the session's process ended unexpectedly (exit code {proc.exitcode}); what was " \
                              f"recorded until then is kept"
                 self._bump()
@@ -245,7 +249,8 @@ class LiveManager:
             live.recording = start_recording(live.folder, list(SIGNALS), metadata)
         except (OSError, ValueError, RuntimeError) as exc:
             with self.lock:
-                live.status, live.error = "failed", f"recording: could not start ({exc}); the session was not run"
+                live.status, live.ended = "failed", True
+                live.error = f"recording: could not start ({exc}); the session was not run"
                 self._bump()
             live.inbox.put({"kind": "quit"})
             return
