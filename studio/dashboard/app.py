@@ -146,7 +146,7 @@ async def page_dashboard(request: Request):
 
 
 async def page_session(request: Request):
-    """A recorded session's page (the report, once the reports module is there)."""
+    """A recorded session's page: its record, demonstration mark, and links to its report."""
     try:
         principal = await asyncio.to_thread(_principal, request)
         sid = _int(request.path_params["session_id"], "session")
@@ -154,15 +154,21 @@ async def page_session(request: Request):
     except AuthenticationFailed:
         return RedirectResponse("/login", status_code=303)
     except AccessDenied as exc:
-        return HTMLResponse(_page("Refused", f"<p class=error>{_esc(exc)}</p>"), status_code=403)
+        return _error_page(403, "Refused", exc)
     except ClinicError as exc:
-        return HTMLResponse(_page("Not found", f"<p class=error>{_esc(exc)}</p>"), status_code=404)
+        return _error_page(404, "Not found", exc)
     rows = "".join(f"<tr><th>{_esc(k)}</th><td>{_esc(v)}</td></tr>" for k, v in sorted(detail["metrics"].items()))
     body = (f"<h1>Session {detail['id']}: {_esc(detail['task'])}</h1>"
             f"<p>patient {detail['patient_id']} · mode {_esc(detail['mode'])} · started {_esc(detail['started_at'])} · "
             f"{detail['duration_s']:.1f} s · demonstration: {_esc(detail['quality'] or 'not marked')}</p>"
-            f"<table id=metrics>{rows}</table><p><a href=\"/\">back</a></p>")
+            f"<table id=metrics>{rows}</table><p><a id=report href=\"/sessions/{detail['id']}/report\">report</a> · "
+            f"<a href=\"/sessions/{detail['id']}/metrics.csv\">metrics CSV</a> · <a href=\"/\">back</a></p>")
     return HTMLResponse(_page(f"Session {detail['id']}", body))
+
+
+def _error_page(status: int, title: str, message) -> HTMLResponse:
+    return HTMLResponse(_page(title, f"<h1>{_esc(title)}</h1><p class=error>{_esc(message)}</p>"
+                                     f"<p><a href=\"/\">back</a></p>"), status_code=status)
 
 
 def _esc(value) -> str:
@@ -370,6 +376,8 @@ async def live_events(request: Request):
 # ------------------------------------------------------------------------------------ the app
 
 def create_app(config: DashboardConfig) -> Starlette:
+    from studio.dashboard import app_reports
+
     @contextlib.asynccontextmanager
     async def lifespan(app):
         app.state.dash = Dashboard(config)
@@ -387,6 +395,7 @@ def create_app(config: DashboardConfig) -> Starlette:
         Route("/api/live", live_list), Route("/api/live", live_start, methods=["POST"]),
         Route("/api/live/events", live_events), Route("/api/live/stop-all", live_stop_all, methods=["POST"]),
         Route("/api/live/{live_id}/{command}", live_command, methods=["POST"]),
+        *app_reports.routes(),
         Mount("/static", StaticFiles(directory=STATIC), name="static"),
     ]
     return Starlette(routes=routes, lifespan=lifespan)

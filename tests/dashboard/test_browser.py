@@ -121,6 +121,9 @@ def test_a_therapist_runs_four_sessions_estops_one_learns_and_assists(dashboard,
         page.click("#sessions tbody tr:has(td:text-is('demonstrate')) a")
     assert page.text_content("h1").startswith("Session") and "bar lift" in page.text_content("h1")
     assert "demonstration: good" in page.text_content("body")
+    with page.expect_navigation():
+        page.click("#report")  # the session report, rendered from the recording
+    assert page.text_content("h1").startswith("Session report") and page.query_selector("img") is not None
 
     # the patient's own login: only their sessions and their live sessions, no controls
     own = _log_in(browser, dashboard, "pat")
@@ -131,6 +134,9 @@ def test_a_therapist_runs_four_sessions_estops_one_learns_and_assists(dashboard,
     own.wait_for_selector(".card")
     assert all(f"patient {p1}" in c["title"] for c in _cards(own))
     assert not own.is_visible("#start") and not own.is_visible(".card .controls")
+    with own.expect_navigation():
+        own.click("#progress-report")  # their progress across their sessions
+    assert "progress" in own.text_content("h1").lower()
 
 
 def _sessions_of(clinic, patient_id):

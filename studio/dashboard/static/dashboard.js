@@ -41,12 +41,17 @@ async function selectPatient(id) {
 async function loadSessions() {
   const query = state.patient === null ? "" : `?patient=${state.patient}`;
   state.sessions = await call("GET", `/api/sessions${query}`);
+  const progress = $("#progress-links");
+  progress.innerHTML = state.patient === null ? "" :
+    `<a id="progress-report" href="/patients/${state.patient}/progress">progress report</a> · ` +
+    `<a href="/patients/${state.patient}/progress.csv">progress CSV</a>`;
   const body = $("#sessions tbody"); body.textContent = "";
   for (const s of state.sessions) {
     const tr = document.createElement("tr");
     tr.dataset.sessionId = s.id;
     tr.innerHTML = `<td><a href="/sessions/${s.id}">${s.id}</a></td><td></td><td></td><td>${s.duration_s.toFixed(1)}</td>` +
-      `<td class="quality"></td><td class="therapist-only"><button data-q="good">good</button><button data-q="bad">bad</button></td>`;
+      `<td class="quality"></td><td><a class="report" href="/sessions/${s.id}/report">report</a> ` +
+      `<span class="therapist-only"><button data-q="good">good</button><button data-q="bad">bad</button></span></td>`;
     tr.children[1].textContent = s.task; tr.children[2].textContent = s.mode;
     tr.querySelector(".quality").textContent = s.quality || "";
     tr.querySelectorAll("button[data-q]").forEach((b) => b.addEventListener("click", async () => {
