@@ -137,3 +137,33 @@ def test_commands_to_an_unknown_session_or_of_an_unknown_kind_are_refused(dashbo
     assert reply.status_code == 404 and "no live session 'nope'" in reply.json()["error"]
     reply = ann.post("/api/live/nope/jump", json={})
     assert reply.status_code == 400 and reply.json()["error"].startswith("command: must be one of")
+
+
+@pytest.mark.slow
+def test_reports_open_for_the_patients_own_sessions_only_and_bad_fce_input_is_named(dashboard, clinic, login, tmp_path):
+    from tasks import templates
+
+    import studio.session as session_api
+    from studio.clinic import records
+    from studio.session.runtime import run_recorded
+
+    p1, p2 = clinic["patients"]
+    ids = {}
+    for patient in (p1, p2):
+        folder = tmp_path / f"recorded-{patient}"
+        session = session_api.build(templates.make("drawer"), seed=patient)
+        run_recorded(session, folder, 1.0, {"mode": "practice"})
+        session.close()
+        ids[patient] = records.add_session(clinic["store"], clinic["ann"], str(folder), patient)["id"]
+    pat, ann = login(dashboard, "pat"), login(dashboard, "ann")
+    own = pat.get(f"/sessions/{ids[p1]}/report")
+    assert own.status_code == 200 and "Session report" in own.text and "<img" in own.text
+    refused = pat.get(f"/sessions/{ids[p2]}/report")
+    assert refused.status_code == 403 and "a patient sees only their own data" in refused.text
+    csv_text = ann.get(f"/sessions/{ids[p2]}/metrics.csv").text
+    assert csv_text.splitlines()[0].startswith("patient,task,") and len(csv_text.splitlines()) == 2
+    bad = ann.get(f"/patients/{p1}/fce?sex=female&body_mass_kg=heavy&age_years=40")
+    assert bad.status_code == 400 and "body_mass_kg: must be a number" in bad.text
+    none = ann.get(f"/patients/{p1}/fce?sex=female&body_mass_kg=70&age_years=40")
+    assert none.status_code == 400 and "no recorded crate-lift session" in none.text
+    assert pat.get(f"/patients/{p2}/progress").status_code == 403
