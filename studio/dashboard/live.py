@@ -26,6 +26,7 @@ from pathlib import Path
 RECORDING_STATUS = {"completed": "completed", "stopped": "interrupted", "e-stopped": "interrupted",
                     "faulted": "faulted", "died": "faulted"}
 CHANGES_KEPT = 20
+EXIT_GRACE_S = 1.0  # a process gone this long without its "ended" message has died
 PRELOAD = ["studio.dashboard.live_worker", "studio.session", "studio.session.record", "tasks.compile",
            "tasks.goals", "haptics.robot", "lfd"]
 CONTROLS = ("start", "pause", "stop", "estop", "mode", "assistance")
@@ -66,6 +67,7 @@ class LiveSession:
     state: dict = field(default_factory=dict)
     changes: list = field(default_factory=list)  # the last applied (or refused) changes, newest last
     held: dict | None = None  # the e-stop's timing: {estop_wall, held_wall} (s since the epoch)
+    outcome: dict | None = None  # the worker's last word: goal scores, real-time lateness
     goals: list = field(default_factory=list)
     has_model: bool = False
     clinic_session_id: int | None = None
@@ -74,6 +76,7 @@ class LiveSession:
     recording: object = field(default=None, repr=False)
     ended: bool = False  # the worker has ended (or failed, or died): it takes no more commands
     ended_handled: bool = field(default=False, repr=False)
+    gone_at: float | None = field(default=None, repr=False)  # when its process was first seen gone
 
     def public(self) -> dict:
         spec = self.spec
@@ -82,7 +85,8 @@ class LiveSession:
                 "status": self.status, "error": self.error, "state": self.state, "changes": self.changes[-5:],
                 "held": self.held, "goals": self.goals, "has_model": self.has_model, "model_id": spec.model_id,
                 "folder": str(self.folder), "started_by": self.started_by,
-                "clinic_session_id": self.clinic_session_id, "ended": self.ended}
+                "clinic_session_id": self.clinic_session_id, "ended": self.ended,
+                "outcome": self.outcome}
 
 
 class LiveManager:
@@ -215,14 +219,19 @@ class LiveManager:
             elif kind == "ended":
                 status = message["status"]
                 live.status = "e-stopped" if status == "stopped" and live.held is not None else status
-                live.ended = True
+                live.ended, live.outcome = True, {k: message.get(k) for k in ("progress", "lateness", "t", "safety")}
                 threading.Thread(target=self._end_recording, args=(live, None), daemon=True).start()
             self._bump()
 
     def _check_alive(self) -> None:
+        now = time.monotonic()
         for live in list(self.sessions.values()):
             proc = live.process
             if proc is None or proc.is_alive() or live.ended:
+                continue
+            # its last messages may still be in the pipe: it died only if none says it ended
+            live.gone_at = live.gone_at or now
+            if now - live.gone_at < EXIT_GRACE_S:
                 continue
             with self.lock:  # gone without saying "ended" or "failed": it died
                 live.status, live.ended = "died", True

@@ -21,6 +21,7 @@ import numpy as np
 
 CHUNK_TICKS = 2
 STATE_RATE_HZ = 30.0
+FAST_NICENESS = 10
 ASSISTANCE_RANGE = (0.0, 1.0)  # the learnt behaviour's share: 0 = none, 1 = as learnt (the task's most)
 
 
@@ -258,13 +259,16 @@ class _Worker:
                 self.event("lateness", lateness)
         self.send({"kind": "ended", "status": self.status, "t": s.time,
                    "progress": {k: v.to_json() for k, v in s.progress().items()},
-                   "lateness": s.lateness_report()})
+                   "lateness": s.lateness_report(), "safety": s.loop.safety.tripped})
 
 
 def worker_main(sid: str, spec: dict, inbox, outbox) -> None:
     """The process entry point: build, report, run until stopped or done."""
     import gc
+    import os
 
+    if not spec.get("realtime"):  # a fast (simulated-time) run is a batch job: the server and the
+        os.nice(FAST_NICENESS)    # real-time loops go first
     try:
         session = build_live(spec)
     except (ValueError, RuntimeError, OSError, KeyError, TimeoutError) as exc:

@@ -2,7 +2,7 @@
 // view of every running session (Server-Sent Events from /api/live/events, at most 30 Hz).
 "use strict";
 const $ = (sel, root = document) => root.querySelector(sel);
-const state = {me: null, patient: null, sessions: [], cards: new Map(), tasks: []};
+const state = {me: null, patient: null, sessions: [], cards: new Map(), tasks: [], latencies: []};
 window.dashboard = state;  // for tests and the benchmark: the last update's timings
 
 function say(text, isError = true) {
@@ -155,6 +155,8 @@ function show(session) {
     chart.draw();
     node.dataset.tickWall = s.wall;  // when the worker sampled this state (s since the epoch)
     node.dataset.drawnWall = (performance.timeOrigin + chart.drawn) / 1000;
+    state.latencies.push(+node.dataset.drawnWall - s.wall);  // worker sample -> drawn here (s)
+    if (state.latencies.length > 2000) state.latencies.shift();
   }
 }
 
