@@ -87,6 +87,18 @@ async function loadTasks() {
     option.value = t.name; option.textContent = `${t.name} (${t.goals.join(", ")})`;
     select.appendChild(option);
   }
+  select.addEventListener("change", showLevels);
+  showLevels();
+}
+
+function showLevels() {
+  const task = state.tasks.find((t) => t.name === $("#task").value), select = $("#difficulty");
+  select.textContent = "";
+  for (const level of task ? task.levels : []) {
+    const option = document.createElement("option");
+    option.value = level; option.textContent = level; option.selected = level === task.active_level;
+    select.appendChild(option);
+  }
 }
 
 async function startSession(event) {
@@ -94,7 +106,7 @@ async function startSession(event) {
   const model = $("#model").value;
   const body = {patient_id: state.patient, task: $("#task").value, robot: $("#robot").value, mode: $("#mode").value,
                 seconds: +$("#seconds").value, realtime: $("#realtime").checked,
-                model_id: model ? +model : null};
+                model_id: model ? +model : null, difficulty: $("#difficulty").value || null};
   if (body.robot === "udp") { body.controller = $("#controller").value; body.key_file = $("#key-file").value; }
   try { await call("POST", "/api/live", body); say(""); } catch (e) { say(e.message); }
 }
