@@ -308,8 +308,9 @@ def _spec(body: dict, dash: Dashboard, principal: Principal) -> SessionSpec:
         model_path = str(data.model_for_session(dash.store, principal, model_id, patient_id, document, dash.models_dir))
     elif mode == "assist":
         raise ClinicError("model_id: the assist mode needs a learnt model of this patient and task")
+    realtime = robot == "udp" or bool(body.get("realtime", False))  # a real robot runs on the wall clock
     return SessionSpec(task=document, task_name=body["task"], patient_id=patient_id, robot=robot, mode=mode,
-                       seconds=float(seconds), realtime=bool(body.get("realtime", False)),
+                       seconds=float(seconds), realtime=realtime,
                        seed=_int(body.get("seed", 0), "seed"), model_id=model_id, model_path=model_path,
                        controller=controller, key_file=key_file, difficulty=difficulty)
 

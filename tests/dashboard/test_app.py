@@ -167,3 +167,30 @@ def test_reports_open_for_the_patients_own_sessions_only_and_bad_fce_input_is_na
     none = ann.get(f"/patients/{p1}/fce?sex=female&body_mass_kg=70&age_years=40")
     assert none.status_code == 400 and "no recorded crate-lift session" in none.text
     assert pat.get(f"/patients/{p2}/progress").status_code == 403
+
+
+@pytest.mark.slow
+def test_a_udp_session_runs_against_the_loopback_controller_and_its_estop_holds(dashboard, clinic, login, tmp_path):
+    import subprocess
+    import sys
+
+    p1, _ = clinic["patients"]
+    key = tmp_path / "link.key"
+    key.write_text(os.urandom(32).hex())
+    key.chmod(0o600)
+    controller = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0"],
+                                  stdout=subprocess.PIPE, text=True)
+    try:
+        port = int(controller.stdout.readline().strip().rsplit(":", 1)[1])
+        ann = login(dashboard, "ann")
+        sid = _start(ann, p1, robot="udp", controller=f"127.0.0.1:{port}", key_file=str(key))
+        live = wait_for(lambda: (s := _live(ann, sid))["state"].get("t", 0) > 0.5 and s, 90, "the udp session to run")
+        assert live["realtime"] and live["status"] == "running"  # a real robot is paced by the wall clock
+        ann.post(f"/api/live/{sid}/estop", json={})
+        held = wait_for(lambda: _live(ann, sid)["held"], message="the hold")
+        assert held["hold"] and _live(ann, sid)["status"] == "e-stopped"
+        ann.post(f"/api/live/{sid}/stop", json={})
+        wait_for(lambda: _live(ann, sid)["ended"], message="the end")
+    finally:
+        controller.terminate()
+        controller.wait(timeout=30)
