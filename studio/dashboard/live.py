@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import itertools
 import multiprocessing as mp
+import os
 import queue
 import secrets
 import threading
@@ -26,6 +27,7 @@ from pathlib import Path
 RECORDING_STATUS = {"completed": "completed", "stopped": "interrupted", "e-stopped": "interrupted",
                     "faulted": "faulted", "died": "faulted"}
 CHANGES_KEPT = 20
+READ_IDLE_S = 0.002  # the reader's nap when no worker had anything to say
 EXIT_GRACE_S = 1.0  # a process gone this long without its "ended" message has died
 PRELOAD = ["studio.dashboard.live_worker", "studio.session", "studio.session.record", "tasks.compile",
            "tasks.goals", "haptics.robot", "lfd"]
@@ -73,6 +75,7 @@ class LiveSession:
     clinic_session_id: int | None = None
     process: object = field(default=None, repr=False)
     inbox: object = field(default=None, repr=False)
+    outbox: object = field(default=None, repr=False)
     recording: object = field(default=None, repr=False)
     ended: bool = False  # the worker has ended (or failed, or died): it takes no more commands
     ended_handled: bool = field(default=False, repr=False)
@@ -100,7 +103,6 @@ class LiveManager:
         # forked from a warm server skip the seconds of importing mujoco, pinocchio and the session
         self._ctx = mp.get_context("forkserver")
         self._ctx.set_forkserver_preload(PRELOAD)
-        self._out = self._ctx.Queue()
         self.sessions: dict[str, LiveSession] = {}
         self.lock = threading.RLock()
         self.version = 0
@@ -117,8 +119,11 @@ class LiveManager:
         sid = f"L{next(self._numbers)}-{secrets.token_hex(3)}"
         folder = self.sessions_dir / f"{time.strftime('%Y%m%d-%H%M%S')}-{sid}"
         live = LiveSession(sid, spec, folder, started_by)
-        live.inbox = self._ctx.Queue()
-        live.process = self._ctx.Process(target=worker_main, args=(sid, spec.to_worker(), live.inbox, self._out),
+        # a queue each way per worker: a worker killed while it holds a shared queue's lock would
+        # block every other worker's messages
+        live.inbox, live.outbox = self._ctx.Queue(), self._ctx.Queue()
+        live.process = self._ctx.Process(target=worker_main, args=(sid, {**spec.to_worker(), "server_pid": os.getpid()},
+                                                                   live.inbox, live.outbox),
                                          name=f"session-{sid}", daemon=True)
         live.process.start()  # before it is listed: the liveness check takes an unstarted process for dead
         with self.lock:
@@ -184,13 +189,21 @@ class LiveManager:
     def _read(self) -> None:
         last_check = 0.0
         while not self._closing:
-            try:
-                sid, message = self._out.get(timeout=0.05)
-                self._handle(sid, message)
-            except queue.Empty:
-                pass
-            except (EOFError, OSError):
-                return
+            got = False
+            for live in list(self.sessions.values()):
+                if live.outbox is None or live.status == "died":
+                    continue
+                try:
+                    while True:  # messages are small: one atomic pipe write each, never half-read
+                        sid, message = live.outbox.get_nowait()
+                        self._handle(sid, message)
+                        got = True
+                except queue.Empty:
+                    pass
+                except (EOFError, OSError):
+                    live.outbox = None
+            if not got:
+                time.sleep(READ_IDLE_S)
             now = time.monotonic()
             if now - last_check > 0.1:
                 last_check = now

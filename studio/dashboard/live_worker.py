@@ -14,6 +14,7 @@ runs, {"kind": "ack", "change": ...} for each command applied, {"kind": "ended",
 from __future__ import annotations
 
 import math
+import os
 import queue
 import time
 
@@ -209,7 +210,7 @@ class _Worker:
     def run(self, inbox) -> None:
         from studio.session.runtime import realtime_clock
 
-        s, last_state = self.session, 0.0
+        s, last_state, last_status = self.session, 0.0, None
         period = 1.0 / STATE_RATE_HZ
         while True:
             try:
@@ -243,9 +244,12 @@ class _Worker:
                 except queue.Empty:
                     pass
             now = time.monotonic()
-            if now - last_state >= period or self.status not in ("running",):
-                last_state = now
+            if now - last_state >= period or self.status != last_status:  # at most 30 Hz, and every change
+                last_state, last_status = now, self.status
                 self.send(state_of(s, self.status, self.assistance))
+                if not _alive(self.spec.get("server_pid")):  # nobody watches any more: stop safe
+                    s.stop("the dashboard server is gone")
+                    self.status = "stopped"
             if self.status in ("completed", "stopped", "faulted"):
                 self.finish()
                 return
@@ -265,7 +269,6 @@ class _Worker:
 def worker_main(sid: str, spec: dict, inbox, outbox) -> None:
     """The process entry point: build, report, run until stopped or done."""
     import gc
-    import os
 
     if not spec.get("realtime"):  # a fast (simulated-time) run is a batch job: the server and the
         os.nice(FAST_NICENESS)    # real-time loops go first
@@ -284,6 +287,18 @@ def worker_main(sid: str, spec: dict, inbox, outbox) -> None:
         worker.run(inbox)
     finally:
         session.close()
+
+
+def _alive(pid) -> bool:
+    if pid is None:
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _message(exc: BaseException, spec: dict) -> str:
