@@ -39,6 +39,7 @@ from studio.dashboard.live import CONTROLS, LiveManager, SessionSpec
 STATIC = Path(__file__).with_name("static")
 COOKIE = "rs_token"
 STREAM_RATE_HZ = 30.0  # the live view's updates, at most (plots are decimated to this)
+STREAM_REAUTH_S = 30.0  # the live stream checks its token this often
 MAX_SECONDS = 3600.0
 
 
@@ -360,8 +361,15 @@ async def live_events(request: Request):
 
     async def stream():
         version, last_beat = -1, time.monotonic()
-        period = 1.0 / STREAM_RATE_HZ
+        last_auth, period = time.monotonic(), 1.0 / STREAM_RATE_HZ
         while not await request.is_disconnected():
+            if time.monotonic() - last_auth > STREAM_REAUTH_S:  # a logout or an expired token ends the stream
+                last_auth = time.monotonic()
+                try:
+                    await asyncio.to_thread(_principal, request)
+                except AuthenticationFailed as exc:
+                    yield f"event: denied\ndata: {json.dumps({'error': str(exc)})}\n\n"
+                    return
             if dash.live.version != version:
                 version = dash.live.version
                 payload = json.dumps({"sessions": _visible(dash, principal), "sent": time.time()})

@@ -5,6 +5,8 @@ import os
 import signal
 from datetime import timedelta
 
+import json
+
 import httpx
 import pytest
 from sqlalchemy import update
@@ -194,3 +196,19 @@ def test_a_udp_session_runs_against_the_loopback_controller_and_its_estop_holds(
     finally:
         controller.terminate()
         controller.wait(timeout=30)
+
+
+def test_the_live_stream_needs_a_token_and_ends_when_it_is_revoked(dashboard, clinic, login, monkeypatch):
+    from studio.dashboard import app as app_module
+
+    monkeypatch.setattr(app_module, "STREAM_REAUTH_S", 0.0)
+    assert httpx.get(dashboard.url + "/api/live/events").status_code == 401
+    ann = login(dashboard, "ann")
+    token = ann.cookies.get("rs_token")
+    with httpx.Client(base_url=dashboard.url, timeout=30, cookies={"rs_token": token}) as viewer:
+        with viewer.stream("GET", "/api/live/events") as stream:
+            lines = stream.iter_lines()
+            first = next(lines)
+            assert first.startswith("data: ") and json.loads(first[6:])["sessions"] == []
+            ann.post("/api/logout")  # the token is gone from the clinic store
+            assert "event: denied" in [next(lines) for _ in range(3)]

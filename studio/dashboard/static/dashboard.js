@@ -186,6 +186,9 @@ function listen() {
     }
     state.updates = (state.updates || 0) + 1;
   };
+  source.addEventListener("denied", (event) => {
+    source.close(); say(JSON.parse(event.data).error); setTimeout(() => { location.href = "/login"; }, 1500);
+  });
   source.onerror = () => { if (source.readyState === EventSource.CLOSED) say("the live view lost the server"); };
 }
 
