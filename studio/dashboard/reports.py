@@ -10,17 +10,19 @@ the plotting library we already use, so no second renderer). Reports are patient
     fce = fce_assessment(crate_folders, sex="male", body_mass_kg=80, age_years=40)
     fce_report(fce, "out/fce")                            # PILE progression, consistency, demand level
 
-FCE from crate-lift recordings (`fce_assessment`): each session of a `crate_transfer` goal is
-one trial at the load its task rendered (the crate's mass after the difficulty level). A stage is
-the sessions at one load; it asks for the lifts the task prescribes (the goal's `repetitions`,
-4 in the PILE template, summed over the stage's sessions) and counts as completed when they were
-all recorded as transfers onto the destination level. An interrupted session (the patient or
-therapist stopping) or a safety fault ends the test at its stage, like a failed lift. Stages run lightest first; the first one not
-completed is the psychophysical endpoint (`studio.dashboard.fce.pile_progression` also applies
-the safety endpoint, 55 % of body mass; heart rate is not recorded, so the aerobic endpoint is
-not assessed). Effort consistency is the CV of the peak hand force of the repeated lifts of a
-stage (each lift: from the session's first movement to its first recorded transfer), flagged
-above 15 %.
+FCE from crate-lift recordings (`fce_assessment`): each session of a `crate_transfer` goal is one
+trial at the load its task rendered (the crate's mass after the difficulty level). A stage is the
+sessions at one load; it asks for the lifts the task prescribes (the goal's `repetitions`, 4 in the
+PILE template, summed over the stage's sessions) and counts as completed when they were all recorded
+as transfers onto the destination level. An interrupted session (the patient or therapist stopping)
+or a safety fault ends the test at its stage, like a failed lift. Stages run lightest first; the
+first one not completed is the psychophysical endpoint (`studio.dashboard.fce.pile_progression` also
+applies the safety endpoint, 55 % of body mass; heart rate is not recorded, so the aerobic endpoint
+is not assessed). Sessions where anyone helped (not practice/unassisted mode, an assistance level
+set, or more than 1 % of the handle force from a therapist or learnt model) are left out, named in
+`excluded`: an FCE measures the patient's own capacity. Effort consistency is the CV of the peak
+hand force of the repeated lifts of a stage (each lift: from the session's first movement to its
+first recorded transfer), flagged above 15 %.
 """
 from __future__ import annotations
 
@@ -30,12 +32,13 @@ from pathlib import Path
 
 import numpy as np
 
-from studio.biomech.report import figure_png, html_report, staged_directory, _pyplot
+from studio.biomech.report import figure_png, html_report, staged_directory
 from studio.dashboard import fce as fcelib
 from studio.dashboard.progress import (METRICS, ProgressTable, SessionMetrics, bin_mean, rows_csv,
                                        session_metrics)
 from studio.private_files import write_private_bytes, write_private_text
 
+HELP_SHARE = 0.01  # an FCE trial with more of the force at the handle from a helper is not the patient's own
 PLOT_RATE_HZ = 50.0  # plotted signals are averaged into 20 ms bins (a 10 min session: 30 000 points)
 
 
@@ -50,21 +53,28 @@ class ReportFiles:
 
 # ---------------------------------------------------------------------------------- session report
 
+def _subplots(*grid, figsize, **kw):
+    """A figure outside pyplot's global state (each report draws its own; threads need no lock)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*grid, **kw)
+
+
 def _recording(folder):
     from studio.recording import open_session
 
     return open_session(folder)
 
 
-def session_figures(metrics: SessionMetrics) -> list[tuple[str, object]]:
+def session_figures(metrics: SessionMetrics, recording=None) -> list[tuple[str, object]]:
     """(caption, matplotlib figure) of one session: goal progress, hand speed with the segmented
-    movements, hand force, and the hand's path."""
-    plt = _pyplot()
-    rec = _recording(metrics.folder)
+    movements, hand force, and the hand's path (`recording`: the folder already opened)."""
+    rec = recording if recording is not None else _recording(metrics.folder)
     figures = []
     t, p = rec.signal("goal.progress")
     tb, pb = bin_mean(t, p, PLOT_RATE_HZ)
-    fig, ax = plt.subplots(figsize=(8, 2.6))
+    fig, ax = _subplots(figsize=(8, 2.6))
     ax.plot(tb, 100 * pb[:, 0], color="tab:green")
     if metrics.completion_time_s is not None:
         ax.axvline(metrics.completion_time_s, color="k", ls="--", lw=0.8, label="goals done")
@@ -75,7 +85,7 @@ def session_figures(metrics: SessionMetrics) -> list[tuple[str, object]]:
     t, x = rec.signal("patient.position")
     keep = np.all(np.isfinite(x), axis=1)
     tb, xb = bin_mean(t[keep], x[keep], PLOT_RATE_HZ)
-    fig, ax = plt.subplots(figsize=(8, 2.6))
+    fig, ax = _subplots(figsize=(8, 2.6))
     if len(xb) > 2:
         ax.plot(tb, np.linalg.norm(np.gradient(xb, 1 / PLOT_RATE_HZ, axis=0), axis=1), color="tab:blue", lw=0.9)
     for k, m in enumerate(metrics.movements):
@@ -85,7 +95,7 @@ def session_figures(metrics: SessionMetrics) -> list[tuple[str, object]]:
     ax.set(xlabel="time (s)", ylabel="hand speed (m/s)")
     figures.append((f"Hand speed, {len(metrics.movements)} movements segmented", fig))
 
-    fig, ax = plt.subplots(figsize=(8, 2.6))
+    fig, ax = _subplots(figsize=(8, 2.6))
     for name, colour in (("hand.force", "tab:red"), ("assist.force", "tab:purple"), ("therapist.force", "tab:gray")):
         t, f = rec.signal(name)
         keep = np.all(np.isfinite(f), axis=1)
@@ -97,7 +107,7 @@ def session_figures(metrics: SessionMetrics) -> list[tuple[str, object]]:
     ax.legend(fontsize=8, loc="upper right")
     figures.append((f"Force at the handle: peak {metrics.peak_force_n:.1f} N, mean {metrics.mean_force_n:.1f} N", fig))
 
-    fig, (top, side) = plt.subplots(1, 2, figsize=(8, 3.2))
+    fig, (top, side) = _subplots(1, 2, figsize=(8, 3.2))
     if len(xb):
         top.plot(xb[:, 0], xb[:, 1], lw=0.9)
         top.set_aspect("equal", adjustable="datalim")
@@ -150,9 +160,12 @@ def _write(out_dir, page: str, data: dict[str, str], pdf_bytes: bytes | None) ->
 
 
 def _session(folder_or_metrics, pdf: bool) -> tuple[SessionMetrics, str, bytes | None]:
-    metrics = _metrics(folder_or_metrics)
-    page, pdf_bytes = _render(f"Session report: {metrics.task}", _session_sections(metrics), session_figures(metrics),
-                              _summary_rows(metrics), pdf)
+    metrics = folder_or_metrics if isinstance(folder_or_metrics, SessionMetrics) else None
+    rec = _recording(metrics.folder if metrics else folder_or_metrics)  # read once for metrics and figures
+    if metrics is None:
+        metrics = session_metrics(folder_or_metrics, recording=rec)
+    page, pdf_bytes = _render(f"Session report: {metrics.task}", _session_sections(metrics),
+                              session_figures(metrics, rec), _summary_rows(metrics), pdf)
     return metrics, page, pdf_bytes
 
 
@@ -168,20 +181,16 @@ def session_report(folder_or_metrics, out_dir, pdf: bool = True) -> ReportFiles:
                                   "movements.csv": rows_csv([asdict(m) for m in metrics.movements])}, pdf_bytes)
 
 
-def _metrics(folder_or_metrics) -> SessionMetrics:
-    return folder_or_metrics if isinstance(folder_or_metrics, SessionMetrics) else session_metrics(folder_or_metrics)
-
-
 def _pdf(title: str, rows: list[dict], figures) -> bytes:
-    """A table page, then one page a figure (matplotlib PdfPages). Closes the figures."""
+    """A table page, then one page a figure (matplotlib PdfPages)."""
     import io
 
     from matplotlib.backends.backend_pdf import PdfPages
+    from matplotlib.figure import Figure
 
-    plt = _pyplot()
     buffer = io.BytesIO()
     with PdfPages(buffer, metadata={"Title": title, "Creator": "rehab-studio"}) as pages:
-        fig = plt.figure(figsize=(8.27, 11.69))  # A4 portrait
+        fig = Figure(figsize=(8.27, 11.69))  # A4 portrait
         fig.text(0.08, 0.95, title, fontsize=14, weight="bold")
         lines = [" | ".join(_cell(v) for v in row.values()) for row in rows]
         if rows:
@@ -189,7 +198,6 @@ def _pdf(title: str, rows: list[dict], figures) -> bytes:
         for i, line in enumerate(lines[:60]):
             fig.text(0.08, 0.91 - 0.014 * i, line, fontsize=7, family="monospace")
         pages.savefig(fig)
-        plt.close(fig)
         for fig in figures:
             pages.savefig(fig, bbox_inches="tight")
     return buffer.getvalue()
@@ -205,11 +213,10 @@ def _cell(value) -> str:
 
 def progress_figures(table: ProgressTable) -> list[tuple[str, object]]:
     """One figure per (patient, task): each metric against the session number."""
-    plt = _pyplot()
     out = []
     for (patient, task), sessions in table.groups().items():
         n = len(METRICS)
-        fig, axes = plt.subplots(math.ceil(n / 2), 2, figsize=(9, 1.9 * math.ceil(n / 2)), sharex=True)
+        fig, axes = _subplots(math.ceil(n / 2), 2, figsize=(9, 1.9 * math.ceil(n / 2)), sharex=True)
         index = np.arange(1, len(sessions) + 1)
         for ax, (key, label, unit, _) in zip(axes.ravel(), METRICS):
             values = np.array([np.nan if getattr(m, key) is None else getattr(m, key) for m in sessions], float)
@@ -218,8 +225,11 @@ def progress_figures(table: ProgressTable) -> list[tuple[str, object]]:
             ax.tick_params(labelsize=7)
         for ax in axes.ravel()[n:]:
             ax.set_visible(False)
+        from matplotlib.ticker import MaxNLocator
+
         for ax in axes[-1]:
             ax.set_xlabel("session", fontsize=8)
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         fig.tight_layout()
         out.append((f"{task} - patient {patient or 'unnamed'}", fig))
     return out
@@ -269,6 +279,7 @@ class LiftTrial:
     faults: tuple[str, ...]
     lift_peak_force_n: float | None  # the peak hand force of the lift (`_lift_peak_force`)
     lift_range_m: tuple[float, float]  # the from and to levels' heights (base frame)
+    helped: bool = False  # a therapist or a learnt model assisted (not in practice/unassisted, or help measured)
 
 
 @dataclass(frozen=True)
@@ -289,6 +300,7 @@ class FceAssessment:
     body_mass_kg: float
     age_years: float
     consistency_flagged: bool
+    excluded: tuple[tuple[str, str], ...] = ()  # (folder, why) sessions left out
 
     def rows(self) -> list[dict]:
         return [{"stage": i + 1, "load_kg": s.load_kg, "sessions": len(s.trials), "lifts_required": s.lifts_required,
@@ -302,6 +314,7 @@ class FceAssessment:
     def to_json(self) -> dict:
         return {"pile": self.pile.to_json(), "sex": self.sex, "body_mass_kg": self.body_mass_kg,
                 "age_years": self.age_years, "consistency_flagged": self.consistency_flagged, "stages": self.rows(),
+                "excluded": [list(x) for x in self.excluded],
                 "pile_loads_kg": fcelib.pile_loads(self.sex, len(self.stages))}
 
 
@@ -316,12 +329,15 @@ def lift_trial(folder) -> LiftTrial:
     task = Task.from_json(rec.task)
     resolved = task.resolved
     load = float(resolved.objects[goal["object"]].params["mass_kg"])
-    metrics = session_metrics(folder)
+    metrics = session_metrics(folder, recording=rec)
     score = metrics.goals.get(goal["id"], {})
     lifts = int(score.get("transfers", round(float(score.get("progress", 0.0)) * goal["repetitions"])))
     peak = _lift_peak_force(rec, goal["id"], metrics)
     heights = (float(resolved.level_height(goal["from_level"])), float(resolved.level_height(goal["to_level"])))
-    return LiftTrial(str(folder), load, int(goal["repetitions"]), lifts, metrics.status, metrics.faults, peak, heights)
+    helped = (metrics.mode not in ("practice", "unassisted") or metrics.assistance_setting > 0
+              or metrics.assistance_share > HELP_SHARE)
+    return LiftTrial(str(folder), load, int(goal["repetitions"]), lifts, metrics.status, metrics.faults, peak, heights,
+                     helped)
 
 
 def _lift_peak_force(rec, goal_id: str, metrics: SessionMetrics) -> float | None:
@@ -342,9 +358,21 @@ def _lift_peak_force(rec, goal_id: str, metrics: SessionMetrics) -> float | None
 def fce_assessment(folders, sex: str, body_mass_kg: float, age_years: float) -> FceAssessment:
     """The PILE-style progression, effort consistency and physical demand level of crate-lift sessions."""
     folders = list(folders)
+    if sex not in fcelib.PILE_INCREMENT_KG:
+        raise FceError(f"sex: must be one of {', '.join(sorted(fcelib.PILE_INCREMENT_KG))} (sets the PILE load "
+                       f"increment), got {sex!r}")
     if not folders:
         raise FceError("SESSION: give at least one crate-lift session folder")
-    trials = [lift_trial(f) for f in folders]
+    trials, excluded = [], []
+    for folder in folders:
+        trial = lift_trial(folder)
+        if trial.helped:
+            excluded.append((str(folder), "helped (a therapist or a learnt model assisted): not the patient's own capacity"))
+        else:
+            trials.append(trial)
+    if not trials:
+        raise FceError("SESSION: every crate-lift session was assisted; an FCE needs the patient lifting alone "
+                       "(practice or unassisted mode)")
     by_load: dict[float, list[LiftTrial]] = {}
     for trial in trials:
         by_load.setdefault(round(trial.load_kg, 6), []).append(trial)
@@ -361,7 +389,7 @@ def fce_assessment(folders, sex: str, body_mass_kg: float, age_years: float) -> 
                                     stopped_by_patient=not _clean(s.trials)) for s in stages]
     pile = fcelib.pile_progression(lift_stages, body_mass_kg, age_years, lifts_per_stage=1)
     return FceAssessment(tuple(stages), pile, sex, float(body_mass_kg), float(age_years),
-                         any(s.consistency is not None and s.consistency.flagged for s in stages))
+                         any(s.consistency is not None and s.consistency.flagged for s in stages), tuple(excluded))
 
 
 def _clean(trials) -> bool:
@@ -370,8 +398,7 @@ def _clean(trials) -> bool:
 
 
 def fce_figures(assessment: FceAssessment) -> list[tuple[str, object]]:
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(8, 3))
+    fig, ax = _subplots(figsize=(8, 3))
     loads = [s.load_kg for s in assessment.stages]
     colours = ["tab:green" if s.completed else "tab:red" for s in assessment.stages]
     ax.bar(range(1, len(loads) + 1), loads, color=colours)
@@ -383,7 +410,7 @@ def fce_figures(assessment: FceAssessment) -> list[tuple[str, object]]:
     ax.set(xlabel="stage", ylabel="load (kg)", xticks=range(1, len(loads) + 1))
     ax.legend(fontsize=8, loc="upper left")
     out = [("Lift progression floor to table: green completed, red not", fig)]
-    fig, ax = plt.subplots(figsize=(8, 3))
+    fig, ax = _subplots(figsize=(8, 3))
     for i, s in enumerate(assessment.stages):
         peaks = [t.lift_peak_force_n for t in s.trials if t.lift_peak_force_n is not None]
         ax.plot([i + 1] * len(peaks), peaks, "o", color="tab:blue")
@@ -407,7 +434,7 @@ def _fce_sections(assessment: FceAssessment) -> list[tuple[str, list]]:
         "not recorded: the aerobic endpoint was not assessed.",
         "A stage is the sessions at one load; completed when every lift its task prescribes was recorded onto the "
         "destination level with no safety fault and no early stop.",
-    ]
+    ] + [f"Left out: {folder}: {why}." for folder, why in assessment.excluded]
     return [("Result", summary), ("Stages", [assessment.rows()])]
 
 
