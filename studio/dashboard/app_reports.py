@@ -5,7 +5,6 @@ clinic's audited reads (`app_records.session_detail`, `progress.patient_progress
 from __future__ import annotations
 
 import asyncio
-import threading
 
 from starlette.requests import Request
 from starlette.responses import HTMLResponse, RedirectResponse, Response
@@ -14,9 +13,6 @@ from studio.clinic.errors import AccessDenied, AuthenticationFailed, ClinicError
 from studio.dashboard import app_records as data
 from studio.dashboard.app import _error_page, _int, _principal
 
-_RENDER = threading.Lock()  # matplotlib's pyplot state is per process: one report drawn at a time
-
-
 def _folder(store, principal, session_id: int) -> str:
     return data.session_detail(store, principal, session_id)["folder"]
 
@@ -24,9 +20,7 @@ def _folder(store, principal, session_id: int) -> str:
 def _session_report(store, principal, session_id: int) -> str:
     from studio.dashboard.reports import session_report_html
 
-    folder = _folder(store, principal, session_id)
-    with _RENDER:
-        return session_report_html(folder)
+    return session_report_html(_folder(store, principal, session_id))
 
 
 def _session_csv(store, principal, session_id: int) -> str:
@@ -40,10 +34,7 @@ def _progress(store, principal, patient_id: int, as_csv: bool) -> str:
     from studio.dashboard.reports import progress_report_html
 
     table = patient_progress(store, principal, patient_id)
-    if as_csv:
-        return table.csv_text()
-    with _RENDER:
-        return progress_report_html(table)
+    return table.csv_text() if as_csv else progress_report_html(table)
 
 
 def _fce(store, principal, patient_id: int, query) -> str:
@@ -63,8 +54,7 @@ def _fce(store, principal, patient_id: int, query) -> str:
     if not folders:
         raise ClinicError(f"fce: patient {patient_id} has no recorded crate-lift session")
     assessment = fce_assessment(folders, sex=sex, body_mass_kg=numbers["body_mass_kg"], age_years=numbers["age_years"])
-    with _RENDER:
-        return fce_report_html(assessment)
+    return fce_report_html(assessment)
 
 
 def _task_goals(store, principal, session_id: int) -> list[dict]:
