@@ -113,13 +113,15 @@ def bench_estop(browser, url, client, patient, n):
     page = _page(browser, url)
     _wait(lambda: _running(client, ids))
     page.wait_for_selector(f".card[data-live-id='{ids[-1]}'][data-status='running']")
-    delays = []
+    delays, to_server = [], []
     for sid in ids:
         page.click(f".card[data-live-id='{sid}'] button[data-command='estop']")
         held = _wait(lambda: _live(client)[sid]["held"], every=0.02)
         assert held["hold"], "the robot did not hold"
         delays.append(held["held_wall"] - held["estop_wall"])
+        to_server.append(held["received_wall"] - held["estop_wall"])
     print(f"e-stop click -> robot hold ({n} sessions running, fast mode): {_stats_ms(delays)}")
+    print(f"  of which click -> server: {_stats_ms(to_server)}")
     client.post("/api/live/stop-all", json={})
     page.close()
     _wait(lambda: all(s["ended"] for s in _live(client).values()))

@@ -140,8 +140,9 @@ class LiveManager:
             raise ValueError(f"session {sid}: already {live.status}; it takes no more commands")
         if live.status == "e-stopped" and kind != "stop":
             raise ValueError(f"session {sid}: e-stopped; the robot holds until the session is stopped")
+        received = time.time()
         change = {"kind": kind, "value": value, "by": by, "change_id": secrets.token_hex(4),
-                  "wall": time.time() if client_wall is None else float(client_wall)}
+                  "wall": received if client_wall is None else float(client_wall), "received_wall": received}
         live.inbox.put(change)
         return change
 

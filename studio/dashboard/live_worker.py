@@ -119,7 +119,7 @@ class _Worker:
         self.seconds = float(spec["seconds"])
         self.realtime = bool(spec.get("realtime"))
         self.recorder = None
-        self.estop_at = None  # wall time of an e-stop command, until the robot holds
+        self.estop_at = None  # (asked, received by the server) wall times of an e-stop
 
     def send(self, message: dict) -> None:
         try:
@@ -155,7 +155,7 @@ class _Worker:
             self.status = "stopped"
         elif kind == "estop":
             s.estop()
-            self.estop_at = command.get("wall", time.time())
+            self.estop_at = (command.get("wall", time.time()), command.get("received_wall"))
             self.status = "e-stopped"
             self._hold_ticks()
         elif kind == "mode":
@@ -203,7 +203,8 @@ class _Worker:
             self.session.step()
             if loop.sent.mode == "hold":
                 break
-        self.send({"kind": "held", "estop_wall": self.estop_at, "held_wall": time.time(),
+        clicked, received = self.estop_at
+        self.send({"kind": "held", "estop_wall": clicked, "received_wall": received, "held_wall": time.time(),
                    "hold": loop.sent.mode == "hold", "t": self.session.time})
 
     # --- the loop ------------------------------------------------------------------------------
