@@ -83,17 +83,38 @@ def build_live(spec: dict):
                                 human="virtual" if spec["robot"] == "sim" else None, seed=spec.get("seed", 0),
                                 controller=controller, key_file=spec.get("key_file"))
     session.mode = spec["mode"]
-    elements = session.loop.renderer.elements
+    elements, level = session.loop.renderer.elements, 1.0 if spec["mode"] == "assist" else 0.0
     if session.assist is not None and session.assist.element is not None:
-        scaled = ScaledAssist(session.assist.element, 1.0 if spec["mode"] == "assist" else 0.0)
+        scaled = ScaledAssist(session.assist.element, level)
         elements[elements.index(session.assist.element)] = scaled
         session.assist.element = scaled
+    elif session.assist is not None and getattr(session.assist, "_pivot", None) is not None:
+        session.assist._pivot = ScaledPivot(session.assist._pivot, session.primary, level)
     return session
 
 
+class ScaledPivot:
+    """A learnt far-end height (the bar's pivot, `studio.session.assist`) blended by the assistance
+    level between where the far end started (0) and the learnt height (1)."""
+
+    def __init__(self, pivot, scenario, level: float = 1.0):
+        self.pivot, self.scenario, self.level = pivot, scenario, level
+
+    def __call__(self, x, v) -> None:
+        self.pivot(x, v)
+        sc = self.scenario
+        if sc.pivot_target is not None:
+            sc.pivot_target = sc.pivot_z0 + self.level * (sc.pivot_target - sc.pivot_z0)
+
+
 def _scaled(session):
-    element = session.assist.element if session.assist is not None else None
-    return element if isinstance(element, ScaledAssist) else None
+    """The session's scalable assistance (a ScaledAssist or ScaledPivot), or None."""
+    assist = session.assist
+    if assist is None:
+        return None
+    if isinstance(assist.element, ScaledAssist):
+        return assist.element
+    return assist._pivot if isinstance(getattr(assist, "_pivot", None), ScaledPivot) else None
 
 
 def state_of(session, status: str, assistance: float) -> dict:

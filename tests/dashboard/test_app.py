@@ -123,11 +123,15 @@ def test_two_therapists_changing_one_session_last_wins_both_audited_both_see_it(
                     db.query(AuditEvent).filter(AuditEvent.action == "session.control").order_by(AuditEvent.seq)]
         assert audit.verify(db)[1] == []
     assert ("ann", "demonstrate", first["change_id"]) in controls and ("bob", "unassisted", second["change_id"]) in controls
+    # a change the session cannot take is refused by it, and the refusal shown
+    ann.post(f"/api/live/{sid}/mode", json={"value": "assist"})
+    refused = wait_for(lambda: (c := _live(bob, sid)["changes"][-1]).get("error") and c, message="the refusal")
+    assert refused["error"] == "mode: assist needs a learnt model; this session was started without one"
     ann.post(f"/api/live/{sid}/stop", json={})
     live = dashboard.dash.live.get(sid)
     wait_for(lambda: (live.folder / "summary.json").exists(), message="the recording to close")
     recorded = [e.payload for e in open_session(live.folder).events("command")]
-    assert [c["by"] for c in recorded if c["kind"] == "mode"] == ["ann", "bob"]  # in the session too
+    assert [c["by"] for c in recorded if c["kind"] == "mode"] == ["ann", "bob", "ann"]  # in the session too
     wait_for(lambda: _live(ann, sid)["clinic_session_id"], message="the session to be indexed")
     assert any(s["id"] == _live(ann, sid)["clinic_session_id"] for s in ann.get(f"/api/sessions?patient={p1}").json())
 

@@ -114,6 +114,11 @@ def test_a_therapist_runs_four_sessions_estops_one_learns_and_assists(dashboard,
                    "the assist session to run")
     assisted = next(c for c in cards if c["mode"] == "assist")
     assert assisted["assistance"].startswith("1.00")
+    card = f".card[data-live-id='{assisted['id']}']"
+    page.eval_on_selector(f"{card} .assist-level", "el => { el.value = '0.5'; }")
+    page.click(f"{card} button[data-command='assistance']")  # a live change, within 0..1
+    page.wait_for_selector(f"{card} .assistance:text-matches('^0\\.50')")
+    page.wait_for_selector(f"{card} .change:has-text('assistance 0.5 by ann')")
     page.click(f".card[data-live-id='{assisted['id']}'] button[data-command='stop']")
 
     # a session's page opens from the list

@@ -1,0 +1,35 @@
+"""The assistance level scales what the learnt model does, between none (0) and as learnt (1)."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from studio.dashboard.live_worker import ScaledAssist, ScaledPivot
+
+
+class _Spring:
+    name, stiffness, damping = "learnt impedance", 100.0, 0.0
+
+    def render(self, tool):
+        return np.array([100.0 * (0.3 - tool.position[0]), 0.0, 0.0])
+
+    def reset(self):
+        pass
+
+
+@pytest.mark.parametrize("level", [0.0, 0.25, 1.0])
+def test_a_scaled_element_gives_the_level_times_the_learnt_force(level):
+    element = ScaledAssist(_Spring(), level)
+    tool = SimpleNamespace(position=np.array([0.1, 0.0, 0.0]))
+    assert element.render(tool) == pytest.approx([level * 20.0, 0.0, 0.0])
+    assert element.stiffness == 100.0 and element.name == "learnt impedance"  # the rest is the element's
+
+
+@pytest.mark.parametrize("level", [0.0, 0.5, 1.0])
+def test_a_scaled_pivot_blends_the_start_height_and_the_learnt_one(level):
+    scenario = SimpleNamespace(pivot_z0=0.9, pivot_target=None)
+
+    def learnt(x, v):
+        scenario.pivot_target = 0.7
+    ScaledPivot(learnt, scenario, level)(np.zeros(3), np.zeros(3))
+    assert scenario.pivot_target == pytest.approx(0.9 - 0.2 * level)
