@@ -3,6 +3,7 @@ task, a robot unreachable at start, a session that dies mid-run, two therapists 
 session), each refused or marked with a clear message while nothing recorded is lost."""
 import os
 import signal
+import time
 from datetime import timedelta
 
 import json
@@ -68,6 +69,7 @@ def test_an_unknown_task_and_bad_fields_are_refused_naming_the_field(dashboard, 
     assert dashboard.dash.live.sessions == {}  # nothing was started
 
 
+@pytest.mark.slow  # the udp driver waits 10 s for the controller's first state
 def test_a_robot_unreachable_at_start_is_reported_and_nothing_runs(dashboard, clinic, login, tmp_path):
     p1, _ = clinic["patients"]
     key = tmp_path / "link.key"
@@ -112,6 +114,12 @@ def test_two_therapists_changing_one_session_last_wins_both_audited_both_see_it(
     ann, bob = login(dashboard, "ann"), login(dashboard, "bob")
     sid = _start(ann, p1)
     wait_for(lambda: _live(ann, sid)["status"] == "running", 90, "the session to run")
+    ann.post(f"/api/live/{sid}/pause", json={})  # paused: the clock stands still until started again
+    paused_at = wait_for(lambda: (s := _live(bob, sid))["status"] == "paused" and s["state"]["t"], message="the pause")
+    time.sleep(0.5)
+    assert _live(bob, sid)["state"]["t"] == paused_at
+    bob.post(f"/api/live/{sid}/start", json={})
+    wait_for(lambda: _live(ann, sid)["state"]["t"] > paused_at, message="the session to go on")
     first = ann.post(f"/api/live/{sid}/mode", json={"value": "demonstrate"}).json()
     second = bob.post(f"/api/live/{sid}/mode", json={"value": "unassisted"}).json()
     for client in (ann, bob):  # both screens show the last change, and who made it
