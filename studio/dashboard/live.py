@@ -178,9 +178,14 @@ class LiveManager:
                                                   for s in self.sessions.values()):
             time.sleep(0.05)
         self._closing = True
+        self._reader.join(timeout=1.0)
         for live in self.sessions.values():
             if live.process is not None and live.process.is_alive():
                 live.process.terminate()
+            for q in (live.inbox, live.outbox):
+                if q is not None:  # never wait on a dead reader's full pipe
+                    q.cancel_join_thread()
+                    q.close()
 
     # --- the reader thread -------------------------------------------------------------------
     def _bump(self) -> None:
