@@ -21,7 +21,7 @@ import contextlib
 import json
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from starlette.applications import Starlette
@@ -50,7 +50,6 @@ class DashboardConfig:
     tasks_dir: Path | None = None
     models_dir: Path | None = None  # default: SESSIONS_DIR/models
     secure_cookie: bool = False  # set behind TLS
-    extra: dict = field(default_factory=dict)
 
 
 class Dashboard:

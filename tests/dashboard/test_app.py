@@ -17,7 +17,7 @@ from studio.clinic.models import AuditEvent, AuthToken
 from studio.clinic.store import utcnow
 from studio.recording import open_session
 
-from .conftest import PASSWORD, wait_for
+from .conftest import wait_for
 
 
 def _live(client, sid):
