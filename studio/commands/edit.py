@@ -3,8 +3,6 @@ the browser task editor."""
 
 from __future__ import annotations
 
-import os
-import sys
 import time
 from pathlib import Path
 
@@ -60,7 +58,11 @@ def run(args) -> int:
     task, folder, file_name = _initial(args)
     session = EditorSession(TaskFolder(folder), task, file_name,
                             autosave_delay_s=None if args.no_autosave else 2.0)
-    server = EditorServer(session, host=args.host, port=args.port).start()
+    try:
+        server = EditorServer(session, host=args.host, port=args.port).start()  # a busy port: PortInUse, exit 2
+    except BaseException:
+        session.close()
+        raise
     try:  # from here on, Ctrl+C (even during the first lines) stops the server cleanly
         print(f"Rehab Studio editor: {server.url}", flush=True)
         if server.gated:
@@ -76,4 +78,17 @@ def run(args) -> int:
         pass
     finally:
         server.stop()
+        _let_threads_finish(timeout_s=15.0)
     return 0
+
+
+def _let_threads_finish(timeout_s: float) -> None:
+    """Wait (bounded) for the server's threads to end before the interpreter does: under load viser's
+    loop or a running check can outlive stop()'s own short joins, and a daemon thread still printing
+    at interpreter shutdown aborts the process instead of exiting 0."""
+    import threading
+
+    deadline = time.monotonic() + timeout_s
+    for thread in threading.enumerate():
+        if thread is not threading.main_thread():
+            thread.join(max(0.0, deadline - time.monotonic()))
