@@ -228,8 +228,10 @@ class LiveManager:
             elif kind == "ack":
                 live.changes.append(message["change"])
                 del live.changes[:-CHANGES_KEPT]
-            elif kind == "held":
+            elif kind == "held":  # comes before the worker's next state says so
                 live.held = message
+                if not live.ended:
+                    live.status = "e-stopped"
             elif kind == "built":
                 live.status, live.goals, live.has_model = "ready", message["goals"], message["assist"]
                 threading.Thread(target=self._begin_recording, args=(live,), daemon=True).start()
