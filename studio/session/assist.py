@@ -55,7 +55,10 @@ class _Values:
 
     def __init__(self, columns, scenario):
         self.columns = [_signal(c) for c in columns]
+        live = getattr(scenario, "live_inputs", ())  # signals of the scenario's own virtual human
         for (name, index), column in zip(self.columns, columns):
+            if name in live:
+                continue
             if name not in ("patient.position", "patient.velocity", "robot.tool_position", "robot.tool_velocity",
                             "therapist.position"):
                 raise ValueError(f"--model: input {column!r}: a session cannot feed it to the model live")
@@ -66,7 +69,9 @@ class _Values:
 
     def read(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         for i, (name, index) in enumerate(self.columns):
-            if name.endswith("velocity"):
+            if name.startswith("gait."):
+                self.out[i] = self.scenario.live_input(name)
+            elif name.endswith("velocity"):
                 self.out[i] = v[index]
             elif name == "therapist.position":
                 self.out[i] = self.scenario.therapist_position()[index]

@@ -19,7 +19,7 @@ from haptics.contact import ContactMaterial, Coupling, OneDofParams, PrismaticOb
 from haptics.task_loads import CarriedLoad, Latch, Support, TiltingBar
 from tasks import scoring
 
-from .humans import Abilities, Hand, Reach, Waypoint, swing_profile, timing_error
+from .humans import Abilities, Hand, Reach, Waypoint, minimum_jerk, swing_profile, timing_error
 
 
 @dataclass
@@ -428,7 +428,7 @@ class GaitScenario(Scenario):
         self.elements = [self.harness]
         self.rope = rope
         speed = max(p.get("belt_speed_m_per_s", 0.8), 0.05)
-        self.period = 2 * STEP_LENGTH_M / speed
+        self.period, self.belt_speed, self.time = 2 * STEP_LENGTH_M / speed, speed, 0.0
         side = scene.task.data["patient"]["affected_side"]
         self.affected_offset = 0.0 if side != "right" else 0.5
         self.hand = Hand(Abilities(max_force_n=60.0, noise_n=0.5, affected=False), stiffness_n_per_m=1500.0,
@@ -461,6 +461,36 @@ class GaitScenario(Scenario):
         affected = (FOOT_DROP_CLEARANCE_M + float(self.harness.dynamics.s)) * self.profile(t)
         other = HEALTHY_CLEARANCE_M * swing_profile(t, self.period, self.affected_offset + 0.5, SWING_SHARE)
         return (affected, other) if self.affected_foot == 0 else (other, affected)
+
+    def toe_progress(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(left, right) toe positions along the walking direction over the belt (m, forward +)
+        and their velocities (m/s): in stance a foot rides the belt backwards at belt speed, in
+        swing it comes forward by the same distance along a minimum-jerk path."""
+        pos, vel = np.zeros(2), np.zeros(2)
+        stance_s = (1.0 - SWING_SHARE) * self.period
+        half = 0.5 * self.belt_speed * stance_s
+        for k, offset in enumerate((self.affected_offset, self.affected_offset + 0.5)):
+            phase = ((t / self.period) + offset) % 1.0
+            if phase < SWING_SHARE:
+                s, ds = minimum_jerk(phase / SWING_SHARE)
+                pos[k], vel[k] = -half + 2 * half * s, 2 * half * ds / (SWING_SHARE * self.period)
+            else:
+                pos[k], vel[k] = half - self.belt_speed * (phase - SWING_SHARE) * self.period, -self.belt_speed
+        side = [self.affected_foot, 1 - self.affected_foot]  # index 0 above is the affected foot
+        return pos[np.argsort(side)], vel[np.argsort(side)]
+
+    def live_input(self, name: str) -> float:
+        """A gait signal a learnt model may take as input (thesis ch. 4's xi): `gait.toe_difference`
+        (right minus left toe position along the walk, m) or `gait.unaffected_toe_velocity` (m/s)."""
+        pos, vel = self.toe_progress(self.time)
+        if name == "gait.toe_difference":
+            return float(pos[1] - pos[0])
+        return float(vel[1 - self.affected_foot])
+
+    live_inputs = ("gait.toe_difference", "gait.unaffected_toe_velocity")
+
+    def before_tick(self, t, x, v, therapist):
+        self.time = t
 
     def mirror(self, data, state):
         if self.hoist_qpos is not None:
