@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from haptics.robot.rotations import matrix_to_quat, pose_matrix, quat_to_matrix  # noqa: F401 (also imported from here)
 from tasks.document import Task
+from haptics.robot.rotations import matrix_to_quat, pose_matrix, quat_to_matrix  # noqa: F401 (also imported from here)
 
 TOOL_PREFIX = "tool/"
 ROBOT_PREFIX = "robot/"
 FLIP_ABOUT_X = np.diag([1.0, -1.0, -1.0, 1.0])  # a face frame turned to look into the face
 
+
+# ---------------------------------------------------------------- poses
 
 # ---------------------------------------------------------------- the tool and held objects
 # Thin views of `task.resolved` (tasks.resolved.ResolvedTask): each takes a Task or a ResolvedTask.
