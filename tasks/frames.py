@@ -18,6 +18,8 @@ ROBOT_PREFIX = "robot/"
 FLIP_ABOUT_X = np.diag([1.0, -1.0, -1.0, 1.0])  # a face frame turned to look into the face
 
 
+# ---------------------------------------------------------------- poses
+
 # ---------------------------------------------------------------- the tool and held objects
 # Thin views of `task.resolved` (tasks.resolved.ResolvedTask): each takes a Task or a ResolvedTask.
 
