@@ -1,4 +1,5 @@
-"""Figures (matplotlib, Agg) and a self-contained HTML report with embedded PNGs.
+"""Figures (matplotlib, Agg) and a self-contained HTML report with embedded PNGs; every figure is
+also written as SVG beside its PNG (`write_figure`) for reuse.
 
 - `voxel_map_figure`: Fig. 7.4 - grid points of measurable clusters in black, similar ones
   circled in red, one panel per displacement.
@@ -20,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from studio.biomech.verdict import DISPLACEMENT_SHORT
-from studio.private_files import make_private_folder, write_private_text
+from studio.private_files import make_private_folder, write_private_bytes, write_private_text
 
 
 def _pyplot():
@@ -37,6 +38,25 @@ def figure_png(fig) -> bytes:
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     _pyplot().close(fig)
     return buf.getvalue()
+
+
+def figure_svg(fig) -> bytes:
+    """The figure as SVG with no date and fixed element ids: the same figure gives the same bytes."""
+    import matplotlib
+
+    buf = io.BytesIO()
+    with matplotlib.rc_context({"svg.hashsalt": "rehab-studio"}):
+        fig.savefig(buf, format="svg", bbox_inches="tight", metadata={"Date": None})
+    return buf.getvalue()
+
+
+def write_figure(directory, stem: str, fig) -> bytes:
+    """STEM.svg and STEM.png in `directory` (private files); returns the PNG for the HTML report."""
+    directory = Path(directory)
+    write_private_bytes(directory / f"{stem}.svg", figure_svg(fig))
+    png = figure_png(fig)
+    write_private_bytes(directory / f"{stem}.png", png)
+    return png
 
 
 def voxel_map_figure(analysis, title: str = ""):

@@ -3,7 +3,8 @@
   compare ff A.csv B.csv [--permutations B] [--seed S] [--convention r|thesis]
              [--blocks-column COLUMN] [--json]
   compare arm --real REAL... --robot ROBOT... [--voxel 0.025] -o REPORT_DIR [--json]
-  compare gait --a FILE... --b FILE... --toe MARKER --treadmill M1,M2,M3 -o REPORT_DIR [--json]
+  compare gait --a FILE... --b FILE... --toe MARKER (--treadmill M1,M2,M3 | --heel MARKER [--rate HZ])
+               -o REPORT_DIR [--json]
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ from pathlib import Path
 
 from studio.commands._input import input_file, output_folder
 from studio.commands._output import add_json_flag, emit
-from studio.private_files import write_private_bytes
 
 MAX_PERMUTATIONS = 1_000_000  # studio.biomech.ff.MAX_PERMUTATIONS (not imported: --help stays fast)
 
@@ -256,15 +256,16 @@ def run_arm(args) -> int:
         io.write_json(stage / "summary.json", summary)
         io.write_json(stage / "voxels.json", voxels.to_dict())
         io.write_rows_csv(stage / "voxels.csv", voxels.rows())
-        png = report.figure_png(report.voxel_map_figure(
+        png = report.write_figure(stage, "voxel_map", report.voxel_map_figure(
             voxels, f"Voxel-wise 3-D Fasano-Franceschini, {1000 * args.voxel:g} mm voxels; {inference}"))
-        write_private_bytes(stage / "voxel_map.png", png)
         whole_rows = [{"displacement": verdict.DISPLACEMENT_SHORT[w], "n_real": whole["n_real"],
                        "n_robot": whole["n_robot"], "Zn": whole[w]["Zn"], "D": whole[w]["D"],
                        "correlation": whole[w]["correlation"], "table_significance": whole[w]["table_level"],
                        "p_value": whole[w].get("p_value"), "similar": whole[w]["similar"]}
                       for w in arm.DISPLACEMENTS]
         measurable_rows = [_voxel_row_text(r) for r in voxels.rows() if r["measurable"]]
+        io.write_rows_csv(stage / "whole_dataset.csv", whole_rows)
+        io.write_rows_csv(stage / "measurable_voxels_mm.csv", measurable_rows)
         report.write_report(stage, "Arm posture: real task vs robot-AR task", [
             ("Verdicts", [*sentences.values(), *(f"Warning: {w}" for w in warnings)]),
             ("What is compared", ["For the same hand position, the arm's posture is compared between the "
@@ -280,6 +281,8 @@ def run_arm(args) -> int:
                                 f"E2S {_pct(s['percent_similar_e2s'])}; {inference}. "
                                 "Measurable clusters below (voxel centres in mm); "
                                 "every cluster is in voxels.csv.", png, measurable_rows]),
+            ("Files", ["Tables as CSV: whole_dataset.csv, measurable_voxels_mm.csv, voxels.csv (metres); "
+                       "the figure as voxel_map.svg and voxel_map.png."]),
         ])
     for w in warnings:
         print(f"rehab-studio compare: warning: {w}", file=sys.stderr)
@@ -312,13 +315,22 @@ def _pct(value) -> str:
 # ---------------------------------------------------------------- gait
 
 def _register_gait(sub) -> None:
-    p = sub.add_parser("gait", help="toe-clearance curves of two conditions (thesis ch. 4)")
+    p = sub.add_parser("gait", help="toe-clearance curves of two conditions (thesis ch. 4)",
+                       description="Toe-clearance curves of two conditions. On a treadmill (--treadmill) the "
+                                   "clearance is over the plane of the treadmill markers and cycles start at "
+                                   "toe-off; overground (--heel instead) it is over the floor found from the "
+                                   "heel marker and cycles run heel strike to heel strike.")
     p.add_argument("--a", nargs="+", required=True, metavar="FILE", help="condition A recordings")
     p.add_argument("--b", nargs="+", required=True, metavar="FILE", help="condition B recordings")
     p.add_argument("--label-a", default="A")
     p.add_argument("--label-b", default="B")
     p.add_argument("--toe", required=True, help="toe marker name")
-    p.add_argument("--treadmill", required=True, help="treadmill marker names, comma separated")
+    p.add_argument("--treadmill", default=None, metavar="M1,M2,M3",
+                   help="treadmill marker names, comma separated (treadmill walking)")
+    p.add_argument("--heel", default=None, metavar="MARKER",
+                   help="heel marker name of the same foot: overground walking, without treadmill markers")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="frame rate for files that do not state one (CSV); overground only")
     p.add_argument("--samples", type=int, default=5000, help="samples per normalised cycle")
     p.add_argument("--alpha", type=float, default=0.05)
     p.add_argument("--spm-permutations", type=int, default=0,
@@ -329,7 +341,26 @@ def _register_gait(sub) -> None:
     p.set_defaults(run=run_gait)
 
 
-def _clearance_curves(paths, toe: str, treadmill: list[str], samples: int):
+TREADMILL_CYCLES = {
+    "surface": "the least-squares plane through the treadmill markers",
+    "rule": "toe-off: the toe's clearance rises through 20 % of the way from its 5th to its 95th percentile",
+    "convention": "each cycle runs toe-off to toe-off: swing first, then stance (thesis Fig. 4.4)",
+}
+OVERGROUND_CYCLES = {
+    "surface": "the floor line fitted to the heel's lowest 30 % of heights against its progress (stance)",
+    "rule": "heel strike: the heel's height above the floor falls through 20 % of the way from its 5th to its "
+            "95th percentile; the strike is the first frame within 0.2 s after that where the heel has stopped "
+            "descending (downward speed below 0.05 m/s), else the crossing; a fall within 0.4 s of the last "
+            "strike is a bounce and is dropped",
+    "convention": "each cycle runs heel strike to heel strike: stance first, then swing (the clinical "
+                  "convention; the treadmill pipeline starts at toe-off)",
+}
+
+
+def _clearance_curves(paths, toe: str, treadmill: list[str] | None, samples: int, heel: str | None = None,
+                      rate: float | None = None):
+    """(n_cycles, samples) clearance curves of every file: over the treadmill plane, or overground
+    over the heel's floor, cut at its heel strikes."""
     import numpy as np
 
     from studio.biomech import gait
@@ -337,15 +368,28 @@ def _clearance_curves(paths, toe: str, treadmill: list[str], samples: int):
 
     curves = []
     for path in paths:
-        data, _ = read_markers(input_file(path))
-        missing = [n for n in [toe, *treadmill] if n not in data]
+        data, file_rate = read_markers(input_file(path))
+        missing = [n for n in [toe, *(treadmill or [heel])] if n not in data]
         if missing:
             raise BiomechInputError(f"{path}: no marker(s) {', '.join(missing)} "
                                     f"(have {', '.join(data)})")
-        tm = np.stack([data[n] for n in treadmill], axis=1)
-        ok = np.all(np.isfinite(data[toe]), axis=1)
         try:
-            curves.append(gait.clearance_curves(data[toe][ok], tm, n_samples=samples))
+            if treadmill:
+                tm = np.stack([data[n] for n in treadmill], axis=1)
+                ok = np.all(np.isfinite(data[toe]), axis=1)
+                curves.append(gait.clearance_curves(data[toe][ok], tm, n_samples=samples))
+                continue
+            hz = file_rate or rate
+            if not hz:
+                raise BiomechInputError(f"{path}: states no frame rate; give --rate HZ")
+            ok = np.all(np.isfinite(data[toe]), axis=1) & np.all(np.isfinite(data[heel]), axis=1)
+            if not ok.all():  # heel strikes need evenly spaced frames: fill short gaps in time
+                frames = np.arange(len(ok))
+                if ok.sum() < 4:
+                    raise BiomechInputError(f"{path}: fewer than 4 frames with both {toe} and {heel}")
+                data = {n: np.column_stack([np.interp(frames, frames[ok], data[n][ok, j]) for j in range(3)])
+                        for n in (toe, heel)}
+            curves.append(gait.overground_clearance_curves(data[toe], data[heel], hz, n_samples=samples))
         except ValueError as exc:
             raise BiomechInputError(f"{path}: {exc}") from None
     curves = np.concatenate(curves)
@@ -355,18 +399,35 @@ def _clearance_curves(paths, toe: str, treadmill: list[str], samples: int):
     return curves
 
 
+def _gait_mode(args) -> tuple[list[str] | None, dict]:
+    """The treadmill markers (or None overground) and the cycle definition the report states."""
+    if args.treadmill is not None and args.heel is not None:
+        raise ValueError("--heel: give either --treadmill (treadmill walking) or --heel (overground), not both")
+    if args.treadmill is None:
+        if not args.heel or not args.heel.strip():
+            raise ValueError("--heel: needed without --treadmill (overground walking: cycles from heel strikes)")
+        if args.rate is not None:
+            _check_range("--rate", args.rate, 0, float("inf"), open_interval=True)
+        args.heel = args.heel.strip()
+        return None, {"walking": "overground", "heel_marker": args.heel, **OVERGROUND_CYCLES}
+    if args.rate is not None:
+        raise ValueError("--rate: only for overground walking (--heel)")
+    treadmill = [m.strip() for m in args.treadmill.split(",") if m.strip()]
+    if not treadmill:
+        raise ValueError("--treadmill: needs at least one marker name")
+    return treadmill, {"walking": "treadmill", "treadmill_markers": treadmill, **TREADMILL_CYCLES}
+
+
 def run_gait(args) -> int:
     from studio.biomech import gait, io, report, stats
 
     _check_range("--samples", args.samples, MIN_CYCLE_SAMPLES)
     _check_range("--alpha", args.alpha, 0, 1, open_interval=True)
     _check_range("--spm-permutations", args.spm_permutations, 0)
-    treadmill = [m.strip() for m in args.treadmill.split(",") if m.strip()]
-    if not treadmill:
-        raise ValueError("--treadmill: needs at least one marker name")
+    treadmill, cycles = _gait_mode(args)
     output_folder("-o", args.output)
-    curves = {args.label_a: _clearance_curves(args.a, args.toe, treadmill, args.samples),
-              args.label_b: _clearance_curves(args.b, args.toe, treadmill, args.samples)}
+    curves = {label: _clearance_curves(paths, args.toe, treadmill, args.samples, args.heel, args.rate)
+              for label, paths in ((args.label_a, args.a), (args.label_b, args.b))}
     a, b = curves[args.label_a], curves[args.label_b]
     table = gait.max_clearance_table(curves)
     ks = stats.per_index_ks(a, b, alpha=args.alpha)
@@ -377,7 +438,7 @@ def run_gait(args) -> int:
                "spm": {"name": spm.name, "critical": spm.critical, "p_value": spm.p_value,
                        "inference": spm.inference,
                        "fraction_suprathreshold": float(spm.h.mean())},
-               "n_samples": args.samples}
+               "n_samples": args.samples, "cycles": cycles}
     rows = []
     ma, mb = gait.mean_sd(a), gait.mean_sd(b)
     for k in range(a.shape[1]):
@@ -386,28 +447,33 @@ def run_gait(args) -> int:
                      f"{args.label_b}_mean_m": mb.mean[k], f"{args.label_b}_sd_m": mb.sd[k],
                      "ks_statistic": ks.statistic[k], "ks_p": ks.p_value[k], "ks_h": ks.h[k],
                      "spm_z": spm.z[k], "spm_h": spm.h[k]})
+    order = "swing first" if treadmill else "stance first"
     with report.staged_directory(out_dir) as stage:
         io.write_json(stage / "summary.json", summary)
         io.write_rows_csv(stage / "curves.csv", rows)
-        fig1 = report.figure_png(report.mean_sd_figure(
+        io.write_rows_csv(stage / "max_clearance.csv", table)
+        fig1 = report.write_figure(stage, "mean_sd", report.mean_sd_figure(
             curves, f"Toe clearance, mean +- 1 SD over normalised gait cycles "
-                    f"({args.samples} samples, swing first)"))
-        fig2 = report.figure_png(report.ks_map_figure(
+                    f"({args.samples} samples, {order})"))
+        fig2 = report.write_figure(stage, "per_index", report.ks_map_figure(
             {f"KS {args.label_a} vs {args.label_b}": ks.h, f"{spm.name}": spm.h},
             f"Per-index tests, alpha = {args.alpha:g} ({spm.name}: {spm.inference})"))
-        write_private_bytes(stage / "mean_sd.png", fig1)
-        write_private_bytes(stage / "per_index.png", fig2)
         report.write_report(stage, "Gait: toe clearance", [
             ("Inputs", [f"{args.label_a}: {', '.join(map(str, args.a))} ({len(a)} cycles); "
                         f"{args.label_b}: {', '.join(map(str, args.b))} ({len(b)} cycles)"]),
+            ("Gait cycles", [f"Walking: {cycles['walking']}. Clearance over {cycles['surface']}.",
+                             f"Cycle start rule: {cycles['rule']}.", f"Cycle convention: {cycles['convention']}."]),
             ("Maximum toe clearance (Table 4.1 style, mm)", [table]),
             ("Mean +- SD (Fig. 4.4 style)", [fig1]),
             ("Per-index Kolmogorov-Smirnov and SPM (Fig. 4.5 style)", [
                 f"KS similar (h = 0) at {100 * ks.similar_fraction():.1f} % of the cycle; "
                 f"{spm.name} ({spm.inference}) p = {spm.p_value:.4g}", fig2]),
+            ("Files", ["Tables as CSV: max_clearance.csv, curves.csv (metres); figures as mean_sd.svg/png "
+                       "and per_index.svg/png."]),
         ])
     emit(args, io.to_jsonable(summary | {"report": str(out_dir / "report.html")}),
          lambda d: "\n".join(f"{r['condition']}: max clearance {r['mean_mm']:.2f} +- "
                              f"{r['sd_mm']:.2f} mm ({r['n_cycles']} cycles)" for r in table)
+         + f"\n{cycles['walking']} cycles: {cycles['convention']}"
          + f"\nreport: {out_dir / 'report.html'}")
     return 0

@@ -41,3 +41,26 @@ def gait_markers(rng, *, cycles=8, rate=100.0, peak=0.10, peak_at=0.25, period=1
     treadmill = {f"tm{k}": np.tile(p, (len(t), 1)) + 0.0005 * rng.standard_normal((len(t), 3))
                  for k, p in enumerate([[0, 0, 0.02], [1, 0, 0.02], [0, 0.5, 0.02]])}
     return {"toe": toe, **treadmill}, rate
+
+
+OVERGROUND_PERIOD_S, OVERGROUND_STANCE, OVERGROUND_STEP_M, OVERGROUND_SLOPE = 1.1, 0.6, 0.7, 0.02
+
+
+def overground_walk(rate_hz: float, strides: int = 8, peaks=None, slope: float = OVERGROUND_SLOPE, heel_rise: float = 0.08):
+    """Heel and toe markers (metres) of an overground walk up a ramp of `slope`, one foot:
+    (heel, toe, true heel-strike frames, the toe's swing peak over the floor per stride)."""
+    peaks = np.linspace(0.03, 0.05, strides) if peaks is None else np.asarray(peaks)
+    period, stance, step = OVERGROUND_PERIOD_S, OVERGROUND_STANCE, OVERGROUND_STEP_M
+    t = np.arange(0.0, strides * period, 1.0 / rate_hz)
+    k = np.minimum((t // period).astype(int), strides - 1)
+    phase = (t - k * period) / period
+    swing = np.clip((phase - stance) / (1 - stance), 0.0, 1.0)
+    x_heel = step * (k + 10 * swing ** 3 - 15 * swing ** 4 + 6 * swing ** 5)
+    x_toe = x_heel + 0.2
+    bump = np.sin(np.pi * swing) ** 2 * (phase > stance)
+    heel = np.column_stack([x_heel, 0.1 * np.ones_like(t), slope * x_heel + heel_rise * bump])
+    toe_clearance = peaks[k] * bump
+    toe = np.column_stack([x_toe, 0.1 * np.ones_like(t), slope * x_toe + toe_clearance * np.sqrt(1 + slope ** 2)])
+    strikes_true = np.round(np.arange(1, strides + 1) * period * rate_hz).astype(int)
+    strikes_true = strikes_true[strikes_true < len(t)]
+    return heel, toe, strikes_true, peaks

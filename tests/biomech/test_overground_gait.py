@@ -2,28 +2,10 @@
 import numpy as np
 import pytest
 
+from biomech_synthetic import OVERGROUND_SLOPE as SLOPE
+from biomech_synthetic import overground_walk as _walk
+
 from studio.biomech import gait
-
-PERIOD_S, STANCE, STEP_M, SLOPE = 1.1, 0.6, 0.7, 0.02
-
-
-def _walk(rate_hz: float, strides: int = 8, peaks=None, slope: float = SLOPE, heel_rise: float = 0.08):
-    """Heel and toe markers of an overground walk on a ramp; swing peaks of the toe's clearance known."""
-    peaks = np.linspace(0.03, 0.05, strides) if peaks is None else np.asarray(peaks)
-    t = np.arange(0.0, strides * PERIOD_S, 1.0 / rate_hz)
-    k = np.minimum((t // PERIOD_S).astype(int), strides - 1)
-    phase = (t - k * PERIOD_S) / PERIOD_S
-    swing = np.clip((phase - STANCE) / (1 - STANCE), 0.0, 1.0)
-    x_heel = STEP_M * (k + 10 * swing ** 3 - 15 * swing ** 4 + 6 * swing ** 5)
-    x_toe = x_heel + 0.2
-    bump = np.sin(np.pi * swing) ** 2 * (phase > STANCE)
-    heel = np.column_stack([x_heel, 0.1 * np.ones_like(t), slope * x_heel + heel_rise * bump])
-    toe_clearance = peaks[k] * bump
-    toe = np.column_stack([x_toe, 0.1 * np.ones_like(t), slope * x_toe + toe_clearance * np.sqrt(1 + slope ** 2)])
-    strikes_true = np.round(np.arange(1, strides + 1) * PERIOD_S * rate_hz).astype(int)
-    strikes_true = strikes_true[strikes_true < len(t)]
-    return heel, toe, strikes_true, peaks
-
 
 @pytest.mark.parametrize("rate_hz", [60.0, 100.0, 200.0])
 def test_heel_strikes_are_found_within_a_frame_on_a_ramp(rate_hz):
