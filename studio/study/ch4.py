@@ -216,6 +216,13 @@ def _result(curves: dict, protocol: dict, seconds: float, model) -> StudyResult:
             f"({condition}, {len(a)} cycles) vs {1000 * b.mean():.1f} +- "
             f"{1000 * b.std(ddof=1) if len(b) > 1 else 0:.1f} mm (unassisted, {len(b)} cycles); one-sided Welch "
             f"t-test p = {welch.pvalue:.3g}" + ("" if holds else "; the difference is not significant at 0.05")))
+    imitation, demonstration = peaks["imitation left"].mean(), peaks["demonstration left"].mean()
+    findings.append(Finding(
+        "the robot's imitation lifts the affected toe less than the therapist's demonstration (thesis 4.4)",
+        bool(imitation < demonstration),
+        f"{1000 * imitation:.1f} mm imitation vs {1000 * demonstration:.1f} mm demonstration: the learnt target "
+        f"is tracked by a {K_D_IMITATION:g} N/m spring, softer than the therapist's hand, and GMR smooths the "
+        "demonstrated lift"))
     figures = {
         "fig4_4_toe_clearance": report.mean_sd_figure(
             curves, f"Toe clearance, mean +- 1 SD over normalised gait cycles ({SAMPLES} samples, swing first)"),
@@ -232,9 +239,14 @@ def _result(curves: dict, protocol: dict, seconds: float, model) -> StudyResult:
         "0.8 m/s, 40 % swing, a 33 mm foot-drop toe peak, 90 mm on the healthy foot): the right foot barely "
         "varies, and SDs are far below the thesis's two participants' (who varied their step from cycle to "
         "cycle and adapted to the lift).",
-        "The toe is lifted one for one by the harness; in the thesis the hip lift reaches the toe through the "
-        "leg, and the participant resisted the lift early in swing (thesis 4.4). Our virtual patient does not "
-        "resist, so the robot's lift shows at the toe more fully.",
+        "The toe is lifted one for one by the harness's lift; in the thesis the hip lift reaches the toe "
+        "through the leg, and the participant resisted the lift early in swing (thesis 4.4), which our patient "
+        "does not model beyond the steady hold described next.",
+        "Our virtual patient holds the harness at their hip with a stiff, slowly adapting hold (1500 N/m, "
+        "with an integral that learns any steady offset): the 311.29 N/m imitation spring wins only a fraction "
+        "of its target's lift against it, so the robot's gain over walking unassisted is small (about a mm in "
+        "the full run), though consistent from cycle to cycle and so significant. The therapist's stiffer "
+        "hand (1200 N/m) lifts more.",
         "The thesis ran TDE impedance control on a 2-DOF planar reduction of the SIA5; we run the task's "
         "admittance (M = 4.94 kg, B = 80.52 N s/m, K = 0 in demonstration) on the simulated 7-DOF arm, and in "
         "imitation the GMR target is tracked by a 311.29 N/m spring added at the handle (the thesis's K_d).",
