@@ -99,6 +99,10 @@ class Session:
         chunk = max(1, int(round(every_s * sched.base_rate_hz)))
         total = int(round(seconds * sched.base_rate_hz))
         clock = realtime_clock(sched.dt) if realtime else None
+        if clock is not None and self.recorder is not None:  # aligns this clock with other recordings
+            import time as _time
+
+            self.recorder.writer.event(self.time, "clock", {"wall_time_s": _time.time(), "t": self.time})
         done = 0
         while done < total and self.stopped is None:
             for _ in range(min(chunk, total - done)):
@@ -128,6 +132,10 @@ class Session:
                 "max_s": float(late.max()), "late_ticks": int(np.sum(late > self.loop.dt))}
 
     # --- ticks -------------------------------------------------------------------------------
+    @property
+    def therapist_position(self) -> np.ndarray:
+        return self.primary.therapist_position() if self.primary is not None else np.zeros(3)
+
     def _humans_tick(self, t: float) -> None:
         tool = self.loop.renderer.tool_state
         x, v = tool.position, tool.velocity
