@@ -205,3 +205,43 @@ virtual humans, run through the patient-session runtime. Every number is in
 <h2>Recordings</h2><ul>{recs}</ul>
 </body></html>
 """
+
+
+# ------------------------------------------------------------------------------ sessions
+
+def record_session(task, folder, *, mode: str, seconds: float, seed: int, model=None, prepare=None,
+                   parameters: dict | None = None, callback=None):
+    """One recorded session of `task` through the patient-session runtime (`studio.session.build`
+    with the virtual humans, `run_recorded` into `folder`); `prepare(session)` sets up the virtual
+    humans of a protocol before it runs. Returns the closed session (its scenario keeps its state)."""
+    from studio.session import build
+    from studio.session.runtime import run_recorded
+
+    session = build(task, robot="sim", mode=mode, model=model, human="virtual", seed=seed)
+    if prepare is not None:
+        prepare(session)
+    params = {"mode": mode, "robot": "sim", "seconds": seconds, "seed": seed, **(parameters or {})}
+    status, _ = run_recorded(session, folder, seconds, params, callback=callback)
+    session.close()
+    if status != "completed":
+        raise RuntimeError(f"{folder}: the session ended {status} ({session.stopped or session.loop.safety.tripped})")
+    return session
+
+
+def session_signals(folder) -> dict:
+    """name -> (t (N,), values (N, width)) of a recorded session folder."""
+    from studio.recording import open_session
+
+    return open_session(folder).signals
+
+
+def save_checked_model(path, learnt, task):
+    """Write a learnt model with the task's hash (as `rehab-studio learn` does) and load it back
+    through the session's check (`load_checked_model`), ready for an `assist` session."""
+    import lfd
+    from studio.recording.folder import task_hash
+    from studio.session.assist import load_checked_model
+
+    training = {**learnt.training, "task_hash": task_hash(task.to_json())}
+    lfd.save_model(path, lfd.LearntModel(learnt.behaviour, learnt.mapping, training))
+    return load_checked_model(path, task)
