@@ -3,8 +3,9 @@
 - impedance (ch. 5): the therapist force f_T(x) of an `lfd.ImpedanceModel` on the model's position
   columns, rendered at the handle as a contact element;
 - gmr (ch. 3, 4, 6): the GMR of the outputs on the inputs each tick. A `therapist.position` output
-  moves the therapist's end of the task (the bar's far end, through the scenario); any other
-  position output is a target the handle is pulled to by an impedance spring.
+  moves the therapist's end of the task (the bar's far end, through the scenario); velocity outputs
+  (ch. 6: the handle's velocity on its position) are a desired velocity the handle is driven at;
+  any other position output is a target the handle is pulled to by an impedance spring.
 
 `load_checked_model` refuses a model learnt on another task (its recorded task hash) or on signals
 a session does not have, saying what differs.
@@ -125,6 +126,40 @@ class TargetAssist:
         return force
 
 
+class VelocityAssist:
+    """A GMR desired velocity for the handle (ch. 6 imitation): the force that moves the admittance
+    at it (its damping times the desired velocity, `feedforward_n_s_per_m`) plus a damper on the
+    velocity error (half the admittance's damping by default, inside Colgate's passivity bound).
+    `variance` is the GMR output variance of the last tick (Table 6.1)."""
+
+    name = "learnt velocity"
+    stiffness = 0.0
+
+    def __init__(self, model, scenario, feedforward_n_s_per_m: float, gain_n_s_per_m: float | None = None):
+        self.gmr = model.gmr()
+        self.inputs = _Values(model.mapping.inputs, scenario)
+        self.axes = [_signal(c)[1] for c in model.mapping.outputs]
+        self.feedforward = float(feedforward_n_s_per_m)
+        self.gain = 0.5 * self.feedforward if gain_n_s_per_m is None else float(gain_n_s_per_m)
+        self.damping = self.gain
+        n = len(self.axes)
+        self._mean, self._cov = np.zeros(n), np.zeros((n, n))
+        self.variance = np.zeros(n)
+        self.force = np.zeros(3)
+
+    def reset(self) -> None:
+        self.force = np.zeros(3)
+
+    def render(self, tool) -> np.ndarray:
+        self.gmr.predict_into(self.inputs.read(tool.position, tool.velocity), self._mean, self._cov)
+        self.variance = np.diagonal(self._cov).copy()
+        force = np.zeros(3)
+        for axis, wanted in zip(self.axes, self._mean):
+            force[axis] += self.feedforward * wanted + self.gain * (wanted - tool.velocity[axis])
+        self.force = force
+        return force
+
+
 class Assist:
     """What `build` puts in the loop: `element` (a contact element, or None) and `before_tick`."""
 
@@ -151,4 +186,7 @@ def make_assist(model, task, scenario, dt: float) -> Assist:
             gmr.predict_into(inputs.read(x, v), mean, cov)
             scenario.pivot_target = float(mean[0]) if axis in (None, 2) else scenario.pivot_target
         return Assist(None, pivot)
+    if all(name.endswith("velocity") and index is not None for name, index in outputs):
+        damping = task.data["robot"]["admittance"]["damping_n_s_per_m"]
+        return Assist(VelocityAssist(model, scenario, float(np.min(damping))))
     return Assist(TargetAssist(model, scenario))

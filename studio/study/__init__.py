@@ -56,9 +56,24 @@ def run_study(name: str, out_dir, *, quick: bool = False, seed: int = 0) -> dict
     matplotlib.use("Agg")
     found = chapter(name)
     out = Path(out_dir)
+    _clear_previous(out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     result = found.run(out, quick=quick, seed=seed)
     wall = time.perf_counter() - started
     document = write_study(out, found, result, quick=quick, seed=seed, wall_s=wall)
     return {**document, "wall_s": round(wall, 2), "out_dir": str(out)}
+
+
+def _clear_previous(out: Path) -> None:
+    """A study folder written before (it has numbers.json) is rewritten: its recordings, figures
+    and tables go. Any other non-empty folder is refused, so nothing of someone else's is lost."""
+    import shutil
+
+    if not out.exists() or not any(out.iterdir()):
+        return
+    if not (out / "numbers.json").is_file():
+        raise ValueError(f"-o: {out} is not empty and holds no earlier study (numbers.json); choose a new folder")
+    for name in ("recordings", "figures", "tables"):
+        if (out / name).is_dir():
+            shutil.rmtree(out / name)
