@@ -219,11 +219,11 @@ def _figures(curves: dict, means: dict) -> dict:
         for (p, m), (X, imitation) in curves.items():
             if m != modality:
                 continue
-            x0 = X[0, 0]
-            ax.plot((X[:, 0] - x0) * 1000, X[:, 1] * 1000, "b.", ms=1.5, alpha=0.5,
+            x0, sign = X[0, 0], (1.0 if X[-1, 0] >= X[0, 0] else -1.0)  # plotted along the opening
+            ax.plot(sign * (X[:, 0] - x0) * 1000, sign * X[:, 1] * 1000, "b.", ms=1.5, alpha=0.5,
                     label="demonstrations" if p == 1 else None)
             if len(imitation):
-                ax.plot((imitation[:, 0] - x0) * 1000, imitation[:, 1] * 1000, "r--", lw=0.8,
+                ax.plot(sign * (imitation[:, 0] - x0) * 1000, sign * imitation[:, 1] * 1000, "r--", lw=0.8,
                         label="imitations" if p == 1 else None)
         ax.set_title(f"Fig. 6.7: {modality}")
         ax.set_xlabel("position along the drawer (mm)")
