@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import Chapter, Finding, StudyResult, child_seed, recordings
+from .common import Chapter, Finding, StudyResult, child_seed, record_session, recordings, session_signals
 
 TEMPLATE = "treadmill_gait"
 FULL = {"demonstrations": 5, "imitations": 5, "unassisted": 5, "cycles": 10}
@@ -79,19 +79,17 @@ class Tracker:
 
 def _trial(task, folder, mode: str, seconds: float, seed: int, model=None):
     """One recorded session with the tracker on; returns (session folder, TRC path)."""
-    import studio.session as session_api
     from studio.biomech.io import write_trc
-    from studio.session.runtime import run_recorded
 
-    session = session_api.build(task, mode=mode, model=model, seed=seed)
-    if session.assist is not None and session.assist.element is not None:  # the thesis's imitation impedance
-        session.assist.element.stiffness, session.assist.element.damping = K_D_IMITATION, 0.0
     tracker = Tracker(seed)
-    session.listeners.append(tracker)
-    status, _ = run_recorded(session, folder, seconds, {"mode": mode, "study": "ch4", "seed": seed})
-    session.close()
-    if status != "completed":
-        raise RuntimeError(f"{folder.name}: the session ended {status}")
+
+    def prepare(session):
+        if session.assist is not None and session.assist.element is not None:  # the thesis's imitation impedance
+            session.assist.element.stiffness, session.assist.element.damping = K_D_IMITATION, 0.0
+        session.listeners.append(tracker)
+
+    record_session(task, folder, mode=mode, seconds=seconds, seed=seed, model=model, prepare=prepare,
+                   parameters={"study": "ch4"})
     trc = folder.with_suffix(".trc")
     write_trc(trc, tracker.markers(), TRACKER_HZ, unit="mm")
     return folder, trc
@@ -101,14 +99,13 @@ def _xi(folder, trc) -> np.ndarray:
     """The demonstration's xi rows [dx_p, unaffected toe velocity, x_r] at the tracker's frames
     after the lead-in, from the TRC and the session folder's robot.tool_position."""
     from studio.biomech.io import read_markers
-    from studio.recording import open_session
 
     markers, rate = read_markers(trc)
     n = len(markers["left_toe"])
     t = (np.arange(n) + 1) / rate
     right, left = markers["right_toe"][:, 0], markers["left_toe"][:, 0]
     unaffected = np.gradient(right, 1.0 / rate)  # the left foot has the foot drop
-    times, tool = open_session(folder).signal("robot.tool_position")
+    times, tool = session_signals(folder)["robot.tool_position"]
     x_r = np.interp(t, times, tool[:, 2])
     keep = t >= LEAD_IN_S
     return np.column_stack([right - left, unaffected, x_r])[keep]

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import Chapter, Finding, StudyResult, child_seed, recordings
+from .common import Chapter, Finding, StudyResult, child_seed, record_session, recordings
 
 TEMPLATE = "painting_wall"
 FULL = {"trials_per_condition": 5, "seconds_per_trial": 45.0}
@@ -116,21 +116,19 @@ def _geometry(session):
 
 
 def robot_trial(task, folder, seconds: float, seed: int):
-    """A recorded practice session; returns the TRC path of its arm markers."""
-    import studio.session as session_api
-    from studio.session.runtime import run_recorded
+    """A recorded practice session; returns the TRC path of its arm markers and the coverage."""
+    trackers = []
 
-    session = session_api.build(task, mode="practice", seed=seed)
-    up, rest = _geometry(session)
-    rng = np.random.default_rng(seed)
-    tracker = Tracker(ArmModel(rest, up, rng), rng)
-    session.listeners.append(lambda s: tracker.tick(s.sample.tool_position, s.sample.patient_force))
-    status, _ = run_recorded(session, folder, seconds, {"mode": "practice", "study": "ch7", "seed": seed})
-    session.close()
-    if status != "completed":
-        raise RuntimeError(f"{folder.name}: the session ended {status}")
+    def prepare(session):
+        up, rest = _geometry(session)
+        rng = np.random.default_rng(seed)
+        trackers.append(Tracker(ArmModel(rest, up, rng), rng))
+        session.listeners.append(lambda s: trackers[0].tick(s.sample.tool_position, s.sample.patient_force))
+
+    session = record_session(task, folder, mode="practice", seconds=seconds, seed=seed, prepare=prepare,
+                             parameters={"study": "ch7"})
     path = folder.with_suffix(".trc")
-    tracker.write(path)
+    trackers[0].write(path)
     return path, session.primary.grid.fraction
 
 
