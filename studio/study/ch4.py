@@ -43,7 +43,8 @@ THESIS_TABLE = {
     ("imitation", "right"): ((92.65, 24.68), (127.97, 25.38)), ("imitation", "left"): ((33.26, 9.58), (32.44, 13.11)),
     ("demonstration", "right"): ((78.44, 21.19), (140.19, 31.09)),
     ("demonstration", "left"): ((39.12, 11.69), (82.36, 32.40)),
-    ("unassisted", "right"): ((113.71, 23.28), (131.72, 22.51)), ("unassisted", "left"): ((106.90, 21.25), (118.74, 32.38)),
+    ("unassisted", "right"): ((113.71, 23.28), (131.72, 22.51)),
+    ("unassisted", "left"): ((106.90, 21.25), (118.74, 32.38)),
 }
 
 
@@ -225,7 +226,7 @@ def _result(curves: dict, protocol: dict, seconds: float, model) -> StudyResult:
             curves, f"Toe clearance, mean +- 1 SD over normalised gait cycles ({SAMPLES} samples, swing first)"),
         "fig4_5_per_index_ks": report.ks_map_figure(
             ks_h | {f"{spm.name} imitation left vs unassisted left": spm.h},
-            f"Per-index Kolmogorov-Smirnov vs the imitation (assisted) left foot, alpha = 0.05"),
+            "Per-index Kolmogorov-Smirnov vs the imitation (assisted) left foot, alpha = 0.05"),
     }
     differences = [
         "The thesis's third condition is a baseline without the foot-drop cord (normal gait, ~107-119 mm on "

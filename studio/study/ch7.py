@@ -72,7 +72,8 @@ class ArmModel:
         down /= np.linalg.norm(down)
         side = np.cross(axis, down)
         swivel = self.swivel_rest + SWIVEL_PER_N * self.effort
-        elbow = shoulder + UPPER_ARM_M * (np.cos(a) * axis + np.sin(a) * (np.cos(swivel) * down + np.sin(swivel) * side))
+        around = np.cos(swivel) * down + np.sin(swivel) * side
+        elbow = shoulder + UPPER_ARM_M * (np.cos(a) * axis + np.sin(a) * around)
         return np.concatenate([hand, elbow, shoulder])
 
 

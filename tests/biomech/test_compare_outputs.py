@@ -101,7 +101,8 @@ def test_treadmill_gait_figures_are_svg_too_and_the_same_bytes_twice(tmp_path):
 def _write_arm_csv(path, rec):
     rows = ["trial,hand_x,hand_y,hand_z,elbow_x,elbow_y,elbow_z,shoulder_x,shoulder_y,shoulder_z"]
     for k in range(len(rec)):
-        rows.append(",".join([str(rec.trial[k]), *(f"{v:.6f}" for v in (*rec.hand[k], *rec.elbow[k], *rec.shoulder[k]))]))
+        values = (*rec.hand[k], *rec.elbow[k], *rec.shoulder[k])
+        rows.append(",".join([str(rec.trial[k]), *(f"{v:.6f}" for v in values)]))
     path.write_text("\n".join(rows) + "\n")
 
 
