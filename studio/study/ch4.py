@@ -241,8 +241,8 @@ def _result(curves: dict, protocol: dict, seconds: float, model) -> StudyResult:
         "through the leg, and the participant resisted the lift early in swing (thesis 4.4), which our patient "
         "does not model beyond the steady hold described next.",
         "Our foot-drop toe clears about 58 mm even unassisted (the thesis's assisted foot-drop toes: 32-82 "
-        "mm): the virtual patient's foot drop peaks at 33 mm, and they hike the pelvis by 30 mm in the affected swing "
-        "(a compensation), which lifts the harness, the compliant robot and the toe with it.",
+        "mm): the virtual patient's foot drop peaks at 33 mm, and they hike the pelvis by 30 mm in the "
+        "affected swing (a compensation), which lifts the harness, the compliant robot and the toe with it.",
         "Our virtual patient holds the harness at their hip with a stiff, slowly adapting hold (1500 N/m, "
         "with an integral that learns any steady offset): the 311.29 N/m imitation spring wins only a fraction "
         "of its target's lift against it, so the robot's gain over walking unassisted is small (about a mm in "
