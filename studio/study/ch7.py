@@ -264,8 +264,8 @@ def _result(out_dir, real, robot, protocol) -> StudyResult:
     ]
     if protocol is QUICK:
         differences.append(f"Quick protocol: {QUICK['trials_per_condition']} trial of "
-                           f"{QUICK['seconds_per_trial']:g} s per condition (the thesis: 5 of about 60 s), so only part of the wall is painted and "
-                           "few clusters are measurable.")
+                           f"{QUICK['seconds_per_trial']:g} s per condition (the thesis: 5 of about 60 s), so "
+                           "only part of the wall is painted and few clusters are measurable.")
     else:
         differences.append(f"Trials of {FULL['seconds_per_trial']:g} s (the thesis: about 60 s), to keep the full "
                            "run within 10 minutes on a shared machine.")
