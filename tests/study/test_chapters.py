@@ -58,15 +58,17 @@ def _study_folder_is_complete(out, sessions: int):
 
 def test_ch5_learnt_force_against_the_demonstrations_and_the_same_bytes_again(ch5, tmp_path):
     doc = _study_folder_is_complete(ch5, sessions=3)
+    rows = doc["tables"]["fig5_8_binned"]
     with open(ch5 / "tables" / "fig5_8_binned.csv") as fh:
-        rows = list(csv.DictReader(fh))
-    demonstrated = np.array([float(r["demonstrated_n"]) for r in rows])
-    reproduced = np.array([float(r["reproduced_n"]) for r in rows])
+        assert [float(r["reproduced_n"]) for r in csv.DictReader(fh)] == pytest.approx(
+            [r["reproduced_n"] for r in rows], rel=1e-5)
+    demonstrated = np.array([r["demonstrated_n"] for r in rows])
+    reproduced = np.array([r["reproduced_n"] for r in rows])
     ours = doc["ours"]
     assert ours["compared_bins"] == len(rows) > 5
-    assert ours["mae_n"] == pytest.approx(np.mean(np.abs(reproduced - demonstrated)), rel=1e-4)
-    assert ours["max_abs_error_n"] == pytest.approx(np.max(np.abs(reproduced - demonstrated)), rel=1e-4)
-    assert ours["correlation"] == pytest.approx(stats.pearsonr(reproduced, demonstrated).statistic, abs=1e-4)
+    assert ours["mae_n"] == pytest.approx(np.mean(np.abs(reproduced - demonstrated)), rel=1e-7)
+    assert ours["max_abs_error_n"] == pytest.approx(np.max(np.abs(reproduced - demonstrated)), rel=1e-7)
+    assert ours["correlation"] == pytest.approx(stats.pearsonr(reproduced, demonstrated).statistic, abs=1e-7)
     assert {r["quantity"] for r in doc["table"]} >= {"correlation rho"}
     again = tmp_path / "again"
     run_study("ch5", again, quick=True, seed=3)
