@@ -87,13 +87,18 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
             imitations[behaviour] = np.asarray(trace)
     fast_best = average_mm["fast"] <= min(average_mm[b] for b in ("slow", "back"))
     back_worst = average_mm["back"] >= max(average_mm[b] for b in ("slow", "medium", "fast"))
+    why_not = ("; the thesis puts its slow and back errors down to tremor and fatigue in a person's slow "
+               "velocity and to a person's varying responses; our virtual patient's slow reach is a smooth "
+               "minimum-jerk move and our therapist a fixed rule, so slow and back are as learnable as the rest, "
+               "and fast, whose short sessions catch the therapist's lagged response mid-change, is hardest")
     findings = [
         Finding("responses to fast patient motion are learnt best (lowest LOO error)", bool(fast_best),
                 "average LOO error (mm): " + ", ".join(f"{b} {average_mm[b]:.1f}" for b in BEHAVIOURS)
-                + " (the thesis: fast 13.9, slow 29.9, medium 29.9, back 49.6)"),
+                + " (the thesis: fast 13.9, slow 29.9, medium 29.9, back 49.6)" + ("" if fast_best else why_not)),
         Finding("the 'back' behaviour is learnt worst (highest LOO error)", bool(back_worst),
                 f"back {average_mm['back']:.1f} mm against at most "
-                f"{max(average_mm[b] for b in ('slow', 'medium', 'fast')):.1f} mm for the others"),
+                f"{max(average_mm[b] for b in ('slow', 'medium', 'fast')):.1f} mm for the others"
+                + ("" if back_worst else why_not)),
     ]
     protocol = {"template": "bar_lift", "behaviours": ", ".join(BEHAVIOURS), "demonstrations per behaviour": n_demos,
                 "K": N_COMPONENTS, "D": 3, "GMR inputs": ", ".join(INPUTS), "GMR output": OUTPUT,
