@@ -4,7 +4,8 @@ Protocol (thesis 3.3-3.4.2): the bar_lift template; the virtual patient lifts th
 at one of four behaviours, "slow", "medium", "fast" or "back" (lifting, then sinking back), three
 `demonstrate` sessions each (12 in all); the virtual therapist sets the height of their end through
 the master from the patient's vertical speed (assistance when slow or going back, resistance when
-fast, neutral at medium; the bar scenario of `studio.session.world`). A GMM of K = 12 over
+fast, neutral at medium; the bar scenario of `studio.session.world`) and moves an HD2-like master
+(`haptics.teleop`) that the therapist's end of the bar follows, feeling its load. A GMM of K = 12 over
 D = 3 (patient height, patient vertical velocity, therapist height), GMR of the therapist's height
 on the other two; each demonstration in turn is left out and predicted by a GMM of the rest
 (`lfd.leave_one_out`): the mean absolute error per left-out demonstration, in mm (Table 3.1). In
@@ -49,7 +50,7 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
             folder = rec / f"{behaviour}-{i + 1}"
             r = child_seed(seed, behaviour, i)
             record_session(task, folder, mode="demonstrate", seconds=_seconds(ends, behaviour, r), seed=r,
-                           prepare=lambda s, b=behaviour, r=r: _patient(s, ends, b, r))
+                           prepare=lambda s, b=behaviour, r=r: (_patient(s, ends, b, r), _therapist_on_master(s, r + 1)))
             folders.append(folder)
             labels.append(behaviour)
     demos, _ = read_demonstrations(folders)
@@ -140,6 +141,48 @@ def _patient(session, ends, behaviour: str, seed: int) -> None:
     session.primary.plan = _plan(ends, behaviour, np.random.default_rng(seed))
 
 
+def _therapist_on_master(session, seed: int) -> None:
+    """Demonstrations over the telerobot: the therapist's end of the bar follows an HD2-like master."""
+    TeleoperatedBarTherapist(session.primary, seed, session.loop.dt)
+
+
+class TeleoperatedBarTherapist:
+    """The ch. 3 therapist on the master (`haptics.teleop`): the bar scenario's therapist decides the
+    height of their end from the patient's speed (with their reaction lag); their hand moves the
+    master towards it; the slave end of the bar follows the master (position forward) and the load
+    the bar puts on that end comes back to the master as force feedback, scaled by FEEDBACK_SCALE."""
+
+    FEEDBACK_SCALE = 0.5
+
+    def __init__(self, scenario, seed: int, dt: float):
+        from haptics.teleop import HapticMaster, PassivityControl, Teleoperation, TeleopScaling
+        from studio.session.humans import Abilities, Hand
+
+        self.scenario, self.dt = scenario, dt
+        self.decide = scenario.before_tick  # the scenario's own therapist: their intended height
+        self.master = HapticMaster()
+        self.teleop = Teleoperation(TeleopScaling(force_scale=self.FEEDBACK_SCALE), compliance=None,
+                                    passivity=PassivityControl(), dt=dt)
+        self.teleop.engage(self.master.position, self.master.rotation, scenario.bar.pivot, np.eye(3))
+        self.hand = Hand(Abilities(max_force_n=20.0, noise_n=0.3), stiffness_n_per_m=400.0, damping_n_s_per_m=15.0,
+                         integral_per_s=2.0, seed=seed)
+        self.weight_n = 9.81 * (scenario.bar.bar_mass + scenario.bar.slider_mass)
+        scenario.before_tick = self.before_tick
+
+    def before_tick(self, t, x, v, therapist):
+        self.decide(t, x, v, therapist)
+        if not therapist:
+            return
+        bar = self.scenario.bar
+        wanted = np.array([0.0, 0.0, self.scenario.therapist_z - self.scenario.pivot_z0])  # master workspace
+        push = self.hand.step(self.dt, self.master.position, self.master.velocity[:3], wanted, np.zeros(3))
+        support = self.weight_n + float(bar.force[2])  # what holds the therapist's end up (vertical balance)
+        command = self.teleop.step(self.master.position, self.master.rotation, self.master.velocity,
+                                   np.array([0.0, 0.0, -support, 0.0, 0.0, 0.0]))
+        self.master.step(np.concatenate([push, np.zeros(3)]), command.feedback_wrench, self.dt)
+        bar.set_pivot_height(float(command.slave_position[2]))
+
+
 def _seconds(ends, behaviour: str, seed: int) -> float:
     """The session's length: the reach (or reach and return) plus 1.5 s of holding."""
     return round(_plan(ends, behaviour, np.random.default_rng(seed)).segments[-1][1] + 1.5, 3)
@@ -193,9 +236,10 @@ def _differences(quick: bool) -> list[str]:
     out = [
         "The therapist is the bar scenario's virtual therapist: a rule on the patient's vertical speed (lower "
         "their end when the patient is slow or going back, raise it when fast) through a first-order lag for the "
-        "master, with noise. The thesis's therapist was a person on an HD2 master who decided by eye and feel, "
-        "so their responses to the same patient motion differed from trial to trial far more than a rule's; our "
-        "errors are therefore smaller. We do not run haptics.teleop's master for ch. 3: the lag stands for it.",
+        "therapist's reaction, with noise; their hand moves an HD2-like master (haptics.teleop, our estimates of "
+        "its mass and damping) whose motion the therapist's end of the bar follows, feeling half the load on "
+        "that end. The thesis's therapist was a person who decided by eye and feel, so their responses to the "
+        "same patient motion differed from trial to trial far more than a rule's; our errors are smaller.",
         "The patient is a virtual hand reaching by a minimum-jerk move at a behaviour's speed (slow, medium, fast; "
         "'back' lifts half way and sinks back), with force noise; the thesis's patient was an able-bodied person "
         "whose slow motions were dominated by tremor and fatigue in the velocity, which the thesis names as the "
