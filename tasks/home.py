@@ -29,7 +29,6 @@ from functools import lru_cache
 
 import numpy as np
 
-import assets
 from tasks.frames import ROBOT_PREFIX, matrix_to_quat, pose_matrix
 from haptics.robot.rotations import axis_angle_matrix
 from tasks.document import Task
