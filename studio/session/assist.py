@@ -35,10 +35,14 @@ def load_checked_model(path, task):
     if learnt_on is not None and learnt_on != here:
         raise ValueError(f"--model: {path} was learnt on another task (task hash {learnt_on[:19]}...; "
                          f"this task is {here[:19]}...); learn it again from sessions of this task")
-    unknown = [c for c in (*model.mapping.inputs, *model.mapping.outputs) if _signal(c)[0] not in RECORDED]
+    from .world import SCENARIOS
+
+    live = [n for g in task.goals for n in getattr(SCENARIOS.get(g["type"]), "live_inputs", ())]
+    unknown = [c for c in (*model.mapping.inputs, *model.mapping.outputs) if _signal(c)[0] not in RECORDED
+               and not (c in model.mapping.inputs and _signal(c)[0] in live)]
     if unknown:
         raise ValueError(f"--model: {path} uses signals a session does not have: {', '.join(unknown)} "
-                         f"(a session has {', '.join(RECORDED)})")
+                         f"(a session has {', '.join([*RECORDED, *live])})")
     return model
 
 

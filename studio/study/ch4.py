@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import Chapter, Finding, StudyResult, child_seed, record_session, recordings, session_signals
+from .common import (Chapter, Finding, StudyResult, child_seed, record_session, recordings, save_checked_model,
+                     session_signals)
 
 TEMPLATE = "treadmill_gait"
 FULL = {"demonstrations": 5, "imitations": 5, "unassisted": 5, "cycles": 10}
@@ -112,15 +113,16 @@ def _xi(folder, trc) -> np.ndarray:
     return np.column_stack([right - left, unaffected, x_r])[keep]
 
 
-def _learn(rows: np.ndarray, seed: int, task):
+def _learn(rows: np.ndarray, seed: int, path, task):
+    """GMM K = 9 over the demonstrations' xi rows, saved to `path` with the task's hash and loaded
+    back through the session's model check (as `rehab-studio run --mode assist --model` would)."""
     import lfd
-    from studio.recording.folder import task_hash
 
     estimator = lfd.GMMEstimator(K, reg=GMM_REG, seed=seed).fit(rows)
     mapping = lfd.SignalMapping(inputs=INPUTS, outputs=(OUTPUT,), units=("m", "m/s", "m"))
-    training = {"task_hash": task_hash(task.to_json()), "study": "ch4", "n_samples": int(len(rows)),
-                "converged": bool(estimator.report_.converged), "reg": GMM_REG}
-    return lfd.LearntModel(estimator.model_, mapping, training)
+    training = {"study": "ch4", "n_samples": int(len(rows)), "converged": bool(estimator.report_.converged),
+                "reg": GMM_REG}
+    return save_checked_model(path, lfd.LearntModel(estimator.model_, mapping, training), task)
 
 
 def _curves(trc) -> dict[str, np.ndarray]:
@@ -136,8 +138,6 @@ def _curves(trc) -> dict[str, np.ndarray]:
 
 
 def run(out_dir, *, quick: bool, seed: int) -> StudyResult:
-    import lfd
-
     from tasks import templates
 
     protocol = QUICK if quick else FULL
@@ -149,8 +149,7 @@ def run(out_dir, *, quick: bool, seed: int) -> StudyResult:
         trials["demonstration"].append(_trial(task, rec / f"demonstration_{i + 1}", "demonstrate", seconds,
                                               child_seed(seed, "demonstration", i)))
     rows = np.vstack([_xi(*t) for t in trials["demonstration"]])
-    model = _learn(rows, child_seed(seed, "gmm"), task)
-    lfd.save_model(rec / "ch4_gmr.json", model)
+    model = _learn(rows, child_seed(seed, "gmm"), rec / "ch4_gmr.json", task)
     for i in range(protocol["imitations"]):
         trials["imitation"].append(_trial(task, rec / f"imitation_{i + 1}", "assist", seconds,
                                           child_seed(seed, "imitation", i), model=model))

@@ -29,6 +29,16 @@ def test_quick_run_writes_table_4_1_beside_the_thesis(quick):
         assert (out / name).is_file(), name
     model = json.loads((out / "recordings" / "ch4_gmr.json").read_text())
     assert model["kind"] == "gmr" and len(model["mixture"]["priors"]) == ch4.K
+    # the model file is what `run --mode assist --model` takes: its gait inputs are the treadmill's live
+    # signals, and another task's session refuses it
+    from tasks import templates
+
+    from studio.session.assist import load_checked_model
+
+    assert load_checked_model(out / "recordings" / "ch4_gmr.json", templates.make("treadmill_gait")).mapping.inputs \
+        == ch4.INPUTS
+    with pytest.raises(ValueError, match="another task"):
+        load_checked_model(out / "recordings" / "ch4_gmr.json", templates.make("painting_wall"))
 
 
 def _peaks(trc, foot):
