@@ -113,10 +113,9 @@ def test_ch3_leave_one_out_folds_never_hold_the_left_out_demonstration(ch3, monk
     result = lfd.leave_one_out(matrices, [0, 1], [2], chapter.N_COMPONENTS, labels=[f["label"] for f in folds],
                                reg=chapter.REG, seed=child_seed(0, "gmm") % 2**31)
     assert len(trained_on) == len(matrices)
-    for i, train in enumerate(trained_on):
-        rows = {tuple(r) for r in train}
-        assert not any(tuple(r) in rows for r in matrices[i])  # the left-out demonstration is not trained on
-        assert all(tuple(r) in rows for j, m in enumerate(matrices) if j != i for r in m)
+    for i, train in enumerate(trained_on):  # fold i trains on exactly the other demonstrations
+        assert np.array_equal(train, np.vstack([m for j, m in enumerate(matrices) if j != i]))
+        assert len(train) == sum(len(m) for m in matrices) - len(matrices[i])
     # the table's errors are the recordings' errors
     assert [f.mae[0] * 1000 for f in result.folds] == pytest.approx([f["mae_mm"] for f in folds], rel=1e-6)
 
