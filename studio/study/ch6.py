@@ -37,6 +37,7 @@ TO_MM2_S2 = 1e6  # (m/s)^2 -> (mm/s)^2
 POSITION_SCALE = 2.0  # slave metres per master metre: the drawer's travel over the HD2's workspace
 COUPLING_N_PER_M, COUPLING_N_S_PER_M, COUPLING_MAX_N = 2000.0, 100.0, 60.0  # the slave's tracking of the master
 ADMITTANCE_DAMPING_N_S_PER_M = 300.0
+VISUAL_DELAY_S, VISUAL_GAIN = 0.2, 1.0  # a person's visuomotor delay; how much of the seen error they correct
 GRIP_STIFFNESS_SHARE = 0.4  # a hand on a stylus is stiffer in the arm than in the fingers holding it
 
 
@@ -172,7 +173,9 @@ def _tmkt(session, person: dict, seed: int) -> None:
 
 
 class TeleoperatedTherapist:
-    """The TMKT therapist's force at the slave's handle through `haptics.teleop` (see the module)."""
+    """The TMKT therapist's force at the slave's handle through `haptics.teleop` (see the module). The
+    therapist does not hold the drawer: they see it on a screen and correct the tracking error they
+    saw a visuomotor delay ago (with RMKT their hand is at the handle and feels where it is)."""
 
     def __init__(self, scenario, person: dict, seed: int, dt: float):
         from haptics.teleop import HapticMaster, PassivityControl, Teleoperation, TeleopScaling
@@ -187,9 +190,16 @@ class TeleoperatedTherapist:
         self.plan = _reference(person, np.zeros(3), self.axis, rng, POSITION_SCALE)  # in the master's workspace
         self.hand = _hand(person, self.axis, GRIP_STIFFNESS_SHARE * person["stiffness_n_per_m"], seed + 1)
         self.coupling = np.zeros(3)
+        self._seen = np.zeros(max(1, int(round(VISUAL_DELAY_S / dt))))  # tracking errors on their way to the eye
+        self._tick = 0
 
     def force(self, t, x, v) -> np.ndarray:
         ref, ref_v, _ = self.plan.reference(t)
+        # the drawer is seen on the screen, late: the hand adds the tracking error it saw VISUAL_DELAY_S ago
+        seen = self._seen[self._tick % len(self._seen)]
+        self._seen[self._tick % len(self._seen)] = (ref - (x - self.handle) / POSITION_SCALE) @ self.axis
+        self._tick += 1
+        ref = ref + VISUAL_GAIN * seen * self.axis
         hand = self.hand.step(self.dt, self.master.position, self.master.velocity[:3], ref, ref_v)
         command = self.teleop.step(self.master.position, self.master.rotation, self.master.velocity,
                                    np.concatenate([-self.coupling, np.zeros(3)]))
@@ -251,8 +261,9 @@ def _differences(quick: bool) -> list[str]:
         "forward scaled x2, force feedback limited to the master's actuators, passivity control) with the "
         "slave's tracking modelled as a coupling force at the handle; the thesis's slave was commanded by the "
         "master's velocity through its impedance controller (eq. 6.2). What makes our TMKT less steady is the "
-        "grip (a stylus held in the fingers, a softer hand) and the master's dynamics; the thesis's "
-        "participants also lacked immersion and saw the task only through a screen, which we do not model.",
+        "grip (a stylus held in the fingers, a softer hand), the master's dynamics and seeing the drawer "
+        "only on a screen (the hand corrects the error it saw 0.2 s ago); the thesis's participants' lack of "
+        "immersion is otherwise not modelled.",
         "K is not given for ch. 6; we use 6 components over (position, velocity), floor 1e-8 in SI units.",
         "The imitation drives the handle at the GMR velocity through the admittance (a feedforward of its "
         "damping plus a damper on the velocity error); the thesis's controller took the GMR velocity as its "
