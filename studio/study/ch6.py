@@ -100,9 +100,9 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 f"{ours['mean_variance_tmkt_mm2_s2']:.3g} (TMKT) (mm/s)^2; lower with RMKT for {per_person} of "
                 f"{n_participants} participants (the thesis: 3 of 4)"
                 + ("" if lower else "; our virtual therapist is steadier through the master: the master's mass and "
-                   "damping, the passivity controller and the slave's coupling low-pass filter the hand, and "
-                   "nothing in the virtual human models what made the thesis's participants less consistent "
-                   "over the telerobot (less immersion, the task seen only on a screen)")),
+                   "damping, the passivity controller and the slave's coupling low-pass filter the hand more "
+                   "than its 0.2 s late view of the drawer unsettles it, and nothing in the virtual human models "
+                   "the thesis's participants' lack of immersion over the telerobot")),
         Finding("the modalities differ significantly (p < 0.05)", bool(test.p_value < 0.05),
                 f"Student's t-test on the {n_participants} participants' mean variances: p = {test.p_value:.4f} "
                 f"(the thesis: {THESIS_P}; its table's means give {thesis_test.p_value:.4f})"),
