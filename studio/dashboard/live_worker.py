@@ -73,7 +73,11 @@ def build_live(spec: dict):
 
     task = Task.from_json(spec["task"])
     if spec.get("difficulty"):
-        task.data["difficulty"]["active"] = spec["difficulty"]
+        from tasks.editing import TaskEditor
+
+        editor = TaskEditor(task)
+        editor.set_active_difficulty(spec["difficulty"])  # an unknown level is refused, naming it
+        task = editor.task
     model = load_checked_model(spec["model_path"], task) if spec.get("model_path") else None
     build_mode = "assist" if model is not None else spec["mode"]
     if spec["mode"] == "assist" and model is None:

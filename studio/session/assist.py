@@ -196,6 +196,6 @@ def make_assist(model, task, scenario, dt: float) -> Assist:
             scenario.pivot_target = float(mean[0]) if axis in (None, 2) else scenario.pivot_target
         return Assist(None, pivot)
     if all(name.endswith("velocity") and index is not None for name, index in outputs):
-        damping = task.data["robot"]["admittance"]["damping_n_s_per_m"]
+        damping = task.spec.robot.admittance.damping_n_s_per_m
         return Assist(VelocityAssist(model, scenario, float(np.min(damping))))
     return Assist(TargetAssist(model, scenario))

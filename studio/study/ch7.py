@@ -111,7 +111,7 @@ class Tracker:
 def _geometry(session):
     """(up, the shoulder's rest) for the session's painting scenario (base frame)."""
     up = session.base_rot.T @ np.array([0.0, 0.0, 1.0])
-    stance = np.asarray(session.task.data["patient"]["stance"]["pos"], float)
+    stance = np.asarray(session.task.spec.patient.stance.pos, float)
     stance_base = session.base_rot.T @ (stance - session.base_pos)
     return up, _rest_shoulder(session.primary, up, stance_base)
 
