@@ -26,3 +26,14 @@ def numpy_reference(a, b, convention="r"):
     d1 = max(np.abs(fractions(o, a, own[0]) - fractions(o, b, n2)).max() for o in a)
     d2 = max(np.abs(fractions(o, a, n1) - fractions(o, b, own[1])).max() for o in b)
     return d1, d2
+
+
+def arm_csv(path, rec) -> str:
+    """Write an ArmRecording as the arm CSV `compare arm` reads (trial + hand/elbow/shoulder x, y, z)."""
+    from studio.biomech import io
+
+    rows = [dict(trial=t, **{f"{j}_{a}": getattr(rec, j)[k][i]
+                             for j in ("hand", "elbow", "shoulder") for i, a in enumerate("xyz")})
+            for k, t in enumerate(rec.trial)]
+    io.write_rows_csv(path, rows)
+    return str(path)

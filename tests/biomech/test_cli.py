@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from biomech_helpers import arm_csv
 
 from studio.biomech import fasano_franceschini, io
 from studio.cli import main
@@ -40,18 +41,12 @@ def test_compare_ff_malformed_csv_exits_2(tmp_path, capsys):
     assert main(["compare", "ff", good, two_d]) == 2
 
 
-def _arm_csv(path, rec):
-    rows = [dict(trial=t, **{f"{j}_{a}": getattr(rec, j)[k][i]
-                             for j in ("hand", "elbow", "shoulder") for i, a in enumerate("xyz")})
-            for k, t in enumerate(rec.trial)]
-    io.write_rows_csv(path, rows)
-    return str(path)
 
 
 def test_compare_arm_writes_a_report(tmp_path, capsys):
     rng = np.random.default_rng(1)
-    real = _arm_csv(tmp_path / "real.csv", arm_recording(rng, frames=200))
-    robot = _arm_csv(tmp_path / "robot.csv", arm_recording(rng, frames=200))
+    real = arm_csv(tmp_path / "real.csv", arm_recording(rng, frames=200))
+    robot = arm_csv(tmp_path / "robot.csv", arm_recording(rng, frames=200))
     out_dir = tmp_path / "rep"
     assert main(["compare", "arm", "--real", real, "--robot", robot, "--voxel", "0.05",
                  "-o", str(out_dir), "--json"]) == 0
@@ -155,8 +150,8 @@ def test_compare_ff_one_point_samples(tmp_path, capsys):
 
 
 def _arm_files(tmp_path, rng, frames=120):
-    real = _arm_csv(tmp_path / "real.csv", arm_recording(rng, frames=frames))
-    robot = _arm_csv(tmp_path / "robot.csv", arm_recording(rng, frames=frames))
+    real = arm_csv(tmp_path / "real.csv", arm_recording(rng, frames=frames))
+    robot = arm_csv(tmp_path / "robot.csv", arm_recording(rng, frames=frames))
     return real, robot
 
 

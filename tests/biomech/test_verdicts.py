@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+from biomech_helpers import arm_csv
 
 from studio.biomech import arm, ff, report
 from studio.biomech.ff import fasano_franceschini, smallest_attainable_p
@@ -121,7 +122,7 @@ def test_voxel_permutation_of_three_plus_three_trials_warns(tmp_path, capsys):
     paths = {}
     for name in ("real", "robot"):
         rec = arm_recording(rng, trials=3, frames=150)
-        paths[name] = _arm_csv(tmp_path / f"{name}.csv", rec)
+        paths[name] = arm_csv(tmp_path / f"{name}.csv", rec)
     assert main(["compare", "arm", "--real", paths["real"], "--robot", paths["robot"], "--voxel", "0.05",
                  "--permutations", "200", "--seed", "1", "-o", str(tmp_path / "r"), "--json"]) == 0
     captured = capsys.readouterr()
@@ -134,14 +135,6 @@ def test_voxel_permutation_of_three_plus_three_trials_warns(tmp_path, capsys):
     assert ps and min(ps) > 0.05  # what the warning says: no voxel can reach alpha
 
 
-def _arm_csv(path, rec):
-    from studio.biomech import io
-
-    rows = [dict(trial=t, **{f"{j}_{a}": getattr(rec, j)[k][i]
-                             for j in ("hand", "elbow", "shoulder") for i, a in enumerate("xyz")})
-            for k, t in enumerate(rec.trial)]
-    io.write_rows_csv(path, rows)
-    return str(path)
 
 
 # ---------------------------------------------------------------- 5: bounded permutations
@@ -201,8 +194,8 @@ def test_a_p_value_below_one_over_b_plus_one_carries_a_note(tmp_path, capsys):
 
 def test_arm_report_explains_the_displacements_in_one_unit(tmp_path, capsys):
     rng = np.random.default_rng(7)
-    real = _arm_csv(tmp_path / "real.csv", arm_recording(rng, frames=150))
-    robot = _arm_csv(tmp_path / "robot.csv", arm_recording(rng, frames=150))
+    real = arm_csv(tmp_path / "real.csv", arm_recording(rng, frames=150))
+    robot = arm_csv(tmp_path / "robot.csv", arm_recording(rng, frames=150))
     assert main(["compare", "arm", "--real", real, "--robot", robot, "--voxel", "0.05",
                  "-o", str(tmp_path / "r")]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
@@ -243,7 +236,7 @@ def test_arm_csv_header_units_are_applied(tmp_path):
     from studio.biomech import io
 
     rec = arm_recording(np.random.default_rng(9), trials=2, frames=30)
-    plain = io.read_arm_csv(_arm_csv(tmp_path / "m.csv", rec))
+    plain = io.read_arm_csv(arm_csv(tmp_path / "m.csv", rec))
     text = (tmp_path / "m.csv").read_text().splitlines()
     header = ",".join(h if h == "trial" else f"{h} (mm)" for h in text[0].split(","))
     rows = [",".join(c if k == 0 else repr(1000 * float(c)) for k, c in enumerate(r.split(","))) for r in text[1:]]

@@ -2,8 +2,6 @@
 sessions with virtual patients, watch them progress, e-stop one while the others go on, mark
 demonstrations, learn a model and start it in assist mode, open a session's page; a patient's
 login sees only their own sessions. Sessions run on simulated time (fast), a few seconds each."""
-import os
-from pathlib import Path
 
 import pytest
 
@@ -11,21 +9,12 @@ from .conftest import PASSWORD, wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("browser"), pytest.mark.slow]
 
-CHROMIUM = os.environ.get("REHAB_STUDIO_CHROMIUM", "/usr/bin/chromium")
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
 TIMEOUT_MS = 90_000
 
 
 @pytest.fixture
-def browser():
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"no Chromium at {CHROMIUM} (scripts/setup --dev installs Debian's chromium)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
+def browser(chromium):
+    return chromium
 
 
 def _log_in(browser, served, user):

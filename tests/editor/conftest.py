@@ -6,29 +6,13 @@ auto-waiting locators and `expect`) or on the server (the session's document, vi
 field's value, a render round trip through the tab). Timeouts are generous because CI runs the
 suite on two loaded cores; a condition that holds returns at once."""
 
-import os
 import re
 import time
-from pathlib import Path
 
 import pytest
 
-CHROMIUM = os.environ.get("REHAB_STUDIO_CHROMIUM", "/usr/bin/chromium")
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"]
 TIMEOUT_MS = 45_000
 TIMEOUT_S = TIMEOUT_MS / 1000
-
-
-@pytest.fixture(scope="session")
-def chromium():
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"no Chromium at {CHROMIUM} (scripts/setup --dev installs Debian's chromium)")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
 
 
 @pytest.fixture
