@@ -1,5 +1,6 @@
-"""Per-tick cost of each goal type's live tracker (`Tracker.update`), on the templates' scripted
-runs: p50 and p99 in microseconds (goal: p99 <= 20 us each, for the 1 kHz session loop), as wall
+"""Per-tick cost of each goal type's live tracker (`Tracker.update`), on the templates' session runs
+with the virtual patient (`studio.session.simulate`; painting scores its rendered contact itself, so
+paint_coverage is not listed): p50 and p99 in microseconds (goal: p99 <= 20 us each, for the 1 kHz session loop), as wall
 time and as the thread's CPU time (the same without the time the OS gave other processes, which
 dominates the wall p99 on a loaded machine).
 
@@ -14,8 +15,7 @@ import time
 import numpy as np
 
 import tasks
-from tasks.compile import compile_task
-from tasks.runner import frames
+from studio.session.simulate import frames
 
 GOAL_P99_US = 20.0
 
@@ -24,11 +24,11 @@ def main(seconds: float = 4.0) -> None:
     print(f"{'goal type':<16} {'template':<15} {'ticks':>7} {'p50 us':>7} {'p99 us':>7} {'max us':>8} "
           f"{'cpu p50':>8} {'cpu p99':>8}  goal p99 <= {GOAL_P99_US:g} us")
     for name in tasks.templates.names():
-        scene = compile_task(tasks.templates.make(name))
+        task = tasks.templates.make(name)
         spent: dict[str, list[tuple[int, int]]] = {}
         wrap_trackers(spent)
         try:
-            for _ in frames(scene, seconds, "scripted", every=10**9):
+            for _ in frames(task, seconds, "scripted", every_s=seconds):
                 pass
         finally:
             unwrap_trackers()

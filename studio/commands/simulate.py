@@ -1,4 +1,5 @@
-"""`rehab-studio simulate FILE | --template NAME --seconds S`: a headless MuJoCo run of a task."""
+"""`rehab-studio simulate FILE | --template NAME --seconds S`: a headless run of a task on the patient
+session runtime (`studio.session.simulate`)."""
 
 from __future__ import annotations
 
@@ -9,24 +10,24 @@ from studio.commands._output import add_json_flag, emit
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser("simulate", help="run a task headless in MuJoCo",
-                                   description="Simulate a task for some seconds: a scripted virtual patient "
-                                               "moving the tool through the task (default), or an idle robot. "
+                                   description="Simulate a task for some seconds on the session runtime: the virtual "
+                                               "patient practising it through forces at the handle (default), "
+                                               "or the robot with nobody at the handle (idle). "
                                                "Prints steps, simulated time, speed and goal progress.")
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("file", nargs="?", help="task file (.json)")
     source.add_argument("--template", help="a built-in template instead of a file")
     parser.add_argument("--seconds", type=float, default=2.0, help="simulated seconds (default 2)")
     parser.add_argument("--mode", choices=("scripted", "idle"), default="scripted",
-                        help="scripted virtual patient or an idle robot (default scripted)")
+                        help="virtual patient (scripted) or an idle robot (default scripted)")
     add_json_flag(parser)
     parser.set_defaults(run=run)
 
 
 def run(args) -> int:
-    from tasks.simulate import simulate
-
     from studio.commands._input import template_task
     from studio.commands.validate import load_task
+    from studio.session.simulate import simulate
 
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
         raise ValueError(f"--seconds: must be between 0 and 3600 (got {args.seconds:g})")
@@ -36,7 +37,7 @@ def run(args) -> int:
     return 1 if summary.nan else 0
 
 
-MODE_WORDS = {"scripted": "scripted virtual patient", "idle": "idle robot"}
+MODE_WORDS = {"scripted": "virtual patient practising", "idle": "idle robot"}
 SOURCE_WORDS = {"document": "as the task states", "document_pose": "the task's tool pose, solved by IK",
                 "derived": "derived from the goals", "default": "safe default pose"}
 

@@ -1,6 +1,7 @@
-"""Preview: the task under edit compiled and run in MuJoCo with a scripted virtual patient
-(`tasks.simulate.frames`), shown in the editor's own scene as it runs: the compiled bodies move,
-the painted cells of a coverage goal appear on the face, and each goal's progress is listed.
+"""Preview: the task under edit run on the patient session runtime (`studio.session.simulate.frames`:
+the virtual patient practising through forces at the handle, or nobody at it), shown in the editor's
+own scene as it runs: the compiled bodies move, the painted cells of a coverage goal appear on the
+face, and each goal's progress is listed.
 
 The run happens on a background thread at most as fast as real time (so it can be watched); the
 edit scene is hidden meanwhile and comes back with "Back to editing". Any edit of the task (from
@@ -16,27 +17,24 @@ from typing import Callable
 
 import numpy as np
 
-import tasks
-
 PAINT_RGB = (40, 110, 220)
 FRAMES_PER_S = 20
 DEFAULT_SECONDS = 8.0
 
 
-def painted_points(tracker, data) -> np.ndarray:
-    """World positions (N, 3) of the painted cells of a paint tracker's coverage grid, 3 mm in front
-    of the face (the grid's u runs along the face's x axis, v along its y axis, from its centre)."""
-    grid = tracker.grid
+def painted_points(scenario, session) -> np.ndarray:
+    """World positions (N, 3) of the painted cells of a painting scenario's coverage grid, 3 mm in
+    front of the face (the grid's u runs along the face's u axis, v along its v axis, from its
+    centre; the scenario works in the robot's base frame)."""
+    grid = scenario.grid
     rows, cols = np.nonzero(grid.painted)
     if not len(rows):
         return np.zeros((0, 3), np.float32)
     width, height = grid.size
     u = (cols + 0.5) * (width / grid.nx) - width / 2
     v = (rows + 0.5) * (height / grid.ny) - height / 2
-    rotation = data.site_xmat[tracker.site_id].reshape(3, 3)
-    origin = data.site_xpos[tracker.site_id]
-    local = np.column_stack([u, v, np.full_like(u, 0.003)])
-    return (local @ rotation.T + origin).astype(np.float32)
+    base = scenario.face_pos + np.outer(u, scenario.u) + np.outer(v, scenario.v) + 0.003 * scenario.normal
+    return (session.base_pos + base @ session.base_rot.T).astype(np.float32)
 
 
 def progress_markdown(frame, spec, seconds: float, done: bool) -> str:
@@ -53,8 +51,6 @@ def progress_markdown(frame, spec, seconds: float, done: bool) -> str:
         mark = "✓" if score.done else "…"
         lines.append(f"- {mark} **{goal.id}** ({goal.type}): {100 * score.progress:.0f} % – "
                      f"{kind.describe(goal, score.to_json())}")
-    if not spec.goals:
-        lines.append("- the task has no goals: the robot holds its pose")
     return "\n".join(lines)
 
 
@@ -64,11 +60,11 @@ class PreviewPanel:
     def __init__(self, server, session, show_edit_scene: Callable[[bool], None]):
         self.server, self.session, self.show_edit_scene = server, session, show_edit_scene
         gui = server.gui
-        gui.add_markdown("Runs the task in MuJoCo with a scripted virtual patient moving the tool "
-                         "through it (e.g. painting strokes), right here in the scene.")
+        gui.add_markdown("Runs the task as a patient session in MuJoCo: a virtual patient does it "
+                         "through forces at the handle (e.g. painting strokes), right here in the scene.")
         self.seconds = gui.add_number("Seconds", DEFAULT_SECONDS, min=0.5, max=120.0, step=0.5)
         self.mode = gui.add_dropdown("Patient", ("scripted", "idle"), initial_value="scripted",
-                                     hint="scripted: a virtual patient does the task; idle: nobody moves")
+                                     hint="scripted: a virtual patient practises the task; idle: nobody at the handle")
         self.run_button = gui.add_button("Run preview", icon="player-play")
         self.stop_button = gui.add_button("Stop preview", icon="player-stop", disabled=True)
         self.back_button = gui.add_button("Back to editing", visible=False)
@@ -97,8 +93,11 @@ class PreviewPanel:
             return
         with self.session.lock:
             task = self.session.task.copy()
+        seconds, mode = float(self.seconds.value), self.mode.value
         try:
-            scene = tasks.compile_task(task)
+            from studio.session.simulate import session_for
+
+            run = session_for(task, mode)
         except (ValueError, RuntimeError) as exc:
             self.report.content = f"**Cannot preview:** `{' '.join(str(exc).split())}`"
             if client is not None:
@@ -110,8 +109,7 @@ class PreviewPanel:
             self._generation += 1
             generation = self._generation
         self._stop.clear()
-        seconds, mode = float(self.seconds.value), self.mode.value
-        self._thread = threading.Thread(target=self._run, args=(scene, seconds, mode, generation),
+        self._thread = threading.Thread(target=self._run, args=(run, seconds, generation),
                                         name="editor-preview", daemon=True)
         self.run_button.disabled, self.stop_button.disabled, self.back_button.visible = True, False, False
         self._thread.start()
@@ -119,13 +117,12 @@ class PreviewPanel:
     def _current(self, generation: int) -> bool:
         return generation == self._generation
 
-    def _run(self, scene, seconds: float, mode: str, generation: int) -> None:
-        from tasks import simulate
-
+    def _run(self, run, seconds: float, generation: int) -> None:
         from studio.editor.mjgeom import ModelView
+        from studio.session.simulate import frames
 
+        scene = run.scene
         model = scene.model
-        every = max(1, int(round(1.0 / (FRAMES_PER_S * model.opt.timestep))))
         with self._lock, self.server.atomic():
             if self._current(generation):
                 self.show_edit_scene(False)
@@ -134,7 +131,7 @@ class PreviewPanel:
         started = time.perf_counter()
         frame = None
         try:
-            for frame in simulate.frames(scene, seconds, mode, every=every):
+            for frame in frames(run.task, seconds, every_s=1.0 / FRAMES_PER_S, session=run):
                 ahead = frame.time - (time.perf_counter() - started)
                 if ahead > 0:
                     self._stop.wait(ahead)  # no faster than real time: the therapist is watching
@@ -155,15 +152,15 @@ class PreviewPanel:
                 self.back_button.visible = self._current(generation) and self._view is not None
 
     def _show(self, frame, scene, seconds: float, generation: int, done: bool) -> None:
-        from tasks.goals.paint_coverage import PaintTracker
+        from studio.session.world import PaintScenario
 
         with self._lock, self.server.atomic():
             if not self._current(generation) or self._view is None:
                 return  # the task was edited: this run's picture is gone
             self._view.update(frame.data)
-            for goal_id, tracker in frame.trackers.items():
-                if isinstance(tracker, PaintTracker):
-                    points = painted_points(tracker, frame.data)
+            for goal_id, scenario in frame.scenarios.items():
+                if isinstance(scenario, PaintScenario):
+                    points = painted_points(scenario, frame.session)
                     if len(points):
                         self._paint[goal_id] = self.server.scene.add_point_cloud(f"/preview/paint_{goal_id}", points, colors=PAINT_RGB,
                                                           point_size=0.012, point_shape="square")

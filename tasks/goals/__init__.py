@@ -21,10 +21,10 @@ A goal type is one file here plus its tests. The module defines a frozen datacla
     register(DrawerOpenType())
 
 Everything else takes goal types from here: the schema (`tasks.schema`), validation
-(`GoalType.check`), the compiler (`GoalType.targets`, `needs.attach`, `needs.loose`), the runner and
+(`GoalType.check`), the compiler (`GoalType.targets`, `needs.attach`, `needs.loose`), the session runtime and
 scoring (`GoalType.tracker`, `describe`) and the editor's goal form (`form`, `defaults`, `new_goal`).
 
-The live tracker contract, for a 1 kHz runtime (the simulator `tasks.runner`, a patient session):
+The live tracker contract, for a 1 kHz runtime (a patient session, `studio.session`):
 
     state = GoalState(scene.model, data)        # allocate once; arrays overwritten in place
                                                 # (simulated=False when `data` is only mirrored and

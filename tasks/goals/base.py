@@ -63,7 +63,7 @@ class FieldHint:
 @dataclass
 class GoalState:
     """What a tracker reads each tick. The runtime that owns the scene fills it before every
-    `Tracker.update`: the simulator (`tasks.runner`) after each `mj_step`, a patient session after
+    `Tracker.update`: a runtime stepping MuJoCo after each `mj_step`, a patient session after
     each 1 kHz tick (writing the measured robot state into `data` first). Arrays are allocated once
     and overwritten in place; a tracker keeps no reference to a value across ticks.
 
@@ -74,7 +74,7 @@ class GoalState:
       gravity compensation, or the simulated contact force);
     toe_heights_m (2,) m: the patient's left and right toe heights over the floor or belt (a gait
       model in simulation, markers in a session; NaN when not measured);
-    simulated: True when MuJoCo steps `data` (its contacts and sensors are live, as in `tasks.runner`);
+    simulated: True when MuJoCo steps `data` (its contacts and sensors are live);
       False when a runtime only mirrors poses into it and renders contact itself (a patient session):
       contact-driven trackers then read `tool_pos` and `tool_force` instead."""
 

@@ -38,7 +38,7 @@ def test_new_validate_compile_simulate(capsys, tmp_path):
     assert model.nu == 7
     code, out, _ = run(capsys, "simulate", str(task_file), "--seconds", "0.5", "--json")
     summary = json.loads(out)
-    assert code == 0 and summary["steps"] == 250 and not summary["nan"] and "paint" in summary["goals"]
+    assert code == 0 and summary["steps"] == 500 and not summary["nan"] and "paint" in summary["goals"]
     code, out, _ = run(capsys, "simulate", "--template", "drawer", "--seconds", "0.2", "--mode", "idle")
     assert code == 0 and "open (drawer_open)" in out
     # refuses to overwrite without --force
@@ -303,7 +303,7 @@ def test_a_fallback_start_is_reported_with_its_reason(capsys, tmp_path):
 def test_simulate_text_reads_as_words_and_percent(capsys):
     code, out, _ = run(capsys, "simulate", "--template", "drawer", "--seconds", "0.5", "--mode", "idle")
     lines = out.splitlines()
-    assert code == 0 and lines[0].startswith("Drawer opening: idle robot, 0.5 s simulated (250 steps)")
+    assert code == 0 and lines[0].startswith("Drawer opening: idle robot, 0.5 s simulated (500 steps)")  # 1 kHz session ticks
     assert lines[1].startswith("robot start: derived from the goals")
     goal = next(line for line in lines if "open (drawer_open)" in line)
     opened = json.loads(run(capsys, "simulate", "--template", "drawer", "--seconds", "0.5", "--mode", "idle",

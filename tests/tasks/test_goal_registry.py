@@ -4,11 +4,11 @@ pure scorers on the same samples and keep a fixed-size state."""
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 import pytest
 
 import tasks
-import tasks.simulate
 from tasks import goals, scoring
 from tasks.compile import compile_task
 from tasks.goals import FieldHint, GoalSpec, GoalState, GoalType, SceneNeeds, Tracker
@@ -76,11 +76,19 @@ def test_a_toy_goal_type_validates_compiles_tracks_and_scores(toy):
     task = tasks.Task.from_json(with_toy_goal(2.0))
     assert type(task.spec.goals[0]) is ReachHeight and tasks.dumps(task.spec.to_json()) == tasks.dumps(task)
     scene = compile_task(task)
-    summary = tasks.simulate.simulate(scene, 0.3, "idle")
+    # the scene stepped with the arm's servos holding the start, the toy's tracker fed each step
+    data = scene.make_data()
+    tracker = goals.make_trackers(scene)["raise"]
+    state = goals.GoalState(scene.model, data)
+    for _ in range(150):
+        mujoco.mj_step(scene.model, data)
+        state.tool_pos[:] = data.site_xpos[scene.ids.tcp_site]
+        tracker.update(state, float(data.time))
+    scored = tracker.score().to_json()
+    goal = {"type": "reach_height", **scored, "summary": goals.goal_type("reach_height").describe(task.spec.goals[0], scored)}
     # independent: MuJoCo's forward kinematics of the start, by the tool site's name (the arm holds it)
     start_height = float(scene.make_data().site_xpos[scene.model.site("tool/grasp/grip").id][2])
     assert scene.resolved.tool_site == "tool/grasp/grip"
-    goal = summary.goals["raise"]
     assert goal["type"] == "reach_height" and goal["highest_m"] == pytest.approx(start_height, abs=0.02)
     assert goal["progress"] == pytest.approx(start_height / 2.0, abs=0.01) and not goal["done"]
     assert goal["summary"] == f"tool raised to {100 * goal['highest_m']:.0f} cm of 200 cm"
@@ -212,6 +220,7 @@ def test_the_paint_sensor_sees_what_the_contacts_say():
     press and the force-weighted point the paint tracker reads from its contact sensor."""
     import mujoco
 
+    from studio.session.simulate import frames
     from tasks.goals.paint_coverage import CONTACT_SIZE
 
     scene = compile_task(make("painting_wall"))
@@ -220,8 +229,11 @@ def test_the_paint_sensor_sees_what_the_contacts_say():
     normal_axis = None
     compared = 0
     wrench = np.zeros(6)
-    for frame in tasks.simulate.frames(scene, 2.5, "scripted", every=25):
-        data = frame.data
+    data = scene.make_data()
+    for frame in frames(make("painting_wall"), 6.0, "scripted", every_s=0.02):
+        # the arm where the session's virtual patient moved it, and MuJoCo's contacts of the scene there
+        data.qpos[:] = frame.data.qpos
+        mujoco.mj_forward(model, data)
         if normal_axis is None:
             normal_axis = data.site_xmat[targets.site_ids[0]].reshape(3, 3)[:, 2]
         press, point = 0.0, np.zeros(3)

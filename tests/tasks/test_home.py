@@ -1,5 +1,6 @@
-"""The robot's start configuration: clear of every task object, at its start point, held still by
-an idle run, stated by the document or derived, falling back when out of reach."""
+"""The robot's start configuration: clear of every task object, at its start point, stated by the
+document or derived, falling back when out of reach. (Held still by an idle session run:
+tests/session/test_simulate.py.)"""
 
 import mujoco
 import numpy as np
@@ -10,7 +11,6 @@ from haptics.robot import SIA5
 from tasks.compile import compile_task, tool_site
 from tasks.editing import EditError, TaskEditor
 from tasks.schema import ARM_JOINTS
-from tasks.simulate import simulate
 from tasks.templates import make, names
 
 
@@ -43,29 +43,12 @@ def test_template_start_is_clear_and_at_its_start_point(name):
     assert np.allclose(arm_ctrl, scene.home.q)
 
 
-def test_idle_painting_paints_nothing_and_holds_still():
-    scene = compile_task(make("painting_wall"))
-    start = tool_position(scene, scene.make_data())
-    summary = simulate(scene, 2.0, "idle")
-    assert not summary.nan and summary.goals["paint"]["coverage"] == 0.0
-    last = None
-    for last in tasks.simulate.frames(scene, 1.0, "idle", every=500):
-        pass
-    assert np.linalg.norm(tool_position(scene, last.data) - start) < 0.01
-
-
-def test_scripted_painting_still_paints():
-    summary = simulate(compile_task(make("painting_wall")), 3.0, "scripted")
-    assert not summary.nan and summary.goals["paint"]["coverage"] > 0.2
-
-
 def test_unreachable_start_falls_back_and_still_compiles():
     task = make("painting_wall")
     task.data["objects"][1]["pose"]["pos"] = [2.0, 0.0, 0.5]
     scene = compile_task(task)
     assert scene.home.source == "default" and scene.home.fallback
     assert "out of reach" in scene.home.reason and "paint_face" in scene.home.reason
-    assert any(w.startswith("home: default") for w in simulate(scene, 0.2, "idle").warnings)
 
 
 def test_stated_joint_angles_are_the_keyframe():
@@ -147,12 +130,12 @@ def test_shared_frames_live_in_one_module_that_compile_and_home_both_import():
                  "held_grasp", "resolved_params", "FLIP_ABOUT_X", "ROBOT_PREFIX", "TOOL_PREFIX"):
         assert getattr(compile_module, name) is getattr(frames, name), name
     root = pathlib.Path(frames.__file__).parent
-    for module, forbidden in (("home", {"tasks.compile", "tasks.simulate"}),
-                              ("frames", {"tasks.compile", "tasks.home", "tasks.simulate"})):
+    for module, forbidden in (("home", {"tasks.compile"}),
+                              ("frames", {"tasks.compile", "tasks.home"})):
         tree = ast.parse((root / f"{module}.py").read_text())
         imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
         assert not imported & forbidden, (module, imported & forbidden)
-    for module in ("tasks.home", "tasks.frames", "tasks.compile", "tasks.simulate"):
+    for module in ("tasks.home", "tasks.frames", "tasks.compile"):
         proc = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
 
@@ -202,13 +185,27 @@ def test_a_start_in_the_drawers_way_is_rejected_naming_the_goal_opening():
     assert ClearanceCheck(scene.model, states).touching(q) == ["drawer (at the goal opening)"]  # ... not of the open one
 
 
+def passive_run(scene, seconds: float, goal_id: str) -> dict:
+    """Step the compiled scene itself (the arm's servos holding the home keyframe, the scene's own
+    springs acting) for `seconds`, with the goal's live tracker: its score as JSON."""
+    from tasks.goals import GoalState, make_trackers
+
+    model, data = scene.model, scene.make_data()
+    tracker = make_trackers(scene)[goal_id]
+    state = GoalState(model, data)
+    for _ in range(int(round(seconds / model.opt.timestep))):
+        mujoco.mj_step(model, data)
+        tracker.update(state, float(data.time))
+    return tracker.score().to_json()
+
+
 def test_idle_drawer_opens_as_far_as_the_patient_spring_alone():
     """With the robot idle at its start, the drawer moves exactly as without any robot: the patient
     spring pulls it to the springs' balance, k_p r / (k_p + k_r) = 0.1 m (within the rail friction's
     band F / (k_p + k_r)), overshooting on the way, and never to the goal."""
     task = make("drawer")
-    with_robot = simulate(compile_task(task), 5.0, "idle").goals["open"]
-    without = simulate(compile_task(task, robot=False), 5.0, "idle").goals["open"]
+    with_robot = passive_run(compile_task(task), 5.0, "open")
+    without = passive_run(compile_task(task, robot=False), 5.0, "open")
     assert abs(with_robot["max_opening_m"] - without["max_opening_m"]) < 1e-3
     assert abs(with_robot["final_opening_m"] - without["final_opening_m"]) < 1e-3
     params = compile_task(task).params["drawer"]
@@ -229,41 +226,6 @@ def test_start_posture_is_natural(name, tolerance_deg):
     bearing = np.degrees(np.arctan2(point[1], point[0]))
     assert abs(np.degrees(scene.home.q[0]) - bearing) < tolerance_deg, np.degrees(scene.home.q)
     assert compile_task(make(name)).home.q == scene.home.q  # deterministic
-
-
-@pytest.mark.parametrize("name", names())
-def test_scripted_run_starts_at_home_and_moves_within_the_speed_limits(name):
-    """Nothing teleports: the first step starts from the home keyframe, and the commanded joint
-    targets never change faster than each joint's speed limit."""
-    scene = compile_task(make(name))
-    model = scene.model
-    qadr = [model.jnt_qposadr[model.joint(f"robot/{j}").id] for j in SIA5.joint_names]
-    act = [model.actuator(f"robot/{j}").id for j in SIA5.joint_names]
-    dt = model.opt.timestep
-    previous_ctrl, first = np.asarray(scene.home.q), None
-    for frame in tasks.simulate.frames(scene, 1.0, "scripted", every=1):
-        q, ctrl = frame.data.qpos[qadr], frame.data.ctrl[act]
-        if first is None:
-            first = q.copy()
-        assert np.all(np.abs(ctrl - previous_ctrl) <= SIA5.velocity_limits * dt + 1e-9), frame.time
-        previous_ctrl = ctrl.copy()
-    assert np.all(np.abs(first - np.asarray(scene.home.q)) < SIA5.velocity_limits * dt)
-
-
-def test_scripted_drawer_approaches_from_home_then_holds_the_handle():
-    from tasks.simulate import HoldAndMoveScript, make_script
-
-    scene = compile_task(make("drawer"))
-    data = scene.make_data()
-    script = make_script(scene, scene.model, data, "scripted", 4.0)
-    assert isinstance(script, HoldAndMoveScript)
-    script.start(scene.model, data)
-    assert script.move.duration > 0.2  # the tool starts away from the handle and moves there
-    eq = scene.model.equality(scene.goals["open"].attach).id
-    for frame in tasks.simulate.frames(scene, 4.0, "scripted", every=50):
-        if frame.time < script.move.end:
-            assert frame.data.eq_active[eq] == 0  # not held before it gets there
-    assert frame.data.eq_active[eq] == 1 and frame.scores["open"].done
 
 
 @pytest.mark.parametrize("name", names())
