@@ -180,6 +180,43 @@ def replay_source(path, progress: dict | None = None, latency_s: float = 0.0) ->
     return source
 
 
+def recording_source(scene, folder, eyes: FrameSource) -> FrameSource:
+    """A recorded patient session replayed into the projected view: the arm's joints from the
+    session's `robot.q` and each goal's progress from its `goal_progress` events, at session time t
+    (the last sample at or before t; the end holds), the eye from `eyes`. A session recorded on
+    another task is refused, naming both hashes."""
+    from studio.recording import open_session
+    from studio.recording.folder import task_hash
+
+    session = open_session(folder)
+    recorded, here = session.metadata.get("task_hash"), task_hash(scene.task.to_json())
+    if recorded != here:
+        raise ValueError(f"{folder}: recorded on another task ({recorded}), not this one ({here})")
+    times, joints = session.signal("robot.q")
+    if len(times) == 0:
+        raise ValueError(f"{folder}: the recording holds no robot.q samples")
+    kinds = {g["id"]: g["type"] for g in scene.task.goals}
+    progress = [(e.t, e.payload["goal"], float(e.payload["progress"])) for e in session.events("goal_progress")
+                if e.payload.get("goal") in kinds]
+    arm_qpos = np.asarray(scene.ids.arm_qpos, dtype=int)
+    qpos0 = scene.make_data().qpos.copy()
+
+    def source(t: float) -> ArFrame:
+        i = max(0, int(np.searchsorted(times, t, side="right")) - 1)
+        qpos = qpos0.copy()
+        qpos[arm_qpos] = joints[i]
+        frame = eyes(t)
+        frame.qpos = qpos
+        frame.progress = {gid: (kind, 0.0) for gid, kind in kinds.items()}
+        for when, gid, value in progress:
+            if when > t:
+                break
+            frame.progress[gid] = (kinds[gid], value)
+        return frame
+
+    return source
+
+
 def simulated_source(scene, eyes: FrameSource, max_steps_per_frame: int = 2000) -> FrameSource:
     """The task's scene stepping in MuJoCo with the robot idle (its actuators hold the start), goal
     progress from the task's live goal trackers (`tasks.goals`), the eye from `eyes`."""

@@ -20,6 +20,9 @@ def register(subparsers) -> None:
     parser.add_argument("--eye-from", nargs="+", default=["fixed"], metavar="SOURCE",
                         help="tracker | replay FILE (CSV time_s,x,y,z in metres) | fixed [fixed: the patient's "
                              "stance at ar.viewer.eye_height_m]")
+    parser.add_argument("--session", metavar="SESSION_DIR",
+                        help="replay a recorded patient session of this task (`rehab-studio run`): the arm "
+                             "and the goals' progress as they were recorded")
     parser.add_argument("--simulate", action="store_true",
                         help="step the scene in MuJoCo (robot idle) and show live goal progress [a still scene]")
     out = parser.add_mutually_exclusive_group()
@@ -69,8 +72,12 @@ def run(args) -> int:
         raise ValueError(f"--rate: must be > 0, got {rate}")
     source = eye_source(args, setup, output.static_progress(task))
     scene = compile_task(task)
+    if args.simulate and args.session:
+        raise ValueError("--session: cannot be combined with --simulate")
     if args.simulate:
         source = output.simulated_source(scene, source)
+    if args.session:
+        source = output.recording_source(scene, args.session, source)
     projection = output.Projection(scene.model, setup, args.stereo, scene.make_data())
     frames = args.frames
     if args.output:

@@ -20,18 +20,7 @@ from studio.ar.output import ArFrame, Projection, fixed_source, replay_source
 from studio.ar.setup import ArSetup
 from studio.cli import main
 
-SMALL = [320, 200]
-
-
-@pytest.fixture(scope="module")
-def small_task(tmp_path_factory):
-    """The painting wall with a small projector above the screen, covering it."""
-    data = make("painting_wall").to_json()
-    data["ar"]["projector"].update(resolution=SMALL, throw_ratio=0.9,
-                                   pose={"pos": [0.55, 0.0, 2.6], "quat": [0.0, 1.0, 0.0, 0.0]})
-    path = tmp_path_factory.mktemp("task") / "wall.json"
-    tasks.save(tasks.Task.from_json(data), path)
-    return path
+from .conftest import SMALL
 
 
 @pytest.fixture(scope="module")
