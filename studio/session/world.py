@@ -9,6 +9,7 @@ opening, the crate's resting level, the bar's angle, the harness's lift.
 """
 from __future__ import annotations
 
+import abc
 import math
 from dataclasses import dataclass
 
@@ -54,7 +55,7 @@ class Place:
         return patient.affected_side != "none" and patient.affected_side == patient.handedness
 
 
-class Scenario:
+class Scenario(abc.ABC):
     """One goal in a session. Subclasses set `elements` (contact elements for the renderer) and
     `held_site` (a site the tool should hold from the start, or None) and implement the goal."""
 
@@ -67,8 +68,9 @@ class Scenario:
         self.rng = np.random.default_rng(place.seed)
 
     # --- the humans: force (3,) on the handle, base frame -----------------------------------
+    @abc.abstractmethod
     def patient_force(self, t: float, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """The virtual patient's force (N, base frame) on the handle at time t, tool at x moving at v."""
 
     def therapist_force(self, t: float, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         return np.zeros(3)
