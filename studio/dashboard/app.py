@@ -35,9 +35,9 @@ from studio.clinic.access import Principal, require
 from studio.clinic.errors import AccessDenied, AuthenticationFailed, ClinicError
 from studio.dashboard import app_records as data
 from studio.dashboard.live import CONTROLS, LiveManager, SessionSpec
+from studio.dashboard.web import COOKIE, _error_page, _esc, _int, _page, _principal, _token
 
 STATIC = Path(__file__).with_name("static")
-COOKIE = "rs_token"
 STREAM_RATE_HZ = 30.0  # the live view's updates, at most (plots are decimated to this)
 STREAM_REAUTH_S = 30.0  # the live stream checks its token this often
 MAX_SECONDS = 3600.0
@@ -82,20 +82,6 @@ def _error(status: int, message: str) -> JSONResponse:
     return JSONResponse({"error": message}, status_code=status)
 
 
-def _token(request: Request) -> str | None:
-    header = request.headers.get("authorization", "")
-    if header.lower().startswith("bearer "):
-        return header[7:].strip() or None
-    return request.cookies.get(COOKIE) or None
-
-
-def _principal(request: Request) -> Principal:
-    token = _token(request)
-    if token is None:
-        raise AuthenticationFailed("login: this page needs a login (no token was sent)")
-    return clinic_store.from_token(request.app.state.dash.store, token)
-
-
 def api(handler):
     """A JSON endpoint: the caller authenticated, clinic errors turned into clear JSON messages."""
     async def endpoint(request: Request):
@@ -121,14 +107,6 @@ async def _body(request: Request) -> dict:
     if not isinstance(body, dict):
         raise ClinicError("request: the body must be a JSON object")
     return body
-
-
-def _int(value, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        if isinstance(value, str) and value.isdigit():
-            return int(value)
-        raise ClinicError(f"{name}: must be an integer id")
-    return value
 
 
 # ------------------------------------------------------------------------------------- pages
@@ -164,22 +142,6 @@ async def page_session(request: Request):
             f"<table id=metrics>{rows}</table><p><a id=report href=\"/sessions/{detail['id']}/report\">report</a> · "
             f"<a href=\"/sessions/{detail['id']}/metrics.csv\">metrics CSV</a> · <a href=\"/\">back</a></p>")
     return HTMLResponse(_page(f"Session {detail['id']}", body))
-
-
-def _error_page(status: int, title: str, message) -> HTMLResponse:
-    return HTMLResponse(_page(title, f"<h1>{_esc(title)}</h1><p class=error>{_esc(message)}</p>"
-                                     f"<p><a href=\"/\">back</a></p>"), status_code=status)
-
-
-def _esc(value) -> str:
-    import html
-
-    return html.escape(str(value))
-
-
-def _page(title: str, body: str) -> str:
-    return (f"<!doctype html><html><head><meta charset=utf-8><title>{_esc(title)}</title>"
-            f"<link rel=stylesheet href=/static/dashboard.css></head><body class=page>{body}</body></html>")
 
 
 # --------------------------------------------------------------------------------------- API

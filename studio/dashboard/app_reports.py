@@ -11,7 +11,7 @@ from starlette.responses import HTMLResponse, RedirectResponse, Response
 
 from studio.clinic.errors import AccessDenied, AuthenticationFailed, ClinicError
 from studio.dashboard import app_records as data
-from studio.dashboard.app import _error_page, _int, _principal
+from studio.dashboard.web import _error_page, _int, _principal
 
 def _folder(store, principal, session_id: int) -> str:
     return data.session_detail(store, principal, session_id)["folder"]
