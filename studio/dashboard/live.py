@@ -247,6 +247,8 @@ class LiveManager:
     def _check_alive(self) -> None:
         now = time.monotonic()
         for live in list(self.sessions.values()):
+            if live.recording is not None and not live.ended:  # (ended: its close has begun, in a thread)
+                live.recording.supervise(live.state.get("t"))  # a recorder that died is replaced
             proc = live.process
             if proc is None or proc.is_alive() or live.ended:
                 continue

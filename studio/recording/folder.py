@@ -4,11 +4,14 @@
       metadata.json    written once at the start: format, task and its hash, software, parameters,
                        signals with units, the MCAP encoding (readable without our code)
       signals.mcap     every signal at full rate (see studio.recording.signals for the encoding)
+      signals.N.mcap   N = 1, 2, ...: the segments that follow it when a recorder process died and
+                       another took over (from the ring, where the first stopped); read in order of
+                       N as one stream, a tick repeated at a seam counts once (`signal_segments`)
       events.sqlite    events, goal progress, mode changes, faults, commands (SQLite, WAL)
       summary.json     written once at a clean close: status, ticks, dropped rows, bytes
 
-Patient data: folders 0700, files 0600. No file is rewritten once finished; summary.json comes
-into being by an atomic rename.
+Patient data: folders 0700, files 0600. No file is rewritten once finished (a recorder that takes
+over starts a new segment); summary.json comes into being by an atomic rename.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import hashlib
 import json
 import os
 import platform
+import re
 import sqlite3
 from pathlib import Path
 
@@ -40,7 +44,27 @@ CREATE VIEW IF NOT EXISTS goal_progress AS
     SELECT t, json_extract(payload, '$.goal') AS goal, json_extract(payload, '$.progress') AS progress, payload
     FROM events WHERE kind = 'goal_progress';
 CREATE VIEW IF NOT EXISTS faults AS SELECT t, payload FROM events WHERE kind = 'fault';
+CREATE TABLE IF NOT EXISTS ring_positions (  -- events taken from each ring, committed with them, so a
+    ring TEXT PRIMARY KEY,                   -- recorder that takes over stores none twice
+    taken INTEGER NOT NULL
+);
 """
+_SEGMENT = re.compile(r"^signals(?:\.([1-9][0-9]*))?\.mcap$")
+
+
+def segment_name(index: int) -> str:
+    """The MCAP file of segment `index`: signals.mcap, then signals.1.mcap, signals.2.mcap, ..."""
+    return SIGNALS if index == 0 else f"signals.{index}.mcap"
+
+
+def signal_segments(folder: Path) -> list[Path]:
+    """The session's MCAP segments in recording order."""
+    found = []
+    for path in Path(folder).iterdir():
+        match = _SEGMENT.match(path.name)
+        if match and path.is_file():
+            found.append((int(match.group(1) or 0), path))
+    return [path for _, path in sorted(found)]
 
 
 def make_private_dir(path: Path) -> Path:
@@ -101,6 +125,9 @@ def build_metadata(specs, channels, metadata: dict, started_at: str, rate_hz: fl
         "files": {"signals": SIGNALS, "events": EVENTS, "summary": SUMMARY},
         "encoding": {
             "signals": "MCAP, one channel per signal group (topic /GROUP), one message per tick; "
+                       "signals.mcap, then signals.1.mcap, signals.2.mcap, ... if a recorder was replaced: "
+                       "one stream in that order, a tick (sequence = its index from the session start) "
+                       "repeated at a seam counts once; "
                        "log_time = session time in ns since started_at; schema ros2msg, message cdr: "
                        "4-byte CDR little-endian header then float64 arrays in schema order; channel "
                        "metadata 'signals' lists name, size, unit and field",

@@ -1,7 +1,9 @@
 """Reading a session folder, whether it was closed cleanly or killed (an MCAP without footer).
 
-The MCAP file is read front to back (the seeking reader needs the footer), with mcap's record
-classes; a record cut short by a kill ends the reading, and everything before it counts.
+Each MCAP file is read front to back (the seeking reader needs the footer), with mcap's record
+classes; a record cut short by a kill ends the reading, and everything before it counts. A folder
+whose recorder was replaced holds several segments (signals.mcap, signals.1.mcap, ...):
+`read_signals` reads them in order as one stream, every reader of sessions goes through it.
 """
 
 from __future__ import annotations
@@ -83,7 +85,7 @@ class Session:
 
     @cached_property
     def signals(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        times, values = read_mcap(self.folder / files.SIGNALS)
+        times, values = read_signals(self.folder)
         out = {}
         for s in self.specs:
             if s.name in values:
@@ -116,6 +118,25 @@ class Session:
 def open_session(folder) -> Session:
     """Open a session folder for reading (cleanly closed or killed)."""
     return Session(Path(folder))
+
+
+def read_signals(folder: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """(times by signal, values by signal) of all of a session's MCAP segments, in order, as one
+    stream. A tick at a seam that both segments hold (its recorder died after writing it but
+    before giving its slot back) counts once."""
+    parts_t: dict[str, list[np.ndarray]] = {}
+    parts_v: dict[str, list[np.ndarray]] = {}
+    for path in files.signal_segments(folder):
+        times, values = read_mcap(path)
+        for name, t in times.items():
+            done = parts_t.setdefault(name, [])
+            keep = t > done[-1][-1] if done and len(done[-1]) else slice(None)
+            done.append(t[keep])
+            parts_v.setdefault(name, []).append(values[name][keep])
+            if not len(done[-1]):
+                done.pop(), parts_v[name].pop()
+    return ({n: np.concatenate(p) if p else np.empty(0) for n, p in parts_t.items()},
+            {n: np.concatenate(p) for n, p in parts_v.items() if p})
 
 
 def read_mcap(path: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:

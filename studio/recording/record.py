@@ -12,11 +12,13 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from studio.recording import folder as files
-from studio.recording.ring import (CLOSE_REQUEST, RECORDER_STATE, SIG_DROPPED, SIG_HEAD, STATUSES, RecorderState,
+from studio.recording.ring import (CLOSE_REQUEST, LOOP_EV_HEAD, LOOP_EV_TAIL, OWNER_EV_HEAD, OWNER_EV_TAIL,
+                                   RECORDER_STATE, SIG_DROPPED, SIG_HEAD, SIG_TAIL, STATUSES, RecorderState,
                                    RingWriter, _Views, create_segment, owner_event_writer)
 from studio.recording.signals import SignalSpec, as_specs, channels, columns
 
 COMPRESSIONS = ("zstd", "lz4", "none")
+MAX_RESTARTS = 20  # recorders started after the first one died, per session (a recorder that keeps dying is a fault)
 
 
 @dataclass(frozen=True)
@@ -40,15 +42,18 @@ class RecordingSummary:
 
 
 class Recording:
-    """A session being recorded. Made by `start_recording`; end it with `close`."""
+    """A session being recorded. Made by `start_recording`; end it with `close`. The owner calls
+    `supervise()` now and then (the session does, 10 times a second): a recorder process that died
+    is replaced by one that goes on from the ring into a new segment file."""
 
-    def __init__(self, folder: Path, specs: list[SignalSpec], shm, layout, process):
+    def __init__(self, folder: Path, specs: list[SignalSpec], shm, layout, process, config: dict):
         self.folder, self.signals, self.layout = folder, specs, layout
         self.columns = columns(specs)
-        self._shm, self._process = shm, process
+        self._shm, self._process, self._config = shm, process, config
         self._views = _Views(shm, layout)
         self._events = owner_event_writer(self._views)
         self._summary: RecordingSummary | None = None
+        self.segment = 0  # the segment the current recorder writes (signals.mcap, then signals.N.mcap)
 
     @property
     def width(self) -> int:
@@ -76,6 +81,37 @@ class Recording:
     def dropped(self) -> int:
         return int(self._views.counters[SIG_DROPPED])
 
+    def supervise(self, t: float | None = None) -> bool:
+        """Whether a recorder is running, after replacing one that died (up to MAX_RESTARTS times).
+
+        Cheap (one non-blocking wait on the child) and never blocks: the replacement is started, not
+        waited for; the ring keeps the loop's rows meanwhile (what overflows it is counted as
+        dropped). The death is recorded as a `fault` event {reason: recorder_lost, ...}; the new
+        recorder records `recording.resumed` and writes the next segment."""
+        if self._summary is not None:
+            return False
+        code = self._process.poll()
+        if code is None:
+            return True
+        counters = self._views.counters
+        restart = self.segment < MAX_RESTARTS
+        self._events.put(self._last_t() if t is None else t, "fault", {
+            "reason": "recorder_lost", "exit_code": code, "segment": self.segment,
+            "rows_in_ring": int(counters[SIG_HEAD]) - int(counters[SIG_TAIL]),
+            "rows_dropped_total": self.dropped, "restarted": restart})
+        if not restart:
+            return False
+        self.segment += 1
+        counters[RECORDER_STATE] = RecorderState.STARTING
+        self._process = _spawn_recorder({**self._config, "segment": self.segment})
+        return True
+
+    def _pending(self) -> bool:
+        """Rows or events the ring holds that no recorder has stored yet."""
+        c = self._views.counters
+        return any(int(c[head]) > int(c[tail]) for head, tail in
+                   ((SIG_HEAD, SIG_TAIL), (LOOP_EV_HEAD, LOOP_EV_TAIL), (OWNER_EV_HEAD, OWNER_EV_TAIL)))
+
     def close(self, status: str = "completed", details: dict | None = None, timeout: float = 60.0) -> RecordingSummary:
         """Stop recording once the ring is drained; close every file; return the summary.
 
@@ -88,6 +124,8 @@ class Recording:
             raise ValueError(f"status: must be one of {', '.join(STATUSES)}, got {status!r}")
         if details:
             self._events.put(self._last_t(), files.DETAILS_EVENT, details)
+        if self._process.poll() is not None and self._pending():
+            self.supervise()  # a dead recorder: one more drains what the ring still holds
         self._views.counters[CLOSE_REQUEST] = 1 + STATUSES.index(status)
         try:
             self._process.wait(timeout)
@@ -101,7 +139,8 @@ class Recording:
         else:  # the recorder died: say so in a summary of our own
             written = {"status": status, "closed_cleanly": False, "details": dict(details or {}), "recorder_exitcode": self._process.returncode,
                        "ended_at": datetime.now(timezone.utc).isoformat(), "rows_written": int(self._views.counters[SIG_HEAD]),
-                       "dropped": self.dropped}
+                       "ticks": int(self._views.counters[SIG_TAIL]), "dropped": self.dropped,
+                       "segments": [p.name for p in files.signal_segments(self.folder)]}
             if not summary_path.exists():
                 files.write_private_json(summary_path, written)
         self._summary = RecordingSummary(
@@ -158,7 +197,7 @@ def start_recording(folder, signals, metadata: dict | None = None, *, rate_hz: f
     config = {"layout": asdict(layout), "folder": str(folder.resolve()), "signals": [s.to_json() for s in specs],
               "chunk_seconds": chunk_seconds, "compression": compression}
     process = _spawn_recorder(config)
-    recording = Recording(folder, specs, shm, layout, process)
+    recording = Recording(folder, specs, shm, layout, process, config)
     _wait_ready(recording, start_timeout)
     return recording
 

@@ -1,10 +1,13 @@
 """The recorder process: drains the ring into the session folder.
 
 Signals go to MCAP (`mcap_file.McapFile`) in chunks of `chunk_seconds` of session time; each
-finished chunk is written straight to the OS (the file is unbuffered), so a kill -9 of any process
-loses at most the chunk being built. A chunk is also closed when it has waited `chunk_seconds` of wall time (a
-stalled or killed producer). Events go to SQLite (WAL), one transaction per batch. A thread of
-its own fsyncs the file about once a second, for power loss (the drain never waits on the disk).
+finished chunk is written straight to the OS (the file is unbuffered), and only then are its rows'
+ring slots given back (`RingReader.commit_rows`): a recorder killed at any moment leaves what it had
+not written in the ring, for the recorder that takes over (config `segment` > 0: a new file
+`signals.N.mcap`, never an old one reopened). A chunk is also closed when it has waited
+`chunk_seconds` of wall time (a stalled or killed producer). Events go to SQLite (WAL), one
+transaction per batch that also stores how far each event ring was taken. A thread of its own
+fsyncs the file about once a second, for power loss (the drain never waits on the disk).
 
 It ends when the owner asks (`CLOSE_REQUEST`), on SIGTERM, or when its parent is gone (the owner
 was killed): then it drains what is left and closes every file as `interrupted`. SIGINT is ignored:
@@ -36,11 +39,13 @@ FSYNC_EVERY_S = float(os.environ.get("REHAB_FSYNC_S", "1.0"))
 class McapSink:
     """The session's MCAP file: one channel per signal group, chunks closed by session time."""
 
-    def __init__(self, path: Path, specs, metadata: dict, chunk_seconds: float, compression: str):
+    def __init__(self, path: Path, specs, metadata: dict, chunk_seconds: float, compression: str,
+                 first_row: int = 0, segment: int = 0):
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, files.FILE_MODE)
         self.file = os.fdopen(fd, "wb", buffering=0)  # unbuffered: a finished chunk is at once the OS's
         self.mcap = McapFile(self.file, compression)
         self.mcap.add_metadata("rehab-studio", {"metadata.json": json.dumps(metadata, sort_keys=True)})
+        self.mcap.add_metadata("rehab-studio.segment", {"index": str(segment), "first_row": str(first_row)})
         self.channels = []
         for c in channels(specs):
             schema = self.mcap.add_schema(c.schema_name, SCHEMA_ENCODING, c.schema_text().encode())
@@ -49,7 +54,7 @@ class McapSink:
         self.chunk_seconds = chunk_seconds
         self.pending: list[np.ndarray] = []  # rows of the chunk being built
         self.pending_since = 0.0
-        self.ticks = 0
+        self.first_row = self.next_row = int(first_row)  # ring indexes: the message sequence numbers
         self.first_t = self.last_t = None
         self._stop_sync = threading.Event()
         self._syncer = threading.Thread(target=self._sync_every_second, name="fsync", daemon=True)
@@ -93,11 +98,16 @@ class McapSink:
             self.pending = []
             self._write(rows, _nanoseconds(rows[:, 0]))
 
+    @property
+    def ticks(self) -> int:
+        """Rows written to this segment."""
+        return self.next_row - self.first_row
+
     def _write(self, rows: np.ndarray, times: np.ndarray) -> None:
         ids = [cid for cid, _ in self.channels]
-        messages = pack_messages(ids, [c.encode(rows[:, 1:]) for _, c in self.channels], times, self.ticks)
+        messages = pack_messages(ids, [c.encode(rows[:, 1:]) for _, c in self.channels], times, self.next_row)
         self.mcap.add_chunk(messages, ids)
-        self.ticks += len(rows)
+        self.next_row += len(rows)
 
     def finish(self) -> None:
         self.end_chunk()
@@ -106,6 +116,12 @@ class McapSink:
         self.mcap.finish()  # summary, footer
         os.fsync(self.file.fileno())
         self.file.close()
+
+
+def _ring_time(reader: RingReader) -> float:
+    """The session time where the ring stands: its oldest row not yet taken, else its newest (0 before any)."""
+    at = reader.taken if reader.pending_rows() > 0 else reader.taken - 1
+    return float(reader._views.rows[at % reader.layout.capacity, 0]) if at >= 0 else 0.0
 
 
 def _nanoseconds(t: np.ndarray) -> np.ndarray:
@@ -117,8 +133,15 @@ class EventSink:
         self.db = files.open_events(path)
         self.count = 0
         self.details: dict = {}  # the owner's closing figures (`Recording.close(details=...)`)
+        for (payload,) in self.db.execute("SELECT payload FROM events WHERE kind = ?", (files.DETAILS_EVENT,)):
+            self.details.update(json.loads(payload))  # stored by a recorder this one took over from
 
-    def add(self, events) -> None:
+    def positions(self) -> dict[str, int]:
+        """How far each event ring had been taken when the last batch was committed."""
+        return dict(self.db.execute("SELECT ring, taken FROM ring_positions").fetchall())
+
+    def add(self, events, positions: dict[str, int] | None = None) -> None:
+        """Store `events` and, in the same transaction, the ring `positions` they were taken up to."""
         if not events:
             return
         rows = [(t, kind, json.dumps(payload, separators=(",", ":"), allow_nan=False)) for t, kind, payload in events]
@@ -128,6 +151,9 @@ class EventSink:
         with self.db:
             self.db.execute("BEGIN")
             self.db.executemany("INSERT INTO events (t, kind, payload) VALUES (?, ?, ?)", rows)
+            if positions:
+                self.db.executemany("INSERT OR REPLACE INTO ring_positions (ring, taken) VALUES (?, ?)",
+                                    list(positions.items()))
         self.count += len(rows)
 
     def close(self) -> None:
@@ -168,10 +194,17 @@ def _raise_priority() -> bool:
 def _record(reader: RingReader, folder: Path, config: dict, stop: dict) -> str:
     specs = [SignalSpec.from_json(s) for s in config["signals"]]  # checked by the owner
     metadata = json.loads((folder / files.METADATA).read_text())
-    sink = McapSink(folder / files.SIGNALS, specs, metadata, config["chunk_seconds"], config["compression"])
+    segment = int(config.get("segment", 0))
+    sink = McapSink(folder / files.segment_name(segment), specs, metadata, config["chunk_seconds"],
+                    config["compression"], first_row=reader.taken, segment=segment)
     events = EventSink(folder / files.EVENTS)
+    reader.skip_events(events.positions())
     parent = os.getppid()
     dropped_seen = 0
+    if segment:  # taking over from a recorder that died: say from where, and what the ring refused meanwhile
+        events.add([(_ring_time(reader), "recording.resumed",
+                     {"segment": segment, "file": files.segment_name(segment), "from_row": reader.taken,
+                      "rows_dropped_total": reader.dropped})])
     reader.set_state(RecorderState.READY)
     while True:
         block = reader.take_rows()
@@ -181,8 +214,10 @@ def _record(reader: RingReader, folder: Path, config: dict, stop: dict) -> str:
             dropped_seen = reader.dropped
             batch.append((sink.last_t if sink.last_t is not None else 0.0, "recording.dropped",
                           {"rows_dropped_total": dropped_seen}))
-        events.add(batch)
+        events.add(batch, reader.event_positions)
+        reader.commit_events()
         sink.end_chunk_if_old()
+        reader.commit_rows(sink.next_row)
         status = stop["status"] or reader.close_request()
         if status is None and os.getppid() != parent:
             status = "interrupted"  # the owner was killed: keep what we have
@@ -190,15 +225,20 @@ def _record(reader: RingReader, folder: Path, config: dict, stop: dict) -> str:
             break
         if not len(block):
             time.sleep(POLL_S)
-    events.add(reader.take_events())
+    events.add(reader.take_events(), reader.event_positions)
+    reader.commit_events()
     sink.finish()
+    reader.commit_rows(sink.next_row)
+    count = events.db.execute("SELECT count(*) FROM events").fetchone()[0]
     events.close()
+    segments = [p.name for p in files.signal_segments(folder)]
     summary = {
         "status": status, "closed_cleanly": True, "ended_at": datetime.now(timezone.utc).isoformat(),
-        "ticks": sink.ticks, "dropped": reader.dropped, "events": events.count,
+        "ticks": sink.next_row, "dropped": reader.dropped, "events": count,
         "events_dropped": reader.events_dropped, "recorder_cpu_s": time.process_time(),
         "first_t": sink.first_t, "last_t": sink.last_t, "details": events.details,
-        "bytes": {name: (folder / name).stat().st_size for name in (files.SIGNALS, files.EVENTS, files.METADATA)},
+        "segments": segments, "recorder_restarts": segment,
+        "bytes": {name: (folder / name).stat().st_size for name in (*segments, files.EVENTS, files.METADATA)},
     }
     files.write_private_json(folder / files.SUMMARY, summary)
     reader.set_state(RecorderState.FINISHED)

@@ -6,8 +6,11 @@ One `multiprocessing.shared_memory` segment holds, after a header of counters:
   process that owns the recording (`Recording.event`), so each ring keeps exactly one producer.
 
 Every ring is single-producer/single-consumer and lock-free: the producer alone writes `head` (rows
-written so far), the consumer alone writes `tail` (rows taken). The producer fills a slot, then
-publishes it by storing the new `head`; the consumer copies slots below `head`, then stores `tail`.
+written so far), the consumer alone writes `tail`. The producer fills a slot, then publishes it by
+storing the new `head`; the consumer copies slots below `head` and stores `tail` only once they are
+safe (`commit_rows`: in a chunk written to the file; `commit_events`: in a committed transaction).
+So a recorder killed at any moment leaves every row it had not yet written in the ring, and the
+one started after it (`studio.recording.record.Recording.supervise`) begins again at `tail`.
 Aligned 8-byte stores are atomic and stay in program order on x86-64 (TSO), which is what this
 relies on. A full ring never blocks the producer: the row is dropped and counted.
 
@@ -258,8 +261,14 @@ class RingReader:
         self._event_tails = {LOOP_EV_HEAD: int(self.counters[LOOP_EV_TAIL]),
                              OWNER_EV_HEAD: int(self.counters[OWNER_EV_TAIL])}
 
+    @property
+    def taken(self) -> int:
+        """Rows taken so far, counted from the session's first row (the ring index of the next)."""
+        return self._tail
+
     def take_rows(self, limit: int | None = None) -> np.ndarray:
-        """Copy of the rows written since the last call, (n, 1 + width), time first."""
+        """Copy of the rows written since the last call, (n, 1 + width), time first. Their slots stay
+        the producer's until `commit_rows`."""
         head = int(self.counters[SIG_HEAD])
         n = head - self._tail
         if limit is not None:
@@ -273,14 +282,18 @@ class RingReader:
         else:
             block = np.concatenate([self._views.rows[i0:], self._views.rows[:i0 + n - cap]])
         self._tail += n
-        self.counters[SIG_TAIL] = self._tail
         return block
+
+    def commit_rows(self, upto: int) -> None:
+        """Give the slots of rows before ring index `upto` back to the producer (they are on disk)."""
+        self.counters[SIG_TAIL] = min(int(upto), self._tail)
 
     def pending_rows(self) -> int:
         return int(self.counters[SIG_HEAD]) - self._tail
 
     def take_events(self) -> list[tuple[float, str, dict]]:
-        """Events of both rings since the last call, in time order."""
+        """Events of both rings since the last call, in time order; their slots stay taken until
+        `commit_events`."""
         events = []
         for line, slots in ((LOOP_EV_HEAD, self._views.loop_events), (OWNER_EV_HEAD, self._views.owner_events)):
             head, tail = int(self.counters[line]), self._event_tails[line]
@@ -292,9 +305,26 @@ class RingReader:
                 record = json.loads(bytes(slots[start:start + length]))
                 events.append((t, record["kind"], record["payload"]))
             self._event_tails[line] = head
-            self.counters[line + 1] = head
         events.sort(key=lambda e: e[0] if math.isfinite(e[0]) else math.inf)
         return events
+
+    @property
+    def event_positions(self) -> dict[str, int]:
+        """Events taken so far from each ring (kept with them in the events database)."""
+        return {"loop": self._event_tails[LOOP_EV_HEAD], "owner": self._event_tails[OWNER_EV_HEAD]}
+
+    def skip_events(self, positions: dict[str, int]) -> None:
+        """Start after events already stored (by a recorder killed before it could commit them)."""
+        for name, line in (("loop", LOOP_EV_HEAD), ("owner", OWNER_EV_HEAD)):
+            at = int(positions.get(name, 0))
+            if at > self._event_tails[line]:
+                self._event_tails[line] = min(at, int(self.counters[line]))
+        self.commit_events()
+
+    def commit_events(self) -> None:
+        """Give the taken events' slots back to their producers (they are in the database)."""
+        for line, tail in self._event_tails.items():
+            self.counters[line + 1] = tail
 
     @property
     def dropped(self) -> int:

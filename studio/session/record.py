@@ -28,11 +28,13 @@ SIGNALS = (
     ("loop.lateness", 1, "s"),
 )
 PROGRESS_EVENT_STEP = 0.01  # a goal_progress event whenever a goal's progress moved this much
+SUPERVISE_RATE_HZ = 10.0  # how often the session checks that its recorder process lives
 
 
 class SessionRecorder:
     """Feeds one `studio.recording.Recording` from a `Session`: `attach` adds a 1 kHz scheduler
-    task after the humans; `close(status)` ends it."""
+    task after the humans, and a 10 Hz one that replaces a recorder process that died (where this
+    process owns the recording); `close(status)` ends it."""
 
     def __init__(self, recording, session):
         self.recording, self.session = recording, session
@@ -47,7 +49,10 @@ class SessionRecorder:
         self.writer.event(0.0, "mode", {"mode": session.mode})
 
     def attach(self) -> None:
-        self.session.loop.scheduler.add("record", self.session.loop.scheduler.base_rate_hz, self.tick)
+        scheduler = self.session.loop.scheduler
+        scheduler.add("record", scheduler.base_rate_hz, self.tick)
+        if hasattr(self.recording, "supervise"):  # the owner's side (not a worker's ring writer)
+            scheduler.add("recorder_watch", SUPERVISE_RATE_HZ, self.recording.supervise)
 
     def tick(self, t: float) -> None:
         s, loop = self.session, self.session.loop

@@ -117,3 +117,31 @@ def test_ctrl_c_stops_a_realtime_run_cleanly(tmp_path):
     recorded = open_session(folder)
     assert recorded.status == "interrupted" and recorded.closed_cleanly
     assert recorded.events("lateness")
+
+
+def test_a_recorder_killed_three_times_mid_session_is_replaced_and_the_recording_stays_whole(tmp_path):
+    from studio.recording.ring import RECORDER_STATE, RecorderState
+
+    session = session_api.build(templates.make("drawer"))
+    kills = []
+
+    def kill_the_recorder(s):  # every 0.5 s of session time, once the recorder at work is ready
+        recording = s.recorder.recording
+        if len(kills) < 3 and s.time >= 0.5 * (len(kills) + 1):
+            deadline = time.monotonic() + 30
+            while int(recording._views.counters[RECORDER_STATE]) != RecorderState.READY:
+                assert time.monotonic() < deadline, "the replacement recorder did not start"
+                time.sleep(0.005)
+            os.kill(recording.recorder_pid, signal.SIGKILL)
+            kills.append(s.time)
+    status, summary = run_recorded(session, tmp_path / "s", 2.5, {"mode": "practice"}, callback=kill_the_recorder)
+    assert status == "completed" and summary.closed_cleanly and len(kills) == 3
+    recorded = open_session(tmp_path / "s")
+    t, q = recorded.signal("robot.q")
+    np.testing.assert_allclose(t, np.arange(2500) * 1e-3, atol=1e-9)  # every tick, once (the ring held them)
+    assert summary.ticks == 2500 and summary.dropped == 0 and np.all(np.isfinite(q))
+    assert recorded.summary["segments"] == ["signals.mcap", "signals.1.mcap", "signals.2.mcap", "signals.3.mcap"]
+    lost = [e for e in recorded.events("fault") if e.payload.get("reason") == "recorder_lost"]
+    assert len(lost) == 3 and [e.payload["segment"] for e in lost] == [0, 1, 2]
+    assert all(k <= e.t <= k + 0.1 + 1e-9 for k, e in zip(kills, lost))  # noticed within the 10 Hz check
+    assert len(recorded.events("recording.resumed")) == 3
