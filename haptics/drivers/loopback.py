@@ -1,6 +1,7 @@
 """A loopback robot controller: the simulated arm (MuJoCo, `SimDriver`) behind a UDP socket.
 
     python -m haptics.drivers.loopback --key FILE --port N [--rate 1000] [--command-timeout 0.02]
+                                       [--lockstep] [--hand-reach DX,DY,DZ [--hand-seconds 2]]
 
 Binds 127.0.0.1:N (N = 0 picks a free port) and prints `loopback: listening on 127.0.0.1:PORT`.
 Runs in real time at `--rate`: takes in command packets authenticated with the key in FILE
@@ -9,10 +10,20 @@ holds the arm when no fresh command arrived within `--command-timeout` s (status
 STATUS_COMMAND_STALE), steps the arm, and sends a state packet to whoever sent the newest accepted
 command. A hello (an authentic command that does not yet echo this controller's session) is
 answered with states but never obeyed. SIGTERM/SIGINT stop it cleanly; a bad key file exits 2.
+
+`--lockstep` (for tests and simulation, with `haptics.drivers.lockstep.LockstepUdpDriver`): no wall
+clock; each obeyed command steps the arm by one period (1/`--rate`) and is answered by one state;
+timestamps and freshness are on that simulated clock, so CPU starvation on either side slows the
+session down instead of making its samples stale.
+
+`--hand-reach DX,DY,DZ`: a person's hand holds the flange (`Hand`) and reaches from where it
+starts by (DX, DY, DZ) m, base axes, over `--hand-seconds` along a minimum-jerk path; its force is
+what the wrist F/T sensor measures.
 """
 from __future__ import annotations
 
 import argparse
+import select
 import signal
 import socket
 import sys
@@ -28,6 +39,25 @@ from .protocol import (STATUS_COMMAND_STALE, TYPE_COMMAND, TYPE_STATE, KeyFileEr
 HOME = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
 
 
+class Hand:
+    """A person's hand on the flange: a spring-damper (`stiffness_n_per_m`, `damping_n_s_per_m`)
+    pulling towards a minimum-jerk reach from `start` to `start + offset` (m, base axes) over
+    `seconds`, its force capped at `max_force_n`. `force(t, position, velocity)` -> (3,) N."""
+
+    def __init__(self, start, offset, seconds: float = 2.0, stiffness_n_per_m: float = 500.0,
+                 damping_n_s_per_m: float = 20.0, max_force_n: float = 40.0):
+        self.start, self.offset = np.asarray(start, float), np.asarray(offset, float)
+        self.seconds, self.k, self.d, self.max_force_n = float(seconds), stiffness_n_per_m, damping_n_s_per_m, max_force_n
+
+    def force(self, t: float, position, velocity) -> np.ndarray:
+        s = min(1.0, max(0.0, t / self.seconds))
+        ref = self.start + self.offset * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5)
+        ref_v = self.offset * (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / self.seconds if s < 1 else 0.0 * self.offset
+        f = self.k * (ref - np.asarray(position)) + self.d * (ref_v - np.asarray(velocity)[:3])
+        norm = float(np.linalg.norm(f))
+        return f * (self.max_force_n / norm) if norm > self.max_force_n else f
+
+
 def arm_alone():
     """The arm on the floor, nothing else: what a controller knows of itself."""
     import mujoco
@@ -41,11 +71,13 @@ def arm_alone():
 
 
 class LoopbackController:
-    def __init__(self, key: LinkKey, port: int = 0, rate_hz: float = 1000.0, command_timeout_s: float = 0.02):
+    def __init__(self, key: LinkKey, port: int = 0, rate_hz: float = 1000.0, command_timeout_s: float = 0.02,
+                 hand_reach=None, hand_seconds: float = 2.0):
         from .sim import SimDriver
 
-        self.sim = SimDriver(arm_alone())
+        self.sim = SimDriver(arm_alone())  # the arm's base is the world's origin: base axes = world axes
         self.sim.set_joint_positions(HOME)
+        self.hand = None if hand_reach is None else Hand(self.sim.read().flange_pos, hand_reach, hand_seconds)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.sock.bind(("127.0.0.1", port))
@@ -69,23 +101,38 @@ class LoopbackController:
                 raw, sender = self.sock.recvfrom(2048)
             except (BlockingIOError, InterruptedError):
                 return
-            packet = self.filter.admit(raw, now, TYPE_COMMAND, validate=command_from)
-            if packet is None:
-                continue
-            if packet.peer == 0:  # a hello: answer it unless a client is being obeyed, never obey it
-                if now - self.last_command_time > self.command_timeout_s:
-                    self.client = (sender, packet.session)
-                continue
-            self.sim.send(command_from(packet))
-            self.ack = packet.sequence
-            self.client, self.last_command_time = (sender, packet.session), now
+            self.take(raw, sender, now)
+
+    def take(self, raw: bytes, sender, now: float) -> bool:
+        """Admit one datagram; True if it was a command now obeyed."""
+        packet = self.filter.admit(raw, now, TYPE_COMMAND, validate=command_from)
+        if packet is None:
+            return False
+        if packet.peer == 0:  # a hello: answer it unless a client is being obeyed, never obey it
+            if now - self.last_command_time > self.command_timeout_s:
+                self.client = (sender, packet.session)
+            return False
+        self.sim.send(command_from(packet))
+        self.ack = packet.sequence
+        self.client, self.last_command_time = (sender, packet.session), now
+        return True
 
     def tick(self, now: float, sim_time: float) -> None:
         self.take_commands(now)
         stale = now - self.last_command_time > self.command_timeout_s
         if stale:
             self.sim.send(Command.hold())
+        self.step_to(sim_time)
+        self.send_state(now, stale)
+
+    def step_to(self, sim_time: float) -> None:
+        if self.hand is not None:
+            state = self.sim.read()
+            self.sim.set_patient_wrench(np.r_[self.hand.force(self.sim.time, state.flange_pos, state.flange_twist),
+                                              np.zeros(3)])
         self.sim.advance_to(sim_time)
+
+    def send_state(self, now: float, stale: bool = False) -> None:
         if self.client is not None:
             state = self.sim.read()
             status = STATUS_COMMAND_STALE if stale else 0
@@ -94,6 +141,20 @@ class LoopbackController:
             self.sequence += 1
             address, peer = self.client
             self.sock.sendto(encode(TYPE_STATE, self.sequence, now, fields, self.key, self.session, peer), address)
+
+    def serve_lockstep(self) -> None:
+        """One period of physics per obeyed command, each answered by one state; time is simulated."""
+        dt, n = 1.0 / self.rate_hz, 0
+        while self.running:
+            try:
+                raw, sender = self.sock.recvfrom(2048)
+            except (BlockingIOError, InterruptedError):
+                select.select([self.sock], [], [], 0.1)  # (wakes for SIGTERM too)
+                continue
+            if self.take(raw, sender, n * dt):
+                n += 1
+                self.step_to(n * dt)
+            self.send_state(n * dt)
 
     def serve(self) -> None:
         dt = 1.0 / self.rate_hz
@@ -112,13 +173,18 @@ def main(argv=None) -> int:
     parser.add_argument("--port", type=int, default=0, help="UDP port on 127.0.0.1 (0: any free port)")
     parser.add_argument("--rate", type=float, default=1000.0, help="control rate in Hz")
     parser.add_argument("--command-timeout", type=float, default=0.02, help="hold after this many s without a command")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="step one period per command, on simulated time (tests, simulation)")
+    parser.add_argument("--hand-reach", help="DX,DY,DZ: a hand on the flange reaches this far (m, base axes)")
+    parser.add_argument("--hand-seconds", type=float, default=2.0, help="how long the hand's reach takes (s)")
     args = parser.parse_args(argv)
     try:
         key = LinkKey.from_file(args.key)
-    except KeyFileError as err:
+        reach = None if args.hand_reach is None else _vector(args.hand_reach)
+    except (KeyFileError, ValueError) as err:
         print(f"loopback: {err}", file=sys.stderr)
         return 2
-    controller = LoopbackController(key, args.port, args.rate, args.command_timeout)
+    controller = LoopbackController(key, args.port, args.rate, args.command_timeout, reach, args.hand_seconds)
 
     def stop(signum, frame):
         controller.running = False
@@ -126,9 +192,19 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     print(f"loopback: listening on 127.0.0.1:{controller.port}", flush=True)
-    controller.serve()
+    controller.serve_lockstep() if args.lockstep else controller.serve()
     controller.sock.close()
     return 0
+
+
+def _vector(text: str) -> np.ndarray:
+    try:
+        values = np.array([float(v) for v in text.split(",")])
+    except ValueError:
+        values = np.zeros(0)
+    if values.shape != (3,) or not np.all(np.isfinite(values)):
+        raise ValueError(f"--hand-reach: must be three finite numbers DX,DY,DZ (m), got {text!r}")
+    return values
 
 
 if __name__ == "__main__":

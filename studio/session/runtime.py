@@ -258,13 +258,14 @@ def run_recorded(session: Session, folder, seconds: float, parameters: dict, rea
 
 def build(task, robot: str = "sim", mode: str = "practice", model=None, human: str | None = "virtual",
           seed: int = 0, controller: tuple[str, int] | None = None, key_file=None, patient_limits: LimitSet | None = None,
-          remove: tuple[str, ...] = ()) -> Session:
+          remove: tuple[str, ...] = (), lockstep: bool = False) -> Session:
     """A session of `task` (a `tasks.Task`). robot: "sim" (MuJoCo) or "udp" (the controller at
     `controller`, HMAC key in `key_file`). mode: one of MODES. model: a learnt model
     (`lfd.LearntModel`, for `assist`). human: "virtual" for the simulated patient (and therapist in
     `demonstrate`), None for a real person. patient_limits: the therapist's limits for this patient
     (`haptics.safety.LimitSet`; a task needing more is refused). remove: parts to leave out for a test that proves they
-    matter ("admittance", "contact")."""
+    matter ("admittance", "contact"). lockstep: udp only, a simulated controller stepped one tick per
+    command on the session's simulated clock (`loopback --lockstep`; run the session without realtime)."""
     from tasks.compile import compile_task
 
     if robot not in ROBOTS:
@@ -289,7 +290,7 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     if robot == "sim":
         driver = _sim_driver(task, scene)
     else:
-        driver = _udp_driver(controller, key_file)
+        driver = _udp_driver(controller, key_file, lockstep)
     place = Place(scene, data0, base_pos, base_rot, np.zeros(3), dt, seed)
     start = driver.read()
     probe = ContactRenderer([], dt, 0.0, tool)
@@ -474,14 +475,15 @@ def _sim_driver(task, scene):
     return driver
 
 
-def _udp_driver(controller, key_file):
+def _udp_driver(controller, key_file, lockstep: bool = False):
+    from haptics.drivers.lockstep import LockstepUdpDriver
     from haptics.drivers.udp import UdpDriver
 
     if controller is None:
         raise SessionError("controller: the udp robot needs the controller's address (host, port)")
     if key_file is None:
         raise SessionError("key: the udp robot needs the link's HMAC key file (--key)")
-    driver = UdpDriver(controller, key_file)
+    driver = (LockstepUdpDriver if lockstep else UdpDriver)(controller, key_file)
     driver.wait_for_state(timeout_s=UDP_FIRST_STATE_S)  # the session starts from the arm's real pose
     return driver
 

@@ -1,0 +1,100 @@
+"""A whole session on the `udp` robot: `studio.session.build(task, robot="udp")` against the loopback
+controller in another process, over 127.0.0.1, authenticated with a v2 HMAC key file, recorded.
+
+The loopback runs in lockstep (`--lockstep`, `build(..., lockstep=True)`): one period of physics per
+command, on simulated time. Run against the wall clock instead, a loopback starved of CPU for 3 ms
+sends no state for three of the session's ticks, and the safety monitor's watchdog rightly trips
+`stale_sensor` (a packet held up 50 ms is refused as `stale` too): safe, but a flaky test. In
+lockstep a starved process only slows the session down; the watchdog is unchanged (its trip is
+driven in test_faults and tests/haptics/safety). A hand in the loopback (`--hand-reach`) holds the
+flange and lifts it, as the patient lifts the bar's end: the force reaches the session only through
+the wrist F/T sensor of the state packets.
+"""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from haptics.drivers.protocol import new_key_file
+from tasks import templates
+
+import studio.session as session_api
+from studio.recording import open_session
+from studio.session.runtime import run_recorded
+
+LIFT_M = 0.14  # the bar's end rises 0.8 m * sin(0.15 rad) ~ 0.12 m to level; the hand's spring yields a little
+
+
+@pytest.fixture
+def link(tmp_path):
+    key = new_key_file(tmp_path / "robot.key")
+    controller = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0",
+                                   "--lockstep", "--hand-reach", f"0,0,{LIFT_M}", "--hand-seconds", "1.5"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = controller.stdout.readline()
+        assert line.startswith("loopback: listening on 127.0.0.1:"), line + controller.stderr.read()
+        yield controller, ("127.0.0.1", int(line.rsplit(":", 1)[1])), key
+    finally:
+        if controller.poll() is None:
+            controller.terminate()
+        controller.wait(timeout=30)
+
+
+def _session(link):
+    _, address, key = link
+    return session_api.build(templates.make("bar_lift"), robot="udp", controller=address, key_file=key, human=None,
+                             lockstep=True)
+
+
+@pytest.mark.slow
+def test_a_udp_session_lifts_the_bar_is_recorded_and_stops_cleanly(link, tmp_path):
+    controller = link[0]
+    session = _session(link)
+    progress = []
+    status, summary = run_recorded(session, tmp_path / "s", 3.0, {"robot": "udp"},
+                                   callback=lambda s: progress.append(s.mean_progress()))
+    session.stop("session over")  # the hold goes out; the controller obeys it
+    driver = session.loop.driver
+    session.close()
+    controller.terminate()
+    _, err = controller.communicate(timeout=30)
+    assert controller.returncode == 0 and "Traceback" not in err, err
+
+    assert status == "completed" and summary.closed_cleanly and summary.ticks == 3000 and summary.dropped == 0
+    assert session.loop.safety.tripped == "estop"  # only the stop's own latch: no rule tripped on the way
+    assert all(n == 0 for n in driver.counts.values()), driver.counts  # no packet stale, forged or replayed
+    assert progress[0] == 0.0 and progress[-1] > 0.2 and np.all(np.diff(progress) >= 0)  # the hold of the level bar
+    recorded = open_session(tmp_path / "s")
+    assert recorded.status == "completed" and recorded.metadata["parameters"] == {"robot": "udp"}
+    t, tool = recorded.signal("robot.tool_position")
+    _, hand = recorded.signal("hand.force")
+    assert len(t) == 3000 and tool[-1, 2] - tool[0, 2] > 0.1  # the hand lifted the tool
+    assert np.max(hand[:, 2]) > 2.0  # ... with an upward force the F/T sensor measured
+    assert np.all(np.isnan(recorded.signal("patient.force")[1]))  # a person's own force is not known
+    events = recorded.events("goal_progress")
+    assert events and events[-1].payload["progress"] > 0.2 and not recorded.events("fault")
+
+
+@pytest.mark.slow
+def test_the_controller_killed_mid_session_stops_it_safe_and_the_recording_closes_interrupted(link, tmp_path):
+    controller = link[0]
+    session = _session(link)
+    killed = []
+
+    def kill_the_controller(s):
+        if s.time >= 1.0 and not killed:
+            controller.kill()  # SIGKILL: no last packet
+            controller.wait()
+            killed.append(s.time)
+    status, summary = run_recorded(session, tmp_path / "s", 5.0, {"robot": "udp"}, callback=kill_the_controller)
+    session.close()
+    assert status == "interrupted" and summary.closed_cleanly
+    assert session.loop.safety.tripped == "driver_lost" and session.loop.sent.mode == "hold"
+    assert killed and session.time < killed[0] + 0.01  # stopped at the first tick without an answer
+    recorded = open_session(tmp_path / "s")
+    assert recorded.status == "interrupted"
+    assert [e.payload["reason"] for e in recorded.events("fault")] == ["driver_lost", "driver_lost"]
+    t, _ = recorded.signal("robot.q")
+    assert t[-1] >= killed[0] - 0.001  # every tick up to the loss is there
