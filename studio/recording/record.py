@@ -195,7 +195,7 @@ def start_recording(folder, signals, metadata: dict | None = None, *, rate_hz: f
     files.write_private_json(folder / files.METADATA, document)
     shm, layout = create_segment(sum(s.size for s in specs), capacity)
     config = {"layout": asdict(layout), "folder": str(folder.resolve()), "signals": [s.to_json() for s in specs],
-              "chunk_seconds": chunk_seconds, "compression": compression}
+              "chunk_seconds": chunk_seconds, "compression": compression, "owner": os.getpid()}
     process = _spawn_recorder(config)
     recording = Recording(folder, specs, shm, layout, process, config)
     _wait_ready(recording, start_timeout)

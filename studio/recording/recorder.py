@@ -199,7 +199,7 @@ def _record(reader: RingReader, folder: Path, config: dict, stop: dict) -> str:
                     config["compression"], first_row=reader.taken, segment=segment)
     events = EventSink(folder / files.EVENTS)
     reader.skip_events(events.positions())
-    parent = os.getppid()
+    parent = config.get("owner", os.getppid())  # (from the config: the owner may be gone before we get here)
     dropped_seen = 0
     if segment:  # taking over from a recorder that died: say from where, and what the ring refused meanwhile
         events.add([(_ring_time(reader), "recording.resumed",

@@ -1,46 +1,117 @@
-"""kill -9 of the loop process of a --realtime session at random moments: the recording opens
-(interrupted) and holds every tick up to no more than 20 ms before the kill. The session's `clock`
-event ties session time to the wall clock, which gives the session time of the kill."""
+"""kill -9 of the loop process of a --realtime session at 20 random (seeded) moments: the recording
+opens (interrupted, closed by the recorder once it saw its parent gone) and holds every tick the
+loop wrote before the kill, from the first on, none torn.
+
+"Written before the kill" is read from the session's own shared-memory ring: the test attaches to
+it (its name is in the recorder's command line) and reads the producer's head, the count of rows
+the loop has written, just before and after the kill. That, not the wall clock, is the assertion:
+a loop starved of CPU writes late, which is lateness (the loop's own figures and safety rule), not
+loss; the gap between the kill and the last tick's start (its wall time from the `clock` event and
+the tick's recorded lateness) is printed.
+
+Cheap trials: one parent (tests/session/_run_server.py) has imported everything once and forks each
+session, which runs `studio.cli.main(["run", ...])`: a trial costs the session's start-up (build,
+recorder; ~1.3 s on a loaded machine), not the interpreter's and the imports' (~1.3 s more). Trials
+run one after another: a --realtime session pins itself to one CPU at SCHED_FIFO where allowed, so
+two at once only delay each other (measured: 65 s for two lanes, 39 s for one, at load 9).
+"""
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 
 from studio.recording import open_session
+from studio.recording.ring import SIG_HEAD, RingLayout, _Views, attach_segment
 
-TRIALS = 10
-MARGIN_S = 0.020
+TRIALS = 20
+SERVER = Path(__file__).with_name("_run_server.py")
 
 
-def _trial(folder, rng):
-    proc = subprocess.Popen([sys.executable, "-m", "studio", "run", "bar_lift", "--realtime", "--seconds", "30",
-                             "-o", str(folder), "--json"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 60
-    while not (folder / "signals.mcap").exists() or (folder / "signals.mcap").stat().st_size < 4096:
-        assert time.monotonic() < deadline and proc.poll() is None
-        time.sleep(0.01)
-    time.sleep(rng.uniform(0.1, 0.6))
-    killed_at = time.time()
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=10)
-    return killed_at
+class _Server:
+    def __init__(self):
+        self.proc = subprocess.Popen([sys.executable, str(SERVER)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     text=True, cwd=os.getcwd())
+
+    def ask(self, line: str) -> str:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        return self.proc.stdout.readline().strip()
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait(timeout=30)
+
+
+def _wait(predicate, what: str, timeout: float = 60.0):
+    deadline = time.monotonic() + timeout
+    while not (found := predicate()):
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.005)
+    return found
+
+
+def _recorder_ring(pid: int):
+    """The layout of the session's ring, from its recorder's command line, once the recorder runs."""
+    for child in psutil.Process(pid).children():
+        try:
+            cmdline = child.cmdline()
+        except psutil.Error:
+            continue
+        if "studio.recording.recorder" in cmdline:
+            return RingLayout(**json.loads(cmdline[-1])["layout"])
+    return None
+
+
+def _trial(server: _Server, folder: Path, k: int) -> dict:
+    rng = np.random.default_rng([7, k])
+    pid = int(server.ask("run " + json.dumps(["run", "bar_lift", "--realtime", "--seconds", "30", "-o", str(folder),
+                                               "--json"])).split()[1])
+    try:
+        layout = _wait(lambda: _recorder_ring(pid), "the recorder")
+        ring = _Views(attach_segment(layout.name), layout)  # outlives the session: the recorder and we map it
+        _wait(lambda: int(ring.counters[SIG_HEAD]) >= 20, "the first ticks")
+        time.sleep(rng.uniform(0.0, 0.5))  # the kill's random moment
+        before = int(ring.counters[SIG_HEAD])
+        killed_at = time.time()
+        os.kill(pid, signal.SIGKILL)
+    finally:
+        assert server.ask(f"reap {pid}") in ("exit -9", "exit 0")
+    written = int(ring.counters[SIG_HEAD])  # final: no one writes any more
+    _wait(lambda: (folder / "summary.json").exists(), "the recorder to close", timeout=30.0)
+    ring.release()
+    return {"k": k, "folder": folder, "killed_at": killed_at, "before": before, "written": written}
+
+
+def _check(trial: dict) -> float:
+    """Asserts the trial's recording; returns the gap (s) between the last tick's start and the kill."""
+    recorded = open_session(trial["folder"])
+    assert recorded.status == "interrupted" and recorded.closed_cleanly, trial
+    t, q = recorded.signal("robot.q")
+    _, lateness = recorded.signal("loop.lateness")
+    assert trial["written"] - trial["before"] <= 1  # the kill landed while we looked
+    assert len(t) == trial["written"] > 0, f"trial {trial['k']}: {len(t)} ticks recorded of {trial['written']} written"
+    np.testing.assert_allclose(t, np.arange(len(t)) * 1e-3, atol=1e-9)  # every tick from 0, in order
+    assert np.all(np.isfinite(q)) and recorded.summary["dropped"] == 0
+    clock = recorded.events("clock")[0].payload
+    last_start = clock["wall_time_s"] + (t[-1] - clock["t"]) + lateness[-1, 0]
+    return trial["killed_at"] - last_start
 
 
 @pytest.mark.slow
-def test_kill_9_of_a_realtime_session_keeps_everything_up_to_20_ms_before(tmp_path):
-    rng = np.random.default_rng(7)
-    for k in range(TRIALS):
-        folder = tmp_path / f"s{k}"
-        killed_at = _trial(folder, rng)
-        time.sleep(0.5)  # the recorder drains what the ring holds, then ends
-        recorded = open_session(folder)
-        assert recorded.status == "interrupted"
-        clock = recorded.events("clock")[0].payload
-        t, q = recorded.signal("robot.q")
-        due = clock["t"] + (killed_at - clock["wall_time_s"])  # the session time at the kill
-        assert len(t) > 0 and np.all(np.diff(t) > 0) and np.all(np.isfinite(q))
-        assert t[-1] >= due - MARGIN_S, f"trial {k}: last tick {t[-1]:.3f} s, killed at {due:.3f} s"
+def test_kill_9_of_a_realtime_session_keeps_every_tick_written_before_it(tmp_path):
+    started = time.perf_counter()
+    server = _Server()
+    try:
+        trials = [_trial(server, tmp_path / f"s{k}", k) for k in range(TRIALS)]
+    finally:
+        server.close()
+    gaps_ms = [1e3 * _check(trial) for trial in trials]
+    print(f"{TRIALS} trials in {time.perf_counter() - started:.1f} s; ms from the last tick's start to the kill: "
+          f"median {np.median(gaps_ms):.1f}, max {np.max(gaps_ms):.1f}")
