@@ -14,10 +14,12 @@ reading it back and exporting it (CSV, Rerun, LeRobot).
     writer.event(t, "goal_progress", {"goal": "g1", "progress": 0.4})
     # in the owning process:
     recording.event(t, "fault", {"reason": "loop process lost"})
+    recording.supervise(t)               # now and then (cheap): a recorder process that died is
+                                         #   replaced; it goes on from the ring into signals.N.mcap
     summary = recording.close("completed", details={"lateness_s": {"p99": 4e-5}})
                                              # or "interrupted" / "faulted" -> RecordingSummary
                                              #   (ticks, dropped, events, bytes, closed_cleanly, details)
-    session = open_session("sessions/s1")    # cleanly closed or killed (MCAP without footer)
+    session = open_session("sessions/s1")    # cleanly closed or killed (MCAP without footer), all segments
     t, position = session.signal("robot.position")   # (N,), (N, 3)
     session.metadata, session.units, session.status, session.details, session.events("fault")
 

@@ -23,8 +23,8 @@ MAX_RESTARTS = 20  # recorders started after the first one died, per session (a 
 
 @dataclass(frozen=True)
 class RecordingSummary:
-    """What `Recording.close` reports. ticks: rows in signals.mcap; dropped: rows the full ring
-    refused; bytes: all files of the session folder."""
+    """What `Recording.close` reports. ticks: rows recorded (all segments); dropped: rows the full
+    ring refused; bytes: all files of the session folder."""
 
     folder: str
     status: str

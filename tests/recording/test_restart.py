@@ -11,6 +11,7 @@ import numpy as np
 
 from studio.recording import SignalSpec, open_session, start_recording
 from studio.recording import folder as files
+from studio.recording.exports import export
 from studio.recording.reading import read_signals
 from studio.recording.recorder import McapSink
 from studio.recording.ring import RECORDER_STATE, RecorderState
@@ -74,6 +75,11 @@ def test_a_killed_recorder_is_replaced_and_nothing_the_ring_held_is_lost(tmp_pat
     resumed = session.events("recording.resumed")
     assert [e.payload["file"] for e in resumed] == ["signals.1.mcap", "signals.2.mcap", "signals.3.mcap"]
     assert [e.payload["rows_dropped_total"] for e in resumed] == [0, 0, 0]
+    # what learn and compare read: the export holds the one stream too
+    csv = export(tmp_path / "s", "csv", tmp_path / "s.csv").path
+    exported = np.loadtxt(csv, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(exported[:, 0], expected_t, atol=1e-9)
+    np.testing.assert_allclose(exported[:, 1:4], expected[:, :3], rtol=1e-12)
 
 
 def test_rows_the_full_ring_refused_while_no_recorder_ran_are_counted_and_marked(tmp_path):
