@@ -5,13 +5,16 @@ The loopback runs in lockstep (`--lockstep`, `build(..., lockstep=True)`): one p
 command, on simulated time. Run against the wall clock instead, a loopback starved of CPU for 3 ms
 sends no state for three of the session's ticks, and the safety monitor's watchdog rightly trips
 `stale_sensor` (a packet held up 50 ms is refused as `stale` too): safe, but a flaky test. In
-lockstep a starved process only slows the session down; the watchdog is unchanged (its trip is
-driven in test_faults and tests/haptics/safety). A hand in the loopback (`--hand-reach`) holds the
+lockstep a starved process only slows the session down (the test stops the controller for 0.3 s
+with SIGSTOP: not one packet is refused); the watchdog is unchanged (its trip is driven in
+test_faults and tests/haptics/safety). A hand in the loopback (`--hand-reach`) holds the
 flange and lifts it, as the patient lifts the bar's end: the force reaches the session only through
 the wrist F/T sensor of the state packets.
 """
+import signal
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -53,8 +56,13 @@ def test_a_udp_session_lifts_the_bar_is_recorded_and_stops_cleanly(link, tmp_pat
     controller = link[0]
     session = _session(link)
     progress = []
-    status, summary = run_recorded(session, tmp_path / "s", 3.0, {"robot": "udp"},
-                                   callback=lambda s: progress.append(s.mean_progress()))
+
+    def starve_the_controller_once(s):  # SIGSTOP: as if it got no CPU for 0.3 s
+        if not progress:
+            controller.send_signal(signal.SIGSTOP)
+            threading.Timer(0.3, controller.send_signal, (signal.SIGCONT,)).start()
+        progress.append(s.mean_progress())
+    status, summary = run_recorded(session, tmp_path / "s", 3.0, {"robot": "udp"}, callback=starve_the_controller_once)
     session.stop("session over")  # the hold goes out; the controller obeys it
     driver = session.loop.driver
     session.close()
@@ -64,7 +72,7 @@ def test_a_udp_session_lifts_the_bar_is_recorded_and_stops_cleanly(link, tmp_pat
 
     assert status == "completed" and summary.closed_cleanly and summary.ticks == 3000 and summary.dropped == 0
     assert session.loop.safety.tripped == "estop"  # only the stop's own latch: no rule tripped on the way
-    assert all(n == 0 for n in driver.counts.values()), driver.counts  # no packet stale, forged or replayed
+    assert all(n == 0 for n in driver.counts.values()), driver.counts  # no packet stale (starved or not), forged, replayed
     assert progress[0] == 0.0 and progress[-1] > 0.2 and np.all(np.diff(progress) >= 0)  # the hold of the level bar
     recorded = open_session(tmp_path / "s")
     assert recorded.status == "completed" and recorded.metadata["parameters"] == {"robot": "udp"}
