@@ -12,7 +12,8 @@ import statistics
 import time
 
 import tasks
-from tasks.compile import collisions, compile_task, reachability
+from tasks.collisions import collisions  # noqa: E402
+from tasks.compile import compile_task, reachability
 from tasks.home import _solve_cached
 from tasks.editing import TaskEditor
 

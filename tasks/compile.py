@@ -23,13 +23,13 @@ from tasks.document import Task
 # the shared frames live in tasks.frames (imported by tasks.home too); re-exported here
 from tasks.frames import (FLIP_ABOUT_X, ROBOT_PREFIX, TOOL_PREFIX, held_affordance, held_grasp, matrix_to_quat,
                           pose_matrix, quat_to_matrix, resolved_params, tool_point, tool_site)
-from tasks.goals import goal_type
+from tasks.goals.registry import goal_type
 from tasks.home import HomeConfiguration, home_configuration
 from tasks.scene_ids import GoalTargets, SceneIds, resolve_ids
 from tasks.validation import TaskValidationError
 
-__all__ = ["FLIP_ABOUT_X", "ROBOT_PREFIX", "TOOL_PREFIX", "Collision", "CompiledScene", "GoalTargets",
-           "HomeConfiguration", "SceneIds", "activate_attachment", "add_robot", "collisions", "compile_task",
+__all__ = ["FLIP_ABOUT_X", "ROBOT_PREFIX", "TOOL_PREFIX", "CompiledScene", "GoalTargets",
+           "HomeConfiguration", "SceneIds", "activate_attachment", "add_robot", "compile_task",
            "contact_targets", "flange_pose_for", "held_affordance", "held_grasp", "home_configuration",
            "loose_objects", "matrix_to_quat", "pose_matrix", "quat_to_matrix", "reachability", "resolved_params",
            "robot_spec", "support_frames", "tool_point", "tool_site"]
@@ -306,6 +306,5 @@ def activate_attachment(model, data, equality: str | int) -> None:
     data.eq_active[eq] = 1
 
 
-# the editor's checks, in modules of their own (re-exported: their old home)
-from tasks.collisions import Collision, collisions  # noqa: E402
+# the editor's reach checks, in a module of their own (re-exported: their old home)
 from tasks.targets import contact_targets, flange_pose_for, reachability, support_frames  # noqa: E402

@@ -18,7 +18,7 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from tasks.goals import generation as goal_generation
+from tasks.goals.registry import generation as goal_generation
 from tasks.schema import SCHEMA_ID, VERSION
 from tasks.validation import TaskValidationError, validate
 

@@ -1,9 +1,9 @@
 """Frames shared by the scene compiler, the robot's start (`tasks.home`) and the simulator: pose
 matrices and quaternions (wxyz), the tool's working point, and where the robot holds an object.
 
-A leaf module: it imports the task document only, never `tasks.compile` or `tasks.home`, so both
-of those import it (the names stay importable from `tasks.compile` too). The task helpers are thin
-views of `task.resolved`.
+A leaf module: it imports nothing of `tasks`, so the compiler, `tasks.home` and the resolver all
+import it (the names stay importable from `tasks.compile` too). The task helpers are thin views of
+`task.resolved`.
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from haptics.robot.rotations import matrix_to_quat, pose_matrix, quat_to_matrix  # noqa: F401 (also imported from here)
-from tasks.document import Task
 
 TOOL_PREFIX = "tool/"
 ROBOT_PREFIX = "robot/"
@@ -22,7 +21,7 @@ FLIP_ABOUT_X = np.diag([1.0, -1.0, -1.0, 1.0])  # a face frame turned to look in
 # Thin views of `task.resolved` (tasks.resolved.ResolvedTask): each takes a Task or a ResolvedTask.
 
 def _rt(task):
-    return task.resolved if isinstance(task, Task) else task
+    return getattr(task, "resolved", task)  # a Task (tasks.document) has one; a ResolvedTask is one
 
 
 def resolved_params(task) -> dict[str, dict]:

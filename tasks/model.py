@@ -74,7 +74,7 @@ def _parse(hint, value):
     if isinstance(hint, type) and issubclass(hint, Section):
         return hint.from_json(value)
     if hint is GoalList:
-        from tasks.goals import goal_type
+        from tasks.goals.registry import goal_type
         return tuple(goal_type(g["type"]).spec.from_json(g) for g in value)
     if origin is tuple:
         args = typing.get_args(hint)

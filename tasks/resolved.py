@@ -99,7 +99,7 @@ class ResolvedTask:
     @cached_property
     def loose_objects(self) -> frozenset[str]:
         """Objects that move freely in the room (a free joint): those a goal carries between levels."""
-        from tasks.goals import goal_type
+        from tasks.goals.registry import goal_type
 
         return frozenset(g.object for g in self.spec.goals if goal_type(g.type).needs.loose)
 

@@ -337,7 +337,7 @@ def describe(goal, score: dict) -> str:
     """One line a therapist reads: what was reached against the goal, e.g. "drawer opened up to
     18.3 cm of the 28 cm goal". `goal` is the document's goal (a dict or its typed `GoalSpec`),
     `score` a `GoalScore.to_json()`; the words come from the goal's type (`tasks.goals`)."""
-    from tasks.goals import goal_type
+    from tasks.goals.registry import goal_type
 
     kind = goal_type(goal["type"] if isinstance(goal, dict) else goal.type)
     return kind.describe(kind.spec.from_json(goal) if isinstance(goal, dict) else goal, score)

@@ -6,12 +6,22 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Iterable, Iterator
 
-from tasks import goals as goal_registry
-from tasks.goals.base import ObjectInfo
+from tasks.goals import registry as goal_registry
 from tasks.schema import current_schema
+
+
+@dataclass(frozen=True)
+class ObjectInfo:
+    """An object as validation sees it: its asset and its affordances at its own parameters."""
+
+    asset: Any
+    data: dict
+    affordances: tuple = ()
+
 
 Error = tuple[str, str]  # (JSON path such as "objects[2].params.mass_kg", rule)
 

@@ -27,7 +27,7 @@ UNREACHABLE_RGB = (230, 40, 40)
 class CheckReport:
     counter: int  # the editor's change counter the report belongs to
     errors: list[tuple[str, str]] = field(default_factory=list)
-    collisions: list = field(default_factory=list)  # tasks.compile.Collision
+    collisions: list = field(default_factory=list)  # tasks.collisions.Collision
     reach: list = field(default_factory=list)  # haptics.robot.ReachResult
     target_points: dict[str, np.ndarray] = field(default_factory=dict)  # target name -> world xyz
     problem_ids: set[str] = field(default_factory=set)
@@ -111,9 +111,10 @@ def run_checks(task: tasks.Task, counter: int = -1) -> CheckReport:
         report.skipped = "fix the validation errors first"
         return report
     from tasks import compile as task_compile
+    from tasks.collisions import collisions
 
     try:
-        report.collisions = task_compile.collisions(task) + patient_collisions(task)
+        report.collisions = collisions(task) + patient_collisions(task)
         report.reach = task_compile.reachability(task)
         report.target_points = {name: np.asarray(frame)[:3, 3] for name, frame in task_compile.contact_targets(task)}
     except (ValueError, RuntimeError) as exc:
@@ -132,10 +133,10 @@ def run_checks(task: tasks.Task, counter: int = -1) -> CheckReport:
 def patient_collisions(task: tasks.Task, tolerance_m: float = 1e-3) -> list:
     """Objects that overlap the standing patient (by more than `tolerance_m`): the patient as the
     capsule the editor draws at the stance, measured with `mujoco.mj_geomDistance` against every
-    colliding geom of the objects' compiled bodies. `tasks.compile.Collision(object, "patient", depth)`."""
+    colliding geom of the objects' compiled bodies. `tasks.collisions.Collision(object, "patient", depth)`."""
     import mujoco
 
-    from tasks.compile import Collision
+    from tasks.collisions import Collision
 
     from studio.editor.scene_view import PATIENT_CENTRE_Z_M, PATIENT_HALF_LENGTH_M, PATIENT_RADIUS_M
 

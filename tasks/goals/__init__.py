@@ -43,78 +43,9 @@ the validator follow the registry's `generation`.
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
+from tasks.goals.base import FieldHint, GoalSpec, GoalState, GoalType, SceneNeeds, Tracker
+from tasks.goals.registry import (UnknownGoalTypeError, all_types, generation, goal_type, make_trackers, names,
+                                  register, unregister)
 
-from tasks.goals.base import FieldHint, GoalSpec, GoalState, GoalType, ObjectInfo, SceneNeeds, Tracker
-
-__all__ = ["FieldHint", "GoalSpec", "GoalState", "GoalType", "ObjectInfo", "SceneNeeds", "Tracker", "all_types",
-           "generation", "goal_type", "make_trackers", "names", "register", "unregister"]
-
-_TYPES: dict[str, GoalType] = {}
-_generation = 0
-_discovered = False
-_BUILT_IN = ("paint_coverage", "drawer_open", "crate_transfer", "bar_hold", "gait_steps")  # the document's order
-
-
-class UnknownGoalTypeError(ValueError):
-    pass
-
-
-def register(kind: GoalType) -> GoalType:
-    """Add a goal type (its `name` must be new)."""
-    global _generation
-    _discover()  # the built-in types first (a no-op while they register themselves)
-    if not getattr(kind, "name", "") or kind.name in _TYPES:
-        raise ValueError(f"goal type {getattr(kind, 'name', '')!r} is empty or registered twice")
-    _TYPES[kind.name] = kind
-    _generation += 1
-    return kind
-
-
-def unregister(name: str) -> None:
-    global _generation
-    _discover()
-    _TYPES.pop(name, None)
-    _generation += 1
-
-
-def generation() -> int:
-    """Changes whenever a type is registered or removed (caches of the schema key on it)."""
-    _discover()
-    return _generation
-
-
-def goal_type(name: str) -> GoalType:
-    _discover()
-    try:
-        return _TYPES[name]
-    except KeyError:
-        raise UnknownGoalTypeError(f"unknown goal type {name!r} (known: {', '.join(_TYPES)})") from None
-
-
-def names() -> tuple[str, ...]:
-    _discover()
-    return tuple(_TYPES)
-
-
-def all_types() -> list[GoalType]:
-    _discover()
-    return list(_TYPES.values())
-
-
-def make_trackers(scene) -> dict[str, Tracker]:
-    """goal id -> a fresh tracker for every goal of a compiled scene."""
-    return {goal.id: goal_type(goal.type).tracker(goal, scene) for goal in scene.spec.goals}
-
-
-def _discover() -> None:
-    """On first use, import every module of this package (built-in ones first, in the document's
-    order): each registers its type. Deferred so that `import tasks` stays cheap for the CLI."""
-    global _discovered
-    if _discovered:
-        return
-    _discovered = True
-    found = [m.name for m in pkgutil.iter_modules(__path__) if m.name != "base" and not m.name.startswith("_")]
-    for name in sorted(found, key=lambda n: (_BUILT_IN.index(n) if n in _BUILT_IN else len(_BUILT_IN), n)):
-        importlib.import_module(f"{__name__}.{name}")
+__all__ = ["FieldHint", "GoalSpec", "GoalState", "GoalType", "SceneNeeds", "Tracker", "UnknownGoalTypeError",
+           "all_types", "generation", "goal_type", "make_trackers", "names", "register", "unregister"]

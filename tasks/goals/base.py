@@ -17,6 +17,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from tasks.compile import CompiledScene, GoalTargets
     from tasks.resolved import ResolvedTask
     from tasks.scoring import GoalScore
+    from tasks.validation import ObjectInfo
 
 Error = tuple[str, str]
 
@@ -197,15 +198,6 @@ class GoalType(abc.ABC):
 
     def field_hint(self, name: str) -> FieldHint:
         return self.form.get(name) or FieldHint(name.replace("_", " "), "object" if name == "object" else "number")
-
-
-@dataclass(frozen=True)
-class ObjectInfo:
-    """An object as validation sees it: its asset and its affordances at its own parameters."""
-
-    asset: Any
-    data: dict
-    affordances: tuple = ()
 
 
 def spec_fields(cls: type[GoalSpec]) -> list[str]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from tasks import scoring
-from tasks.goals import register
+from tasks.goals.registry import register
 from tasks.goals.base import FieldHint, GoalSpec, GoalType, SceneNeeds, Tracker
 from tasks.schema_blocks import REF, num, text
 

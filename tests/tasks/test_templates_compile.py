@@ -8,7 +8,8 @@ import mujoco
 import pytest
 
 import tasks
-from tasks.compile import compile_task, collisions, reachability
+from tasks.collisions import collisions
+from tasks.compile import compile_task, reachability
 from tasks.templates import make, names
 
 NAMES = names()
