@@ -12,7 +12,7 @@ files), `app` (the page: the panels wired by one refresh table), one module per 
 `preview`, `files_panel`), `scene_view` (room, robot, stance, object nodes, the gizmo), `fields`
 (number fields, degrees, refusals in words), `placement` (where a new item goes), `spec_view` (the
 typed document for the page's reads), `checks` (validation, collisions, reach, off the GUI
-thread), `snapping`, `storage` (task folder, autosave), `mjgeom` (MuJoCo geoms in viser), `auth`
+thread), `snapping`, `storage` (task folder, autosave), `mjgeom` (the compiled scene's geoms in viser), `auth`
 (the token gate for non-loopback binding), `server` (wiring). `rehab-studio edit` starts it
 (`studio.commands.edit`).
 """

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from studio.editor.mjgeom import bodies_named, geom_meshes
+from tasks.scene_meshes import bodies_named, geom_meshes
 
 
 def _model():

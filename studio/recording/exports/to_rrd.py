@@ -67,7 +67,7 @@ def _scene(rec, session: Session) -> list[str]:
         return ["scene: skipped (the session's metadata names no task)"]
     try:
         import tasks
-        from studio.editor.mjgeom import geom_meshes
+        from tasks.scene_meshes import geom_meshes
 
         scene = tasks.compile_task(tasks.Task.from_json(session.task))
         data = scene.make_data()
