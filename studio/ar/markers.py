@@ -149,3 +149,30 @@ def replay(path, sender: MarkerSender, rate_hz: float = RATE_HZ, realtime: bool 
             time.sleep(max(0.0, start + t - time.monotonic()))
         sender.send(p, v)
     return len(times)
+
+
+def session_markers(session) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A recorded session's arm markers at the stream's own rate: times (T,) session s, positions
+    (T, M, 3) world m, visible (T, M). `session`: a folder or a `studio.recording.Session`. The
+    recording holds each sample from its arrival until the next (`studio.session.markers`); one row
+    is kept per sample. A session without markers raises ValueError naming the folder."""
+    from studio.recording import open_session
+
+    if not hasattr(session, "signal"):
+        session = open_session(session)
+    if "markers.time" not in session.names:
+        raise ValueError(f"{session.folder}: recorded without arm markers (no markers.time signal)")
+    _, stamp = session.signal("markers.time")
+    _, pos = session.signal("markers.position")
+    _, vis = session.signal("markers.visible")
+    n = min(len(stamp), len(pos), len(vis))
+    stamp = stamp[:n, 0]
+    new = np.isfinite(stamp) & np.r_[True, stamp[1:] != stamp[:-1]]
+    names = (session.metadata.get("markers") or {}).get("names") or list(MARKER_NAMES)
+    return stamp[new], pos[:n][new].reshape(-1, len(names), 3), vis[:n][new] != 0
+
+
+def export_session_markers(session, path) -> Path:
+    """The markers CSV (`write_marker_csv`, what `compare arm` and `markers replay` read) of a session."""
+    times, pos, vis = session_markers(session)
+    return write_marker_csv(path, times, pos, vis)

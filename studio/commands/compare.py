@@ -159,10 +159,11 @@ def _ff_text(d: dict) -> str:
 def _register_arm(sub) -> None:
     p = sub.add_parser("arm", help="arm posture, real task vs robot-AR task (thesis ch. 7)")
     p.add_argument("--real", nargs="+", required=True, metavar="FILE",
-                   help="real-world recordings: CSV (hand_x..shoulder_z, optional trial) or "
-                        "one TRC/C3D per trial")
+                   help="real-world recordings: CSV (hand_x..shoulder_z, optional trial; a markers CSV's "
+                        "frames with a hidden marker are left out), one TRC/C3D per trial, or a session "
+                        "folder with arm markers (`rehab-studio run`)")
     p.add_argument("--robot", nargs="+", required=True, metavar="FILE",
-                   help="robot-AR recordings, same formats")
+                   help="robot-AR recordings, same formats (a session folder: one trial)")
     p.add_argument("--markers", default="hand,elbow,shoulder",
                    help="TRC/C3D marker names for hand, elbow, shoulder")
     p.add_argument("--unit", default="m", choices=("m", "cm", "mm"), help="CSV length unit")
@@ -192,7 +193,13 @@ def _load_arm(paths, markers: str, unit: str):
         raise ValueError(f"--markers: need three names (hand,elbow,shoulder), got {markers!r}")
     parts = []
     for k, path in enumerate(paths):
+        if Path(path).is_dir():
+            parts.append(_session_arm(path, str(k)))
+            continue
         input_file(path)
+        if Path(path).suffix.lower() == ".csv" and _has_visible_columns(path):
+            parts.append(_session_arm(path, str(k)))
+            continue
         if Path(path).suffix.lower() == ".csv":
             rec = read_arm_csv(path, unit)
             trial = np.array([f"{k}:{t}" for t in rec.trial])
@@ -214,6 +221,24 @@ def _load_arm(paths, markers: str, unit: str):
                                 f"all; a comparison needs at least {MIN_ARM_FRAMES} "
                                 "(the thesis's smallest cluster)")
     return rec
+
+
+def _has_visible_columns(path) -> bool:
+    with open(path, encoding="utf-8", errors="replace") as f:
+        return "hand_visible" in f.readline()
+
+
+def _session_arm(path, trial: str):
+    """A session folder's arm markers (studio.ar.markers.session_markers) or a markers CSV
+    (write_marker_csv), frames where every marker was seen."""
+    import numpy as np
+
+    from studio.ar.markers import read_marker_csv, session_markers
+    from studio.biomech.arm import ArmRecording
+
+    _, pos, vis = session_markers(path) if Path(path).is_dir() else read_marker_csv(path)
+    ok = vis.all(axis=1) & np.isfinite(pos).all(axis=(1, 2))
+    return ArmRecording(pos[ok, 0], pos[ok, 1], pos[ok, 2], np.full(int(ok.sum()), trial))
 
 
 def run_arm(args) -> int:

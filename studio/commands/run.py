@@ -34,6 +34,11 @@ def register(subparsers) -> None:
                         help="pace the loop against the wall clock (default: simulated time, as fast as it goes)")
     parser.add_argument("-o", "--output", help="session folder to write (default sessions/TASK-DATE-TIME)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the virtual humans (default 0)")
+    parser.add_argument("--markers", default="auto", metavar="SOURCE",
+                        help="arm markers (hand, elbow, shoulder) to record: udp://HOST:PORT (the tracker's "
+                             "Appendix D stream, e.g. `rehab-studio markers stream`; use with --realtime), a "
+                             "marker CSV to replay, virtual (the virtual patient's arm), none [auto: virtual "
+                             "in sim, else none]")
     add_json_flag(parser)
     parser.set_defaults(run=run)
 
@@ -53,7 +58,9 @@ def run(args) -> int:
     controller = _address(args.controller) if args.robot == "udp" else None
     session = build(task, robot=args.robot, mode=args.mode, model=model,
                     human="virtual" if args.robot == "sim" else None, seed=args.seed, controller=controller,
-                    key_file=args.key)
+                    key_file=args.key, markers=args.markers)
+    if session.markers is not None and session.markers.feed.source.startswith("udp://"):
+        print(f"note: arm markers from {session.markers.feed.source}", file=sys.stderr, flush=True)
     folder = Path(args.output or f"sessions/{_slug(task.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
     parameters = {"mode": args.mode, "robot": args.robot, "seconds": args.seconds, "realtime": args.realtime,
                   "seed": args.seed, "model": str(args.model) if args.model else None}
@@ -78,7 +85,8 @@ def run(args) -> int:
               "goals": {gid: {**score.to_json(), "type": session.scenarios[gid].goal["type"]}
                         for gid, score in session.progress().items()},
               "safety": session.loop.safety.tripped, "lateness": lateness, "notes": notes,
-              "recorded": str(folder), "ticks": summary.ticks, "dropped": summary.dropped}
+              "recorded": str(folder), "ticks": summary.ticks, "dropped": summary.dropped,
+              "markers": session.markers.summary() if session.markers is not None else None}
     emit(args, result, as_text)
     # a stop asked for (Ctrl-C) is not an error; a lost driver is
     return 1 if session.loop.stop_reason is not None else 0

@@ -14,10 +14,14 @@ Signal names are what `rehab-studio learn` and `compare` read (base frame, SI):
     therapist.position (3)                         the therapist's end (bar pivot, drawer handle, harness)
     assist.force (3)                               the learnt model's force at the handle
     goal.progress (1), safety.hold (1), loop.lateness (1)
+    markers.position (9), markers.visible (3)      arm markers hand, elbow, shoulder (world frame), held
+    markers.time (1), markers.rejected (1)         between samples; the sample's time (studio.session.markers)
 """
 from __future__ import annotations
 
 import numpy as np
+
+from .markers import MARKER_SIGNALS, MARKER_WIDTH
 
 SIGNALS = (
     ("robot.tool_position", 3, "m"), ("robot.tool_velocity", 3, "m/s"), ("robot.q", 7, "rad"),
@@ -26,7 +30,7 @@ SIGNALS = (
     ("patient.velocity", 3, "m/s"), ("patient.force", 3, "N"), ("therapist.position", 3, "m"),
     ("therapist.force", 3, "N"), ("assist.force", 3, "N"), ("goal.progress", 1, ""), ("safety.hold", 1, ""),
     ("loop.lateness", 1, "s"),
-)
+) + MARKER_SIGNALS
 PROGRESS_EVENT_STEP = 0.01  # a goal_progress event whenever a goal's progress moved this much
 
 
@@ -39,6 +43,8 @@ class SessionRecorder:
         self.writer = recording.writer()
         self.row = np.zeros(recording.width)
         self._zeros, self._nan = np.zeros(3), np.full(3, np.nan)
+        self._no_markers = np.full(MARKER_WIDTH, np.nan)
+        self._no_markers[-1] = 0.0
         order = [name for name, _, _ in SIGNALS]
         if [n for n, _ in sorted(self.writer.columns.items(), key=lambda kv: kv[1].start)] != order:
             raise RuntimeError("recording: the ring's columns are not in SIGNALS' order")
@@ -60,7 +66,8 @@ class SessionRecorder:
             wrench, loop.hand_wrench[:3], loop.contact_wrench[:3], sample.tool_position, sample.tool_velocity,
             sample.patient_force if humans else self._nan, s.therapist_position,
             sample.therapist_force if humans else self._nan, sample.assist_force,
-            (s.mean_progress_cached, 1.0 if loop.sent.mode == "hold" else 0.0, s.lateness)), out=self.row)
+            (s.mean_progress_cached, 1.0 if loop.sent.mode == "hold" else 0.0, s.lateness),
+            s.markers.row if s.markers is not None else self._no_markers), out=self.row)
         self.writer.write(t, self.row)
         tripped = loop.safety.tripped
         if tripped is not self._tripped:
@@ -79,6 +86,8 @@ class SessionRecorder:
     def close(self, status: str):
         s = self.session
         self.progress_events(s.time, s.progress())
+        if s.markers is not None:
+            self.recording.event(s.time, "markers", s.markers.summary())
         self.recording.event(s.time, "end", {"status": status, "progress": {k: v.to_json() for k, v in
                                                                              s.progress().items()}})
         return self.recording.close(status)
@@ -92,6 +101,7 @@ def start(folder, session, parameters: dict):
 
     document = session.task.to_json()
     metadata = {"task": document, "task_hash": task_hash(document),
+                "markers": session.markers.describe() if session.markers is not None else None,
                 "software": {"rehab-studio": getattr(studio, "__version__", "")}, "parameters": parameters}
     recording = start_recording(folder, list(SIGNALS), metadata)
     recorder = SessionRecorder(recording, session)

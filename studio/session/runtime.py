@@ -73,6 +73,7 @@ class Session:
         self.goal_state = GoalState(scene.model, self.scene_data)
         self.stopped: str | None = None
         self.recorder = None  # a studio.session.record.SessionRecorder once recording
+        self.markers = None  # a studio.session.markers.MarkerChannel: arm markers, if any
         self.lateness = 0.0  # how late the current tick started (s; 0 on simulated time)
         self.lateness_log: list = []  # per real-time tick
         self.mean_progress_cached = 0.0
@@ -208,6 +209,8 @@ class Session:
             pass
 
     def close(self) -> None:
+        if self.markers is not None:
+            self.markers.close()
         self.loop.driver.close()
 
 
@@ -258,13 +261,14 @@ def run_recorded(session: Session, folder, seconds: float, parameters: dict, rea
 
 def build(task, robot: str = "sim", mode: str = "practice", model=None, human: str | None = "virtual",
           seed: int = 0, controller: tuple[str, int] | None = None, key_file=None, patient_limits: LimitSet | None = None,
-          remove: tuple[str, ...] = ()) -> Session:
+          remove: tuple[str, ...] = (), markers="auto") -> Session:
     """A session of `task` (a `tasks.Task`). robot: "sim" (MuJoCo) or "udp" (the controller at
     `controller`, HMAC key in `key_file`). mode: one of MODES. model: a learnt model
     (`lfd.LearntModel`, for `assist`). human: "virtual" for the simulated patient (and therapist in
     `demonstrate`), None for a real person. patient_limits: the therapist's limits for this patient
     (`haptics.safety.LimitSet`; a task needing more is refused). remove: parts to leave out for a test that proves they
-    matter ("admittance", "contact")."""
+    matter ("admittance", "contact"). markers: the arm markers' feed (`studio.session.markers.attach`:
+    "auto" = the virtual patient's arm in sim, udp://HOST:PORT, a marker CSV, "virtual", "none")."""
     from tasks.compile import compile_task
 
     if robot not in ROBOTS:
@@ -337,8 +341,16 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     loop.state = start
     holder["loop"] = loop
     safety.enable(0.0)
-    return Session(task, scene, loop, scenarios, mode, base_rot, humans=human == "virtual" and robot == "sim",
-                   assist=assist)
+    session = Session(task, scene, loop, scenarios, mode, base_rot, humans=human == "virtual" and robot == "sim",
+                      assist=assist)
+    from .markers import attach
+
+    try:
+        attach(session, markers)
+    except ValueError:
+        session.close()
+        raise
+    return session
 
 
 class OrientationHold:

@@ -14,8 +14,8 @@ Real condition (the stand-in): the same virtual patient, the same stroke plan an
 same contact model, as a physical wall), with no robot: no admittance mass or damping, and the
 roller's weight held by the person. Both conditions are stepped at 1 kHz.
 
-The virtual patient has no arm, only a hand; the arm markers come from a stated two-link arm
-model (`arm_markers`): a shoulder at rest in front of the wall, leaning towards the hand when it
+The virtual patient has no arm, only a hand; the arm markers come from the stated two-link arm
+model of `studio.session.arm`: a shoulder at rest in front of the wall, leaning towards the hand when it
 is out of easy reach and rising with effort; the elbow on the circle the upper arm (0.30 m) and
 forearm (0.28 m) allow, swivelled out from hanging straight down by an amount that grows with
 the force the hand gives (0.5 s low-pass). Posture thus follows the effort each condition asks.
@@ -23,6 +23,9 @@ the force the hand gives (0.5 s low-pass). Posture thus follows the effort each 
 from __future__ import annotations
 
 import numpy as np
+
+from studio.session.arm import (EASY_REACH, FOREARM_M, MARKERS, SHRUG_M_PER_N, SWIVEL_PER_N, SWIVEL_REST_RAD,
+                                UPPER_ARM_M, ArmModel, session_geometry)
 
 from .common import Chapter, Finding, StudyResult, child_seed, record_session, recordings
 
@@ -34,57 +37,7 @@ TRACKER_NOISE_M = 0.0003
 VOXEL_M = 0.025
 WHOLE_SET_POINTS = 1000
 ROLLER_MASS_KG = 0.5
-UPPER_ARM_M, FOREARM_M = 0.30, 0.28
-EASY_REACH = 0.9  # of the arm's length: beyond it the shoulder leans towards the hand
-SWIVEL_REST_RAD, SWIVEL_SD_RAD, SWIVEL_PER_N = 0.35, 0.05, 0.02  # elbow out from hanging down
-SHRUG_M_PER_N = 0.0008  # the shoulder rises with effort
-POSTURE_TIME_S = 0.5
-SHOULDER_SD_M = 0.01  # where a person stands differs a little from trial to trial
 THESIS = {"p1": {"h2e": 43.85, "e2s": 28.46}, "p2": {"h2e": 46.67, "e2s": 29.33}}
-MARKERS = ("hand", "elbow", "shoulder")
-
-
-class ArmModel:
-    """Hand position and force -> (hand, elbow, shoulder) markers (base frame, m), one person in
-    one trial: `rest` is the shoulder at rest, `up` the vertical."""
-
-    def __init__(self, rest: np.ndarray, up: np.ndarray, rng: np.random.Generator):
-        self.rest = rest + rng.normal(0.0, SHOULDER_SD_M, 3)
-        self.up = up
-        self.swivel_rest = SWIVEL_REST_RAD + rng.normal(0.0, SWIVEL_SD_RAD)
-        self.effort = None
-
-    def markers(self, hand: np.ndarray, force: np.ndarray, dt: float) -> np.ndarray:
-        magnitude = float(np.linalg.norm(force))
-        self.effort = magnitude if self.effort is None else \
-            self.effort + (magnitude - self.effort) * min(1.0, dt / POSTURE_TIME_S)
-        reach = UPPER_ARM_M + FOREARM_M
-        shoulder = self.rest + self.up * SHRUG_M_PER_N * self.effort
-        to_hand = hand - shoulder
-        d = float(np.linalg.norm(to_hand))
-        axis = to_hand / d
-        if d > EASY_REACH * reach:  # lean in: the shoulder follows the hand
-            shoulder = shoulder + axis * (d - EASY_REACH * reach)
-            d = EASY_REACH * reach
-        cos_a = (UPPER_ARM_M ** 2 + d ** 2 - FOREARM_M ** 2) / (2 * UPPER_ARM_M * d)
-        a = float(np.arccos(np.clip(cos_a, -1.0, 1.0)))
-        down = -self.up - float(-self.up @ axis) * axis
-        down /= np.linalg.norm(down)
-        side = np.cross(axis, down)
-        swivel = self.swivel_rest + SWIVEL_PER_N * self.effort
-        around = np.cos(swivel) * down + np.sin(swivel) * side
-        elbow = shoulder + UPPER_ARM_M * (np.cos(a) * axis + np.sin(a) * around)
-        return np.concatenate([hand, elbow, shoulder])
-
-
-def _rest_shoulder(scenario, place_up: np.ndarray, stance_base: np.ndarray) -> np.ndarray:
-    """In front of the face's centre, half an arm's length out, a little above and to the side
-    the person stands on."""
-    outward = scenario.normal  # points from the face towards the person
-    side = stance_base - scenario.face_pos
-    side = side - float(side @ outward) * outward - float(side @ place_up) * place_up
-    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.zeros(3)
-    return scenario.face_pos + outward * 0.40 + place_up * 0.15 + side * 0.15
 
 
 class Tracker:
@@ -108,20 +61,12 @@ class Tracker:
         write_trc(path, {name: rows[:, 3 * k:3 * k + 3] for k, name in enumerate(MARKERS)}, TRACKER_HZ, unit="mm")
 
 
-def _geometry(session):
-    """(up, the shoulder's rest) for the session's painting scenario (base frame)."""
-    up = session.base_rot.T @ np.array([0.0, 0.0, 1.0])
-    stance = np.asarray(session.task.spec.patient.stance.pos, float)
-    stance_base = session.base_rot.T @ (stance - session.base_pos)
-    return up, _rest_shoulder(session.primary, up, stance_base)
-
-
 def robot_trial(task, folder, seconds: float, seed: int):
     """A recorded practice session; returns the TRC path of its arm markers and the coverage."""
     trackers = []
 
     def prepare(session):
-        up, rest = _geometry(session)
+        up, rest = session_geometry(session)
         rng = np.random.default_rng(seed)
         trackers.append(Tracker(ArmModel(rest, up, rng), rng))
         session.listeners.append(lambda s: trackers[0].tick(s.sample.tool_position, s.sample.patient_force))
@@ -141,7 +86,7 @@ def real_trial(task, path, seconds: float, seed: int):
 
     session = session_api.build(task, mode="practice", seed=seed)  # for the patient, their plan and the wall
     scenario, dt = session.primary, session.loop.dt
-    up, rest = _geometry(session)
+    up, rest = session_geometry(session)
     rng = np.random.default_rng(seed)
     tracker = Tracker(ArmModel(rest, up, rng), rng, dt)
     x = np.asarray(scenario.plan.reference(0.0)[0], float).copy()  # where the robot's tool starts

@@ -2,7 +2,9 @@
 
 - csv: what `rehab-studio learn` (lfd.read_demonstration) and `compare` (studio.biomech.io) read: a
   `time (s)` column, then `NAME (UNIT)` for a scalar signal and `NAME[i] (UNIT)` for each component
-  of a vector one (no unit in brackets for a dimensionless signal); one row per tick.
+  of a vector one (no unit in brackets for a dimensionless signal); one row per tick. A session with
+  arm markers also gets its markers CSV beside it (`NAME.markers.csv`: time_s, hand_x .. shoulder_z in
+  metres, NAME_visible; one row per tracker sample), what `compare arm` and `markers replay` read.
 - rrd: a Rerun recording (rerun-sdk): timeline `session_time`, a Scalars series per signal under
   `signals/...`, each `*.position` (size 3) as a moving point under `world/...`, events as text logs,
   and the task's scene as static meshes when the metadata holds a task that compiles.
@@ -54,7 +56,27 @@ def export(session_folder, to: str, out=None) -> ExportResult:
     if not session.names or not len(session.time):
         raise ValueError(f"{session.folder}: the session holds no recorded ticks to export")
     writer = _writers()[to]
-    return publish(target, lambda staging: writer(session, staging), to, len(session.time))
+    result = publish(target, lambda staging: writer(session, staging), to, len(session.time))
+    if to == "csv" and "markers.time" in session.names:
+        result.notes += _export_markers(session, target)
+    return result
+
+
+def markers_target(target: Path) -> Path:
+    return target.with_name(target.stem + ".markers.csv")
+
+
+def _export_markers(session: Session, target: Path) -> list[str]:
+    from studio.ar.markers import export_session_markers, session_markers
+
+    samples = len(session_markers(session)[0])
+    if not samples:
+        return ["no arm-marker samples recorded: no markers CSV"]
+    path = markers_target(target)
+    if path.exists():
+        return [f"{path}: exists; the markers CSV was not rewritten"]
+    publish(path, lambda staging: export_session_markers(session, staging) and [], "csv", samples)
+    return [f"arm markers ({samples} samples) in {path}"]
 
 
 def publish(target: Path, build, to: str, ticks: int) -> ExportResult:

@@ -1,0 +1,80 @@
+"""The virtual patient's arm: hand, elbow and shoulder from the hand's position and force.
+
+The virtual patient (`studio.session.humans`) has a hand, not an arm. Its arm markers come from a
+stated two-link arm model (`ArmModel`, thesis ch. 7's study uses it too): a shoulder at rest in
+front of the task, leaning towards the hand when it is out of easy reach and rising with effort;
+the elbow on the circle the upper arm (0.30 m) and forearm (0.28 m) allow, swivelled out from
+hanging straight down by an amount that grows with the force the hand gives (0.5 s low-pass).
+Posture thus follows the effort a task asks. Base frame, metres.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+UPPER_ARM_M, FOREARM_M = 0.30, 0.28
+EASY_REACH = 0.9  # of the arm's length: beyond it the shoulder leans towards the hand
+SWIVEL_REST_RAD, SWIVEL_SD_RAD, SWIVEL_PER_N = 0.35, 0.05, 0.02  # elbow out from hanging down
+SHRUG_M_PER_N = 0.0008  # the shoulder rises with effort
+POSTURE_TIME_S = 0.5
+SHOULDER_SD_M = 0.01  # where a person stands differs a little from trial to trial
+MARKERS = ("hand", "elbow", "shoulder")
+
+
+class ArmModel:
+    """Hand position and force -> (hand, elbow, shoulder) markers (base frame, m), one person in
+    one trial: `rest` is the shoulder at rest, `up` the vertical."""
+
+    def __init__(self, rest: np.ndarray, up: np.ndarray, rng: np.random.Generator):
+        self.rest = rest + rng.normal(0.0, SHOULDER_SD_M, 3)
+        self.up = up
+        self.swivel_rest = SWIVEL_REST_RAD + rng.normal(0.0, SWIVEL_SD_RAD)
+        self.effort = None
+
+    def markers(self, hand: np.ndarray, force: np.ndarray, dt: float) -> np.ndarray:
+        """(9,): hand, elbow, shoulder; `dt` is the time since the last call (the effort's low-pass)."""
+        magnitude = float(np.linalg.norm(force))
+        self.effort = magnitude if self.effort is None else \
+            self.effort + (magnitude - self.effort) * min(1.0, dt / POSTURE_TIME_S)
+        reach = UPPER_ARM_M + FOREARM_M
+        shoulder = self.rest + self.up * SHRUG_M_PER_N * self.effort
+        to_hand = hand - shoulder
+        d = float(np.linalg.norm(to_hand))
+        axis = to_hand / d
+        if d > EASY_REACH * reach:  # lean in: the shoulder follows the hand
+            shoulder = shoulder + axis * (d - EASY_REACH * reach)
+            d = EASY_REACH * reach
+        cos_a = (UPPER_ARM_M ** 2 + d ** 2 - FOREARM_M ** 2) / (2 * UPPER_ARM_M * d)
+        a = float(np.arccos(np.clip(cos_a, -1.0, 1.0)))
+        down = -self.up - float(-self.up @ axis) * axis
+        down /= np.linalg.norm(down)
+        side = np.cross(axis, down)
+        swivel = self.swivel_rest + SWIVEL_PER_N * self.effort
+        around = np.cos(swivel) * down + np.sin(swivel) * side
+        elbow = shoulder + UPPER_ARM_M * (np.cos(a) * axis + np.sin(a) * around)
+        return np.concatenate([hand, elbow, shoulder])
+
+
+def rest_shoulder(scenario, up: np.ndarray, stance_base: np.ndarray, hand_start: np.ndarray) -> np.ndarray:
+    """Where the shoulder rests (base frame). Facing a surface (painting): in front of the face's
+    centre, half an arm's length out, a little above and to the side the person stands on. Any other
+    task: from the hand's start, half an arm's length towards the stance (horizontally) and 0.15 m up."""
+    face, outward = getattr(scenario, "face_pos", None), getattr(scenario, "normal", None)
+    if face is not None and outward is not None:
+        side = stance_base - face
+        side = side - float(side @ outward) * outward - float(side @ up) * up
+        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.zeros(3)
+        return face + outward * 0.40 + up * 0.15 + side * 0.15
+    towards = stance_base - hand_start
+    towards = towards - float(towards @ up) * up
+    norm = float(np.linalg.norm(towards))
+    towards = towards / norm if norm > 1e-9 else np.zeros(3)
+    return hand_start + towards * 0.5 * (UPPER_ARM_M + FOREARM_M) + up * 0.15
+
+
+def session_geometry(session) -> tuple[np.ndarray, np.ndarray]:
+    """(up, the shoulder's rest) for a session's primary scenario (base frame)."""
+    up = session.base_rot.T @ np.array([0.0, 0.0, 1.0])
+    stance = np.asarray(session.task.spec.patient.stance.pos, float)
+    stance_base = session.base_rot.T @ (stance - session.base_pos)
+    hand_start = np.asarray(session.primary.place.tool_start, float)
+    return up, rest_shoulder(session.primary, up, stance_base, hand_start)
