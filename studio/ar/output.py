@@ -186,16 +186,13 @@ def recording_source(scene, folder, eyes: FrameSource) -> FrameSource:
     (the last sample at or before t; the end holds), the eye from `eyes`. A session recorded on
     another task is refused, naming both hashes."""
     from studio.recording import open_session
-    from studio.recording.folder import task_hash
 
     session = open_session(folder)
-    recorded, here = session.metadata.get("task_hash"), task_hash(scene.task.to_json())
-    if recorded != here:
-        raise ValueError(f"{folder}: recorded on another task ({recorded}), not this one ({here})")
+    _check_task(scene, session, folder)
     times, joints = session.signal("robot.q")
     if len(times) == 0:
         raise ValueError(f"{folder}: the recording holds no robot.q samples")
-    kinds = {g["id"]: g["type"] for g in scene.task.goals}
+    kinds = _goal_kinds(scene)
     progress = [(e.t, e.payload["goal"], float(e.payload["progress"])) for e in session.events("goal_progress")
                 if e.payload.get("goal") in kinds]
     arm_qpos = np.asarray(scene.ids.arm_qpos, dtype=int)
@@ -215,6 +212,116 @@ def recording_source(scene, folder, eyes: FrameSource) -> FrameSource:
         return frame
 
     return source
+
+
+def _check_task(scene, session, folder) -> None:
+    from studio.recording.folder import task_hash
+
+    recorded, here = session.metadata.get("task_hash"), task_hash(scene.task.to_json())
+    if recorded != here:
+        raise ValueError(f"{folder}: recorded on another task ({recorded}), not this one ({here})")
+
+
+def _goal_kinds(scene) -> dict:
+    return {g["id"]: g["type"] for g in scene.task.goals}
+
+
+FOLLOW_WAIT_S = 30.0  # for a session folder that is not there yet
+FOLLOW_STALE_S = 5.0  # a session whose recording stopped growing this long, without closing, has died
+
+
+class LiveSessionSource:
+    """A session being recorded, followed into the projected view: every frame reads what the
+    recorder has written since the last (`studio.recording.Session.tail`: whole MCAP chunks, about
+    10 ms each) and the new events, and shows the arm's latest `robot.q` and each goal's progress;
+    the eye from `eyes`. No IPC of its own: it follows a `run` or a dashboard session alike.
+
+    `ended` once the session closed its recording (`status`: completed, interrupted, faulted) or,
+    with `stale_s`, stopped writing without closing (`status` "stalled": its processes died).
+    `lags`: per shown frame, the wall time from the latest tick shown to the frame being shown
+    (needs a real-time session: its `clock` event ties session time to the wall clock)."""
+
+    def __init__(self, scene, folder, eyes: FrameSource, wait_s: float = FOLLOW_WAIT_S,
+                 stale_s: float | None = FOLLOW_STALE_S):
+        from studio.recording import open_session
+        from studio.recording.folder import METADATA
+
+        self.folder = Path(folder)
+        deadline = time.monotonic() + wait_s
+        while not (self.folder / METADATA).is_file():
+            if time.monotonic() > deadline:
+                raise ValueError(f"--session: {folder}: no session started there within {wait_s:g} s")
+            time.sleep(0.05)
+        self.session = open_session(self.folder)  # metadata.json comes by an atomic rename: whole or absent
+        _check_task(scene, self.session, folder)
+        self.eyes, self.stale_s = eyes, stale_s
+        self.tail = self.session.tail()
+        self.kinds = _goal_kinds(scene)
+        self.progress = {gid: (kind, 0.0) for gid, kind in self.kinds.items()}
+        self.arm_qpos = np.asarray(scene.ids.arm_qpos, dtype=int)
+        self.qpos = scene.make_data().qpos.copy()
+        self.t: float | None = None  # session time of the latest tick read
+        self.ticks = 0
+        self.ended, self.status = False, None
+        self.clock: tuple[float, float] | None = None  # (wall s, session s) from the clock event
+        self.lags: list[float] = []
+        self._event_id = 0
+        self._grew = time.monotonic()
+
+    def update(self) -> None:
+        """Read what was written since the last call."""
+        from studio.recording.folder import SUMMARY
+
+        if self.ended:
+            return
+        closed = (self.folder / SUMMARY).is_file()  # before the read: all it covers is then on disk
+        new = self.tail.read()
+        t, q = new.get("robot.q", (np.empty(0), None))
+        if len(t):
+            self.qpos[self.arm_qpos] = q[-1]
+            self.t, self.ticks, self._grew = float(t[-1]), self.ticks + len(t), time.monotonic()
+        for event in self.session.events(after_id=self._event_id):
+            self._event_id = max(self._event_id, event.id)
+            if event.kind == "goal_progress" and event.payload.get("goal") in self.kinds:
+                gid = event.payload["goal"]
+                self.progress[gid] = (self.kinds[gid], float(event.payload["progress"]))
+            elif event.kind == "clock" and self.clock is None:
+                self.clock = (float(event.payload["wall_time_s"]), float(event.payload["t"]))
+        if closed:
+            import json
+
+            self.ended = True
+            self.status = json.loads((self.folder / SUMMARY).read_text()).get("status", "interrupted")
+        elif self.stale_s is not None and time.monotonic() - self._grew > self.stale_s:
+            self.ended, self.status = True, "stalled"
+
+    def __call__(self, t: float) -> ArFrame:
+        self.update()
+        frame = self.eyes(t)
+        frame.qpos = self.qpos.copy()
+        frame.progress = dict(self.progress)
+        return frame
+
+    def latest_wall(self) -> float | None:
+        """The wall time (s since the epoch) of the latest tick read, if the session's clock is known."""
+        if self.clock is None or self.t is None:
+            return None
+        return self.clock[0] + (self.t - self.clock[1])
+
+    def shown(self) -> None:
+        """A frame of the latest state was shown: keep its lag."""
+        wall = self.latest_wall()
+        if wall is not None:
+            self.lags.append(time.time() - wall)
+
+    def report(self) -> dict:
+        lags = np.asarray(self.lags)
+        lag = None if not len(lags) else {"frames": int(len(lags)), "p50_s": float(np.percentile(lags, 50)),
+                                          "p95_s": float(np.percentile(lags, 95)), "max_s": float(lags.max())}
+        return {"status": self.status, "ticks": self.ticks, "last_t": self.t, "lag": lag}
+
+    def close(self) -> None:
+        self.tail.close()
 
 
 def simulated_source(scene, eyes: FrameSource, max_steps_per_frame: int = 2000) -> FrameSource:
@@ -367,7 +474,8 @@ class WindowSink:
 
 def run(projection: Projection, source: FrameSource, sink, frames: int | None, rate_hz: float,
         realtime: bool = True) -> int:
-    """Render `frames` frames (None: until the sink closes or Ctrl+C) at `rate_hz`."""
+    """Render `frames` frames (None: until the sink closes, a followed session ends, or Ctrl+C) at
+    `rate_hz`."""
     start = time.monotonic()
     i = 0
     try:
@@ -377,7 +485,9 @@ def run(projection: Projection, source: FrameSource, sink, frames: int | None, r
                 time.sleep(max(0.0, start + t - time.monotonic()))
             sink.show(projection.render(source(t)))
             i += 1
-            if getattr(sink, "closed", False):
+            if hasattr(source, "shown"):  # a live source measures its lag
+                source.shown()
+            if getattr(sink, "closed", False) or getattr(source, "ended", False):
                 break
     except KeyboardInterrupt:
         pass

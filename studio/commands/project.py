@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 from studio.commands._output import add_json_flag, emit
 
@@ -23,6 +24,10 @@ def register(subparsers) -> None:
     parser.add_argument("--session", metavar="SESSION_DIR",
                         help="replay a recorded patient session of this task (`rehab-studio run`): the arm "
                              "and the goals' progress as they were recorded")
+    parser.add_argument("--follow", "--live", action="store_true", dest="follow",
+                        help="with --session: follow a session while it runs (`run` or the dashboard), showing its "
+                             "latest state, until it ends; a session that stops writing for "
+                             "5 s without closing is reported as stalled (exit 1)")
     parser.add_argument("--simulate", action="store_true",
                         help="step the scene in MuJoCo (robot idle) and show live goal progress [a still scene]")
     out = parser.add_mutually_exclusive_group()
@@ -76,12 +81,16 @@ def run(args) -> int:
         raise ValueError("--session: cannot be combined with --simulate")
     if args.simulate:
         source = output.simulated_source(scene, source)
-    if args.session:
+    if args.follow and not args.session:
+        raise ValueError("--follow: needs --session SESSION_DIR (the session to follow)")
+    if args.session and not args.follow:
         source = output.recording_source(scene, args.session, source)
     projection = output.Projection(scene.model, setup, args.stereo, scene.make_data())
+    if args.follow:  # after the set-up's seconds: following starts with the latest state
+        source = output.LiveSessionSource(scene, args.session, source)
     frames = args.frames
     if args.output:
-        sink, frames, realtime = output.FolderSink(args.output), frames or 60, False
+        sink, frames, realtime = output.FolderSink(args.output), frames or (None if args.follow else 60), args.follow
     elif args.serve is not None:
         sink, realtime = output.BrowserSink(args.serve), True
         print(f"projector view at {sink.url}", flush=True)
@@ -94,10 +103,23 @@ def run(args) -> int:
     finally:
         sink.close()
         projection.close()
+    followed = source.report() if args.follow else None
     emit(args, {"frames": count, "failed": projection.failed, "held_eye": projection.held,
                 "last_error": projection.last_error, "stereo": args.stereo,
-                "output": args.output},
+                "output": args.output, "followed": followed},
          lambda d: f"{d['frames']} frames ({d['stereo']})" + (f" in {d['output']}" if d["output"] else "")
+                   + (_followed_text(d["followed"]) if d["followed"] else "")
                    + (f"; {d['failed']} failed, last: {d['last_error']}" if d["failed"] else "")
                    + (f"; eye held {d['held_eye']} times: {d['last_error']}" if d["held_eye"] else ""))
+    if followed is not None and followed["status"] == "stalled":
+        print(f"rehab-studio project: the session in {args.session} stopped writing without closing "
+              f"(its processes died?); followed to t = {followed['last_t']} s", file=sys.stderr)
+        return 1
     return 0
+
+
+def _followed_text(f: dict) -> str:
+    lag = f["lag"]
+    text = f"; followed the session to t = {f['last_t']} s ({f['status']})"
+    return text + (f", tick-to-frame lag p50 {1000 * lag['p50_s']:.0f} ms, p95 {1000 * lag['p95_s']:.0f} ms"
+                   if lag else "")

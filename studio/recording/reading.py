@@ -30,6 +30,7 @@ class Event:
     t: float
     kind: str
     payload: dict
+    id: int = 0  # the row's id in events.sqlite: `events(after_id=...)` reads only newer ones
 
 
 class Session:
@@ -97,20 +98,24 @@ class Session:
         """The common clock of all signals (they are written together, one row per tick)."""
         return self.signals[self.names[0]][0]
 
-    def events(self, kind: str | None = None) -> list[Event]:
+    def tail(self) -> "SignalTail":
+        """A follower of the signals as the recorder writes them (a live session)."""
+        return SignalTail(self.folder / files.SIGNALS)
+
+    def events(self, kind: str | None = None, after_id: int = 0) -> list[Event]:
         path = self.folder / files.EVENTS
         if not path.is_file():
             return []
         db = sqlite3.connect(path)
         try:
-            query = "SELECT t, kind, payload FROM events"
-            rows = db.execute(query + " WHERE kind = ? ORDER BY t, id" if kind else query + " ORDER BY t, id",
-                              (kind,) if kind else ()).fetchall()
+            query = "SELECT t, kind, payload, id FROM events WHERE id > ?"
+            rows = db.execute(query + " AND kind = ? ORDER BY t, id" if kind else query + " ORDER BY t, id",
+                              (after_id, kind) if kind else (after_id,)).fetchall()
         except sqlite3.DatabaseError as exc:
             raise SessionError(f"{path}: not a readable events database ({exc})") from None
         finally:
             db.close()
-        return [Event(t, k, json.loads(p)) for t, k, p in rows]
+        return [Event(t, k, json.loads(p), i) for t, k, p, i in rows]
 
 
 def open_session(folder) -> Session:
@@ -141,6 +146,62 @@ def read_mcap(path: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]
     except (ValueError, struct.error, EOFError) as exc:  # bad magic, a broken chunk, a bad record
         raise SessionError(f"{path}: not a readable MCAP file ({exc})") from None
     return found.signals()
+
+
+class SignalTail:
+    """Follows a session's MCAP while it grows: `read()` returns the signals of the records
+    completed since the last call ({name: (t (n,), values (n, size))}), and never a record the
+    recorder is still writing (it is read again, whole, next time). `finished`: the footer was read."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.offset = 0
+        self.finished = False
+        self._messages = _Messages(path)
+        self._file = None
+
+    def read(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        if self._file is None:
+            if not self.path.is_file():
+                return {}
+            self._file = open(self.path, "rb")
+        self._file.seek(self.offset)
+        data = self._file.read()
+        at = 0
+        if self.offset == 0:
+            if len(data) < len(mcap_file.MAGIC):
+                return {}
+            if data[:len(mcap_file.MAGIC)] != mcap_file.MAGIC:
+                raise SessionError(f"{self.path}: not an MCAP file (no MCAP magic at the start)")
+            at = len(mcap_file.MAGIC)
+        found = self._messages
+        try:
+            while not self.finished and at + 9 <= len(data):
+                opcode, length = struct.unpack_from("<BQ", data, at)
+                if at + 9 + length > len(data):
+                    break  # still being written
+                body = data[at + 9:at + 9 + length]
+                at += 9 + length
+                if opcode == Opcode.CHUNK:
+                    chunk = mcap_file.chunk_data(body)
+                    if not found.take_packed(chunk):
+                        for inner, inner_body in mcap_file.chunk_records(chunk):
+                            found.take(inner, inner_body)
+                elif opcode == Opcode.FOOTER:
+                    self.finished = True
+                else:
+                    found.take(opcode, body)
+        except (ValueError, struct.error) as exc:
+            raise SessionError(f"{self.path}: not a readable MCAP file ({exc})") from None
+        self.offset += at
+        times, values = found.signals()
+        found.clear()
+        return {name: (times[name], values[name]) for name in values}
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
 
 
 class _Messages:
@@ -183,6 +244,12 @@ class _Messages:
             return False
         self.packed.append(data)
         return True
+
+    def clear(self) -> None:
+        """Forget the messages taken (the channels stay known): for reading on from here."""
+        self.packed = []
+        for cid in self.channels:
+            self.loose_t[cid], self.loose[cid] = [], []
 
     def signals(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         ticks = self.layout.unpack(b"".join(self.packed)) if self.packed else None

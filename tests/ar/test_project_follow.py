@@ -1,0 +1,118 @@
+"""`rehab-studio project --session DIR --follow`: the projected view follows a session while it
+runs (a `run --realtime` in a subprocess), by tailing its growing recording; the session's end ends
+the follow; a session that dies is reported, not crashed on."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import tasks
+from tasks.compile import compile_task
+
+from studio.ar.output import LiveSessionSource, fixed_source
+from studio.ar.setup import ArSetup
+from studio.cli import main
+from studio.recording import open_session
+
+
+def _start(task_path, folder, seconds):
+    return subprocess.Popen([sys.executable, "-m", "studio", "run", str(task_path), "--realtime", "--seconds",
+                             str(seconds), "--markers", "none", "-o", str(folder), "--json"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _source(small_task, folder, **kw):
+    task = tasks.load(small_task)
+    scene = compile_task(task)
+    return scene, LiveSessionSource(scene, folder, fixed_source(ArSetup.from_task(task, small_task)), **kw)
+
+
+def test_the_followed_arm_is_the_recorded_one_until_the_end(small_task, tmp_path):
+    folder = tmp_path / "live"
+    run = _start(small_task, folder, 2.5)
+    try:
+        scene, source = _source(small_task, folder)
+        seen = []
+        while not source.ended:
+            frame = source(0.0)
+            source.shown()
+            if source.t is not None:
+                seen.append((source.t, frame.qpos[scene.ids.arm_qpos].copy(), dict(frame.progress)))
+            time.sleep(0.03)
+        assert run.wait(60) == 0, run.stderr.read()
+    finally:
+        run.kill()
+    assert source.status == "completed"
+    recorded = open_session(folder)
+    times, q = recorded.signal("robot.q")
+    followed = np.array([t for t, _, _ in seen])
+    assert len(np.unique(followed)) > 10 and np.all(np.diff(followed) >= 0)  # it moved with the session
+    assert followed[0] < 1.0 and followed[-1] == times[-1]  # from early on to the very last tick
+    for t, arm, progress in seen:  # every frame shows the recorded pose of its tick exactly
+        np.testing.assert_array_equal(arm, q[np.searchsorted(times, t)])
+        for gid, (_, value) in progress.items():
+            done = [e.payload["progress"] for e in recorded.events("goal_progress") if e.payload["goal"] == gid]
+            assert value == 0.0 or value in done
+    assert source.report()["lag"]["frames"] > 0  # a real-time session: the lag is measured (benchmarks/ar.py)
+    source.close()
+
+
+def test_project_follow_writes_frames_until_the_session_ends(small_task, tmp_path, capsys):
+    folder = tmp_path / "live"
+    run = _start(small_task, folder, 3.0)
+    try:
+        code = main(["project", str(small_task), "--session", str(folder), "--follow", "--output",
+                     str(tmp_path / "frames"), "--rate", "10", "--json"])
+        run.wait(60)
+    finally:
+        run.kill()
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["followed"]["status"] == "completed" and result["followed"]["last_t"] == pytest.approx(2.999)
+    assert result["frames"] == len(list((tmp_path / "frames").glob("*.png"))) > 3
+
+
+def _children(pid):
+    import psutil
+
+    return psutil.Process(pid).children(recursive=True)
+
+
+def test_a_dying_session_is_reported(small_task, tmp_path):
+    # the session's own process killed: its recorder closes the recording as interrupted
+    folder = tmp_path / "killed"
+    run = _start(small_task, folder, 60)
+    try:
+        _, source = _source(small_task, folder)
+        while source.t is None or source.t < 0.3:
+            source(0.0)
+            time.sleep(0.02)
+        os.kill(run.pid, signal.SIGKILL)
+        while not source.ended:
+            source(0.0)
+            time.sleep(0.05)
+    finally:
+        run.kill()
+    assert source.status == "interrupted" and source.t >= 0.3
+    # the session and its recorder killed: nothing closes the recording; the follow says it stalled
+    folder = tmp_path / "both"
+    run = _start(small_task, folder, 60)
+    try:
+        _, source = _source(small_task, folder, stale_s=1.0)
+        while source.t is None or source.t < 0.3:
+            source(0.0)
+            time.sleep(0.02)
+        for child in _children(run.pid):
+            child.kill()
+        os.kill(run.pid, signal.SIGKILL)
+        while not source.ended:
+            frame = source(0.0)
+            time.sleep(0.05)
+    finally:
+        run.kill()
+    assert source.status == "stalled" and frame.qpos is not None
