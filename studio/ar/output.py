@@ -135,13 +135,22 @@ class Projection:
 def _sub_projector(p, width: int, height: int):
     """The projector as seen by one eye's image: side-by-side halves the columns (the projector
     stretches each half back to the full width)."""
+    return scaled_projector(p, width, height)
+
+
+def scaled_projector(p, width: int, height: int):
+    """The projector `p` with an image of width x height: the same field of view and pose, the
+    intrinsics scaled per axis (pixel centres kept: (c + 0.5) scales)."""
     from dataclasses import replace
 
-    if width == p.width:
+    if (width, height) == (p.width, p.height):
         return p
     K = p.K.copy()
-    K[0, 0] *= width / p.width
-    K[0, 2] = (K[0, 2] + 0.5) * width / p.width - 0.5
+    sx, sy = width / p.width, height / p.height
+    K[0, 0] *= sx
+    K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
+    K[1, 1] *= sy
+    K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
     return replace(p, width=width, height=height, K=K)
 
 

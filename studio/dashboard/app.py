@@ -346,7 +346,7 @@ async def live_events(request: Request):
 # ------------------------------------------------------------------------------------ the app
 
 def create_app(config: DashboardConfig) -> Starlette:
-    from studio.dashboard import app_reports
+    from studio.dashboard import app_reports, thumbnails
 
     @contextlib.asynccontextmanager
     async def lifespan(app):
@@ -364,7 +364,7 @@ def create_app(config: DashboardConfig) -> Starlette:
         Route("/api/models", models), Route("/api/models/learn", learn, methods=["POST"]),
         Route("/api/live", live_list), Route("/api/live", live_start, methods=["POST"]),
         Route("/api/live/events", live_events), Route("/api/live/stop-all", live_stop_all, methods=["POST"]),
-        Route("/api/live/{live_id}/{command}", live_command, methods=["POST"]),
+        *thumbnails.routes(), Route("/api/live/{live_id}/{command}", live_command, methods=["POST"]),
         *app_reports.routes(),
         Mount("/static", StaticFiles(directory=STATIC), name="static"),
     ]

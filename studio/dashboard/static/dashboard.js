@@ -128,6 +128,9 @@ function card(session) {
   $(".title", node).textContent = `${session.task} · patient ${session.patient_id} · ${session.robot}`;
   const chart = new StripChart($(".plot", node), [
     {name: "progress", color: "#3a7", max: 1}, {name: "force N", color: "#c60"}, {name: "assist N", color: "#36c"}]);
+  const thumb = $(".ar-thumb", node);  // the projected AR view (thumbnails.py); hidden for a task without one
+  thumb.onload = () => { thumb.hidden = false; };
+  thumb.onerror = () => { thumb.hidden = true; thumb.dataset.off = "1"; };
   node.querySelectorAll("button[data-command]").forEach((b) => b.addEventListener("click", () => command(session.id, b.dataset.command, node)));
   $("#cards").appendChild(node);
   entry = {node, chart, lastT: -1};
@@ -161,6 +164,12 @@ function show(session) {
   const last = session.changes[session.changes.length - 1];
   $(".change", node).textContent = last ? `${last.kind}${last.value !== null && last.value !== undefined ? " " + last.value : ""} by ${last.by} at ${last.t.toFixed(2)} s${last.error ? " — refused: " + last.error : ""}` : "";
   $(".error", node).textContent = session.error || "";
+  const thumb = $(".ar-thumb", node), now = Date.now();  // refreshed at <= 2 Hz while it runs, once after
+  if (!thumb.dataset.off && !thumb.dataset.final && now - (+thumb.dataset.at || 0) > 500) {
+    if (session.ended) thumb.dataset.final = "1";
+    thumb.dataset.at = now;
+    thumb.src = `/api/live/${session.id}/ar.jpg?at=${now}`;
+  }
   if (s.t !== undefined && s.t !== null && s.t !== chart.lastT) {
     chart.lastT = s.t;
     chart.push(s.t, [progress, s.force_n || 0, s.assist_force_n || 0]);

@@ -1,0 +1,46 @@
+"""The projected AR view's thumbnail on a live session's card (issue 13): rendered off the session's
+worker from its growing recording (studio.dashboard.thumbnails), it loads in the card and changes as
+the session moves; a task without an AR set-up has none."""
+
+import pytest
+
+from .conftest import wait_for
+from .test_browser import _log_in, _start
+
+pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("browser"), pytest.mark.slow]
+
+PIXELS = """img => { if (!img.complete || !img.naturalWidth || img.hidden) return null;
+    const c = document.createElement('canvas'); c.width = img.naturalWidth; c.height = img.naturalHeight;
+    const g = c.getContext('2d'); g.drawImage(img, 0, 0);
+    const d = g.getImageData(0, 0, c.width, c.height).data; let sum = 0, spread = 0;
+    for (let i = 0; i < d.length; i += 4) { sum += d[i] + 2 * d[i + 1] + 3 * d[i + 2]; spread += Math.abs(d[i] - 24); }
+    return {w: c.width, h: c.height, sum, spread, src: img.src}; }"""
+
+
+def test_the_thumbnail_loads_and_follows_the_session(dashboard, clinic, chromium):
+    page = _log_in(chromium, dashboard, "ann")
+    page.click(f"#patients li[data-patient-id='{clinic['patients'][0]}']")
+    _start(page, "painting_wall", 20)
+    card = page.wait_for_selector(".card")
+    thumb = card.query_selector(".ar-thumb")
+    seen = {}
+
+    def new_image():
+        shot = thumb.evaluate(PIXELS)
+        if shot and shot["spread"] > 0:  # drawn (the placeholder is a flat dark grey)
+            seen.setdefault(shot["sum"], shot)
+        return len(seen) >= 3
+
+    wait_for(new_image, 90, "three different thumbnails while the session runs", every=0.4)
+    shot = next(iter(seen.values()))
+    assert (shot["w"], shot["h"]) == (320, 200) and "/ar.jpg" in shot["src"]
+    assert card.get_attribute("data-status") in ("running", "completed")
+
+
+def test_a_task_without_ar_has_no_thumbnail(dashboard, clinic, chromium):
+    page = _log_in(chromium, dashboard, "ann")
+    page.click(f"#patients li[data-patient-id='{clinic['patients'][0]}']")
+    _start(page, "drawer", 3)
+    card = page.wait_for_selector(".card")
+    wait_for(lambda: card.query_selector(".ar-thumb").get_attribute("data-off") == "1", 60, "the thumbnail refused")
+    assert card.query_selector(".ar-thumb").is_hidden()
