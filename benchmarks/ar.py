@@ -5,7 +5,12 @@ frustum, the curved-screen warp (moving eye: map + CV_16SC2 conversion + remap; 
 only), the goal feedback, and the MuJoCo render on its own. Goal: everything but the render ≤ 6 ms
 per eye. Median and p90 of repeated runs.
 
-    MUJOCO_GL=egl python benchmarks/ar.py
+Then a live session (`rehab-studio run --realtime` in a subprocess) followed as `project --session
+--follow` does (tailing its recording): the lag from a tick to the projected frame showing it
+(mono at the projector's 1280x800: tail read + render + warp), and the dashboard's thumbnail
+(`studio.dashboard.thumbnails`, 320x200: follow + render + JPEG) per frame.
+
+    MUJOCO_GL=egl python benchmarks/ar.py [--no-live]
 """
 
 from __future__ import annotations
@@ -111,5 +116,74 @@ def main() -> None:
           f"{(warp.box[1] - warp.box[0]) * (warp.box[3] - warp.box[2])} of {W * H}")
 
 
+def _live_session(folder, seconds: float):
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-m", "studio", "run", "painting_wall", "--realtime", "--seconds",
+                             str(seconds), "--markers", "none", "-o", str(folder), "--json"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def live() -> None:
+    import tempfile
+    from dataclasses import replace
+    from pathlib import Path
+
+    from tasks.compile import compile_task
+    from tasks.templates import make
+
+    from studio.ar.output import LiveSessionSource, Projection, fixed_source
+    from studio.ar.setup import ArSetup
+    from studio.dashboard.thumbnails import Thumbnails
+
+    task = make("painting_wall")
+    setup = ArSetup.from_task(task)
+    scene = compile_task(task)
+    projection = Projection(scene.model, setup, "off", scene.make_data())
+    with tempfile.TemporaryDirectory() as tmp:
+        run = _live_session(Path(tmp) / "follow", 8.0)
+        source = LiveSessionSource(scene, Path(tmp) / "follow", fixed_source(setup))
+        reads, renders, read_lags, frames = [], [], [], 0
+        while not source.ended:  # as fast as frames go (the projector would pace them at 60-120 Hz)
+            start = time.perf_counter()
+            frame = source(0.0)
+            if source.latest_wall() is not None:
+                reads.append(time.perf_counter() - start)
+                read_lags.append(time.time() - source.latest_wall())
+                projection.render(frame)
+                renders.append(time.perf_counter() - start)
+                source.shown()
+                frames += 1
+        run.wait()
+        projection.close()
+        source.close()
+        lag = np.asarray(source.lags[len(source.lags) // 4:]) * 1e3  # past the session's first seconds
+        read_lag = np.asarray(read_lags[len(read_lags) // 4:]) * 1e3
+        print(f"\nlive follow of a real-time session ({source.ticks} ticks, {frames} frames at {W}x{H} mono):")
+        print(f"  tick -> projected frame lag: p50 {np.percentile(lag, 50):.1f} ms, p95 {np.percentile(lag, 95):.1f} "
+              f"ms, max {lag.max():.1f} ms")
+        print(f"  of which tick -> state read (recorder chunk ~10 ms + its 2 ms poll + disk): p50 "
+              f"{np.percentile(read_lag, 50):.1f} ms, p95 {np.percentile(read_lag, 95):.1f} ms")
+        print(f"  per frame: tail read + events {1e3 * np.median(reads):.2f} ms median, with render + warp "
+              f"{1e3 * np.median(renders):.1f} ms median")
+
+        run = _live_session(Path(tmp) / "thumbs", 8.0)
+        thumbs = Thumbnails()
+        folder = Path(tmp) / "thumbs"
+        while run.poll() is None:
+            thumbs.get("s1", folder, task.to_json())
+            time.sleep(0.2)
+        cost = thumbs.cost()
+        print(f"dashboard thumbnail {thumbs.size[0]}x{thumbs.size[1]} at <= 2 Hz (follow + render + warp + JPEG, "
+              f"its own thread): {cost['frames']} frames, mean {1e3 * cost['mean_s']:.1f} ms, max "
+              f"{1e3 * cost['max_s']:.1f} ms per frame (= {100 * 2 * cost['mean_s']:.1f} % of one core at 2 Hz); set-up "
+              f"once per session {cost['setup_s']:.2f} s")
+
+
 if __name__ == "__main__":
+    import sys
+
     main()
+    if "--no-live" not in sys.argv:
+        live()

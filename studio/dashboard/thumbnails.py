@@ -32,6 +32,7 @@ class _Thumb:
     error: str | None = None
     frames: int = 0
     render_s: list = field(default_factory=list)  # per frame: follow + render + JPEG, seconds
+    setup_s: float | None = None  # compiling the scene, the warp's maps, opening the recording
     projection: object = None
     source: object = None
     done: bool = False  # the session ended and its last state is drawn
@@ -75,10 +76,13 @@ class Thumbnails:
     def _render(self, thumb: _Thumb) -> None:
         from studio.ar.setup import ArSetupError
 
-        began = time.perf_counter()
         try:
-            if thumb.projection is None and not self._open(thumb):
-                return
+            if thumb.projection is None:
+                began = time.perf_counter()
+                if not self._open(thumb):
+                    return
+                thumb.setup_s = time.perf_counter() - began
+            began = time.perf_counter()
             frame = thumb.source(0.0)
             image = thumb.projection.render(frame)
             thumb.jpeg = _jpeg(image)
@@ -121,9 +125,11 @@ class Thumbnails:
 
     def cost(self) -> dict:
         """Per rendered thumbnail (follow + render + JPEG): mean and max seconds, over all sessions."""
-        times = [s for t in list(self.thumbs.values()) for s in t.render_s]
+        thumbs = list(self.thumbs.values())
+        times = [s for t in thumbs for s in t.render_s]
+        setups = [t.setup_s for t in thumbs if t.setup_s is not None]
         return {"frames": len(times), "mean_s": sum(times) / len(times) if times else None,
-                "max_s": max(times) if times else None}
+                "max_s": max(times) if times else None, "setup_s": max(setups) if setups else None}
 
 
 def _jpeg(image) -> bytes:
