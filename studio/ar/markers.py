@@ -5,7 +5,8 @@ marker keeps its last position with visible = 0, as the C++ server does.
 
 `MarkerSender` (the server side: sends samples), `MarkerReceiver` (the client: parses, rejects and
 counts malformed datagrams), replay from a CSV file (`time_s`, then NAME_x, NAME_y, NAME_z in metres,
-NAME_visible: the columns `compare arm` reads).
+NAME_visible: the columns `compare arm` reads). Sessions record the stream (`studio.session.markers`);
+`session_markers` reads a session's samples back, `export_session_markers` writes them as that CSV.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The projected AR view's thumbnail on a live session's card (issue 13): rendered off the session's
 worker from its growing recording (studio.dashboard.thumbnails), it loads in the card and changes as
-the session moves; a task without an AR set-up has none."""
+the session moves (what it shows, and a task without an AR set-up: test_thumbnails.py)."""
 
 import pytest
 
@@ -35,12 +35,3 @@ def test_the_thumbnail_loads_and_follows_the_session(dashboard, clinic, chromium
     shot = next(iter(seen.values()))
     assert (shot["w"], shot["h"]) == (320, 200) and "/ar.jpg" in shot["src"]
     assert card.get_attribute("data-status") in ("running", "completed")
-
-
-def test_a_task_without_ar_has_no_thumbnail(dashboard, clinic, chromium):
-    page = _log_in(chromium, dashboard, "ann")
-    page.click(f"#patients li[data-patient-id='{clinic['patients'][0]}']")
-    _start(page, "drawer", 3)
-    card = page.wait_for_selector(".card")
-    wait_for(lambda: card.query_selector(".ar-thumb").get_attribute("data-off") == "1", 60, "the thumbnail refused")
-    assert card.query_selector(".ar-thumb").is_hidden()

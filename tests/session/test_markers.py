@@ -135,3 +135,20 @@ def test_bad_marker_source_is_refused_in_one_line(tmp_path):
                            "-o", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "--markers" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_a_replayed_marker_file_is_recorded_at_its_own_timing(tmp_path):
+    from tasks import templates
+
+    import studio.session as api
+    from studio.session.runtime import run_recorded
+
+    times = np.arange(0.0, 0.9, 0.05)
+    pos = np.random.default_rng(1).normal(0.0, 0.3, (len(times), 3, 3)).round(6)
+    write_marker_csv(tmp_path / "m.csv", times + 7.0, pos, np.ones((len(times), 3), bool))  # any start time
+    session = api.build(templates.make("drawer"), markers=str(tmp_path / "m.csv"))
+    run_recorded(session, tmp_path / "s", 1.0, {})
+    session.close()
+    got_t, got, vis = session_markers(tmp_path / "s")
+    assert np.allclose(got, pos, atol=1e-12) and vis.all()
+    assert np.all(np.abs(got_t - times) <= 0.01 + 1e-9)  # each at its time, within one 100 Hz poll
