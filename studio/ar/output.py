@@ -276,9 +276,11 @@ class LiveSessionSource:
         self.lags: list[float] = []
         self._event_id = 0
         self._grew = time.monotonic()
+        self.last_error = ""
 
     def update(self) -> None:
         """Read what was written since the last call."""
+        from studio.recording import SessionError
         from studio.recording.folder import SUMMARY
 
         if self.ended:
@@ -289,7 +291,11 @@ class LiveSessionSource:
         if len(t):
             self.qpos[self.arm_qpos] = q[-1]
             self.t, self.ticks, self._grew = float(t[-1]), self.ticks + len(t), time.monotonic()
-        for event in self.session.events(after_id=self._event_id):
+        try:
+            events = self.session.events(after_id=self._event_id)
+        except SessionError as exc:  # the recorder is creating the database this very moment: next frame
+            events, self.last_error = [], str(exc)
+        for event in events:
             self._event_id = max(self._event_id, event.id)
             if event.kind == "goal_progress" and event.payload.get("goal") in self.kinds:
                 gid = event.payload["goal"]

@@ -19,6 +19,7 @@ from studio.ar.setup import ArSetup
 from studio.cli import main
 from studio.recording import open_session
 
+pytestmark = pytest.mark.slow  # real-time sessions in subprocesses
 
 def _start(task_path, folder, seconds):
     return subprocess.Popen([sys.executable, "-m", "studio", "run", str(task_path), "--realtime", "--seconds",

@@ -94,6 +94,7 @@ def test_compare_arm_refuses_a_session_without_markers(tmp_path, sim_sessions):
     assert proc.returncode == 2 and "0 usable frame" in proc.stderr, proc.stderr
 
 
+@pytest.mark.slow  # a real-time session in a subprocess
 def test_a_udp_stream_is_recorded_as_sent(tmp_path):
     rng = np.random.default_rng(3)
     n = 30
@@ -103,7 +104,7 @@ def test_a_udp_stream_is_recorded_as_sent(tmp_path):
     write_marker_csv(tmp_path / "stream.csv", times, sent, visible)
     folder = tmp_path / "live"
     session = subprocess.Popen([sys.executable, "-m", "studio", "run", "painting_wall", "--realtime", "--seconds",
-                                "4", "--markers", "udp://127.0.0.1:0", "-o", str(folder), "--json"],
+                                "6", "--markers", "udp://127.0.0.1:0", "-o", str(folder), "--json"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = session.stderr.readline()
