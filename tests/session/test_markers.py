@@ -3,9 +3,12 @@
 its virtual patient's arm; `export --to csv` writes the markers CSV and `compare arm` reads
 session folders straight away."""
 import json
+import os
+import signal
 import socket
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -104,7 +107,7 @@ def test_a_udp_stream_is_recorded_as_sent(tmp_path):
     write_marker_csv(tmp_path / "stream.csv", times, sent, visible)
     folder = tmp_path / "live"
     session = subprocess.Popen([sys.executable, "-m", "studio", "run", "painting_wall", "--realtime", "--seconds",
-                                "6", "--markers", "udp://127.0.0.1:0", "-o", str(folder), "--json"],
+                                "120", "--markers", "udp://127.0.0.1:0", "-o", str(folder), "--json"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = session.stderr.readline()
@@ -117,6 +120,11 @@ def test_a_udp_stream_is_recorded_as_sent(tmp_path):
         replay = subprocess.run([sys.executable, "-m", "studio", "markers", "replay", str(tmp_path / "stream.csv"),
                                  "--to", f"127.0.0.1:{port}"], capture_output=True, text=True, timeout=60)
         assert replay.returncode == 0, replay.stderr
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and not (  # all recorded (what came before the start was queued)
+                (folder / "signals.mcap").is_file() and len(session_markers(folder)[0]) >= n):
+            time.sleep(0.2)
+        os.kill(session.pid, signal.SIGINT)  # Ctrl-C: a clean stop, recorded as interrupted
         out, err = session.communicate(timeout=120)
     finally:
         session.kill()
