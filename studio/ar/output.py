@@ -237,6 +237,7 @@ def _goal_kinds(scene) -> dict:
 
 FOLLOW_WAIT_S = 30.0  # for a session folder that is not there yet
 FOLLOW_STALE_S = 5.0  # a session whose recording stopped growing this long, without closing, has died
+EVENTS_EVERY_S = 0.1  # goal progress is recorded every 0.1 s at most: no need to open the database more often
 
 
 class LiveSessionSource:
@@ -276,6 +277,7 @@ class LiveSessionSource:
         self.lags: list[float] = []
         self._event_id = 0
         self._grew = time.monotonic()
+        self._events_read = -np.inf
         self.last_error = ""
 
     def update(self) -> None:
@@ -291,10 +293,13 @@ class LiveSessionSource:
         if len(t):
             self.qpos[self.arm_qpos] = q[-1]
             self.t, self.ticks, self._grew = float(t[-1]), self.ticks + len(t), time.monotonic()
-        try:
-            events = self.session.events(after_id=self._event_id)
-        except SessionError as exc:  # the recorder is creating the database this very moment: next frame
-            events, self.last_error = [], str(exc)
+        events = []
+        if closed or time.monotonic() - self._events_read >= EVENTS_EVERY_S:
+            self._events_read = time.monotonic()
+            try:
+                events = self.session.events(after_id=self._event_id)
+            except SessionError as exc:  # the recorder is creating the database this very moment: next time
+                self.last_error = str(exc)
         for event in events:
             self._event_id = max(self._event_id, event.id)
             if event.kind == "goal_progress" and event.payload.get("goal") in self.kinds:
