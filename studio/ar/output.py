@@ -12,6 +12,7 @@ Sinks: `FolderSink` (PNG files), `BrowserSink` (an MJPEG page on 127.0.0.1), `Wi
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from dataclasses import dataclass, field
@@ -247,7 +248,8 @@ class LiveSessionSource:
     the eye from `eyes`. No IPC of its own: it follows a `run` or a dashboard session alike.
 
     `ended` once the session closed its recording (`status`: completed, interrupted, faulted) or,
-    with `stale_s`, stopped writing without closing (`status` "stalled": its processes died).
+    with `stale_s`, stopped writing without closing while it ran (`status` "stalled": its processes
+    died; a session not started yet, or paused from the dashboard, is waited for).
     `lags`: per shown frame, the wall time from the latest tick shown to the frame being shown
     (needs a real-time session: its `clock` event ties session time to the wall clock)."""
 
@@ -278,6 +280,7 @@ class LiveSessionSource:
         self._event_id = 0
         self._grew = time.monotonic()
         self._events_read = -np.inf
+        self.paused = False
         self.last_error = ""
 
     def update(self) -> None:
@@ -307,9 +310,12 @@ class LiveSessionSource:
                 self.progress[gid] = (self.kinds[gid], float(event.payload["progress"]))
             elif event.kind == "clock" and self.clock is None:
                 self.clock = (float(event.payload["wall_time_s"]), float(event.payload["t"]))
+            elif event.kind == "command" and event.payload.get("kind") in ("pause", "start") \
+                    and not event.payload.get("error"):  # a dashboard session paused writes no ticks
+                self.paused = event.payload["kind"] == "pause"
+        if self.paused or self.t is None:  # paused, or not started yet: not a death
+            self._grew = time.monotonic()
         if closed:
-            import json
-
             self.ended = True
             self.status = json.loads((self.folder / SUMMARY).read_text()).get("status", "interrupted")
         elif self.stale_s is not None and time.monotonic() - self._grew > self.stale_s:

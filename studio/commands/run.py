@@ -61,6 +61,9 @@ def run(args) -> int:
                     key_file=args.key, markers=args.markers)
     if session.markers is not None and session.markers.feed.source.startswith("udp://"):
         print(f"note: arm markers from {session.markers.feed.source}", file=sys.stderr, flush=True)
+        if not args.realtime:
+            print("note: a live marker stream runs on the wall clock; without --realtime the session's time runs "
+                  "faster and the markers' times are compressed", file=sys.stderr, flush=True)
     folder = Path(args.output or f"sessions/{_slug(task.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
     parameters = {"mode": args.mode, "robot": args.robot, "seconds": args.seconds, "realtime": args.realtime,
                   "seed": args.seed, "model": str(args.model) if args.model else None}

@@ -117,3 +117,30 @@ def test_a_dying_session_is_reported(small_task, tmp_path):
     finally:
         run.kill()
     assert source.status == "stalled" and frame.qpos is not None
+
+
+def test_a_paused_session_is_waited_for_and_a_silent_running_one_stalls(small_task, tmp_path):
+    """As a dashboard worker records it: ticks, a `pause` command (no ticks while paused), `start`."""
+    from studio.recording import start_recording
+    from studio.session.record import SIGNALS
+
+    task = tasks.load(small_task)
+    recording = start_recording(tmp_path / "s", list(SIGNALS), {"task": task.to_json()})
+    writer = recording.writer()
+    try:
+        for i in range(50):
+            writer.write(i / 1000, np.zeros(recording.width))
+        writer.event(0.05, "command", {"kind": "pause", "value": None, "by": "ann", "t": 0.05})
+        _, source = _source(small_task, tmp_path / "s", stale_s=0.3)
+        deadline = time.monotonic() + 1.5
+        while time.monotonic() < deadline:  # paused for 5 x stale_s: still followed
+            source(0.0)
+            time.sleep(0.05)
+        assert not source.ended and source.paused and source.t == pytest.approx(0.049)
+        writer.event(0.05, "command", {"kind": "start", "value": None, "by": "ann", "t": 0.05})
+        while not source.ended:  # running again, yet nothing written: its worker died
+            source(0.0)
+            time.sleep(0.05)
+        assert source.status == "stalled"
+    finally:
+        recording.close("interrupted")
