@@ -14,6 +14,7 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 
+import numpy as np
 from starlette.responses import JSONResponse, Response
 from starlette.routing import Route
 
@@ -39,12 +40,14 @@ class _Thumb:
 
 
 class Thumbnails:
+    """The renderer thread and each session's latest thumbnail; `get` is all a request does."""
+
     def __init__(self, size=SIZE, rate_hz: float = RATE_HZ):
         self.size, self.period = size, 1.0 / rate_hz
         self.thumbs: dict[str, _Thumb] = {}
         self.lock = threading.Lock()
         self._thread: threading.Thread | None = None
-        self.placeholder = _jpeg(__import__("numpy").full((size[1], size[0], 3), 24, "uint8"))
+        self.placeholder = _jpeg(np.full((size[1], size[0], 3), 24, np.uint8))
 
     def get(self, live_id: str, folder: str, task: dict) -> tuple[bytes | None, str | None]:
         """(the latest JPEG or the placeholder, an error) for a session; asks for renders."""
