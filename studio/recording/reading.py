@@ -32,6 +32,7 @@ class Event:
     t: float
     kind: str
     payload: dict
+    id: int = 0  # the row's id in events.sqlite: `events(after_id=...)` reads only newer ones
 
 
 class Session:
@@ -99,20 +100,24 @@ class Session:
         """The common clock of all signals (they are written together, one row per tick)."""
         return self.signals[self.names[0]][0]
 
-    def events(self, kind: str | None = None) -> list[Event]:
+    def tail(self) -> "SignalTail":
+        """A follower of the signals as the recorder writes them (a live session)."""
+        return SignalTail(self.folder)
+
+    def events(self, kind: str | None = None, after_id: int = 0) -> list[Event]:
         path = self.folder / files.EVENTS
         if not path.is_file():
             return []
         db = sqlite3.connect(path)
         try:
-            query = "SELECT t, kind, payload FROM events"
-            rows = db.execute(query + " WHERE kind = ? ORDER BY t, id" if kind else query + " ORDER BY t, id",
-                              (kind,) if kind else ()).fetchall()
+            query = "SELECT t, kind, payload, id FROM events WHERE id > ?"
+            rows = db.execute(query + " AND kind = ? ORDER BY t, id" if kind else query + " ORDER BY t, id",
+                              (after_id, kind) if kind else (after_id,)).fetchall()
         except sqlite3.DatabaseError as exc:
             raise SessionError(f"{path}: not a readable events database ({exc})") from None
         finally:
             db.close()
-        return [Event(t, k, json.loads(p)) for t, k, p in rows]
+        return [Event(t, k, json.loads(p), i) for t, k, p, i in rows]
 
 
 def open_session(folder) -> Session:
@@ -124,19 +129,31 @@ def read_signals(folder: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndar
     """(times by signal, values by signal) of all of a session's MCAP segments, in order, as one
     stream. A tick at a seam that both segments hold (its recorder died after writing it but
     before giving its slot back) counts once."""
-    parts_t: dict[str, list[np.ndarray]] = {}
-    parts_v: dict[str, list[np.ndarray]] = {}
+    parts, last_t = [], -np.inf
     for path in files.signal_segments(folder):
         times, values = read_mcap(path)
-        for name, t in times.items():
-            done = parts_t.setdefault(name, [])
-            keep = t > done[-1][-1] if done and len(done[-1]) else slice(None)
-            done.append(t[keep])
-            parts_v.setdefault(name, []).append(values[name][keep])
-            if not len(done[-1]):
-                done.pop(), parts_v[name].pop()
-    return ({n: np.concatenate(p) if p else np.empty(0) for n, p in parts_t.items()},
-            {n: np.concatenate(p) for n, p in parts_v.items() if p})
+        found = _newer({name: (times[name], values[name]) for name in values}, last_t)
+        last_t = max([last_t] + [float(t[-1]) for t, _ in found.values() if len(t)])
+        parts.append(found)
+    joined = _joined(parts)
+    return {n: t for n, (t, _) in joined.items()}, {n: v for n, (_, v) in joined.items()}
+
+
+def _newer(signals: dict, after_t: float) -> dict:
+    """{name: (t, values)} without the rows at or before `after_t` (already read from a segment before)."""
+    return {name: (t[t > after_t], v[t > after_t]) for name, (t, v) in signals.items()}
+
+
+def _joined(parts: list[dict]) -> dict:
+    """{name: (t, values)} of consecutive parts, concatenated."""
+    out = {}
+    for part in parts:
+        for name, (t, v) in part.items():
+            if name in out:
+                t0, v0 = out[name]
+                t, v = np.concatenate([t0, t]), np.concatenate([v0, v])
+            out[name] = (t, v)
+    return out
 
 
 def read_mcap(path: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
@@ -162,6 +179,80 @@ def read_mcap(path: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]
     except (ValueError, struct.error, EOFError) as exc:  # bad magic, a broken chunk, a bad record
         raise SessionError(f"{path}: not a readable MCAP file ({exc})") from None
     return found.signals()
+
+
+class SignalTail:
+    """Follows a session's MCAP while it grows: `read()` returns the signals of the records
+    completed since the last call ({name: (t (n,), values (n, size))}), and never a record the
+    recorder is still writing (it is read again, whole, next time). When a recorder was replaced it
+    goes on into the next segment (the torn end of the one before is never completed), a tick both
+    hold returned once. `finished`: the footer was read."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+        self.finished = False
+        self._file = None
+        self._last_t = -np.inf
+        self._open(0)
+
+    def _open(self, segment: int) -> None:
+        self.close()
+        self.segment, self.path, self.offset = segment, self.folder / files.segment_name(segment), 0
+        self._messages = _Messages(self.path)
+
+    def read(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        parts = []
+        while True:
+            replaced = (self.folder / files.segment_name(self.segment + 1)).is_file()  # (before the read)
+            found = _newer(self._read_segment(), self._last_t)
+            self._last_t = max([self._last_t] + [float(t[-1]) for t, _ in found.values() if len(t)])
+            parts.append(found)
+            if self.finished or not replaced:
+                return _joined(parts)
+            self._open(self.segment + 1)  # what this one holds is all read: its recorder is gone
+
+    def _read_segment(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        if self._file is None:
+            if not self.path.is_file():
+                return {}
+            self._file = open(self.path, "rb")
+        self._file.seek(self.offset)
+        data = self._file.read()
+        at = 0
+        if self.offset == 0:
+            if len(data) < len(mcap_file.MAGIC):
+                return {}
+            if data[:len(mcap_file.MAGIC)] != mcap_file.MAGIC:
+                raise SessionError(f"{self.path}: not an MCAP file (no MCAP magic at the start)")
+            at = len(mcap_file.MAGIC)
+        found = self._messages
+        try:
+            while not self.finished and at + 9 <= len(data):
+                opcode, length = struct.unpack_from("<BQ", data, at)
+                if at + 9 + length > len(data):
+                    break  # still being written
+                body = data[at + 9:at + 9 + length]
+                at += 9 + length
+                if opcode == Opcode.CHUNK:
+                    chunk = mcap_file.chunk_data(body)
+                    if not found.take_packed(chunk):
+                        for inner, inner_body in mcap_file.chunk_records(chunk):
+                            found.take(inner, inner_body)
+                elif opcode == Opcode.FOOTER:
+                    self.finished = True
+                else:
+                    found.take(opcode, body)
+        except (ValueError, struct.error) as exc:
+            raise SessionError(f"{self.path}: not a readable MCAP file ({exc})") from None
+        self.offset += at
+        times, values = found.signals()
+        found.clear()
+        return {name: (times[name], values[name]) for name in values}
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
 
 
 class _Messages:
@@ -204,6 +295,12 @@ class _Messages:
             return False
         self.packed.append(data)
         return True
+
+    def clear(self) -> None:
+        """Forget the messages taken (the channels stay known): for reading on from here."""
+        self.packed = []
+        for cid in self.channels:
+            self.loose_t[cid], self.loose[cid] = [], []
 
     def signals(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
         ticks = self.layout.unpack(b"".join(self.packed)) if self.packed else None

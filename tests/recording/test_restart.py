@@ -113,19 +113,33 @@ def test_rows_the_full_ring_refused_while_no_recorder_ran_are_counted_and_marked
 
 
 def test_a_tick_both_segments_hold_at_their_seam_is_read_once(tmp_path):
-    """A recorder killed after writing a chunk but before giving its ring slots back: the next one
-    writes those rows again. Every reader (through `read_signals`) sees each tick once."""
+    """A recorder killed in the middle of writing a chunk (its file torn), after others it had not
+    given back: the next one writes those rows again. Every reader (`read_signals`, and the live
+    follower `Session.tail`) sees each tick once, in order."""
     folder = files.make_private_dir(tmp_path / "s")
     document = files.build_metadata(SPECS, channels(SPECS), {}, "2026-01-01T00:00:00+00:00", 1000.0)
     files.write_private_json(folder / files.METADATA, document)
     t, rows = _rows(0, 300)
     block = np.column_stack([t, rows])
-    for segment, (a, b) in enumerate([(0, 120), (100, 300)]):
-        sink = McapSink(folder / files.segment_name(segment), SPECS, document, 0.01, "zstd", first_row=a,
-                        segment=segment)
-        sink.add(block[a:b])
-        sink.finish()
+    torn = McapSink(folder / files.segment_name(0), SPECS, document, 0.01, "zstd")
+    torn.add(block[:120])
+    torn.end_chunk()
+    torn._stop_sync.set()
+    torn.file.truncate(torn.file.tell() - 50)  # the last chunk cut short, no footer
+    torn.file.close()
+    follower = open_session(folder).tail()
+    first = follower.read()
+    assert len(first["robot.position"][0]) == 110 and not follower.finished  # up to the torn chunk
+    again = McapSink(folder / files.segment_name(1), SPECS, document, 0.01, "zstd", first_row=100, segment=1)
+    again.add(block[100:])
+    again.finish()
     times, values = read_signals(folder)
     np.testing.assert_allclose(times["robot.position"], t, atol=1e-9)
     np.testing.assert_array_equal(values["sensor.wrench"], rows[:, 3:])
+    rest = follower.read()
+    followed = np.concatenate([first["robot.position"][0], rest["robot.position"][0]])
+    np.testing.assert_allclose(followed, t, atol=1e-9)
+    np.testing.assert_array_equal(rest["sensor.wrench"][1], rows[110:, 3:])
+    assert follower.finished and follower.segment == 1
+    follower.close()
     assert [p.name for p in files.signal_segments(folder)] == ["signals.mcap", "signals.1.mcap"]
