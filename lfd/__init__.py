@@ -9,25 +9,36 @@ its iteration limit warns `ConvergenceWarning`.
 Units are SI (m, s, N, N/m); files in mm etc. are converted when read.
 """
 
-from lfd.demonstrations import (Demonstration, PerformanceDifferential, Signal, SignalMapping, consecutive,
-                                filtered_derivative, read_demonstration, simultaneous, stack,
-                                write_demonstration)
-from lfd.errors import ConvergenceWarning, LfdInputError
-from lfd.evaluation import (ForceComparison, LeaveOneOut, TTest, VarianceStatistics, force_comparison,
-                            leave_one_out, t_test, variance_statistics)
-from lfd.gmm import FitReport, GaussianMixture, GMMEstimator, SelectionRow, fit_gmm, select_n_components
-from lfd.gmr import GMR
-from lfd.impedance import ImpedanceEstimator, ImpedanceModel
-from lfd.model_file import FORMAT, VERSION, LearntModel, load_model, model_from_dict, save_model
-from lfd import synthetic
-from lfd.seds import SEDS, SEDSEstimator, StabilityReport, check_stability, fit_seds, reproduction_error
+# Loaded on first use (like `haptics`): reading a unit or a demonstration file must not pay for numba,
+# scikit-learn and scipy (about 1 s of a session's start-up).
+_LAZY = {
+    "demonstrations": ("Demonstration", "PerformanceDifferential", "Signal", "SignalMapping", "consecutive",
+                       "filtered_derivative", "read_demonstration", "simultaneous", "stack", "write_demonstration"),
+    "errors": ("ConvergenceWarning", "LfdInputError"),
+    "evaluation": ("ForceComparison", "LeaveOneOut", "TTest", "VarianceStatistics", "force_comparison",
+                   "leave_one_out", "t_test", "variance_statistics"),
+    "gmm": ("FitReport", "GaussianMixture", "GMMEstimator", "SelectionRow", "fit_gmm", "select_n_components"),
+    "gmr": ("GMR",),
+    "impedance": ("ImpedanceEstimator", "ImpedanceModel"),
+    "model_file": ("FORMAT", "VERSION", "LearntModel", "load_model", "model_from_dict", "save_model"),
+    "seds": ("SEDS", "SEDSEstimator", "StabilityReport", "check_stability", "fit_seds", "reproduction_error"),
+}
+_MODULE_OF = {name: module for module, names in _LAZY.items() for name in names}
+__all__ = [*_MODULE_OF, "synthetic"]
 
-__all__ = [
-    "Demonstration", "PerformanceDifferential", "Signal", "SignalMapping", "consecutive", "filtered_derivative",
-    "read_demonstration", "simultaneous", "stack", "write_demonstration", "ConvergenceWarning", "LfdInputError",
-    "ForceComparison",
-    "LeaveOneOut", "TTest", "VarianceStatistics", "force_comparison", "leave_one_out", "t_test",
-    "variance_statistics", "FitReport", "GaussianMixture", "GMMEstimator", "SelectionRow", "fit_gmm",
-    "select_n_components", "GMR", "ImpedanceEstimator", "ImpedanceModel", "FORMAT", "VERSION", "LearntModel", "load_model", "model_from_dict", "save_model",
-    "SEDS", "SEDSEstimator", "StabilityReport", "check_stability", "fit_seds", "reproduction_error", "synthetic",
-]
+
+def __getattr__(name):
+    import importlib
+
+    if name == "synthetic":
+        value = importlib.import_module(".synthetic", __name__)
+    elif name in _MODULE_OF:
+        value = getattr(importlib.import_module(f".{_MODULE_OF[name]}", __name__), name)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

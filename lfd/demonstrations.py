@@ -38,8 +38,6 @@ from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.signal import butter, filtfilt
 
 from lfd.errors import LfdInputError
 
@@ -160,6 +158,8 @@ class Demonstration:
         """Every signal on n_samples evenly spaced times over the common span, by cubic spline."""
         if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 2:
             raise LfdInputError(f"n_samples: must be an integer >= 2, got {n_samples!r}")
+        from scipy.interpolate import CubicSpline  # scipy on first use: reading units stays cheap
+
         start, end = self.span()
         grid = np.linspace(start, end, int(n_samples))
         signals = {name: Signal(grid, CubicSpline(s.time, s.values, axis=0)(grid), s.unit)
@@ -204,6 +204,9 @@ def filtered_derivative(time: np.ndarray, values: np.ndarray, cutoff_hz: float |
     Samples are put on a uniform grid for the filter and mapped back to `time`; cutoff_hz=None
     (or a cutoff at or above 0.8 x Nyquist) differentiates without filtering.
     """
+    from scipy.interpolate import CubicSpline
+    from scipy.signal import butter, filtfilt
+
     time = np.asarray(time, dtype=np.float64)
     values = np.asarray(values, dtype=np.float64).reshape(time.shape[0], -1)
     grid = np.linspace(time[0], time[-1], time.shape[0])
