@@ -22,6 +22,7 @@ class WallPanel(LayoutAsset):
         ParamSpec("bottom_m", 0.05, "m", 0.0, 1.5, "height of the face's lower edge above the item origin"),
         ParamSpec("mass_kg", 8.0, "kg", 0.5, 100.0, "mass of the panel and its feet"),
         ParamSpec("friction", 0.6, "", 0.05, 2.0, "sliding friction of the face against a tool"),
+        ParamSpec("stiffness_n_per_m", 3000.0, "N/m", 500.0, 10000.0, "how stiff the face feels (rendered contact)"),
     )
 
     def layout(self, p) -> Link:

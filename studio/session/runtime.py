@@ -76,6 +76,7 @@ class Session:
         self.lateness = 0.0  # how late the current tick started (s; 0 on simulated time)
         self.lateness_log: list = []  # per real-time tick
         self.mean_progress_cached = 0.0
+        self.patient_limits: LimitSet | None = None  # the therapist's limits for this patient (build)
         self._goal_ticks = 0
         sched = loop.scheduler
         sched.add("humans", HAPTIC_RATE_HZ, self._humans_tick)
@@ -193,6 +194,27 @@ class Session:
         """The virtual patient's effort so far: the integral of the magnitude of their force (N s)."""
         hand = getattr(self.primary, "hand", None)
         return float(hand.effort_n_s) if hand is not None else 0.0
+
+    # --- difficulty ----------------------------------------------------------------------------
+    @property
+    def difficulty(self) -> str | None:
+        """The task's active difficulty level."""
+        from .difficulty import active_level
+
+        return active_level(self.task)
+
+    def prepare_difficulty(self, level: str):
+        """A checked change to difficulty `level` (`studio.session.difficulty.DifficultyChange`);
+        the slow part, which may run off the loop. `apply()` it at a tick boundary."""
+        from .difficulty import prepare_difficulty
+
+        return prepare_difficulty(self, level)
+
+    def set_difficulty(self, level: str) -> dict:
+        """Change to difficulty `level` now, between ticks (see `studio.session.difficulty`):
+        refused (SessionError) for a level the task doesn't define or the patient's limits don't
+        allow; recorded as a `difficulty` event. Returns {from, to, max_force_n}."""
+        return self.prepare_difficulty(level).apply()
 
     def estop(self) -> None:
         """Stop and hold from the next command tick (within one tick)."""
@@ -337,8 +359,10 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     loop.state = start
     holder["loop"] = loop
     safety.enable(0.0)
-    return Session(task, scene, loop, scenarios, mode, base_rot, humans=human == "virtual" and robot == "sim",
-                   assist=assist)
+    session = Session(task, scene, loop, scenarios, mode, base_rot, humans=human == "virtual" and robot == "sim",
+                      assist=assist)
+    session.patient_limits = patient_limits
+    return session
 
 
 class OrientationHold:

@@ -127,7 +127,8 @@ class PaintScenario(Scenario):
             self.normal = -self.normal
         size = _paint_size(scene, goal)
         self.grid = scoring.CoverageGrid(size, (roller_width, ROLLER_BAND_M))
-        material = ContactMaterial(stiffness_n_per_m=3000.0, damping_n_s_per_m=5.0, static_friction=friction,
+        stiffness = place.params(goal["object"]).get("stiffness_n_per_m", 3000.0)
+        material = ContactMaterial(stiffness_n_per_m=stiffness, damping_n_s_per_m=5.0, static_friction=friction,
                                    rolling_resistance=0.02)
         faces = set(targets.geoms)  # the paintable face's geoms: the rest of the item is out of the roller's way
         surfaces = [s for s in surfaces_from_model(scene.model, place.data, prefix=f"{goal['object']}/",
