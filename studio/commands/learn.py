@@ -9,6 +9,9 @@ Three modes (thesis ch. 3-6, 8.2.4):
   stiffness per Gaussian and axis from the performance differential (ch. 5, eq. 5.3-5.6).
 - seds: `learn --mode seds DEMO... --position P [--velocity V]` fits a globally stable dynamical
   system xdot = f(x) that ends at the mean final position (Khansari-Zadeh and Billard 2011).
+- recipe: `learn --mode recipe SESSION... [--unassisted SESSION...]` learns what fits the sessions'
+  task (`studio.session.demos.RECIPES`, the dashboard's table too): ch. 5 impedance for a drawer
+  (SESSION... assisted, --unassisted the patient alone), GMR for the bar, treadmill, painting, crate.
 
 DEMO files are CSV or NPZ recordings of named signals (format: `lfd.demonstrations`), or session
 folders written by `rehab-studio run` (read by signal name; the model then records the task's hash). Each is
@@ -22,7 +25,7 @@ import sys
 
 from studio.commands._output import add_json_flag, emit
 
-MODES = ("simultaneous", "consecutive", "seds")
+MODES = ("simultaneous", "consecutive", "seds", "recipe")
 REG_HELP = ("covariance regularisation added to every Gaussian's diagonal, in the data's SI units squared "
             "(default 1e-4, the thesis's value; the thesis worked in mm, so on positions in m this floors "
             "every position SD at sqrt(1e-4) m = 1 cm; use 1e-10 for the thesis's 0.01 mm floor)")
@@ -99,7 +102,8 @@ def _check_options(args) -> None:
             "DEMO": args.demos}
     allowed = {"simultaneous": {"--inputs", "--outputs", "--cross-validate", "--labels", "DEMO"},
                "consecutive": {"--assisted", "--unassisted", "--position", "--force"},
-               "seds": {"--position", "--velocity", "DEMO"}}[args.mode]
+               "seds": {"--position", "--velocity", "DEMO"},
+               "recipe": {"--unassisted", "DEMO"}}[args.mode]
     for option, value in used.items():
         if value and option not in allowed:
             raise ValueError(f"{option}: not used by --mode {args.mode} (it takes {', '.join(sorted(allowed))})")
@@ -107,7 +111,7 @@ def _check_options(args) -> None:
         raise ValueError(f"DEMO: --mode {args.mode} needs at least one demonstration file")
     if args.mode == "consecutive" and not (args.assisted and args.unassisted):
         raise ValueError("--assisted, --unassisted: --mode consecutive needs at least one file for each")
-    if args.mode != "simultaneous" and not args.position:
+    if args.mode not in ("simultaneous", "recipe") and not args.position:
         raise ValueError(f"--position: --mode {args.mode} needs the position signal")
     if args.mode == "consecutive" and not args.force:
         raise ValueError("--force: --mode consecutive needs the sensed force signal")
@@ -140,7 +144,8 @@ def run(args) -> int:
     _TASK_HASHES.clear()
     k = _components(args.components)
     output_file("-o", args.output, "model.json")
-    learn = {"simultaneous": _learn_simultaneous, "consecutive": _learn_consecutive, "seds": _learn_seds}[args.mode]
+    learn = {"simultaneous": _learn_simultaneous, "consecutive": _learn_consecutive, "seds": _learn_seds,
+             "recipe": _learn_recipe}[args.mode]
     model, X, result = learn(args, k)
     training = {"mode": args.mode, **model.training, "n_samples_per_demonstration": args.samples,
                 "reg": args.reg, "tol": 1e-4, "seed": args.seed}
@@ -154,7 +159,8 @@ def run(args) -> int:
     result = {"model": str(args.output), "kind": model.kind, "mode": args.mode,
               "columns": {"inputs": list(mapping.inputs), "outputs": list(mapping.outputs)},
               "units": {c: mapping.unit_of(c) for c in mapping.columns},
-              "n_components": model.mixture.n_components, "n_samples": int(X.shape[0]), **result}
+              "n_components": model.mixture.n_components, "n_samples": None if X is None else int(X.shape[0]),
+              **result}
     emit(args, result, _text)
     return 0
 
@@ -218,6 +224,27 @@ def _learn_consecutive(args, k):
     return lfd.LearntModel(model, diff.mapping, training), X, result
 
 
+def _learn_recipe(args, k):
+    """The recipe of the sessions' task (-k, when given, replaces the recipe's number of Gaussians)."""
+    import dataclasses
+
+    from studio.session.demos import is_session, learn_recipe, recipe_for, task_document
+
+    folders = [*args.demos, *args.unassisted]
+    if not all(is_session(p) for p in folders):
+        raise ValueError("DEMO: --mode recipe reads session folders (their task chooses the recipe)")
+    goal, recipe = recipe_for(task_document(args.demos[0]))
+    if args.components != "12":
+        recipe = dataclasses.replace(recipe, components=k or recipe.components)
+    model = learn_recipe(recipe, args.demos, args.unassisted, samples=args.samples, reg=args.reg, seed=args.seed)
+    if "task_hash" in model.training:
+        _TASK_HASHES.add(model.training["task_hash"])
+    n = len(args.demos) + len(args.unassisted)
+    result = {"recipe": {"goal": goal, "source": recipe.source}, "n_demonstrations": n,
+              "n_samples": n * args.samples, "log_likelihood": model.training["log_likelihood"]}
+    return model, None, result
+
+
 def _learn_seds(args, k):
     import lfd
 
@@ -267,6 +294,9 @@ def _text(result: dict) -> str:
     columns = result["columns"]
     head = (f"wrote {result['model']}: {result['kind']} model, K={result['n_components']} Gaussians over "
             f"{', '.join(columns['inputs'])} -> {', '.join(columns['outputs'])} ({result['n_samples']} samples)")
+    if "recipe" in result:
+        recipe = result["recipe"]
+        return head + f" from {result['n_demonstrations']} sessions, by the {recipe['goal']} recipe ({recipe['source']})"
     if result["kind"] == "gmr":
         head += (f" from {result['n_demonstrations']} demonstrations, average log-likelihood "
                  f"{result['log_likelihood']:.4g} after {result['n_iter']} EM iterations")

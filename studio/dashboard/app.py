@@ -35,6 +35,7 @@ from studio.clinic.access import Principal, require
 from studio.clinic.errors import AccessDenied, AuthenticationFailed, ClinicError
 from studio.dashboard import app_records as data
 from studio.dashboard.live import CONTROLS, LiveManager, SessionSpec
+from studio.session.difficulty import require_level
 from studio.dashboard.web import COOKIE, _error_page, _esc, _int, _page, _principal, _token
 
 STATIC = Path(__file__).with_name("static")
@@ -253,9 +254,8 @@ def _spec(body: dict, dash: Dashboard, principal: Principal) -> SessionSpec:
     if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not 0 < seconds <= MAX_SECONDS:
         raise ClinicError(f"seconds: must be a number of seconds in (0, {MAX_SECONDS:g}]")
     difficulty = body.get("difficulty") or None
-    levels = document.get("difficulty", {}).get("levels", {})
-    if difficulty is not None and difficulty not in levels:
-        raise ClinicError(f"difficulty: the task has no level {difficulty!r} (levels: {', '.join(sorted(levels))})")
+    if difficulty is not None:
+        require_level(document, difficulty)
     controller, key_file = None, None
     if robot == "udp":
         text = str(body.get("controller") or "")
@@ -271,10 +271,28 @@ def _spec(body: dict, dash: Dashboard, principal: Principal) -> SessionSpec:
     elif mode == "assist":
         raise ClinicError("model_id: the assist mode needs a learnt model of this patient and task")
     realtime = robot == "udp" or bool(body.get("realtime", False))  # a real robot runs on the wall clock
+    limits = _patient_limits(body.get("patient_limits"))
     return SessionSpec(task=document, task_name=body["task"], patient_id=patient_id, robot=robot, mode=mode,
                        seconds=float(seconds), realtime=realtime,
                        seed=_int(body.get("seed", 0), "seed"), model_id=model_id, model_path=model_path,
-                       controller=controller, key_file=key_file, difficulty=difficulty)
+                       controller=controller, key_file=key_file, difficulty=difficulty, patient_limits=limits)
+
+
+def _patient_limits(value) -> dict | None:
+    """The therapist's limits for this patient: {max_force_n, max_torque_nm, max_tool_speed_m_s}."""
+    from haptics.safety import LIMIT_UNITS, SCALAR_LIMITS
+
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise ClinicError("patient_limits: must be an object of limits, e.g. {\"max_force_n\": 80}")
+    for name, limit in value.items():
+        if name not in SCALAR_LIMITS:
+            raise ClinicError(f"patient_limits.{name}: not a limit (limits: {', '.join(SCALAR_LIMITS)})")
+        if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
+            raise ClinicError(f"patient_limits.{name}: must be a number > 0 ({LIMIT_UNITS[name]})")
+    return {name: float(limit) for name, limit in value.items()} or None
+
 
 
 @api
@@ -295,6 +313,8 @@ async def live_command(request, principal, dash):
     body = await _body(request) if (await request.body()) else {}
     live = dash.live.get(sid)
     require(principal, "session.write", patient_id=live.spec.patient_id)
+    if kind == "difficulty":  # refused here at once; a level the patient's limits don't allow, by the worker
+        require_level(live.spec.task, body.get("value"))
     change = dash.live.command(sid, kind, body.get("value"), by=principal.username,
                                client_wall=body.get("client_wall") if isinstance(body.get("client_wall"), (int, float)) else None)
     await asyncio.to_thread(data.audit_control, dash.store, principal, sid, live.spec.patient_id, change)

@@ -21,12 +21,7 @@ from studio.clinic.records import session_for, task_row
 from studio.clinic.store import ClinicStore, utcnow
 
 QUALITIES = ("good", "bad")
-# GMR of the therapist's end on the patient's hand (thesis ch. 3): the recipe the session runtime
-# proved for the bar (it moves the bar's far end); on other tasks the learnt height is a target the
-# handle is pulled to (`studio.session.assist.TargetAssist`)
-LEARN_INPUTS = ("patient.position[2]", "patient.velocity[2]")
-LEARN_OUTPUTS = ("therapist.position[2]",)
-LEARN_COMPONENTS, LEARN_SAMPLES, LEARN_REG, LEARN_SEED = 6, 100, 1e-4, 0
+BASELINE_MODES = ("unassisted", "practice")  # the patient alone: an impedance recipe's other half
 
 
 # --------------------------------------------------------------------------------------- tasks
@@ -112,10 +107,12 @@ def session_qualities(store: ClinicStore, principal: Principal, session_ids: lis
 
 
 def learn_model(store: ClinicStore, principal: Principal, session_ids: list[int], models_dir: Path) -> dict:
-    """Learn a GMR model from the sessions marked good (all of one patient and one task), write the
-    model file and keep it as a clinic model with its provenance (demonstrations, parameters, who)."""
+    """Learn the task's recipe (`studio.session.demos.RECIPES`: ch. 5 impedance for a drawer, GMR
+    for the others) from the sessions marked good (all of one patient and one task; an impedance
+    recipe adds that patient's unassisted or practice sessions of the task not marked bad), write
+    the model file and keep it as a clinic model with its provenance (demonstrations, parameters, who)."""
     import lfd
-    from studio.session.demos import read_demonstrations
+    from studio.session.demos import learn_recipe, recipe_for, task_document
 
     if not session_ids or not all(isinstance(s, int) for s in session_ids):
         raise ClinicError("session_ids: name at least one recorded session (ids)")
@@ -129,18 +126,22 @@ def learn_model(store: ClinicStore, principal: Principal, session_ids: list[int]
         if len(patients) > 1 or len(tasks) > 1:
             raise ClinicError("session_ids: the demonstrations must be of one patient and one task")
         folders = [r.folder for r in rows]
+        goal, recipe = recipe_for((rows[0].metadata_doc or {}).get("task") or task_document(folders[0]))
+        baseline = []
+        if recipe.kind == "impedance":
+            alone = db.scalars(select(SessionRow).where(
+                SessionRow.patient_id == rows[0].patient_id, SessionRow.task_id == rows[0].task_id,
+                SessionRow.mode.in_(BASELINE_MODES), SessionRow.id.not_in(session_ids)).order_by(SessionRow.id)).all()
+            baseline = [(r.id, r.folder) for r in alone if quality_of(r) != "bad"]
     try:
-        demos, digest = read_demonstrations(folders)
-        X, mapping = lfd.simultaneous(demos, list(LEARN_INPUTS), list(LEARN_OUTPUTS), n_samples=LEARN_SAMPLES)
-        fitted = lfd.GMMEstimator(min(LEARN_COMPONENTS, X.shape[0]), reg=LEARN_REG, seed=LEARN_SEED).fit(X)
+        learnt = learn_recipe(recipe, folders, [folder for _, folder in baseline])
     except (ValueError, KeyError) as exc:
         raise ClinicError(f"learn: {exc}") from None
-    parameters = {"patient_id": rows[0].patient_id, "session_ids": list(session_ids), "inputs": list(LEARN_INPUTS),
-                  "outputs": list(LEARN_OUTPUTS), "n_components": fitted.model_.n_components,
-                  "n_samples_per_demonstration": LEARN_SAMPLES, "reg": LEARN_REG, "seed": LEARN_SEED}
-    training = {"mode": "simultaneous", "demonstrations": folders, "task_hash": digest, **parameters,
-                "log_likelihood": fitted.report_.log_likelihood, "converged": fitted.report_.converged}
-    model = lfd.LearntModel(fitted.model_, mapping, training)
+    parameters = {"patient_id": rows[0].patient_id, "session_ids": list(session_ids),
+                  "unassisted_session_ids": [sid for sid, _ in baseline], "goal_type": goal,
+                  **{k: learnt.training[k] for k in ("recipe", "inputs", "outputs", "n_components",
+                                                     "n_samples_per_demonstration", "reg", "seed")}}
+    model = lfd.LearntModel(learnt.behaviour, learnt.mapping, {**learnt.training, **parameters})
     document = json.loads(json.dumps(model.to_dict()))
     with store.unit("learn: keep") as db:
         demo_rows = db.scalars(select(Demonstration).where(Demonstration.session_id.in_(session_ids))).all()

@@ -31,7 +31,7 @@ READ_IDLE_S = 0.002  # the reader's nap when no worker had anything to say
 EXIT_GRACE_S = 1.0  # a process gone this long without its "ended" message has died
 PRELOAD = ["studio.dashboard.live_worker", "studio.session", "studio.session.record", "tasks.compile",
            "tasks.goals", "haptics.robot", "lfd"]
-CONTROLS = ("start", "pause", "stop", "estop", "mode", "assistance")
+CONTROLS = ("start", "pause", "stop", "estop", "mode", "assistance", "difficulty")
 
 
 @dataclass
@@ -52,6 +52,7 @@ class SessionSpec:
     controller: tuple[str, int] | None = None
     key_file: str | None = None
     difficulty: str | None = None
+    patient_limits: dict | None = None  # the therapist's limits for the patient (haptics.safety.LimitSet fields)
     autostart: bool = True
 
     def to_worker(self) -> dict:
@@ -71,6 +72,7 @@ class LiveSession:
     held: dict | None = None  # the e-stop's timing: {estop_wall, held_wall} (s since the epoch)
     outcome: dict | None = None  # the worker's last word: goal scores, real-time lateness
     goals: list = field(default_factory=list)
+    levels: list = field(default_factory=list)  # the task's difficulty levels (the worker says once built)
     has_model: bool = False
     clinic_session_id: int | None = None
     process: object = field(default=None, repr=False)
@@ -86,7 +88,7 @@ class LiveSession:
         return {"id": self.id, "task": spec.task_name, "patient_id": spec.patient_id, "robot": spec.robot,
                 "mode": self.state.get("mode", spec.mode), "seconds": spec.seconds, "realtime": spec.realtime,
                 "status": self.status, "error": self.error, "state": self.state, "changes": self.changes[-5:],
-                "held": self.held, "goals": self.goals, "has_model": self.has_model, "model_id": spec.model_id,
+                "held": self.held, "goals": self.goals, "levels": self.levels, "has_model": self.has_model, "model_id": spec.model_id,
                 "folder": str(self.folder), "started_by": self.started_by,
                 "clinic_session_id": self.clinic_session_id, "ended": self.ended,
                 "outcome": self.outcome}
@@ -234,6 +236,7 @@ class LiveManager:
                     live.status = "e-stopped"
             elif kind == "built":
                 live.status, live.goals, live.has_model = "ready", message["goals"], message["assist"]
+                live.levels = message.get("levels", [])
                 threading.Thread(target=self._begin_recording, args=(live,), daemon=True).start()
             elif kind == "failed":
                 live.status, live.error, live.ended = "failed", message["error"], True

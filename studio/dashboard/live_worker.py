@@ -13,36 +13,18 @@ runs, {"kind": "ack", "change": ...} for each command applied, {"kind": "ended",
 """
 from __future__ import annotations
 
-import math
 import os
 import queue
 import time
 
 import numpy as np
 
+from haptics.safety import LimitSet
+from studio.session.assist import check_level
+
 CHUNK_TICKS = 2
 STATE_RATE_HZ = 30.0
 FAST_NICENESS = 10
-ASSISTANCE_RANGE = (0.0, 1.0)  # the learnt behaviour's share: 0 = none, 1 = as learnt (the task's most)
-
-
-class ScaledAssist:
-    """A learnt model's contact element with its force scaled by the assistance level."""
-
-    def __init__(self, element, level: float = 1.0):
-        self.element, self.level = element, level
-        self.force = np.zeros(3)
-
-    def __getattr__(self, name):
-        return getattr(self.element, name)
-
-    def reset(self) -> None:
-        self.element.reset()
-        self.force = np.zeros(3)
-
-    def render(self, tool) -> np.ndarray:
-        self.force = self.level * np.asarray(self.element.render(tool), float)
-        return self.force
 
 
 class _RingRecording:
@@ -65,7 +47,8 @@ class _RingRecording:
 
 def build_live(spec: dict):
     """The `studio.session.Session` for a spec (see `studio.dashboard.live.SessionSpec.to_worker`),
-    with its assist element scaled. Raises ValueError/RuntimeError/OSError with a clear message."""
+    its assistance at 1 in assist mode and 0 in the others. Raises ValueError/RuntimeError/OSError
+    with a clear message."""
     from tasks.document import Task
 
     import studio.session as session_api
@@ -83,42 +66,15 @@ def build_live(spec: dict):
     if spec["mode"] == "assist" and model is None:
         raise ValueError("model: the assist mode needs a learnt model (learn one from good demonstrations)")
     controller = tuple(spec["controller"]) if spec.get("controller") else None
+    limits = spec.get("patient_limits")
     session = session_api.build(task, robot=spec["robot"], mode=build_mode, model=model,
                                 human="virtual" if spec["robot"] == "sim" else None, seed=spec.get("seed", 0),
-                                controller=controller, key_file=spec.get("key_file"))
+                                controller=controller, key_file=spec.get("key_file"),
+                                patient_limits=LimitSet(**limits, source="patient") if limits else None)
     session.mode = spec["mode"]
-    elements, level = session.loop.renderer.elements, 1.0 if spec["mode"] == "assist" else 0.0
-    if session.assist is not None and session.assist.element is not None:
-        scaled = ScaledAssist(session.assist.element, level)
-        elements[elements.index(session.assist.element)] = scaled
-        session.assist.element = scaled
-    elif session.assist is not None and getattr(session.assist, "_pivot", None) is not None:
-        session.assist._pivot = ScaledPivot(session.assist._pivot, session.primary, level)
+    if session.assist is not None:
+        session.assist.level = 1.0 if spec["mode"] == "assist" else 0.0
     return session
-
-
-class ScaledPivot:
-    """A learnt far-end height (the bar's pivot, `studio.session.assist`) blended by the assistance
-    level between where the far end started (0) and the learnt height (1)."""
-
-    def __init__(self, pivot, scenario, level: float = 1.0):
-        self.pivot, self.scenario, self.level = pivot, scenario, level
-
-    def __call__(self, x, v) -> None:
-        self.pivot(x, v)
-        sc = self.scenario
-        if sc.pivot_target is not None:
-            sc.pivot_target = sc.pivot_z0 + self.level * (sc.pivot_target - sc.pivot_z0)
-
-
-def _scaled(session):
-    """The session's scalable assistance (a ScaledAssist or ScaledPivot), or None."""
-    assist = session.assist
-    if assist is None:
-        return None
-    if isinstance(assist.element, ScaledAssist):
-        return assist.element
-    return assist._pivot if isinstance(getattr(assist, "_pivot", None), ScaledPivot) else None
 
 
 def state_of(session, status: str, assistance: float) -> dict:
@@ -130,7 +86,7 @@ def state_of(session, status: str, assistance: float) -> dict:
             "mean_progress": round(float(np.mean([s.progress for s in scores.values()])) if scores else 0.0, 4),
             "force_n": round(float(np.linalg.norm(hand)), 3),
             "assist_force_n": round(float(np.linalg.norm(session.sample.assist_force)), 3),
-            "assistance": assistance, "safety": loop.safety.tripped,
+            "assistance": assistance, "difficulty": session.difficulty, "safety": loop.safety.tripped,
             "hold": loop.sent.mode == "hold", "lateness_s": round(float(session.lateness), 6),
             "wall": time.time()}
 
@@ -145,6 +101,7 @@ class _Worker:
         self.realtime = bool(spec.get("realtime"))
         self.recorder = None
         self.estop_at = None  # (asked, received by the server) wall times of an e-stop
+        self.difficulty: list = []  # [command, None | ("ok", DifficultyChange) | ("error", message)], oldest first
 
     def send(self, message: dict) -> None:
         try:
@@ -190,28 +147,64 @@ class _Worker:
                 error = "mode: assist needs a learnt model; this session was started without one"
             else:
                 s.mode = value
-                scaled = _scaled(s)
-                if scaled is not None:
-                    scaled.level = self.assistance if value == "assist" else 0.0
+                if s.assist is not None:
+                    s.set_assistance(self.assistance if value == "assist" else 0.0)
         elif kind == "assistance":
-            low, high = ASSISTANCE_RANGE
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
-                error = f"assistance: must be between {low:g} and {high:g} (the learnt behaviour's share)"
-            elif s.assist is None:
-                error = "assistance: this session has no learnt model to scale"
-            else:
-                self.assistance = float(value)
-                scaled = _scaled(s)
-                if scaled is not None and s.mode == "assist":
-                    scaled.level = self.assistance
+            try:
+                level = check_level(value)
+                if s.assist is None:
+                    raise ValueError("assistance: this session has no learnt model to scale")
+                if s.mode == "assist":
+                    s.set_assistance(level)
+                self.assistance = level
+            except ValueError as exc:
+                error = str(exc)
+        elif kind == "difficulty":  # checked and built off the loop, applied at a later tick boundary
+            self.difficulty.append([command, None])
+            if len(self.difficulty) == 1:
+                self._prepare_next()
+            return
         else:
             error = f"command: unknown {kind!r}"
+        self._ack(command, error)
+
+    def _ack(self, command: dict, error: str | None, **applied) -> None:
         change = {k: command.get(k) for k in ("kind", "value", "by", "change_id")}
-        change["t"] = round(s.time, 4)
+        change["t"] = round(self.session.time, 4)
+        change.update(applied)
         if error is not None:
             change["error"] = error
         self.event("command", change)
         self.send({"kind": "ack", "change": change})
+
+    def _prepare_next(self) -> None:
+        """Check and build the oldest difficulty change in a thread (compiling a task takes tens of
+        ms; the loop goes on meanwhile). One at a time: each is built on the level before it."""
+        import threading
+
+        entry = self.difficulty[0]
+
+        def prepare():
+            try:
+                entry[1] = ("ok", self.session.prepare_difficulty(entry[0].get("value")))
+            except Exception as exc:  # a refusal (SessionError names the level or the limits), or a failed build
+                entry[1] = ("error", str(exc) or type(exc).__name__)
+        threading.Thread(target=prepare, name="difficulty", daemon=True).start()
+
+    def apply_difficulty(self) -> None:
+        """At a tick boundary: the oldest difficulty change, once built, goes in (or is refused)."""
+        command, result = self.difficulty[0]
+        if result is None:
+            return
+        self.difficulty.pop(0)
+        outcome, value = result
+        if outcome == "ok":
+            applied = value.apply()
+            self._ack(command, None, max_force_n=applied["max_force_n"])
+        else:
+            self._ack(command, value)
+        if self.difficulty:
+            self._prepare_next()
 
     def _hold(self) -> None:
         from haptics.drivers.base import Command
@@ -247,6 +240,8 @@ class _Worker:
                     self.apply(command)
             except queue.Empty:
                 pass
+            if self.difficulty:
+                self.apply_difficulty()
             if self.status == "running":
                 if self.realtime and self.clock is None:
                     self.clock = realtime_clock(s.loop.dt)

@@ -169,11 +169,79 @@ class VelocityAssist:
         return force
 
 
-class Assist:
-    """What `build` puts in the loop: `element` (a contact element, or None) and `before_tick`."""
+ASSISTANCE_RANGE = (0.0, 1.0)  # the learnt behaviour's share: 0 = none, 1 = as learnt
 
-    def __init__(self, element=None, pivot=None):
-        self.element, self._pivot = element, pivot
+
+class ScaledAssist:
+    """A learnt model's contact element with its force scaled by the assistance level."""
+
+    def __init__(self, element, level: float = 1.0):
+        self.element, self.level = element, level
+        self.force = np.zeros(3)
+
+    _OWN = frozenset({"element", "level", "force"})
+
+    def __getattr__(self, name):  # the rest (stiffness, damping, variance, ...) is the element's
+        return getattr(self.__dict__["element"], name)
+
+    def __setattr__(self, name, value):
+        if name in self._OWN:
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self.element, name, value)
+
+    def reset(self) -> None:
+        self.element.reset()
+        self.force = np.zeros(3)
+
+    def render(self, tool) -> np.ndarray:
+        self.force = self.level * np.asarray(self.element.render(tool), float)
+        return self.force
+
+
+class ScaledPivot:
+    """A learnt far-end height (the bar's pivot) blended by the assistance level between where
+    the far end started (0) and the learnt height (1)."""
+
+    def __init__(self, pivot, scenario, level: float = 1.0):
+        self.pivot, self.scenario, self.level = pivot, scenario, level
+
+    def __call__(self, x, v) -> None:
+        self.pivot(x, v)
+        sc = self.scenario
+        if sc.pivot_target is not None:
+            sc.pivot_target = sc.pivot_z0 + self.level * (sc.pivot_target - sc.pivot_z0)
+
+
+def check_level(value) -> float:
+    """An assistance level, range-checked (ValueError naming the field and the rule)."""
+    low, high = ASSISTANCE_RANGE
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:
+        raise ValueError(f"assistance: must be a number between {low:g} and {high:g} (the learnt behaviour's share)")
+    return float(value)
+
+
+class Assist:
+    """What `build` puts in the loop: `element` (a contact element scaled by `level`, or None) and
+    `before_tick` (a learnt pivot height, blended by `level`). `level` is the assistance: the share
+    of the learnt behaviour rendered, in ASSISTANCE_RANGE (1: as learnt)."""
+
+    def __init__(self, element=None, pivot=None, scenario=None, level: float = 1.0):
+        level = check_level(level)
+        self.element = None if element is None else ScaledAssist(element, level)
+        self._pivot = None if pivot is None else ScaledPivot(pivot, scenario, level)
+        self._level = level
+
+    @property
+    def level(self) -> float:
+        return self._level
+
+    @level.setter
+    def level(self, value: float) -> None:
+        self._level = check_level(value)
+        for scaled in (self.element, self._pivot):
+            if scaled is not None:
+                scaled.level = self._level
 
     def before_tick(self, t, x, v) -> None:
         if self._pivot is not None:
@@ -194,7 +262,7 @@ def make_assist(model, task, scenario, dt: float) -> Assist:
         def pivot(x, v):
             gmr.predict_into(inputs.read(x, v), mean, cov)
             scenario.pivot_target = float(mean[0]) if axis in (None, 2) else scenario.pivot_target
-        return Assist(None, pivot)
+        return Assist(None, pivot, scenario)
     if all(name.endswith("velocity") and index is not None for name, index in outputs):
         damping = task.spec.robot.admittance.damping_n_s_per_m
         return Assist(VelocityAssist(model, scenario, float(np.min(damping))))

@@ -34,8 +34,19 @@ _MISSING = object()
 _DEPTH = 4
 
 
-def levels_of(task) -> list[str]:
-    return sorted(task.data.get("difficulty", {}).get("levels", {}))
+def levels_of(document: dict) -> list[str]:
+    """The difficulty levels of a task document."""
+    return sorted(document.get("difficulty", {}).get("levels", {}))
+
+
+def require_level(document: dict, level) -> str:
+    """`level`, if the task document defines it; else a SessionError naming the levels it has."""
+    from .runtime import SessionError
+
+    levels = levels_of(document)
+    if not isinstance(level, str) or level not in levels:
+        raise SessionError(f"difficulty: the task has no level {level!r} (levels: {', '.join(levels)})")
+    return level
 
 
 def active_level(task) -> str | None:
@@ -46,11 +57,7 @@ def task_at_level(task, level):
     """`task` with difficulty `level` active (a SessionError names the levels there are)."""
     from tasks.editing import TaskEditor
 
-    from .runtime import SessionError
-
-    levels = levels_of(task)
-    if not isinstance(level, str) or level not in levels:
-        raise SessionError(f"difficulty: the task has no level {level!r} (levels: {', '.join(levels)})")
+    require_level(task.data, level)
     editor = TaskEditor(task.copy())  # the editor edits in place; the session's task stays as it was
     editor.set_active_difficulty(level)
     return editor.task

@@ -195,7 +195,20 @@ class Session:
         hand = getattr(self.primary, "hand", None)
         return float(hand.effort_n_s) if hand is not None else 0.0
 
-    # --- difficulty ----------------------------------------------------------------------------
+    # --- live changes --------------------------------------------------------------------------
+    def set_assistance(self, level: float) -> dict:
+        """Render `level` (0..1) of the learnt behaviour from now on (`Assist.level`); recorded as
+        an `assistance` event. ValueError for a level out of range or a session without a model."""
+        if self.assist is None:
+            raise ValueError("assistance: this session has no learnt model to scale")
+        change = {"from": self.assist.level}
+        self.assist.level = level
+        change["to"] = self.assist.level
+        if self.recorder is not None:
+            self.recorder.writer.event(self.time, "assistance", change)
+        return change
+
+
     @property
     def difficulty(self) -> str | None:
         """The task's active difficulty level."""

@@ -4,7 +4,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from studio.dashboard.live_worker import ScaledAssist, ScaledPivot
+from studio.session.assist import ScaledAssist, ScaledPivot
 
 
 class _Spring:

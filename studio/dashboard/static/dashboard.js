@@ -140,6 +140,7 @@ async function command(id, kind, node) {
   const body = {client_wall: Date.now() / 1000};
   if (kind === "mode") body.value = $(".mode-select", node).value;
   if (kind === "assistance") body.value = +$(".assist-level", node).value;
+  if (kind === "difficulty") body.value = $(".level-select", node).value;
   try { await call("POST", `/api/live/${id}/${kind}`, body); say(""); } catch (e) { say(e.message); }
 }
 
@@ -158,6 +159,15 @@ function show(session) {
   $(".assistance", node).textContent = session.has_model ? `${(s.assistance ?? 0).toFixed(2)} (${(s.assist_force_n || 0).toFixed(1)} N)` : "no model";
   $(".safety", node).textContent = s.safety ? `${s.safety}${s.hold ? " (holding)" : ""}` : (s.hold ? "holding" : "ok");
   $(".mode", node).textContent = s.mode || session.mode;
+  $(".difficulty", node).textContent = s.difficulty || "";
+  const levels = $(".level-select", node);
+  if (!levels.options.length && session.levels.length) {
+    for (const level of session.levels) {
+      const option = document.createElement("option");
+      option.value = level; option.textContent = level; option.selected = level === s.difficulty;
+      levels.appendChild(option);
+    }
+  }
   const last = session.changes[session.changes.length - 1];
   $(".change", node).textContent = last ? `${last.kind}${last.value !== null && last.value !== undefined ? " " + last.value : ""} by ${last.by} at ${last.t.toFixed(2)} s${last.error ? " — refused: " + last.error : ""}` : "";
   $(".error", node).textContent = session.error || "";
