@@ -131,9 +131,33 @@ def test_a_therapist_runs_four_sessions_estops_one_learns_and_assists(dashboard,
     with own.expect_navigation():
         own.click("#progress-report")  # their progress across their sessions
     assert "progress" in own.text_content("h1").lower()
+    for open_page in (page, own):  # a live stream left open holds the server's shutdown for a minute
+        open_page.context.close()
 
 
 def _sessions_of(clinic, patient_id):
     from studio.clinic import records
 
     return records.list_sessions(clinic["store"], clinic["ann"], patient_id)
+
+
+def test_a_therapist_changes_a_running_sessions_difficulty_and_a_bad_level_is_named(dashboard, clinic, browser):
+    page = _log_in(browser, dashboard, "ann")
+    page.wait_for_selector("#task option", state="attached")
+    _start(page, "drawer", 60)
+    cards = _until(page, lambda cs: len(cs) == 1 and cs[0]["status"] == "running", "the session to run")
+    card = f".card[data-live-id='{cards[0]['id']}']"
+    page.wait_for_selector(f"{card} .difficulty:text-is('light')")
+    page.select_option(f"{card} .level-select", "heavy")
+    page.click(f"{card} button[data-command='difficulty']")
+    page.wait_for_selector(f"{card} .difficulty:text-is('heavy')")
+    page.wait_for_selector(f"{card} .change:has-text('difficulty heavy by ann')")
+    # a level the task doesn't define (a stale page, a hand-made request) is refused in the page
+    page.eval_on_selector(f"{card} .level-select", "el => el.add(new Option('brutal', 'brutal', true, true))")
+    page.click(f"{card} button[data-command='difficulty']")
+    page.wait_for_selector("#message.error:has-text(\"difficulty: the task has no level 'brutal' "
+                           "(levels: heavy, light, loaded)\")")
+    assert page.text_content(f"{card} .difficulty") == "heavy"
+    page.click(f"{card} button[data-command='stop']")
+    _until(page, lambda cs: cs[0]["status"] == "stopped", "the stop")
+    page.context.close()  # its live stream open would hold the server's shutdown
