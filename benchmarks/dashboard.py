@@ -8,12 +8,15 @@ Prints:
 2. session tick -> plot: from the worker sampling a state to each of `--viewers` open pages
    drawing it on the canvas (p50/p95/max over every update of a running session);
 3. `--sessions` concurrent real-time (1 kHz) simulated sessions (one run per count): per session the tick lateness
-   (p50/p99/max), the late ticks and whether the safety monitor held the robot for lateness.
+   (p50/p99/max), the late ticks, its process's CPU per tick, whether it ran at real-time priority (the
+   manager admits as many as fit, `studio.dashboard.live.RT_CORE_SHARE`) and whether the safety monitor
+   held the robot for lateness; then the cores the sessions need at 1 kHz against the machine's.
 Browser and Python share the machine's clock (time.time / Date.now), so the differences are real.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import socket
 import sys
 import tempfile
@@ -108,9 +111,10 @@ def _stats_ms(values) -> str:
     return f"p50 {np.percentile(v, 50):.1f} ms, p95 {np.percentile(v, 95):.1f} ms, max {v.max():.1f} ms (n={v.size})"
 
 
-def bench_estop(browser, url, client, patient, n):
+def bench_estop(browser, url, client, patient, n, viewers):
     ids = _start(client, patient, n, 600, realtime=False)
-    page = _page(browser, url)
+    pages = [_page(browser, url) for _ in range(viewers)]
+    page = pages[0]  # the one clicked; the others watch
     _wait(lambda: _running(client, ids))
     page.wait_for_selector(f".card[data-live-id='{ids[-1]}'][data-status='running']")
     delays, to_server = [], []
@@ -120,10 +124,11 @@ def bench_estop(browser, url, client, patient, n):
         assert held["hold"], "the robot did not hold"
         delays.append(held["held_wall"] - held["estop_wall"])
         to_server.append(held["received_wall"] - held["estop_wall"])
-    print(f"e-stop click -> robot hold ({n} sessions running, fast mode): {_stats_ms(delays)}")
+    print(f"e-stop click -> robot hold ({n} sessions running, fast mode, {viewers} viewers): {_stats_ms(delays)}")
     print(f"  of which click -> server: {_stats_ms(to_server)}")
     client.post("/api/live/stop-all", json={})
-    page.close()
+    for page in pages:
+        page.close()
     _wait(lambda: all(s["ended"] for s in _live(client).values()))
 
 
@@ -159,7 +164,11 @@ def bench_load(client, patient, n, seconds):
             continue
         print(f"  {sid}: {s['status']:9s} ticks {late['ticks']:6d}  lateness p50 {late['p50_s'] * 1e3:6.3f} ms  "
               f"p99 {late['p99_s'] * 1e3:7.3f} ms  max {late['max_s'] * 1e3:7.1f} ms  late ticks "
-              f"{late['late_ticks'] / late['ticks']:6.1%}  safety {out.get('safety') or 'ok'}")
+              f"{late['late_ticks'] / late['ticks']:6.1%}  cpu {out.get('cpu_per_tick_s', 0) * 1e6:4.0f} us/tick  {out.get('priority') or '?':8s} "
+              f"safety {out.get('safety') or 'ok'}")
+    cpu = [live[i]["outcome"].get("cpu_per_tick_s") or 0 for i in ids if live[i]["outcome"]]
+    print(f"  the sessions need {sum(cpu) * 1e3:.2f} of the machine's {os.cpu_count()} cores at 1 kHz "
+          f"(load average {os.getloadavg()[0]:.1f} at the end)")
 
 
 def main() -> int:
@@ -182,7 +191,7 @@ def main() -> int:
         try:
             with sync_playwright() as playwright:
                 browser = playwright.chromium.launch(executable_path="/usr/bin/chromium", args=CHROMIUM_ARGS)
-                bench_estop(browser, url, client, patient, args.estops)
+                bench_estop(browser, url, client, patient, args.estops, args.viewers)
                 bench_plot(browser, url, client, patient, args.viewers)
                 browser.close()
             for n in (int(x) for x in args.sessions.split(",")):

@@ -31,6 +31,12 @@ READ_IDLE_S = 0.002  # the reader's nap when no worker had anything to say
 EXIT_GRACE_S = 1.0  # a process gone this long without its "ended" message has died
 PRELOAD = ["studio.dashboard.live_worker", "studio.session", "studio.session.record", "tasks.compile",
            "tasks.goals", "haptics.robot", "lfd"]
+# real-time priority (SCHED_FIFO, pinned to the last core, `studio.session.realtime.prepare`) for as
+# many real-time sessions as fit in the cores but RT_SPARE_CORES (left to the server, the recorders
+# and the rest) at their measured CPU per tick; the others run at normal priority
+RT_SPARE_CORES = 1
+RT_CORE_SHARE = 0.7  # of the prioritised cores: a core run fuller than this wakes its sessions late
+DEFAULT_TICK_CPU_S = 300e-6  # a session tick with recording on this class of machine, until measured here
 CONTROLS = ("start", "pause", "stop", "estop", "mode", "assistance", "difficulty")
 
 
@@ -54,6 +60,7 @@ class SessionSpec:
     difficulty: str | None = None
     patient_limits: dict | None = None  # the therapist's limits for the patient (haptics.safety.LimitSet fields)
     autostart: bool = True
+    realtime_priority: bool = False  # set by the manager (admission), not by the caller
 
     def to_worker(self) -> dict:
         return asdict(self)
@@ -119,6 +126,8 @@ class LiveManager:
         from studio.dashboard.live_worker import worker_main
 
         sid = f"L{next(self._numbers)}-{secrets.token_hex(3)}"
+        if spec.realtime:
+            spec.realtime_priority = self._admit_realtime()
         folder = self.sessions_dir / f"{time.strftime('%Y%m%d-%H%M%S')}-{sid}"
         live = LiveSession(sid, spec, folder, started_by)
         # a queue each way per worker: a worker killed while it holds a shared queue's lock would
@@ -132,6 +141,16 @@ class LiveManager:
             self.sessions[sid] = live
             self._bump()
         return live
+
+    def _admit_realtime(self) -> bool:
+        """Whether one more real-time session fits at real-time priority: the prioritised sessions'
+        CPU at 1 kHz (the largest CPU per tick measured here so far) within the cores but the spare."""
+        with self.lock:
+            measured = [s.outcome.get("cpu_per_tick_s") or 0.0 for s in self.sessions.values()
+                        if s.outcome and s.spec.realtime]
+            running = sum(1 for s in self.sessions.values() if s.spec.realtime_priority and not s.ended)
+        cost = max(measured + [DEFAULT_TICK_CPU_S])
+        return (running + 1) * cost * 1000.0 <= RT_CORE_SHARE * ((os.cpu_count() or 1) - RT_SPARE_CORES)
 
     def command(self, sid: str, kind: str, value=None, by: str = "", client_wall: float | None = None) -> dict:
         """Queue a control for session `sid`; returns the change as queued (its `change_id`)."""
@@ -243,7 +262,8 @@ class LiveManager:
             elif kind == "ended":
                 status = message["status"]
                 live.status = "e-stopped" if status == "stopped" and live.held is not None else status
-                live.ended, live.outcome = True, {k: message.get(k) for k in ("progress", "lateness", "t", "safety")}
+                live.ended, live.outcome = True, {k: message.get(k) for k in ("progress", "lateness", "t", "safety",
+                                                                             "cpu_per_tick_s", "priority")}
                 threading.Thread(target=self._end_recording, args=(live, None), daemon=True).start()
             self._bump()
 

@@ -7,6 +7,12 @@ through another queue, put without blocking. The server owns the recording (`stu
 this process only writes rows and events through the recording's picklable ring writer, so a
 killed worker loses at most the rows not yet drained and the server closes the folder as faulted.
 
+Real time: a simulated session is paced by `SharedCoreClock` (sleeps, never spins: several
+sessions share the cores); a udp robot's by the spinning `runtime.realtime_clock`. A session the
+manager admitted (`spec["realtime_priority"]`) runs at SCHED_FIFO on every core but the spare one,
+and gives the priority back if it still falls `OVERLOAD_S` behind. Difficulty changes are built in
+a thread (compiling a task takes tens of ms) and swapped in at a tick boundary.
+
 Messages out, (session id, dict): {"kind": "built", "levels": ..., "assist": bool} once the session
 is built, {"kind": "failed", "error": message} when it cannot be, {"kind": "state", ...} while it
 runs, {"kind": "ack", "change": ...} for each command applied, {"kind": "ended", "status": ...}.
@@ -21,8 +27,10 @@ import numpy as np
 
 from haptics.safety import LimitSet
 from studio.session.assist import check_level
+from studio.session.difficulty import levels_of
 
 CHUNK_TICKS = 2
+OVERLOAD_S = 0.1  # a prioritised session this late cannot keep up: it gives its priority back
 STATE_RATE_HZ = 30.0
 FAST_NICENESS = 10
 
@@ -77,6 +85,28 @@ def build_live(spec: dict):
     return session
 
 
+class SharedCoreClock:
+    """Paces a simulated session against the wall clock when several share the machine's cores:
+    it sleeps (never spins) to the slot of the first tick of each chunk, then runs the chunk's
+    ticks back to back. `wait(first)` before each tick returns how late it started (s, >= 0).
+
+    `runtime.realtime_clock` spins the last 0.2 ms before every tick: right for one loop on its
+    own core, but N sessions on 2 cores would burn up to N x 0.2 ms of CPU per millisecond
+    spinning, more than their ticks cost. A simulated robot is not hurt by a tick computed up to
+    a chunk early; a real (udp) robot keeps the spinning clock, a tick per slot."""
+
+    def __init__(self, dt: float):
+        self.dt, self.start, self.i = dt, time.perf_counter(), 0
+
+    def wait(self, first: bool) -> float:
+        target = self.start + self.i * self.dt
+        self.i += 1
+        ahead = target - time.perf_counter()
+        if first and ahead > 0:
+            time.sleep(ahead)
+        return max(0.0, time.perf_counter() - target)
+
+
 def state_of(session, status: str, assistance: float) -> dict:
     loop = session.loop
     scores = session.progress()
@@ -101,6 +131,9 @@ class _Worker:
         self.realtime = bool(spec.get("realtime"))
         self.recorder = None
         self.estop_at = None  # (asked, received by the server) wall times of an e-stop
+        self.priority = "normal"  # "fifo" while the process runs at real-time priority
+        self.priority_note = None
+        self.cpu_start = time.process_time()  # what the process costs per tick (the load it puts on a core)
         self.difficulty: list = []  # [command, None | ("ok", DifficultyChange) | ("error", message)], oldest first
 
     def send(self, message: dict) -> None:
@@ -124,6 +157,8 @@ class _Worker:
             self.recorder = SessionRecorder(_RingRecording(value), s)
             self.recorder.attach()
             s.recorder = self.recorder
+            if self.priority_note is not None:
+                self.event("realtime", self.priority_note)
             return
         if kind == "start":
             if self.status in ("ready", "paused"):
@@ -244,10 +279,11 @@ class _Worker:
                 self.apply_difficulty()
             if self.status == "running":
                 if self.realtime and self.clock is None:
-                    self.clock = realtime_clock(s.loop.dt)
-                for _ in range(CHUNK_TICKS):
+                    self.clock = SharedCoreClock(s.loop.dt) if self.spec["robot"] == "sim" else realtime_clock(s.loop.dt)
+                for k in range(CHUNK_TICKS):
                     if self.clock is not None:
-                        s.lateness = self.clock.wait()
+                        s.lateness = self.clock.wait(k == 0) if isinstance(self.clock, SharedCoreClock) else \
+                            self.clock.wait()
                         s.lateness_log.append(s.lateness)
                         s.loop.safety.note_lateness(s.time, s.lateness)
                     s.step()
@@ -268,12 +304,32 @@ class _Worker:
             if now - last_state >= period or self.status != last_status:  # at most 30 Hz, and every change
                 last_state, last_status = now, self.status
                 self.send(state_of(s, self.status, self.assistance))
+                if self.priority == "fifo" and s.lateness > OVERLOAD_S:
+                    self._demote()
                 if not _alive(self.spec.get("server_pid")):  # nobody watches any more: stop safe
                     s.stop("the dashboard server is gone")
                     self.status = "stopped"
             if self.status in ("completed", "stopped", "faulted"):
                 self.finish()
                 return
+
+    def prioritise(self) -> None:
+        """Real-time priority for this session's process, where the manager admitted it."""
+        from studio.session import realtime
+
+        from studio.dashboard.live import RT_SPARE_CORES
+
+        cpus = sorted(os.sched_getaffinity(0))
+        notes = realtime.prepare()
+        if len(cpus) > RT_SPARE_CORES:  # every core but the spare ones (the server's), not just the last
+            os.sched_setaffinity(0, set(cpus[RT_SPARE_CORES:]))
+        self.priority = "normal" if any("SCHED_FIFO" in n for n in notes) else "fifo"
+        self.priority_note = {"priority": self.priority, "notes": notes}  # recorded once the recording is attached
+
+    def _demote(self) -> None:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        self.priority = "demoted"
+        self.event("realtime", {"priority": "demoted", "lateness_s": self.session.lateness})
 
     def finish(self) -> None:
         s = self.session
@@ -282,9 +338,11 @@ class _Worker:
             lateness = s.lateness_report()
             if lateness is not None:
                 self.event("lateness", lateness)
+        ticks = max(1, s.loop.scheduler.tick)
         self.send({"kind": "ended", "status": self.status, "t": s.time,
                    "progress": {k: v.to_json() for k, v in s.progress().items()},
-                   "lateness": s.lateness_report(), "safety": s.loop.safety.tripped})
+                   "lateness": s.lateness_report(), "safety": s.loop.safety.tripped,
+                   "cpu_per_tick_s": (time.process_time() - self.cpu_start) / ticks, "priority": self.priority})
 
 
 def worker_main(sid: str, spec: dict, inbox, outbox) -> None:
@@ -298,12 +356,14 @@ def worker_main(sid: str, spec: dict, inbox, outbox) -> None:
     except (ValueError, RuntimeError, OSError, KeyError, TimeoutError) as exc:
         outbox.put((sid, {"kind": "failed", "error": _message(exc, spec)}))
         return
-    levels = sorted(session.task.data.get("difficulty", {}).get("levels", {}))
+    levels = levels_of(session.task.data)
     outbox.put((sid, {"kind": "built", "levels": levels, "assist": session.assist is not None,
                       "goals": list(session.scenarios)}))
     gc.collect()
     gc.freeze()  # the loop's garbage is short-lived; an old-generation sweep mid-run costs milliseconds
     worker = _Worker(sid, session, spec, outbox)
+    if spec.get("realtime_priority"):
+        worker.prioritise()
     try:
         worker.run(inbox)
     finally:

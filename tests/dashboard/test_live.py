@@ -33,3 +33,27 @@ def test_a_scaled_pivot_blends_the_start_height_and_the_learnt_one(level):
         scenario.pivot_target = 0.7
     ScaledPivot(learnt, scenario, level)(np.zeros(3), np.zeros(3))
     assert scenario.pivot_target == pytest.approx(0.9 - 0.2 * level)
+
+
+def test_real_time_priority_is_admitted_while_the_sessions_fit_the_cores_but_the_spare(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from studio.dashboard import live as live_module
+    from studio.dashboard.live import RT_CORE_SHARE, RT_SPARE_CORES, LiveManager, LiveSession, SessionSpec
+
+    monkeypatch.setattr(live_module.os, "cpu_count", lambda: 4)
+    manager = LiveManager(tmp_path)
+    try:
+        measured = LiveSession("done", SessionSpec({}, "drawer", 1, realtime=True), Path(tmp_path), "ann", ended=True,
+                               outcome={"cpu_per_tick_s": 400e-6})  # a finished session measured 0.4 ms a tick
+        manager.sessions["done"] = measured
+        admitted = 0
+        while manager._admit_realtime():
+            admitted += 1
+            spec = SessionSpec({}, "drawer", 1, realtime=True, realtime_priority=True)
+            manager.sessions[f"s{admitted}"] = LiveSession(f"s{admitted}", spec, Path(tmp_path), "ann")
+        assert admitted == int(RT_CORE_SHARE * (4 - RT_SPARE_CORES) / 0.4e-3 / 1000.0)  # 2.1 cores / 0.4 core each
+        manager.sessions["s1"].ended = True  # one ends: room for one more
+        assert manager._admit_realtime()
+    finally:
+        manager._closing = True
