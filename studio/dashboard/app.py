@@ -35,8 +35,8 @@ from studio.clinic.access import Principal, require
 from studio.clinic.errors import AccessDenied, AuthenticationFailed, ClinicError
 from studio.dashboard import app_records as data
 from studio.dashboard.live import CONTROLS, LiveManager, SessionSpec
-from studio.session.difficulty import require_level
 from studio.dashboard.web import COOKIE, _error_page, _esc, _int, _page, _principal, _token
+from studio.session.difficulty import require_level
 
 STATIC = Path(__file__).with_name("static")
 STREAM_RATE_HZ = 30.0  # the live view's updates, at most (plots are decimated to this)

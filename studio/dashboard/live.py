@@ -19,6 +19,7 @@ import multiprocessing as mp
 import os
 import queue
 import secrets
+import statistics
 import threading
 import time
 from dataclasses import asdict, dataclass, field
@@ -144,12 +145,13 @@ class LiveManager:
 
     def _admit_realtime(self) -> bool:
         """Whether one more real-time session fits at real-time priority: the prioritised sessions'
-        CPU at 1 kHz (the largest CPU per tick measured here so far) within the cores but the spare."""
+        CPU at 1 kHz (the median CPU per tick of the real-time sessions measured here so far) within
+        RT_CORE_SHARE of the cores but the spare."""
         with self.lock:
             measured = [s.outcome.get("cpu_per_tick_s") or 0.0 for s in self.sessions.values()
                         if s.outcome and s.spec.realtime]
             running = sum(1 for s in self.sessions.values() if s.spec.realtime_priority and not s.ended)
-        cost = max(measured + [DEFAULT_TICK_CPU_S])
+        cost = float(statistics.median(measured)) if measured else DEFAULT_TICK_CPU_S
         return (running + 1) * cost * 1000.0 <= RT_CORE_SHARE * ((os.cpu_count() or 1) - RT_SPARE_CORES)
 
     def command(self, sid: str, kind: str, value=None, by: str = "", client_wall: float | None = None) -> dict:

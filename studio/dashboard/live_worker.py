@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import queue
+import sys
 import time
 
 import numpy as np
@@ -31,6 +32,7 @@ from studio.session.difficulty import levels_of
 
 CHUNK_TICKS = 2
 OVERLOAD_S = 0.1  # a prioritised session this late cannot keep up: it gives its priority back
+BUILD_SWITCH_S = 1e-4  # the GIL's switch interval while a change is built beside the loop (default 5 ms)
 STATE_RATE_HZ = 30.0
 FAST_NICENESS = 10
 
@@ -224,6 +226,8 @@ class _Worker:
                 entry[1] = ("ok", self.session.prepare_difficulty(entry[0].get("value")))
             except Exception as exc:  # a refusal (SessionError names the level or the limits), or a failed build
                 entry[1] = ("error", str(exc) or type(exc).__name__)
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(BUILD_SWITCH_S)  # the loop waking from its sleep gets the GIL back within 0.1 ms
         threading.Thread(target=prepare, name="difficulty", daemon=True).start()
 
     def apply_difficulty(self) -> None:
@@ -232,6 +236,7 @@ class _Worker:
         if result is None:
             return
         self.difficulty.pop(0)
+        sys.setswitchinterval(self._switch)
         outcome, value = result
         if outcome == "ok":
             applied = value.apply()
