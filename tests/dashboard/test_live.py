@@ -57,3 +57,24 @@ def test_real_time_priority_is_admitted_while_the_sessions_fit_the_cores_but_the
         assert manager._admit_realtime()
     finally:
         manager._closing = True
+
+
+def test_the_assistance_level_is_public_range_checked_and_scales_force_and_pivot():
+    from studio.session.assist import Assist
+
+    assist = Assist(_Spring())
+    tool = SimpleNamespace(position=np.array([0.1, 0.0, 0.0]))
+    assert assist.level == 1.0 and assist.element.render(tool) == pytest.approx([20.0, 0.0, 0.0])
+    assist.level = 0.25
+    assert assist.element.render(tool) == pytest.approx([5.0, 0.0, 0.0])
+    for bad in (1.5, -0.1, float("nan"), True, "1"):
+        with pytest.raises(ValueError, match=r"assistance: must be a number between 0 and 1"):
+            assist.level = bad
+    assert assist.level == 0.25  # a refused level changes nothing
+    scenario = SimpleNamespace(pivot_z0=0.9, pivot_target=None)
+
+    def learnt(x, v):
+        scenario.pivot_target = 0.7
+    pivot = Assist(None, learnt, scenario, level=0.5)
+    pivot.before_tick(0.0, np.zeros(3), np.zeros(3))
+    assert scenario.pivot_target == pytest.approx(0.8)
