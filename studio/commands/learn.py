@@ -9,7 +9,7 @@ Three modes (thesis ch. 3-6, 8.2.4):
   stiffness per Gaussian and axis from the performance differential (ch. 5, eq. 5.3-5.6).
 - seds: `learn --mode seds DEMO... --position P [--velocity V]` fits a globally stable dynamical
   system xdot = f(x) that ends at the mean final position (Khansari-Zadeh and Billard 2011).
-- recipe: `learn --mode recipe SESSION... [--unassisted SESSION...]` learns what fits the sessions'
+- `learn --recipe SESSION... [--unassisted SESSION...]` learns what fits the sessions'
   task (`studio.session.demos.RECIPES`, the dashboard's table too): ch. 5 impedance for a drawer
   (SESSION... assisted, --unassisted the patient alone), GMR for the bar, treadmill, painting, crate.
 
@@ -25,7 +25,7 @@ import sys
 
 from studio.commands._output import add_json_flag, emit
 
-MODES = ("simultaneous", "consecutive", "seds", "recipe")
+MODES = ("simultaneous", "consecutive", "seds")
 REG_HELP = ("covariance regularisation added to every Gaussian's diagonal, in the data's SI units squared "
             "(default 1e-4, the thesis's value; the thesis worked in mm, so on positions in m this floors "
             "every position SD at sqrt(1e-4) m = 1 cm; use 1e-10 for the thesis's 0.01 mm floor)")
@@ -43,6 +43,10 @@ def register(subparsers) -> None:
     parser.add_argument("--mode", choices=MODES, default="simultaneous",
                         help="simultaneous: GMM for GMR over --inputs/--outputs (default); consecutive: therapist "
                              "stiffness from --assisted and --unassisted demonstrations; seds: stable motion model")
+    parser.add_argument("--recipe", action="store_true",
+                        help="learn what fits the session folders' task (the dashboard's recipes: ch. 5 impedance "
+                             "for a drawer from DEMO... and --unassisted sessions, GMR for the other templates); "
+                             "it chooses the mode and the columns")
     parser.add_argument("--inputs", help="simultaneous: comma-separated input columns (GMR queries)")
     parser.add_argument("--outputs", help="simultaneous: comma-separated output columns (GMR results)")
     parser.add_argument("--assisted", nargs="+", default=[], metavar="DEMO",
@@ -96,6 +100,10 @@ def _components(text: str) -> int | None:
 
 def _check_options(args) -> None:
     """Reject options that do not belong to the chosen mode, naming them."""
+    if args.recipe:
+        if args.mode != "simultaneous":
+            raise ValueError(f"--recipe: chooses the mode itself; leave out --mode {args.mode}")
+        args.mode = "recipe"
     used = {"--inputs": args.inputs, "--outputs": args.outputs, "--assisted": args.assisted,
             "--unassisted": args.unassisted, "--position": args.position, "--force": args.force,
             "--velocity": args.velocity, "--cross-validate": args.cross_validate, "--labels": args.labels,
@@ -106,15 +114,19 @@ def _check_options(args) -> None:
                "recipe": {"--unassisted", "DEMO"}}[args.mode]
     for option, value in used.items():
         if value and option not in allowed:
-            raise ValueError(f"{option}: not used by --mode {args.mode} (it takes {', '.join(sorted(allowed))})")
+            raise ValueError(f"{option}: not used by {_mode(args)} (it takes {', '.join(sorted(allowed))})")
     if args.mode != "consecutive" and not args.demos:
-        raise ValueError(f"DEMO: --mode {args.mode} needs at least one demonstration file")
+        raise ValueError(f"DEMO: {_mode(args)} needs at least one demonstration file")
     if args.mode == "consecutive" and not (args.assisted and args.unassisted):
         raise ValueError("--assisted, --unassisted: --mode consecutive needs at least one file for each")
     if args.mode not in ("simultaneous", "recipe") and not args.position:
         raise ValueError(f"--position: --mode {args.mode} needs the position signal")
     if args.mode == "consecutive" and not args.force:
         raise ValueError("--force: --mode consecutive needs the sensed force signal")
+
+
+def _mode(args) -> str:
+    return "--recipe" if args.mode == "recipe" else f"--mode {args.mode}"
 
 
 def _mixture(X, k: int | None, args):
@@ -232,7 +244,7 @@ def _learn_recipe(args, k):
 
     folders = [*args.demos, *args.unassisted]
     if not all(is_session(p) for p in folders):
-        raise ValueError("DEMO: --mode recipe reads session folders (their task chooses the recipe)")
+        raise ValueError("DEMO: --recipe reads session folders (their task chooses the recipe)")
     goal, recipe = recipe_for(task_document(args.demos[0]))
     if args.components != "12":
         recipe = dataclasses.replace(recipe, components=k or recipe.components)

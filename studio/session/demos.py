@@ -2,7 +2,7 @@
 by signal name (`patient.position`, `robot.tool_velocity`, `hand.force`, `therapist.position`, ...),
 and a model records the task it was learnt on (the task's content hash) and its signals, so that
 `run --mode assist` can refuse a model learnt on another task. `RECIPES` says what to learn for
-each goal type (the CLI's `learn --mode recipe` and the dashboard's learn button share it)."""
+each goal type (the CLI's `learn --recipe` and the dashboard's learn button share it)."""
 from __future__ import annotations
 
 from dataclasses import dataclass

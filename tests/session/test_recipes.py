@@ -1,5 +1,5 @@
 """The learning recipe table (`studio.session.demos.RECIPES`): what each template learns, the
-recipe's axes resolved from the demonstrations, and `learn --mode recipe` giving the model the
+recipe's axes resolved from the demonstrations, and `learn --recipe` giving the model the
 dashboard learns (one table for both)."""
 import json
 
@@ -47,7 +47,7 @@ def test_learn_recipe_on_the_command_line_is_the_dashboards_model(tmp_path, caps
     session.run(4.0)
     recorder.close("completed")
     out = tmp_path / "bar.json"
-    assert main(["learn", "--mode", "recipe", str(tmp_path / "demo"), "-o", str(out), "--json"]) == 0
+    assert main(["learn", "--recipe", str(tmp_path / "demo"), "-o", str(out), "--json"]) == 0
     printed = json.loads(capsys.readouterr().out)
     assert printed["recipe"]["goal"] == "bar_hold" and printed["kind"] == "gmr"
     assert printed["columns"] == {"inputs": ["patient.position[2]", "patient.velocity[2]"],
@@ -56,5 +56,5 @@ def test_learn_recipe_on_the_command_line_is_the_dashboards_model(tmp_path, caps
     direct = learn_recipe(RECIPES["bar_hold"], [tmp_path / "demo"])
     assert cli.training["task_hash"] == direct.training["task_hash"]
     np.testing.assert_allclose(cli.mixture.means, direct.mixture.means)
-    assert main(["learn", "--mode", "recipe", str(tmp_path / "demo"), "--inputs", "a", "-o", str(out)]) == 2
-    assert "--inputs: not used by --mode recipe" in capsys.readouterr().err
+    assert main(["learn", "--recipe", str(tmp_path / "demo"), "--inputs", "a", "-o", str(out)]) == 2
+    assert "--inputs: not used by --recipe" in capsys.readouterr().err
