@@ -10,8 +10,8 @@ killed worker loses at most the rows not yet drained and the server closes the f
 Real time: a simulated session is paced by `SharedCoreClock` (sleeps, never spins: several
 sessions share the cores); a udp robot's by the spinning `runtime.realtime_clock`. A session the
 manager admitted (`spec["realtime_priority"]`) runs at SCHED_FIFO on every core but the spare one,
-and gives the priority back if it still falls `OVERLOAD_S` behind. Difficulty changes are built in
-a thread (compiling a task takes tens of ms) and swapped in at a tick boundary.
+and gives the priority back if it still falls `OVERLOAD_S` behind. A difficulty change is built
+and swapped in between two ticks, the session's clock standing still meanwhile.
 
 Messages out, (session id, dict): {"kind": "built", "levels": ..., "assist": bool} once the session
 is built, {"kind": "failed", "error": message} when it cannot be, {"kind": "state", ...} while it
@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import os
 import queue
-import sys
 import time
 
 import numpy as np
@@ -32,7 +31,6 @@ from studio.session.difficulty import levels_of
 
 CHUNK_TICKS = 2
 OVERLOAD_S = 0.1  # a prioritised session this late cannot keep up: it gives its priority back
-BUILD_SWITCH_S = 1e-4  # the GIL's switch interval while a change is built beside the loop (default 5 ms)
 STATE_RATE_HZ = 30.0
 FAST_NICENESS = 10
 
@@ -136,7 +134,6 @@ class _Worker:
         self.priority = "normal"  # "fifo" while the process runs at real-time priority
         self.priority_note = None
         self.cpu_start = time.process_time()  # what the process costs per tick (the load it puts on a core)
-        self.difficulty: list = []  # [command, None | ("ok", DifficultyChange) | ("error", message)], oldest first
 
     def send(self, message: dict) -> None:
         try:
@@ -196,14 +193,30 @@ class _Worker:
                 self.assistance = level
             except ValueError as exc:
                 error = str(exc)
-        elif kind == "difficulty":  # checked and built off the loop, applied at a later tick boundary
-            self.difficulty.append([command, None])
-            if len(self.difficulty) == 1:
-                self._prepare_next()
-            return
+        elif kind == "difficulty":
+            applied = self._difficulty(value)
+            if isinstance(applied, str):
+                error = applied
+            else:
+                self._ack(command, None, max_force_n=applied["max_force_n"])
+                return
         else:
             error = f"command: unknown {kind!r}"
         self._ack(command, error)
+
+    def _difficulty(self, level):
+        """Change the level between ticks; the change (dict) or why not (str). Building it (a task
+        compile, tens of ms) holds the GIL in C, so it is not done beside the loop: the session's
+        time stands still meanwhile and the real-time clock starts again after it (the build is
+        not lateness). A real robot would run on its last command meanwhile: it must be paused."""
+        if self.spec["robot"] != "sim" and self.status == "running":
+            return "difficulty: pause the session first (a real robot holds while the new level is built)"
+        try:
+            return self.session.set_difficulty(level)
+        except Exception as exc:  # a refusal (SessionError names the level or the limits), or a failed build
+            return str(exc) or type(exc).__name__
+        finally:
+            self.clock = None
 
     def _ack(self, command: dict, error: str | None, **applied) -> None:
         change = {k: command.get(k) for k in ("kind", "value", "by", "change_id")}
@@ -213,38 +226,6 @@ class _Worker:
             change["error"] = error
         self.event("command", change)
         self.send({"kind": "ack", "change": change})
-
-    def _prepare_next(self) -> None:
-        """Check and build the oldest difficulty change in a thread (compiling a task takes tens of
-        ms; the loop goes on meanwhile). One at a time: each is built on the level before it."""
-        import threading
-
-        entry = self.difficulty[0]
-
-        def prepare():
-            try:
-                entry[1] = ("ok", self.session.prepare_difficulty(entry[0].get("value")))
-            except Exception as exc:  # a refusal (SessionError names the level or the limits), or a failed build
-                entry[1] = ("error", str(exc) or type(exc).__name__)
-        self._switch = sys.getswitchinterval()
-        sys.setswitchinterval(BUILD_SWITCH_S)  # the loop waking from its sleep gets the GIL back within 0.1 ms
-        threading.Thread(target=prepare, name="difficulty", daemon=True).start()
-
-    def apply_difficulty(self) -> None:
-        """At a tick boundary: the oldest difficulty change, once built, goes in (or is refused)."""
-        command, result = self.difficulty[0]
-        if result is None:
-            return
-        self.difficulty.pop(0)
-        sys.setswitchinterval(self._switch)
-        outcome, value = result
-        if outcome == "ok":
-            applied = value.apply()
-            self._ack(command, None, max_force_n=applied["max_force_n"])
-        else:
-            self._ack(command, value)
-        if self.difficulty:
-            self._prepare_next()
 
     def _hold(self) -> None:
         from haptics.drivers.base import Command
@@ -280,8 +261,6 @@ class _Worker:
                     self.apply(command)
             except queue.Empty:
                 pass
-            if self.difficulty:
-                self.apply_difficulty()
             if self.status == "running":
                 if self.realtime and self.clock is None:
                     self.clock = SharedCoreClock(s.loop.dt) if self.spec["robot"] == "sim" else realtime_clock(s.loop.dt)
