@@ -9,6 +9,9 @@ Three modes (thesis ch. 3-6, 8.2.4):
   stiffness per Gaussian and axis from the performance differential (ch. 5, eq. 5.3-5.6).
 - seds: `learn --mode seds DEMO... --position P [--velocity V]` fits a globally stable dynamical
   system xdot = f(x) that ends at the mean final position (Khansari-Zadeh and Billard 2011).
+- `learn --recipe SESSION... [--unassisted SESSION...]` learns what fits the sessions'
+  task (`studio.session.demos.RECIPES`, the dashboard's table too): ch. 5 impedance for a drawer
+  (SESSION... assisted, --unassisted the patient alone), GMR for the bar, treadmill, painting, crate.
 
 DEMO files are CSV or NPZ recordings of named signals (format: `lfd.demonstrations`), or session
 folders written by `rehab-studio run` (read by signal name; the model then records the task's hash). Each is
@@ -40,6 +43,10 @@ def register(subparsers) -> None:
     parser.add_argument("--mode", choices=MODES, default="simultaneous",
                         help="simultaneous: GMM for GMR over --inputs/--outputs (default); consecutive: therapist "
                              "stiffness from --assisted and --unassisted demonstrations; seds: stable motion model")
+    parser.add_argument("--recipe", action="store_true",
+                        help="learn what fits the session folders' task (the dashboard's recipes: ch. 5 impedance "
+                             "for a drawer from DEMO... and --unassisted sessions, GMR for the other templates); "
+                             "it chooses the mode and the columns")
     parser.add_argument("--inputs", help="simultaneous: comma-separated input columns (GMR queries)")
     parser.add_argument("--outputs", help="simultaneous: comma-separated output columns (GMR results)")
     parser.add_argument("--assisted", nargs="+", default=[], metavar="DEMO",
@@ -93,24 +100,33 @@ def _components(text: str) -> int | None:
 
 def _check_options(args) -> None:
     """Reject options that do not belong to the chosen mode, naming them."""
+    if args.recipe:
+        if args.mode != "simultaneous":
+            raise ValueError(f"--recipe: chooses the mode itself; leave out --mode {args.mode}")
+        args.mode = "recipe"
     used = {"--inputs": args.inputs, "--outputs": args.outputs, "--assisted": args.assisted,
             "--unassisted": args.unassisted, "--position": args.position, "--force": args.force,
             "--velocity": args.velocity, "--cross-validate": args.cross_validate, "--labels": args.labels,
             "DEMO": args.demos}
     allowed = {"simultaneous": {"--inputs", "--outputs", "--cross-validate", "--labels", "DEMO"},
                "consecutive": {"--assisted", "--unassisted", "--position", "--force"},
-               "seds": {"--position", "--velocity", "DEMO"}}[args.mode]
+               "seds": {"--position", "--velocity", "DEMO"},
+               "recipe": {"--unassisted", "DEMO"}}[args.mode]
     for option, value in used.items():
         if value and option not in allowed:
-            raise ValueError(f"{option}: not used by --mode {args.mode} (it takes {', '.join(sorted(allowed))})")
+            raise ValueError(f"{option}: not used by {_mode(args)} (it takes {', '.join(sorted(allowed))})")
     if args.mode != "consecutive" and not args.demos:
-        raise ValueError(f"DEMO: --mode {args.mode} needs at least one demonstration file")
+        raise ValueError(f"DEMO: {_mode(args)} needs at least one demonstration file")
     if args.mode == "consecutive" and not (args.assisted and args.unassisted):
         raise ValueError("--assisted, --unassisted: --mode consecutive needs at least one file for each")
-    if args.mode != "simultaneous" and not args.position:
+    if args.mode not in ("simultaneous", "recipe") and not args.position:
         raise ValueError(f"--position: --mode {args.mode} needs the position signal")
     if args.mode == "consecutive" and not args.force:
         raise ValueError("--force: --mode consecutive needs the sensed force signal")
+
+
+def _mode(args) -> str:
+    return "--recipe" if args.mode == "recipe" else f"--mode {args.mode}"
 
 
 def _mixture(X, k: int | None, args):
@@ -140,7 +156,8 @@ def run(args) -> int:
     _TASK_HASHES.clear()
     k = _components(args.components)
     output_file("-o", args.output, "model.json")
-    learn = {"simultaneous": _learn_simultaneous, "consecutive": _learn_consecutive, "seds": _learn_seds}[args.mode]
+    learn = {"simultaneous": _learn_simultaneous, "consecutive": _learn_consecutive, "seds": _learn_seds,
+             "recipe": _learn_recipe}[args.mode]
     model, X, result = learn(args, k)
     training = {"mode": args.mode, **model.training, "n_samples_per_demonstration": args.samples,
                 "reg": args.reg, "tol": 1e-4, "seed": args.seed}
@@ -154,7 +171,8 @@ def run(args) -> int:
     result = {"model": str(args.output), "kind": model.kind, "mode": args.mode,
               "columns": {"inputs": list(mapping.inputs), "outputs": list(mapping.outputs)},
               "units": {c: mapping.unit_of(c) for c in mapping.columns},
-              "n_components": model.mixture.n_components, "n_samples": int(X.shape[0]), **result}
+              "n_components": model.mixture.n_components, "n_samples": None if X is None else int(X.shape[0]),
+              **result}
     emit(args, result, _text)
     return 0
 
@@ -218,6 +236,27 @@ def _learn_consecutive(args, k):
     return lfd.LearntModel(model, diff.mapping, training), X, result
 
 
+def _learn_recipe(args, k):
+    """The recipe of the sessions' task (-k, when given, replaces the recipe's number of Gaussians)."""
+    import dataclasses
+
+    from studio.session.demos import is_session, learn_recipe, recipe_for, task_document
+
+    folders = [*args.demos, *args.unassisted]
+    if not all(is_session(p) for p in folders):
+        raise ValueError("DEMO: --recipe reads session folders (their task chooses the recipe)")
+    goal, recipe = recipe_for(task_document(args.demos[0]))
+    if args.components != "12":
+        recipe = dataclasses.replace(recipe, components=k or recipe.components)
+    model = learn_recipe(recipe, args.demos, args.unassisted, samples=args.samples, reg=args.reg, seed=args.seed)
+    if "task_hash" in model.training:
+        _TASK_HASHES.add(model.training["task_hash"])
+    n = len(args.demos) + len(args.unassisted)
+    result = {"recipe": {"goal": goal, "source": recipe.source}, "n_demonstrations": n,
+              "n_samples": n * args.samples, "log_likelihood": model.training["log_likelihood"]}
+    return model, None, result
+
+
 def _learn_seds(args, k):
     import lfd
 
@@ -267,6 +306,9 @@ def _text(result: dict) -> str:
     columns = result["columns"]
     head = (f"wrote {result['model']}: {result['kind']} model, K={result['n_components']} Gaussians over "
             f"{', '.join(columns['inputs'])} -> {', '.join(columns['outputs'])} ({result['n_samples']} samples)")
+    if "recipe" in result:
+        recipe = result["recipe"]
+        return head + f" from {result['n_demonstrations']} sessions, by the {recipe['goal']} recipe ({recipe['source']})"
     if result["kind"] == "gmr":
         head += (f" from {result['n_demonstrations']} demonstrations, average log-likelihood "
                  f"{result['log_likelihood']:.4g} after {result['n_iter']} EM iterations")

@@ -19,6 +19,7 @@ import multiprocessing as mp
 import os
 import queue
 import secrets
+import statistics
 import threading
 import time
 from dataclasses import asdict, dataclass, field
@@ -31,7 +32,13 @@ READ_IDLE_S = 0.002  # the reader's nap when no worker had anything to say
 EXIT_GRACE_S = 1.0  # a process gone this long without its "ended" message has died
 PRELOAD = ["studio.dashboard.live_worker", "studio.session", "studio.session.record", "tasks.compile",
            "tasks.goals", "haptics.robot", "lfd"]
-CONTROLS = ("start", "pause", "stop", "estop", "mode", "assistance")
+# real-time priority (SCHED_FIFO, pinned to the last core, `studio.session.realtime.prepare`) for as
+# many real-time sessions as fit in the cores but RT_SPARE_CORES (left to the server, the recorders
+# and the rest) at their measured CPU per tick; the others run at normal priority
+RT_SPARE_CORES = 1
+RT_CORE_SHARE = 0.7  # of the prioritised cores: a core run fuller than this wakes its sessions late
+DEFAULT_TICK_CPU_S = 300e-6  # a session tick with recording on this class of machine, until measured here
+CONTROLS = ("start", "pause", "stop", "estop", "mode", "assistance", "difficulty")
 
 
 @dataclass
@@ -52,7 +59,9 @@ class SessionSpec:
     controller: tuple[str, int] | None = None
     key_file: str | None = None
     difficulty: str | None = None
+    patient_limits: dict | None = None  # the therapist's limits for the patient (haptics.safety.LimitSet fields)
     autostart: bool = True
+    realtime_priority: bool = False  # set by the manager (admission), not by the caller
 
     def to_worker(self) -> dict:
         return asdict(self)
@@ -71,6 +80,7 @@ class LiveSession:
     held: dict | None = None  # the e-stop's timing: {estop_wall, held_wall} (s since the epoch)
     outcome: dict | None = None  # the worker's last word: goal scores, real-time lateness
     goals: list = field(default_factory=list)
+    levels: list = field(default_factory=list)  # the task's difficulty levels (the worker says once built)
     has_model: bool = False
     clinic_session_id: int | None = None
     process: object = field(default=None, repr=False)
@@ -86,7 +96,7 @@ class LiveSession:
         return {"id": self.id, "task": spec.task_name, "patient_id": spec.patient_id, "robot": spec.robot,
                 "mode": self.state.get("mode", spec.mode), "seconds": spec.seconds, "realtime": spec.realtime,
                 "status": self.status, "error": self.error, "state": self.state, "changes": self.changes[-5:],
-                "held": self.held, "goals": self.goals, "has_model": self.has_model, "model_id": spec.model_id,
+                "held": self.held, "goals": self.goals, "levels": self.levels, "has_model": self.has_model, "model_id": spec.model_id,
                 "folder": str(self.folder), "started_by": self.started_by,
                 "clinic_session_id": self.clinic_session_id, "ended": self.ended,
                 "outcome": self.outcome}
@@ -117,6 +127,8 @@ class LiveManager:
         from studio.dashboard.live_worker import worker_main
 
         sid = f"L{next(self._numbers)}-{secrets.token_hex(3)}"
+        if spec.realtime:
+            spec.realtime_priority = self._admit_realtime()
         folder = self.sessions_dir / f"{time.strftime('%Y%m%d-%H%M%S')}-{sid}"
         live = LiveSession(sid, spec, folder, started_by)
         # a queue each way per worker: a worker killed while it holds a shared queue's lock would
@@ -130,6 +142,17 @@ class LiveManager:
             self.sessions[sid] = live
             self._bump()
         return live
+
+    def _admit_realtime(self) -> bool:
+        """Whether one more real-time session fits at real-time priority: the prioritised sessions'
+        CPU at 1 kHz (the median CPU per tick of the real-time sessions measured here so far) within
+        RT_CORE_SHARE of the cores but the spare."""
+        with self.lock:
+            measured = [s.outcome.get("cpu_per_tick_s") or 0.0 for s in self.sessions.values()
+                        if s.outcome and s.spec.realtime]
+            running = sum(1 for s in self.sessions.values() if s.spec.realtime_priority and not s.ended)
+        cost = float(statistics.median(measured)) if measured else DEFAULT_TICK_CPU_S
+        return (running + 1) * cost * 1000.0 <= RT_CORE_SHARE * ((os.cpu_count() or 1) - RT_SPARE_CORES)
 
     def command(self, sid: str, kind: str, value=None, by: str = "", client_wall: float | None = None) -> dict:
         """Queue a control for session `sid`; returns the change as queued (its `change_id`)."""
@@ -234,13 +257,15 @@ class LiveManager:
                     live.status = "e-stopped"
             elif kind == "built":
                 live.status, live.goals, live.has_model = "ready", message["goals"], message["assist"]
+                live.levels = message.get("levels", [])
                 threading.Thread(target=self._begin_recording, args=(live,), daemon=True).start()
             elif kind == "failed":
                 live.status, live.error, live.ended = "failed", message["error"], True
             elif kind == "ended":
                 status = message["status"]
                 live.status = "e-stopped" if status == "stopped" and live.held is not None else status
-                live.ended, live.outcome = True, {k: message.get(k) for k in ("progress", "lateness", "t", "safety")}
+                live.ended, live.outcome = True, {k: message.get(k) for k in ("progress", "lateness", "t", "safety",
+                                                                             "cpu_per_tick_s", "priority")}
                 threading.Thread(target=self._end_recording, args=(live, None), daemon=True).start()
             self._bump()
 

@@ -7,42 +7,32 @@ through another queue, put without blocking. The server owns the recording (`stu
 this process only writes rows and events through the recording's picklable ring writer, so a
 killed worker loses at most the rows not yet drained and the server closes the folder as faulted.
 
+Real time: a simulated session is paced by `SharedCoreClock` (sleeps, never spins: several
+sessions share the cores); a udp robot's by the spinning `runtime.realtime_clock`. A session the
+manager admitted (`spec["realtime_priority"]`) runs at SCHED_FIFO on every core but the spare one,
+and gives the priority back if it still falls `OVERLOAD_S` behind. A difficulty change is built
+and swapped in between two ticks, the session's clock standing still meanwhile.
+
 Messages out, (session id, dict): {"kind": "built", "levels": ..., "assist": bool} once the session
 is built, {"kind": "failed", "error": message} when it cannot be, {"kind": "state", ...} while it
 runs, {"kind": "ack", "change": ...} for each command applied, {"kind": "ended", "status": ...}.
 """
 from __future__ import annotations
 
-import math
 import os
 import queue
 import time
 
 import numpy as np
 
+from haptics.safety import LimitSet
+from studio.session.assist import check_level
+from studio.session.difficulty import levels_of
+
 CHUNK_TICKS = 2
+OVERLOAD_S = 0.1  # a prioritised session this late cannot keep up: it gives its priority back
 STATE_RATE_HZ = 30.0
 FAST_NICENESS = 10
-ASSISTANCE_RANGE = (0.0, 1.0)  # the learnt behaviour's share: 0 = none, 1 = as learnt (the task's most)
-
-
-class ScaledAssist:
-    """A learnt model's contact element with its force scaled by the assistance level."""
-
-    def __init__(self, element, level: float = 1.0):
-        self.element, self.level = element, level
-        self.force = np.zeros(3)
-
-    def __getattr__(self, name):
-        return getattr(self.element, name)
-
-    def reset(self) -> None:
-        self.element.reset()
-        self.force = np.zeros(3)
-
-    def render(self, tool) -> np.ndarray:
-        self.force = self.level * np.asarray(self.element.render(tool), float)
-        return self.force
 
 
 class _RingRecording:
@@ -65,7 +55,8 @@ class _RingRecording:
 
 def build_live(spec: dict):
     """The `studio.session.Session` for a spec (see `studio.dashboard.live.SessionSpec.to_worker`),
-    with its assist element scaled. Raises ValueError/RuntimeError/OSError with a clear message."""
+    its assistance at 1 in assist mode and 0 in the others. Raises ValueError/RuntimeError/OSError
+    with a clear message."""
     from tasks.document import Task
 
     import studio.session as session_api
@@ -83,42 +74,37 @@ def build_live(spec: dict):
     if spec["mode"] == "assist" and model is None:
         raise ValueError("model: the assist mode needs a learnt model (learn one from good demonstrations)")
     controller = tuple(spec["controller"]) if spec.get("controller") else None
+    limits = spec.get("patient_limits")
     session = session_api.build(task, robot=spec["robot"], mode=build_mode, model=model,
                                 human="virtual" if spec["robot"] == "sim" else None, seed=spec.get("seed", 0),
-                                controller=controller, key_file=spec.get("key_file"))
+                                controller=controller, key_file=spec.get("key_file"),
+                                patient_limits=LimitSet(**limits, source="patient") if limits else None)
     session.mode = spec["mode"]
-    elements, level = session.loop.renderer.elements, 1.0 if spec["mode"] == "assist" else 0.0
-    if session.assist is not None and session.assist.element is not None:
-        scaled = ScaledAssist(session.assist.element, level)
-        elements[elements.index(session.assist.element)] = scaled
-        session.assist.element = scaled
-    elif session.assist is not None and getattr(session.assist, "_pivot", None) is not None:
-        session.assist._pivot = ScaledPivot(session.assist._pivot, session.primary, level)
+    if session.assist is not None:
+        session.assist.level = 1.0 if spec["mode"] == "assist" else 0.0
     return session
 
 
-class ScaledPivot:
-    """A learnt far-end height (the bar's pivot, `studio.session.assist`) blended by the assistance
-    level between where the far end started (0) and the learnt height (1)."""
+class SharedCoreClock:
+    """Paces a simulated session against the wall clock when several share the machine's cores:
+    it sleeps (never spins) to the slot of the first tick of each chunk, then runs the chunk's
+    ticks back to back. `wait(first)` before each tick returns how late it started (s, >= 0).
 
-    def __init__(self, pivot, scenario, level: float = 1.0):
-        self.pivot, self.scenario, self.level = pivot, scenario, level
+    `runtime.realtime_clock` spins the last 0.2 ms before every tick: right for one loop on its
+    own core, but N sessions on 2 cores would burn up to N x 0.2 ms of CPU per millisecond
+    spinning, more than their ticks cost. A simulated robot is not hurt by a tick computed up to
+    a chunk early; a real (udp) robot keeps the spinning clock, a tick per slot."""
 
-    def __call__(self, x, v) -> None:
-        self.pivot(x, v)
-        sc = self.scenario
-        if sc.pivot_target is not None:
-            sc.pivot_target = sc.pivot_z0 + self.level * (sc.pivot_target - sc.pivot_z0)
+    def __init__(self, dt: float):
+        self.dt, self.start, self.i = dt, time.perf_counter(), 0
 
-
-def _scaled(session):
-    """The session's scalable assistance (a ScaledAssist or ScaledPivot), or None."""
-    assist = session.assist
-    if assist is None:
-        return None
-    if isinstance(assist.element, ScaledAssist):
-        return assist.element
-    return assist._pivot if isinstance(getattr(assist, "_pivot", None), ScaledPivot) else None
+    def wait(self, first: bool) -> float:
+        target = self.start + self.i * self.dt
+        self.i += 1
+        ahead = target - time.perf_counter()
+        if first and ahead > 0:
+            time.sleep(ahead)
+        return max(0.0, time.perf_counter() - target)
 
 
 def state_of(session, status: str, assistance: float) -> dict:
@@ -130,7 +116,7 @@ def state_of(session, status: str, assistance: float) -> dict:
             "mean_progress": round(float(np.mean([s.progress for s in scores.values()])) if scores else 0.0, 4),
             "force_n": round(float(np.linalg.norm(hand)), 3),
             "assist_force_n": round(float(np.linalg.norm(session.sample.assist_force)), 3),
-            "assistance": assistance, "safety": loop.safety.tripped,
+            "assistance": assistance, "difficulty": session.difficulty, "safety": loop.safety.tripped,
             "hold": loop.sent.mode == "hold", "lateness_s": round(float(session.lateness), 6),
             "wall": time.time()}
 
@@ -145,6 +131,9 @@ class _Worker:
         self.realtime = bool(spec.get("realtime"))
         self.recorder = None
         self.estop_at = None  # (asked, received by the server) wall times of an e-stop
+        self.priority = "normal"  # "fifo" while the process runs at real-time priority
+        self.priority_note = None
+        self.cpu_start = time.process_time()  # what the process costs per tick (the load it puts on a core)
 
     def send(self, message: dict) -> None:
         try:
@@ -167,6 +156,8 @@ class _Worker:
             self.recorder = SessionRecorder(_RingRecording(value), s)
             self.recorder.attach()
             s.recorder = self.recorder
+            if self.priority_note is not None:
+                self.event("realtime", self.priority_note)
             return
         if kind == "start":
             if self.status in ("ready", "paused"):
@@ -190,24 +181,47 @@ class _Worker:
                 error = "mode: assist needs a learnt model; this session was started without one"
             else:
                 s.mode = value
-                scaled = _scaled(s)
-                if scaled is not None:
-                    scaled.level = self.assistance if value == "assist" else 0.0
+                if s.assist is not None:
+                    s.set_assistance(self.assistance if value == "assist" else 0.0)
         elif kind == "assistance":
-            low, high = ASSISTANCE_RANGE
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
-                error = f"assistance: must be between {low:g} and {high:g} (the learnt behaviour's share)"
-            elif s.assist is None:
-                error = "assistance: this session has no learnt model to scale"
+            try:
+                level = check_level(value)
+                if s.assist is None:
+                    raise ValueError("assistance: this session has no learnt model to scale")
+                if s.mode == "assist":
+                    s.set_assistance(level)
+                self.assistance = level
+            except ValueError as exc:
+                error = str(exc)
+        elif kind == "difficulty":
+            applied = self._difficulty(value)
+            if isinstance(applied, str):
+                error = applied
             else:
-                self.assistance = float(value)
-                scaled = _scaled(s)
-                if scaled is not None and s.mode == "assist":
-                    scaled.level = self.assistance
+                self._ack(command, None, max_force_n=applied["max_force_n"])
+                return
         else:
             error = f"command: unknown {kind!r}"
+        self._ack(command, error)
+
+    def _difficulty(self, level):
+        """Change the level between ticks; the change (dict) or why not (str). Building it (a task
+        compile, tens of ms) holds the GIL in C, so it is not done beside the loop: the session's
+        time stands still meanwhile and the real-time clock starts again after it (the build is
+        not lateness). A real robot would run on its last command meanwhile: it must be paused."""
+        if self.spec["robot"] != "sim" and self.status == "running":
+            return "difficulty: pause the session first (a real robot holds while the new level is built)"
+        try:
+            return self.session.set_difficulty(level)
+        except Exception as exc:  # a refusal (SessionError names the level or the limits), or a failed build
+            return str(exc) or type(exc).__name__
+        finally:
+            self.clock = None
+
+    def _ack(self, command: dict, error: str | None, **applied) -> None:
         change = {k: command.get(k) for k in ("kind", "value", "by", "change_id")}
-        change["t"] = round(s.time, 4)
+        change["t"] = round(self.session.time, 4)
+        change.update(applied)
         if error is not None:
             change["error"] = error
         self.event("command", change)
@@ -249,10 +263,11 @@ class _Worker:
                 pass
             if self.status == "running":
                 if self.realtime and self.clock is None:
-                    self.clock = realtime_clock(s.loop.dt)
-                for _ in range(CHUNK_TICKS):
+                    self.clock = SharedCoreClock(s.loop.dt) if self.spec["robot"] == "sim" else realtime_clock(s.loop.dt)
+                for k in range(CHUNK_TICKS):
                     if self.clock is not None:
-                        s.lateness = self.clock.wait()
+                        s.lateness = self.clock.wait(k == 0) if isinstance(self.clock, SharedCoreClock) else \
+                            self.clock.wait()
                         s.lateness_log.append(s.lateness)
                         s.loop.safety.note_lateness(s.time, s.lateness)
                     s.step()
@@ -273,12 +288,32 @@ class _Worker:
             if now - last_state >= period or self.status != last_status:  # at most 30 Hz, and every change
                 last_state, last_status = now, self.status
                 self.send(state_of(s, self.status, self.assistance))
+                if self.priority == "fifo" and s.lateness > OVERLOAD_S:
+                    self._demote()
                 if not _alive(self.spec.get("server_pid")):  # nobody watches any more: stop safe
                     s.stop("the dashboard server is gone")
                     self.status = "stopped"
             if self.status in ("completed", "stopped", "faulted"):
                 self.finish()
                 return
+
+    def prioritise(self) -> None:
+        """Real-time priority for this session's process, where the manager admitted it."""
+        from studio.session import realtime
+
+        from studio.dashboard.live import RT_SPARE_CORES
+
+        cpus = sorted(os.sched_getaffinity(0))
+        notes = realtime.prepare()
+        if len(cpus) > RT_SPARE_CORES:  # every core but the spare ones (the server's), not just the last
+            os.sched_setaffinity(0, set(cpus[RT_SPARE_CORES:]))
+        self.priority = "normal" if any("SCHED_FIFO" in n for n in notes) else "fifo"
+        self.priority_note = {"priority": self.priority, "notes": notes}  # recorded once the recording is attached
+
+    def _demote(self) -> None:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        self.priority = "demoted"
+        self.event("realtime", {"priority": "demoted", "lateness_s": self.session.lateness})
 
     def finish(self) -> None:
         s = self.session
@@ -287,9 +322,11 @@ class _Worker:
             lateness = s.lateness_report()
             if lateness is not None:
                 self.event("lateness", lateness)
+        ticks = max(1, s.loop.scheduler.tick)
         self.send({"kind": "ended", "status": self.status, "t": s.time,
                    "progress": {k: v.to_json() for k, v in s.progress().items()},
-                   "lateness": s.lateness_report(), "safety": s.loop.safety.tripped})
+                   "lateness": s.lateness_report(), "safety": s.loop.safety.tripped,
+                   "cpu_per_tick_s": (time.process_time() - self.cpu_start) / ticks, "priority": self.priority})
 
 
 def worker_main(sid: str, spec: dict, inbox, outbox) -> None:
@@ -303,12 +340,14 @@ def worker_main(sid: str, spec: dict, inbox, outbox) -> None:
     except (ValueError, RuntimeError, OSError, KeyError, TimeoutError) as exc:
         outbox.put((sid, {"kind": "failed", "error": _message(exc, spec)}))
         return
-    levels = sorted(session.task.data.get("difficulty", {}).get("levels", {}))
+    levels = levels_of(session.task.data)
     outbox.put((sid, {"kind": "built", "levels": levels, "assist": session.assist is not None,
                       "goals": list(session.scenarios)}))
     gc.collect()
     gc.freeze()  # the loop's garbage is short-lived; an old-generation sweep mid-run costs milliseconds
     worker = _Worker(sid, session, spec, outbox)
+    if spec.get("realtime_priority"):
+        worker.prioritise()
     try:
         worker.run(inbox)
     finally:

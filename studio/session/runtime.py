@@ -77,6 +77,7 @@ class Session:
         self.lateness = 0.0  # how late the current tick started (s; 0 on simulated time)
         self.lateness_log: list = []  # per real-time tick
         self.mean_progress_cached = 0.0
+        self.patient_limits: LimitSet | None = None  # the therapist's limits for this patient (build)
         self._goal_ticks = 0
         sched = loop.scheduler
         sched.add("humans", HAPTIC_RATE_HZ, self._humans_tick)
@@ -194,6 +195,40 @@ class Session:
         """The virtual patient's effort so far: the integral of the magnitude of their force (N s)."""
         hand = getattr(self.primary, "hand", None)
         return float(hand.effort_n_s) if hand is not None else 0.0
+
+    # --- live changes --------------------------------------------------------------------------
+    def set_assistance(self, level: float) -> dict:
+        """Render `level` (0..1) of the learnt behaviour from now on (`Assist.level`); recorded as
+        an `assistance` event. ValueError for a level out of range or a session without a model."""
+        if self.assist is None:
+            raise ValueError("assistance: this session has no learnt model to scale")
+        change = {"from": self.assist.level}
+        self.assist.level = level
+        change["to"] = self.assist.level
+        if self.recorder is not None:
+            self.recorder.writer.event(self.time, "assistance", change)
+        return change
+
+
+    @property
+    def difficulty(self) -> str | None:
+        """The task's active difficulty level."""
+        from .difficulty import active_level
+
+        return active_level(self.task)
+
+    def prepare_difficulty(self, level: str):
+        """A checked change to difficulty `level` (`studio.session.difficulty.DifficultyChange`);
+        the slow part, which may run off the loop. `apply()` it at a tick boundary."""
+        from .difficulty import prepare_difficulty
+
+        return prepare_difficulty(self, level)
+
+    def set_difficulty(self, level: str) -> dict:
+        """Change to difficulty `level` now, between ticks (see `studio.session.difficulty`):
+        refused (SessionError) for a level the task doesn't define or the patient's limits don't
+        allow; recorded as a `difficulty` event. Returns {from, to, max_force_n}."""
+        return self.prepare_difficulty(level).apply()
 
     def estop(self) -> None:
         """Stop and hold from the next command tick (within one tick)."""
@@ -345,6 +380,7 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     safety.enable(0.0)
     session = Session(task, scene, loop, scenarios, mode, base_rot, humans=human == "virtual" and robot == "sim",
                       assist=assist)
+    session.patient_limits = patient_limits
     from .markers import attach
 
     try:
