@@ -35,7 +35,7 @@ from studio.clinic.access import Principal, require
 from studio.clinic.errors import AccessDenied, AuthenticationFailed, ClinicError
 from studio.dashboard import app_records as data
 from studio.dashboard.live import CONTROLS, LiveManager, SessionSpec
-from studio.dashboard.web import COOKIE, _error_page, _esc, _int, _page, _principal, _token
+from studio.dashboard.web import COOKIE, _error, _error_page, _esc, _int, _page, _principal, _token, api
 from studio.session.difficulty import require_level
 
 STATIC = Path(__file__).with_name("static")
@@ -78,27 +78,6 @@ class Dashboard:
 
 
 # ----------------------------------------------------------------------------------- helpers
-
-def _error(status: int, message: str) -> JSONResponse:
-    return JSONResponse({"error": message}, status_code=status)
-
-
-def api(handler):
-    """A JSON endpoint: the caller authenticated, clinic errors turned into clear JSON messages."""
-    async def endpoint(request: Request):
-        try:
-            principal = await asyncio.to_thread(_principal, request)
-            return await handler(request, principal, request.app.state.dash)
-        except AuthenticationFailed as exc:
-            return _error(401, str(exc))
-        except AccessDenied as exc:
-            return _error(403, str(exc))
-        except KeyError as exc:
-            return _error(404, str(exc.args[0]) if exc.args else "not found")
-        except (ClinicError, ValueError) as exc:
-            return _error(400, str(exc))
-    return endpoint
-
 
 async def _body(request: Request) -> dict:
     try:

@@ -25,6 +25,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from studio.dashboard.live_worker import RT_SPARE_CORES, worker_main
+
 RECORDING_STATUS = {"completed": "completed", "stopped": "interrupted", "e-stopped": "interrupted",
                     "faulted": "faulted", "died": "faulted"}
 CHANGES_KEPT = 20
@@ -34,8 +36,8 @@ PRELOAD = ["studio.dashboard.live_worker", "studio.session", "studio.session.rec
            "tasks.goals", "haptics.robot", "lfd"]
 # real-time priority (SCHED_FIFO, pinned to the last core, `studio.session.realtime.prepare`) for as
 # many real-time sessions as fit in the cores but RT_SPARE_CORES (left to the server, the recorders
-# and the rest) at their measured CPU per tick; the others run at normal priority
-RT_SPARE_CORES = 1
+# and the rest; the worker pins itself off them) at their measured CPU per tick; the others run at
+# normal priority
 RT_CORE_SHARE = 0.7  # of the prioritised cores: a core run fuller than this wakes its sessions late
 DEFAULT_TICK_CPU_S = 300e-6  # a session tick with recording on this class of machine, until measured here
 CONTROLS = ("start", "pause", "stop", "estop", "mode", "assistance", "difficulty")
@@ -124,8 +126,6 @@ class LiveManager:
 
     # --- commands from the web side ------------------------------------------------------------
     def start(self, spec: SessionSpec, started_by: str) -> LiveSession:
-        from studio.dashboard.live_worker import worker_main
-
         sid = f"L{next(self._numbers)}-{secrets.token_hex(3)}"
         if spec.realtime:
             spec.realtime_priority = self._admit_realtime()

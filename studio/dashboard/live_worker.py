@@ -27,7 +27,9 @@ import numpy as np
 
 from haptics.safety import LimitSet
 from studio.session.assist import check_level
-from studio.session.difficulty import levels_of
+from studio.session.difficulty import active_level, levels_of, set_difficulty
+
+RT_SPARE_CORES = 1  # cores a real-time session leaves to the server, the recorders and the rest
 
 CHUNK_TICKS = 2
 OVERLOAD_S = 0.1  # a prioritised session this late cannot keep up: it gives its priority back
@@ -116,7 +118,7 @@ def state_of(session, status: str, assistance: float) -> dict:
             "mean_progress": round(float(np.mean([s.progress for s in scores.values()])) if scores else 0.0, 4),
             "force_n": round(float(np.linalg.norm(hand)), 3),
             "assist_force_n": round(float(np.linalg.norm(session.sample.assist_force)), 3),
-            "assistance": assistance, "difficulty": session.difficulty, "safety": loop.safety.tripped,
+            "assistance": assistance, "difficulty": active_level(session.task), "safety": loop.safety.tripped,
             "hold": loop.sent.mode == "hold", "lateness_s": round(float(session.lateness), 6),
             "wall": time.time()}
 
@@ -212,7 +214,7 @@ class _Worker:
         if self.spec["robot"] != "sim" and self.status == "running":
             return "difficulty: pause the session first (a real robot holds while the new level is built)"
         try:
-            return self.session.set_difficulty(level)
+            return set_difficulty(self.session, level)
         except Exception as exc:  # a refusal (SessionError names the level or the limits), or a failed build
             return str(exc) or type(exc).__name__
         finally:
@@ -300,8 +302,6 @@ class _Worker:
     def prioritise(self) -> None:
         """Real-time priority for this session's process, where the manager admitted it."""
         from studio.session import realtime
-
-        from studio.dashboard.live import RT_SPARE_CORES
 
         cpus = sorted(os.sched_getaffinity(0))
         notes = realtime.prepare()

@@ -15,8 +15,11 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from starlette.responses import JSONResponse, Response
+from starlette.responses import Response
 from starlette.routing import Route
+
+from studio.clinic.access import require
+from studio.dashboard.web import _error, api
 
 SIZE = (320, 200)  # px
 RATE_HZ = 2.0
@@ -148,20 +151,14 @@ def _thumbnails(app) -> Thumbnails:
     return app.state.thumbnails
 
 
-async def ar_thumbnail(request):
-    from studio.dashboard.app import api
-
-    async def handler(request, principal, dash):
-        from studio.clinic.access import require
-
-        live = dash.live.get(request.path_params["live_id"])
-        require(principal, "session.read", patient_id=live.spec.patient_id)
-        jpeg, error = _thumbnails(request.app).get(live.id, live.folder, live.spec.task)
-        if error is not None:
-            return JSONResponse({"error": error}, status_code=404)
-        return Response(jpeg, media_type="image/jpeg", headers={"Cache-Control": "no-store"})
-
-    return await api(handler)(request)
+@api
+async def ar_thumbnail(request, principal, dash):
+    live = dash.live.get(request.path_params["live_id"])
+    require(principal, "session.read", patient_id=live.spec.patient_id)
+    jpeg, error = _thumbnails(request.app).get(live.id, live.folder, live.spec.task)
+    if error is not None:
+        return _error(404, error)
+    return Response(jpeg, media_type="image/jpeg", headers={"Cache-Control": "no-store"})
 
 
 def routes() -> list:

@@ -1,13 +1,16 @@
 """What every dashboard page and endpoint shares: who is calling (the login token, from the
-`Authorization` header or the cookie), id parsing, and the plain HTML pages for messages."""
+`Authorization` header or the cookie), the JSON endpoint wrapper, id parsing, and the plain HTML
+pages for messages."""
 from __future__ import annotations
 
+import asyncio
+
 from starlette.requests import Request
-from starlette.responses import HTMLResponse
+from starlette.responses import HTMLResponse, JSONResponse
 
 from studio.clinic import store as clinic_store
 from studio.clinic.access import Principal
-from studio.clinic.errors import AuthenticationFailed, ClinicError
+from studio.clinic.errors import AccessDenied, AuthenticationFailed, ClinicError
 
 COOKIE = "rs_token"
 
@@ -48,3 +51,24 @@ def _esc(value) -> str:
 def _page(title: str, body: str) -> str:
     return (f"<!doctype html><html><head><meta charset=utf-8><title>{_esc(title)}</title>"
             f"<link rel=stylesheet href=/static/dashboard.css></head><body class=page>{body}</body></html>")
+
+
+def _error(status: int, message: str) -> JSONResponse:
+    return JSONResponse({"error": message}, status_code=status)
+
+
+def api(handler):
+    """A JSON endpoint: the caller authenticated, clinic errors turned into clear JSON messages."""
+    async def endpoint(request: Request):
+        try:
+            principal = await asyncio.to_thread(_principal, request)
+            return await handler(request, principal, request.app.state.dash)
+        except AuthenticationFailed as exc:
+            return _error(401, str(exc))
+        except AccessDenied as exc:
+            return _error(403, str(exc))
+        except KeyError as exc:
+            return _error(404, str(exc.args[0]) if exc.args else "not found")
+        except (ClinicError, ValueError) as exc:
+            return _error(400, str(exc))
+    return endpoint

@@ -2,6 +2,8 @@
 
     change = prepare_difficulty(session, "heavy")   # the slow part (compile, build, checks), off the loop
     change.apply()                                  # at a tick boundary: in-place swaps, microseconds
+    set_difficulty(session, "heavy")                # both at once, between ticks
+    active_level(session.task)                      # the level now
 
 `prepare_difficulty` re-resolves the task at the new level (`TaskEditor.set_active_difficulty`),
 compiles it, and checks it as `build` does: the safety limits from the task's loads, lowered by
@@ -107,6 +109,13 @@ class DifficultyChange:
         if s.recorder is not None:
             s.recorder.writer.event(s.time, "difficulty", change)
         return change
+
+
+def set_difficulty(session, level: str) -> dict:
+    """Change `session` to difficulty `level` now, between ticks: refused (SessionError) for a
+    level the task doesn't define or the patient's limits don't allow; recorded as a `difficulty`
+    event. Returns {from, to, max_force_n}."""
+    return prepare_difficulty(session, level).apply()
 
 
 def prepare_difficulty(session, level: str) -> DifficultyChange:

@@ -210,26 +210,6 @@ class Session:
         return change
 
 
-    @property
-    def difficulty(self) -> str | None:
-        """The task's active difficulty level."""
-        from .difficulty import active_level
-
-        return active_level(self.task)
-
-    def prepare_difficulty(self, level: str):
-        """A checked change to difficulty `level` (`studio.session.difficulty.DifficultyChange`);
-        the slow part, which may run off the loop. `apply()` it at a tick boundary."""
-        from .difficulty import prepare_difficulty
-
-        return prepare_difficulty(self, level)
-
-    def set_difficulty(self, level: str) -> dict:
-        """Change to difficulty `level` now, between ticks (see `studio.session.difficulty`):
-        refused (SessionError) for a level the task doesn't define or the patient's limits don't
-        allow; recorded as a `difficulty` event. Returns {from, to, max_force_n}."""
-        return self.prepare_difficulty(level).apply()
-
     def estop(self) -> None:
         """Stop and hold from the next command tick (within one tick)."""
         self.loop.safety.estop(self.time)

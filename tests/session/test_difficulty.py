@@ -1,4 +1,4 @@
-"""A running session's difficulty level changed at a tick boundary (`Session.set_difficulty`):
+"""A running session's difficulty level changed at a tick boundary (`studio.session.difficulty.set_difficulty`):
 the rendered force follows the new level's stiffness (Hooke, analytically), the safety limits
 and goal thresholds follow its loads and geometry, the live state carries on without a jump, and
 a level the task doesn't define or the patient's limits don't allow is refused, naming both."""
@@ -11,7 +11,7 @@ from tasks import templates
 from tasks.editing import TaskEditor
 
 import studio.session as session_api
-from studio.session.difficulty import RAMP_S, Crossfade
+from studio.session.difficulty import RAMP_S, Crossfade, active_level, set_difficulty
 from studio.session.runtime import PERSON_PUSH_N, SessionError
 
 
@@ -44,8 +44,8 @@ def test_the_rendered_force_for_a_penetration_follows_the_new_levels_stiffness(p
     live = s.scenarios["paint"].elements[0]
     before = _pressed_force(live, 0.004)
     assert np.linalg.norm(before) == pytest.approx(3000.0 * 0.004, rel=1e-9)
-    change = s.set_difficulty("hard")
-    assert change["from"] == "standard" and change["to"] == "hard" and s.difficulty == "hard"
+    change = set_difficulty(s, "hard")
+    assert change["from"] == "standard" and change["to"] == "hard" and active_level(s.task) == "hard"
     assert isinstance(s.loop.renderer.elements[0], Crossfade)
     s.run(RAMP_S + 0.05)
     assert s.loop.renderer.elements[0] is live  # the crossfade is done and gone
@@ -56,7 +56,7 @@ def test_the_rendered_force_for_a_penetration_follows_the_new_levels_stiffness(p
 
 def test_a_face_moved_onto_the_tool_pushes_it_out_along_the_ramp_without_a_kick(painting):
     s = painting
-    s.set_difficulty("standard")
+    set_difficulty(s, "standard")
     s.run(RAMP_S + 0.5)  # pressing again at the standard wall
     live = s.scenarios["paint"].elements[0]
     assert live.in_contact
@@ -64,7 +64,7 @@ def test_a_face_moved_onto_the_tool_pushes_it_out_along_the_ramp_without_a_kick(
     forces = []
     s.listeners.append(lambda session: forces.append(session.loop.contact_wrench[:3].copy()))
     s.run(0.05)
-    s.set_difficulty("closer")  # the face 25 mm nearer: the tool is suddenly deep inside it
+    set_difficulty(s, "closer")  # the face 25 mm nearer: the tool is suddenly deep inside it
     q, n, sd = live.surface.closest(s.sample.tool_position)
     inside = live.tool_radius - sd
     assert live.surface is not old_face and inside > 0.02
@@ -87,7 +87,7 @@ def test_safety_limits_follow_the_levels_loads_and_the_drawer_keeps_its_opening(
     s = drawer
     assert s.loop.safety.limits.max_force_n == pytest.approx(PERSON_PUSH_N)  # light: 1.5 x 31 N < 100 N
     opening = s.scenarios["open"].opening()
-    s.set_difficulty("heavy")
+    set_difficulty(s, "heavy")
     heavy = 200.0 * 0.3 + 8.0  # return spring at full travel + rail friction (N)
     assert s.loop.safety.limits.max_force_n == pytest.approx(1.5 * heavy)  # above a push, below the patient
     dynamics = s.scenarios["open"].drawer.dynamics
@@ -98,11 +98,11 @@ def test_safety_limits_follow_the_levels_loads_and_the_drawer_keeps_its_opening(
 def test_a_level_the_task_lacks_or_the_patient_cannot_do_is_refused_naming_both(drawer):
     s = drawer
     with pytest.raises(SessionError, match=r"difficulty: the task has no level 'brutal' \(levels: heavy, light, loaded\)"):
-        s.set_difficulty("brutal")
+        set_difficulty(s, "brutal")
     strict = session_api.build(templates.make("drawer"), patient_limits=LimitSet(max_force_n=50.0, source="patient"))
     with pytest.raises(SessionError, match=r"task needs 68 N, the patient's limit is 50 N"):
-        strict.set_difficulty("heavy")
-    assert strict.difficulty == "light"  # nothing changed
+        set_difficulty(strict, "heavy")
+    assert active_level(strict.task) == "light"  # nothing changed
 
 
 def test_goal_thresholds_follow_the_levels_geometry_and_the_count_is_kept():
@@ -112,7 +112,7 @@ def test_goal_thresholds_follow_the_levels_geometry_and_the_count_is_kept():
     tracker = s.scenarios["lift"].tracker
     tracker.count = 2
     heights = dict(tracker.visits.levels)
-    s.set_difficulty("high")
+    set_difficulty(s, "high")
     raised = dict(tracker.visits.levels)
     assert raised["to"] == pytest.approx(heights["to"] + 0.15)  # the table top 15 cm higher
     assert raised["from"] == pytest.approx(heights["from"]) and tracker.count == 2
