@@ -1,17 +1,26 @@
 """Patient sessions: what a tick costs, how fast the simulation runs, real-time lateness.
 
-    python benchmarks/session.py [--quick]
+    python benchmarks/session.py [--quick]      per template, then a short real-time run
+    python benchmarks/session.py --lateness     60 s real time, idle and with the machine loaded
 
-Prints, per template: the whole session tick with recording on (driver read, wrench processing,
-contact, admittance, learnt model, goals, safety, virtual humans, record) as wall and CPU time
-p50/p99; what recording adds per tick; fast-mode speed (simulated / wall seconds) at 10 s and 60 s
-(the cost per simulated second should not grow); disk rate. Then real-time lateness p50/p99/max
-over a short run with the loop set up for real time (gc frozen, pinned, SCHED_FIFO if allowed).
-Goal: tick compute p99 <= 150 us; fast mode >= 5x real time. On a machine other jobs load the
+Prints, per template, the session tick with recording on as wall and CPU (this thread's) time
+p50/p99, twice: (a) the whole tick, and (b) the controller's tick, the whole tick minus the
+simulated world measured inside the same tick. In `sim` a tick also steps the world that on a
+real robot runs elsewhere: the driver's `advance_to` (MuJoCo physics of the arm and the robot
+controller's joint servo, `SimDriver`) and the virtual humans' task (`Session._humans_tick`). Both
+are wrapped with timers; (b) is what is left: driver read, wrench processing, contact, admittance,
+learnt model, goals, safety, record. (The inner timers' own cost, about 1 us, stays in (b).)
+Then what recording adds per tick; fast-mode speed (simulated / wall seconds, the world
+included) at 10 s and 60 s; disk rate. Then real-time lateness p50/p99/max with the loop set up
+for real time (gc frozen, pinned, SCHED_FIFO if allowed): a short run, or with `--lateness` 60 s
+idle and 60 s with a busy-loop process on every CPU.
+Goal: controller tick p99 <= 150 us; fast mode >= 5x real time. On a machine other jobs load the
 wall figures grow; the CPU figures much less.
 """
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -26,15 +35,46 @@ from tasks import templates  # noqa: E402
 import studio.session as session_api  # noqa: E402
 from studio.session import realtime, record  # noqa: E402
 
+perf, cpu_clock = time.perf_counter_ns, time.thread_time_ns
 
-def tick_costs(session, n: int) -> tuple[np.ndarray, np.ndarray]:
-    wall, cpu = np.empty(n), np.empty(n)
-    step, perf, proc = session.step, time.perf_counter_ns, time.process_time_ns
+
+class WorldTimer:
+    """Accumulates, within each tick, the wall and CPU time (ns) of the simulated world: the
+    driver's `advance_to` and the scheduler's "humans" task, each wrapped on this session."""
+
+    def __init__(self, session):
+        self.wall = self.cpu = 0
+        driver = session.loop.driver
+        driver.advance_to = self._timed(driver.advance_to)
+        task = next(t for t in session.loop.scheduler._tasks if t.name == "humans")
+        task.fn = self._timed(task.fn)
+
+    def _timed(self, fn):
+        def timed(t):
+            w0, c0 = perf(), cpu_clock()
+            fn(t)
+            self.cpu += cpu_clock() - c0
+            self.wall += perf() - w0
+        return timed
+
+
+def tick_costs(session, n: int, world: WorldTimer | None = None) -> dict:
+    """Per tick (us): whole wall and CPU, and with `world` the world's share and the controller's."""
+    wall, cpu, world_wall, world_cpu = (np.zeros(n) for _ in range(4))
+    step = session.step
     for i in range(n):
-        w0, c0 = perf(), proc()
+        if world is not None:
+            world.wall = world.cpu = 0
+        w0, c0 = perf(), cpu_clock()
         step()
-        cpu[i], wall[i] = proc() - c0, perf() - w0
-    return wall / 1e3, cpu / 1e3  # us
+        cpu[i], wall[i] = cpu_clock() - c0, perf() - w0
+        if world is not None:
+            world_wall[i], world_cpu[i] = world.wall, world.cpu
+    out = {"wall": wall / 1e3, "cpu": cpu / 1e3}
+    if world is not None:
+        out.update(world_wall=world_wall / 1e3, world_cpu=world_cpu / 1e3,
+                   ctrl_wall=(wall - world_wall) / 1e3, ctrl_cpu=(cpu - world_cpu) / 1e3)
+    return out
 
 
 def fmt(a) -> str:
@@ -45,7 +85,7 @@ def _timed_record_task(session) -> list:
     """Wrap the scheduler's record task to time each of its runs (ns)."""
     costs = []
     task = next(t for t in session.loop.scheduler._tasks if t.name == "record")
-    inner, perf = task.fn, time.perf_counter_ns
+    inner = task.fn
 
     def timed(t):
         t0 = perf()
@@ -55,51 +95,72 @@ def _timed_record_task(session) -> list:
     return costs
 
 
-def per_template(name: str, ticks: int, folder: Path) -> None:
+def per_template(name: str, ticks: int, folder: Path) -> dict:
     session = session_api.build(templates.make(name))
     session.run(1.0)  # past the start (tare, ramp)
-    bare_wall, bare_cpu = tick_costs(session, ticks)
+    bare = tick_costs(session, ticks)
     recorder = record.start(folder / f"{name}-bench", session, {"benchmark": True})
     own = _timed_record_task(session)
-    rec_wall, rec_cpu = tick_costs(session, ticks)
+    rec = tick_costs(session, ticks, WorldTimer(session))
     summary = recorder.close("completed")
-    seconds = session.time
     print(f"{name}:")
-    print(f"  tick, recording on:   wall {fmt(rec_wall)};  CPU {fmt(rec_cpu)}")
-    print(f"  tick, recording off:  wall {fmt(bare_wall)};  CPU {fmt(bare_cpu)}")
+    print(f"  (a) whole tick, recording on:   wall {fmt(rec['wall'])};  CPU {fmt(rec['cpu'])}")
+    print(f"  (b) controller tick (a - world): wall {fmt(rec['ctrl_wall'])};  CPU {fmt(rec['ctrl_cpu'])}")
+    print(f"      the world in the same ticks: wall {fmt(rec['world_wall'])};  CPU {fmt(rec['world_cpu'])}")
+    print(f"  whole tick, recording off:      wall {fmt(bare['wall'])};  CPU {fmt(bare['cpu'])}")
     own = np.asarray(own) / 1e3
     print(f"  the record task itself (row + ring write): mean {own.mean():.1f} us, p99 {np.percentile(own, 99):.1f} us; "
-          f"whole tick on minus off: mean {rec_cpu.mean() - bare_cpu.mean():+.1f} us CPU (the recorder process "
+          f"whole tick on minus off: mean {rec['cpu'].mean() - bare['cpu'].mean():+.1f} us CPU (the recorder process "
           f"shares the cores); {summary.dropped} of "
           f"{summary.ticks} rows dropped; disk {summary.bytes / 1e6 / (ticks / 1000):.2f} MB/s")
+    speeds = {}
     for span in (10.0, 60.0):
         fresh = session_api.build(templates.make(name))
         w0, c0 = time.perf_counter(), time.process_time()
         fresh.run(span)
         wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+        speeds[span] = span / wall
         print(f"  fast mode {span:4.0f} s: {span / wall:5.1f}x real time (wall), {span / cpu:5.1f}x per CPU second")
-    del seconds
+    return {"ctrl_cpu_p99": float(np.percentile(rec["ctrl_cpu"], 99)), "fast_60": speeds[60.0]}
 
 
-def lateness(seconds: float) -> None:
-    session = session_api.build(templates.make("bar_lift"))
-    notes = realtime.prepare()
+def lateness(seconds: float, loaders: int = 0) -> None:
+    """A real-time run of bar_lift; with `loaders` busy-loop processes competing for the CPUs."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(loaders)]
     try:
-        session.run(seconds, realtime=True)
+        session = session_api.build(templates.make("bar_lift"))
+        notes = realtime.prepare()
+        try:
+            session.run(seconds, realtime=True)
+        finally:
+            realtime.restore()
     finally:
-        realtime.restore()
+        for p in procs:
+            p.kill()
+            p.wait()
     late = session.lateness_report()
-    print(f"real time, {seconds:g} s of bar_lift: lateness p50 {late['p50_s'] * 1e6:.0f} us, p99 "
+    load = f"with {loaders} busy-loop process{'es' if loaders > 1 else ''} loading the machine" if loaders else "no extra load"
+    print(f"real time, {seconds:g} s of bar_lift, {load}: lateness p50 {late['p50_s'] * 1e6:.0f} us, p99 "
           f"{late['p99_s'] * 1e6:.0f} us, max {late['max_s'] * 1e6:.0f} us, {late['late_ticks']} ticks > 1 ms late; "
           f"safety {session.loop.safety.tripped or 'ok'}" + (f"  ({'; '.join(notes)})" if notes else ""))
 
 
 def main() -> None:
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} CPUs")
+    if "--lateness" in sys.argv:
+        lateness(60.0)
+        lateness(60.0, loaders=os.cpu_count() or 1)
+        return
     quick = "--quick" in sys.argv
     ticks = 2000 if quick else 5000
+    results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name in templates.names():
-            per_template(name, ticks, Path(tmp))
+            results[name] = per_template(name, ticks, Path(tmp))
+    worst_tick = max(results.items(), key=lambda kv: kv[1]["ctrl_cpu_p99"])
+    slowest = min(results.items(), key=lambda kv: kv[1]["fast_60"])
+    print(f"worst controller tick CPU p99: {worst_tick[1]['ctrl_cpu_p99']:.1f} us ({worst_tick[0]}; goal <= 150 us); "
+          f"slowest fast mode 60 s: {slowest[1]['fast_60']:.1f}x ({slowest[0]}; goal >= 5x)")
     lateness(3.0 if quick else 10.0)
 
 
