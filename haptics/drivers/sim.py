@@ -20,6 +20,25 @@ from .base import Command, RobotState
 JOINTS = ("S", "L", "E", "U", "R", "B", "T")
 
 
+def _contiguous(index: np.ndarray):
+    """`index` as a slice where its entries are consecutive, else itself."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
+def damped_solve(jac: np.ndarray, rhs: np.ndarray, damping_sq: float) -> np.ndarray:
+    """y of (J J^T + l^2 I) y = rhs (the damped least-squares system, symmetric positive definite)
+    by MuJoCo's Cholesky: one small C call each, where `np.linalg.solve` spends microseconds in
+    Python around a 6 x 6 LU."""
+    damped = jac @ jac.T
+    damped.flat[::len(damped) + 1] += damping_sq
+    mujoco.mju_cholFactor(damped, 0.0)
+    out = np.empty(len(rhs))
+    mujoco.mju_cholSolve(out, damped, np.ascontiguousarray(rhs))
+    return out
+
+
 def _id(model, kind, name: str) -> int:
     i = mujoco.mj_name2id(model, kind, name)
     if i < 0:
@@ -40,6 +59,9 @@ class SimDriver:
         self._qadr = np.array([model.jnt_qposadr[j] for j in joints])
         self._dadr = np.array([model.jnt_dofadr[j] for j in joints])
         self._act = np.array([_id(model, obj.mjOBJ_ACTUATOR, f"{prefix}{j}") for j in JOINTS])
+        # the same indices as slices where consecutive (as the arm's are): per physics step a view
+        # costs a fraction of fancy indexing
+        self._q, self._dof, self._ctrl = _contiguous(self._qadr), _contiguous(self._dadr), _contiguous(self._act)
         self._ctrl_lo, self._ctrl_hi = model.actuator_ctrlrange[self._act].T
         self._base = _id(model, obj.mjOBJ_BODY, f"{prefix}base")
         self._flange = _id(model, obj.mjOBJ_SITE, f"{prefix}flange")
@@ -49,6 +71,7 @@ class SimDriver:
         torque = _id(model, obj.mjOBJ_SENSOR, f"{prefix}ft_torque")
         self._force_adr = model.sensor_adr[force]
         self._torque_adr = model.sensor_adr[torque]
+        self._wrench_adr = int(self._force_adr) if self._torque_adr == self._force_adr + 3 else None
         self.gravity_compensation, self.dls_damping = gravity_compensation, float(dls_damping)
         self.pose_time_constant_s, self.pose_max_speed = 0.05, 0.25
         self._jac = np.zeros((6, model.nv))  # rows: translational then rotational Jacobian of the flange
@@ -81,7 +104,7 @@ class SimDriver:
     def _physics_step(self) -> None:
         m, d, h = self.model, self.data, self.model.opt.timestep
         mode, values = self._command.mode, self._command.values
-        rate = np.zeros(len(self._dadr))
+        rate = None  # no joint rate (hold, or a joint position target)
         if mode == "joint_velocity":
             rate = values
         elif mode == "cartesian_velocity":
@@ -90,13 +113,15 @@ class SimDriver:
             self._target = values.copy()
         elif mode == "cartesian_position":
             rate = self._joint_rates(self._pose_servo_twist(values))
-        self._target = np.clip(self._target + rate * h, self._ctrl_lo, self._ctrl_hi)
-        d.ctrl[self._act] = self._target
+        target = self._target if rate is None else self._target + rate * h
+        self._target = np.minimum(np.maximum(target, self._ctrl_lo), self._ctrl_hi)  # np.clip's definition
+        d.ctrl[self._ctrl] = self._target
         # The controller's velocity loop (with the commanded rate fed forward) and its gravity model.
-        servo = self._servo_damping * (rate - d.qvel[self._dadr])
-        d.qfrc_applied[self._dadr] = servo + (d.qfrc_bias[self._dadr] if self.gravity_compensation else 0.0)
+        qvel = d.qvel[self._dof]
+        servo = self._servo_damping * ((0.0 - qvel) if rate is None else (rate - qvel))
+        d.qfrc_applied[self._dof] = servo + d.qfrc_bias[self._dof] if self.gravity_compensation else servo + 0.0
         self._apply_patient()
-        self._sample_q, self._sample_dq = d.qpos[self._qadr].copy(), d.qvel[self._dadr].copy()
+        self._sample_q, self._sample_dq = d.qpos[self._q].copy(), qvel.copy()
         mujoco.mj_step(m, d)
 
     def _critical_damping(self) -> np.ndarray:
@@ -135,17 +160,15 @@ class SimDriver:
         rot = self.data.xmat[self._base].reshape(3, 3)
         v_world = (twist_base.reshape(2, 3) @ rot.T).reshape(-1)  # linear and angular parts to world axes
         mujoco.mj_jacSite(self.model, self.data, self._jac[:3], self._jac[3:], self._flange)
-        jac = self._jac[:, self._dadr]
-        damped = jac @ jac.T
-        damped[np.diag_indices(6)] += self.dls_damping ** 2
-        return jac.T @ np.linalg.solve(damped, v_world)
+        jac = self._jac[:, self._dof]
+        return jac.T @ damped_solve(jac, v_world, self.dls_damping ** 2)
 
     def _apply_patient(self) -> None:
         d, b = self.data, self._handle_body
-        f, tau = self.patient_wrench_world[:3], self.patient_wrench_world[3:]
-        lever = d.site_xpos[self._handle] - d.xipos[b]  # xfrc_applied acts at the body's centre of mass
-        d.xfrc_applied[b, :3] = f
-        d.xfrc_applied[b, 3:] = tau + cross(lever, f)
+        f0, f1, f2, t0, t1, t2 = self.patient_wrench_world.tolist()
+        (h0, h1, h2), (c0, c1, c2) = d.site_xpos[self._handle].tolist(), d.xipos[b].tolist()
+        l0, l1, l2 = h0 - c0, h1 - c1, h2 - c2  # xfrc_applied acts at the body's centre of mass
+        d.xfrc_applied[b] = (f0, f1, f2, t0 + (l1 * f2 - l2 * f1), t1 + (l2 * f0 - l0 * f2), t2 + (l0 * f1 - l1 * f0))
 
     # --- patient -----------------------------------------------------------------------------------
     def set_patient_wrench(self, wrench_world) -> None:
@@ -168,9 +191,10 @@ class SimDriver:
         sensors = d.sensordata
         force = sensors[self._force_adr:self._force_adr + 3]
         torque = sensors[self._torque_adr:self._torque_adr + 3]
+        wrench = -(sensors[self._wrench_adr:self._wrench_adr + 6] if self._wrench_adr is not None
+                   else np.concatenate([force, torque]))  # MuJoCo reports the opposite of the load
         return RobotState(
-            time=float(d.time), q=self._sample_q.copy(), dq=self._sample_dq.copy(),
-            wrench_sensor=-np.concatenate([force, torque]),  # MuJoCo reports the opposite of the load
+            time=float(d.time), q=self._sample_q.copy(), dq=self._sample_dq.copy(), wrench_sensor=wrench,
             flange_pos=rot_wb.T @ (d.site_xpos[self._flange] - pos_wb), flange_quat=self._quat.copy(),
             flange_twist=(vel.reshape(2, 3) @ rot_wb)[::-1].reshape(-1), stamp=self.stamp,  # base axes, [linear, angular]
         )

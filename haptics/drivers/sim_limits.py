@@ -9,10 +9,12 @@ moves as commanded and the arm's posture keeps its margins (Liegeois' gradient p
 """
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
-from .sim import SimDriver
+from .sim import SimDriver, damped_solve
 
 
 class LimitAvoidingSimDriver(SimDriver):
@@ -23,6 +25,7 @@ class LimitAvoidingSimDriver(SimDriver):
         super().__init__(*args, **kwargs)
         lo, hi = self.model.jnt_range[[self.model.dof_jntid[d] for d in self._dadr]].T
         self._mid, self._half = (lo + hi) / 2, (hi - lo) / 2
+        self._mid_list, self._half_list = self._mid.tolist(), self._half.tolist()
         self.null_gain = float(null_gain)
         self.free_axis = None
 
@@ -41,23 +44,50 @@ class LimitAvoidingSimDriver(SimDriver):
     def _joint_rates(self, twist_base: np.ndarray) -> np.ndarray:
         """Damped least squares on the task rows (all six, or five with a free rotation) with the
         limit push in their null space, as one solve: J^T (J J^T + l^2 I)^-1 (v - J g) + g."""
-        x = (self.data.qpos[self._qadr] - self._mid) / self._half  # -1..1 across each range
-        # no push in the middle half of a range; outside it, back towards the middle, growing to the ends
-        grad = (-4.0 * self.null_gain) * np.sign(x) * (np.maximum(np.abs(x) - 0.5, 0.0) / 0.5) ** 2
+        grad = self._limit_push()
         free = getattr(self, "free_axis", None)
-        if free is None and not grad.any():
+        if free is None and grad is None:
             return super()._joint_rates(twist_base)
-        rot = self.data.xmat[self._base].reshape(3, 3)
+        d = self.data
+        rot = d.xmat[self._base].reshape(3, 3)
         v_world = (twist_base.reshape(2, 3) @ rot.T).reshape(-1)
-        mujoco.mj_jacSite(self.model, self.data, self._jac[:3], self._jac[3:], self._flange)
-        jac = self._jac[:, self._dadr]
+        mujoco.mj_jacSite(self.model, d, self._jac[:3], self._jac[3:], self._flange)
+        jac = self._jac[:, self._dof]
         if isinstance(free, str):  # "all": the position only
             jac, v_world = jac[:3], v_world[:3]
         elif free is not None:  # keep the rotations about two axes across the free one
-            axis = self.data.site_xmat[self._flange].reshape(3, 3) @ free
-            basis = np.linalg.svd(axis[None])[2][1:]  # (2, 3) orthonormal, across `axis`
-            jac = np.vstack([jac[:3], basis @ jac[3:]])
+            basis = perpendicular_basis(d.site_xmat[self._flange].reshape(3, 3) @ free)
+            rows = np.empty((5, jac.shape[1]))
+            rows[:3] = jac[:3]
+            np.matmul(basis, jac[3:], out=rows[3:])
+            jac = rows
             v_world = np.concatenate([v_world[:3], basis @ v_world[3:]])
-        damped = jac @ jac.T
-        damped[np.diag_indices(len(damped))] += self.dls_damping ** 2
-        return jac.T @ np.linalg.solve(damped, v_world - jac @ grad) + grad
+        if grad is None:  # no push: J g = 0 and + g changes nothing
+            return jac.T @ damped_solve(jac, v_world, self.dls_damping ** 2)
+        return jac.T @ damped_solve(jac, v_world - jac @ grad, self.dls_damping ** 2) + grad
+
+    def _limit_push(self) -> np.ndarray | None:
+        """The joints' push (7,) back from the outer quarters of their ranges, None when all are in
+        their middle halves: -4 gain sign(x) ((|x| - 1/2) / (1/2))^2 with x = -1..1 across a range."""
+        q = self.data.qpos[self._q].tolist()
+        push, c = None, -4.0 * self.null_gain
+        for i, (qi, mid, half) in enumerate(zip(q, self._mid_list, self._half_list)):
+            x = (qi - mid) / half
+            over = abs(x) - 0.5
+            if not over <= 0.0:  # (a NaN pushes NaN, as before)
+                if push is None:
+                    push = [0.0] * len(q)
+                s = over / 0.5
+                push[i] = (c if x > 0 else -c) * (s * s)
+        return None if push is None else np.array(push)
+
+
+def perpendicular_basis(axis) -> np.ndarray:
+    """Rows (2, 3): an orthonormal basis of the plane across the unit vector `axis`, in closed form
+    (Duff et al. 2017, "Building an orthonormal basis, revisited"); the span an SVD of the 1 x 3
+    `axis` gives, without the SVD."""
+    x, y, z = (float(c) for c in axis)
+    sign = math.copysign(1.0, z)
+    a = -1.0 / (sign + z)
+    b = x * y * a
+    return np.array([[1.0 + sign * x * x * a, sign * b, -sign * x], [b, sign + y * y * a, -y]])
