@@ -128,7 +128,10 @@ class SurfaceContact:
 
     def _may_touch(self, x) -> bool:
         reach = self.surface.bounding_radius + self.tool_radius
-        return math.isinf(reach) or np.linalg.norm(x - self.surface.center) <= reach
+        if math.isinf(reach):
+            return True
+        (x0, x1, x2), (c0, c1, c2) = np.asarray(x, dtype=float).tolist(), np.asarray(self.surface.center, dtype=float).tolist()
+        return math.sqrt((x0 - c0) ** 2 + (x1 - c1) ** 2 + (x2 - c2) ** 2) <= reach
 
     def _release(self) -> np.ndarray:
         self.in_contact, self._proxy, self._normal = False, None, None

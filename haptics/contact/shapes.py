@@ -63,28 +63,41 @@ class Box:
         object.__setattr__(self, "half_extents", h)
         object.__setattr__(self, "quat", vec(self.quat, 4, f"{self.name}.quat"))
         object.__setattr__(self, "_rot", quat_to_matrix(self.quat))
+        # per-query constants as floats: on 3-vectors each numpy call costs more than its arithmetic
+        object.__setattr__(self, "_rows", tuple(tuple(r) for r in self._rot.tolist()))
+        object.__setattr__(self, "_floats", (tuple(self.center.tolist()), tuple(h.tolist())))
+        object.__setattr__(self, "_bounding_radius", float(np.linalg.norm(h)))
 
     @property
     def bounding_radius(self) -> float:
-        return float(np.linalg.norm(self.half_extents))
+        return self._bounding_radius
 
     def closest(self, x):
-        rot, h = self._rot, self.half_extents
-        p = rot.T @ (x - self.center)
-        inside = np.all(np.abs(p) <= h)
-        if not inside:
-            q = np.clip(p, -h, h)
-            diff = p - q
-            d = float(np.linalg.norm(diff))
-            return self.center + rot @ q, rot @ (diff / d), d
-        gaps = h - np.abs(p)
-        axis = int(np.argmin(gaps))
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._rows
+        (c0, c1, c2), (h0, h1, h2) = self._floats
+        x0, x1, x2 = np.asarray(x, dtype=float).tolist()
+        d0, d1, d2 = x0 - c0, x1 - c1, x2 - c2
+        p = [r00 * d0 + r10 * d1 + r20 * d2, r01 * d0 + r11 * d1 + r21 * d2, r02 * d0 + r12 * d1 + r22 * d2]  # rot.T @ d
+        h = (h0, h1, h2)
+        if not (abs(p[0]) <= h0 and abs(p[1]) <= h1 and abs(p[2]) <= h2):  # outside (or NaN)
+            q0, q1, q2 = (min(max(pi, -hi), hi) for pi, hi in zip(p, h))
+            e0, e1, e2 = p[0] - q0, p[1] - q1, p[2] - q2
+            d = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            e0, e1, e2 = e0 / d, e1 / d, e2 / d
+            return (np.array([c0 + r00 * q0 + r01 * q1 + r02 * q2, c1 + r10 * q0 + r11 * q1 + r12 * q2,
+                              c2 + r20 * q0 + r21 * q1 + r22 * q2]),
+                    np.array([r00 * e0 + r01 * e1 + r02 * e2, r10 * e0 + r11 * e1 + r12 * e2,
+                              r20 * e0 + r21 * e1 + r22 * e2]), d)
+        gaps = [h0 - abs(p[0]), h1 - abs(p[1]), h2 - abs(p[2])]
+        axis = gaps.index(min(gaps))  # the first of equal gaps, as argmin
         sign = 1.0 if p[axis] >= 0 else -1.0
-        q = p.copy()
-        q[axis] = sign * h[axis]
-        normal = np.zeros(3)
-        normal[axis] = sign
-        return self.center + rot @ q, rot @ normal, -float(gaps[axis])
+        p[axis] = sign * h[axis]
+        q0, q1, q2 = p
+        return (np.array([c0 + r00 * q0 + r01 * q1 + r02 * q2, c1 + r10 * q0 + r11 * q1 + r12 * q2,
+                          c2 + r20 * q0 + r21 * q1 + r22 * q2]),
+                np.array([sign * r00, sign * r10, sign * r20] if axis == 0 else
+                         [sign * r01, sign * r11, sign * r21] if axis == 1 else [sign * r02, sign * r12, sign * r22]),
+                -gaps[axis])
 
 
 @dataclass(frozen=True)

@@ -102,3 +102,52 @@ def test_rotation_matrix_equals_scipy():
     for q in np.random.default_rng(5).normal(size=(50, 4)):
         expected = Rotation.from_quat(q, scalar_first=True).as_matrix()
         np.testing.assert_allclose(quat_to_matrix(q), expected, rtol=1e-12, atol=1e-14)
+
+
+def numpy_box_closest(box, x):
+    """Box.closest as it was written with numpy arrays (before the float path)."""
+    rot, h = quat_to_matrix(box.quat), box.half_extents
+    p = rot.T @ (np.asarray(x, dtype=float) - box.center)
+    if not np.all(np.abs(p) <= h):
+        q = np.clip(p, -h, h)
+        diff = p - q
+        d = float(np.linalg.norm(diff))
+        return box.center + rot @ q, rot @ (diff / d), d
+    gaps = h - np.abs(p)
+    axis = int(np.argmin(gaps))
+    sign = 1.0 if p[axis] >= 0 else -1.0
+    q = p.copy()
+    q[axis] = sign * h[axis]
+    normal = np.zeros(3)
+    normal[axis] = sign
+    return box.center + rot @ q, rot @ normal, -float(gaps[axis])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_box_closest_point_equals_numpy_and_trimesh(seed):
+    """Box.closest in floats against the numpy version (to roundoff) and trimesh's closest point
+    on the same box's mesh: the distance (never farther than trimesh's, whose search may stop a
+    hair short), the point on the surface, the sign inside, the outward normal."""
+    import trimesh
+
+    rng = np.random.default_rng(seed)
+    quat = Rotation.random(random_state=seed).as_quat()[[3, 0, 1, 2]]
+    box = Box(rng.normal(size=3), rng.uniform(0.05, 0.5, size=3), quat)
+    mesh = trimesh.creation.box(extents=2 * box.half_extents)
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = quat_to_matrix(quat), box.center
+    mesh.apply_transform(pose)
+    points = np.vstack([box.center + rng.normal(scale=0.6, size=(300, 3)), box.center])
+    _, distance, _ = trimesh.proximity.closest_point(mesh, points)
+    inside = mesh.contains(points)
+    for x, d_ref, is_in in zip(points, distance, inside):
+        q, n, sd = box.closest(x)
+        q_np, n_np, sd_np = numpy_box_closest(box, x)
+        assert np.allclose(q, q_np, atol=1e-12) and np.allclose(n, n_np, atol=1e-12) and sd == pytest.approx(sd_np, abs=1e-12)
+        assert (sd < 0) == is_in
+        assert abs(sd) == pytest.approx(np.linalg.norm(x - q), abs=1e-12)
+        assert d_ref - 1e-6 <= abs(sd) <= d_ref + 1e-12
+        assert trimesh.proximity.closest_point(mesh, q[None])[1][0] < 1e-9  # on the surface
+        assert np.linalg.norm(n) == pytest.approx(1.0)
+        if not is_in:
+            assert np.allclose(n, (x - q) / sd, atol=1e-9)
