@@ -75,7 +75,8 @@ class SimDriver:
         self.gravity_compensation, self.dls_damping = gravity_compensation, float(dls_damping)
         self.pose_time_constant_s, self.pose_max_speed = 0.05, 0.25
         self._jac = np.zeros((6, model.nv))  # rows: translational then rotational Jacobian of the flange
-        self._quat, self._vel = np.empty(4), np.empty(6)  # outputs of MuJoCo calls in read()
+        # outputs of MuJoCo calls in read()
+        self._quat, self._vel, self._rel, self._offset = np.empty(4), np.empty(6), np.empty((3, 3)), np.empty(3)
         self.patient_wrench_world = np.zeros(6)
         self.stamp = 0
         self.rejected_commands = 0
@@ -183,21 +184,25 @@ class SimDriver:
         """The newest sample. MuJoCo's poses, velocities and sensors after `mj_step` belong to the
         state at the start of that step, so the joint values reported are that state's too (a
         consistent sample one physics step old, as a real sensor's is)."""
-        d = self.data
-        rot_wb, pos_wb = d.xmat[self._base].reshape(3, 3), d.xpos[self._base]
-        mujoco.mju_mat2Quat(self._quat, (rot_wb.T @ d.site_xmat[self._flange].reshape(3, 3)).reshape(-1))
+        d, mju = self.data, mujoco
+        rot_wb, rel = d.xmat[self._base], self._rel  # rel: the flange's rotation in the base frame
+        mju.mju_mulMatTMat(rel, rot_wb.reshape(3, 3), d.site_xmat[self._flange].reshape(3, 3))
+        mju.mju_mat2Quat(self._quat, rel.reshape(-1))
         vel = self._vel  # [angular, linear] in world axes
-        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self._flange, vel, 0)
+        mju.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self._flange, vel, 0)
         sensors = d.sensordata
-        force = sensors[self._force_adr:self._force_adr + 3]
-        torque = sensors[self._torque_adr:self._torque_adr + 3]
-        wrench = -(sensors[self._wrench_adr:self._wrench_adr + 6] if self._wrench_adr is not None
-                   else np.concatenate([force, torque]))  # MuJoCo reports the opposite of the load
-        return RobotState(
-            time=float(d.time), q=self._sample_q.copy(), dq=self._sample_dq.copy(), wrench_sensor=wrench,
-            flange_pos=rot_wb.T @ (d.site_xpos[self._flange] - pos_wb), flange_quat=self._quat.copy(),
-            flange_twist=(vel.reshape(2, 3) @ rot_wb)[::-1].reshape(-1), stamp=self.stamp,  # base axes, [linear, angular]
-        )
+        if self._wrench_adr is not None:
+            wrench = -sensors[self._wrench_adr:self._wrench_adr + 6]  # MuJoCo reports the opposite of the load
+        else:
+            wrench = -np.concatenate([sensors[self._force_adr:self._force_adr + 3],
+                                      sensors[self._torque_adr:self._torque_adr + 3]])
+        pos, twist, offset = np.empty(3), np.empty(6), self._offset  # base axes; the twist [linear, angular]
+        mju.mju_sub3(offset, d.site_xpos[self._flange], d.xpos[self._base])
+        mju.mju_mulMatTVec3(pos, rot_wb, offset)
+        mju.mju_mulMatTVec3(twist[:3], rot_wb, vel[3:])
+        mju.mju_mulMatTVec3(twist[3:], rot_wb, vel[:3])
+        return RobotState(time=float(d.time), q=self._sample_q.copy(), dq=self._sample_dq.copy(), wrench_sensor=wrench,
+                          flange_pos=pos, flange_quat=self._quat.copy(), flange_twist=twist, stamp=self.stamp)
 
     def send(self, command: Command) -> None:
         """Obey `command` until the next one. A command with NaN/inf values is refused: the arm
