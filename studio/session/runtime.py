@@ -26,6 +26,7 @@ from haptics.contact import ContactRenderer, Tool
 from haptics.drivers.base import Command
 from haptics.forces import ToolLoad, WrenchProcessing, WrenchProcessor
 from haptics.loop import HapticLoop
+from haptics.robot.rotations import quat_to_matrix, rotation_rows
 from haptics.safety import LimitSet, SafetyLimits, SafetyMonitor, exceeded
 
 from .world import SCENARIOS, Place
@@ -352,6 +353,7 @@ class OrientationHold:
         self.free = free_axis_flange if free_axis_flange is None or isinstance(free_axis_flange, str) else \
             np.asarray(free_axis_flange, float)
         self.output = admittance.output
+        self._free_floats = None if self.free is None or isinstance(self.free, str) else tuple(self.free.tolist())
         w, x, y, z = (float(c) for c in target_quat)
         self._target = (w, x, y, z)
         self.gain = 1.0 / time_constant_s
@@ -367,23 +369,33 @@ class OrientationHold:
         if state is None:
             return out
         tw, tx, ty, tz = self._target
-        cw, cx, cy, cz = (float(c) for c in state.flange_quat)
+        cw, cx, cy, cz = np.asarray(state.flange_quat, dtype=float).tolist()
         # q_err = q_target * conj(q_current): the rotation still to go, base axes
         ew = tw * cw + tx * cx + ty * cy + tz * cz
         ex = -tw * cx + tx * cw - ty * cz + tz * cy
         ey = -tw * cy + tx * cz + ty * cw - tz * cx
         ez = -tw * cz - tx * cy + ty * cx + tz * cw
         k = 2.0 * self.gain * (1.0 if ew >= 0 else -1.0)
-        out = out.copy()
-        out[3:] = (k * ex, k * ey, k * ez)
+        out = out.tolist()
         if isinstance(self.free, str):  # "all": no orientation held
-            out[3:] = 0.0
+            out[3:] = 0.0, 0.0, 0.0
         elif self.free is not None:  # no hold about the free axis (the arm's self-motion uses it)
-            from haptics.robot.rotations import quat_to_matrix as rotation_matrix
+            w0, w1, w2 = k * ex, k * ey, k * ez
+            a0, a1, a2 = self._axis_base(cw, cx, cy, cz)
+            along = w0 * a0 + w1 * a1 + w2 * a2
+            out[3:] = w0 - along * a0, w1 - along * a1, w2 - along * a2
+        else:
+            out[3:] = k * ex, k * ey, k * ez
+        return np.array(out)
 
-            axis = rotation_matrix(state.flange_quat) @ self.free
-            out[3:] -= float(out[3:] @ axis) * axis
-        return out
+    def _axis_base(self, w, x, y, z) -> tuple:
+        """The flange's free axis in base axes: rotation(flange quaternion) @ free (a bad
+        quaternion raises, as `quat_to_matrix` does)."""
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        if not (math.isfinite(norm) and norm >= 1e-9):
+            quat_to_matrix((w, x, y, z))  # raises the checked rotation's ValueError
+        f0, f1, f2 = self._free_floats
+        return tuple(r0 * f0 + r1 * f1 + r2 * f2 for r0, r1, r2 in rotation_rows((w / norm, x / norm, y / norm, z / norm)))
 
 
 def admittance_from_task(section, dt: float) -> Admittance:
