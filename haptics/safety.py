@@ -335,6 +335,8 @@ class SafetyMonitor:
 
 def _floats(values) -> list:
     """The numbers of a vector as a list of Python floats."""
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:  # the common case, directly
+        return values.tolist()
     return np.asarray(values, dtype=float).ravel().tolist()
 
 

@@ -11,10 +11,11 @@ handle through `xfrc_applied`. All reported poses and twists are in the arm's ba
 """
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
-from ..contact.geometry import cross
 from .base import Command, RobotState
 
 JOINTS = ("S", "L", "E", "U", "R", "B", "T")
@@ -175,7 +176,7 @@ class SimDriver:
     def set_patient_wrench(self, wrench_world) -> None:
         """The virtual patient's force (N) and torque (N m), world axes, applied at the handle site."""
         w = np.asarray(wrench_world, dtype=float).reshape(-1)
-        if w.shape != (6,) or not np.all(np.isfinite(w)):
+        if w.shape != (6,) or not all(map(math.isfinite, w.tolist())):
             raise ValueError("patient_wrench: must be 6 finite numbers (force N, torque N m, world axes)")
         self.patient_wrench_world = w
 
@@ -207,7 +208,7 @@ class SimDriver:
     def send(self, command: Command) -> None:
         """Obey `command` until the next one. A command with NaN/inf values is refused: the arm
         holds instead, and `rejected_commands` counts it."""
-        if not np.all(np.isfinite(command.values)):
+        if not all(map(math.isfinite, command.values.tolist())):
             self.rejected_commands += 1
             command = Command.hold()
         if command.mode == "hold" and self._command.mode != "hold":
