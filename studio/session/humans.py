@@ -108,6 +108,7 @@ class Hand:
         self.abilities = abilities
         self.k, self.b = float(stiffness_n_per_m), float(damping_n_s_per_m)
         self.axis = None if axis is None else np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+        self._axis_floats = None if self.axis is None else tuple(self.axis.tolist())
         self.k_axial = self.k if axial_stiffness is None else float(axial_stiffness)
         self.b_axial = self.b if axial_damping is None else float(axial_damping)
         self.ki = float(integral_per_s)
@@ -120,34 +121,48 @@ class Hand:
     def max_force(self) -> float:
         return self.abilities.strength * max(0.2, 1.0 - self.abilities.fatigue_per_min * self.work_s / 60.0)
 
-    def _spring(self, error, rate) -> np.ndarray:
+    def _spring(self, error: list, rate: list) -> list:
+        """The spring-damper force (3 floats) for a position error and rate (3 floats each)."""
+        k, b = self.k, self.b
+        (e0, e1, e2), (r0, r1, r2) = error, rate
         if self.axis is None:
-            return self.k * error + self.b * rate
-        a = self.axis
-        ea, ra = float(error @ a), float(rate @ a)
-        return self.k * (error - ea * a) + self.b * (rate - ra * a) + (self.k_axial * ea + self.b_axial * ra) * a
+            return [k * e0 + b * r0, k * e1 + b * r1, k * e2 + b * r2]
+        a0, a1, a2 = self._axis_floats
+        ea, ra = e0 * a0 + e1 * a1 + e2 * a2, r0 * a0 + r1 * a1 + r2 * a2
+        c = self.k_axial * ea + self.b_axial * ra
+        return [k * (e0 - ea * a0) + b * (r0 - ra * a0) + c * a0, k * (e1 - ea * a1) + b * (r1 - ra * a1) + c * a1,
+                k * (e2 - ea * a2) + b * (r2 - ra * a2) + c * a2]
 
     def step(self, dt: float, x, v, x_ref, v_ref, press=None, active: bool = True) -> np.ndarray:
         """The force (3,) on the handle this tick, from the handle's position and velocity."""
-        error = np.asarray(x_ref, dtype=float) - x
-        force = self._spring(error, np.asarray(v_ref, dtype=float) - v) + self.learnt
+        # float math: every quantity is a 3-vector, where each numpy call costs more than its arithmetic
+        (x0, x1, x2), (v0, v1, v2) = np.asarray(x, dtype=float).tolist(), np.asarray(v, dtype=float).tolist()
+        (p0, p1, p2), (w0, w1, w2) = np.asarray(x_ref, dtype=float).tolist(), np.asarray(v_ref, dtype=float).tolist()
+        error = [p0 - x0, p1 - x1, p2 - x2]
+        learnt = self.learnt.tolist()
+        force = [f + l for f, l in zip(self._spring(error, [w0 - v0, w1 - v1, w2 - v2]), learnt)]
         if press is not None:
-            force = force + press
+            force = [f + p for f, p in zip(force, np.asarray(press, dtype=float).tolist())]
         if self.ki:
-            self.learnt += self.ki * self._spring(error, np.zeros(3)) * dt
-            self.learnt *= min(1.0, self.max_force() / max(float(np.linalg.norm(self.learnt)), 1e-9))
+            learnt = [l + self.ki * f * dt for l, f in zip(learnt, self._spring(error, [0.0, 0.0, 0.0]))]
+            scale = min(1.0, self.max_force() / max(_norm(learnt), 1e-9))
+            self.learnt = np.array([l * scale for l in learnt])
         if self.abilities.noise_n:
-            force = force + self.rng.normal(0.0, self.abilities.noise_n, 3)
+            force = [f + n for f, n in zip(force, self.rng.normal(0.0, self.abilities.noise_n, 3).tolist())]
         limit = self.max_force()
-        norm = float(np.linalg.norm(force))
+        norm = _norm(force)
         if norm > limit:
-            force *= limit / norm
+            force = [f * (limit / norm) for f in force]
         if not active:
-            force = np.zeros(3)
+            force = [0.0, 0.0, 0.0]
         self.work_s += dt
-        self.effort_n_s += float(np.linalg.norm(force)) * dt
-        self.force = force
-        return force
+        self.effort_n_s += _norm(force) * dt
+        self.force = np.array(force)
+        return self.force
+
+
+def _norm(v: list) -> float:
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
 def timing_error(rng: np.random.Generator, sd_s: float) -> float:

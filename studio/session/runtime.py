@@ -159,8 +159,10 @@ class Session:
 
     def _push(self, force_base: np.ndarray) -> None:
         driver = self.loop.driver
-        if hasattr(driver, "set_patient_wrench"):
-            driver.set_patient_wrench(np.concatenate([self.base_rot @ force_base, np.zeros(3)]))
+        if hasattr(driver, "set_patient_wrench"):  # base_rot @ force, no torque (float math: 3-vectors)
+            f0, f1, f2 = np.asarray(force_base, dtype=float).tolist()
+            driver.set_patient_wrench(np.array([r0 * f0 + r1 * f1 + r2 * f2 for r0, r1, r2 in self.base_rot.tolist()]
+                                               + [0.0, 0.0, 0.0]))
 
     def _goals_tick(self, t: float) -> None:
         import mujoco
