@@ -70,24 +70,28 @@ class CarriedLoad:
         return max(tops) if tops else -math.inf
 
     def render(self, tool) -> np.ndarray:
+        # float math on the 3-vectors (each numpy call on them costs more than its arithmetic)
         k, b = self.coupling.stiffness_n_per_m, self.coupling.damping_n_s_per_m
-        on_load = k * (tool.position - self.position) + b * (tool.velocity - self.velocity)
+        (x0, x1, x2), (u0, u1, u2) = np.asarray(tool.position, dtype=float).tolist(), np.asarray(tool.velocity, dtype=float).tolist()
+        (p0, p1, p2), (w0, w1, w2) = self.position.tolist(), self.velocity.tolist()
+        f0, f1, f2 = k * (x0 - p0) + b * (u0 - w0), k * (x1 - p1) + b * (u1 - w1), k * (x2 - p2) + b * (u2 - w2)  # on the load
         m, dt = self.mass, self.dt
         before = self.bottom_height
-        velocity = self.velocity + (on_load + np.array([0.0, 0.0, -m * GRAVITY])) * (dt / m)
-        position = self.position + velocity * dt
+        step = dt / m
+        velocity = [w0 + (f0 + 0.0) * step, w1 + (f1 + 0.0) * step, w2 + (f2 + -m * GRAVITY) * step]
+        position = [p0 + velocity[0] * dt, p1 + velocity[1] * dt, p2 + velocity[2] * dt]
         floor = self._support_height(position[0], position[1], before)
         self.resting = position[2] - self.offset <= floor
         if self.resting:  # on the support: no falling through; friction against sliding
             position[2], velocity[2] = floor + self.offset, max(velocity[2], 0.0)
-            normal = max(0.0, m * GRAVITY - on_load[2])
+            normal = max(0.0, m * GRAVITY - f2)
             speed = math.hypot(velocity[0], velocity[1])
             slow = self.mu * normal * dt / m
             scale = 0.0 if speed <= slow else 1.0 - slow / speed
-            velocity[:2] *= scale
-            position[:2] = self.position[:2] + velocity[:2] * dt
-        self.position, self.velocity = position, velocity
-        self.force = -on_load
+            velocity[0], velocity[1] = velocity[0] * scale, velocity[1] * scale
+            position[0], position[1] = p0 + velocity[0] * dt, p1 + velocity[1] * dt
+        self.position, self.velocity = np.array(position), np.array(velocity)
+        self.force = np.array([-f0, -f1, -f2])
         return self.force
 
 
@@ -144,14 +148,22 @@ class TiltingBar:
         return self.length * self.rate * (-self.direction * s - np.array([0.0, 0.0, c]))
 
     def render(self, tool) -> np.ndarray:
+        # float math on the 3-vectors (each numpy call on them costs more than its arithmetic)
         k, b = self.coupling.stiffness_n_per_m, self.coupling.damping_n_s_per_m
-        on_grip = k * (tool.position - self.handle_position()) + b * (tool.velocity - self.handle_velocity())
         L, dt, th = self.length, self.dt, self.angle
+        c, s = math.cos(th), math.sin(th)
+        (d0, d1, d2), (q0, q1, q2) = self.direction.tolist(), self.pivot.tolist()
+        (x0, x1, x2), (v0, v1, v2) = np.asarray(tool.position, dtype=float).tolist(), np.asarray(tool.velocity, dtype=float).tolist()
+        # d(grip)/d(theta) = L * (-dir sin - z cos): the tangent, and the grip's velocity along it
+        t0, t1, t2 = -d0 * s - 0.0, -d1 * s - 0.0, -d2 * s - c
+        lr = L * self.rate
+        g0, g1, g2 = q0 + L * (d0 * c - 0.0), q1 + L * (d1 * c - 0.0), q2 + L * (d2 * c - s)  # handle_position()
+        f0 = k * (x0 - g0) + b * (v0 - lr * t0)
+        f1 = k * (x1 - g1) + b * (v1 - lr * t1)
+        f2 = k * (x2 - g2) + b * (v2 - lr * t2)
         r = L / 2 + self.slider  # the slider's distance from the pivot
-        # d(grip)/d(theta) = L * (-dir sin - z cos): torque of the grip force about the pivot axis
-        tangent = -self.direction * math.sin(th) - np.array([0.0, 0.0, math.cos(th)])
-        torque = L * float(on_grip @ tangent)
-        torque += math.cos(th) * GRAVITY * (self.bar_mass * L / 2 + self.slider_mass * r)  # weight lowers the grip
+        torque = L * (f0 * t0 + f1 * t1 + f2 * t2)  # of the grip force about the pivot axis
+        torque += c * GRAVITY * (self.bar_mass * L / 2 + self.slider_mass * r)  # weight lowers the grip
         inertia = self.bar_mass * L * L / 3 + self.slider_mass * r * r
         self.rate += torque / inertia * dt
         self.angle += self.rate * dt
@@ -164,7 +176,7 @@ class TiltingBar:
         self.slider += self.slider_rate * dt
         if abs(self.slider) > self.travel:
             self.slider, self.slider_rate = math.copysign(self.travel, self.slider), 0.0
-        self.force = -on_grip
+        self.force = np.array([-f0, -f1, -f2])
         return self.force
 
 
@@ -188,7 +200,8 @@ class Latch:
 
     def render(self, tool) -> np.ndarray:
         if not self.engaged:
-            self.engaged = float(np.linalg.norm(tool.position - self.element.handle_position())) < self.gap
+            (x0, x1, x2), (h0, h1, h2) = np.asarray(tool.position, dtype=float).tolist(), self.element.handle_position().tolist()
+            self.engaged = math.sqrt((x0 - h0) ** 2 + (x1 - h1) ** 2 + (x2 - h2) ** 2) < self.gap
             if not self.engaged:
                 return self.force
         self.force = self.element.render(tool)

@@ -59,6 +59,7 @@ class OneDof:
         aug[:2, :2], aug[1, 2] = a, 1.0 / p.mass
         phi = expm(aug * self.dt)
         self._ad, self._bd = phi[:2, :2], phi[:2, 2]
+        self._ad_floats, self._bd_floats = self._ad.tolist(), self._bd.tolist()
         self.s = float(p.rest if s0 is None else s0)
         self.v = 0.0
 
@@ -73,9 +74,11 @@ class OneDof:
             friction = -math.copysign(p.kinetic_friction, drive)
         else:
             friction = -math.copysign(p.kinetic_friction, self.v)
-        x = np.array([self.s - p.rest, self.v])
-        nxt = self._ad @ x + self._bd * (force + p.bias + friction)
-        s_new, v_new = nxt[0] + p.rest, nxt[1]
+        x0, x1 = self.s - p.rest, self.v  # [s - rest, v]' = Ad [s - rest, v] + Bd u, in floats
+        (a00, a01), (a10, a11) = self._ad_floats
+        b0, b1 = self._bd_floats
+        u = force + p.bias + friction
+        s_new, v_new = (a00 * x0 + a01 * x1) + b0 * u + p.rest, (a10 * x0 + a11 * x1) + b1 * u
         if self.v != 0.0 and v_new * self.v < 0 and p.kinetic_friction > 0:
             v_new = 0.0  # friction stops the motion; it cannot reverse it within a step
         if s_new < p.lower or s_new > p.upper:
@@ -143,6 +146,19 @@ class PrismaticObject(_GraspedObject):
 
     def handle_position(self):
         return self.origin + self.axis * self.dynamics.s
+
+    def render(self, tool: ToolState) -> np.ndarray:
+        """`_GraspedObject.render` in float math (a straight rail: handle = origin + axis s)."""
+        (o0, o1, o2), (a0, a1, a2) = self.origin.tolist(), self.axis.tolist()
+        (x0, x1, x2), (v0, v1, v2) = np.asarray(tool.position, dtype=float).tolist(), np.asarray(tool.velocity, dtype=float).tolist()
+        s, sv = self.dynamics.s, self.dynamics.v
+        k, b = self.coupling.stiffness_n_per_m, self.coupling.damping_n_s_per_m
+        f0 = k * (x0 - (o0 + a0 * s)) + b * (v0 - a0 * sv)
+        f1 = k * (x1 - (o1 + a1 * s)) + b * (v1 - a1 * sv)
+        f2 = k * (x2 - (o2 + a2 * s)) + b * (v2 - a2 * sv)
+        self.dynamics.step(f0 * a0 + f1 * a1 + f2 * a2)
+        self.force = np.array([-f0, -f1, -f2])
+        return self.force
 
     def handle_velocity(self):
         return self.axis * self.dynamics.v
