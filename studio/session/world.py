@@ -159,10 +159,9 @@ class PaintScenario(Scenario):
 
     def update(self, t, state=None):
         for el in self.elements:
-            if el.in_contact:
+            if el.in_contact and float(np.linalg.norm(el.force)) >= self.goal["min_force_n"]:  # pressing hard enough
                 point = el.proxy - el.normal * self.radius - self.face_pos
-                self.grid.add([[float(point @ self.u), float(point @ self.v)]], [float(np.linalg.norm(el.force))],
-                              self.goal["min_force_n"])
+                self.grid.paint(float(point @ self.u), float(point @ self.v))  # = grid.add of one sample
 
     def score(self):
         fraction = self.grid.fraction
