@@ -89,7 +89,10 @@ class PassivityObserver:
 
     def update(self, force_into_environment, velocity) -> float:
         """Add one sample's power (force . velocity, W) times dt; return the energy so far (J)."""
-        power = float(np.dot(np.ravel(force_into_environment), np.ravel(velocity)))
+        f, v = force_into_environment, velocity
+        if not (type(f) is np.ndarray and type(v) is np.ndarray and f.ndim == 1 and v.ndim == 1):
+            f, v = np.ravel(f), np.ravel(v)
+        power = float(np.dot(f, v))
         self.energy += power * self.dt
         self.min_energy = min(self.min_energy, self.energy)
         self.samples += 1

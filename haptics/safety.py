@@ -333,9 +333,12 @@ class SafetyMonitor:
         self.status.enabled = False
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _floats(values) -> list:
     """The numbers of a vector as a list of Python floats."""
-    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:  # the common case, directly
+    if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.ndim == 1:  # the common case, directly
         return values.tolist()
     return np.asarray(values, dtype=float).ravel().tolist()
 
