@@ -4,7 +4,8 @@
     python benchmarks/session.py --lateness     60 s real time, idle and with the machine loaded
 
 Prints, per template, the session tick with recording on as wall and CPU (this thread's) time
-p50/p99, twice: (a) the whole tick, and (b) the controller's tick, the whole tick minus the
+p50/p99 (measured as the real-time loop runs: gc frozen and off, pinned, SCHED_FIFO where
+allowed), twice: (a) the whole tick, and (b) the controller's tick, the whole tick minus the
 simulated world measured inside the same tick. In `sim` a tick also steps the world that on a
 real robot runs elsewhere: the driver's `advance_to` (MuJoCo physics of the arm and the robot
 controller's joint servo, `SimDriver`) and the virtual humans' task (`Session._humans_tick`). Both
@@ -95,14 +96,41 @@ def _timed_record_task(session) -> list:
     return costs
 
 
+class as_the_loop_runs:
+    """The tick measurements set up as the session's real-time loop is (`realtime.prepare`: gc
+    frozen and off, pinned to one CPU, SCHED_FIFO where allowed), and put back afterwards (the
+    scheduling policy and affinity too), so the fast-mode runs after them are not favoured."""
+
+    def __enter__(self):
+        self.policy = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else None
+        self.param = os.sched_getparam(0) if self.policy is not None else None
+        self.cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+        self.notes = realtime.prepare()
+        return self
+
+    def __exit__(self, *exc):
+        realtime.restore()
+        if self.policy is not None:
+            try:
+                os.sched_setscheduler(0, self.policy, self.param)
+            except OSError:
+                pass
+        if self.cpus is not None:
+            os.sched_setaffinity(0, self.cpus)
+
+
 def per_template(name: str, ticks: int, folder: Path) -> dict:
     session = session_api.build(templates.make(name))
     session.run(1.0)  # past the start (tare, ramp)
-    bare = tick_costs(session, ticks)
+    with as_the_loop_runs() as setup:
+        bare = tick_costs(session, ticks)
     recorder = record.start(folder / f"{name}-bench", session, {"benchmark": True})
     own = _timed_record_task(session)
-    rec = tick_costs(session, ticks, WorldTimer(session))
+    with as_the_loop_runs():
+        rec = tick_costs(session, ticks, WorldTimer(session))
     summary = recorder.close("completed")
+    if setup.notes:
+        print(f"  (ticks measured without: {'; '.join(setup.notes)})")
     print(f"{name}:")
     print(f"  (a) whole tick, recording on:   wall {fmt(rec['wall'])};  CPU {fmt(rec['cpu'])}")
     print(f"  (b) controller tick (a - world): wall {fmt(rec['ctrl_wall'])};  CPU {fmt(rec['ctrl_cpu'])}")

@@ -65,6 +65,7 @@ class SurfaceContact:
 
     def __init__(self, surface: Surface, material: ContactMaterial, tool_radius: float = 0.0):
         self.surface, self.material, self.tool_radius = surface, material, float(tool_radius)
+        self._closest_floats = getattr(surface, "closest_floats", None)  # a surface's float path, where it has one
         self.reset()
 
     @property
@@ -100,13 +101,13 @@ class SurfaceContact:
         x = tool.position
         if not self._may_touch(x):
             return self._release()
-        q, n, sd = self.surface.closest(x)
+        x = np.asarray(x, dtype=float).tolist()
+        q, n, sd = self._closest(x)
         if sd - self.tool_radius >= 0:
             return self._release()
-        x = np.asarray(x, dtype=float).tolist()
         if not self.in_contact:
-            self.in_contact, self._normal = True, np.asarray(n, dtype=float).tolist()
-            self._proxy = [qi + ni * self.tool_radius for qi, ni in zip(q.tolist(), self._normal)]
+            self.in_contact, self._normal = True, n
+            self._proxy = [qi + ni * self.tool_radius for qi, ni in zip(q, self._normal)]
         else:
             self._slide_proxy(x, tool.roller_axis)
         (p0, p1, p2), (n0, n1, n2), (x0, x1, x2) = self._proxy, self._normal, x
@@ -125,6 +126,14 @@ class SurfaceContact:
             f0, f1, f2 = f0 - fn * n0, f1 - fn * n1, f2 - fn * n2
         self.force = np.array([f0, f1, f2])
         return self.force
+
+    def _closest(self, x: list) -> tuple[list, list, float]:
+        """The surface's closest point, normal (lists of 3 floats) and signed distance to x (3 floats)."""
+        if self._closest_floats is not None:
+            q, n, sd = self._closest_floats(*x)
+            return list(q), list(n), sd
+        q, n, sd = self.surface.closest(np.array(x))
+        return np.asarray(q, dtype=float).tolist(), np.asarray(n, dtype=float).tolist(), sd
 
     def _may_touch(self, x) -> bool:
         reach = self.surface.bounding_radius + self.tool_radius
@@ -163,10 +172,10 @@ class SurfaceContact:
         # outside, which gives an unambiguous normal at edges; else from its contact point (which,
         # for a tool without radius, is the proxy itself: no second query).
         r = self.tool_radius
-        q, n_new, sd = self.surface.closest(np.array(proxy))
+        q, n_new, sd = self._closest(proxy)
         if r > 0 and not sd > 0.5 * r:
-            q, n_new, _ = self.surface.closest(np.array([proxy[0] - r * n0, proxy[1] - r * n1, proxy[2] - r * n2]))
-        (q0, q1, q2), (m0, m1, m2) = q.tolist(), np.asarray(n_new, dtype=float).tolist()
+            q, n_new, _ = self._closest([proxy[0] - r * n0, proxy[1] - r * n1, proxy[2] - r * n2])
+        (q0, q1, q2), (m0, m1, m2) = q, n_new
         self._proxy, self._normal = [q0 + m0 * r, q1 + m1 * r, q2 + m2 * r], [m0, m1, m2]
 
     def _rolling_drag(self, tool: ToolState, depth: float) -> list | None:

@@ -73,9 +73,13 @@ class Box:
         return self._bounding_radius
 
     def closest(self, x):
+        q, n, d = self.closest_floats(*np.asarray(x, dtype=float).tolist())
+        return np.array(q), np.array(n), d
+
+    def closest_floats(self, x0: float, x1: float, x2: float) -> tuple[tuple, tuple, float]:
+        """`closest` of the point (x0, x1, x2) as floats: (point, normal, signed distance)."""
         (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._rows
         (c0, c1, c2), (h0, h1, h2) = self._floats
-        x0, x1, x2 = np.asarray(x, dtype=float).tolist()
         d0, d1, d2 = x0 - c0, x1 - c1, x2 - c2
         p = [r00 * d0 + r10 * d1 + r20 * d2, r01 * d0 + r11 * d1 + r21 * d2, r02 * d0 + r12 * d1 + r22 * d2]  # rot.T @ d
         h = (h0, h1, h2)
@@ -84,19 +88,18 @@ class Box:
             e0, e1, e2 = p[0] - q0, p[1] - q1, p[2] - q2
             d = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
             e0, e1, e2 = e0 / d, e1 / d, e2 / d
-            return (np.array([c0 + r00 * q0 + r01 * q1 + r02 * q2, c1 + r10 * q0 + r11 * q1 + r12 * q2,
-                              c2 + r20 * q0 + r21 * q1 + r22 * q2]),
-                    np.array([r00 * e0 + r01 * e1 + r02 * e2, r10 * e0 + r11 * e1 + r12 * e2,
-                              r20 * e0 + r21 * e1 + r22 * e2]), d)
+            return ((c0 + r00 * q0 + r01 * q1 + r02 * q2, c1 + r10 * q0 + r11 * q1 + r12 * q2,
+                     c2 + r20 * q0 + r21 * q1 + r22 * q2),
+                    (r00 * e0 + r01 * e1 + r02 * e2, r10 * e0 + r11 * e1 + r12 * e2, r20 * e0 + r21 * e1 + r22 * e2), d)
         gaps = [h0 - abs(p[0]), h1 - abs(p[1]), h2 - abs(p[2])]
         axis = gaps.index(min(gaps))  # the first of equal gaps, as argmin
         sign = 1.0 if p[axis] >= 0 else -1.0
         p[axis] = sign * h[axis]
         q0, q1, q2 = p
-        return (np.array([c0 + r00 * q0 + r01 * q1 + r02 * q2, c1 + r10 * q0 + r11 * q1 + r12 * q2,
-                          c2 + r20 * q0 + r21 * q1 + r22 * q2]),
-                np.array([sign * r00, sign * r10, sign * r20] if axis == 0 else
-                         [sign * r01, sign * r11, sign * r21] if axis == 1 else [sign * r02, sign * r12, sign * r22]),
+        return ((c0 + r00 * q0 + r01 * q1 + r02 * q2, c1 + r10 * q0 + r11 * q1 + r12 * q2,
+                 c2 + r20 * q0 + r21 * q1 + r22 * q2),
+                (sign * r00, sign * r10, sign * r20) if axis == 0 else
+                (sign * r01, sign * r11, sign * r21) if axis == 1 else (sign * r02, sign * r12, sign * r22),
                 -gaps[axis])
 
 
