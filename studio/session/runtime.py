@@ -179,7 +179,7 @@ class Session:
         self._goal_ticks += 1
         if self._goal_ticks % 10 == 0:  # progress every 0.1 s: scoring costs more than a tick
             scores = self.progress()
-            self.mean_progress_cached = float(np.mean([sc.progress for sc in scores.values()]))
+            self.mean_progress_cached = _mean([sc.progress for sc in scores.values()])
             if self.recorder is not None:
                 self.recorder.progress_events(t, scores)
 
@@ -212,6 +212,12 @@ class Session:
 
     def close(self) -> None:
         self.loop.driver.close()
+
+
+def _mean(values: list) -> float:
+    """np.mean of a short list without numpy's cost (~40 us on a cold 1-in-100 tick): below eight
+    values numpy sums them in order, as `sum` does, so the result is the same float."""
+    return sum(values) / len(values) if 0 < len(values) < 8 else float(np.mean(values))
 
 
 class realtime_clock:
