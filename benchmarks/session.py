@@ -152,16 +152,24 @@ def per_template(name: str, ticks: int, folder: Path) -> dict:
     return {"ctrl_cpu_p99": float(np.percentile(rec["ctrl_cpu"], 99)), "fast_60": speeds[60.0]}
 
 
+def _ordinary_job() -> None:
+    """In a loader child: an ordinary job (normal priority, any CPU), whatever this process is."""
+    if hasattr(os, "sched_setscheduler"):
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        os.sched_setaffinity(0, range(os.cpu_count() or 1))
+
+
 def lateness(seconds: float, loaders: int = 0) -> None:
-    """A real-time run of bar_lift; with `loaders` busy-loop processes competing for the CPUs."""
-    procs = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(loaders)]
+    """A real-time run of bar_lift; with `loaders` busy-loop processes (ordinary jobs) competing
+    for the CPUs."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while 1: pass"], preexec_fn=_ordinary_job)
+             for _ in range(loaders)]
+    started = time.perf_counter()
     try:
         session = session_api.build(templates.make("bar_lift"))
-        notes = realtime.prepare()
-        try:
+        with as_the_loop_runs() as setup:
             session.run(seconds, realtime=True)
-        finally:
-            realtime.restore()
+        notes = setup.notes
     finally:
         for p in procs:
             p.kill()
@@ -170,7 +178,8 @@ def lateness(seconds: float, loaders: int = 0) -> None:
     load = f"with {loaders} busy-loop process{'es' if loaders > 1 else ''} loading the machine" if loaders else "no extra load"
     print(f"real time, {seconds:g} s of bar_lift, {load}: lateness p50 {late['p50_s'] * 1e6:.0f} us, p99 "
           f"{late['p99_s'] * 1e6:.0f} us, max {late['max_s'] * 1e6:.0f} us, {late['late_ticks']} ticks > 1 ms late; "
-          f"safety {session.loop.safety.tripped or 'ok'}" + (f"  ({'; '.join(notes)})" if notes else ""))
+          f"safety {session.loop.safety.tripped or 'ok'}; {time.perf_counter() - started:.0f} s wall"
+          + (f"  ({'; '.join(notes)})" if notes else ""))
 
 
 def main() -> None:
