@@ -11,13 +11,33 @@ handle through `xfrc_applied`. All reported poses and twists are in the arm's ba
 """
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
-from ..contact.geometry import cross
 from .base import Command, RobotState
 
 JOINTS = ("S", "L", "E", "U", "R", "B", "T")
+
+
+def _contiguous(index: np.ndarray):
+    """`index` as a slice where its entries are consecutive, else itself."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
+
+
+def damped_solve(jac: np.ndarray, rhs: np.ndarray, damping_sq: float) -> np.ndarray:
+    """y of (J J^T + l^2 I) y = rhs (the damped least-squares system, symmetric positive definite)
+    by MuJoCo's Cholesky: one small C call each, where `np.linalg.solve` spends microseconds in
+    Python around a 6 x 6 LU."""
+    damped = jac @ jac.T
+    damped.flat[::len(damped) + 1] += damping_sq
+    mujoco.mju_cholFactor(damped, 0.0)
+    out = np.empty(len(rhs))
+    mujoco.mju_cholSolve(out, damped, np.ascontiguousarray(rhs))
+    return out
 
 
 def _id(model, kind, name: str) -> int:
@@ -40,6 +60,9 @@ class SimDriver:
         self._qadr = np.array([model.jnt_qposadr[j] for j in joints])
         self._dadr = np.array([model.jnt_dofadr[j] for j in joints])
         self._act = np.array([_id(model, obj.mjOBJ_ACTUATOR, f"{prefix}{j}") for j in JOINTS])
+        # the same indices as slices where consecutive (as the arm's are): per physics step a view
+        # costs a fraction of fancy indexing
+        self._q, self._dof, self._ctrl = _contiguous(self._qadr), _contiguous(self._dadr), _contiguous(self._act)
         self._ctrl_lo, self._ctrl_hi = model.actuator_ctrlrange[self._act].T
         self._base = _id(model, obj.mjOBJ_BODY, f"{prefix}base")
         self._flange = _id(model, obj.mjOBJ_SITE, f"{prefix}flange")
@@ -49,10 +72,12 @@ class SimDriver:
         torque = _id(model, obj.mjOBJ_SENSOR, f"{prefix}ft_torque")
         self._force_adr = model.sensor_adr[force]
         self._torque_adr = model.sensor_adr[torque]
+        self._wrench_adr = int(self._force_adr) if self._torque_adr == self._force_adr + 3 else None
         self.gravity_compensation, self.dls_damping = gravity_compensation, float(dls_damping)
         self.pose_time_constant_s, self.pose_max_speed = 0.05, 0.25
         self._jac = np.zeros((6, model.nv))  # rows: translational then rotational Jacobian of the flange
-        self._quat, self._vel = np.empty(4), np.empty(6)  # outputs of MuJoCo calls in read()
+        # outputs of MuJoCo calls in read()
+        self._quat, self._vel, self._rel, self._offset = np.empty(4), np.empty(6), np.empty((3, 3)), np.empty(3)
         self.patient_wrench_world = np.zeros(6)
         self.stamp = 0
         self.rejected_commands = 0
@@ -81,7 +106,7 @@ class SimDriver:
     def _physics_step(self) -> None:
         m, d, h = self.model, self.data, self.model.opt.timestep
         mode, values = self._command.mode, self._command.values
-        rate = np.zeros(len(self._dadr))
+        rate = None  # no joint rate (hold, or a joint position target)
         if mode == "joint_velocity":
             rate = values
         elif mode == "cartesian_velocity":
@@ -90,13 +115,15 @@ class SimDriver:
             self._target = values.copy()
         elif mode == "cartesian_position":
             rate = self._joint_rates(self._pose_servo_twist(values))
-        self._target = np.clip(self._target + rate * h, self._ctrl_lo, self._ctrl_hi)
-        d.ctrl[self._act] = self._target
+        target = self._target if rate is None else self._target + rate * h
+        self._target = np.minimum(np.maximum(target, self._ctrl_lo), self._ctrl_hi)  # np.clip's definition
+        d.ctrl[self._ctrl] = self._target
         # The controller's velocity loop (with the commanded rate fed forward) and its gravity model.
-        servo = self._servo_damping * (rate - d.qvel[self._dadr])
-        d.qfrc_applied[self._dadr] = servo + (d.qfrc_bias[self._dadr] if self.gravity_compensation else 0.0)
+        qvel = d.qvel[self._dof]
+        servo = self._servo_damping * ((0.0 - qvel) if rate is None else (rate - qvel))
+        d.qfrc_applied[self._dof] = servo + d.qfrc_bias[self._dof] if self.gravity_compensation else servo + 0.0
         self._apply_patient()
-        self._sample_q, self._sample_dq = d.qpos[self._qadr].copy(), d.qvel[self._dadr].copy()
+        self._sample_q, self._sample_dq = d.qpos[self._q].copy(), qvel.copy()
         mujoco.mj_step(m, d)
 
     def _critical_damping(self) -> np.ndarray:
@@ -135,23 +162,21 @@ class SimDriver:
         rot = self.data.xmat[self._base].reshape(3, 3)
         v_world = (twist_base.reshape(2, 3) @ rot.T).reshape(-1)  # linear and angular parts to world axes
         mujoco.mj_jacSite(self.model, self.data, self._jac[:3], self._jac[3:], self._flange)
-        jac = self._jac[:, self._dadr]
-        damped = jac @ jac.T
-        damped[np.diag_indices(6)] += self.dls_damping ** 2
-        return jac.T @ np.linalg.solve(damped, v_world)
+        jac = self._jac[:, self._dof]
+        return jac.T @ damped_solve(jac, v_world, self.dls_damping ** 2)
 
     def _apply_patient(self) -> None:
         d, b = self.data, self._handle_body
-        f, tau = self.patient_wrench_world[:3], self.patient_wrench_world[3:]
-        lever = d.site_xpos[self._handle] - d.xipos[b]  # xfrc_applied acts at the body's centre of mass
-        d.xfrc_applied[b, :3] = f
-        d.xfrc_applied[b, 3:] = tau + cross(lever, f)
+        f0, f1, f2, t0, t1, t2 = self.patient_wrench_world.tolist()
+        (h0, h1, h2), (c0, c1, c2) = d.site_xpos[self._handle].tolist(), d.xipos[b].tolist()
+        l0, l1, l2 = h0 - c0, h1 - c1, h2 - c2  # xfrc_applied acts at the body's centre of mass
+        d.xfrc_applied[b] = (f0, f1, f2, t0 + (l1 * f2 - l2 * f1), t1 + (l2 * f0 - l0 * f2), t2 + (l0 * f1 - l1 * f0))
 
     # --- patient -----------------------------------------------------------------------------------
     def set_patient_wrench(self, wrench_world) -> None:
         """The virtual patient's force (N) and torque (N m), world axes, applied at the handle site."""
         w = np.asarray(wrench_world, dtype=float).reshape(-1)
-        if w.shape != (6,) or not np.all(np.isfinite(w)):
+        if w.shape != (6,) or not all(map(math.isfinite, w.tolist())):
             raise ValueError("patient_wrench: must be 6 finite numbers (force N, torque N m, world axes)")
         self.patient_wrench_world = w
 
@@ -160,25 +185,30 @@ class SimDriver:
         """The newest sample. MuJoCo's poses, velocities and sensors after `mj_step` belong to the
         state at the start of that step, so the joint values reported are that state's too (a
         consistent sample one physics step old, as a real sensor's is)."""
-        d = self.data
-        rot_wb, pos_wb = d.xmat[self._base].reshape(3, 3), d.xpos[self._base]
-        mujoco.mju_mat2Quat(self._quat, (rot_wb.T @ d.site_xmat[self._flange].reshape(3, 3)).reshape(-1))
+        d, mju = self.data, mujoco
+        rot_wb, rel = d.xmat[self._base], self._rel  # rel: the flange's rotation in the base frame
+        mju.mju_mulMatTMat(rel, rot_wb.reshape(3, 3), d.site_xmat[self._flange].reshape(3, 3))
+        mju.mju_mat2Quat(self._quat, rel.reshape(-1))
         vel = self._vel  # [angular, linear] in world axes
-        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self._flange, vel, 0)
+        mju.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self._flange, vel, 0)
         sensors = d.sensordata
-        force = sensors[self._force_adr:self._force_adr + 3]
-        torque = sensors[self._torque_adr:self._torque_adr + 3]
-        return RobotState(
-            time=float(d.time), q=self._sample_q.copy(), dq=self._sample_dq.copy(),
-            wrench_sensor=-np.concatenate([force, torque]),  # MuJoCo reports the opposite of the load
-            flange_pos=rot_wb.T @ (d.site_xpos[self._flange] - pos_wb), flange_quat=self._quat.copy(),
-            flange_twist=(vel.reshape(2, 3) @ rot_wb)[::-1].reshape(-1), stamp=self.stamp,  # base axes, [linear, angular]
-        )
+        if self._wrench_adr is not None:
+            wrench = -sensors[self._wrench_adr:self._wrench_adr + 6]  # MuJoCo reports the opposite of the load
+        else:
+            wrench = -np.concatenate([sensors[self._force_adr:self._force_adr + 3],
+                                      sensors[self._torque_adr:self._torque_adr + 3]])
+        pos, twist, offset = np.empty(3), np.empty(6), self._offset  # base axes; the twist [linear, angular]
+        mju.mju_sub3(offset, d.site_xpos[self._flange], d.xpos[self._base])
+        mju.mju_mulMatTVec3(pos, rot_wb, offset)
+        mju.mju_mulMatTVec3(twist[:3], rot_wb, vel[3:])
+        mju.mju_mulMatTVec3(twist[3:], rot_wb, vel[:3])
+        return RobotState(time=float(d.time), q=self._sample_q.copy(), dq=self._sample_dq.copy(), wrench_sensor=wrench,
+                          flange_pos=pos, flange_quat=self._quat.copy(), flange_twist=twist, stamp=self.stamp)
 
     def send(self, command: Command) -> None:
         """Obey `command` until the next one. A command with NaN/inf values is refused: the arm
         holds instead, and `rejected_commands` counts it."""
-        if not np.all(np.isfinite(command.values)):
+        if not all(map(math.isfinite, command.values.tolist())):
             self.rejected_commands += 1
             command = Command.hold()
         if command.mode == "hold" and self._command.mode != "hold":
