@@ -2,7 +2,7 @@
 once, then forks one session per request; the child runs `studio.cli.main(argv)`, exactly what the
 command runs (template, build, recorder, loop). A trial then costs the session's own start-up
 (~0.4 s idle: build 0.15 s, the recorder process ready 0.2 s), not the interpreter's and the
-imports' (~1.7 s more, 0.4 s of it numba, imported by lfd for the recording's unit check).
+imports' (~1.3 s more).
 
     python _run_server.py        requests on stdin, one a line; answers on stdout
       run ARGV_JSON  -> "pid N"       a session process, its output to /dev/null
@@ -12,7 +12,7 @@ import json
 import os
 import sys
 
-import lfd.demonstrations  # noqa: F401  (the recording's unit check; lfd imports numba: 0.4 s)
+import lfd.demonstrations  # noqa: F401  (the recording's unit check)
 import studio.cli
 import studio.commands.run  # noqa: F401  (and what a run imports: the session runtime, recording, templates)
 import studio.session.runtime  # noqa: F401
