@@ -14,6 +14,7 @@ from pathlib import Path
 from studio.commands._output import add_json_flag, emit
 
 MODES = ("practice", "demonstrate", "assist", "unassisted")
+VIAS = {"kinesthetic": "kinesthetic", "telerobot": "telerobotic"}  # --via -> build's demonstration
 
 
 def register(subparsers) -> None:
@@ -28,6 +29,9 @@ def register(subparsers) -> None:
     parser.add_argument("--controller", help="udp: the controller's HOST:PORT")
     parser.add_argument("--key", help="udp: the HMAC key file (readable by you only)")
     parser.add_argument("--mode", choices=MODES, default="practice", help="session mode (default practice)")
+    parser.add_argument("--via", choices=VIAS, default="kinesthetic",
+                        help="demonstrate: the therapist's hand on the robot (kinesthetic, default) or on a haptic "
+                             "master over a telerobot (telerobot; the master is recorded as master.*)")
     parser.add_argument("--model", help="assist: a model file from `rehab-studio learn`")
     parser.add_argument("--seconds", type=float, default=60.0, help="session length in seconds (default 60)")
     parser.add_argument("--realtime", action="store_true",
@@ -50,13 +54,16 @@ def run(args) -> int:
     model = load_checked_model(args.model, task) if args.model else None
     if args.mode == "assist" and model is None:
         raise ValueError("--model: the assist mode needs a model file (rehab-studio learn ... -o model.json)")
+    if args.via != "kinesthetic" and args.mode != "demonstrate":
+        raise ValueError(f"--via: {args.via} is a way to demonstrate; use it with --mode demonstrate")
     controller = _address(args.controller) if args.robot == "udp" else None
     session = build(task, robot=args.robot, mode=args.mode, model=model,
                     human="virtual" if args.robot == "sim" else None, seed=args.seed, controller=controller,
-                    key_file=args.key)
+                    key_file=args.key, demonstration=VIAS[args.via])
     folder = Path(args.output or f"sessions/{_slug(task.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
     parameters = {"mode": args.mode, "robot": args.robot, "seconds": args.seconds, "realtime": args.realtime,
-                  "seed": args.seed, "model": str(args.model) if args.model else None}
+                  "seed": args.seed, "model": str(args.model) if args.model else None,
+                  "demonstration": VIAS[args.via] if args.mode == "demonstrate" else None}
     notes = rt.prepare() if args.realtime else []
     for note in notes:
         print(f"note: {note}", file=sys.stderr)

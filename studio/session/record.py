@@ -12,6 +12,7 @@ Signal names are what `rehab-studio learn` and `compare` read (base frame, SI):
     patient.position, patient.velocity (3)         the patient's hand (the handle)
     patient.force, therapist.force (3)             the virtual humans' own forces (NaN with real people)
     therapist.position (3)                         the therapist's end (bar pivot, drawer handle, harness)
+    master.*, teleop.* (telerobotic demonstrations) the master device and the teleoperation (`telerobot`)
     assist.force (3)                               the learnt model's force at the handle
     goal.progress (1), safety.hold (1), loop.lateness (1)
 """
@@ -39,9 +40,12 @@ class SessionRecorder:
         self.writer = recording.writer()
         self.row = np.zeros(recording.width)
         self._zeros, self._nan = np.zeros(3), np.full(3, np.nan)
-        order = [name for name, _, _ in SIGNALS]
+        order = [name for name, _, _ in signals(session)]
         if [n for n, _ in sorted(self.writer.columns.items(), key=lambda kv: kv[1].start)] != order:
             raise RuntimeError("recording: the ring's columns are not in SIGNALS' order")
+        width = sum(n for _, n, _ in SIGNALS)
+        self._base = self.row[:width]  # SIGNALS; a telerobot's signals follow
+        self._extra = (self.row[width:], session.telerobot.record_values) if session.telerobot is not None else None
         self._last_progress: dict[str, float] = {}
         self._tripped = None
         self.writer.event(0.0, "mode", {"mode": session.mode})
@@ -60,7 +64,9 @@ class SessionRecorder:
             wrench, loop.hand_wrench[:3], loop.contact_wrench[:3], sample.tool_position, sample.tool_velocity,
             sample.patient_force if humans else self._nan, s.therapist_position,
             sample.therapist_force if humans else self._nan, sample.assist_force,
-            (s.mean_progress_cached, 1.0 if loop.sent.mode == "hold" else 0.0, s.lateness)), out=self.row)
+            (s.mean_progress_cached, 1.0 if loop.sent.mode == "hold" else 0.0, s.lateness)), out=self._base)
+        if self._extra is not None:
+            self._extra[1](self._extra[0])
         self.writer.write(t, self.row)
         tripped = loop.safety.tripped
         if tripped is not self._tripped:
@@ -84,6 +90,16 @@ class SessionRecorder:
         return self.recording.close(status)
 
 
+def signals(session) -> tuple:
+    """What a session records: SIGNALS, then the master's and the teleoperation's in a
+    telerobotic demonstration (`studio.session.telerobot.TELEROBOT_SIGNALS`)."""
+    if getattr(session, "telerobot", None) is None:
+        return SIGNALS
+    from .telerobot import TELEROBOT_SIGNALS
+
+    return SIGNALS + TELEROBOT_SIGNALS
+
+
 def start(folder, session, parameters: dict):
     """Start recording `session` into `folder` (new or empty) with its task, hash and parameters."""
     import studio
@@ -93,7 +109,7 @@ def start(folder, session, parameters: dict):
     document = session.task.to_json()
     metadata = {"task": document, "task_hash": task_hash(document),
                 "software": {"rehab-studio": getattr(studio, "__version__", "")}, "parameters": parameters}
-    recording = start_recording(folder, list(SIGNALS), metadata)
+    recording = start_recording(folder, list(signals(session)), metadata)
     recorder = SessionRecorder(recording, session)
     recorder.attach()
     session.recorder = recorder

@@ -67,6 +67,7 @@ class Session:
         self.primary = next(iter(scenarios.values())) if scenarios else None
         self.sample = TickSample()
         self.listeners: list = []  # callables (session) run every tick after the humans
+        self.telerobot = None  # a `studio.session.telerobot.Telerobot` in a telerobotic demonstration
         from tasks.goals import GoalState
 
         self.scene_data = scene.make_data()  # the scene as the goals see it: arm and mirrored objects
@@ -145,11 +146,13 @@ class Session:
         if scenario is not None:
             demonstrating = self.mode == "demonstrate"
             scenario.before_tick(t, x, v, therapist=demonstrating)
+            slave = self.telerobot.tick(self, t, x, v) if self.telerobot is not None else None
             if self.assist is not None:
                 self.assist.before_tick(t, x, v)
             if self.humans:
                 s.patient_force = scenario.patient_force(t, x, v)
-                s.therapist_force = scenario.therapist_force(t, x, v) if demonstrating else np.zeros(3)
+                s.therapist_force = slave if slave is not None else \
+                    scenario.therapist_force(t, x, v) if demonstrating else np.zeros(3)
                 self._push(s.patient_force + s.therapist_force)
             if self.assist is not None and self.assist.element is not None:
                 s.assist_force = self.assist.element.force
@@ -258,13 +261,15 @@ def run_recorded(session: Session, folder, seconds: float, parameters: dict, rea
 
 def build(task, robot: str = "sim", mode: str = "practice", model=None, human: str | None = "virtual",
           seed: int = 0, controller: tuple[str, int] | None = None, key_file=None, patient_limits: LimitSet | None = None,
-          remove: tuple[str, ...] = ()) -> Session:
+          remove: tuple[str, ...] = (), demonstration: str = "kinesthetic", telerobot=None) -> Session:
     """A session of `task` (a `tasks.Task`). robot: "sim" (MuJoCo) or "udp" (the controller at
     `controller`, HMAC key in `key_file`). mode: one of MODES. model: a learnt model
     (`lfd.LearntModel`, for `assist`). human: "virtual" for the simulated patient (and therapist in
     `demonstrate`), None for a real person. patient_limits: the therapist's limits for this patient
     (`haptics.safety.LimitSet`; a task needing more is refused). remove: parts to leave out for a test that proves they
-    matter ("admittance", "contact")."""
+    matter ("admittance", "contact"). demonstration: "kinesthetic" (the therapist's hand on the robot)
+    or "telerobotic" (on a haptic master; `studio.session.telerobot`, set up by `telerobot`, a
+    `TelerobotSettings`)."""
     from tasks.compile import compile_task
 
     if robot not in ROBOTS:
@@ -277,6 +282,7 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
         raise SessionError("human: must be 'virtual' or None")
     if not task.goals:
         raise SessionError("goals: the task has no goal to practise")
+    _check_demonstration(demonstration, mode, robot, human)
     scene = compile_task(task)
     limits = safety_limits(task, scene, patient_limits)  # refuses before anything moves
     dt = 1.0 / HAPTIC_RATE_HZ
@@ -337,8 +343,33 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     loop.state = start
     holder["loop"] = loop
     safety.enable(0.0)
-    return Session(task, scene, loop, scenarios, mode, base_rot, humans=human == "virtual" and robot == "sim",
-                   assist=assist)
+    session = Session(task, scene, loop, scenarios, mode, base_rot, humans=human == "virtual" and robot == "sim",
+                      assist=assist)
+    if demonstration == "telerobotic":
+        session.telerobot = _telerobot(session, telerobot, seed)
+    return session
+
+
+def _check_demonstration(demonstration: str, mode: str, robot: str, human) -> None:
+    from .telerobot import DEMONSTRATIONS
+
+    if demonstration not in DEMONSTRATIONS:
+        raise SessionError(f"demonstration: must be one of {', '.join(DEMONSTRATIONS)}")
+    if demonstration == "telerobotic" and mode != "demonstrate":
+        raise SessionError(f"demonstration: a telerobotic demonstration needs mode 'demonstrate' (got {mode!r})")
+    if demonstration == "telerobotic" and (robot != "sim" or human != "virtual"):
+        raise SessionError("demonstration: a telerobotic demonstration runs the virtual therapist on a simulated "
+                           "master (robot 'sim', human 'virtual'); no master device driver exists yet")
+
+
+def _telerobot(session: Session, settings, seed: int):
+    from .telerobot import make_telerobot
+
+    try:
+        return make_telerobot(session.primary, session.loop.dt, settings, seed + 2)
+    except ValueError as err:
+        session.close()
+        raise SessionError(str(err)) from None
 
 
 class OrientationHold:

@@ -21,6 +21,7 @@ from haptics.task_loads import CarriedLoad, Latch, Support, TiltingBar
 from tasks import scoring
 
 from .humans import Abilities, Hand, Reach, Waypoint, minimum_jerk, swing_profile, timing_error
+from .telerobot import SlavePort
 
 
 @dataclass
@@ -80,6 +81,11 @@ class Scenario(abc.ABC):
 
     def therapist_position(self) -> np.ndarray:
         return np.zeros(3)
+
+    def slave_port(self):
+        """The slave side of a telerobotic demonstration (`studio.session.telerobot.SlavePort`),
+        or None where the task has none."""
+        return None
 
     # --- the goal: the registry's tracker on the scene, with the virtual objects mirrored into it
     tracker = None  # a `tasks.goals.Tracker`, or None where the scenario scores the goal itself
@@ -235,6 +241,9 @@ class DrawerScenario(Scenario):
     def therapist_position(self):
         return self.drawer.handle_position()
 
+    def slave_port(self):
+        return DrawerSlave(self)
+
     def mirror(self, data, state):
         data.qpos[self.slide_qpos] = self.opening()
 
@@ -371,6 +380,7 @@ class BarScenario(Scenario):
         self.therapist_lag_s = 0.3 + abs(timing_error(self.rng, 0.1))
         self.therapist_z = self.pivot_z0
         self.pivot_target = None  # set by a learnt model (assist)
+        self.slave_driven = False
         joints = place.scene.goals[goal["id"]].joints
         self.tilt_qpos = _qpos(place.scene, next(j for j in joints if j.endswith("tilt")))
         self.slide_qpos = _qpos(place.scene, next(j for j in joints if j.endswith("slide")))
@@ -384,21 +394,85 @@ class BarScenario(Scenario):
         return self.hand.step(self.dt, x, v, ref, ref_v)
 
     def before_tick(self, t, x, v, therapist):
-        if therapist:  # ch. 3 behaviours on the patient's vertical speed, through the master's lag
+        if therapist:  # ch. 3 behaviours on the patient's vertical speed, through the therapist's lag
             speed = float(v[2])
             want = self.pivot_z0 - 0.12 * min(1.0, max(-0.4, (0.06 - speed) / 0.06))
             want += self.rng.normal(0.0, 0.002)
             self.therapist_z += (want - self.therapist_z) * (self.dt / self.therapist_lag_s)
-            self.bar.set_pivot_height(self.therapist_z)
+            if not self.slave_driven:  # over a telerobot the slave sets the height (`BarSlave`)
+                self.bar.set_pivot_height(self.therapist_z)
         elif self.pivot_target is not None:  # the learnt far-end height, tracked by the robot's impedance
             self.bar.set_pivot_height(self.bar.pivot[2] + (self.pivot_target - self.bar.pivot[2]) * (self.dt / 0.2))
 
     def therapist_position(self):
         return self.bar.pivot.copy()
 
+    def slave_port(self):
+        return BarSlave(self)
+
     def mirror(self, data, state):
         data.qpos[self.tilt_qpos] = self.bar.angle
         data.qpos[self.slide_qpos] = -self.bar.slider  # the asset's slide runs towards the robot's end
+
+
+# ------------------------------------------------------------------------ telerobotic slaves (ch. 3, 6)
+
+SLAVE_COUPLING_N_PER_M, SLAVE_COUPLING_N_S_PER_M, SLAVE_COUPLING_MAX_N = 2000.0, 100.0, 60.0  # our estimates
+
+
+class DrawerSlave(SlavePort):
+    """Ch. 6's TMKT slave: the robot at the drawer's handle, pulled along the drawer towards the
+    master-mapped position and velocity by its controller's coupling (our estimates of its gains:
+    the thesis's eq. 6.2 gains are not given); the drawer's and the patient's force on the robot's
+    tool is what its sensor measures and reflects to the master."""
+
+    def __init__(self, scenario: DrawerScenario):
+        self.scenario, self.axis = scenario, np.asarray(scenario.axis, float)
+        self.anchor = np.asarray(scenario.handle, float).copy()
+        self.sensed = np.zeros(3)
+
+    def intent(self, t, x, v):
+        ref, ref_v, _ = self.scenario.therapist_plan.reference(t)
+        return ref, ref_v
+
+    def load(self, session):
+        self.sensed = session.loop.contact_wrench[:3] + session.sample.patient_force
+        return self.sensed
+
+    def drive(self, target, target_velocity, x, v):
+        # eq. 6.2 for TMKT: the master's motion is the input, not the sensed force, so the drive
+        # also cancels what the sensor measures (the drawer and the patient do not push the slave off)
+        pull = SLAVE_COUPLING_N_PER_M * (target - x) + SLAVE_COUPLING_N_S_PER_M * (target_velocity - v) - self.sensed
+        return self.axis * min(SLAVE_COUPLING_MAX_N, max(-SLAVE_COUPLING_MAX_N, float(pull @ self.axis)))
+
+    def position(self, x):
+        return x
+
+
+class BarSlave(SlavePort):
+    """Ch. 3's slave: it holds the therapist's end of the bar, whose height follows the master; the
+    load the bar puts on that end (what holds it up) is fed back. The therapist's intention is the
+    bar scenario's rule on the patient's speed (`BarScenario.therapist_z`)."""
+
+    def __init__(self, scenario: BarScenario):
+        self.scenario, self.bar = scenario, scenario.bar
+        scenario.slave_driven = True
+        self.anchor = self.bar.pivot.copy()
+        self.weight_n = 9.81 * (self.bar.bar_mass + self.bar.slider_mass)
+        self._still = np.zeros(3)
+
+    def intent(self, t, x, v):
+        return np.array([self.anchor[0], self.anchor[1], self.scenario.therapist_z]), self._still
+
+    def load(self, session):
+        return np.array([0.0, 0.0, -(self.weight_n + float(self.bar.force[2]))])
+
+    def drive(self, target, target_velocity, x, v):
+        self.bar.set_pivot_height(float(target[2]))
+        return self._still
+
+    def position(self, x):
+        return self.bar.pivot
 
 
 # ------------------------------------------------------------------------ treadmill gait (ch. 4)

@@ -33,12 +33,18 @@ REG = 1e-6  # covariance floor, SI: 1 mm in heights, 1 mm/s in velocity
 SAMPLES = 100
 INPUTS = ("patient.position[2]", "patient.velocity[2]")
 OUTPUT = "therapist.position[2]"
+# the therapist's end of the bar over the HD2-like master (studio.session.telerobot): half the load
+# on that end is fed back (our estimate: the HD2's actuators could not render all of it)
+FEEDBACK_SCALE = 0.5
 
 
 def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
     import lfd
     from studio.session.demos import read_demonstrations
+    from studio.session.telerobot import TelerobotSettings
     from tasks import templates
+
+    telerobot = TelerobotSettings(force_scale=FEEDBACK_SCALE)
 
     task = templates.make("bar_lift")
     n_demos = 2 if quick else 3
@@ -50,7 +56,8 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
             folder = rec / f"{behaviour}-{i + 1}"
             r = child_seed(seed, behaviour, i)
             record_session(task, folder, mode="demonstrate", seconds=_seconds(ends, behaviour, r), seed=r,
-                           prepare=lambda s, b=behaviour, r=r: (_patient(s, ends, b, r), _therapist_on_master(s, r + 1)))
+                           demonstration="telerobotic", telerobot=telerobot,
+                           prepare=lambda s, b=behaviour, r=r: _patient(s, ends, b, r))
             folders.append(folder)
             labels.append(behaviour)
     demos, _ = read_demonstrations(folders)
@@ -139,48 +146,6 @@ def _plan(ends, behaviour: str, rng: np.random.Generator):
 
 def _patient(session, ends, behaviour: str, seed: int) -> None:
     session.primary.plan = _plan(ends, behaviour, np.random.default_rng(seed))
-
-
-def _therapist_on_master(session, seed: int) -> None:
-    """Demonstrations over the telerobot: the therapist's end of the bar follows an HD2-like master."""
-    TeleoperatedBarTherapist(session.primary, seed, session.loop.dt)
-
-
-class TeleoperatedBarTherapist:
-    """The ch. 3 therapist on the master (`haptics.teleop`): the bar scenario's therapist decides the
-    height of their end from the patient's speed (with their reaction lag); their hand moves the
-    master towards it; the slave end of the bar follows the master (position forward) and the load
-    the bar puts on that end comes back to the master as force feedback, scaled by FEEDBACK_SCALE."""
-
-    FEEDBACK_SCALE = 0.5
-
-    def __init__(self, scenario, seed: int, dt: float):
-        from haptics.teleop import HapticMaster, PassivityControl, Teleoperation, TeleopScaling
-        from studio.session.humans import Abilities, Hand
-
-        self.scenario, self.dt = scenario, dt
-        self.decide = scenario.before_tick  # the scenario's own therapist: their intended height
-        self.master = HapticMaster()
-        self.teleop = Teleoperation(TeleopScaling(force_scale=self.FEEDBACK_SCALE), compliance=None,
-                                    passivity=PassivityControl(), dt=dt)
-        self.teleop.engage(self.master.position, self.master.rotation, scenario.bar.pivot, np.eye(3))
-        self.hand = Hand(Abilities(max_force_n=20.0, noise_n=0.3), stiffness_n_per_m=400.0, damping_n_s_per_m=15.0,
-                         integral_per_s=2.0, seed=seed)
-        self.weight_n = 9.81 * (scenario.bar.bar_mass + scenario.bar.slider_mass)
-        scenario.before_tick = self.before_tick
-
-    def before_tick(self, t, x, v, therapist):
-        self.decide(t, x, v, therapist)
-        if not therapist:
-            return
-        bar = self.scenario.bar
-        wanted = np.array([0.0, 0.0, self.scenario.therapist_z - self.scenario.pivot_z0])  # master workspace
-        push = self.hand.step(self.dt, self.master.position, self.master.velocity[:3], wanted, np.zeros(3))
-        support = self.weight_n + float(bar.force[2])  # what holds the therapist's end up (vertical balance)
-        command = self.teleop.step(self.master.position, self.master.rotation, self.master.velocity,
-                                   np.array([0.0, 0.0, -support, 0.0, 0.0, 0.0]))
-        self.master.step(np.concatenate([push, np.zeros(3)]), command.feedback_wrench, self.dt)
-        bar.set_pivot_height(float(command.slave_position[2]))
 
 
 def _seconds(ends, behaviour: str, seed: int) -> float:

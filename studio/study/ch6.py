@@ -35,7 +35,6 @@ REG = 1e-8  # covariance floor, SI: 0.1 mm in position, 0.1 mm/s in velocity
 SAMPLES = 100
 TO_MM2_S2 = 1e6  # (m/s)^2 -> (mm/s)^2
 POSITION_SCALE = 2.0  # slave metres per master metre: the drawer's travel over the HD2's workspace
-COUPLING_N_PER_M, COUPLING_N_S_PER_M, COUPLING_MAX_N = 2000.0, 100.0, 60.0  # the slave's tracking of the master
 ADMITTANCE_DAMPING_N_S_PER_M = 300.0
 VISUAL_DELAY_S, VISUAL_GAIN = 0.2, 1.0  # a person's visuomotor delay; how much of the seen error they correct
 GRIP_STIFFNESS_SHARE = 0.4  # a hand on a stylus is stiffer in the arm than in the fingers holding it
@@ -44,9 +43,11 @@ GRIP_STIFFNESS_SHARE = 0.4  # a hand on a stylus is stiffer in the arm than in t
 def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
     import lfd
     from studio.session.demos import read_demonstrations
+    from studio.session.telerobot import TelerobotSettings
     from tasks import templates
 
     task = _compliant(templates.make("drawer"))
+    telerobot = TelerobotSettings(position_scale=POSITION_SCALE, visual_delay_s=VISUAL_DELAY_S, visual_gain=VISUAL_GAIN)
     n_participants, n_demos, seconds = (2, 2, 3.0) if quick else (4, 5, 6.0)
     rec = recordings(out_dir)
     rows, table, means, curves = [], [], {m: [] for m in MODALITIES}, {}
@@ -59,7 +60,8 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 demo_seed = child_seed(seed, p, modality, d)
                 prepare = (lambda s, r=demo_seed: _rmkt(s, person, r)) if modality == "RMKT" else \
                     (lambda s, r=demo_seed: _tmkt(s, person, r))
-                record_session(task, folder, mode="demonstrate", seconds=seconds, seed=demo_seed, prepare=prepare)
+                record_session(task, folder, mode="demonstrate", seconds=seconds, seed=demo_seed, prepare=prepare,
+                               demonstration="kinesthetic" if modality == "RMKT" else "telerobotic", telerobot=telerobot)
                 folders.append(folder)
             demos, _ = read_demonstrations(folders)
             axis = person["axis_index"]
@@ -136,14 +138,13 @@ def _participant(rng: np.random.Generator, seconds: float) -> dict:
             "noise_n": float(rng.uniform(0.8, 2.0)), "axis_index": None}
 
 
-def _reference(person: dict, start, axis, rng: np.random.Generator, scale: float = 1.0):
-    """The participant's reference from `start` along `axis`, its lengths divided by `scale` (the
-    master's workspace for TMKT)."""
+def _reference(person: dict, start, axis, rng: np.random.Generator):
+    """The participant's reference opening from `start` along `axis` (the drawer's space)."""
     from studio.session.humans import Reach, Waypoint, timing_error
 
-    mid = start + axis * person["travel_m"] * person["split"] / scale
-    end = start + axis * person["travel_m"] / scale
-    speed = person["speed_m_s"] / scale * (1.0 + 0.05 * rng.normal())
+    mid = start + axis * person["travel_m"] * person["split"]
+    end = start + axis * person["travel_m"]
+    speed = person["speed_m_s"] * (1.0 + 0.05 * rng.normal())
     return Reach(start, [Waypoint(mid, person["pause_s"]), Waypoint(end, 1e9)], speed,
                  start_time=0.3 + abs(timing_error(rng, 0.15)), min_move_s=0.3)
 
@@ -165,49 +166,15 @@ def _rmkt(session, person: dict, seed: int) -> None:
 
 
 def _tmkt(session, person: dict, seed: int) -> None:
-    """The participant's hand on the master; the slave's coupling pulls the handle to the master's
-    scaled motion; the coupling's force is fed back to the master."""
+    """The participant's hand on the master of the session's telerobot (`studio.session.telerobot`),
+    following the same kind of reference in the drawer's space (mapped into the master's by the
+    telerobot); the slave robot at the handle tracks the master, and the drawer's and the patient's
+    force on it comes back to the master."""
     scenario = session.primary
     person["axis_index"] = int(np.argmax(np.abs(scenario.axis)))
-    scenario.therapist_force = TeleoperatedTherapist(scenario, person, seed, session.loop.dt).force
-
-
-class TeleoperatedTherapist:
-    """The TMKT therapist's force at the slave's handle through `haptics.teleop` (see the module). The
-    therapist does not hold the drawer: they see it on a screen and correct the tracking error they
-    saw a visuomotor delay ago (with RMKT their hand is at the handle and feels where it is)."""
-
-    def __init__(self, scenario, person: dict, seed: int, dt: float):
-        from haptics.teleop import HapticMaster, PassivityControl, Teleoperation, TeleopScaling
-
-        rng = np.random.default_rng(seed)
-        self.axis, self.dt = np.asarray(scenario.axis, float), dt
-        self.master = HapticMaster()
-        self.teleop = Teleoperation(TeleopScaling(position_scale=POSITION_SCALE), compliance=None,
-                                    passivity=PassivityControl(), dt=dt)
-        self.teleop.engage(self.master.position, self.master.rotation, scenario.handle, np.eye(3))
-        self.handle = np.asarray(scenario.handle, float)
-        self.plan = _reference(person, np.zeros(3), self.axis, rng, POSITION_SCALE)  # in the master's workspace
-        self.hand = _hand(person, self.axis, GRIP_STIFFNESS_SHARE * person["stiffness_n_per_m"], seed + 1)
-        self.coupling = np.zeros(3)
-        self._seen = np.zeros(max(1, int(round(VISUAL_DELAY_S / dt))))  # tracking errors on their way to the eye
-        self._tick = 0
-
-    def force(self, t, x, v) -> np.ndarray:
-        ref, ref_v, _ = self.plan.reference(t)
-        # the drawer is seen on the screen, late: the hand adds the tracking error it saw VISUAL_DELAY_S ago
-        seen = self._seen[self._tick % len(self._seen)]
-        self._seen[self._tick % len(self._seen)] = (ref - (x - self.handle) / POSITION_SCALE) @ self.axis
-        self._tick += 1
-        ref = ref + VISUAL_GAIN * seen * self.axis
-        hand = self.hand.step(self.dt, self.master.position, self.master.velocity[:3], ref, ref_v)
-        command = self.teleop.step(self.master.position, self.master.rotation, self.master.velocity,
-                                   np.concatenate([-self.coupling, np.zeros(3)]))
-        target_v = POSITION_SCALE * self.master.velocity[:3]
-        along = float((COUPLING_N_PER_M * (command.slave_position - x) + COUPLING_N_S_PER_M * (target_v - v)) @ self.axis)
-        self.coupling = self.axis * float(np.clip(along, -COUPLING_MAX_N, COUPLING_MAX_N))
-        self.master.step(np.concatenate([hand, np.zeros(3)]), command.feedback_wrench, self.dt)
-        return self.coupling
+    rng = np.random.default_rng(seed)
+    scenario.therapist_plan = _reference(person, scenario.handle, scenario.axis, rng)
+    session.telerobot.hand = _hand(person, scenario.axis, GRIP_STIFFNESS_SHARE * person["stiffness_n_per_m"], seed + 1)
 
 
 def _variance_listener(variances: list, imitation: list, axis: int):

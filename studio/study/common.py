@@ -210,17 +210,23 @@ virtual humans, run through the patient-session runtime. Every number is in
 # ------------------------------------------------------------------------------ sessions
 
 def record_session(task, folder, *, mode: str, seconds: float, seed: int, model=None, prepare=None,
-                   parameters: dict | None = None, callback=None):
+                   parameters: dict | None = None, callback=None, demonstration: str = "kinesthetic",
+                   telerobot=None):
     """One recorded session of `task` through the patient-session runtime (`studio.session.build`
     with the virtual humans, `run_recorded` into `folder`); `prepare(session)` sets up the virtual
-    humans of a protocol before it runs. Returns the closed session (its scenario keeps its state)."""
+    humans of a protocol before it runs; demonstration / telerobot: as `build`'s (a telerobotic
+    demonstration through `studio.session.telerobot`). Returns the closed session (its scenario
+    keeps its state)."""
     from studio.session import build
     from studio.session.runtime import run_recorded
 
-    session = build(task, robot="sim", mode=mode, model=model, human="virtual", seed=seed)
+    session = build(task, robot="sim", mode=mode, model=model, human="virtual", seed=seed,
+                    demonstration=demonstration, telerobot=telerobot)
     if prepare is not None:
         prepare(session)
     params = {"mode": mode, "robot": "sim", "seconds": seconds, "seed": seed, **(parameters or {})}
+    if demonstration != "kinesthetic":
+        params["demonstration"] = demonstration
     status, _ = run_recorded(session, folder, seconds, params, callback=callback)
     session.close()
     if status != "completed":
