@@ -37,6 +37,8 @@ class Abilities:
     affected: bool = False
     affected_strength: float = 0.6  # fraction of max force on the affected side
     affected_speed: float = 0.7  # fraction of speed on the affected side
+    tremor_n: float = 0.0  # RMS of a band-limited force tremor (N; 0: none), per axis
+    tremor_band_hz: tuple = (8.0, 12.0)  # physiological tremor's band
 
     @property
     def strength(self) -> float:
@@ -116,6 +118,7 @@ class Hand:
         self.work_s = 0.0
         self.effort_n_s = 0.0  # integral of |force| over time: the person's effort
         self.force = np.zeros(3)
+        self.tremor = Tremor(abilities.tremor_n, abilities.tremor_band_hz, seed) if abilities.tremor_n > 0 else None
 
     def max_force(self) -> float:
         return self.abilities.strength * max(0.2, 1.0 - self.abilities.fatigue_per_min * self.work_s / 60.0)
@@ -138,6 +141,8 @@ class Hand:
             self.learnt *= min(1.0, self.max_force() / max(float(np.linalg.norm(self.learnt)), 1e-9))
         if self.abilities.noise_n:
             force = force + self.rng.normal(0.0, self.abilities.noise_n, 3)
+        if self.tremor is not None:
+            force = force + self.tremor.step(dt)
         limit = self.max_force()
         norm = float(np.linalg.norm(force))
         if norm > limit:
@@ -148,6 +153,33 @@ class Hand:
         self.effort_n_s += float(np.linalg.norm(force)) * dt
         self.force = force
         return force
+
+
+class Tremor:
+    """A band-limited force tremor (3 axes): white noise through a second-order resonator at the
+    band's centre with the band's width, scaled to `rms_n` at steady state (its own random stream,
+    so a hand's other noise is the same with or without it)."""
+
+    def __init__(self, rms_n: float, band_hz: tuple, seed: int):
+        self.rms_n, (self.low, self.high) = float(rms_n), (float(band_hz[0]), float(band_hz[1]))
+        self.rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0x7E])
+        self.state = np.zeros((2, 3))
+        self._dt = None
+
+    def _coefficients(self, dt: float) -> None:
+        r = math.exp(-math.pi * (self.high - self.low) * dt)
+        theta = 2.0 * math.pi * 0.5 * (self.low + self.high) * dt
+        self.a1, self.a2 = 2.0 * r * math.cos(theta), -r * r
+        # steady-state variance of y = a1 y' + a2 y'' + e for unit e (AR(2))
+        var = (1.0 - self.a2) / ((1.0 + self.a2) * ((1.0 - self.a2) ** 2 - self.a1 ** 2))
+        self.gain, self._dt = self.rms_n / math.sqrt(var), dt
+
+    def step(self, dt: float) -> np.ndarray:
+        if dt != self._dt:
+            self._coefficients(dt)
+        y = self.a1 * self.state[0] + self.a2 * self.state[1] + self.rng.normal(0.0, 1.0, 3)
+        self.state[1], self.state[0] = self.state[0], y
+        return self.gain * y
 
 
 def timing_error(rng: np.random.Generator, sd_s: float) -> float:

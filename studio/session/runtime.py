@@ -527,25 +527,46 @@ def _hold_from_start(driver, state, tool: Tool, held_base: np.ndarray) -> None:
     """Start with the tool at the held site (a drawer handle, a crate's handle, a harness rope):
     IK for the flange with its start orientation or pointing down, whichever leaves the joints the
     most room; the start pose stays if the arm cannot get there."""
+    best = _held_start_q(np.asarray(state.q, float), np.asarray(state.flange_quat, float),
+                         np.asarray(tool.offset_m, float), np.asarray(held_base, float))
+    if best is not None:
+        driver.set_joint_positions(best)
+
+
+_HELD_START: dict = {}  # (start q, start quat, tool offset, held point) bytes -> joint angles or None
+
+
+def _held_start_q(q, flange_quat, tool_offset, held_base):
+    """The IK of `_hold_from_start`, kept per input: every session of a study builds from the
+    same start, and the search (restarts, margins) costs more than the rest of a build."""
+    key = b"".join(a.tobytes() for a in (q, flange_quat, tool_offset, held_base))
+    if key not in _HELD_START:
+        if len(_HELD_START) >= 64:
+            _HELD_START.clear()
+        _HELD_START[key] = _search_held_start_q(q, flange_quat, tool_offset, held_base)
+    found = _HELD_START[key]
+    return None if found is None else found.copy()
+
+
+def _search_held_start_q(q, flange_quat, tool_offset, held_base):
     from haptics.robot.rotations import quat_to_matrix as rotation_matrix
     from haptics.robot import SIA5, build_pinocchio, inverse_kinematics
 
     model = build_pinocchio(SIA5)
     lower, upper = np.asarray(SIA5.lower), np.asarray(SIA5.upper)
     best, room = None, -np.inf
-    for quat in (np.asarray(state.flange_quat, float), np.asarray(DOWN_QUAT)):
-        target = held_base - rotation_matrix(quat) @ np.asarray(tool.offset_m, float)
+    for quat in (flange_quat, np.asarray(DOWN_QUAT)):
+        target = held_base - rotation_matrix(quat) @ tool_offset
         for margin in (0.3, 0.15, 0.0):  # rad: as far inside the joint ranges as the arm allows
             lo, hi = lower + margin, upper - margin
-            fit = inverse_kinematics(model, target, quat, q0=np.clip(state.q, lo, hi), restarts=8,
+            fit = inverse_kinematics(model, target, quat, q0=np.clip(q, lo, hi), restarts=8,
                                      lower=lo, upper=hi, posture=(lo + hi) / 2)
             if fit.success:
                 free = float(np.min(np.minimum(fit.q - lower, upper - fit.q)))
                 if free > room:
                     best, room = fit.q, free
                 break
-    if best is not None:
-        driver.set_joint_positions(best)
+    return None if best is None else np.array(best, float)
 
 
 def _tool_load(driver) -> ToolLoad:

@@ -28,6 +28,9 @@ THESIS_TABLE = {  # Table 3.1, mm: trial -> behaviour
 THESIS_AVERAGE = {"slow": 29.878, "medium": 29.926, "fast": 13.871, "back": 49.554}
 PATIENT_SPEED_M_S = {"slow": 0.025, "medium": 0.06, "fast": 0.14, "back": 0.04}  # mean speed of the reach
 BACK_SHARE = 0.5  # "back": the patient gets this share of the way up, then sinks back to the rest
+# the patient's hand tremor (thesis 3.4.1 names it the cause of the slow and back errors): the
+# physiological tremor band, 8-12 Hz; its size at the bar's handle is our estimate (N RMS per axis)
+PATIENT_TREMOR_N, TREMOR_BAND_HZ = 1.0, (8.0, 12.0)
 N_COMPONENTS = 12  # thesis 3.3.2
 REG = 1e-6  # covariance floor, SI: 1 mm in heights, 1 mm/s in velocity
 SAMPLES = 100
@@ -95,10 +98,11 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
             imitations[behaviour] = np.asarray(trace)
     fast_best = average_mm["fast"] <= min(average_mm[b] for b in ("slow", "back"))
     back_worst = average_mm["back"] >= max(average_mm[b] for b in ("slow", "medium", "fast"))
-    why_not = ("; the thesis puts its slow and back errors down to tremor and fatigue in a person's slow "
-               "velocity and to a person's varying responses; our virtual patient's slow reach is a smooth "
-               "minimum-jerk move and our therapist a fixed rule, so slow and back are as learnable as the rest, "
-               "and fast, whose short sessions catch the therapist's lagged response mid-change, is hardest")
+    why_not = ("; the thesis puts its slow and back errors down to tremor and fatigue in the patient's slow "
+               "velocity and to a person's varying responses; our patient's hand has a tremor (8-12 Hz, "
+               f"{PATIENT_TREMOR_N:g} N RMS, our estimate) but no fatigue, and our therapist is a fixed rule on the "
+               "patient's speed, so what the tremor does to the GMR's velocity input is all that separates the "
+               "behaviours")
     findings = [
         Finding("responses to fast patient motion are learnt best (lowest LOO error)", bool(fast_best),
                 "average LOO error (mm): " + ", ".join(f"{b} {average_mm[b]:.1f}" for b in BEHAVIOURS)
@@ -112,6 +116,8 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 "K": N_COMPONENTS, "D": 3, "GMR inputs": ", ".join(INPUTS), "GMR output": OUTPUT,
                 "GMM covariance floor (SI)": REG, "samples per demonstration": SAMPLES,
                 "patient mean reach speed (m/s)": ", ".join(f"{b} {PATIENT_SPEED_M_S[b]}" for b in BEHAVIOURS),
+                "patient hand tremor (N RMS, Hz)": f"{PATIENT_TREMOR_N:g}, {TREMOR_BAND_HZ[0]:g}-{TREMOR_BAND_HZ[1]:g}",
+                "demonstration": "telerobotic (studio.session.telerobot)",
                 "imitations (assist)": len(imitations)}
     tables = {"folds": [{"left_out": f["left_out"], "label": f["label"], "mae_mm": f["mae_mm"]} for f in ours["folds"]]}
     return StudyResult(ours=ours, thesis={"table_3_1_mm": THESIS_TABLE, "overall_average_mm": THESIS_AVERAGE},
@@ -145,7 +151,12 @@ def _plan(ends, behaviour: str, rng: np.random.Generator):
 
 
 def _patient(session, ends, behaviour: str, seed: int) -> None:
+    """The patient's reach, and their hand's tremor (thesis 3.4.1: slow velocities are "heavily
+    affected by noise from hand tremor, muscle fatigue")."""
+    from studio.session.humans import Tremor
+
     session.primary.plan = _plan(ends, behaviour, np.random.default_rng(seed))
+    session.primary.hand.tremor = Tremor(PATIENT_TREMOR_N, TREMOR_BAND_HZ, seed)
 
 
 def _seconds(ends, behaviour: str, seed: int) -> float:
@@ -201,14 +212,15 @@ def _differences(quick: bool) -> list[str]:
     out = [
         "The therapist is the bar scenario's virtual therapist: a rule on the patient's vertical speed (lower "
         "their end when the patient is slow or going back, raise it when fast) through a first-order lag for the "
-        "therapist's reaction, with noise; their hand moves an HD2-like master (haptics.teleop, our estimates of "
-        "its mass and damping) whose motion the therapist's end of the bar follows, feeling half the load on "
-        "that end. The thesis's therapist was a person who decided by eye and feel, so their responses to the "
+        "therapist's reaction, with noise; their hand moves an HD2-like master (the session's telerobotic "
+        "demonstration, studio.session.telerobot: haptics.teleop, our estimates of its mass and damping) whose "
+        "motion the therapist's end of the bar follows, feeling half the load on that end (our estimate). The thesis's therapist was a person who decided by eye and feel, so their responses to the "
         "same patient motion differed from trial to trial far more than a rule's; our errors are smaller.",
         "The patient is a virtual hand reaching by a minimum-jerk move at a behaviour's speed (slow, medium, fast; "
-        "'back' lifts half way and sinks back), with force noise; the thesis's patient was an able-bodied person "
-        "whose slow motions were dominated by tremor and fatigue in the velocity, which the thesis names as the "
-        "cause of its large slow/back errors.",
+        "'back' lifts half way and sinks back), with force noise and a band-limited hand tremor (8-12 Hz, the "
+        f"physiological band; {PATIENT_TREMOR_N:g} N RMS per axis at the handle, our estimate), which the thesis "
+        "names with muscle fatigue as the cause of its large slow/back errors (3.4.1); fatigue over a few "
+        "seconds is not modelled. The thesis's patient was an able-bodied person.",
         "Each demonstration is resampled to 100 samples (as rehab-studio learn does) before the GMM; the thesis "
         "used the recordings at their rate. The covariance floor is 1e-6 in SI units (1 mm, 1 mm/s).",
         "The bar, its sliding mass and springs are rendered physics (haptics.task_loads.TiltingBar), the arm "

@@ -34,7 +34,7 @@ N_COMPONENTS = 6  # the thesis does not give K for ch. 6: six, two per phase of 
 REG = 1e-8  # covariance floor, SI: 0.1 mm in position, 0.1 mm/s in velocity
 SAMPLES = 100
 TO_MM2_S2 = 1e6  # (m/s)^2 -> (mm/s)^2
-POSITION_SCALE = 2.0  # slave metres per master metre: the drawer's travel over the HD2's workspace
+POSITION_SCALE = 1.0  # thesis 6.7: workspace and force scaling were "one unused advantage of teleoperation"
 ADMITTANCE_DAMPING_N_S_PER_M = 300.0
 VISUAL_DELAY_S, VISUAL_GAIN = 0.2, 1.0  # a person's visuomotor delay; how much of the seen error they correct
 GRIP_STIFFNESS_SHARE = 0.4  # a hand on a stylus is stiffer in the arm than in the fingers holding it
@@ -100,11 +100,8 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
         Finding("RMKT variance is below TMKT", bool(lower),
                 f"mean GMR velocity variance {ours['mean_variance_rmkt_mm2_s2']:.3g} (RMKT) vs "
                 f"{ours['mean_variance_tmkt_mm2_s2']:.3g} (TMKT) (mm/s)^2; lower with RMKT for {per_person} of "
-                f"{n_participants} participants (the thesis: 3 of 4)"
-                + ("" if lower else "; our virtual therapist is steadier through the master: the master's mass and "
-                   "damping, the passivity controller and the slave's coupling low-pass filter the hand more "
-                   "than its 0.2 s late view of the drawer unsettles it, and nothing in the virtual human models "
-                   "the thesis's participants' lack of immersion over the telerobot")),
+                f"{n_participants} participants (the thesis: 3 of 4). "
+                + (WHY_TMKT_VARIES if lower else WHY_NOT_TMKT)),
         Finding("the modalities differ significantly (p < 0.05)", bool(test.p_value < 0.05),
                 f"Student's t-test on the {n_participants} participants' mean variances: p = {test.p_value:.4f} "
                 f"(the thesis: {THESIS_P}; its table's means give {thesis_test.p_value:.4f})"),
@@ -116,6 +113,18 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 "variance unit": "(mm/s)^2"}
     return StudyResult(ours=ours, thesis=thesis, rows=rows, figures=_figures(curves, means),
                        differences=_differences(quick), findings=findings, protocol=protocol)
+
+
+WHY_TMKT_VARIES = (
+    "What makes our TMKT demonstrations vary more is what the thesis names (6.7): the therapist is not "
+    "co-located with the drawer (they see it on the screen and correct the error they saw 0.2 s ago) and the "
+    "master is far easier to move than the task-side robot (0.4 kg, 2 N s/m against the arm's 300 N s/m "
+    "admittance), so the hand's own force fluctuations move the master and, through the slave that takes the "
+    "master's motion as its input (eq. 6.2), the drawer; with RMKT the same hand pushes the heavily damped arm "
+    "and feels the drawer where it is.")
+WHY_NOT_TMKT = (
+    "It does not hold here: the slave's coupling low-pass filters the master's motion more than the late view "
+    "and the light master unsettle the hand; nothing else of the participants' loss of immersion is modelled.")
 
 
 def _compliant(task):
@@ -224,13 +233,15 @@ def _differences(quick: bool) -> list[str]:
         "The participants are virtual therapists (a spring-damper hand along a randomised reference with force "
         "noise, studio.session.humans); the thesis's were four able-bodied people whose consistency differed "
         "from person to person in ways a noise level and a stiffness only partly capture.",
-        "TMKT here is the teleoperation of haptics.teleop (an HD2-like master of our own estimates, position "
-        "forward scaled x2, force feedback limited to the master's actuators, passivity control) with the "
-        "slave's tracking modelled as a coupling force at the handle; the thesis's slave was commanded by the "
-        "master's velocity through its impedance controller (eq. 6.2). What makes our TMKT less steady is the "
-        "grip (a stylus held in the fingers, a softer hand), the master's dynamics and seeing the drawer "
-        "only on a screen (the hand corrects the error it saw 0.2 s ago); the thesis's participants' lack of "
-        "immersion is otherwise not modelled.",
+        "TMKT here is the session's telerobotic demonstration (studio.session.telerobot: haptics.teleop's "
+        "HD2-like master of our own estimates, 1:1 position and force scaling as in the thesis, direct force "
+        "reflection of what the slave's sensor measures, limited to the master's actuators, with a time-domain "
+        "passivity controller the thesis does not mention). The slave robot at the handle takes the master's "
+        "motion as its input and not the sensed force (eq. 6.2 for TMKT), modelled as a coupling force at the "
+        "handle that also cancels the sensed drawer and patient force (its gains are our estimates). The "
+        "therapist sees the drawer only on a screen and corrects the error they saw 0.2 s ago (a visuomotor "
+        "delay, our estimate); the thesis's other factors (the participants' perception, task difficulty) are "
+        "not modelled.",
         "K is not given for ch. 6; we use 6 components over (position, velocity), floor 1e-8 in SI units.",
         "The imitation drives the handle at the GMR velocity through the admittance (a feedforward of its "
         "damping plus a damper on the velocity error); the thesis's controller took the GMR velocity as its "
