@@ -99,10 +99,14 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
     fast_best = average_mm["fast"] <= min(average_mm[b] for b in ("slow", "back"))
     back_worst = average_mm["back"] >= max(average_mm[b] for b in ("slow", "medium", "fast"))
     why_not = ("; the thesis puts its slow and back errors down to tremor and fatigue in the patient's slow "
-               "velocity and to a person's varying responses; our patient's hand has a tremor (8-12 Hz, "
-               f"{PATIENT_TREMOR_N:g} N RMS, our estimate) but no fatigue, and our therapist is a fixed rule on the "
-               "patient's speed, so what the tremor does to the GMR's velocity input is all that separates the "
-               "behaviours")
+               f"velocity; our patient's hand has a tremor (8-12 Hz, {PATIENT_TREMOR_N:g} N RMS, our estimate) but "
+               "no fatigue, and our therapist is a fixed rule on the patient's speed through a reaction lag. The "
+               "tremor's noise in the velocity matters where the rule is sensitive to speed (slow, medium, and "
+               "back on the way up); back's sinking half sits where the rule is saturated at full assistance, so "
+               "the noise does not move the learnt height there; and fast's short sessions catch the therapist's "
+               "lagged switch from resisting the lift to assisting the hold mid-change, which the patient's "
+               "height and speed alone do not predict. A person's varying responses, which the thesis also "
+               "names, are not modelled")
     findings = [
         Finding("responses to fast patient motion are learnt best (lowest LOO error)", bool(fast_best),
                 "average LOO error (mm): " + ", ".join(f"{b} {average_mm[b]:.1f}" for b in BEHAVIOURS)

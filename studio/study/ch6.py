@@ -37,6 +37,10 @@ TO_MM2_S2 = 1e6  # (m/s)^2 -> (mm/s)^2
 POSITION_SCALE = 1.0  # thesis 6.7: workspace and force scaling were "one unused advantage of teleoperation"
 ADMITTANCE_DAMPING_N_S_PER_M = 300.0
 VISUAL_DELAY_S, VISUAL_GAIN = 0.2, 1.0  # a person's visuomotor delay; how much of the seen error they correct
+# the thesis's TMKT is "a direct force reflection control loop" (Fig. 6.5) with no passivity control;
+# the patient's preloaded spring is an active source, so a passivity controller would damp the master
+# at its limit nearly all the time (97 % of ticks when we tried), an artefact of ours
+TMKT_PASSIVITY = False
 GRIP_STIFFNESS_SHARE = 0.4  # a hand on a stylus is stiffer in the arm than in the fingers holding it
 
 
@@ -47,7 +51,8 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
     from tasks import templates
 
     task = _compliant(templates.make("drawer"))
-    telerobot = TelerobotSettings(position_scale=POSITION_SCALE, visual_delay_s=VISUAL_DELAY_S, visual_gain=VISUAL_GAIN)
+    telerobot = TelerobotSettings(position_scale=POSITION_SCALE, visual_delay_s=VISUAL_DELAY_S, visual_gain=VISUAL_GAIN,
+                                  passivity=TMKT_PASSIVITY)
     n_participants, n_demos, seconds = (2, 2, 3.0) if quick else (4, 5, 6.0)
     rec = recordings(out_dir)
     rows, table, means, curves = [], [], {m: [] for m in MODALITIES}, {}
@@ -110,21 +115,27 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 "imitations per participant and modality": 1, "session length (s)": seconds, "K": N_COMPONENTS,
                 "GMM covariance floor (SI)": REG, "GMM inputs": "handle position along the drawer",
                 "GMM outputs": "handle velocity along the drawer", "TMKT position scale": POSITION_SCALE,
+                "TMKT force scale": 1.0, "TMKT passivity controller": TMKT_PASSIVITY,
+                "TMKT visual delay (s)": VISUAL_DELAY_S,
                 "variance unit": "(mm/s)^2"}
     return StudyResult(ours=ours, thesis=thesis, rows=rows, figures=_figures(curves, means),
                        differences=_differences(quick), findings=findings, protocol=protocol)
 
 
 WHY_TMKT_VARIES = (
-    "What makes our TMKT demonstrations vary more is what the thesis names (6.7): the therapist is not "
-    "co-located with the drawer (they see it on the screen and correct the error they saw 0.2 s ago) and the "
-    "master is far easier to move than the task-side robot (0.4 kg, 2 N s/m against the arm's 300 N s/m "
-    "admittance), so the hand's own force fluctuations move the master and, through the slave that takes the "
-    "master's motion as its input (eq. 6.2), the drawer; with RMKT the same hand pushes the heavily damped arm "
-    "and feels the drawer where it is.")
+    "What makes our TMKT demonstrations vary more is what the thesis names (6.7): the master is far easier to "
+    "move than the task-side robot, whose dynamics it does not replicate (our HD2 estimates: 0.4 kg, 2 N s/m, "
+    "against the arm's 300 N s/m admittance), so the force reflected from the drawer and the patient's spring "
+    "(direct force reflection, 1:1) moves the master and, through the slave that takes the master's motion as "
+    "its input (eq. 6.2), the drawer, before the therapist's grip catches it; and the therapist is not "
+    "co-located with the drawer: they see it on a screen and correct the error they saw 0.2 s ago. With RMKT "
+    "the same forces meet the heavily damped arm under the therapist's hand. How much more TMKT varies rests "
+    "on those estimates (the master's mass and damping, the grip's stiffness, the delay), none of them the "
+    "thesis's.")
 WHY_NOT_TMKT = (
-    "It does not hold here: the slave's coupling low-pass filters the master's motion more than the late view "
-    "and the light master unsettle the hand; nothing else of the participants' loss of immersion is modelled.")
+    "It does not hold here: the modelled causes (the light master under the reflected force, the late view "
+    "of the drawer) do not unsettle our virtual hand more than the heavily damped arm does; nothing else of "
+    "the participants' loss of immersion is modelled.")
 
 
 def _compliant(task):
@@ -235,8 +246,9 @@ def _differences(quick: bool) -> list[str]:
         "from person to person in ways a noise level and a stiffness only partly capture.",
         "TMKT here is the session's telerobotic demonstration (studio.session.telerobot: haptics.teleop's "
         "HD2-like master of our own estimates, 1:1 position and force scaling as in the thesis, direct force "
-        "reflection of what the slave's sensor measures, limited to the master's actuators, with a time-domain "
-        "passivity controller the thesis does not mention). The slave robot at the handle takes the master's "
+        "reflection of what the slave's sensor measures, limited to the master's actuators; no passivity "
+        "controller, as the thesis names none: with the patient's preloaded spring, an active source, "
+        "haptics.teleop's would damp the master at its limit nearly all the time). The slave robot at the handle takes the master's "
         "motion as its input and not the sensed force (eq. 6.2 for TMKT), modelled as a coupling force at the "
         "handle that also cancels the sensed drawer and patient force (its gains are our estimates). The "
         "therapist sees the drawer only on a screen and corrects the error they saw 0.2 s ago (a visuomotor "

@@ -86,6 +86,12 @@ def test_ch6_t_test_is_scipys_on_the_participants_variances(ch6):
     for row in doc["table"][:-1]:
         assert 0 < row["min_ours"] <= row["mean_ours"] <= row["max_ours"]
     assert [r["mean_ours"] for r in doc["table"] if r["modality"] == "RMKT"] == rmkt
+    # TMKT demonstrations are the session's telerobotic ones: the master is in their recordings, not in RMKT's
+    from studio.recording import open_session
+
+    tmkt_demo, rmkt_demo = open_session(ch6 / "recordings" / "p1-tmkt-demo1"), open_session(ch6 / "recordings" / "p1-rmkt-demo1")
+    assert tmkt_demo.metadata["parameters"]["demonstration"] == "telerobotic"
+    assert "master.position" in tmkt_demo.units and "master.position" not in rmkt_demo.units
 
 
 def test_ch3_leave_one_out_folds_never_hold_the_left_out_demonstration(ch3, monkeypatch):
@@ -96,6 +102,10 @@ def test_ch3_leave_one_out_folds_never_hold_the_left_out_demonstration(ch3, monk
 
     doc = _study_folder_is_complete(ch3, sessions=8)
     folds = doc["ours"]["folds"]
+    from studio.recording import open_session
+
+    demo = open_session(ch3 / "recordings" / folds[0]["left_out"])  # over the session's telerobot
+    assert demo.metadata["parameters"]["demonstration"] == "telerobotic" and demo.units["master.force"] == "N"
     folders = [ch3 / "recordings" / f["left_out"] for f in folds]
     demos, _ = read_demonstrations(folders)
     matrices = [lfd.simultaneous([d], list(chapter.INPUTS), [chapter.OUTPUT], n_samples=chapter.SAMPLES)[0]
