@@ -108,7 +108,7 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 f"{n_participants} participants (the thesis: 3 of 4). "
                 + (WHY_TMKT_VARIES if lower else WHY_NOT_TMKT)),
         Finding("the modalities differ significantly (p < 0.05)", bool(test.p_value < 0.05),
-                f"Student's t-test on the {n_participants} participants' mean variances: p = {test.p_value:.4f} "
+                f"Student's t-test on the {n_participants} participants' mean variances: p = {test.p_value:.3g} "
                 f"(the thesis: {THESIS_P}; its table's means give {thesis_test.p_value:.4f})"),
     ]
     protocol = {"template": "drawer", "participants": n_participants, "demonstrations per modality": n_demos,
@@ -254,6 +254,10 @@ def _differences(quick: bool) -> list[str]:
         "therapist sees the drawer only on a screen and corrects the error they saw 0.2 s ago (a visuomotor "
         "delay, our estimate); the thesis's other factors (the participants' perception, task difficulty) are "
         "not modelled.",
+        "Most of our TMKT variance comes from the start of each demonstration: the patient's preloaded spring, "
+        "reflected 1:1, moves the light master (and the slave with it) before the therapist's grip holds it; the "
+        "thesis does not say whether its sensor was tared with the spring attached, nor how its participants "
+        "gripped the HD2, so the size of this effect is ours, not a measurement.",
         "K is not given for ch. 6; we use 6 components over (position, velocity), floor 1e-8 in SI units.",
         "The imitation drives the handle at the GMR velocity through the admittance (a feedforward of its "
         "damping plus a damper on the velocity error); the thesis's controller took the GMR velocity as its "

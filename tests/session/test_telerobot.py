@@ -135,3 +135,16 @@ def test_run_via_telerobot_records_the_master(tmp_path, capsys):
     proc = subprocess.run([sys.executable, "-m", "studio", "run", "drawer", "--via", "telerobot", "-o",
                            str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "--via" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_the_same_seed_gives_the_same_telerobotic_demonstration():
+    def master_path(seed):
+        session = build(templates.make("bar_lift"), mode="demonstrate", demonstration="telerobotic", seed=seed)
+        path = []
+        session.listeners.append(lambda s: path.append(s.telerobot.master.position.copy()))
+        session.run(0.5)
+        session.close()
+        return np.array(path)
+
+    first = master_path(7)
+    assert np.array_equal(first, master_path(7)) and not np.array_equal(first, master_path(8))
