@@ -16,6 +16,7 @@ Signal names are what `rehab-studio learn` and `compare` read (base frame, SI):
     goal.progress (1), safety.hold (1), loop.lateness (1)
     markers.position (9), markers.visible (3)      arm markers hand, elbow, shoulder (world frame), held
     markers.time (1), markers.rejected (1)         between samples; the sample's time (studio.session.markers)
+    master.*, teleop.* (telerobotic demonstrations) the master device and the teleoperation (studio.session.telerobot)
 """
 from __future__ import annotations
 
@@ -47,9 +48,12 @@ class SessionRecorder:
         self._zeros, self._nan = np.zeros(3), np.full(3, np.nan)
         self._no_markers = np.full(MARKER_WIDTH, np.nan)
         self._no_markers[-1] = 0.0
-        order = [name for name, _, _ in SIGNALS]
+        order = [name for name, _, _ in signals(session)]
         if [n for n, _ in sorted(self.writer.columns.items(), key=lambda kv: kv[1].start)] != order:
             raise RuntimeError("recording: the ring's columns are not in SIGNALS' order")
+        width = sum(n for _, n, _ in SIGNALS)
+        self._base = self.row[:width]  # SIGNALS; a telerobot's signals follow
+        self._extra = (self.row[width:], session.telerobot.record_values) if session.telerobot is not None else None
         self._last_progress: dict[str, float] = {}
         self._tripped = None
         self.writer.event(0.0, "mode", {"mode": session.mode})
@@ -72,7 +76,9 @@ class SessionRecorder:
             sample.patient_force if humans else self._nan, s.therapist_position,
             sample.therapist_force if humans else self._nan, sample.assist_force,
             (s.mean_progress_cached, 1.0 if loop.sent.mode == "hold" else 0.0, s.lateness),
-            s.markers.row if s.markers is not None else self._no_markers), out=self.row)
+            s.markers.row if s.markers is not None else self._no_markers), out=self._base)
+        if self._extra is not None:
+            self._extra[1](self._extra[0])
         self.writer.write(t, self.row)
         tripped = loop.safety.tripped
         if tripped is not self._tripped:
@@ -98,6 +104,16 @@ class SessionRecorder:
         return self.recording.close(status)
 
 
+def signals(session) -> tuple:
+    """What a session records: SIGNALS, then the master's and the teleoperation's in a
+    telerobotic demonstration (`studio.session.telerobot.TELEROBOT_SIGNALS`)."""
+    if getattr(session, "telerobot", None) is None:
+        return SIGNALS
+    from .telerobot import TELEROBOT_SIGNALS
+
+    return SIGNALS + TELEROBOT_SIGNALS
+
+
 def start(folder, session, parameters: dict):
     """Start recording `session` into `folder` (new or empty) with its task, hash and parameters."""
     import studio
@@ -108,7 +124,7 @@ def start(folder, session, parameters: dict):
     metadata = {"task": document, "task_hash": task_hash(document),
                 "markers": session.markers.describe() if session.markers is not None else None,
                 "software": {"rehab-studio": getattr(studio, "__version__", "")}, "parameters": parameters}
-    recording = start_recording(folder, list(SIGNALS), metadata)
+    recording = start_recording(folder, list(signals(session)), metadata)
     recorder = SessionRecorder(recording, session)
     recorder.attach()
     session.recorder = recorder

@@ -68,6 +68,7 @@ class Session:
         self.primary = next(iter(scenarios.values())) if scenarios else None
         self.sample = TickSample()
         self.listeners: list = []  # callables (session) run every tick after the humans
+        self.telerobot = None  # a `studio.session.telerobot.Telerobot` in a telerobotic demonstration
         from tasks.goals import GoalState
 
         self.scene_data = scene.make_data()  # the scene as the goals see it: arm and mirrored objects
@@ -148,11 +149,13 @@ class Session:
         if scenario is not None:
             demonstrating = self.mode == "demonstrate"
             scenario.before_tick(t, x, v, therapist=demonstrating)
+            slave = self.telerobot.tick(self, t, x, v) if self.telerobot is not None else None
             if self.assist is not None:
                 self.assist.before_tick(t, x, v)
             if self.humans:
                 s.patient_force = scenario.patient_force(t, x, v)
-                s.therapist_force = scenario.therapist_force(t, x, v) if demonstrating else np.zeros(3)
+                s.therapist_force = slave if slave is not None else \
+                    scenario.therapist_force(t, x, v) if demonstrating else np.zeros(3)
                 self._push(s.patient_force + s.therapist_force)
             if self.assist is not None and self.assist.element is not None:
                 s.assist_force = self.assist.element.force
@@ -285,7 +288,8 @@ def run_recorded(session: Session, folder, seconds: float, parameters: dict, rea
 
 def build(task, robot: str = "sim", mode: str = "practice", model=None, human: str | None = "virtual",
           seed: int = 0, controller: tuple[str, int] | None = None, key_file=None, patient_limits: LimitSet | None = None,
-          remove: tuple[str, ...] = (), markers="auto", lockstep: bool = False) -> Session:
+          remove: tuple[str, ...] = (), markers="auto", lockstep: bool = False, demonstration: str = "kinesthetic",
+          telerobot=None) -> Session:
     """A session of `task` (a `tasks.Task`). robot: "sim" (MuJoCo) or "udp" (the controller at
     `controller`, HMAC key in `key_file`). mode: one of MODES. model: a learnt model
     (`lfd.LearntModel`, for `assist`). human: "virtual" for the simulated patient (and therapist in
@@ -294,7 +298,9 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     matter ("admittance", "contact"). markers: the arm markers' feed (`studio.session.markers.attach`:
     "auto" = the virtual patient's arm in sim, udp://HOST:PORT, a marker CSV, "virtual", "none").
     lockstep: udp only, a simulated controller stepped one tick per command on the session's
-    simulated clock (`loopback --lockstep`; run the session without realtime)."""
+    simulated clock (`loopback --lockstep`; run the session without realtime).
+    demonstration: "kinesthetic" (the therapist's hand on the robot) or "telerobotic" (on a haptic
+    master; `studio.session.telerobot`, set up by `telerobot`, a `TelerobotSettings`)."""
     from tasks.compile import compile_task
 
     if robot not in ROBOTS:
@@ -307,6 +313,7 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
         raise SessionError("human: must be 'virtual' or None")
     if not task.goals:
         raise SessionError("goals: the task has no goal to practise")
+    _check_demonstration(demonstration, mode, robot, human)
     scene = compile_task(task)
     limits = safety_limits(task, scene, patient_limits)  # refuses before anything moves
     dt = 1.0 / HAPTIC_RATE_HZ
@@ -377,7 +384,31 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     except ValueError:
         session.close()
         raise
+    if demonstration == "telerobotic":
+        session.telerobot = _telerobot(session, telerobot, seed)
     return session
+
+
+def _check_demonstration(demonstration: str, mode: str, robot: str, human) -> None:
+    from .telerobot import DEMONSTRATIONS
+
+    if demonstration not in DEMONSTRATIONS:
+        raise SessionError(f"demonstration: must be one of {', '.join(DEMONSTRATIONS)}")
+    if demonstration == "telerobotic" and mode != "demonstrate":
+        raise SessionError(f"demonstration: a telerobotic demonstration needs mode 'demonstrate' (got {mode!r})")
+    if demonstration == "telerobotic" and (robot != "sim" or human != "virtual"):
+        raise SessionError("demonstration: a telerobotic demonstration runs the virtual therapist on a simulated "
+                           "master (robot 'sim', human 'virtual'); no master device driver exists yet")
+
+
+def _telerobot(session: Session, settings, seed: int):
+    from .telerobot import make_telerobot
+
+    try:
+        return make_telerobot(session.primary, session.loop.dt, settings, seed + 2)
+    except ValueError as err:
+        session.close()
+        raise SessionError(str(err)) from None
 
 
 class OrientationHold:
@@ -547,25 +578,46 @@ def _hold_from_start(driver, state, tool: Tool, held_base: np.ndarray) -> None:
     """Start with the tool at the held site (a drawer handle, a crate's handle, a harness rope):
     IK for the flange with its start orientation or pointing down, whichever leaves the joints the
     most room; the start pose stays if the arm cannot get there."""
+    best = _held_start_q(np.asarray(state.q, float), np.asarray(state.flange_quat, float),
+                         np.asarray(tool.offset_m, float), np.asarray(held_base, float))
+    if best is not None:
+        driver.set_joint_positions(best)
+
+
+_HELD_START: dict = {}  # (start q, start quat, tool offset, held point) bytes -> joint angles or None
+
+
+def _held_start_q(q, flange_quat, tool_offset, held_base):
+    """The IK of `_hold_from_start`, kept per input: every session of a study builds from the
+    same start, and the search (restarts, margins) costs more than the rest of a build."""
+    key = b"".join(a.tobytes() for a in (q, flange_quat, tool_offset, held_base))
+    if key not in _HELD_START:
+        if len(_HELD_START) >= 64:
+            _HELD_START.clear()
+        _HELD_START[key] = _search_held_start_q(q, flange_quat, tool_offset, held_base)
+    found = _HELD_START[key]
+    return None if found is None else found.copy()
+
+
+def _search_held_start_q(q, flange_quat, tool_offset, held_base):
     from haptics.robot.rotations import quat_to_matrix as rotation_matrix
     from haptics.robot import SIA5, build_pinocchio, inverse_kinematics
 
     model = build_pinocchio(SIA5)
     lower, upper = np.asarray(SIA5.lower), np.asarray(SIA5.upper)
     best, room = None, -np.inf
-    for quat in (np.asarray(state.flange_quat, float), np.asarray(DOWN_QUAT)):
-        target = held_base - rotation_matrix(quat) @ np.asarray(tool.offset_m, float)
+    for quat in (flange_quat, np.asarray(DOWN_QUAT)):
+        target = held_base - rotation_matrix(quat) @ tool_offset
         for margin in (0.3, 0.15, 0.0):  # rad: as far inside the joint ranges as the arm allows
             lo, hi = lower + margin, upper - margin
-            fit = inverse_kinematics(model, target, quat, q0=np.clip(state.q, lo, hi), restarts=8,
+            fit = inverse_kinematics(model, target, quat, q0=np.clip(q, lo, hi), restarts=8,
                                      lower=lo, upper=hi, posture=(lo + hi) / 2)
             if fit.success:
                 free = float(np.min(np.minimum(fit.q - lower, upper - fit.q)))
                 if free > room:
                     best, room = fit.q, free
                 break
-    if best is not None:
-        driver.set_joint_positions(best)
+    return None if best is None else np.array(best, float)
 
 
 def _tool_load(driver) -> ToolLoad:

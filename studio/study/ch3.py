@@ -28,17 +28,26 @@ THESIS_TABLE = {  # Table 3.1, mm: trial -> behaviour
 THESIS_AVERAGE = {"slow": 29.878, "medium": 29.926, "fast": 13.871, "back": 49.554}
 PATIENT_SPEED_M_S = {"slow": 0.025, "medium": 0.06, "fast": 0.14, "back": 0.04}  # mean speed of the reach
 BACK_SHARE = 0.5  # "back": the patient gets this share of the way up, then sinks back to the rest
+# the patient's hand tremor (thesis 3.4.1 names it the cause of the slow and back errors): the
+# physiological tremor band, 8-12 Hz; its size at the bar's handle is our estimate (N RMS per axis)
+PATIENT_TREMOR_N, TREMOR_BAND_HZ = 1.0, (8.0, 12.0)
 N_COMPONENTS = 12  # thesis 3.3.2
 REG = 1e-6  # covariance floor, SI: 1 mm in heights, 1 mm/s in velocity
 SAMPLES = 100
 INPUTS = ("patient.position[2]", "patient.velocity[2]")
 OUTPUT = "therapist.position[2]"
+# the therapist's end of the bar over the HD2-like master (studio.session.telerobot): half the load
+# on that end is fed back (our estimate: the HD2's actuators could not render all of it)
+FEEDBACK_SCALE = 0.5
 
 
 def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
     import lfd
     from studio.session.demos import read_demonstrations
+    from studio.session.telerobot import TelerobotSettings
     from tasks import templates
+
+    telerobot = TelerobotSettings(force_scale=FEEDBACK_SCALE)
 
     task = templates.make("bar_lift")
     n_demos = 2 if quick else 3
@@ -50,7 +59,8 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
             folder = rec / f"{behaviour}-{i + 1}"
             r = child_seed(seed, behaviour, i)
             record_session(task, folder, mode="demonstrate", seconds=_seconds(ends, behaviour, r), seed=r,
-                           prepare=lambda s, b=behaviour, r=r: (_patient(s, ends, b, r), _therapist_on_master(s, r + 1)))
+                           demonstration="telerobotic", telerobot=telerobot,
+                           prepare=lambda s, b=behaviour, r=r: _patient(s, ends, b, r))
             folders.append(folder)
             labels.append(behaviour)
     demos, _ = read_demonstrations(folders)
@@ -88,10 +98,15 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
             imitations[behaviour] = np.asarray(trace)
     fast_best = average_mm["fast"] <= min(average_mm[b] for b in ("slow", "back"))
     back_worst = average_mm["back"] >= max(average_mm[b] for b in ("slow", "medium", "fast"))
-    why_not = ("; the thesis puts its slow and back errors down to tremor and fatigue in a person's slow "
-               "velocity and to a person's varying responses; our virtual patient's slow reach is a smooth "
-               "minimum-jerk move and our therapist a fixed rule, so slow and back are as learnable as the rest, "
-               "and fast, whose short sessions catch the therapist's lagged response mid-change, is hardest")
+    why_not = ("; the thesis puts its slow and back errors down to tremor and fatigue in the patient's slow "
+               f"velocity; our patient's hand has a tremor (8-12 Hz, {PATIENT_TREMOR_N:g} N RMS, our estimate) but "
+               "no fatigue, and our therapist is a fixed rule on the patient's speed through a reaction lag. The "
+               "tremor's noise in the velocity matters where the rule is sensitive to speed (slow, medium, and "
+               "back on the way up); back's sinking half sits where the rule is saturated at full assistance, so "
+               "the noise does not move the learnt height there; and fast's short sessions catch the therapist's "
+               "lagged switch from resisting the lift to assisting the hold mid-change, which the patient's "
+               "height and speed alone do not predict. A person's varying responses, which the thesis also "
+               "names, are not modelled")
     findings = [
         Finding("responses to fast patient motion are learnt best (lowest LOO error)", bool(fast_best),
                 "average LOO error (mm): " + ", ".join(f"{b} {average_mm[b]:.1f}" for b in BEHAVIOURS)
@@ -105,6 +120,8 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 "K": N_COMPONENTS, "D": 3, "GMR inputs": ", ".join(INPUTS), "GMR output": OUTPUT,
                 "GMM covariance floor (SI)": REG, "samples per demonstration": SAMPLES,
                 "patient mean reach speed (m/s)": ", ".join(f"{b} {PATIENT_SPEED_M_S[b]}" for b in BEHAVIOURS),
+                "patient hand tremor (N RMS, Hz)": f"{PATIENT_TREMOR_N:g}, {TREMOR_BAND_HZ[0]:g}-{TREMOR_BAND_HZ[1]:g}",
+                "demonstration": "telerobotic (studio.session.telerobot)",
                 "imitations (assist)": len(imitations)}
     tables = {"folds": [{"left_out": f["left_out"], "label": f["label"], "mae_mm": f["mae_mm"]} for f in ours["folds"]]}
     return StudyResult(ours=ours, thesis={"table_3_1_mm": THESIS_TABLE, "overall_average_mm": THESIS_AVERAGE},
@@ -138,49 +155,12 @@ def _plan(ends, behaviour: str, rng: np.random.Generator):
 
 
 def _patient(session, ends, behaviour: str, seed: int) -> None:
+    """The patient's reach, and their hand's tremor (thesis 3.4.1: slow velocities are "heavily
+    affected by noise from hand tremor, muscle fatigue")."""
+    from studio.session.humans import Tremor
+
     session.primary.plan = _plan(ends, behaviour, np.random.default_rng(seed))
-
-
-def _therapist_on_master(session, seed: int) -> None:
-    """Demonstrations over the telerobot: the therapist's end of the bar follows an HD2-like master."""
-    TeleoperatedBarTherapist(session.primary, seed, session.loop.dt)
-
-
-class TeleoperatedBarTherapist:
-    """The ch. 3 therapist on the master (`haptics.teleop`): the bar scenario's therapist decides the
-    height of their end from the patient's speed (with their reaction lag); their hand moves the
-    master towards it; the slave end of the bar follows the master (position forward) and the load
-    the bar puts on that end comes back to the master as force feedback, scaled by FEEDBACK_SCALE."""
-
-    FEEDBACK_SCALE = 0.5
-
-    def __init__(self, scenario, seed: int, dt: float):
-        from haptics.teleop import HapticMaster, PassivityControl, Teleoperation, TeleopScaling
-        from studio.session.humans import Abilities, Hand
-
-        self.scenario, self.dt = scenario, dt
-        self.decide = scenario.before_tick  # the scenario's own therapist: their intended height
-        self.master = HapticMaster()
-        self.teleop = Teleoperation(TeleopScaling(force_scale=self.FEEDBACK_SCALE), compliance=None,
-                                    passivity=PassivityControl(), dt=dt)
-        self.teleop.engage(self.master.position, self.master.rotation, scenario.bar.pivot, np.eye(3))
-        self.hand = Hand(Abilities(max_force_n=20.0, noise_n=0.3), stiffness_n_per_m=400.0, damping_n_s_per_m=15.0,
-                         integral_per_s=2.0, seed=seed)
-        self.weight_n = 9.81 * (scenario.bar.bar_mass + scenario.bar.slider_mass)
-        scenario.before_tick = self.before_tick
-
-    def before_tick(self, t, x, v, therapist):
-        self.decide(t, x, v, therapist)
-        if not therapist:
-            return
-        bar = self.scenario.bar
-        wanted = np.array([0.0, 0.0, self.scenario.therapist_z - self.scenario.pivot_z0])  # master workspace
-        push = self.hand.step(self.dt, self.master.position, self.master.velocity[:3], wanted, np.zeros(3))
-        support = self.weight_n + float(bar.force[2])  # what holds the therapist's end up (vertical balance)
-        command = self.teleop.step(self.master.position, self.master.rotation, self.master.velocity,
-                                   np.array([0.0, 0.0, -support, 0.0, 0.0, 0.0]))
-        self.master.step(np.concatenate([push, np.zeros(3)]), command.feedback_wrench, self.dt)
-        bar.set_pivot_height(float(command.slave_position[2]))
+    session.primary.hand.tremor = Tremor(PATIENT_TREMOR_N, TREMOR_BAND_HZ, seed)
 
 
 def _seconds(ends, behaviour: str, seed: int) -> float:
@@ -236,14 +216,15 @@ def _differences(quick: bool) -> list[str]:
     out = [
         "The therapist is the bar scenario's virtual therapist: a rule on the patient's vertical speed (lower "
         "their end when the patient is slow or going back, raise it when fast) through a first-order lag for the "
-        "therapist's reaction, with noise; their hand moves an HD2-like master (haptics.teleop, our estimates of "
-        "its mass and damping) whose motion the therapist's end of the bar follows, feeling half the load on "
-        "that end. The thesis's therapist was a person who decided by eye and feel, so their responses to the "
+        "therapist's reaction, with noise; their hand moves an HD2-like master (the session's telerobotic "
+        "demonstration, studio.session.telerobot: haptics.teleop, our estimates of its mass and damping) whose "
+        "motion the therapist's end of the bar follows, feeling half the load on that end (our estimate). The thesis's therapist was a person who decided by eye and feel, so their responses to the "
         "same patient motion differed from trial to trial far more than a rule's; our errors are smaller.",
         "The patient is a virtual hand reaching by a minimum-jerk move at a behaviour's speed (slow, medium, fast; "
-        "'back' lifts half way and sinks back), with force noise; the thesis's patient was an able-bodied person "
-        "whose slow motions were dominated by tremor and fatigue in the velocity, which the thesis names as the "
-        "cause of its large slow/back errors.",
+        "'back' lifts half way and sinks back), with force noise and a band-limited hand tremor (8-12 Hz, the "
+        f"physiological band; {PATIENT_TREMOR_N:g} N RMS per axis at the handle, our estimate), which the thesis "
+        "names with muscle fatigue as the cause of its large slow/back errors (3.4.1); fatigue over a few "
+        "seconds is not modelled. The thesis's patient was an able-bodied person.",
         "Each demonstration is resampled to 100 samples (as rehab-studio learn does) before the GMM; the thesis "
         "used the recordings at their rate. The covariance floor is 1e-6 in SI units (1 mm, 1 mm/s).",
         "The bar, its sliding mass and springs are rendered physics (haptics.task_loads.TiltingBar), the arm "

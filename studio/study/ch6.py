@@ -34,19 +34,25 @@ N_COMPONENTS = 6  # the thesis does not give K for ch. 6: six, two per phase of 
 REG = 1e-8  # covariance floor, SI: 0.1 mm in position, 0.1 mm/s in velocity
 SAMPLES = 100
 TO_MM2_S2 = 1e6  # (m/s)^2 -> (mm/s)^2
-POSITION_SCALE = 2.0  # slave metres per master metre: the drawer's travel over the HD2's workspace
-COUPLING_N_PER_M, COUPLING_N_S_PER_M, COUPLING_MAX_N = 2000.0, 100.0, 60.0  # the slave's tracking of the master
+POSITION_SCALE = 1.0  # thesis 6.7: workspace and force scaling were "one unused advantage of teleoperation"
 ADMITTANCE_DAMPING_N_S_PER_M = 300.0
 VISUAL_DELAY_S, VISUAL_GAIN = 0.2, 1.0  # a person's visuomotor delay; how much of the seen error they correct
+# the thesis's TMKT is "a direct force reflection control loop" (Fig. 6.5) with no passivity control;
+# the patient's preloaded spring is an active source, so a passivity controller would damp the master
+# at its limit nearly all the time (97 % of ticks when we tried), an artefact of ours
+TMKT_PASSIVITY = False
 GRIP_STIFFNESS_SHARE = 0.4  # a hand on a stylus is stiffer in the arm than in the fingers holding it
 
 
 def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
     import lfd
     from studio.session.demos import read_demonstrations
+    from studio.session.telerobot import TelerobotSettings
     from tasks import templates
 
     task = _compliant(templates.make("drawer"))
+    telerobot = TelerobotSettings(position_scale=POSITION_SCALE, visual_delay_s=VISUAL_DELAY_S, visual_gain=VISUAL_GAIN,
+                                  passivity=TMKT_PASSIVITY)
     n_participants, n_demos, seconds = (2, 2, 3.0) if quick else (4, 5, 6.0)
     rec = recordings(out_dir)
     rows, table, means, curves = [], [], {m: [] for m in MODALITIES}, {}
@@ -59,7 +65,8 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 demo_seed = child_seed(seed, p, modality, d)
                 prepare = (lambda s, r=demo_seed: _rmkt(s, person, r)) if modality == "RMKT" else \
                     (lambda s, r=demo_seed: _tmkt(s, person, r))
-                record_session(task, folder, mode="demonstrate", seconds=seconds, seed=demo_seed, prepare=prepare)
+                record_session(task, folder, mode="demonstrate", seconds=seconds, seed=demo_seed, prepare=prepare,
+                               demonstration="kinesthetic" if modality == "RMKT" else "telerobotic", telerobot=telerobot)
                 folders.append(folder)
             demos, _ = read_demonstrations(folders)
             axis = person["axis_index"]
@@ -98,22 +105,37 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
         Finding("RMKT variance is below TMKT", bool(lower),
                 f"mean GMR velocity variance {ours['mean_variance_rmkt_mm2_s2']:.3g} (RMKT) vs "
                 f"{ours['mean_variance_tmkt_mm2_s2']:.3g} (TMKT) (mm/s)^2; lower with RMKT for {per_person} of "
-                f"{n_participants} participants (the thesis: 3 of 4)"
-                + ("" if lower else "; our virtual therapist is steadier through the master: the master's mass and "
-                   "damping, the passivity controller and the slave's coupling low-pass filter the hand more "
-                   "than its 0.2 s late view of the drawer unsettles it, and nothing in the virtual human models "
-                   "the thesis's participants' lack of immersion over the telerobot")),
+                f"{n_participants} participants (the thesis: 3 of 4). "
+                + (WHY_TMKT_VARIES if lower else WHY_NOT_TMKT)),
         Finding("the modalities differ significantly (p < 0.05)", bool(test.p_value < 0.05),
-                f"Student's t-test on the {n_participants} participants' mean variances: p = {test.p_value:.4f} "
+                f"Student's t-test on the {n_participants} participants' mean variances: p = {test.p_value:.3g} "
                 f"(the thesis: {THESIS_P}; its table's means give {thesis_test.p_value:.4f})"),
     ]
     protocol = {"template": "drawer", "participants": n_participants, "demonstrations per modality": n_demos,
                 "imitations per participant and modality": 1, "session length (s)": seconds, "K": N_COMPONENTS,
                 "GMM covariance floor (SI)": REG, "GMM inputs": "handle position along the drawer",
                 "GMM outputs": "handle velocity along the drawer", "TMKT position scale": POSITION_SCALE,
+                "TMKT force scale": 1.0, "TMKT passivity controller": TMKT_PASSIVITY,
+                "TMKT visual delay (s)": VISUAL_DELAY_S,
                 "variance unit": "(mm/s)^2"}
     return StudyResult(ours=ours, thesis=thesis, rows=rows, figures=_figures(curves, means),
                        differences=_differences(quick), findings=findings, protocol=protocol)
+
+
+WHY_TMKT_VARIES = (
+    "What makes our TMKT demonstrations vary more is what the thesis names (6.7): the master is far easier to "
+    "move than the task-side robot, whose dynamics it does not replicate (our HD2 estimates: 0.4 kg, 2 N s/m, "
+    "against the arm's 300 N s/m admittance), so the force reflected from the drawer and the patient's spring "
+    "(direct force reflection, 1:1) moves the master and, through the slave that takes the master's motion as "
+    "its input (eq. 6.2), the drawer, before the therapist's grip catches it; and the therapist is not "
+    "co-located with the drawer: they see it on a screen and correct the error they saw 0.2 s ago. With RMKT "
+    "the same forces meet the heavily damped arm under the therapist's hand. How much more TMKT varies rests "
+    "on those estimates (the master's mass and damping, the grip's stiffness, the delay), none of them the "
+    "thesis's.")
+WHY_NOT_TMKT = (
+    "It does not hold here: the modelled causes (the light master under the reflected force, the late view "
+    "of the drawer) do not unsettle our virtual hand more than the heavily damped arm does; nothing else of "
+    "the participants' loss of immersion is modelled.")
 
 
 def _compliant(task):
@@ -136,14 +158,13 @@ def _participant(rng: np.random.Generator, seconds: float) -> dict:
             "noise_n": float(rng.uniform(0.8, 2.0)), "axis_index": None}
 
 
-def _reference(person: dict, start, axis, rng: np.random.Generator, scale: float = 1.0):
-    """The participant's reference from `start` along `axis`, its lengths divided by `scale` (the
-    master's workspace for TMKT)."""
+def _reference(person: dict, start, axis, rng: np.random.Generator):
+    """The participant's reference opening from `start` along `axis` (the drawer's space)."""
     from studio.session.humans import Reach, Waypoint, timing_error
 
-    mid = start + axis * person["travel_m"] * person["split"] / scale
-    end = start + axis * person["travel_m"] / scale
-    speed = person["speed_m_s"] / scale * (1.0 + 0.05 * rng.normal())
+    mid = start + axis * person["travel_m"] * person["split"]
+    end = start + axis * person["travel_m"]
+    speed = person["speed_m_s"] * (1.0 + 0.05 * rng.normal())
     return Reach(start, [Waypoint(mid, person["pause_s"]), Waypoint(end, 1e9)], speed,
                  start_time=0.3 + abs(timing_error(rng, 0.15)), min_move_s=0.3)
 
@@ -165,49 +186,15 @@ def _rmkt(session, person: dict, seed: int) -> None:
 
 
 def _tmkt(session, person: dict, seed: int) -> None:
-    """The participant's hand on the master; the slave's coupling pulls the handle to the master's
-    scaled motion; the coupling's force is fed back to the master."""
+    """The participant's hand on the master of the session's telerobot (`studio.session.telerobot`),
+    following the same kind of reference in the drawer's space (mapped into the master's by the
+    telerobot); the slave robot at the handle tracks the master, and the drawer's and the patient's
+    force on it comes back to the master."""
     scenario = session.primary
     person["axis_index"] = int(np.argmax(np.abs(scenario.axis)))
-    scenario.therapist_force = TeleoperatedTherapist(scenario, person, seed, session.loop.dt).force
-
-
-class TeleoperatedTherapist:
-    """The TMKT therapist's force at the slave's handle through `haptics.teleop` (see the module). The
-    therapist does not hold the drawer: they see it on a screen and correct the tracking error they
-    saw a visuomotor delay ago (with RMKT their hand is at the handle and feels where it is)."""
-
-    def __init__(self, scenario, person: dict, seed: int, dt: float):
-        from haptics.teleop import HapticMaster, PassivityControl, Teleoperation, TeleopScaling
-
-        rng = np.random.default_rng(seed)
-        self.axis, self.dt = np.asarray(scenario.axis, float), dt
-        self.master = HapticMaster()
-        self.teleop = Teleoperation(TeleopScaling(position_scale=POSITION_SCALE), compliance=None,
-                                    passivity=PassivityControl(), dt=dt)
-        self.teleop.engage(self.master.position, self.master.rotation, scenario.handle, np.eye(3))
-        self.handle = np.asarray(scenario.handle, float)
-        self.plan = _reference(person, np.zeros(3), self.axis, rng, POSITION_SCALE)  # in the master's workspace
-        self.hand = _hand(person, self.axis, GRIP_STIFFNESS_SHARE * person["stiffness_n_per_m"], seed + 1)
-        self.coupling = np.zeros(3)
-        self._seen = np.zeros(max(1, int(round(VISUAL_DELAY_S / dt))))  # tracking errors on their way to the eye
-        self._tick = 0
-
-    def force(self, t, x, v) -> np.ndarray:
-        ref, ref_v, _ = self.plan.reference(t)
-        # the drawer is seen on the screen, late: the hand adds the tracking error it saw VISUAL_DELAY_S ago
-        seen = self._seen[self._tick % len(self._seen)]
-        self._seen[self._tick % len(self._seen)] = (ref - (x - self.handle) / POSITION_SCALE) @ self.axis
-        self._tick += 1
-        ref = ref + VISUAL_GAIN * seen * self.axis
-        hand = self.hand.step(self.dt, self.master.position, self.master.velocity[:3], ref, ref_v)
-        command = self.teleop.step(self.master.position, self.master.rotation, self.master.velocity,
-                                   np.concatenate([-self.coupling, np.zeros(3)]))
-        target_v = POSITION_SCALE * self.master.velocity[:3]
-        along = float((COUPLING_N_PER_M * (command.slave_position - x) + COUPLING_N_S_PER_M * (target_v - v)) @ self.axis)
-        self.coupling = self.axis * float(np.clip(along, -COUPLING_MAX_N, COUPLING_MAX_N))
-        self.master.step(np.concatenate([hand, np.zeros(3)]), command.feedback_wrench, self.dt)
-        return self.coupling
+    rng = np.random.default_rng(seed)
+    scenario.therapist_plan = _reference(person, scenario.handle, scenario.axis, rng)
+    session.telerobot.hand = _hand(person, scenario.axis, GRIP_STIFFNESS_SHARE * person["stiffness_n_per_m"], seed + 1)
 
 
 def _variance_listener(variances: list, imitation: list, axis: int):
@@ -257,13 +244,20 @@ def _differences(quick: bool) -> list[str]:
         "The participants are virtual therapists (a spring-damper hand along a randomised reference with force "
         "noise, studio.session.humans); the thesis's were four able-bodied people whose consistency differed "
         "from person to person in ways a noise level and a stiffness only partly capture.",
-        "TMKT here is the teleoperation of haptics.teleop (an HD2-like master of our own estimates, position "
-        "forward scaled x2, force feedback limited to the master's actuators, passivity control) with the "
-        "slave's tracking modelled as a coupling force at the handle; the thesis's slave was commanded by the "
-        "master's velocity through its impedance controller (eq. 6.2). What makes our TMKT less steady is the "
-        "grip (a stylus held in the fingers, a softer hand), the master's dynamics and seeing the drawer "
-        "only on a screen (the hand corrects the error it saw 0.2 s ago); the thesis's participants' lack of "
-        "immersion is otherwise not modelled.",
+        "TMKT here is the session's telerobotic demonstration (studio.session.telerobot: haptics.teleop's "
+        "HD2-like master of our own estimates, 1:1 position and force scaling as in the thesis, direct force "
+        "reflection of what the slave's sensor measures, limited to the master's actuators; no passivity "
+        "controller, as the thesis names none: with the patient's preloaded spring, an active source, "
+        "haptics.teleop's would damp the master at its limit nearly all the time). The slave robot at the handle takes the master's "
+        "motion as its input and not the sensed force (eq. 6.2 for TMKT), modelled as a coupling force at the "
+        "handle that also cancels the sensed drawer and patient force (its gains are our estimates). The "
+        "therapist sees the drawer only on a screen and corrects the error they saw 0.2 s ago (a visuomotor "
+        "delay, our estimate); the thesis's other factors (the participants' perception, task difficulty) are "
+        "not modelled.",
+        "Most of our TMKT variance comes from the start of each demonstration: the patient's preloaded spring, "
+        "reflected 1:1, moves the light master (and the slave with it) before the therapist's grip holds it; the "
+        "thesis does not say whether its sensor was tared with the spring attached, nor how its participants "
+        "gripped the HD2, so the size of this effect is ours, not a measurement.",
         "K is not given for ch. 6; we use 6 components over (position, velocity), floor 1e-8 in SI units.",
         "The imitation drives the handle at the GMR velocity through the admittance (a feedforward of its "
         "damping plus a damper on the velocity error); the thesis's controller took the GMR velocity as its "
