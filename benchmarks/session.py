@@ -8,8 +8,8 @@ p50/p99 (measured as the real-time loop runs: gc frozen and off, pinned, SCHED_F
 allowed), twice: (a) the whole tick, and (b) the controller's tick, the whole tick minus the
 simulated world measured inside the same tick. In `sim` a tick also steps the world that on a
 real robot runs elsewhere: the driver's `advance_to` (MuJoCo physics of the arm and the robot
-controller's joint servo, `SimDriver`) and the virtual humans' task (`Session._humans_tick`). Both
-are wrapped with timers; (b) is what is left: driver read, wrench processing, contact, admittance,
+controller's joint servo, `SimDriver`), the virtual humans' task (`Session._humans_tick`) and the
+virtual patient's arm that stands in for a marker tracker's stream. They are wrapped with timers; (b) is what is left: driver read, wrench processing, contact, admittance,
 learnt model, goals, safety, record. (The inner timers' own cost, about 1 us, stays in (b).)
 Then what recording adds per tick; fast-mode speed (simulated / wall seconds, the world
 included) at 10 s and 60 s; disk rate. Then real-time lateness p50/p99/max with the loop set up
@@ -41,7 +41,8 @@ perf, cpu_clock = time.perf_counter_ns, time.thread_time_ns
 
 class WorldTimer:
     """Accumulates, within each tick, the wall and CPU time (ns) of the simulated world: the
-    driver's `advance_to` and the scheduler's "humans" task, each wrapped on this session."""
+    driver's `advance_to`, the scheduler's "humans" task and, where the arm markers come from the
+    virtual patient's arm rather than a tracker's stream, that arm (each wrapped on this session)."""
 
     def __init__(self, session):
         self.wall = self.cpu = 0
@@ -49,13 +50,17 @@ class WorldTimer:
         driver.advance_to = self._timed(driver.advance_to)
         task = next(t for t in session.loop.scheduler._tasks if t.name == "humans")
         task.fn = self._timed(task.fn)
+        feed = getattr(session.markers, "feed", None)
+        if feed is not None and feed.source == "virtual":
+            feed.poll = self._timed(feed.poll)
 
     def _timed(self, fn):
         def timed(t):
             w0, c0 = perf(), cpu_clock()
-            fn(t)
+            out = fn(t)
             self.cpu += cpu_clock() - c0
             self.wall += perf() - w0
+            return out
         return timed
 
 

@@ -71,13 +71,18 @@ class Scheduler:
     def dt(self) -> float:
         return 1.0 / self.base_rate_hz
 
-    def add(self, name: str, rate_hz: float, fn: Callable[[float], None]) -> None:
-        """Run `fn(t)` at `rate_hz` (<= the base rate), starting on the current tick."""
+    def add(self, name: str, rate_hz: float, fn: Callable[[float], None], offset_ticks: int = 0) -> None:
+        """Run `fn(t)` at `rate_hz` (<= the base rate), starting `offset_ticks` base ticks from the
+        current one: slower tasks given different offsets never fall on the same tick, so their
+        costs do not add up in one tick's deadline."""
         if not (math.isfinite(rate_hz) and 0 < rate_hz <= self.base_rate_hz):
             raise ValueError(f"tasks[{name}].rate_hz: must be > 0 and <= the base rate {self.base_rate_hz:g} Hz")
+        if isinstance(offset_ticks, bool) or not isinstance(offset_ticks, int) or offset_ticks < 0:
+            raise ValueError(f"tasks[{name}].offset_ticks: must be an integer >= 0, got {offset_ticks!r}")
         if any(t.name == name for t in self._tasks):
             raise ValueError(f"tasks[{name}]: a task of that name is already scheduled")
-        self._tasks.append(_Task(name, float(rate_hz), fn, start_tick=self.tick, next_tick=self.tick))
+        start = self.tick + offset_ticks
+        self._tasks.append(_Task(name, float(rate_hz), fn, start_tick=start, next_tick=start))
 
     def stop(self) -> None:
         """End `run` at the next tick boundary (a driver lost, a stop command)."""

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from typing import Any, Iterator
 
 from tasks.goals import registry as goal_registry
-from tasks.schema_blocks import ID_PATTERN, LEVEL, PARAMS, POSE, REF, obj as _obj, num as _num, text as _text, vec as _vec
+from tasks.schema_blocks import ID_PATTERN, PARAMS, POSE, REF, obj as _obj, num as _num, text as _text, vec as _vec
 
 SCHEMA_ID = "rehab-studio/task"
 VERSION = 1

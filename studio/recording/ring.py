@@ -43,6 +43,8 @@ RECORDER_STATE = 10    # see RecorderState
 
 STATUSES = ("completed", "interrupted", "faulted")
 EVENT_PREFIX = struct.Struct("<dI")
+# one encoder for every event: json.dumps with non-default options builds a new one per call
+_EVENT_JSON = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 
 class RecorderState:
@@ -125,10 +127,13 @@ class _Views:
         self.rows = np.ndarray((layout.capacity, layout.row_floats), np.float64, buf, layout.signal_offset)
         self.loop_events = buf[layout.loop_events_offset:layout.owner_events_offset]
         self.owner_events = buf[layout.owner_events_offset:layout.size]
-        # Map every page of the rows now (one read per page), not as minor faults inside the loop's ticks.
-        # A read maps a shared page writable too; this costs ~1 ms once.
+        # Map every page of the rows and the event slots now (one read per page), not as page faults
+        # inside the loop's ticks (~20 us each on this class of VM). A read maps a shared page
+        # writable too; this costs ~1 ms once.
         per_page = max(1, mmap.PAGESIZE // (8 * layout.row_floats))
         float(self.rows[::per_page, 0].sum())
+        events = np.ndarray((layout.size - layout.loop_events_offset,), np.uint8, buf, layout.loop_events_offset)
+        int(events[::mmap.PAGESIZE].sum())
 
     def release(self) -> None:
         # numpy views and memoryview slices pin the mmap; drop them before closing it
@@ -172,8 +177,7 @@ def encode_event(kind: str, payload: dict | None, limit: int) -> bytes:
     if payload is not None and not isinstance(payload, dict):
         raise ValueError(f"event {kind!r}: payload must be a dict, got {type(payload).__name__}")
     try:
-        data = json.dumps({"kind": kind, "payload": payload or {}}, separators=(",", ":"),
-                          allow_nan=False).encode()
+        data = _EVENT_JSON.encode({"kind": kind, "payload": payload or {}}).encode()
     except (TypeError, ValueError) as exc:
         raise ValueError(f"event {kind!r}: payload must be JSON with finite numbers ({exc})") from None
     if len(data) > limit:

@@ -9,6 +9,8 @@ Posture thus follows the effort a task asks. Base frame, metres.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 UPPER_ARM_M, FOREARM_M = 0.30, 0.28
@@ -29,29 +31,45 @@ class ArmModel:
         self.up = up
         self.swivel_rest = SWIVEL_REST_RAD + rng.normal(0.0, SWIVEL_SD_RAD)
         self.effort = None
+        self._rest, self._up = [float(c) for c in self.rest], [float(c) for c in np.asarray(up, float)]
 
     def markers(self, hand: np.ndarray, force: np.ndarray, dt: float) -> np.ndarray:
-        """(9,): hand, elbow, shoulder; `dt` is the time since the last call (the effort's low-pass)."""
-        magnitude = float(np.linalg.norm(force))
+        """(9,): hand, elbow, shoulder; `dt` is the time since the last call (the effort's low-pass).
+        Float math: it runs inside a session's tick, where each numpy call on a 3-vector costs more
+        than its arithmetic."""
+        hand, (f0, f1, f2) = [float(c) for c in hand], [float(c) for c in force]
+        magnitude = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
         self.effort = magnitude if self.effort is None else \
             self.effort + (magnitude - self.effort) * min(1.0, dt / POSTURE_TIME_S)
         reach = UPPER_ARM_M + FOREARM_M
-        shoulder = self.rest + self.up * SHRUG_M_PER_N * self.effort
-        to_hand = hand - shoulder
-        d = float(np.linalg.norm(to_hand))
-        axis = to_hand / d
+        up = self._up
+        shoulder = [r + u * SHRUG_M_PER_N * self.effort for r, u in zip(self._rest, up)]
+        to_hand = [h - c for h, c in zip(hand, shoulder)]
+        d = _norm(to_hand)
+        axis = [c / d for c in to_hand]
         if d > EASY_REACH * reach:  # lean in: the shoulder follows the hand
-            shoulder = shoulder + axis * (d - EASY_REACH * reach)
+            shoulder = [c + a * (d - EASY_REACH * reach) for c, a in zip(shoulder, axis)]
             d = EASY_REACH * reach
         cos_a = (UPPER_ARM_M ** 2 + d ** 2 - FOREARM_M ** 2) / (2 * UPPER_ARM_M * d)
-        a = float(np.arccos(np.clip(cos_a, -1.0, 1.0)))
-        down = -self.up - float(-self.up @ axis) * axis
-        down /= np.linalg.norm(down)
-        side = np.cross(axis, down)
+        a = math.acos(min(1.0, max(-1.0, cos_a)))
+        along = -_dot(up, axis)  # of "down" (-up) along the arm's axis
+        down = [-u - along * c for u, c in zip(up, axis)]
+        length = _norm(down)
+        down = [c / length for c in down]
+        side = [axis[1] * down[2] - axis[2] * down[1], axis[2] * down[0] - axis[0] * down[2],
+                axis[0] * down[1] - axis[1] * down[0]]
         swivel = self.swivel_rest + SWIVEL_PER_N * self.effort
-        around = np.cos(swivel) * down + np.sin(swivel) * side
-        elbow = shoulder + UPPER_ARM_M * (np.cos(a) * axis + np.sin(a) * around)
-        return np.concatenate([hand, elbow, shoulder])
+        cs, sn, ca, sa = math.cos(swivel), math.sin(swivel), math.cos(a), math.sin(a)
+        elbow = [c + UPPER_ARM_M * (ca * x + sa * (cs * w + sn * y)) for c, x, w, y in zip(shoulder, axis, down, side)]
+        return np.array(hand + elbow + shoulder)
+
+
+def _norm(v) -> float:
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+def _dot(u, v) -> float:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 
 
 def rest_shoulder(scenario, up: np.ndarray, stance_base: np.ndarray, hand_start: np.ndarray) -> np.ndarray:

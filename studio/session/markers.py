@@ -128,7 +128,7 @@ class MarkerChannel:
         self.row[-1] = 0.0
         self.queue: deque = deque()
         self.samples = 0
-        session.loop.scheduler.add("markers", POLL_HZ, self.poll)
+        session.loop.scheduler.add("markers", POLL_HZ, self.poll, offset_ticks=3)  # off the goals' ticks
 
     def poll(self, t: float) -> None:
         self.queue.extend(self.feed.poll(t))

@@ -62,7 +62,7 @@ class SessionRecorder:
         scheduler = self.session.loop.scheduler
         scheduler.add("record", scheduler.base_rate_hz, self.tick)
         if hasattr(self.recording, "supervise"):  # the owner's side (not a worker's ring writer)
-            scheduler.add("recorder_watch", SUPERVISE_RATE_HZ, self.recording.supervise)
+            scheduler.add("recorder_watch", SUPERVISE_RATE_HZ, self.recording.supervise, offset_ticks=7)
 
     def tick(self, t: float) -> None:
         s, loop = self.session, self.session.loop

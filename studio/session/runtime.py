@@ -35,6 +35,7 @@ MODES = ("practice", "demonstrate", "assist", "unassisted")
 ROBOTS = ("sim", "udp")
 HAPTIC_RATE_HZ = 1000.0
 GOAL_RATE_HZ = 100.0
+PROGRESS_RATE_HZ = 10.0  # goal scores and progress events
 ROTATIONS_BLOCKED = (True, True, True, False, False, False)  # the thesis's tasks: translations only
 
 
@@ -80,10 +81,11 @@ class Session:
         self.lateness_log: list = []  # per real-time tick
         self.mean_progress_cached = 0.0
         self.patient_limits: LimitSet | None = None  # the therapist's limits for this patient (build)
-        self._goal_ticks = 0
         sched = loop.scheduler
         sched.add("humans", HAPTIC_RATE_HZ, self._humans_tick)
+        # the slower tasks on ticks of their own (offsets: goals 0, markers 3, progress 5, recorder watch 7)
         sched.add("goals", GOAL_RATE_HZ, self._goals_tick)
+        sched.add("progress", PROGRESS_RATE_HZ, self._progress_tick, offset_ticks=5)
 
     # --- the clock ---------------------------------------------------------------------------
     @property
@@ -181,12 +183,13 @@ class Session:
         state.tool_pos[:] = self.base_pos + self.base_rot @ self.sample.tool_position
         for scenario in self.scenarios.values():
             scenario.update(t, state)
-        self._goal_ticks += 1
-        if self._goal_ticks % 10 == 0:  # progress every 0.1 s: scoring costs more than a tick
-            scores = self.progress()
-            self.mean_progress_cached = _mean([sc.progress for sc in scores.values()])
-            if self.recorder is not None:
-                self.recorder.progress_events(t, scores)
+
+    def _progress_tick(self, t: float) -> None:
+        """The goals' scores for the progress bar and the recording (scoring costs more than a tick)."""
+        scores = self.progress()
+        self.mean_progress_cached = _mean([sc.progress for sc in scores.values()])
+        if self.recorder is not None:
+            self.recorder.progress_events(t, scores)
 
     # --- results -----------------------------------------------------------------------------
     def progress(self) -> dict:

@@ -1,5 +1,6 @@
 """Issue 15, items 11, 12, 18-20, 22, 23: what a new user hits across the CLI."""
 
+import argparse
 import json
 import os
 import stat
@@ -150,7 +151,7 @@ def _commands_with_json():
         for action in parser._actions:
             if "--json" in action.option_strings:
                 found.add(prefix.strip())
-            if hasattr(action, "choices") and isinstance(action.choices, dict):
+            if isinstance(action, argparse._SubParsersAction):  # a --flag may take a dict of choices too
                 for name, sub in action.choices.items():
                     walk(sub, f"{prefix} {name}")
     walk(build_parser(), "")

@@ -96,3 +96,46 @@ def test_the_hands_float_step_equals_the_numpy_form(axis):
         out = hand.step(0.001, x, v, x_ref, v_ref, press)
         assert np.allclose(out, force, rtol=1e-12, atol=1e-12)
         assert np.allclose(hand.learnt, learnt, rtol=1e-12, atol=1e-12)
+
+
+def numpy_arm_markers(arm, hand, force, dt, effort):
+    """`ArmModel.markers` as it was written in numpy (the reference for its float form)."""
+    from studio.session.arm import EASY_REACH, FOREARM_M, SHRUG_M_PER_N, SWIVEL_PER_N, UPPER_ARM_M, POSTURE_TIME_S
+
+    magnitude = float(np.linalg.norm(force))
+    effort = magnitude if effort is None else effort + (magnitude - effort) * min(1.0, dt / POSTURE_TIME_S)
+    reach = UPPER_ARM_M + FOREARM_M
+    shoulder = arm.rest + arm.up * SHRUG_M_PER_N * effort
+    to_hand = hand - shoulder
+    d = float(np.linalg.norm(to_hand))
+    axis = to_hand / d
+    if d > EASY_REACH * reach:
+        shoulder = shoulder + axis * (d - EASY_REACH * reach)
+        d = EASY_REACH * reach
+    a = float(np.arccos(np.clip((UPPER_ARM_M ** 2 + d ** 2 - FOREARM_M ** 2) / (2 * UPPER_ARM_M * d), -1.0, 1.0)))
+    down = -arm.up - float(-arm.up @ axis) * axis
+    down /= np.linalg.norm(down)
+    swivel = arm.swivel_rest + SWIVEL_PER_N * effort
+    around = np.cos(swivel) * down + np.sin(swivel) * np.cross(axis, down)
+    elbow = shoulder + UPPER_ARM_M * (np.cos(a) * axis + np.sin(a) * around)
+    return np.concatenate([hand, elbow, shoulder]), effort
+
+
+def test_the_virtual_arms_float_markers_equal_the_numpy_form_and_keep_its_segment_lengths():
+    from studio.session.arm import FOREARM_M, UPPER_ARM_M, ArmModel
+
+    rng = np.random.default_rng(3)
+    for seed in range(100):
+        up = rng.normal(size=3)
+        up /= np.linalg.norm(up)
+        rest = rng.normal(0.0, 0.3, 3)
+        arm, effort = ArmModel(rest, up, np.random.default_rng(seed)), None
+        for _ in range(10):
+            hand, force = arm.rest + rng.normal(0.0, 0.35, 3), rng.normal(0.0, 20.0, 3)
+            expected, effort = numpy_arm_markers(arm, hand, force, 0.05, effort)
+            got = arm.markers(hand, force, 0.05)
+            np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+            h, e, s = got.reshape(3, 3)
+            assert np.linalg.norm(e - s) == pytest.approx(UPPER_ARM_M, abs=1e-12)
+            if np.linalg.norm(h - s) < UPPER_ARM_M + FOREARM_M - 1e-9:  # within reach: the forearm fits
+                assert np.linalg.norm(h - e) == pytest.approx(FOREARM_M, abs=1e-9)

@@ -44,10 +44,23 @@ def test_tasks_added_later_start_on_the_current_tick():
     assert seen == [0.010, 0.012]
 
 
+def test_offset_tasks_keep_their_rate_and_never_share_a_tick():
+    sched, ticks = Scheduler(1000.0), {"goals": [], "markers": [], "progress": []}
+    for name, rate, offset in (("goals", 100.0, 0), ("markers", 100.0, 3), ("progress", 10.0, 5)):
+        sched.add(name, rate, lambda t, name=name: ticks[name].append(round(t * 1000)), offset_ticks=offset)
+    sched.run(1.0)
+    assert ticks["goals"] == list(range(0, 1000, 10))
+    assert ticks["markers"] == list(range(3, 1000, 10))
+    assert ticks["progress"] == list(range(5, 1000, 100))
+    assert not set(ticks["goals"]) & set(ticks["markers"]) and not set(ticks["markers"]) & set(ticks["progress"])
+
+
 def test_bad_rates_are_refused():
     sched = Scheduler(1000.0)
     with pytest.raises(ValueError, match=r"tasks\[x\].rate_hz"):
         sched.add("x", 2000.0, print)
+    with pytest.raises(ValueError, match=r"tasks\[y\].offset_ticks"):
+        sched.add("y", 10.0, print, offset_ticks=-1)
     with pytest.raises(ValueError, match="base_rate_hz"):
         Scheduler(0)
 
