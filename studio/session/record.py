@@ -34,6 +34,7 @@ SIGNALS = (
 ) + MARKER_SIGNALS
 PROGRESS_EVENT_STEP = 0.01  # a goal_progress event whenever a goal's progress moved this much
 SUPERVISE_RATE_HZ = 10.0  # how often the session checks that its recorder process lives
+SUPERVISE_OFFSET_TICKS = 7  # on ticks of its own (off the goals', markers' and progress' ticks)
 
 
 class SessionRecorder:
@@ -62,7 +63,8 @@ class SessionRecorder:
         scheduler = self.session.loop.scheduler
         scheduler.add("record", scheduler.base_rate_hz, self.tick)
         if hasattr(self.recording, "supervise"):  # the owner's side (not a worker's ring writer)
-            scheduler.add("recorder_watch", SUPERVISE_RATE_HZ, self.recording.supervise, offset_ticks=7)
+            scheduler.add("recorder_watch", SUPERVISE_RATE_HZ, self.recording.supervise,
+                          offset_ticks=SUPERVISE_OFFSET_TICKS)
 
     def tick(self, t: float) -> None:
         s, loop = self.session, self.session.loop

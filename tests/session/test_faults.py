@@ -121,6 +121,7 @@ def test_ctrl_c_stops_a_realtime_run_cleanly(tmp_path):
 
 def test_a_recorder_killed_three_times_mid_session_is_replaced_and_the_recording_stays_whole(tmp_path):
     from studio.recording.ring import RECORDER_STATE, RecorderState
+    from studio.session.record import SUPERVISE_OFFSET_TICKS, SUPERVISE_RATE_HZ
 
     session = session_api.build(templates.make("drawer"))
     kills = []
@@ -143,5 +144,6 @@ def test_a_recorder_killed_three_times_mid_session_is_replaced_and_the_recording
     assert recorded.summary["segments"] == ["signals.mcap", "signals.1.mcap", "signals.2.mcap", "signals.3.mcap"]
     lost = [e for e in recorded.events("fault") if e.payload.get("reason") == "recorder_lost"]
     assert len(lost) == 3 and [e.payload["segment"] for e in lost] == [0, 1, 2]
-    assert all(k <= e.t <= k + 0.1 + 1e-9 for k, e in zip(kills, lost))  # noticed within the 10 Hz check
+    check = 1.0 / SUPERVISE_RATE_HZ + SUPERVISE_OFFSET_TICKS * 1e-3  # the 10 Hz check, on its own ticks
+    assert all(k <= e.t <= k + check + 1e-9 for k, e in zip(kills, lost))  # by the second check after the kill at the latest (the first may find it not yet dead)
     assert len(recorded.events("recording.resumed")) == 3
