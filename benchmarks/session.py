@@ -9,8 +9,9 @@ allowed), twice: (a) the whole tick, and (b) the controller's tick, the whole ti
 simulated world measured inside the same tick. In `sim` a tick also steps the world that on a
 real robot runs elsewhere: the driver's `advance_to` (MuJoCo physics of the arm and the robot
 controller's joint servo, `SimDriver`), the virtual humans' task (`Session._humans_tick`) and the
-virtual patient's arm that stands in for a marker tracker's stream. They are wrapped with timers; (b) is what is left: driver read, wrench processing, contact, admittance,
-learnt model, goals, safety, record. (The inner timers' own cost, about 1 us, stays in (b).)
+virtual patient's arm that stands in for a marker tracker's stream. They are wrapped with
+timers; (b) is what is left: driver read, wrench processing, contact, admittance, learnt model,
+goals, safety, record. (The inner timers' own cost, about 1 us, stays in (b).)
 Then what recording adds per tick; fast-mode speed (simulated / wall seconds, the world
 included) at 10 s and 60 s; disk rate. Then real-time lateness p50/p99/max with the loop set up
 for real time (gc frozen, pinned, SCHED_FIFO if allowed): a short run, or with `--lateness` 60 s
