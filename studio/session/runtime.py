@@ -157,7 +157,7 @@ class Session:
             if self.humans:
                 s.patient_force = scenario.patient_force(t, x, v)
                 s.therapist_force = slave if slave is not None else \
-                    scenario.therapist_force(t, x, v) if demonstrating else np.zeros(3)
+                    scenario.therapist_force(t, x, v) if demonstrating else scenario.experimenter_force(t, x, v)
                 self._push(s.patient_force + s.therapist_force)
             if self.assist is not None and self.assist.element is not None:
                 s.assist_force = self.assist.element.force

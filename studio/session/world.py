@@ -76,6 +76,11 @@ class Scenario(abc.ABC):
     def therapist_force(self, t: float, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         return np.zeros(3)
 
+    def experimenter_force(self, t: float, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """A third person's force on the handle outside `demonstrate` (recorded as the therapist's;
+        none unless a protocol sets one up, e.g. `DrawerScenario.pull_and_release`)."""
+        return _NO_FORCE
+
     def before_tick(self, t: float, x: np.ndarray, v: np.ndarray, therapist: bool) -> None:
         """Anything the scenario moves itself before the physics tick (the bar's far end)."""
 
@@ -99,6 +104,10 @@ class Scenario(abc.ABC):
 
     def score(self) -> scoring.GoalScore:
         return self.tracker.score()
+
+
+_NO_FORCE = np.zeros(3)
+_NO_FORCE.flags.writeable = False
 
 
 def _qpos(scene, joint: str) -> int:
@@ -189,6 +198,10 @@ def _paint_size(scene, goal) -> tuple[float, float]:
 
 # ------------------------------------------------------------------------ drawer (ch. 5)
 
+# the pull-and-release hand pulls so that its force and the patient's stay under the arm's 100 N force limit
+EXPERIMENTER_PULL_N = 92.0
+
+
 class DrawerScenario(Scenario):
     """The drawer held at its handle from the start. The ch. 5 patient is spring-like: a spring
     pulling the handle open that relaxes before the drawer is fully open (the drawer's
@@ -210,6 +223,7 @@ class DrawerScenario(Scenario):
             damping=p["damping_n_s_per_m"], static_friction=p["rail_friction_n"], lower=0.0, upper=p["travel_m"]),
             Coupling(3000.0, 20.0), dt=place.dt, name="drawer")
         self.elements = [self.drawer]
+        self.travel = float(p["travel_m"])
         spring = p["patient_spring_n_per_m"] or 100.0
         self.patient_rest = p["patient_spring_rest_m"]
         self.hand = Hand(_abilities(place), stiffness_n_per_m=600.0, damping_n_s_per_m=40.0, axis=self.axis,
@@ -221,6 +235,31 @@ class DrawerScenario(Scenario):
         self.therapist_plan = Reach(self.handle, [Waypoint(self.handle + self.axis * travel, 1e9)],
                                     speed_m_s=0.012 * (1.0 + 0.1 * self.rng.normal()), start_time=delay)
         self.slide_qpos = _qpos(place.scene, place.scene.goals[goal["id"]].joints[0])
+        self.pull = None  # (grip time, hold time) of `pull_and_release`, or None
+        self.released_at: float | None = None
+
+    def pull_and_release(self, grip_s: float, hold_s: float = 0.5, full_share: float = 0.96) -> None:
+        """Thesis 5.3.1's extra unassisted data: at `grip_s` (once the patient's spring has settled) an
+        experimenter's hand pulls the drawer to `full_share` of its travel, holds it `hold_s` and lets
+        go, so the drawer returns against the patient to equilibrium; `released_at` is then set."""
+        self.pull = (float(grip_s), float(hold_s), full_share * self.travel)
+        self.experimenter = Hand(Abilities(max_force_n=2 * EXPERIMENTER_PULL_N, fatigue_per_min=0.0, noise_n=0.5),
+                                 stiffness_n_per_m=0.0, damping_n_s_per_m=0.0, axis=self.axis,
+                                 axial_stiffness=2000.0, axial_damping=0.0, seed=self.place.seed + 2)
+        self._full_at = None
+
+    def experimenter_force(self, t, x, v):
+        if self.pull is None or t < self.pull[0] or self.released_at is not None:
+            return _NO_FORCE
+        grip_s, hold_s, full = self.pull
+        if self._full_at is None and self.opening() >= full:
+            self._full_at = t
+        if self._full_at is not None and t >= self._full_at + hold_s:
+            self.released_at = t
+            return _NO_FORCE
+        beyond = self.handle + self.axis * (self.travel + 0.05)  # pulls into the end stop
+        pull = float(self.experimenter.step(self.dt, x, v, beyond, np.zeros(3)) @ self.axis)
+        return self.axis * min(max(0.0, pull), EXPERIMENTER_PULL_N - float(self.hand.force @ self.axis))
 
     def opening(self) -> float:
         return float(self.drawer.dynamics.s)

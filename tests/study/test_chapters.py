@@ -75,6 +75,29 @@ def test_ch5_learnt_force_against_the_demonstrations_and_the_same_bytes_again(ch
     assert (again / "numbers.json").read_bytes() == (ch5 / "numbers.json").read_bytes()
 
 
+def test_ch5_unassisted_drawer_is_pulled_fully_open_then_returns_against_the_patient(ch5):
+    from studio.recording import open_session
+    from studio.study import ch5 as chapter
+    from tasks import templates
+
+    travel = templates.make("drawer").object("drawer")["params"]["travel_m"]
+    signals = open_session(ch5 / "recordings" / "unassisted-1").signals
+    t, x = signals["robot.tool_position"]
+    _, experimenter = signals["therapist.force"]  # the experimenter's hand, recorded as the other human's
+    axis = int(np.argmax(np.ptp(x, axis=0)))
+    opening = np.abs(x[:, axis] - x[0, axis])
+    top = int(np.argmax(opening))
+    assert opening[top] >= 0.95 * travel
+    pulling = np.linalg.norm(experimenter, axis=1) > 0
+    grip, release = t[pulling][0], t[pulling][-1]
+    assert grip >= chapter.GRIP_S[True] and release < t[top] + 1.0  # let go at the top
+    assert not pulling[t > release].any() and not pulling[t < grip].any()
+    # back towards the patient's equilibrium: the opening falls after the release, and keeps falling
+    after = opening[t > release + 0.1]
+    assert after[-1] < opening[top] - 0.05 and np.all(np.diff(after[:: max(1, len(after) // 20)]) < 0)
+    assert _numbers(ch5)["ours"]["pull_release_at_s"][0] == pytest.approx(release, abs=0.01)
+
+
 def test_ch6_t_test_is_scipys_on_the_participants_variances(ch6):
     doc = _study_folder_is_complete(ch6, sessions=12)
     rmkt, tmkt = doc["ours"]["participant_means_rmkt_mm2_s2"], doc["ours"]["participant_means_tmkt_mm2_s2"]
