@@ -419,6 +419,7 @@ class BarScenario(Scenario):
         self.therapist_lag_s = 0.3 + abs(timing_error(self.rng, 0.1))
         self.therapist_z = self.pivot_z0
         self.pivot_target = None  # set by a learnt model (assist)
+        self.therapist_hold_m = None  # a constant height of the therapist's end above its rest (m), or the rule
         self.slave_driven = False
         joints = place.scene.goals[goal["id"]].joints
         self.tilt_qpos = _qpos(place.scene, next(j for j in joints if j.endswith("tilt")))
@@ -434,8 +435,10 @@ class BarScenario(Scenario):
 
     def before_tick(self, t, x, v, therapist):
         if therapist:  # ch. 3 behaviours on the patient's vertical speed, through the therapist's lag
-            speed = float(v[2])
-            want = self.pivot_z0 - 0.12 * min(1.0, max(-0.4, (0.06 - speed) / 0.06))
+            if self.therapist_hold_m is None:
+                want = self.pivot_z0 - 0.12 * min(1.0, max(-0.4, (0.06 - float(v[2])) / 0.06))
+            else:  # ch. 3 phase one: one behaviour, the therapist's end held at a constant height
+                want = self.pivot_z0 + self.therapist_hold_m
             want += self.rng.normal(0.0, 0.002)
             self.therapist_z += (want - self.therapist_z) * (self.dt / self.therapist_lag_s)
             if not self.slave_driven:  # over a telerobot the slave sets the height (`BarSlave`)

@@ -39,6 +39,12 @@ OUTPUT = "therapist.position[2]"
 # the therapist's end of the bar over the HD2-like master (studio.session.telerobot): half the load
 # on that end is fed back (our estimate: the HD2's actuators could not render all of it)
 FEEDBACK_SCALE = 0.5
+# phase one (thesis 3.3.3, Fig. 3.6 a-c): one behaviour, the therapist's end held at a constant height
+# (m above its rest; the thesis's "plus 45" assists: the therapist's end lowered, the sliding mass
+# towards them), the patient reaching at the medium speed ("velocity-independent patient trajectories")
+PHASE_ONE_HOLD_M = {"negative 45": 0.05, "plus 45": -0.05, "zero": 0.0}
+PHASE_ONE_PATIENT = "medium"
+SETTLE_S = 1.0  # phase-one heights are compared after the therapist's end has got to its hold
 
 
 def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
@@ -96,6 +102,8 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                            seconds=_seconds(ends, behaviour, r), seed=r,
                            prepare=lambda s, b=behaviour, r=r: (_patient(s, ends, b, r), s.listeners.append(_tracer(trace))))
             imitations[behaviour] = np.asarray(trace)
+    phase_one, traces_one = _phase_one(task, ends, rec, Path(out_dir), telerobot, quick=quick, seed=seed)
+    ours["phase_one"] = phase_one
     fast_best = average_mm["fast"] <= min(average_mm[b] for b in ("slow", "back"))
     back_worst = average_mm["back"] >= max(average_mm[b] for b in ("slow", "medium", "fast"))
     why_not = ("; the thesis puts its slow and back errors down to tremor and fatigue in the patient's slow "
@@ -122,11 +130,90 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 "patient mean reach speed (m/s)": ", ".join(f"{b} {PATIENT_SPEED_M_S[b]}" for b in BEHAVIOURS),
                 "patient hand tremor (N RMS, Hz)": f"{PATIENT_TREMOR_N:g}, {TREMOR_BAND_HZ[0]:g}-{TREMOR_BAND_HZ[1]:g}",
                 "demonstration": "telerobotic (studio.session.telerobot)",
-                "imitations (assist)": len(imitations)}
-    tables = {"folds": [{"left_out": f["left_out"], "label": f["label"], "mae_mm": f["mae_mm"]} for f in ours["folds"]]}
+                "imitations (assist)": len(imitations),
+                "phase one": f"{', '.join(PHASE_ONE_HOLD_M)}: {_phase_one_demos(quick)} demonstration(s) each (the "
+                             f"therapist's end held {', '.join(f'{v * 1000:+.0f}' for v in PHASE_ONE_HOLD_M.values())} mm), "
+                             f"a GMM of K = {N_COMPONENTS} per behaviour, one assist session each"}
+    tables = {"folds": [{"left_out": f["left_out"], "label": f["label"], "mae_mm": f["mae_mm"]} for f in ours["folds"]],
+              "phase_one": [{"behaviour": b, **v} for b, v in phase_one.items()]}
+    figures = {**_figures(matrices, labels, imitations), "fig3_6_phase_one": _phase_one_figure(traces_one)}
     return StudyResult(ours=ours, thesis={"table_3_1_mm": THESIS_TABLE, "overall_average_mm": THESIS_AVERAGE},
-                       rows=rows, figures=_figures(matrices, labels, imitations), differences=_differences(quick),
+                       rows=rows, figures=figures, differences=_differences(quick),
                        findings=findings, protocol=protocol, tables=tables)
+
+
+def _phase_one_demos(quick: bool) -> int:
+    return 1 if quick else 3  # the thesis gives no number for phase one; three, as in phase two
+
+
+def _phase_one(task, ends, rec: Path, out_dir: Path, telerobot, *, quick: bool, seed: int):
+    """Thesis phase one: per behaviour, telerobotic demonstrations with the therapist's end held at
+    one height, a GMM/GMR (phase two's settings) of them alone, and an assist session with it.
+    Returns per behaviour the demonstrated and reproduced lowering of the therapist's end (mm, after
+    SETTLE_S; positive: lowered, assisting) and the reproduction's MAE against the demonstrated
+    height, and the reproductions' traces."""
+    import lfd
+    from studio.session.demos import read_demonstrations
+
+    from .common import session_signals
+
+    results, traces = {}, {}
+    for behaviour, hold in PHASE_ONE_HOLD_M.items():
+        def prepare(session, r, trace=None):
+            _patient(session, ends, PHASE_ONE_PATIENT, r)
+            session.primary.therapist_hold_m = hold
+            if trace is not None:
+                session.listeners.append(_tracer(trace))
+
+        folders = []
+        for i in range(_phase_one_demos(quick)):
+            folder, r = rec / f"phase1-{behaviour.replace(' ', '')}-{i + 1}", child_seed(seed, "phase one", behaviour, i)
+            record_session(task, folder, mode="demonstrate", seconds=_phase_one_seconds(ends, quick, r), seed=r,
+                           demonstration="telerobotic", telerobot=telerobot, prepare=lambda s, r=r: prepare(s, r))
+            folders.append(folder)
+        demos, _ = read_demonstrations(folders)
+        X, mapping = lfd.simultaneous(demos, list(INPUTS), [OUTPUT], n_samples=SAMPLES)
+        mixture = lfd.fit_gmm(X, N_COMPONENTS, reg=REG, seed=child_seed(seed, "phase one gmm", behaviour) % 2**31)
+        model = save_checked_model(out_dir / f"model-phase1-{behaviour.replace(' ', '')}.json",
+                                   lfd.LearntModel(mixture, mapping, {"n_components": N_COMPONENTS, "reg": REG}), task)
+        r, trace = child_seed(seed, "phase one", behaviour, "reproduction"), []
+        record_session(task, rec / f"phase1-{behaviour.replace(' ', '')}-reproduction", mode="assist", model=model,
+                       seconds=_phase_one_seconds(ends, quick, r), seed=r, prepare=lambda s: prepare(s, r, trace))
+        tr = np.asarray(trace)
+        held = []
+        for folder in folders:
+            t, z = session_signals(folder)["therapist.position"]
+            held.append((z[0, 2], z[t >= SETTLE_S, 2]))
+        rest = held[0][0]
+        demonstrated = float(np.mean(np.concatenate([h for _, h in held])))
+        reproduced = tr[tr[:, 0] >= SETTLE_S, 3]
+        results[behaviour] = {"hold_mm": hold * 1000, "demonstrated_lowered_mm": (rest - demonstrated) * 1000,
+                              "reproduced_lowered_mm": float(rest - reproduced.mean()) * 1000,
+                              "mae_mm": float(np.mean(np.abs(reproduced - demonstrated))) * 1000}
+        traces[behaviour] = tr
+    return results, traces
+
+
+def _phase_one_seconds(ends, quick: bool, seed: int) -> float:
+    return 3.0 if quick else _seconds(ends, PHASE_ONE_PATIENT, seed)
+
+
+def _phase_one_figure(traces: dict):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(traces), figsize=(12, 3.5), sharey=True)
+    for ax, (letter, behaviour) in zip(axes, (("a", "negative 45"), ("b", "plus 45"), ("c", "zero"))):
+        tr = traces[behaviour]
+        ax.plot(tr[:, 0], (tr[:, 1] - tr[0, 1]) * 1000, "r-", label="patient height")
+        ax.plot(tr[:, 0], (tr[:, 3] - tr[0, 3]) * 1000, "b--", label="GMR therapist height")
+        ax.plot(tr[:, 0], tr[:, 2] * 1000, "k:", label="patient velocity (mm/s)")
+        ax.set_title(f"({letter}) {behaviour}")
+        ax.set_xlabel("t (s)")
+    axes[0].set_ylabel("height change (mm)")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Fig. 3.6 a-c: phase one, GMR output in assist sessions (one behaviour per model)")
+    fig.tight_layout()
+    return fig
 
 
 def _bar_ends(task) -> tuple[np.ndarray, np.ndarray]:
@@ -229,10 +316,17 @@ def _differences(quick: bool) -> list[str]:
         "used the recordings at their rate. The covariance floor is 1e-6 in SI units (1 mm, 1 mm/s).",
         "The bar, its sliding mass and springs are rendered physics (haptics.task_loads.TiltingBar), the arm "
         "MuJoCo; the thesis's bar had a potentiometer and real springs.",
+        "Phase one (the phase_one table, Fig. 3.6 a-c) has no thesis numbers: the thesis shows only Fig. 3.6 a-c and "
+        "does not say how many demonstrations it used; we use three per behaviour (one in the quick protocol). "
+        "Its 'plus 45', 'negative 45' and 'zero' are bar angles read on its potentiometer; our therapist holds "
+        "their end of the bar 50 mm below, 50 mm above or at its rest height (the range of the phase-two rule), "
+        "against a patient reaching at the medium speed, and the table compares the therapist's end's "
+        "height after the first second.",
     ]
     if quick:
         out.append("Quick protocol: two demonstrations per behaviour (8 in all; the thesis: three, 12 in all), no "
-                   "imitation sessions; Table 3.1's third trial is left empty.")
+                   "imitation sessions; Table 3.1's third trial is left empty; phase one: one 3 s demonstration and reproduction "
+                   "per behaviour.")
     return out
 
 

@@ -123,7 +123,7 @@ def test_ch3_leave_one_out_folds_never_hold_the_left_out_demonstration(ch3, monk
     from studio.session.demos import read_demonstrations
     from studio.study import ch3 as chapter
 
-    doc = _study_folder_is_complete(ch3, sessions=8)
+    doc = _study_folder_is_complete(ch3, sessions=8 + 6)  # + phase one: a demonstration and a reproduction each
     folds = doc["ours"]["folds"]
     from studio.recording import open_session
 
@@ -151,6 +151,31 @@ def test_ch3_leave_one_out_folds_never_hold_the_left_out_demonstration(ch3, monk
         assert len(train) == sum(len(m) for m in matrices) - len(matrices[i])
     # the table's errors are the recordings' errors
     assert [f.mae[0] * 1000 for f in result.folds] == pytest.approx([f["mae_mm"] for f in folds], rel=1e-6)
+
+
+def test_ch3_phase_one_reproduces_each_held_height_from_its_own_demonstration(ch3):
+    from studio.recording import open_session
+    from studio.study import ch3 as chapter
+
+    phase_one = _numbers(ch3)["ours"]["phase_one"]
+    assert set(phase_one) == set(chapter.PHASE_ONE_HOLD_M)
+    lowered = {}
+    for behaviour, row in phase_one.items():
+        name = behaviour.replace(" ", "")
+        demo = open_session(ch3 / "recordings" / f"phase1-{name}-1").signals["therapist.position"]
+        repro = open_session(ch3 / "recordings" / f"phase1-{name}-reproduction").signals["therapist.position"]
+        rest = demo[1][0, 2]
+        settled = demo[0] >= chapter.SETTLE_S
+        # the table is the recordings': the demonstrated hold, and the reproduction's (traced every 10 ticks)
+        assert row["demonstrated_lowered_mm"] == pytest.approx((rest - demo[1][settled, 2].mean()) * 1000, abs=1e-6)
+        assert row["reproduced_lowered_mm"] == pytest.approx(
+            (rest - repro[1][repro[0] >= chapter.SETTLE_S, 2].mean()) * 1000, abs=1.0)
+        # the demonstration held the therapist's end where the behaviour says (within 5 mm of noise and lag)
+        assert row["demonstrated_lowered_mm"] == pytest.approx(-row["hold_mm"], abs=5.0)
+        lowered[behaviour] = row["reproduced_lowered_mm"]
+    # the reproductions keep the demonstrated behaviours apart: assisting lowers, resisting raises
+    assert lowered["plus 45"] > lowered["zero"] > lowered["negative 45"]
+    assert (ch3 / "tables" / "phase_one.csv").is_file() and (ch3 / "figures" / "fig3_6_phase_one.svg").is_file()
 
 
 def test_bad_chapter_and_a_foreign_folder_are_refused(tmp_path, capsys):
