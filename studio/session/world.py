@@ -206,7 +206,8 @@ class DrawerScenario(Scenario):
     """The drawer held at its handle from the start. The ch. 5 patient is spring-like: a spring
     pulling the handle open that relaxes before the drawer is fully open (the drawer's
     patient_spring_*; a default weak spring when the drawer has none). The therapist pulls along a
-    minimum-jerk opening with a timing error and noise (kinesthetic teaching)."""
+    minimum-jerk opening with a timing error and noise (kinesthetic teaching). `pull_and_release`
+    adds an experimenter who pulls the drawer fully open and lets go (ch. 5's unassisted protocol)."""
 
     def __init__(self, goal, place: Place):
         super().__init__(goal, place)
@@ -235,7 +236,7 @@ class DrawerScenario(Scenario):
         self.therapist_plan = Reach(self.handle, [Waypoint(self.handle + self.axis * travel, 1e9)],
                                     speed_m_s=0.012 * (1.0 + 0.1 * self.rng.normal()), start_time=delay)
         self.slide_qpos = _qpos(place.scene, place.scene.goals[goal["id"]].joints[0])
-        self.pull = None  # (grip time, hold time) of `pull_and_release`, or None
+        self.pull = None  # (grip time, hold time, opening to reach) of `pull_and_release`, or None
         self.released_at: float | None = None
 
     def pull_and_release(self, grip_s: float, hold_s: float = 0.5, full_share: float = 0.96) -> None:

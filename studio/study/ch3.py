@@ -9,7 +9,11 @@ fast, neutral at medium; the bar scenario of `studio.session.world`) and moves a
 D = 3 (patient height, patient vertical velocity, therapist height), GMR of the therapist's height
 on the other two; each demonstration in turn is left out and predicted by a GMM of the rest
 (`lfd.leave_one_out`): the mean absolute error per left-out demonstration, in mm (Table 3.1). In
-the full protocol a GMM of all twelve then assists one session per behaviour (Fig. 3.6).
+the full protocol a GMM of all twelve then assists one session per behaviour (Fig. 3.6 d-g).
+Phase one (thesis 3.3.3, Fig. 3.6 a-c): per behaviour "plus 45", "negative 45", "zero" the
+therapist holds their end at one height (`BarScenario.therapist_hold_m`), a GMM/GMR with the same
+settings learns those demonstrations alone and assists one session: the `phase_one` table sets the
+reproduced height of the therapist's end against the demonstrated one (no thesis numbers exist).
 """
 from __future__ import annotations
 
@@ -131,8 +135,9 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 "patient hand tremor (N RMS, Hz)": f"{PATIENT_TREMOR_N:g}, {TREMOR_BAND_HZ[0]:g}-{TREMOR_BAND_HZ[1]:g}",
                 "demonstration": "telerobotic (studio.session.telerobot)",
                 "imitations (assist)": len(imitations),
-                "phase one": f"{', '.join(PHASE_ONE_HOLD_M)}: {_phase_one_demos(quick)} demonstration(s) each (the "
-                             f"therapist's end held {', '.join(f'{v * 1000:+.0f}' for v in PHASE_ONE_HOLD_M.values())} mm), "
+                "phase one": f"{', '.join(PHASE_ONE_HOLD_M)}: {_phase_one_demos(quick)} demonstration(s) each "
+                             "(the therapist's end held "
+                             f"{', '.join(f'{v * 1000:+.0f}' for v in PHASE_ONE_HOLD_M.values())} mm), "
                              f"a GMM of K = {N_COMPONENTS} per behaviour, one assist session each"}
     tables = {"folds": [{"left_out": f["left_out"], "label": f["label"], "mae_mm": f["mae_mm"]} for f in ours["folds"]],
               "phase_one": [{"behaviour": b, **v} for b, v in phase_one.items()]}
@@ -167,7 +172,8 @@ def _phase_one(task, ends, rec: Path, out_dir: Path, telerobot, *, quick: bool, 
 
         folders = []
         for i in range(_phase_one_demos(quick)):
-            folder, r = rec / f"phase1-{behaviour.replace(' ', '')}-{i + 1}", child_seed(seed, "phase one", behaviour, i)
+            r = child_seed(seed, "phase one", behaviour, i)
+            folder = rec / f"phase1-{behaviour.replace(' ', '')}-{i + 1}"
             record_session(task, folder, mode="demonstrate", seconds=_phase_one_seconds(ends, quick, r), seed=r,
                            demonstration="telerobotic", telerobot=telerobot, prepare=lambda s, r=r: prepare(s, r))
             folders.append(folder)
@@ -325,8 +331,8 @@ def _differences(quick: bool) -> list[str]:
     ]
     if quick:
         out.append("Quick protocol: two demonstrations per behaviour (8 in all; the thesis: three, 12 in all), no "
-                   "imitation sessions; Table 3.1's third trial is left empty; phase one: one 3 s demonstration and reproduction "
-                   "per behaviour.")
+                   "imitation sessions; Table 3.1's third trial is left empty; phase one: one 3 s demonstration "
+                   "and reproduction per behaviour.")
     return out
 
 

@@ -6,9 +6,9 @@ three `demonstrate` sessions (virtual therapist pulls with the patient) and thre
 ones (the patient alone; once the patient's spring has settled an experimenter's hand pulls the
 drawer fully open and lets go, and it returns against the patient: `DrawerScenario.pull_and_release`).
 K_NA is learnt from the patient-alone parts of those (the opening from closed and the return from
-fully open, the thesis's "full motion trajectory"), without the experimenter's pull; K_T = K_A - K_NA learnt by WLS on a GMM of N_k = 12 over the handle's
-position along the drawer (`lfd.consecutive` + `lfd.ImpedanceModel`, as `rehab-studio learn
---mode consecutive`); one `assist` session with the learnt force. The reproduction's net force
+fully open, the thesis's "full motion trajectory"), without the experimenter's pull; K_T = K_A -
+K_NA learnt by WLS on a GMM of N_k = 12 over the handle's position along the drawer
+(`lfd.consecutive` + `lfd.ImpedanceModel`, as `rehab-studio learn --mode consecutive`); one `assist` session with the learnt force. The reproduction's net force
 (f_T + f_S) is compared, against position, with the mean of the demonstrations' sensed force: MAE,
 maximum absolute error, Pearson rho (Fig. 5.8).
 """
@@ -103,8 +103,10 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
     protocol = {"template": "drawer", "assisted demonstrations": n_demo, "unassisted demonstrations": n_demo,
                 "reproductions": 1, "session length (s)": seconds, "reproduction length (s)": repro_s,
                 "unassisted session length (s)": UNASSISTED_S[quick],
-                "unassisted pull and release": f"experimenter grips at {grip_s:g} s, pulls to 96 % of the travel, "
-                                               "holds 0.5 s, lets go; K_NA from the opening before and the return after", "N_k": N_COMPONENTS,
+                "unassisted pull and release": f"experimenter grips at {grip_s:g} s, pulls to 96 % of the "
+                                               "travel, holds 0.5 s, lets go; K_NA from the opening before and "
+                                               "the return after",
+                "N_k": N_COMPONENTS,
                 "GMM covariance floor (m^2)": REG_M2, "position signal": position, "force signal": force,
                 "samples per demonstration": SAMPLES, "comparison bins (m)": BIN_M}
     return StudyResult(ours=ours, thesis=THESIS, rows=rows, figures=_figures(curves, grid, demo_mean, repro),
