@@ -9,8 +9,9 @@ K_NA is learnt from the patient-alone parts of those (the opening from closed an
 fully open, the thesis's "full motion trajectory"), without the experimenter's pull; K_T = K_A -
 K_NA learnt by WLS on a GMM of N_k = 12 over the handle's position along the drawer
 (`lfd.consecutive` + `lfd.ImpedanceModel`, as `rehab-studio learn --mode consecutive`); one
-`assist` session with the learnt force. The reproduction's net force (f_T + f_S) is compared, against position, with the mean of the demonstrations' sensed force: MAE,
-maximum absolute error, Pearson rho (Fig. 5.8).
+`assist` session with the learnt force. The reproduction's net force (f_T + f_S) is compared,
+against position, with the mean of the demonstrations' sensed force: MAE, maximum absolute
+error, Pearson rho (Fig. 5.8).
 """
 from __future__ import annotations
 
