@@ -97,8 +97,8 @@ def run(out_dir: Path, *, quick: bool, seed: int) -> StudyResult:
                 + ("" if rho > 0 else "; the reproduction's force does not rise and fall with the therapist's")),
         Finding("the robot's learnt assistance opens the drawer further than the patient alone", bool(opened),
                 f"{ours['opening_reproduction_m'] * 1000:.0f} mm with the model vs "
-                f"{ours['opening_unassisted_m'] * 1000:.0f} mm unassisted (before the experimenter's pull), in "
-                f"{repro_s:g} and {grip_s:g} s"),
+                f"{ours['opening_unassisted_m'] * 1000:.0f} mm unassisted (the model's in {repro_s:g} s, the patient "
+                f"alone's in the {grip_s:g} s before the experimenter's pull)"),
     ]
     ours["pull_release_at_s"] = released
     protocol = {"template": "drawer", "assisted demonstrations": n_demo, "unassisted demonstrations": n_demo,
