@@ -11,7 +11,7 @@ a few microseconds) that queues what arrived and hands one sample per poll to th
 every sample of a 20 Hz stream is kept at its own time. The recorder writes `MARKER_SIGNALS`:
 `markers.position` (9: hand, elbow, shoulder x y z), `markers.visible` (3), `markers.time`
 (the session time the sample was taken, NaN before the first) and `markers.rejected` (malformed
-datagrams so far); `studio.ar.markers.session_markers` reads the samples back at their own rate.
+datagrams so far); `studio.recording.exports.to_markers.session_markers` reads the samples back at their own rate.
 """
 from __future__ import annotations
 
@@ -74,7 +74,7 @@ class UdpMarkers(MarkerFeed):
 
 
 class ReplayMarkers(MarkerFeed):
-    """A marker CSV (`studio.ar.markers.write_marker_csv`), its first sample at session time 0."""
+    """A marker CSV (`studio.recording.exports.to_markers.write_marker_csv`), its first sample at session time 0."""
 
     def __init__(self, path):
         from studio.ar.markers import read_marker_csv

@@ -67,7 +67,7 @@ def markers_target(target: Path) -> Path:
 
 
 def _export_markers(session: Session, target: Path) -> list[str]:
-    from studio.ar.markers import export_session_markers, session_markers
+    from studio.recording.exports.to_markers import export_session_markers, session_markers
 
     samples = len(session_markers(session)[0])
     if not samples:
