@@ -15,12 +15,13 @@ datagrams so far); `studio.recording.exports.to_markers.session_markers` reads t
 """
 from __future__ import annotations
 
+import abc
 from collections import deque
 from pathlib import Path
 
 import numpy as np
 
-from .arm import MARKERS as MARKER_NAMES  # studio.ar.markers' order (not imported here: studio.ar loads numba)
+from .arm import MARKERS as MARKER_NAMES
 
 TRACKER_RATE_HZ = 20.0  # the Appendix D stream's rate (studio.ar.markers.RATE_HZ)
 
@@ -30,7 +31,7 @@ MARKER_SIGNALS = (("markers.position", 3 * len(MARKER_NAMES), "m"), ("markers.vi
 MARKER_WIDTH = sum(size for _, size, _ in MARKER_SIGNALS)
 
 
-class MarkerFeed:
+class MarkerFeed(abc.ABC):
     """Where samples come from. `poll(t)` returns the samples that arrived by session time t, each
     ((M, 3) world metres, (M,) visible); `rejected` counts malformed input."""
 
@@ -39,8 +40,9 @@ class MarkerFeed:
     rejected = 0
     last_error = ""
 
+    @abc.abstractmethod
     def poll(self, t: float) -> list[tuple[np.ndarray, np.ndarray]]:
-        raise NotImplementedError
+        """The samples that arrived by session time t."""
 
     def close(self) -> None:
         pass

@@ -24,6 +24,7 @@ energy and the controller's damping.
 """
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -64,7 +65,7 @@ class TelerobotSettings:
             raise ValueError("telerobot.visual_delay_s, visual_gain: must be >= 0")
 
 
-class SlavePort:
+class SlavePort(abc.ABC):
     """The task side of a telerobotic demonstration (one per scenario kind).
 
     anchor: the slave's position when the teleoperation engages (base frame);
@@ -75,17 +76,21 @@ class SlavePort:
 
     anchor: np.ndarray
 
+    @abc.abstractmethod
     def intent(self, t, x, v):
-        raise NotImplementedError
+        """See the class."""
 
+    @abc.abstractmethod
     def load(self, session) -> np.ndarray:
-        raise NotImplementedError
+        """See the class."""
 
+    @abc.abstractmethod
     def drive(self, target, target_velocity, x, v) -> np.ndarray:
-        raise NotImplementedError
+        """See the class."""
 
+    @abc.abstractmethod
     def position(self, x) -> np.ndarray:
-        raise NotImplementedError
+        """See the class."""
 
 
 def default_hand(seed: int) -> Hand:
