@@ -83,6 +83,7 @@ class LiveSession:
     outcome: dict | None = None  # the worker's last word: goal scores, real-time lateness
     goals: list = field(default_factory=list)
     levels: list = field(default_factory=list)  # the task's difficulty levels (the worker says once built)
+    markers: dict | None = None  # the arm markers' description for the recording (the worker says once built)
     has_model: bool = False
     clinic_session_id: int | None = None
     process: object = field(default=None, repr=False)
@@ -258,6 +259,7 @@ class LiveManager:
             elif kind == "built":
                 live.status, live.goals, live.has_model = "ready", message["goals"], message["assist"]
                 live.levels = message.get("levels", [])
+                live.markers = message.get("markers")
                 threading.Thread(target=self._begin_recording, args=(live,), daemon=True).start()
             elif kind == "failed":
                 live.status, live.error, live.ended = "failed", message["error"], True
@@ -296,7 +298,7 @@ class LiveManager:
         from studio.recording.folder import task_hash
 
         spec = live.spec
-        metadata = {"task": spec.task, "task_hash": task_hash(spec.task), "mode": spec.mode,
+        metadata = {"task": spec.task, "task_hash": task_hash(spec.task), "mode": spec.mode, "markers": live.markers,
                     "software": {"rehab-studio": getattr(studio, "__version__", "")},
                     "parameters": {"mode": spec.mode, "robot": spec.robot, "seconds": spec.seconds,
                                    "realtime": spec.realtime, "seed": spec.seed, "model_id": spec.model_id,

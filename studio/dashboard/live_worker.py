@@ -13,9 +13,10 @@ manager admitted (`spec["realtime_priority"]`) runs at SCHED_FIFO on every core 
 and gives the priority back if it still falls `OVERLOAD_S` behind. A difficulty change is built
 and swapped in between two ticks, the session's clock standing still meanwhile.
 
-Messages out, (session id, dict): {"kind": "built", "levels": ..., "assist": bool} once the session
-is built, {"kind": "failed", "error": message} when it cannot be, {"kind": "state", ...} while it
-runs, {"kind": "ack", "change": ...} for each command applied, {"kind": "ended", "status": ...}.
+Messages out, (session id, dict): {"kind": "built", "levels": ..., "assist": bool, "markers": the
+arm markers' description for the recording's metadata, or None} once the session is built,
+{"kind": "failed", "error": message} when it cannot be, {"kind": "state", ...} while it runs,
+{"kind": "ack", "change": ...} for each command applied, {"kind": "ended", "status": ...}.
 """
 from __future__ import annotations
 
@@ -341,8 +342,9 @@ def worker_main(sid: str, spec: dict, inbox, outbox) -> None:
         outbox.put((sid, {"kind": "failed", "error": _message(exc, spec)}))
         return
     levels = levels_of(session.task.data)
+    markers = session.markers.describe() if session.markers is not None else None
     outbox.put((sid, {"kind": "built", "levels": levels, "assist": session.assist is not None,
-                      "goals": list(session.scenarios)}))
+                      "goals": list(session.scenarios), "markers": markers}))
     gc.collect()
     gc.freeze()  # the loop's garbage is short-lived; an old-generation sweep mid-run costs milliseconds
     worker = _Worker(sid, session, spec, outbox)

@@ -54,6 +54,9 @@ def test_two_therapists_change_the_difficulty_last_wins_refusals_are_named(dashb
     live = dashboard.dash.live.get(sid)
     wait_for(lambda: (live.folder / "summary.json").exists(), message="the recording to close")
     session = open_session(live.folder)
+    # the worker's arm markers (the virtual patient's arm in sim) are described as a CLI run's are
+    assert session.metadata["markers"]["source"] == "virtual" and session.metadata["markers"]["unit"] == "m"
+    assert np.isfinite(session.signals["markers.time"][1]).any()  # samples taken, not only the NaN before the first
     applied = [e.payload for e in session.events("difficulty")]
     assert [(c["from"], c["to"]) for c in applied] == [("light", "loaded"), ("loaded", "light")]
     commands = [c.payload for c in session.events("command") if c.payload["kind"] == "difficulty"]
