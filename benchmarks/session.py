@@ -17,7 +17,8 @@ included) at 10 s and 60 s; disk rate. Then real-time lateness p50/p99/max with 
 for real time (gc frozen, pinned, SCHED_FIFO if allowed): a short run, or with `--lateness` 60 s
 idle and 60 s with a busy-loop process on every CPU.
 Goal: controller tick p99 <= 150 us; fast mode >= 5x real time. On a machine other jobs load the
-wall figures grow; the CPU figures much less.
+wall figures grow; the CPU figures much less. The first line gives the machine's speed at a Python
+call and a small numpy add: machines differ by 3x or more, so compare runs by these too.
 """
 from __future__ import annotations
 
@@ -188,8 +189,24 @@ def lateness(seconds: float, loaders: int = 0) -> None:
           + (f"  ({'; '.join(notes)})" if notes else ""))
 
 
+def machine_speed() -> str:
+    """This machine's speed at what a tick is made of, to compare figures taken on different
+    machines: a Python method call with a little float math, and numpy's add of two 6-vectors
+    (each the best of 5 runs)."""
+    import timeit
+
+    class Part:
+        def step(self, x: float) -> float:
+            return x * 0.5 + 1.0
+
+    part, a, b = Part(), np.zeros(6), np.ones(6)
+    call = min(timeit.repeat(lambda: part.step(1.0), number=100_000, repeat=5)) / 100_000
+    add = min(timeit.repeat(lambda: a + b, number=100_000, repeat=5)) / 100_000
+    return f"machine: a Python call with float math {call * 1e9:.0f} ns, numpy add of 6-vectors {add * 1e9:.0f} ns"
+
+
 def main() -> None:
-    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} CPUs")
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} CPUs; {machine_speed()}")
     if "--lateness" in sys.argv:
         lateness(60.0)
         lateness(60.0, loaders=os.cpu_count() or 1)
