@@ -2,6 +2,7 @@
 
     python benchmarks/session.py [--quick]      per template, then a short real-time run
     python benchmarks/session.py --lateness     60 s real time, idle and with the machine loaded
+    python benchmarks/session.py --parts        per template, the mean cost of each part of a tick
 
 Prints, per template, the session tick with recording on as wall and CPU (this thread's) time
 p50/p99 (measured as the real-time loop runs: gc frozen and off, pinned, SCHED_FIFO where
@@ -205,11 +206,55 @@ def machine_speed() -> str:
     return f"machine: a Python call with float math {call * 1e9:.0f} ns, numpy add of 6-vectors {add * 1e9:.0f} ns"
 
 
+TICK_PARTS = (("read", lambda s: s.loop.driver, "read"), ("world", lambda s: s.loop.driver, "advance_to"),
+              ("wrench", lambda s: s.loop.wrench_processor, "step"), ("contact", lambda s: s.loop.renderer, "render"),
+              ("passivity", lambda s: s.loop.contact_observer, "update"),
+              ("passivity", lambda s: s.loop.hand_observer, "update"),
+              ("admittance", lambda s: s.loop.admittance, "step"), ("safety", lambda s: s.loop.safety, "check"),
+              ("send", lambda s: s.loop.driver, "send"))
+
+
+def tick_parts(name: str, ticks: int = 3000) -> None:
+    """The mean cost per tick (us, wall) of each part of `name`'s tick, recording off: the haptic
+    chain's parts and the scheduler's other tasks, each wrapped on the session; "glue" is the rest
+    of the whole tick (the loop's own code between the parts, the scheduler)."""
+    session = session_api.build(templates.make(name))
+    session.run(1.0)
+    spent: dict[str, int] = {}
+
+    def timed(fn, label):
+        def run(*args):
+            t0 = perf()
+            out = fn(*args)
+            spent[label] = spent.get(label, 0) + perf() - t0
+            return out
+        return run
+
+    for label, owner, attr in TICK_PARTS:
+        obj = owner(session)
+        if obj is not None:
+            setattr(obj, attr, timed(getattr(obj, attr), label))
+    for task in session.loop.scheduler._tasks:
+        if task.name not in ("haptic", "command"):
+            task.fn = timed(task.fn, task.name)
+    with as_the_loop_runs():
+        t0 = perf()
+        for _ in range(ticks):
+            session.step()
+        whole = perf() - t0
+    parts = "  ".join(f"{label} {ns / ticks / 1e3:.1f}" for label, ns in spent.items())
+    print(f"{name}: whole tick {whole / ticks / 1e3:.1f} us = {parts}  glue {(whole - sum(spent.values())) / ticks / 1e3:.1f}")
+
+
 def main() -> None:
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} CPUs; {machine_speed()}")
     if "--lateness" in sys.argv:
         lateness(60.0)
         lateness(60.0, loaders=os.cpu_count() or 1)
+        return
+    if "--parts" in sys.argv:
+        for name in templates.names():
+            tick_parts(name)
         return
     quick = "--quick" in sys.argv
     ticks = 2000 if quick else 5000
