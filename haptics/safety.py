@@ -192,22 +192,38 @@ class SafetyStatus:
 
 
 class SafetyMonitor:
-    """`check(t, command, inputs) -> Command`, the command to send (possibly clamped, ramped or hold)."""
+    """`check(t, command, inputs) -> Command`, the command to send (possibly clamped, ramped or hold).
+
+    The numeric rules and the command shaping run in one compiled call (`haptics._safety_kernels`,
+    numba) on the limits bound to a float64 array at construction and whenever `limits` is
+    replaced; the stale-sensor counter, the latch and the trip record stay here."""
 
     def __init__(self, limits: SafetyLimits = SafetyLimits()):
+        from . import _safety_kernels  # numba: loaded by a monitor, not by importing haptics
+
+        self._kernels, self._check = _safety_kernels, _safety_kernels.check
         self.limits = limits
-        self._lo, self._hi = _floats(limits.workspace_min), _floats(limits.workspace_max)
-        self._jlo = None if limits.joint_lower is None else _floats(limits.joint_lower)
-        self._jhi = None if limits.joint_upper is None else _floats(limits.joint_upper)
-        if self._jlo is not None:  # the joint range shrunk by the margin
-            m = limits.joint_margin_rad
-            self._jlo_margin, self._jhi_margin = [lo + m for lo in self._jlo], [hi - m for hi in self._jhi]
         self.status = SafetyStatus()
         self._enable_time = None
         self._last_stamp = None
         self._missed = 0
         self._last_command_time = None
         self._late_run = 0
+        # compile (or load numba's disk cache) here, not on the first haptic tick
+        z3, z6, z7 = np.zeros(3), np.zeros(6), np.zeros(7)
+        _safety_kernels.check(self._params, z6, z3, z6, z7, z7, z6, _safety_kernels.CARTESIAN_VELOCITY, 0.0,
+                              math.nan, 0.0, np.empty(6))
+
+    @property
+    def limits(self) -> SafetyLimits:
+        return self._limits
+
+    @limits.setter
+    def limits(self, limits: SafetyLimits) -> None:
+        """Replacing the limits (e.g. a new difficulty level) rebinds every number the checks use."""
+        self._params = self._kernels.bind(limits)
+        self._watchdog_ticks = limits.watchdog_ticks
+        self._limits = limits
 
     # --- operator actions ----------------------------------------------------------------------
     def enable(self, t: float) -> None:
@@ -246,85 +262,66 @@ class SafetyMonitor:
 
     # --- the check -----------------------------------------------------------------------------
     def check(self, t: float, command: Command, inputs: SafetyInput) -> Command:
-        if self.status.tripped is None:
-            reason = self._violation(t, command, inputs)
+        status = self.status
+        if status.tripped is None:
+            reason, ramp, shaped = self._violation(t, command, inputs)
             if reason is not None:
                 self._trip(reason, t)
         self._last_command_time = t
-        if self.status.tripped is not None or not self.status.enabled or command.mode == "hold":
-            self.status.ramp = 0.0
+        mode = command.mode
+        if status.tripped is not None or not status.enabled or mode == "hold":
+            status.ramp = 0.0
             return Command.hold()
-        return self._shape(t, command)
+        # Not tripped now, so not tripped before: this tick's check ran and found nothing.
+        status.ramp = ramp  # velocity commands are ramped after enable and clamped to the speed limits
+        if mode == "cartesian_velocity":
+            if shaped is None:  # fewer than 6 values: fail as indexing them always did
+                raise IndexError("list index out of range")
+            return Command.cartesian_velocity(shaped)
+        if mode == "joint_velocity":
+            return Command.joint_velocity(shaped)
+        return command  # a position target is checked against the joint margins, not scaled
 
-    # Plain float math on lists: on these 3- to 7-vectors each numpy call costs more than the work.
-    def _violation(self, t, command: Command, s: SafetyInput) -> str | None:
-        lim = self.limits
-        wrench, position, twist = _floats(s.wrench), _floats(s.tool_position), _floats(s.tool_twist)
-        q, dq, values = _floats(s.q), _floats(s.dq), _floats(command.values)
-        if s.sensor_fault or not all(map(math.isfinite, wrench + position + twist + q + dq + values)):
-            return "nan"
-        if self._malformed(wrench, position, twist, q, dq):
-            return "bad_input"
-        if self._stale(s.stamp):
-            return "stale_sensor"
-        if self._last_command_time is not None and t - self._last_command_time < 1.0 / lim.max_command_rate_hz - 1e-9:
-            return "command_rate"
-        if _norm3(wrench, 0) > lim.max_force_n:
-            return "force"
-        if _norm3(wrench, 3) > lim.max_torque_nm:
-            return "torque"
-        if _norm3(twist, 0) > lim.max_tool_speed_m_s * lim.speed_trip_factor:
-            return "tool_speed"
-        if self._outside_workspace(position) or (command.mode == "cartesian_position" and self._outside_workspace(values)):
-            return "workspace"
-        if self._near_joint_limit(command.mode, values, q, dq):
-            return "joint_limit"
-        return None
-
-    def _malformed(self, wrench: list, position: list, twist: list, q: list, dq: list) -> bool:
-        joints = len(q) if self._jlo is None else len(self._jlo)
-        return len(wrench) != 6 or len(position) != 3 or len(twist) != 6 or len(q) != joints or len(dq) != joints
-
-    def _stale(self, stamp: int) -> bool:
+    def _violation(self, t, command: Command, s: SafetyInput):
+        """(the rule that fires or None, the ramp, the shaped velocity command or None). The order of
+        precedence: nan, bad_input, stale_sensor, command_rate, force, torque, tool_speed, workspace,
+        joint_limit. The kernel decides all but stale_sensor, which is counted here, between
+        bad_input and command_rate: only on checks that get that far, as when each rule was a test
+        in turn."""
+        ndarray, f64 = np.ndarray, _FLOAT64  # each vector as a 1-D float64 array, as given when it is one
+        wrench, position, twist, q, dq, values = s.wrench, s.tool_position, s.tool_twist, s.q, s.dq, command.values
+        if type(wrench) is not ndarray or wrench.dtype is not f64 or wrench.ndim != 1:
+            wrench = _vector(wrench)
+        if type(position) is not ndarray or position.dtype is not f64 or position.ndim != 1:
+            position = _vector(position)
+        if type(twist) is not ndarray or twist.dtype is not f64 or twist.ndim != 1:
+            twist = _vector(twist)
+        if type(q) is not ndarray or q.dtype is not f64 or q.ndim != 1:
+            q = _vector(q)
+        if type(dq) is not ndarray or dq.dtype is not f64 or dq.ndim != 1:
+            dq = _vector(dq)
+        if type(values) is not ndarray or values.dtype is not f64 or values.ndim != 1:
+            values = _vector(values)
+        if s.sensor_fault:
+            return "nan", 0.0, None
+        mode = _MODE_CODES.get(command.mode, -1)
+        shaped = np.empty(values.size) if mode == _CARTESIAN_VELOCITY or mode == _JOINT_VELOCITY else _NO_VALUES
+        last, enabled_at = self._last_command_time, self._enable_time
+        code, ramp = self._check(self._params, wrench, position, twist, q, dq, values, mode, t,
+                                 _NAN_F if last is None else last, 0.0 if enabled_at is None else enabled_at, shaped)
+        if code == _NAN or code == _BAD_INPUT:
+            return _RULE_OF_CODE[code], 0.0, None
+        stamp = s.stamp  # stale_sensor: the stamp unchanged for `watchdog_ticks` checks in a row
         if self._last_stamp is not None and stamp == self._last_stamp:
             self._missed += 1
         else:
             self._missed = 0
         self._last_stamp = stamp
-        return self._missed >= self.limits.watchdog_ticks
-
-    def _outside_workspace(self, position: list) -> bool:
-        """Whether the first three numbers of `position` leave the workspace box."""
-        for p, lo, hi in zip(position[:3], self._lo, self._hi):
-            if p < lo or p > hi:
-                return True
-        return False
-
-    def _near_joint_limit(self, mode: str, values: list, q: list, dq: list) -> bool:
-        if self._jlo is None:
-            return False
-        lows, highs = self._jlo_margin, self._jhi_margin
-        for qi, lo, hi, v in zip(q, lows, highs, dq):  # inside a margin and still moving into it
-            if (qi < lo and v < -1e-3) or (qi > hi and v > 1e-3):
-                return True
-        if mode == "joint_position":
-            return any(v < lo or v > hi for v, lo, hi in zip(values, lows, highs))
-        if mode == "joint_velocity":
-            return any((qi < lo and v < 0) or (qi > hi and v > 0) for qi, lo, hi, v in zip(q, lows, highs, values))
-        return False
-
-    def _shape(self, t: float, command: Command) -> Command:
-        lim = self.limits
-        ramp = 1.0 if lim.ramp_time_s == 0 else min(1.0, max(0.0, (t - self._enable_time) / lim.ramp_time_s))
-        self.status.ramp = ramp
-        if command.mode == "cartesian_velocity":
-            v = command.values.tolist()
-            linear = min(1.0, lim.max_tool_speed_m_s / max(_norm3(v, 0), 1e-12))
-            angular = min(1.0, lim.max_angular_speed_rad_s / max(_norm3(v, 3), 1e-12))
-            return Command.cartesian_velocity([ramp * (x * linear) for x in v[:3]] + [ramp * (x * angular) for x in v[3:]])
-        if command.mode == "joint_velocity":
-            return Command.joint_velocity(ramp * command.values)
-        return command  # a position target is checked against the joint margins, not scaled
+        if self._missed >= self._watchdog_ticks:
+            return "stale_sensor", 0.0, None
+        if code < 0:  # SHORT_TWIST: no rule fired, but a broken Command (its constructor refuses these)
+            return None, ramp, None
+        return _RULE_OF_CODE[code], ramp, shaped
 
     def _trip(self, reason: str, t, detail: str = "") -> None:
         if self.status.tripped is None:
@@ -334,16 +331,18 @@ class SafetyMonitor:
 
 
 _FLOAT64 = np.dtype(np.float64)
+_NO_VALUES = np.empty(0)
+_NAN_F = math.nan
+# The kernel's codes (haptics._safety_kernels, not imported here: it loads numba), checked by the tests:
+# command modes (any other: -1) and rules (OK, NAN, BAD_INPUT, COMMAND_RATE, ...) by name.
+_MODE_CODES = {"hold": 0, "joint_velocity": 1, "joint_position": 2, "cartesian_velocity": 3, "cartesian_position": 4}
+_JOINT_VELOCITY, _CARTESIAN_VELOCITY = _MODE_CODES["joint_velocity"], _MODE_CODES["cartesian_velocity"]
+_RULE_OF_CODE = (None, "nan", "bad_input", "command_rate", "force", "torque", "tool_speed", "workspace", "joint_limit")
+_NAN, _BAD_INPUT = _RULE_OF_CODE.index("nan"), _RULE_OF_CODE.index("bad_input")
 
 
-def _floats(values) -> list:
-    """The numbers of a vector as a list of Python floats."""
+def _vector(values) -> np.ndarray:
+    """The numbers of a vector as a 1-D float64 array (as given when it is one already)."""
     if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.ndim == 1:  # the common case, directly
-        return values.tolist()
-    return np.asarray(values, dtype=float).ravel().tolist()
-
-
-def _norm3(v: list, start: int) -> float:
-    """Euclidean norm of v[start:start + 3]."""
-    x, y, z = v[start], v[start + 1], v[start + 2]
-    return math.sqrt(x * x + y * y + z * z)
+        return values
+    return np.asarray(values, dtype=float).ravel()
