@@ -199,9 +199,9 @@ class SafetyMonitor:
     replaced; the stale-sensor counter, the latch and the trip record stay here."""
 
     def __init__(self, limits: SafetyLimits = SafetyLimits()):
-        from . import _safety_kernels  # numba: loaded by a monitor, not by importing haptics
-
-        self._kernels, self._check = _safety_kernels, _safety_kernels.check
+        global _kernels
+        if _kernels is None:
+            from . import _safety_kernels as _kernels  # numba: loaded by a monitor, not by importing haptics
         self.limits = limits
         self.status = SafetyStatus()
         self._enable_time = None
@@ -211,8 +211,8 @@ class SafetyMonitor:
         self._late_run = 0
         # compile (or load numba's disk cache) here, not on the first haptic tick
         z3, z6, z7 = np.zeros(3), np.zeros(6), np.zeros(7)
-        _safety_kernels.check(self._params, z6, z3, z6, z7, z7, z6, _safety_kernels.CARTESIAN_VELOCITY, 0.0,
-                              math.nan, 0.0, np.empty(6))
+        _kernels.check(self._params, z6, z3, z6, z7, z7, z6, _kernels.CARTESIAN_VELOCITY, 0.0, math.nan, 0.0,
+                       np.empty(6))
 
     @property
     def limits(self) -> SafetyLimits:
@@ -221,7 +221,7 @@ class SafetyMonitor:
     @limits.setter
     def limits(self, limits: SafetyLimits) -> None:
         """Replacing the limits (e.g. a new difficulty level) rebinds every number the checks use."""
-        self._params = self._kernels.bind(limits)
+        self._params = _kernels.bind(limits)
         self._watchdog_ticks = limits.watchdog_ticks
         self._limits = limits
 
@@ -307,8 +307,8 @@ class SafetyMonitor:
         mode = _MODE_CODES.get(command.mode, -1)
         shaped = np.empty(values.size) if mode == _CARTESIAN_VELOCITY or mode == _JOINT_VELOCITY else _NO_VALUES
         last, enabled_at = self._last_command_time, self._enable_time
-        code, ramp = self._check(self._params, wrench, position, twist, q, dq, values, mode, t,
-                                 _NAN_F if last is None else last, 0.0 if enabled_at is None else enabled_at, shaped)
+        code, ramp = _kernels.check(self._params, wrench, position, twist, q, dq, values, mode, t,
+                                    _NAN_F if last is None else last, 0.0 if enabled_at is None else enabled_at, shaped)
         if code == _NAN or code == _BAD_INPUT:
             return _RULE_OF_CODE[code], 0.0, None
         stamp = s.stamp  # stale_sensor: the stamp unchanged for `watchdog_ticks` checks in a row
@@ -330,6 +330,7 @@ class SafetyMonitor:
         self.status.enabled = False
 
 
+_kernels = None  # haptics._safety_kernels, imported by the first SafetyMonitor
 _FLOAT64 = np.dtype(np.float64)
 _NO_VALUES = np.empty(0)
 _NAN_F = math.nan
