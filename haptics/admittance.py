@@ -2,8 +2,9 @@
 
 Six decoupled axes (x, y, z, rx, ry, rz) in SI units (kg / kg m^2, N s/m / N m s/rad, N/m / N m/rad).
 Each axis is a continuous linear system discretised exactly for a zero-order-hold input
-(scipy.signal.cont2discrete at construction); a step is one small matrix-vector update, and the
-outputs at the sample instants equal the continuous solution for a piecewise-constant wrench.
+(scipy.signal.cont2discrete at construction); a step is one small matrix-vector update (one
+compiled call, `haptics._admittance_kernels`), and the outputs at the sample instants equal the
+continuous solution for a piecewise-constant wrench.
 
 output="position": the commanded displacement x (thesis ch. 5: G(s) = 1/(L s^2 + P s + G)).
 output="velocity": the commanded velocity x' (thesis ch. 7: V = W/(M s + B)).
@@ -79,9 +80,12 @@ class Admittance:
         self._realize(_per_axis(mass, "mass"), _per_axis(damping, "damping"),
                       _per_axis(0.0 if stiffness is None else stiffness, "stiffness"))
         # One buffer: the state x then the held (masked) wrench w, so a step is one matrix-vector
-        # product [x'; y] = [[Ad, Bd], [C, D]] [x; w] (each numpy call on these tiny arrays costs more
-        # than its arithmetic).
+        # product [x'; y] = [[Ad, Bd], [C, D]] [x; w].
         self._xw = np.zeros(self._ad.shape[0] + N_AXES)
+        from . import _admittance_kernels  # the step, compiled (numba); loaded here, not on import
+
+        self._kernel = _admittance_kernels.admittance_step
+        _admittance_kernels.warm(self._xw, self._step_matrix, self._mask)  # compile here, not on the first tick
 
     @classmethod
     def from_preset(cls, name: str, dt: float = 0.001) -> "Admittance":
@@ -114,16 +118,14 @@ class Admittance:
     def step(self, wrench) -> np.ndarray:
         """The command (6,) for this sample's wrench (6,), which is held until the next step.
         A wrench of another shape, or with NaN/inf (on any axis, blocked or not), raises ValueError
-        and leaves the state as it was."""
-        if np.shape(wrench) != (N_AXES,):
+        and leaves the state as it was. Returns a new array."""
+        w = np.asarray(wrench, dtype=float)
+        if w.shape != (N_AXES,):
             raise ValueError(f"wrench: must be 6 numbers (fx, fy, fz, tx, ty, tz), got shape {np.shape(wrench)}")
-        if not np.isfinite(wrench).all():
+        out = np.empty(N_AXES)
+        if not self._kernel(w, self._xw, self._step_matrix, self._mask, out):
             raise ValueError("wrench: NaN or infinite value; the admittance keeps its state")
-        xw, n = self._xw, self._n_states
-        np.multiply(self._mask, wrench, out=xw[n:])
-        out = self._step_matrix @ xw
-        xw[:n] = out[:n]
-        return out[n:]
+        return out
 
     @property
     def _x(self) -> np.ndarray:

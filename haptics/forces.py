@@ -5,8 +5,8 @@ wrench that the tool side applies to the sensor, in the sensor frame (the conven
 sensors: a hanging tool of mass m reads m g along gravity). MuJoCo's `force`/`torque` sensors report
 the opposite (what the wrist exerts on the tool); `load_from_mujoco` converts.
 
-Per-sample work is plain float math on lists (`step_floats` of the filters): on 3- and 6-vectors a
-numpy call costs more than the arithmetic it does.
+Per-sample work is one compiled call (numba, `haptics._wrench_kernels`, loaded when a processor or
+filter is built): on 3- and 6-vectors a numpy call costs more than the arithmetic it does.
 
 Per sample, `WrenchProcessor.step`:
   NaN/Inf check -> minus bias -> minus tool gravity load -> sensor-to-base rotation -> saturation
@@ -49,26 +49,26 @@ class FirstOrderLowPass:
     def __init__(self, cutoff_hz: float, dt: float, channels: int = 6):
         _positive(cutoff_hz, "cutoff_hz")
         _positive(dt, "dt")
+        from . import _wrench_kernels
+
         self.alpha = 1.0 - np.exp(-2.0 * np.pi * cutoff_hz * dt)
-        self._y = [0.0] * channels
-        self._primed = False
+        self._channels = channels
+        self._state = _wrench_kernels.first_order_state(float(self.alpha), channels)  # alpha, primed, y
+        self._layout, self._kernel = _wrench_kernels, _wrench_kernels.filter_step
+        _warm_filter(self)
 
     def reset(self) -> None:
-        self._y = [0.0] * len(self._y)
-        self._primed = False
+        self._state[self._layout.F_DATA + 1:] = 0.0
+        self._state[self._layout.F_PRIMED] = 0.0
 
     def step(self, x) -> np.ndarray:
-        return np.array(self.step_floats(_float_list(x, len(self._y), "x")))
+        out = np.empty(self._channels)
+        self._kernel(_float_array(x, self._channels, "x"), self._state, out)
+        return out
 
     def step_floats(self, x: list) -> list:
         """`step` on a list of floats, returning a new list."""
-        if not self._primed:  # start at the first sample instead of ramping up from zero
-            self._y = list(x)
-            self._primed = True
-        else:
-            alpha = self.alpha
-            self._y = [y + alpha * (xi - y) for xi, y in zip(x, self._y)]
-        return list(self._y)
+        return self.step(x).tolist()
 
 
 class ButterworthLowPass:
@@ -82,37 +82,40 @@ class ButterworthLowPass:
             raise ValueError("order: must be an integer from 1 to 8")
         if cutoff_hz >= 0.5 / dt:
             raise ValueError(f"cutoff_hz: must be below the Nyquist frequency {0.5 / dt:g} Hz")
+        from . import _wrench_kernels
+
         self.sos = signal.butter(order, cutoff_hz, btype="low", fs=1.0 / dt, output="sos")
-        # per section (b0, b1, b2, a1, a2) as floats; state z0, z1 per section: lists over channels
-        self._sections = [tuple(float(c) for c in (*row[:3], *row[4:])) for row in self.sos]
         self._zi_unit = signal.sosfilt_zi(self.sos)  # steady state for a unit input
         self._channels = channels
-        self.reset()
+        # coefficients, the unit steady state and the per-section state z0, z1 in one float64 vector
+        self._state = _wrench_kernels.butterworth_state(self.sos, self._zi_unit, channels)
+        self._z = _wrench_kernels.butterworth_z(self._state)  # (sections, 2, channels) view of the state
+        self._layout, self._kernel = _wrench_kernels, _wrench_kernels.filter_step
+        _warm_filter(self)
 
     def reset(self) -> None:
-        self._z = [([0.0] * self._channels, [0.0] * self._channels) for _ in self._sections]
-        self._primed = False
+        self._z[...] = 0.0
+        self._state[self._layout.F_PRIMED] = 0.0
 
     def prime(self, x) -> None:
         """Set the state to the steady state for a constant input x (no start-up transient)."""
-        x = _float_list(x, self._channels, "x")
-        self._z = [([zi0 * xi for xi in x], [zi1 * xi for xi in x]) for zi0, zi1 in self._zi_unit.tolist()]
-        self._primed = True
+        x = _float_array(x, self._channels, "x")
+        self._z[...] = self._zi_unit[:, :, None] * x[None, None, :]
+        self._state[self._layout.F_PRIMED] = 1.0
 
     def step(self, x) -> np.ndarray:
-        return np.array(self.step_floats(_float_list(x, self._channels, "x")))
+        out = np.empty(self._channels)
+        self._kernel(_float_array(x, self._channels, "x"), self._state, out)
+        return out
 
     def step_floats(self, x: list) -> list:
         """`step` on a list of floats, returning a new list."""
-        if not self._primed:
-            self.prime(x)
-        y = x
-        for (b0, b1, b2, a1, a2), (z0, z1) in zip(self._sections, self._z):
-            out = [b0 * yi + zi for yi, zi in zip(y, z0)]
-            z0[:] = [b1 * yi - a1 * oi + zi for yi, oi, zi in zip(y, out, z1)]
-            z1[:] = [b2 * yi - a2 * oi for yi, oi in zip(y, out)]
-            y = out
-        return y
+        return self.step(x).tolist()
+
+
+def _warm_filter(f) -> None:
+    """Compile (or load numba's disk cache) here, not on the first sample: on a copy of the state."""
+    f._kernel(np.zeros(f._channels), f._state.copy(), np.empty(f._channels))
 
 
 @dataclass(frozen=True)
@@ -155,25 +158,37 @@ class WrenchProcessing:
 
 
 class WrenchProcessor:
-    """Stateful per-sample processing of the wrist F/T signal; see the module docstring."""
+    """Stateful per-sample processing of the wrist F/T signal; see the module docstring.
+
+    A sample is one compiled call (`haptics._wrench_kernels.wrench_step`) on float64 vectors bound
+    here: the processor's parameters and bias, and the filter's coefficients and state."""
 
     def __init__(self, settings: WrenchProcessing = WrenchProcessing()):
         _validate(settings)
+        from . import _wrench_kernels
+
         self.settings = settings
         self._gravity = np.asarray(settings.gravity_base, dtype=float)
-        self._bias = np.zeros(6)
+        self._params = np.zeros(_wrench_kernels.P_SIZE)
+        k = _wrench_kernels
+        self._bias = self._params[k.P_BIAS:k.P_BIAS + 6]  # views into the kernel's parameters
+        self._weight_base = self._params[k.P_WEIGHT:k.P_WEIGHT + 3]
+        self._com = self._params[k.P_COM:k.P_COM + 3]
+        self._params[k.P_SAT:k.P_SAT + 2] = _inf_if_none(settings.saturation_n), _inf_if_none(settings.saturation_nm)
+        self._params[k.P_DEADBAND:k.P_DEADBAND + 2] = float(settings.deadband_n), float(settings.deadband_nm)
         self._filter = _make_filter(settings)
-        self._saturation = (_inf_if_none(settings.saturation_n), _inf_if_none(settings.saturation_nm))
-        self._deadband = (float(settings.deadband_n), float(settings.deadband_nm))
+        self._filter_state = k.no_filter_state() if self._filter is None else self._filter._state
         self._set_tool_constants()
+        self._kernel = k.wrench_step
+        k.warm(self._params, self._filter_state)  # compile (or load the disk cache) here, not on the first tick
         self.fault_count = 0
         self.faulted = False  # the last sample was unusable (NaN/inf); read it in "flag" mode
         self.saturated = False
         self.last_fault = ""
 
     def _set_tool_constants(self) -> None:
-        self._weight_base = (self.settings.tool.mass_kg * self._gravity).tolist()
-        self._com = tuple(float(c) for c in self.settings.tool.com_sensor_m)
+        self._weight_base[:] = self.settings.tool.mass_kg * self._gravity
+        self._com[:] = [float(c) for c in self.settings.tool.com_sensor_m]
 
     @property
     def bias(self) -> np.ndarray:
@@ -200,7 +215,7 @@ class WrenchProcessor:
         if raw is None:
             raise SensorFault("raw_load: cannot tare on NaN or infinite values")
         rot = _rotation(rotation_base_sensor)
-        self._bias = np.array(raw) - self.settings.tool.wrench_sensor(rot, self._gravity)
+        self._bias[:] = np.array(raw) - self.settings.tool.wrench_sensor(rot, self._gravity)
         if self._filter is not None:
             self._filter.reset()
 
@@ -214,26 +229,29 @@ class WrenchProcessor:
 
     def step(self, raw_load, rotation_base_sensor) -> np.ndarray:
         """The external wrench (6,) on the tool, in base axes, from one raw sample (6,) and the
-        sensor's orientation in the base frame (3, 3)."""
-        raw = self._checked(raw_load)
-        if raw is None:
+        sensor's orientation in the base frame (3, 3). Returns a new array."""
+        raw = np.asarray(raw_load, dtype=float)
+        if raw.shape != (6,):
+            raise ValueError("raw_load: must be 6 numbers (fx, fy, fz, tx, ty, tz)")
+        rot = np.asarray(rotation_base_sensor, dtype=float)
+        if rot.shape != (3, 3):
+            return self._step_bad_rotation(raw_load, rot)
+        out = np.empty(6)
+        code = self._kernel(raw, rot, self._params, self._filter_state, out)
+        if code < 0:
+            self._fault()
             return np.zeros(6)
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(rotation_base_sensor, dtype=float).tolist()
-        (f0, f1, f2, t0, t1, t2), (b0, b1, b2, b3, b4, b5) = raw, self._bias.tolist()
-        f0, f1, f2, t0, t1, t2 = f0 - b0, f1 - b1, f2 - b2, t0 - b3, t1 - b4, t2 - b5
-        gx, gy, gz = self._weight_base
-        wx, wy, wz = r00 * gx + r10 * gy + r20 * gz, r01 * gx + r11 * gy + r21 * gz, r02 * gx + r12 * gy + r22 * gz
-        cx, cy, cz = self._com  # minus the tool's weight and its moment about the sensor, sensor frame
-        f0, f1, f2 = f0 - wx, f1 - wy, f2 - wz
-        t0, t1, t2 = t0 - (cy * wz - cz * wy), t1 - (cz * wx - cx * wz), t2 - (cx * wy - cy * wx)
-        force = [r00 * f0 + r01 * f1 + r02 * f2, r10 * f0 + r11 * f1 + r12 * f2, r20 * f0 + r21 * f1 + r22 * f2]
-        torque = [r00 * t0 + r01 * t1 + r02 * t2, r10 * t0 + r11 * t1 + r12 * t2, r20 * t0 + r21 * t1 + r22 * t2]
-        clipped_force, clipped_torque = _clip_norm(force, self._saturation[0]), _clip_norm(torque, self._saturation[1])
-        self.saturated = clipped_force | clipped_torque
-        wrench = force + torque
-        if self._filter is not None:
-            wrench = self._filter.step_floats(wrench)
-        return np.array(_deadband(wrench[:3], self._deadband[0]) + _deadband(wrench[3:], self._deadband[1]))
+        self.faulted = False
+        self.saturated = code == 1
+        return out
+
+    def _step_bad_rotation(self, raw_load, rot: np.ndarray):
+        """A rotation that is not 3x3: the checks in the order `step` makes them (a NaN sample
+        first), then the ValueError of unpacking it into rows."""
+        if self._checked(raw_load) is None:
+            return np.zeros(6)
+        (_, _, _), (_, _, _), (_, _, _) = rot.tolist()
+        raise ValueError("rotation_base_sensor: must be a 3x3 matrix")
 
     def _checked(self, raw_load) -> list | None:
         """The sample as 6 floats, or None for a NaN/infinite one (counted; raises if so set)."""
@@ -241,11 +259,16 @@ class WrenchProcessor:
         self.faulted = not all(map(math.isfinite, raw))
         if not self.faulted:
             return raw
+        self._fault()
+        return None
+
+    def _fault(self) -> None:
+        """A NaN/infinite sample: counted, flagged, raised if so set."""
+        self.faulted = True
         self.fault_count += 1
         self.last_fault = "nan"
         if self.settings.on_nan == "raise":
             raise SensorFault("raw_load: NaN or infinite value from the F/T sensor")
-        return None
 
 
 def _make_filter(s: WrenchProcessing):
@@ -256,37 +279,15 @@ def _make_filter(s: WrenchProcessing):
     return ButterworthLowPass(s.cutoff_hz, s.dt, s.filter_order)
 
 
-def _float_list(values, n: int, field: str, names: str = "") -> list:
+def _float_array(values, n: int, field: str, names: str = "") -> np.ndarray:
     arr = np.asarray(values, dtype=float)
     if arr.shape != (n,):
         raise ValueError(f"{field}: must be {n} numbers" + (f" ({names})" if names else ""))
-    return arr.tolist()
+    return arr
 
 
-def _norm(v: list) -> float:
-    x, y, z = v
-    return math.sqrt(x * x + y * y + z * z)
-
-
-def _clip_norm(v: list, limit: float) -> bool:
-    """Scale the 3-vector v in place down to norm `limit`; True if it was longer."""
-    if limit == math.inf:
-        return False
-    norm = _norm(v)
-    if norm > limit:
-        scale = limit / norm
-        v[:] = [c * scale for c in v]
-        return True
-    return False
-
-
-def _deadband(v: list, width: float) -> list:
-    """The 3-vector v with its norm reduced by `width` (zero inside the band)."""
-    if width <= 0.0:
-        return v
-    norm = _norm(v)
-    scale = 0.0 if norm <= width else (1.0 - width / norm)
-    return [c * scale for c in v]
+def _float_list(values, n: int, field: str, names: str = "") -> list:
+    return _float_array(values, n, field, names).tolist()
 
 
 def _rotation(r) -> np.ndarray:

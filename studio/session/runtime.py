@@ -417,10 +417,13 @@ def _telerobot(session: Session, settings, seed: int):
 class OrientationHold:
     """The admittance with its blocked rotations holding the flange's start orientation: the
     angular command closes the orientation error (small-angle, base axes) with time constant
-    `time_constant_s`, so velocity-integration drift never turns the tool."""
+    `time_constant_s`, so velocity-integration drift never turns the tool. The angular command is
+    one compiled call (`studio.session._hold_kernel`) on parameters bound here."""
 
     def __init__(self, admittance: Admittance, loop_state, target_quat, time_constant_s: float = 0.1,
                  free_axis_flange=None):
+        from . import _hold_kernel
+
         self.admittance, self.loop_state = admittance, loop_state
         self.free = free_axis_flange if free_axis_flange is None or isinstance(free_axis_flange, str) else \
             np.asarray(free_axis_flange, float)
@@ -428,9 +431,22 @@ class OrientationHold:
         self._free_floats = None if self.free is None or isinstance(self.free, str) else tuple(self.free.tolist())
         w, x, y, z = (float(c) for c in target_quat)
         self._target = (w, x, y, z)
+        mode = _hold_kernel.MODE_HELD if self.free is None else \
+            _hold_kernel.MODE_FREE if isinstance(self.free, str) else _hold_kernel.MODE_FREE_AXIS
+        self._params = np.array([w, x, y, z, 0.0, mode, *(self._free_floats or (0.0, 0.0, 0.0))])
         self.gain = 1.0 / time_constant_s
+        self._kernel = _hold_kernel.hold_step
+        _hold_kernel.warm(self._params)  # compile (or load numba's disk cache) here, not on the first tick
 
     damping = property(lambda self: self.admittance.damping)
+
+    @property
+    def gain(self) -> float:
+        return self._params[4].item()
+
+    @gain.setter
+    def gain(self, value: float) -> None:
+        self._params[4] = value
 
     def reset(self) -> None:
         self.admittance.reset()
@@ -440,34 +456,18 @@ class OrientationHold:
         state = self.loop_state()
         if state is None:
             return out
-        tw, tx, ty, tz = self._target
-        cw, cx, cy, cz = np.asarray(state.flange_quat, dtype=float).tolist()
-        # q_err = q_target * conj(q_current): the rotation still to go, base axes
-        ew = tw * cw + tx * cx + ty * cy + tz * cz
-        ex = -tw * cx + tx * cw - ty * cz + tz * cy
-        ey = -tw * cy + tx * cz + ty * cw - tz * cx
-        ez = -tw * cz - tx * cy + ty * cx + tz * cw
-        k = 2.0 * self.gain * (1.0 if ew >= 0 else -1.0)
-        out = out.tolist()
-        if isinstance(self.free, str):  # "all": no orientation held
-            out[3:] = 0.0, 0.0, 0.0
-        elif self.free is not None:  # no hold about the free axis (the arm's self-motion uses it)
-            w0, w1, w2 = k * ex, k * ey, k * ez
-            a0, a1, a2 = self._axis_base(cw, cx, cy, cz)
-            along = w0 * a0 + w1 * a1 + w2 * a2
-            out[3:] = w0 - along * a0, w1 - along * a1, w2 - along * a2
-        else:
-            out[3:] = k * ex, k * ey, k * ez
-        return np.array(out)
-
-    def _axis_base(self, w, x, y, z) -> tuple:
-        """The flange's free axis in base axes: rotation(flange quaternion) @ free (a bad
-        quaternion raises, as `quat_to_matrix` does)."""
-        norm = math.sqrt(w * w + x * x + y * y + z * z)
-        if not (math.isfinite(norm) and norm >= 1e-9):
-            quat_to_matrix((w, x, y, z))  # raises the checked rotation's ValueError
-        f0, f1, f2 = self._free_floats
-        return tuple(r0 * f0 + r1 * f1 + r2 * f2 for r0, r1, r2 in rotation_rows((w / norm, x / norm, y / norm, z / norm)))
+        quat = np.asarray(state.flange_quat, dtype=float)
+        if quat.shape != (4,):
+            cw, cx, cy, cz = quat.tolist()  # raises the ValueError of unpacking it
+        if type(self.admittance) is not Admittance:
+            out = np.array(out, dtype=float)  # a new array of 6 floats, whatever the admittance returned
+            if out.shape != (6,):
+                raise ValueError(f"admittance: must return 6 numbers, got shape {out.shape}")
+        # (Admittance.step returns a new float64 (6,) array: the angular part is written into it)
+        if not self._kernel(out, quat, self._params):  # the free axis needs a rotation: a bad quaternion
+            quat_to_matrix(quat)  # raises the checked rotation's ValueError
+            raise ValueError("quat_wxyz: must be 4 finite numbers with a non-zero norm")
+        return out
 
 
 def admittance_from_task(section, dt: float) -> Admittance:
