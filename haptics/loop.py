@@ -27,6 +27,9 @@ from .robot.rotations import rotation_rows
 from .safety import SafetyInput, SafetyMonitor
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 @dataclass(frozen=True)
 class LatenessReport:
     """How late the real-time ticks started (s): median, 99th percentile, worst; and how many
@@ -177,6 +180,11 @@ class HapticLoop:
         self.dt = self.scheduler.dt
         self._position_output = getattr(admittance, "output", "velocity") == "position"
         self._last_displacement = None
+        from . import _loop_kernels  # the glue's small compiled calls (numba); loaded here, not on import
+
+        self._rotation_into, self._all_finite = _loop_kernels.rotation_into, _loop_kernels.all_finite
+        self._add_all_finite = _loop_kernels.add_all_finite
+        _loop_kernels.warm()  # compile (or load numba's disk cache) here, not on the first tick
         self.contact_observer = PassivityObserver(self.dt)
         self.hand_observer = PassivityObserver(self.dt)
         self.state: RobotState | None = None
@@ -198,17 +206,18 @@ class HapticLoop:
         except (DriverLost, OSError) as err:
             return self._safe_stop(t, err)
         self.state = state
-        rotation = np.array(rotation_rows(state.flange_quat))  # unchecked: a NaN reaches safety, not a raise
+        rotation = self._rotation(state.flange_quat)  # unchecked: a NaN reaches safety, not a raise
         if self._tare_pending:
             self.wrench_processor.tare(state.wrench_sensor, rotation)
             self._tare_pending = False
         try:
-            self.hand_wrench = np.asarray(self.wrench_processor.step(state.wrench_sensor, rotation), dtype=float)
-            faulted = getattr(self.wrench_processor, "faulted", False) or not all(map(math.isfinite, self.hand_wrench.tolist()))
+            hand = self.hand_wrench = np.asarray(self.wrench_processor.step(state.wrench_sensor, rotation), dtype=float)
+            faulted = getattr(self.wrench_processor, "faulted", False) or not (
+                self._all_finite(hand) if hand.ndim == 1 else all(map(math.isfinite, hand.tolist())))
         except ValueError:
             faulted = True
         if faulted:  # whether it raised or was flagged: no hand wrench, and safety must hear of it
-            self.hand_wrench = np.full(6, np.nan)
+            hand = self.hand_wrench = np.full(6, np.nan)
             self.sensor_fault = True
         if self.renderer is not None:
             contact = self.renderer.render(state.flange_pos, state.flange_quat, state.flange_twist)
@@ -217,9 +226,9 @@ class HapticLoop:
             contact = np.zeros(6)
         self.contact_wrench = contact
         if not faulted:  # a NaN would make the observed energy NaN for good
-            self.hand_observer.update(self.hand_wrench[:3], state.flange_twist[:3])
-        total = self.hand_wrench + contact
-        if not all(map(math.isfinite, total.tolist())):
+            self.hand_observer.update(hand[:3], state.flange_twist[:3])
+        total = self._finite_sum(hand, contact)
+        if total is None:
             # Never integrate a bad sample: the admittance would carry NaN forever. Stop the virtual
             # motion instead; the NaN hand wrench reaches safety, which trips and holds.
             self._rest_admittance()
@@ -230,6 +239,25 @@ class HapticLoop:
             self._last_displacement, out = out, (out - last) / self.dt
         self.velocity_command = out
 
+    def _rotation(self, quat) -> np.ndarray:
+        """The sensor's rotation (3, 3) from the flange quaternion, as `rotation_rows` computes it
+        (a new array; a wrong shape or a zero quaternion raises as `rotation_rows` does)."""
+        q = np.asarray(quat, dtype=float)
+        rotation = np.empty((3, 3))
+        if q.shape != (4,) or not self._rotation_into(q, rotation):
+            return np.array(rotation_rows(q))
+        return rotation
+
+    def _finite_sum(self, hand: np.ndarray, contact) -> np.ndarray | None:
+        """hand + contact (a new array, the admittance's input), or None if any of it is not finite."""
+        if type(contact) is np.ndarray and contact.dtype is _FLOAT64 and hand.ndim == 1 and contact.ndim == 1:
+            total = np.empty(hand.shape[0])
+            finite = self._add_all_finite(hand, contact, total)
+            if finite >= 0:
+                return total if finite else None
+        total = hand + contact  # other types, or shapes that broadcast (or raise)
+        return total if all(map(math.isfinite, total.tolist())) else None
+
     def command_tick(self, t: float) -> None:
         state = self.state
         if self.stop_reason is not None or state is None:
@@ -237,7 +265,12 @@ class HapticLoop:
         inputs = SafetyInput(self.hand_wrench, state.flange_pos, state.flange_twist, state.q, state.dq, state.stamp,
                              self.sensor_fault)
         self.sensor_fault = False
-        self.sent = self.safety.check(t, Command.cartesian_velocity(self.velocity_command), inputs)
+        velocity = self.velocity_command
+        if type(velocity) is np.ndarray and velocity.dtype is _FLOAT64 and velocity.shape == (6,):
+            command = Command._trusted("cartesian_velocity", velocity)  # what the checked path would make
+        else:
+            command = Command.cartesian_velocity(velocity)
+        self.sent = self.safety.check(t, command, inputs)
         if self.sent.mode == "hold":
             # The arm holds (tripped or not enabled): the admittance holds with it, so motion after
             # an enable starts from rest rather than from what it integrated meanwhile.

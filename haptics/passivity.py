@@ -66,6 +66,9 @@ def _finite(value: float, field: str) -> float:
     return x
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 class PassivityObserver:
     """Hannaford & Ryu (2002) passivity observer at one port: E(n) = dt * sum_k f(k) . v(k).
 
@@ -79,7 +82,11 @@ class PassivityObserver:
     def __init__(self, dt: float):
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError("dt: must be a finite number > 0")
+        from . import _loop_kernels  # the power, compiled (numba); loaded here, not on import
+
         self.dt = float(dt)
+        self._dot = _loop_kernels.dot
+        _loop_kernels.warm()  # compile (or load numba's disk cache) here, not on the first tick
         self.reset()
 
     def reset(self) -> None:
@@ -92,11 +99,15 @@ class PassivityObserver:
         f, v = force_into_environment, velocity
         if not (type(f) is np.ndarray and type(v) is np.ndarray and f.ndim == 1 and v.ndim == 1):
             f, v = np.ravel(f), np.ravel(v)
-        power = float(np.dot(f, v))
-        self.energy += power * self.dt
-        self.min_energy = min(self.min_energy, self.energy)
+        if f.dtype is _FLOAT64 and v.dtype is _FLOAT64 and f.shape == v.shape:
+            power = self._dot(f, v)
+        else:  # other types, or lengths that differ (np.dot raises)
+            power = float(np.dot(f, v))
+        energy = self.energy = self.energy + power * self.dt
+        if energy < self.min_energy:
+            self.min_energy = energy
         self.samples += 1
-        return self.energy
+        return energy
 
     @property
     def passive(self) -> bool:

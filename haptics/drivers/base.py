@@ -39,8 +39,18 @@ class Command:
         object.__setattr__(self, "values", values)
 
     @classmethod
+    def _trusted(cls, mode: str, values: np.ndarray) -> "Command":
+        """A command without the checks of `__post_init__`, for values the caller already knows
+        are a float64 vector of MODE_SIZES[mode] entries (the haptic loop's own velocity command).
+        As the checked path, `values` becomes a view of the array given."""
+        command = object.__new__(cls)
+        object.__setattr__(command, "mode", mode)
+        object.__setattr__(command, "values", values.reshape(-1))
+        return command
+
+    @classmethod
     def hold(cls) -> "Command":
-        return cls("hold")
+        return cls._trusted("hold", np.zeros(0))
 
     @classmethod
     def cartesian_velocity(cls, twist) -> "Command":

@@ -1,0 +1,71 @@
+"""Small compiled calls (numba, cached on disk) for the haptic loop's glue and its passivity observers.
+
+Imported by `haptics.HapticLoop` and `haptics.PassivityObserver` on construction, so importing
+`haptics` does not load numba. The arithmetic is the float math it replaces, operation for operation.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def rotation_into(quat, out):
+    """out (3, 3) = the rotation of the quaternion wxyz (normalised first), as
+    `haptics.robot.rotations.rotation_rows` computes it (unchecked: a NaN goes through). False (out
+    untouched) for a zero quaternion, whose normalisation divides by zero."""
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if norm == 0.0:
+        return False
+    scale = 1.0 / norm
+    w, x, y, z = w * scale, x * scale, y * scale, z * scale
+    out[0, 0], out[0, 1], out[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    out[1, 0], out[1, 1], out[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    out[2, 0], out[2, 1], out[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return True
+
+
+@njit(cache=True)
+def all_finite(a):
+    """Whether every entry of the vector a is finite."""
+    for i in range(a.shape[0]):
+        if not math.isfinite(a[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def add_all_finite(a, b, out):
+    """out = a + b for vectors of one length; 1 if every sum is finite, 0 if not, -1 (out
+    untouched) if the lengths differ."""
+    n = out.shape[0]
+    if a.shape[0] != n or b.shape[0] != n:
+        return -1
+    finite = 1
+    for i in range(n):
+        s = a[i] + b[i]
+        out[i] = s
+        if not math.isfinite(s):
+            finite = 0
+    return finite
+
+
+@njit(cache=True)
+def dot(f, v):
+    """f . v for vectors of one length, summed in order."""
+    acc = 0.0
+    for i in range(f.shape[0]):
+        acc += f[i] * v[i]
+    return acc
+
+
+def warm() -> None:
+    """Compile (or load numba's disk cache) for the loop's argument types."""
+    six, three = np.zeros(6), np.zeros(3)
+    rotation_into(np.array([1.0, 0.0, 0.0, 0.0]), np.empty((3, 3)))
+    all_finite(six)
+    add_all_finite(six, six, np.empty(6))
+    dot(three, three)
