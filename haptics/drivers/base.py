@@ -42,10 +42,10 @@ class Command:
     def _trusted(cls, mode: str, values: np.ndarray) -> "Command":
         """A command without the checks of `__post_init__`, for values the caller already knows
         are a float64 vector of MODE_SIZES[mode] entries (the haptic loop's own velocity command).
-        As the checked path, `values` becomes a view of the array given."""
+        `values` is kept as given (the checked path keeps a view of it: the same memory)."""
         command = object.__new__(cls)
-        object.__setattr__(command, "mode", mode)
-        object.__setattr__(command, "values", values.reshape(-1))
+        fields = command.__dict__  # frozen: straight into the instance dict (as object.__setattr__, faster)
+        fields["mode"], fields["values"] = mode, values
         return command
 
     @classmethod
