@@ -38,22 +38,6 @@ def all_finite(a):
 
 
 @njit(cache=True)
-def add_all_finite(a, b, out):
-    """out = a + b for vectors of one length; 1 if every sum is finite, 0 if not, -1 (out
-    untouched) if the lengths differ."""
-    n = out.shape[0]
-    if a.shape[0] != n or b.shape[0] != n:
-        return -1
-    finite = 1
-    for i in range(n):
-        s = a[i] + b[i]
-        out[i] = s
-        if not math.isfinite(s):
-            finite = 0
-    return finite
-
-
-@njit(cache=True)
 def dot(f, v):
     """f . v for vectors of one length, summed in order."""
     acc = 0.0
@@ -67,5 +51,4 @@ def warm() -> None:
     six, three = np.zeros(6), np.zeros(3)
     rotation_into(np.array([1.0, 0.0, 0.0, 0.0]), np.empty((3, 3)))
     all_finite(six)
-    add_all_finite(six, six, np.empty(6))
     dot(three, three)

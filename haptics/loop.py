@@ -183,7 +183,6 @@ class HapticLoop:
         from . import _loop_kernels  # the glue's small compiled calls (numba); loaded here, not on import
 
         self._rotation_into, self._all_finite = _loop_kernels.rotation_into, _loop_kernels.all_finite
-        self._add_all_finite = _loop_kernels.add_all_finite
         _loop_kernels.warm()  # compile (or load numba's disk cache) here, not on the first tick
         self.contact_observer = PassivityObserver(self.dt)
         self.hand_observer = PassivityObserver(self.dt)
@@ -227,8 +226,8 @@ class HapticLoop:
         self.contact_wrench = contact
         if not faulted:  # a NaN would make the observed energy NaN for good
             self.hand_observer.update(hand[:3], state.flange_twist[:3])
-        total = self._finite_sum(hand, contact)
-        if total is None:
+        total = hand + contact
+        if not all(map(math.isfinite, total.tolist())):
             # Never integrate a bad sample: the admittance would carry NaN forever. Stop the virtual
             # motion instead; the NaN hand wrench reaches safety, which trips and holds.
             self._rest_admittance()
@@ -247,16 +246,6 @@ class HapticLoop:
         if q.shape != (4,) or not self._rotation_into(q, rotation):
             return np.array(rotation_rows(q))
         return rotation
-
-    def _finite_sum(self, hand: np.ndarray, contact) -> np.ndarray | None:
-        """hand + contact (a new array, the admittance's input), or None if any of it is not finite."""
-        if type(contact) is np.ndarray and contact.dtype is _FLOAT64 and hand.ndim == 1 and contact.ndim == 1:
-            total = np.empty(hand.shape[0])
-            finite = self._add_all_finite(hand, contact, total)
-            if finite >= 0:
-                return total if finite else None
-        total = hand + contact  # other types, or shapes that broadcast (or raise)
-        return total if all(map(math.isfinite, total.tolist())) else None
 
     def command_tick(self, t: float) -> None:
         state = self.state
