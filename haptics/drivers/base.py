@@ -39,8 +39,18 @@ class Command:
         object.__setattr__(self, "values", values)
 
     @classmethod
+    def _trusted(cls, mode: str, values: np.ndarray) -> "Command":
+        """A command without the checks of `__post_init__`, for values the caller already knows
+        are a float64 vector of MODE_SIZES[mode] entries (the haptic loop's own velocity command).
+        `values` is kept as given (the checked path keeps a view of it: the same memory)."""
+        command = object.__new__(cls)
+        fields = command.__dict__  # frozen: straight into the instance dict (as object.__setattr__, faster)
+        fields["mode"], fields["values"] = mode, values
+        return command
+
+    @classmethod
     def hold(cls) -> "Command":
-        return cls("hold")
+        return cls._trusted("hold", np.zeros(0))
 
     @classmethod
     def cartesian_velocity(cls, twist) -> "Command":
