@@ -61,15 +61,24 @@ class Waypoint:
 
 class Reach:
     """A reference through waypoints by minimum-jerk moves, each taking distance / speed (at least
-    `min_move_s`); `repeat` from waypoint `loop_from` on after the last one."""
+    `min_move_s`); `repeat` from waypoint `loop_from` on after the last one. The reference is one
+    compiled call (`studio.session._kernels.reach_reference`) on the segments' table."""
 
     def __init__(self, start, waypoints: list[Waypoint], speed_m_s: float, start_time: float = 0.0,
                  repeat: bool = False, loop_from: int = 0, min_move_s: float = 0.6):
+        from . import _kernels
+
         self.segments = []  # (t0, t_move_end, t_end, a, b, press)
         self._build(np.asarray(start, dtype=float), waypoints, speed_m_s, start_time, min_move_s)
+        self._kernel = _kernels.reach_reference
+        self._table = np.array([[t0, t1, t2, *a.tolist(), *b.tolist()] for t0, t1, t2, a, b, _ in self.segments],
+                               dtype=float).reshape(-1, 9)
+        self._state = np.zeros(4)  # segment index, repeat, loop_from, loop start
+        self._out = np.zeros(6)
         self.repeat, self.loop_from = repeat, loop_from
         self._loop_t0 = self.segments[loop_from][0] if self.segments else 0.0
-        self._i = 0
+        if self.segments:  # compile (or load numba's disk cache) here, not on the first haptic tick
+            self._kernel(self.segments[0][0], self._table, self._state.copy(), self._out)
 
     def _build(self, start, waypoints, speed, t, min_move_s):
         a = start
@@ -79,91 +88,133 @@ class Reach:
             self.segments.append((t, t + move, t + move + w.dwell_s, a, b, np.asarray(w.press_n, dtype=float)))
             t, a = t + move + w.dwell_s, b
 
+    # the plan's settings live in the kernel's state array
+    repeat = property(lambda self: bool(self._state[1]), lambda self, on: self._state.__setitem__(1, bool(on)))
+    loop_from = property(lambda self: int(self._state[2]), lambda self, i: self._state.__setitem__(2, int(i)))
+    _loop_t0 = property(lambda self: float(self._state[3]), lambda self, t: self._state.__setitem__(3, float(t)))
+    _i = property(lambda self: int(self._state[0]), lambda self, i: self._state.__setitem__(0, int(i)))
+
     @property
     def end_time(self) -> float:
         return self.segments[-1][2] if self.segments else 0.0
 
     def reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(position, velocity, feedforward force) of the reference at time t."""
-        if self.repeat and t >= self.end_time and self.end_time > self._loop_t0:
-            t = self._loop_t0 + (t - self._loop_t0) % (self.end_time - self._loop_t0)
-            if t < self.segments[self._i][0]:
-                self._i = self.loop_from
-        segs = self.segments
-        while self._i < len(segs) - 1 and t >= segs[self._i][2]:
-            self._i += 1
-        t0, t1, _, a, b, press = segs[self._i]
-        if t <= t0:
-            return a.copy(), np.zeros(3), press
-        s, ds = minimum_jerk((t - t0) / (t1 - t0))
-        return a + (b - a) * s, (b - a) * (ds / (t1 - t0)), press
+        if not self.segments:
+            raise IndexError("list index out of range")  # as indexing the empty plan did
+        out = self._out
+        i = self._kernel(float(t), self._table, self._state, out)
+        return out[:3].copy(), out[3:].copy(), self.segments[i][5]
+
+
+def _in_array(array: str, index: int) -> property:
+    """An attribute (a float) kept at `index` of the object's array attribute `array`."""
+    return property(lambda self: float(getattr(self, array)[index]),
+                    lambda self, value: getattr(self, array).__setitem__(index, value))
+
+
+_HAND_SETTINGS = {"k": 0, "b": 1, "k_axial": 2, "b_axial": 3, "ki": 8}
+NOISE_BLOCK = 256  # rows of standard normals a hand draws at once (the same stream as 3 a tick)
 
 
 class Hand:
     """Impedance-controlled hand. stiffness_n_per_m / damping: across `axis`; along `axis` (a unit
     vector, or None for isotropic) `axial_stiffness` and `axial_damping` when given. integral_per_s:
-    rate (1/s) at which the hand turns its steady position error into feedforward force."""
+    rate (1/s) at which the hand turns its steady position error into feedforward force.
+
+    A step is one compiled call (`studio.session._kernels.hand_step`) on the hand's parameter and
+    state arrays. The force noise comes from `rng` as before, drawn `NOISE_BLOCK` ticks at a time:
+    the same numbers in the same order as three a tick (numpy's `normal(0, sd)` is 0 + sd x the
+    standard normal), so a seed gives the same run; only the generator's state between blocks
+    differs from drawing three at a time."""
 
     def __init__(self, abilities: Abilities, stiffness_n_per_m: float = 400.0, damping_n_s_per_m: float = 25.0,
                  axis=None, axial_stiffness: float | None = None, axial_damping: float | None = None,
                  integral_per_s: float = 0.0, seed: int = 0):
+        from . import _kernels
+
+        self._kernel = _kernels.hand_step
+        self._p, self._s = np.zeros(_kernels.HAND_PARAMS), np.zeros(_kernels.HAND_STATE)
         self.abilities = abilities
         self.k, self.b = float(stiffness_n_per_m), float(damping_n_s_per_m)
         self.axis = None if axis is None else np.asarray(axis, dtype=float) / np.linalg.norm(axis)
-        self._axis_floats = None if self.axis is None else tuple(self.axis.tolist())
         self.k_axial = self.k if axial_stiffness is None else float(axial_stiffness)
         self.b_axial = self.b if axial_damping is None else float(axial_damping)
         self.ki = float(integral_per_s)
         self.rng = np.random.default_rng(seed)
-        self.learnt = np.zeros(3)
-        self.work_s = 0.0
-        self.effort_n_s = 0.0  # integral of |force| over time: the person's effort
+        self._noise, self._row = np.zeros((NOISE_BLOCK, 3)), NOISE_BLOCK  # drawn on the first noisy step
         self.force = np.zeros(3)
+        self._out = np.zeros(3)
         self.tremor = Tremor(abilities.tremor_n, abilities.tremor_band_hz, seed) if abilities.tremor_n > 0 else None
+        # compile (or load numba's disk cache) here, not on the first haptic tick
+        z = np.zeros(3)
+        self._kernel(0.001, z, z, z, z, z, True, self._noise, 0, z, True, True, self._p, self._s.copy(), self._out)
+
+    # the parameters the kernel reads, kept in its array (set them as attributes, as before)
+    k, b, k_axial, b_axial, ki = (_in_array("_p", i) for i in _HAND_SETTINGS.values())
+
+    @property
+    def abilities(self) -> Abilities:
+        return self._abilities
+
+    @abilities.setter
+    def abilities(self, abilities: Abilities) -> None:
+        self._abilities = abilities
+        self._p[9:12] = abilities.strength, abilities.fatigue_per_min, abilities.noise_n
+        self._noisy = bool(abilities.noise_n)
+
+    @property
+    def axis(self):
+        return self._axis
+
+    @axis.setter
+    def axis(self, axis) -> None:
+        self._axis = axis
+        self._p[4:8] = (0.0, 0.0, 0.0, 0.0) if axis is None else (*np.asarray(axis, float).tolist(), 1.0)
+
+    # the state, in the kernel's array
+    @property
+    def learnt(self) -> np.ndarray:
+        return self._s[0:3].copy()
+
+    @learnt.setter
+    def learnt(self, value) -> None:
+        self._s[0:3] = value
+
+    work_s, effort_n_s = _in_array("_s", 3), _in_array("_s", 4)
 
     def max_force(self) -> float:
         return self.abilities.strength * max(0.2, 1.0 - self.abilities.fatigue_per_min * self.work_s / 60.0)
 
-    def _spring(self, error: list, rate: list) -> list:
-        """The spring-damper force (3 floats) for a position error and rate (3 floats each)."""
-        k, b = self.k, self.b
-        (e0, e1, e2), (r0, r1, r2) = error, rate
-        if self.axis is None:
-            return [k * e0 + b * r0, k * e1 + b * r1, k * e2 + b * r2]
-        a0, a1, a2 = self._axis_floats
-        ea, ra = e0 * a0 + e1 * a1 + e2 * a2, r0 * a0 + r1 * a1 + r2 * a2
-        c = self.k_axial * ea + self.b_axial * ra
-        return [k * (e0 - ea * a0) + b * (r0 - ra * a0) + c * a0, k * (e1 - ea * a1) + b * (r1 - ra * a1) + c * a1,
-                k * (e2 - ea * a2) + b * (r2 - ra * a2) + c * a2]
-
     def step(self, dt: float, x, v, x_ref, v_ref, press=None, active: bool = True) -> np.ndarray:
         """The force (3,) on the handle this tick, from the handle's position and velocity."""
-        # float math: every quantity is a 3-vector, where each numpy call costs more than its arithmetic
-        (x0, x1, x2), (v0, v1, v2) = np.asarray(x, dtype=float).tolist(), np.asarray(v, dtype=float).tolist()
-        (p0, p1, p2), (w0, w1, w2) = np.asarray(x_ref, dtype=float).tolist(), np.asarray(v_ref, dtype=float).tolist()
-        error = [p0 - x0, p1 - x1, p2 - x2]
-        learnt = self.learnt.tolist()
-        force = [f + l for f, l in zip(self._spring(error, [w0 - v0, w1 - v1, w2 - v2]), learnt)]
-        if press is not None:
-            force = [f + p for f, p in zip(force, np.asarray(press, dtype=float).tolist())]
-        if self.ki:
-            learnt = [l + self.ki * f * dt for l, f in zip(learnt, self._spring(error, [0.0, 0.0, 0.0]))]
-            scale = min(1.0, self.max_force() / max(_norm(learnt), 1e-9))
-            self.learnt = np.array([l * scale for l in learnt])
-        if self.abilities.noise_n:
-            force = [f + n for f, n in zip(force, self.rng.normal(0.0, self.abilities.noise_n, 3).tolist())]
-        if self.tremor is not None:
-            force = [f + t for f, t in zip(force, self.tremor.step(dt).tolist())]
-        limit = self.max_force()
-        norm = _norm(force)
-        if norm > limit:
-            force = [f * (limit / norm) for f in force]
-        if not active:
-            force = [0.0, 0.0, 0.0]
-        self.work_s += dt
-        self.effort_n_s += _norm(force) * dt
-        self.force = np.array(force)
-        return self.force
+        row = 0
+        if self._noisy:
+            row = self._row
+            if row == NOISE_BLOCK:
+                self._noise = self.rng.standard_normal((NOISE_BLOCK, 3))
+                row = 0
+            self._row = row + 1
+        extra = _ZERO3 if self.tremor is None else self.tremor.step(dt)
+        out = self._out
+        try:
+            self._kernel(dt, x, v, x_ref, v_ref, _ZERO3 if press is None else press, press is not None, self._noise, row,
+                         extra, self.tremor is not None, bool(active), self._p, self._s, out)
+        except TypeError:  # not float64 vectors: as arrays (the kernel's signature takes nothing else)
+            self._kernel(float(dt), _vec3(x), _vec3(v), _vec3(x_ref), _vec3(v_ref),
+                         _ZERO3 if press is None else _vec3(press), press is not None, self._noise, row, _vec3(extra),
+                         self.tremor is not None, bool(active), self._p, self._s, out)
+        self.force = force = out.copy()
+        return force
+
+
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
+
+
+def _vec3(a) -> np.ndarray:
+    """a (a sequence of 3 numbers) as a float64 vector."""
+    return np.asarray(a, dtype=float).reshape(-1)
 
 
 def _norm(v: list) -> float:
