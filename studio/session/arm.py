@@ -9,8 +9,6 @@ Posture thus follows the effort a task asks. Base frame, metres.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from studio.recording.exports.to_markers import MARKER_NAMES as MARKERS  # noqa: F401 (the stream's order)
@@ -25,52 +23,63 @@ SHOULDER_SD_M = 0.01  # where a person stands differs a little from trial to tri
 
 class ArmModel:
     """Hand position and force -> (hand, elbow, shoulder) markers (base frame, m), one person in
-    one trial: `rest` is the shoulder at rest, `up` the vertical."""
+    one trial: `rest` is the shoulder at rest, `up` the vertical. `markers` is one compiled call
+    (`studio.session._kernels.arm_markers`)."""
 
     def __init__(self, rest: np.ndarray, up: np.ndarray, rng: np.random.Generator):
+        from . import _kernels
+
+        self._kernel = _kernels.arm_markers
+        self._p, self._s, self._out = np.zeros(7), np.zeros(2), np.zeros(9)  # rest, up, swivel; effort, has one
         self.rest = rest + rng.normal(0.0, SHOULDER_SD_M, 3)
         self.up = up
         self.swivel_rest = SWIVEL_REST_RAD + rng.normal(0.0, SWIVEL_SD_RAD)
-        self.effort = None
-        self._rest, self._up = [float(c) for c in self.rest], [float(c) for c in np.asarray(up, float)]
+        # compile (or load numba's disk cache) here, not on the first tick
+        self._kernel(np.zeros(3), np.zeros(3), 0.05, self._p, self._s.copy(), self._out)
+
+    @property
+    def rest(self) -> np.ndarray:
+        return self._rest
+
+    @rest.setter
+    def rest(self, rest) -> None:
+        self._rest = rest
+        self._p[0:3] = rest
+
+    @property
+    def up(self) -> np.ndarray:
+        return self._up
+
+    @up.setter
+    def up(self, up) -> None:
+        self._up = up
+        self._p[3:6] = np.asarray(up, float)
+
+    @property
+    def swivel_rest(self) -> float:
+        return float(self._p[6])
+
+    @swivel_rest.setter
+    def swivel_rest(self, value: float) -> None:
+        self._p[6] = value
+
+    @property
+    def effort(self) -> float | None:
+        """The force magnitude's low-pass (N), None before the first call."""
+        return float(self._s[0]) if self._s[1] else None
+
+    @effort.setter
+    def effort(self, value: float | None) -> None:
+        self._s[:] = (0.0, 0.0) if value is None else (float(value), 1.0)
 
     def markers(self, hand: np.ndarray, force: np.ndarray, dt: float) -> np.ndarray:
-        """(9,): hand, elbow, shoulder; `dt` is the time since the last call (the effort's low-pass).
-        Float math: it runs inside a session's tick, where each numpy call on a 3-vector costs more
-        than its arithmetic."""
-        hand, (f0, f1, f2) = [float(c) for c in hand], [float(c) for c in force]
-        magnitude = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
-        self.effort = magnitude if self.effort is None else \
-            self.effort + (magnitude - self.effort) * min(1.0, dt / POSTURE_TIME_S)
-        reach = UPPER_ARM_M + FOREARM_M
-        up = self._up
-        shoulder = [r + u * SHRUG_M_PER_N * self.effort for r, u in zip(self._rest, up)]
-        to_hand = [h - c for h, c in zip(hand, shoulder)]
-        d = _norm(to_hand)
-        axis = [c / d for c in to_hand]
-        if d > EASY_REACH * reach:  # lean in: the shoulder follows the hand
-            shoulder = [c + a * (d - EASY_REACH * reach) for c, a in zip(shoulder, axis)]
-            d = EASY_REACH * reach
-        cos_a = (UPPER_ARM_M ** 2 + d ** 2 - FOREARM_M ** 2) / (2 * UPPER_ARM_M * d)
-        a = math.acos(min(1.0, max(-1.0, cos_a)))
-        along = -_dot(up, axis)  # of "down" (-up) along the arm's axis
-        down = [-u - along * c for u, c in zip(up, axis)]
-        length = _norm(down)
-        down = [c / length for c in down]
-        side = [axis[1] * down[2] - axis[2] * down[1], axis[2] * down[0] - axis[0] * down[2],
-                axis[0] * down[1] - axis[1] * down[0]]
-        swivel = self.swivel_rest + SWIVEL_PER_N * self.effort
-        cs, sn, ca, sa = math.cos(swivel), math.sin(swivel), math.cos(a), math.sin(a)
-        elbow = [c + UPPER_ARM_M * (ca * x + sa * (cs * w + sn * y)) for c, x, w, y in zip(shoulder, axis, down, side)]
-        return np.array(hand + elbow + shoulder)
-
-
-def _norm(v) -> float:
-    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-
-
-def _dot(u, v) -> float:
-    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+        """(9,): hand, elbow, shoulder; `dt` is the time since the last call (the effort's low-pass)."""
+        try:
+            self._kernel(hand, force, dt, self._p, self._s, self._out)
+        except TypeError:  # not float64 vectors: as arrays (the kernel's signature takes nothing else)
+            self._kernel(np.asarray(hand, float).reshape(-1), np.asarray(force, float).reshape(-1), float(dt),
+                         self._p, self._s, self._out)
+        return self._out.copy()
 
 
 def rest_shoulder(scenario, up: np.ndarray, stance_base: np.ndarray, hand_start: np.ndarray) -> np.ndarray:
