@@ -141,9 +141,11 @@ def reach_reference(t, table, state, out):
     return i
 
 
-@njit(cache=True)
+@njit(types.void(types.Array(types.float64, 2, "A", readonly=True), _IN, _IN, _OUT), cache=True)
 def push_wrench(rot, f, g, out):
     """out (6,): rot @ (f + g), then no torque (the humans' force in the driver's axes)."""
+    if f.shape[0] != 3 or g.shape[0] != 3 or rot.shape[0] != 3 or rot.shape[1] != 3:
+        raise ValueError("push: the forces must have 3 values and the rotation 3 x 3")
     f0, f1, f2 = f[0] + g[0], f[1] + g[1], f[2] + g[2]
     for i in range(3):
         out[i] = rot[i, 0] * f0 + rot[i, 1] * f1 + rot[i, 2] * f2

@@ -81,6 +81,10 @@ class Session:
         self.lateness_log: list = []  # per real-time tick
         self.mean_progress_cached = 0.0
         self.patient_limits: LimitSet | None = None  # the therapist's limits for this patient (build)
+        from . import _kernels
+
+        self._push_kernel, self._wrench = _kernels.push_wrench, np.zeros(6)
+        self._push_kernel(np.eye(3), _ZERO3, _ZERO3, self._wrench)  # compile (or load the disk cache) here
         sched = loop.scheduler
         sched.add("humans", HAPTIC_RATE_HZ, self._humans_tick)
         # the slower tasks on ticks of their own (offsets: goals 0, markers 3, progress 5, recorder watch 7)
@@ -150,26 +154,33 @@ class Session:
         scenario = self.primary
         if scenario is not None:
             demonstrating = self.mode == "demonstrate"
-            scenario.before_tick(t, x, v, therapist=demonstrating)
-            slave = self.telerobot.tick(self, t, x, v) if self.telerobot is not None else None
-            if self.assist is not None:
-                self.assist.before_tick(t, x, v)
+            scenario.before_tick(t, x, v, demonstrating)
+            telerobot, assist = self.telerobot, self.assist
+            slave = telerobot.tick(self, t, x, v) if telerobot is not None else None
+            if assist is not None:
+                assist.before_tick(t, x, v)
             if self.humans:
-                s.patient_force = scenario.patient_force(t, x, v)
-                s.therapist_force = slave if slave is not None else \
+                s.patient_force = patient = scenario.patient_force(t, x, v)
+                s.therapist_force = other = slave if slave is not None else \
                     scenario.therapist_force(t, x, v) if demonstrating else scenario.experimenter_force(t, x, v)
-                self._push(s.patient_force + s.therapist_force)
-            if self.assist is not None and self.assist.element is not None:
-                s.assist_force = self.assist.element.force
+                self._push(patient, other)
+            if assist is not None and assist.element is not None:
+                s.assist_force = assist.element.force
         for listener in self.listeners:
             listener(self)
 
-    def _push(self, force_base: np.ndarray) -> None:
+    def _push(self, force_base: np.ndarray, other: np.ndarray | None = None) -> None:
+        """The humans' force (force_base + other, base frame) on the simulated arm's handle, no
+        torque: base_rot @ force in one compiled call (`_kernels.push_wrench`)."""
         driver = self.loop.driver
-        if hasattr(driver, "set_patient_wrench"):  # base_rot @ force, no torque (float math: 3-vectors)
-            f0, f1, f2 = np.asarray(force_base, dtype=float).tolist()
-            driver.set_patient_wrench(np.array([r0 * f0 + r1 * f1 + r2 * f2 for r0, r1, r2 in self.base_rot.tolist()]
-                                               + [0.0, 0.0, 0.0]))
+        if hasattr(driver, "set_patient_wrench"):
+            out = self._wrench
+            try:
+                self._push_kernel(self.base_rot, force_base, _ZERO3 if other is None else other, out)
+            except TypeError:  # not float64 vectors: as arrays (the kernel's signature takes nothing else)
+                self._push_kernel(np.asarray(self.base_rot, dtype=float), np.asarray(force_base, dtype=float).reshape(-1),
+                                  _ZERO3 if other is None else np.asarray(other, dtype=float).reshape(-1), out)
+            driver.set_patient_wrench(out.copy())  # a copy: the driver keeps the array it is given
 
     def _goals_tick(self, t: float) -> None:
         import mujoco
@@ -236,6 +247,10 @@ class Session:
         if self.markers is not None:
             self.markers.close()
         self.loop.driver.close()
+
+
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 
 
 def _mean(values: list) -> float:

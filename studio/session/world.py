@@ -108,6 +108,7 @@ class Scenario(abc.ABC):
 
 _NO_FORCE = np.zeros(3)
 _NO_FORCE.flags.writeable = False
+_STILL = _NO_FORCE  # a zero reference velocity (the hand's step takes read-only vectors as they are)
 
 
 def _qpos(scene, joint: str) -> int:
@@ -267,11 +268,15 @@ class DrawerScenario(Scenario):
 
     def patient_force(self, t, x, v):
         # the spring pulls open until it relaxes at `patient_rest`; across the rail the hand holds the line
-        along = float((x - self.handle) @ self.axis)
-        ref = self.handle + self.axis * max(self.patient_rest, along)
-        force = self.hand.step(self.dt, x, v, ref + self.axis * (self.patient_rest - max(self.patient_rest, along)),
-                               np.zeros(3))
-        return force
+        # (float math, the numpy form's operations in its order: each numpy call costs more than a 3-vector's arithmetic)
+        (x0, x1, x2) = np.asarray(x, dtype=float).tolist()
+        (h0, h1, h2), (a0, a1, a2) = self.handle.tolist(), self.axis.tolist()
+        rest = self.patient_rest
+        along = (x0 - h0) * a0 + (x1 - h1) * a1 + (x2 - h2) * a2
+        held = max(rest, along)
+        back = rest - held
+        ref = np.array([h0 + a0 * held + a0 * back, h1 + a1 * held + a1 * back, h2 + a2 * held + a2 * back])
+        return self.hand.step(self.dt, x, v, ref, _STILL)
 
     def therapist_force(self, t, x, v):
         ref, ref_v, _ = self.therapist_plan.reference(t)
@@ -427,11 +432,11 @@ class BarScenario(Scenario):
         self.slide_qpos = _qpos(place.scene, next(j for j in joints if j.endswith("slide")))
 
     def patient_force(self, t, x, v):
-        ref, ref_v, _ = self.plan.reference(t)
+        ref, ref_v, _ = self.plan.reference(t)  # fresh arrays: ref is ours to change
         # keep the bar level: aim for the far end's current height once the lift is under way
-        s = min(1.0, max(0.0, (ref[2] - self.plan.segments[0][3][2]) / max(self.level_point[2] - self.plan.segments[0][3][2], 1e-6)))
-        ref = ref.copy()
-        ref[2] += s * (self.bar.pivot[2] - self.pivot_z0)
+        z, start_z = float(ref[2]), float(self.plan.segments[0][3][2])
+        s = min(1.0, max(0.0, (z - start_z) / max(float(self.level_point[2]) - start_z, 1e-6)))
+        ref[2] = z + s * (float(self.bar.pivot[2]) - self.pivot_z0)
         return self.hand.step(self.dt, x, v, ref, ref_v)
 
     def before_tick(self, t, x, v, therapist):
@@ -563,12 +568,13 @@ class GaitScenario(Scenario):
         return swing_profile(t, self.period, self.affected_offset, SWING_SHARE)
 
     def patient_force(self, t, x, v):
-        ref = self.rope + np.array([0.0, 0.0, HIP_HIKE_M * self.profile(t)])
-        return self.hand.step(self.dt, x, v, ref, np.zeros(3))
+        r0, r1, r2 = self.rope.tolist()  # rope + (0, 0, hike), in floats
+        return self.hand.step(self.dt, x, v, np.array([r0 + 0.0, r1 + 0.0, r2 + HIP_HIKE_M * self.profile(t)]), _STILL)
 
     def therapist_force(self, t, x, v):
-        ref = self.rope + np.array([0.0, 0.0, 0.06 * self.profile(t - self.therapist_delay)])
-        force = self.therapist.step(self.dt, x, v, ref, np.zeros(3))
+        r0, r1, r2 = self.rope.tolist()  # rope + (0, 0, lift), in floats
+        ref = np.array([r0 + 0.0, r1 + 0.0, r2 + 0.06 * self.profile(t - self.therapist_delay)])
+        force = self.therapist.step(self.dt, x, v, ref, _STILL)
         return np.array([0.0, 0.0, max(0.0, float(force[2]))])
 
     def therapist_position(self):
