@@ -196,7 +196,7 @@ class RingWriter:
         self.layout = layout
         self.columns = dict(columns or {})
         self._views = _Views(attach_segment(layout.name), layout)
-        self._rows = self._views.rows
+        self._rows = self.rows = self._views.rows  # (capacity, 1 + width): time, then the row
         self._counters = self._views.counters
         self._capacity = layout.capacity
         self._head = int(self._counters[SIG_HEAD])
@@ -217,18 +217,31 @@ class RingWriter:
         """Record one tick: time t (s) and `row` (width,) float64 in the signals' order.
 
         Returns False, and counts the row as dropped, if the recorder is behind and the ring full."""
+        i = self.claim()
+        if i < 0:
+            return False
+        slot = self._rows[i]
+        slot[0] = t
+        slot[1:] = row
+        self.publish()
+        return True
+
+    def claim(self) -> int:
+        """For a producer that fills the next row in place: the index in `rows` of its slot (time,
+        then the row), to fill and then `publish`; -1, and the row counted as dropped, if the
+        recorder is behind and the ring full (as `write`)."""
         head = self._head
         if head - self._tail >= self._capacity:  # looks full: see how far the recorder has got
             self._tail = int(self._counters[SIG_TAIL])
             if head - self._tail >= self._capacity:
                 self._counters[SIG_DROPPED] += 1
-                return False
-        slot = self._rows[head % self._capacity]
-        slot[0] = t
-        slot[1:] = row
-        self._head = head = head + 1
+                return -1
+        return head % self._capacity
+
+    def publish(self) -> None:
+        """Hand the slot `claim` gave, now filled, to the recorder (one store of the new head)."""
+        self._head = head = self._head + 1
         self._counters[SIG_HEAD] = head
-        return True
 
     def event(self, t: float, kind: str, payload: dict | None = None) -> bool:
         """Record an event (mode change, goal progress, fault, command) at time t; never blocks."""
@@ -245,7 +258,7 @@ class RingWriter:
     def close(self) -> None:
         """Detach from the segment (the recording goes on; the owner ends it)."""
         if getattr(self, "_views", None) is not None:
-            self._rows = self._counters = None
+            self._rows = self.rows = self._counters = None
             self._events = None
             self._views.release()
             self._views = None

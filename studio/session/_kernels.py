@@ -189,3 +189,44 @@ def arm_markers(hand, force, dt, p, s, out):
     out[4] = c1 + UPPER_ARM_M * (ca * x1 + sa * (cs * w1 + sn * y1))
     out[5] = c2 + UPPER_ARM_M * (ca * x2 + sa * (cs * w2 + sn * y2))
     out[6], out[7], out[8] = c0, c1, c2
+
+
+@njit(cache=True)
+def _put(row, at, values, n):
+    for k in range(n):
+        row[at + k] = values[k]
+    return at + n
+
+
+@njit(types.void(types.float64[:, ::1], types.int64, types.float64, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN,
+                 _IN, types.float64, types.float64, types.float64, _IN, types.int64), cache=True)
+def pack_row(rows, i, t, tool_position, tool_velocity, q, sent, wrench, hand, contact, patient_force,
+             therapist_position, therapist_force, assist_force, progress, hold, lateness, markers, width):
+    """The record row of one tick into rows[i]: t, then `studio.session.record.SIGNALS` in order
+    (width values; the command, hand and contact wrenches give their first 3, the linear part;
+    the tool's position and velocity are also the patient's). A ValueError if they do not fill
+    `width` exactly, or the slot cannot hold them."""
+    if sent.shape[0] < 3 or hand.shape[0] < 3 or contact.shape[0] < 3:
+        raise ValueError("record: the command, hand and contact wrenches need their 3 linear values")
+    n = 2 * (tool_position.shape[0] + tool_velocity.shape[0]) + q.shape[0] + 9 + wrench.shape[0] \
+        + patient_force.shape[0] + therapist_position.shape[0] + therapist_force.shape[0] + assist_force.shape[0] \
+        + 3 + markers.shape[0]
+    if n != width or width + 1 > rows.shape[1] or i < 0 or i >= rows.shape[0]:
+        raise ValueError("record: the tick's signals do not fill the row's width")
+    row = rows[i]
+    row[0] = t
+    at = _put(row, 1, tool_position, tool_position.shape[0])
+    at = _put(row, at, tool_velocity, tool_velocity.shape[0])
+    at = _put(row, at, q, q.shape[0])
+    at = _put(row, at, sent, 3)
+    at = _put(row, at, wrench, wrench.shape[0])
+    at = _put(row, at, hand, 3)
+    at = _put(row, at, contact, 3)
+    at = _put(row, at, tool_position, tool_position.shape[0])
+    at = _put(row, at, tool_velocity, tool_velocity.shape[0])
+    at = _put(row, at, patient_force, patient_force.shape[0])
+    at = _put(row, at, therapist_position, therapist_position.shape[0])
+    at = _put(row, at, therapist_force, therapist_force.shape[0])
+    at = _put(row, at, assist_force, assist_force.shape[0])
+    row[at], row[at + 1], row[at + 2] = progress, hold, lateness
+    _put(row, at + 3, markers, markers.shape[0])

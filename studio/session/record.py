@@ -43,18 +43,23 @@ class SessionRecorder:
     process owns the recording); `close(status)` ends it."""
 
     def __init__(self, recording, session):
+        from . import _kernels
+
         self.recording, self.session = recording, session
         self.writer = recording.writer()
-        self.row = np.zeros(recording.width)
         self._zeros, self._nan = np.zeros(3), np.full(3, np.nan)
         self._no_markers = np.full(MARKER_WIDTH, np.nan)
         self._no_markers[-1] = 0.0
         order = [name for name, _, _ in signals(session)]
         if [n for n, _ in sorted(self.writer.columns.items(), key=lambda kv: kv[1].start)] != order:
             raise RuntimeError("recording: the ring's columns are not in SIGNALS' order")
-        width = sum(n for _, n, _ in SIGNALS)
-        self._base = self.row[:width]  # SIGNALS; a telerobot's signals follow
-        self._extra = (self.row[width:], session.telerobot.record_values) if session.telerobot is not None else None
+        self._width = width = sum(n for _, n, _ in SIGNALS)  # SIGNALS; a telerobot's signals follow
+        self._extra = session.telerobot.record_values if session.telerobot is not None else None
+        # the row is packed straight into the ring's slot, in one compiled call (`_kernels.pack_row`)
+        self._pack = _kernels.pack_row
+        z = np.zeros(7)  # compile (or load numba's disk cache) here, not on the first tick
+        self._pack(np.zeros((1, width + 1)), 0, 0.0, z[:3], z[:3], z, z[:3], z[:6], z[:3], z[:3], z[:3], z[:3], z[:3],
+                   z[:3], 0.0, 0.0, 0.0, self._no_markers, width)
         self._last_progress: dict[str, float] = {}
         self._tripped = None
         self.writer.event(0.0, "mode", {"mode": session.mode})
@@ -67,26 +72,31 @@ class SessionRecorder:
                           offset_ticks=SUPERVISE_OFFSET_TICKS)
 
     def tick(self, t: float) -> None:
-        s, loop = self.session, self.session.loop
-        state, sample = loop.state, s.sample
-        humans, sent = s.humans, loop.sent.values
-        wrench = state.wrench_sensor
-        # one concatenate into the preallocated row: SIGNALS' order
-        np.concatenate((
-            sample.tool_position, sample.tool_velocity, state.q, sent[:3] if len(sent) >= 3 else self._zeros,
-            wrench, loop.hand_wrench[:3], loop.contact_wrench[:3], sample.tool_position, sample.tool_velocity,
-            sample.patient_force if humans else self._nan, s.therapist_position,
-            sample.therapist_force if humans else self._nan, sample.assist_force,
-            (s.mean_progress_cached, 1.0 if loop.sent.mode == "hold" else 0.0, s.lateness),
-            s.markers.row if s.markers is not None else self._no_markers), out=self._base)
-        if self._extra is not None:
-            self._extra[1](self._extra[0])
-        self.writer.write(t, self.row)
+        s, writer = self.session, self.writer
+        loop = s.loop
+        i = writer.claim()  # the ring's next slot (-1: full, the row is dropped and counted)
+        if i >= 0:
+            state, sample, sent, markers = loop.state, s.sample, loop.sent, s.markers
+            humans, values = s.humans, sent.values
+            pieces = (sample.tool_position, sample.tool_velocity, state.q, values if len(values) >= 3 else self._zeros,
+                      state.wrench_sensor, loop.hand_wrench, loop.contact_wrench,
+                      sample.patient_force if humans else self._nan, s.therapist_position,
+                      sample.therapist_force if humans else self._nan, sample.assist_force)
+            scalars = (s.mean_progress_cached, 1.0 if sent.mode == "hold" else 0.0, s.lateness)
+            row_markers = markers.row if markers is not None else self._no_markers
+            try:
+                self._pack(writer.rows, i, t, *pieces, *scalars, row_markers, self._width)
+            except TypeError:  # not float64 vectors and floats: as such (the kernel's signature takes nothing else)
+                self._pack(writer.rows, i, float(t), *(np.asarray(p, dtype=float).reshape(-1) for p in pieces),
+                           *(float(x) for x in scalars), np.asarray(row_markers, dtype=float).reshape(-1), self._width)
+            if self._extra is not None:
+                self._extra(writer.rows[i, 1 + self._width:])
+            writer.publish()
         tripped = loop.safety.tripped
         if tripped is not self._tripped:
             self._tripped = tripped
             if tripped is not None:
-                self.writer.event(t, "fault", {"reason": tripped})
+                writer.event(t, "fault", {"reason": tripped})
 
     def progress_events(self, t: float, scores: dict) -> None:
         for gid, score in scores.items():
