@@ -230,3 +230,13 @@ def pack_row(rows, i, t, tool_position, tool_velocity, q, sent, wrench, hand, co
     at = _put(row, at, assist_force, assist_force.shape[0])
     row[at], row[at + 1], row[at + 2] = progress, hold, lateness
     _put(row, at + 3, markers, markers.shape[0])
+
+
+@njit(types.void(_IN, types.Array(types.float64, 2, "A", readonly=True), _IN, types.float64[:]), cache=True)
+def affine3(pos, rot, x, out):
+    """out (3,) = pos + rot @ x (a base-frame point in the world frame), row sums in order."""
+    if pos.shape[0] != 3 or x.shape[0] != 3 or out.shape[0] != 3 or rot.shape[0] != 3 or rot.shape[1] != 3:
+        raise ValueError("frame: points must have 3 values and the rotation 3 x 3")
+    x0, x1, x2 = x[0], x[1], x[2]
+    for i in range(3):
+        out[i] = pos[i] + (rot[i, 0] * x0 + rot[i, 1] * x1 + rot[i, 2] * x2)

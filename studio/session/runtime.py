@@ -83,8 +83,9 @@ class Session:
         self.patient_limits: LimitSet | None = None  # the therapist's limits for this patient (build)
         from . import _kernels
 
-        self._push_kernel, self._wrench = _kernels.push_wrench, np.zeros(6)
+        self._push_kernel, self._wrench, self._affine = _kernels.push_wrench, np.zeros(6), _kernels.affine3
         self._push_kernel(np.eye(3), _ZERO3, _ZERO3, self._wrench)  # compile (or load the disk cache) here
+        self._affine(_ZERO3, np.eye(3), _ZERO3, np.zeros(3))
         sched = loop.scheduler
         sched.add("humans", HAPTIC_RATE_HZ, self._humans_tick)
         # the slower tasks on ticks of their own (offsets: goals 0, markers 3, progress 5, recorder watch 7)
@@ -191,7 +192,10 @@ class Session:
         for scenario in self.scenarios.values():
             scenario.mirror(data, state)
         mujoco.mj_kinematics(self.scene.model, data)
-        state.tool_pos[:] = self.base_pos + self.base_rot @ self.sample.tool_position
+        try:  # state.tool_pos = base_pos + base_rot @ tool_position (one compiled call)
+            self._affine(self.base_pos, self.base_rot, self.sample.tool_position, state.tool_pos)
+        except TypeError:  # not float64 arrays
+            state.tool_pos[:] = self.base_pos + self.base_rot @ self.sample.tool_position
         for scenario in self.scenarios.values():
             scenario.update(t, state)
 

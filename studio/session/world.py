@@ -175,13 +175,22 @@ class PaintScenario(Scenario):
         return self.hand.step(self.dt, x, v, ref, ref_v, press)
 
     def update(self, t, state=None):
+        # float math, the numpy form's operations in its order (np.linalg.norm of a 3-vector is the
+        # square root of its in-order dot product)
         for el in self.elements:
-            if el.in_contact and float(np.linalg.norm(el.force)) >= self.goal["min_force_n"]:  # pressing hard enough
-                point = el.proxy - el.normal * self.radius - self.face_pos
-                self.grid.paint(float(point @ self.u), float(point @ self.v))  # = grid.add of one sample
+            if not el.in_contact:
+                continue
+            f0, f1, f2 = el.force.tolist()
+            if math.sqrt(f0 * f0 + f1 * f1 + f2 * f2) >= self.goal["min_force_n"]:  # pressing hard enough
+                (p0, p1, p2), (n0, n1, n2), (c0, c1, c2) = el.proxy.tolist(), el.normal.tolist(), self.face_pos.tolist()
+                r = self.radius
+                d0, d1, d2 = p0 - n0 * r - c0, p1 - n1 * r - c1, p2 - n2 * r - c2
+                (u0, u1, u2), (v0, v1, v2) = self.u.tolist(), self.v.tolist()
+                self.grid.paint(d0 * u0 + d1 * u1 + d2 * u2, d0 * v0 + d1 * v1 + d2 * v2)  # = grid.add of one sample
 
     def score(self):
-        fraction = self.grid.fraction
+        painted = self.grid.painted  # its fraction (CoverageGrid.fraction, the mean of the cells) as a count:
+        fraction = np.count_nonzero(painted) / painted.size  # the same float, without averaging the grid
         target = self.goal["min_fraction"]
         progress = 1.0 if target <= 0 else min(1.0, fraction / target)
         return scoring.GoalScore(progress, fraction >= target, {"coverage": fraction})
