@@ -1,7 +1,8 @@
 """The session's per-tick float math in compiled calls (numba, cached on disk): the virtual hand's
 impedance step (`Hand.step`), a reach plan's minimum-jerk reference (`Reach.reference`), the
-humans' push on the simulated arm (`Session._push`), the virtual patient's arm markers
-(`ArmModel.markers`) and the record row (`SessionRecorder.tick`).
+humans' push on the simulated arm (`Session._push`), the tool's world point for the goals
+(`Session._goals_tick`), the virtual patient's arm markers (`ArmModel.markers`) and the record
+row packed straight into the ring's slot (`SessionRecorder.tick`).
 
 Imported where those objects are built (never by `import studio`), and each kernel is called once
 there, so numba compiles (or loads its disk cache) at construction, not on the first haptic tick.
