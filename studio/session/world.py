@@ -108,6 +108,7 @@ class Scenario(abc.ABC):
 
 _NO_FORCE = np.zeros(3)
 _NO_FORCE.flags.writeable = False
+_STILL = _NO_FORCE  # a zero reference velocity (the hand's step takes read-only vectors as they are)
 
 
 def _qpos(scene, joint: str) -> int:
@@ -174,13 +175,22 @@ class PaintScenario(Scenario):
         return self.hand.step(self.dt, x, v, ref, ref_v, press)
 
     def update(self, t, state=None):
+        # float math, the numpy form's operations in its order (np.linalg.norm of a 3-vector is the
+        # square root of its in-order dot product)
         for el in self.elements:
-            if el.in_contact and float(np.linalg.norm(el.force)) >= self.goal["min_force_n"]:  # pressing hard enough
-                point = el.proxy - el.normal * self.radius - self.face_pos
-                self.grid.paint(float(point @ self.u), float(point @ self.v))  # = grid.add of one sample
+            if not el.in_contact:
+                continue
+            f0, f1, f2 = el.force.tolist()
+            if math.sqrt(f0 * f0 + f1 * f1 + f2 * f2) >= self.goal["min_force_n"]:  # pressing hard enough
+                (p0, p1, p2), (n0, n1, n2), (c0, c1, c2) = el.proxy.tolist(), el.normal.tolist(), self.face_pos.tolist()
+                r = self.radius
+                d0, d1, d2 = p0 - n0 * r - c0, p1 - n1 * r - c1, p2 - n2 * r - c2
+                (u0, u1, u2), (v0, v1, v2) = self.u.tolist(), self.v.tolist()
+                self.grid.paint(d0 * u0 + d1 * u1 + d2 * u2, d0 * v0 + d1 * v1 + d2 * v2)  # = grid.add of one sample
 
     def score(self):
-        fraction = self.grid.fraction
+        painted = self.grid.painted  # its fraction (CoverageGrid.fraction, the mean of the cells) as a count:
+        fraction = np.count_nonzero(painted) / painted.size  # the same float, without averaging the grid
         target = self.goal["min_fraction"]
         progress = 1.0 if target <= 0 else min(1.0, fraction / target)
         return scoring.GoalScore(progress, fraction >= target, {"coverage": fraction})
@@ -267,11 +277,15 @@ class DrawerScenario(Scenario):
 
     def patient_force(self, t, x, v):
         # the spring pulls open until it relaxes at `patient_rest`; across the rail the hand holds the line
-        along = float((x - self.handle) @ self.axis)
-        ref = self.handle + self.axis * max(self.patient_rest, along)
-        force = self.hand.step(self.dt, x, v, ref + self.axis * (self.patient_rest - max(self.patient_rest, along)),
-                               np.zeros(3))
-        return force
+        # (float math, the numpy form's operations in its order: each numpy call costs more than a 3-vector's arithmetic)
+        (x0, x1, x2) = np.asarray(x, dtype=float).tolist()
+        (h0, h1, h2), (a0, a1, a2) = self.handle.tolist(), self.axis.tolist()
+        rest = self.patient_rest
+        along = (x0 - h0) * a0 + (x1 - h1) * a1 + (x2 - h2) * a2
+        held = max(rest, along)
+        back = rest - held
+        ref = np.array([h0 + a0 * held + a0 * back, h1 + a1 * held + a1 * back, h2 + a2 * held + a2 * back])
+        return self.hand.step(self.dt, x, v, ref, _STILL)
 
     def therapist_force(self, t, x, v):
         ref, ref_v, _ = self.therapist_plan.reference(t)
@@ -427,11 +441,11 @@ class BarScenario(Scenario):
         self.slide_qpos = _qpos(place.scene, next(j for j in joints if j.endswith("slide")))
 
     def patient_force(self, t, x, v):
-        ref, ref_v, _ = self.plan.reference(t)
+        ref, ref_v, _ = self.plan.reference(t)  # fresh arrays: ref is ours to change
         # keep the bar level: aim for the far end's current height once the lift is under way
-        s = min(1.0, max(0.0, (ref[2] - self.plan.segments[0][3][2]) / max(self.level_point[2] - self.plan.segments[0][3][2], 1e-6)))
-        ref = ref.copy()
-        ref[2] += s * (self.bar.pivot[2] - self.pivot_z0)
+        z, start_z = float(ref[2]), float(self.plan.segments[0][3][2])
+        s = min(1.0, max(0.0, (z - start_z) / max(float(self.level_point[2]) - start_z, 1e-6)))
+        ref[2] = z + s * (float(self.bar.pivot[2]) - self.pivot_z0)
         return self.hand.step(self.dt, x, v, ref, ref_v)
 
     def before_tick(self, t, x, v, therapist):
@@ -563,12 +577,13 @@ class GaitScenario(Scenario):
         return swing_profile(t, self.period, self.affected_offset, SWING_SHARE)
 
     def patient_force(self, t, x, v):
-        ref = self.rope + np.array([0.0, 0.0, HIP_HIKE_M * self.profile(t)])
-        return self.hand.step(self.dt, x, v, ref, np.zeros(3))
+        r0, r1, r2 = self.rope.tolist()  # rope + (0, 0, hike), in floats
+        return self.hand.step(self.dt, x, v, np.array([r0 + 0.0, r1 + 0.0, r2 + HIP_HIKE_M * self.profile(t)]), _STILL)
 
     def therapist_force(self, t, x, v):
-        ref = self.rope + np.array([0.0, 0.0, 0.06 * self.profile(t - self.therapist_delay)])
-        force = self.therapist.step(self.dt, x, v, ref, np.zeros(3))
+        r0, r1, r2 = self.rope.tolist()  # rope + (0, 0, lift), in floats
+        ref = np.array([r0 + 0.0, r1 + 0.0, r2 + 0.06 * self.profile(t - self.therapist_delay)])
+        force = self.therapist.step(self.dt, x, v, ref, _STILL)
         return np.array([0.0, 0.0, max(0.0, float(force[2]))])
 
     def therapist_position(self):
