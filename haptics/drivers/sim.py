@@ -21,22 +21,18 @@ from .base import Command, RobotState
 JOINTS = ("S", "L", "E", "U", "R", "B", "T")
 
 
-def _contiguous(index: np.ndarray):
-    """`index` as a slice where its entries are consecutive, else itself."""
-    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
-        return slice(int(index[0]), int(index[0]) + len(index))
-    return index
-
-
 def damped_solve(jac: np.ndarray, rhs: np.ndarray, damping_sq: float) -> np.ndarray:
     """y of (J J^T + l^2 I) y = rhs (the damped least-squares system, symmetric positive definite)
-    by MuJoCo's Cholesky: one small C call each, where `np.linalg.solve` spends microseconds in
-    Python around a 6 x 6 LU."""
-    damped = jac @ jac.T
-    damped.flat[::len(damped) + 1] += damping_sq
-    mujoco.mju_cholFactor(damped, 0.0)
-    out = np.empty(len(rhs))
-    mujoco.mju_cholSolve(out, damped, np.ascontiguousarray(rhs))
+    by a Cholesky factorisation (MuJoCo's `mju_cholFactor`/`mju_cholSolve`, compiled: the driver's
+    physics step uses the same kernel)."""
+    from . import _sim_kernels as kernels
+
+    jac = np.ascontiguousarray(jac, dtype=float)
+    rhs = np.ascontiguousarray(rhs, dtype=float).reshape(-1)
+    if jac.ndim != 2 or rhs.shape != (len(jac),):
+        raise ValueError(f"damped_solve: rhs must have one number per Jacobian row ({len(jac)}), got {rhs.size}")
+    out = np.empty(len(jac))
+    kernels.damped_solve(jac, rhs, float(damping_sq), np.empty(len(jac) ** 2), out)
     return out
 
 
@@ -49,10 +45,17 @@ def _id(model, kind, name: str) -> int:
 
 class SimDriver:
     """Driver over (model, data). `handle_site`: where the virtual patient's force acts
-    (default `{prefix}flange`). `dls_damping`: damping (m) of the least-squares Jacobian inverse."""
+    (default `{prefix}flange`). `dls_damping`: damping (m) of the least-squares Jacobian inverse.
+
+    The controller's work between two `mj_step`s and the sample `read()` returns are one compiled
+    call each (`haptics.drivers._sim_kernels`) on MjData's arrays, bound here once (MjData's
+    buffers do not move), and on the driver's state in preallocated arrays."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None = None, prefix: str = "robot/",
                  handle_site: str | None = None, gravity_compensation: bool = True, dls_damping: float = 0.01):
+        from . import _sim_kernels as kernels
+
+        self._kernels = kernels
         self.model = model
         self.data = data if data is not None else mujoco.MjData(model)
         obj = mujoco.mjtObj
@@ -60,10 +63,6 @@ class SimDriver:
         self._qadr = np.array([model.jnt_qposadr[j] for j in joints])
         self._dadr = np.array([model.jnt_dofadr[j] for j in joints])
         self._act = np.array([_id(model, obj.mjOBJ_ACTUATOR, f"{prefix}{j}") for j in JOINTS])
-        # the same indices as slices where consecutive (as the arm's are): per physics step a view
-        # costs a fraction of fancy indexing
-        self._q, self._dof, self._ctrl = _contiguous(self._qadr), _contiguous(self._dadr), _contiguous(self._act)
-        self._ctrl_lo, self._ctrl_hi = model.actuator_ctrlrange[self._act].T
         self._base = _id(model, obj.mjOBJ_BODY, f"{prefix}base")
         self._flange = _id(model, obj.mjOBJ_SITE, f"{prefix}flange")
         self._handle = _id(model, obj.mjOBJ_SITE, handle_site or f"{prefix}flange")
@@ -72,21 +71,105 @@ class SimDriver:
         torque = _id(model, obj.mjOBJ_SENSOR, f"{prefix}ft_torque")
         self._force_adr = model.sensor_adr[force]
         self._torque_adr = model.sensor_adr[torque]
-        self._wrench_adr = int(self._force_adr) if self._torque_adr == self._force_adr + 3 else None
+        # the kernels' state (layouts in _sim_kernels)
+        n = len(JOINTS)
+        flange_body = int(model.site_bodyid[self._flange])
+        weld = int(model.body_weldid[flange_body])
+        chain = set()  # the dofs that move the flange (mj_jac's walk up the dof tree)
+        if model.body_dofnum[weld]:
+            i = int(model.body_dofadr[weld] + model.body_dofnum[weld] - 1)
+            while i >= 0:
+                chain.add(i)
+                i = int(model.dof_parentid[i])
+        k = kernels
+        self._idx = np.zeros(k.IDX, dtype=np.int64)
+        self._idx[[k.I_BASE, k.I_FLANGE, k.I_FLANGE_BODY, k.I_FLANGE_ROOT, k.I_FLANGE_MOVES, k.I_HANDLE,
+                   k.I_HANDLE_BODY, k.I_FORCE, k.I_TORQUE]] = (
+            self._base, self._flange, flange_body, model.body_rootid[flange_body], bool(model.body_dofnum[weld]),
+            self._handle, self._handle_body, self._force_adr, self._torque_adr)
+        self._joints = np.array([self._act, self._qadr, self._dadr, [int(d) in chain for d in self._dadr]],
+                                dtype=np.int64)
+        self._par = np.zeros(k.PAR)
+        self._jpar = np.zeros((5, n))
+        self._jpar[k.JP_LO], self._jpar[k.JP_HI] = model.actuator_ctrlrange[self._act].T
+        self._servo_damping = self._jpar[k.JP_SERVO]
+        self._jstate = np.zeros((3, n))
+        self._target, self._sample_q, self._sample_dq = self._jstate[k.JS_TARGET], self._jstate[k.JS_Q], self._jstate[k.JS_DQ]
+        self._values = np.zeros(7)  # the command's values
+        self._patient = np.zeros(6)  # the patient's wrench, world axes, at the handle
+        self._jac = np.zeros((6, n))  # the flange Jacobian's arm columns: translational, then rotational rows
+        self._scratch = np.zeros(k.SCRATCH)
+        self._out = np.zeros(k.OUT)
+        self._samples = tuple(slice(start, start + size) for start, size in (
+            (k.O_Q, n), (k.O_DQ, n), (k.O_WRENCH, 6), (k.O_POS, 3), (k.O_QUAT, 4), (k.O_TWIST, 6)))
         self.gravity_compensation, self.dls_damping = gravity_compensation, float(dls_damping)
         self.pose_time_constant_s, self.pose_max_speed = 0.05, 0.25
-        self._jac = np.zeros((6, model.nv))  # rows: translational then rotational Jacobian of the flange
-        # outputs of MuJoCo calls in read()
-        self._quat, self._vel, self._rel, self._offset = np.empty(4), np.empty(6), np.empty((3, 3)), np.empty(3)
-        self.patient_wrench_world = np.zeros(6)
         self.stamp = 0
         self.rejected_commands = 0
         self._forward_holding()
-        self._servo_damping = self._critical_damping()
-        self._sample_q, self._sample_dq = self.data.qpos[self._qadr].copy(), self.data.qvel[self._dadr].copy()
-        self._target = self.data.qpos[self._qadr].copy()
+        self._servo_damping[:] = self._critical_damping()
+        self._sample_q[:], self._sample_dq[:] = self.data.qpos[self._qadr], self.data.qvel[self._dadr]
+        self._target[:] = self.data.qpos[self._qadr]
         self.data.ctrl[self._act] = self._target
         self._command = Command.hold()
+        self._opt = model.opt
+        self._step_args, self._read_args = self._kernel_args(self.data)
+        # compile (or load numba's disk cache) here, not on the first haptic tick: both kernels once,
+        # on a scratch MjData and copies of the state
+        step, read = self._kernel_args(mujoco.MjData(model), copy=True)
+        kernels.physics_step(model.opt.timestep, *step)
+        kernels.read_state(*read)
+
+    def _kernel_args(self, data: mujoco.MjData, copy: bool = False):
+        """The arguments of `physics_step` (after h) and of `read_state`: the state arrays (copies
+        with `copy`) and `data`'s arrays."""
+        d = data
+        state = (self._values, self._patient, self._idx, self._joints, self._par, self._jpar, self._jstate,
+                 self._jac, self._scratch, self._out)
+        if copy:
+            state = tuple(a.copy() for a in state)
+        values, patient, idx, joints, par, jpar, jstate, jac, scratch, out = state
+        step = (values, patient, idx, joints, par, jpar, jstate, jac, scratch, d.qpos, d.qvel, d.ctrl, d.qfrc_bias,
+                d.qfrc_applied, d.xfrc_applied, d.xpos, d.xmat, d.xipos, d.site_xpos, d.site_xmat, d.cdof,
+                d.subtree_com)
+        read = (idx, joints, jstate, scratch, d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.cvel, d.subtree_com,
+                d.sensordata, out)
+        return step, read
+
+    # --- the controller's settings (read by the kernels from their arrays) -------------------------
+    @property
+    def gravity_compensation(self) -> bool:
+        return self._gravity_compensation
+
+    @gravity_compensation.setter
+    def gravity_compensation(self, on) -> None:
+        self._gravity_compensation = on
+        self._idx[self._kernels.I_GRAVITY] = bool(on)
+
+    @property
+    def dls_damping(self) -> float:
+        return self._dls_damping
+
+    @dls_damping.setter
+    def dls_damping(self, damping) -> None:
+        self._dls_damping = damping
+        self._par[self._kernels.P_DAMPING_SQ] = damping ** 2
+
+    @property
+    def pose_time_constant_s(self) -> float:
+        return self._par[self._kernels.P_TIME_CONSTANT].item()
+
+    @pose_time_constant_s.setter
+    def pose_time_constant_s(self, seconds) -> None:
+        self._par[self._kernels.P_TIME_CONSTANT] = seconds
+
+    @property
+    def pose_max_speed(self) -> float:
+        return self._par[self._kernels.P_MAX_SPEED].item()
+
+    @pose_max_speed.setter
+    def pose_max_speed(self, speed) -> None:
+        self._par[self._kernels.P_MAX_SPEED] = speed
 
     # --- clock -----------------------------------------------------------------------------------
     @property
@@ -95,36 +178,15 @@ class SimDriver:
 
     def advance_to(self, t: float) -> None:
         """Integrate physics until simulated time reaches `t` (in whole timesteps)."""
-        h = self.model.opt.timestep
+        m, d, step, args = self.model, self.data, self._kernels.physics_step, self._step_args
+        h = self._opt.timestep
         stepped = False
-        while self.data.time < t - 0.5 * h:
-            self._physics_step()
+        while d.time < t - 0.5 * h:
+            step(h, *args)  # the controller's servo and the patient's push, then the physics
+            mujoco.mj_step(m, d)
             stepped = True
         if stepped:
             self.stamp += 1
-
-    def _physics_step(self) -> None:
-        m, d, h = self.model, self.data, self.model.opt.timestep
-        mode, values = self._command.mode, self._command.values
-        rate = None  # no joint rate (hold, or a joint position target)
-        if mode == "joint_velocity":
-            rate = values
-        elif mode == "cartesian_velocity":
-            rate = self._joint_rates(values)
-        elif mode == "joint_position":
-            self._target = values.copy()
-        elif mode == "cartesian_position":
-            rate = self._joint_rates(self._pose_servo_twist(values))
-        target = self._target if rate is None else self._target + rate * h
-        self._target = np.minimum(np.maximum(target, self._ctrl_lo), self._ctrl_hi)  # np.clip's definition
-        d.ctrl[self._ctrl] = self._target
-        # The controller's velocity loop (with the commanded rate fed forward) and its gravity model.
-        qvel = d.qvel[self._dof]
-        servo = self._servo_damping * ((0.0 - qvel) if rate is None else (rate - qvel))
-        d.qfrc_applied[self._dof] = servo + d.qfrc_bias[self._dof] if self.gravity_compensation else servo + 0.0
-        self._apply_patient()
-        self._sample_q, self._sample_dq = d.qpos[self._q].copy(), qvel.copy()
-        mujoco.mj_step(m, d)
 
     def _critical_damping(self) -> np.ndarray:
         """Per-joint velocity gain that critically damps each position servo (kp from the actuator)
@@ -137,40 +199,19 @@ class SimDriver:
 
     def _pose_servo_twist(self, pose_base: np.ndarray) -> np.ndarray:
         """Base-frame twist that closes the pose error with time constant `pose_time_constant_s`,
-        capped at `pose_max_speed` (m/s, rad/s)."""
-        d = self.data
-        rot_wb, pos_wb = d.xmat[self._base].reshape(3, 3), d.xpos[self._base]
-        pos = rot_wb.T @ (d.site_xpos[self._flange] - pos_wb)
-        current = np.empty(4)
-        mujoco.mju_mat2Quat(current, (rot_wb.T @ d.site_xmat[self._flange].reshape(3, 3)).reshape(-1))
-        target = pose_base[3:] / np.linalg.norm(pose_base[3:])
-        conj = current * np.array([1.0, -1.0, -1.0, -1.0])
-        err = np.empty(4)
-        mujoco.mju_mulQuat(err, target, conj)  # rotation from current to target, base axes
-        if err[0] < 0:
-            err = -err
-        vec_norm = np.linalg.norm(err[1:])
-        rotvec = 2.0 * np.arctan2(vec_norm, err[0]) * err[1:] / vec_norm if vec_norm > 1e-12 else np.zeros(3)
-        twist = np.concatenate([pose_base[:3] - pos, rotvec]) / self.pose_time_constant_s
-        for part in (slice(0, 3), slice(3, 6)):
-            norm = np.linalg.norm(twist[part])
-            if norm > self.pose_max_speed:
-                twist[part] *= self.pose_max_speed / norm
+        capped at `pose_max_speed` (m/s, rad/s), from the current kinematics."""
+        d, twist = self.data, np.empty(6)
+        self._kernels.pose_servo_twist(np.ascontiguousarray(pose_base, dtype=float), self._idx, self._par, d.xpos,
+                                       d.xmat, d.site_xpos, d.site_xmat, self._scratch, twist)
         return twist
 
     def _joint_rates(self, twist_base: np.ndarray) -> np.ndarray:
-        rot = self.data.xmat[self._base].reshape(3, 3)
-        v_world = (twist_base.reshape(2, 3) @ rot.T).reshape(-1)  # linear and angular parts to world axes
-        mujoco.mj_jacSite(self.model, self.data, self._jac[:3], self._jac[3:], self._flange)
-        jac = self._jac[:, self._dof]
-        return jac.T @ damped_solve(jac, v_world, self.dls_damping ** 2)
-
-    def _apply_patient(self) -> None:
-        d, b = self.data, self._handle_body
-        f0, f1, f2, t0, t1, t2 = self.patient_wrench_world.tolist()
-        (h0, h1, h2), (c0, c1, c2) = d.site_xpos[self._handle].tolist(), d.xipos[b].tolist()
-        l0, l1, l2 = h0 - c0, h1 - c1, h2 - c2  # xfrc_applied acts at the body's centre of mass
-        d.xfrc_applied[b] = (f0, f1, f2, t0 + (l1 * f2 - l2 * f1), t1 + (l2 * f0 - l0 * f2), t2 + (l0 * f1 - l1 * f0))
+        """The joint rates the servo gives the base-frame twist, from the current kinematics."""
+        d, rates = self.data, np.empty(len(JOINTS))
+        self._kernels.joint_rates(np.ascontiguousarray(twist_base, dtype=float), self._idx, self._joints, self._par,
+                                  self._jpar, self._jac, self._scratch, rates, d.qpos, d.xmat, d.site_xpos,
+                                  d.site_xmat, d.cdof, d.subtree_com)
+        return rates
 
     # --- patient -----------------------------------------------------------------------------------
     def set_patient_wrench(self, wrench_world) -> None:
@@ -178,32 +219,26 @@ class SimDriver:
         w = np.asarray(wrench_world, dtype=float).reshape(-1)
         if w.shape != (6,) or not all(map(math.isfinite, w.tolist())):
             raise ValueError("patient_wrench: must be 6 finite numbers (force N, torque N m, world axes)")
-        self.patient_wrench_world = w
+        self._patient[:] = w
+
+    @property
+    def patient_wrench_world(self) -> np.ndarray:
+        """The patient's wrench (6,) now applied (a copy)."""
+        return self._patient.copy()
+
+    @patient_wrench_world.setter
+    def patient_wrench_world(self, wrench) -> None:
+        self._patient[:] = wrench
 
     # --- state and commands ---------------------------------------------------------------------------
     def read(self) -> RobotState:
         """The newest sample. MuJoCo's poses, velocities and sensors after `mj_step` belong to the
         state at the start of that step, so the joint values reported are that state's too (a
         consistent sample one physics step old, as a real sensor's is)."""
-        d, mju = self.data, mujoco
-        rot_wb, rel = d.xmat[self._base], self._rel  # rel: the flange's rotation in the base frame
-        mju.mju_mulMatTMat(rel, rot_wb.reshape(3, 3), d.site_xmat[self._flange].reshape(3, 3))
-        mju.mju_mat2Quat(self._quat, rel.reshape(-1))
-        vel = self._vel  # [angular, linear] in world axes
-        mju.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self._flange, vel, 0)
-        sensors = d.sensordata
-        if self._wrench_adr is not None:
-            wrench = -sensors[self._wrench_adr:self._wrench_adr + 6]  # MuJoCo reports the opposite of the load
-        else:
-            wrench = -np.concatenate([sensors[self._force_adr:self._force_adr + 3],
-                                      sensors[self._torque_adr:self._torque_adr + 3]])
-        pos, twist, offset = np.empty(3), np.empty(6), self._offset  # base axes; the twist [linear, angular]
-        mju.mju_sub3(offset, d.site_xpos[self._flange], d.xpos[self._base])
-        mju.mju_mulMatTVec3(pos, rot_wb, offset)
-        mju.mju_mulMatTVec3(twist[:3], rot_wb, vel[3:])
-        mju.mju_mulMatTVec3(twist[3:], rot_wb, vel[:3])
-        return RobotState(time=float(d.time), q=self._sample_q.copy(), dq=self._sample_dq.copy(), wrench_sensor=wrench,
-                          flange_pos=pos, flange_quat=self._quat.copy(), flange_twist=twist, stamp=self.stamp)
+        self._kernels.read_state(*self._read_args)
+        out, (q, dq, wrench, pos, quat, twist) = self._out.copy(), self._samples  # the state's own arrays: parts of a fresh copy
+        return RobotState(time=float(self.data.time), q=out[q], dq=out[dq], wrench_sensor=out[wrench],
+                          flange_pos=out[pos], flange_quat=out[quat], flange_twist=out[twist], stamp=self.stamp)
 
     def send(self, command: Command) -> None:
         """Obey `command` until the next one. A command with NaN/inf values is refused: the arm
@@ -212,19 +247,22 @@ class SimDriver:
             self.rejected_commands += 1
             command = Command.hold()
         if command.mode == "hold" and self._command.mode != "hold":
-            self._target = self.data.qpos[self._qadr].copy()  # hold where the arm is now
+            self._target[:] = self.data.qpos[self._qadr]  # hold where the arm is now
         self._command = command
+        self._values[:len(command.values)] = command.values
+        self._idx[self._kernels.I_MODE] = self._kernels.MODE_CODES[command.mode]
 
     def set_joint_positions(self, q) -> None:
         """Place the arm at `q` at rest (for setting a scene up) and hold there."""
         q = np.asarray(q, dtype=float)
         self.data.qpos[self._qadr] = q
         self.data.qvel[self._dadr] = 0.0
-        self._target = q.copy()
+        self._target[:] = q
         self.data.ctrl[self._act] = q
         self._command = Command.hold()
+        self._idx[self._kernels.I_MODE] = self._kernels.HOLD
         self._forward_holding()
-        self._sample_q, self._sample_dq = q.copy(), np.zeros(len(q))
+        self._sample_q[:], self._sample_dq[:] = q, 0.0
 
     def _forward_holding(self) -> None:
         """Forward dynamics with the controller's gravity compensation already applied, so the first

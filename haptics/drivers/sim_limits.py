@@ -9,25 +9,53 @@ moves as commanded and the arm's posture keeps its margins (Liegeois' gradient p
 """
 from __future__ import annotations
 
-import math
-
-import mujoco
 import numpy as np
 
-from .sim import SimDriver, damped_solve
+from .sim import SimDriver
 
 
 class LimitAvoidingSimDriver(SimDriver):
     """`SimDriver` whose Cartesian commands move the arm's self-motion away from joint limits.
-    null_gain: rad/s of self-motion per unit of the normalised limit-distance gradient."""
+    null_gain: rad/s of self-motion per unit of the normalised limit-distance gradient.
+
+    The joint rates are `SimDriver`'s compiled servo with the limit push and the free rotation
+    switched on: J^T (J J^T + l^2 I)^-1 (v - J g) + g on the task rows (all six, or five with a
+    free rotation axis, or the position only), g the push of `_limit_push`."""
 
     def __init__(self, *args, null_gain: float = 1.0, **kwargs):
         super().__init__(*args, **kwargs)
+        k = self._kernels
         lo, hi = self.model.jnt_range[[self.model.dof_jntid[d] for d in self._dadr]].T
-        self._mid, self._half = (lo + hi) / 2, (hi - lo) / 2
-        self._mid_list, self._half_list = self._mid.tolist(), self._half.tolist()
+        self._mid, self._half = self._jpar[k.JP_MID], self._jpar[k.JP_HALF]
+        self._mid[:], self._half[:] = (lo + hi) / 2, (hi - lo) / 2
         self.null_gain = float(null_gain)
         self.free_axis = None
+        self._idx[k.I_LIMITS] = 1
+
+    @property
+    def null_gain(self) -> float:
+        return self._par[self._kernels.P_NULL_GAIN].item()
+
+    @null_gain.setter
+    def null_gain(self, gain) -> None:
+        self._par[self._kernels.P_NULL_GAIN] = gain
+
+    @property
+    def free_axis(self):
+        """The free rotation's axis (flange frame, as `set_free_rotation` left it), "all" or None."""
+        return self._free_axis
+
+    @free_axis.setter
+    def free_axis(self, axis) -> None:
+        k = self._kernels
+        self._free_axis = axis
+        if axis is None:
+            self._idx[k.I_FREE] = k.FREE_NONE
+        elif isinstance(axis, str):  # "all"
+            self._idx[k.I_FREE] = k.FREE_ALL
+        else:
+            self._par[k.P_FREE_AXIS:k.P_FREE_AXIS + 3] = axis
+            self._idx[k.I_FREE] = k.FREE_AXIS
 
     def set_free_rotation(self, axis_flange) -> None:
         """Leave the rotation about `axis_flange` (a flange-frame direction, e.g. its approach axis
@@ -41,53 +69,20 @@ class LimitAvoidingSimDriver(SimDriver):
         else:
             self.free_axis = np.asarray(axis_flange, float) / np.linalg.norm(axis_flange)
 
-    def _joint_rates(self, twist_base: np.ndarray) -> np.ndarray:
-        """Damped least squares on the task rows (all six, or five with a free rotation) with the
-        limit push in their null space, as one solve: J^T (J J^T + l^2 I)^-1 (v - J g) + g."""
-        grad = self._limit_push()
-        free = getattr(self, "free_axis", None)
-        if free is None and grad is None:
-            return super()._joint_rates(twist_base)
-        d = self.data
-        rot = d.xmat[self._base].reshape(3, 3)
-        v_world = (twist_base.reshape(2, 3) @ rot.T).reshape(-1)
-        mujoco.mj_jacSite(self.model, d, self._jac[:3], self._jac[3:], self._flange)
-        jac = self._jac[:, self._dof]
-        if isinstance(free, str):  # "all": the position only
-            jac, v_world = jac[:3], v_world[:3]
-        elif free is not None:  # keep the rotations about two axes across the free one
-            basis = perpendicular_basis(d.site_xmat[self._flange].reshape(3, 3) @ free)
-            rows = np.empty((5, jac.shape[1]))
-            rows[:3] = jac[:3]
-            np.matmul(basis, jac[3:], out=rows[3:])
-            jac = rows
-            v_world = np.concatenate([v_world[:3], basis @ v_world[3:]])
-        if grad is None:  # no push: J g = 0 and + g changes nothing
-            return jac.T @ damped_solve(jac, v_world, self.dls_damping ** 2)
-        return jac.T @ damped_solve(jac, v_world - jac @ grad, self.dls_damping ** 2) + grad
-
     def _limit_push(self) -> np.ndarray | None:
         """The joints' push (7,) back from the outer quarters of their ranges, None when all are in
         their middle halves: -4 gain sign(x) ((|x| - 1/2) / (1/2))^2 with x = -1..1 across a range."""
-        q = self.data.qpos[self._q].tolist()
-        push, c = None, -4.0 * self.null_gain
-        for i, (qi, mid, half) in enumerate(zip(q, self._mid_list, self._half_list)):
-            x = (qi - mid) / half
-            over = abs(x) - 0.5
-            if not over <= 0.0:  # (a NaN pushes NaN, as before)
-                if push is None:
-                    push = [0.0] * len(q)
-                s = over / 0.5
-                push[i] = (c if x > 0 else -c) * (s * s)
-        return None if push is None else np.array(push)
+        push = np.empty(len(self._mid))
+        pushed = self._kernels.limit_push(self._joints, self._jpar, self.null_gain, self.data.qpos, push)
+        return push if pushed else None
 
 
 def perpendicular_basis(axis) -> np.ndarray:
     """Rows (2, 3): an orthonormal basis of the plane across the unit vector `axis`, in closed form
     (Duff et al. 2017, "Building an orthonormal basis, revisited"); the span an SVD of the 1 x 3
-    `axis` gives, without the SVD."""
+    `axis` gives, without the SVD. (The driver's compiled servo builds the same basis.)"""
+    from . import _sim_kernels as kernels
+
     x, y, z = (float(c) for c in axis)
-    sign = math.copysign(1.0, z)
-    a = -1.0 / (sign + z)
-    b = x * y * a
-    return np.array([[1.0 + sign * x * x * a, sign * b, -sign * x], [b, sign + y * y * a, -y]])
+    b00, b01, b02, b10, b11, b12 = kernels.perpendicular_basis(x, y, z)
+    return np.array([[b00, b01, b02], [b10, b11, b12]])
