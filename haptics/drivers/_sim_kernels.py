@@ -22,8 +22,6 @@ Layouts (built by `SimDriver`):
 - jac (6, n): the flange Jacobian's arm columns (linear rows, then angular), overwritten per step
 - scratch (SCRATCH,): S_* below
 - out (OUT,): read's sample, O_* below
-- buf, fields: MjData's arrays as one float64 view of MjData's buffer and each array's (offset, rows)
-  in it (`bind_data`), one argument where 15 views would each cost the call its unpacking
 """
 from __future__ import annotations
 
@@ -56,44 +54,6 @@ O_Q, O_DQ, O_WRENCH, O_POS, O_QUAT, O_TWIST = 0, MAX_JOINTS, 2 * MAX_JOINTS, 2 *
 OUT = 2 * MAX_JOINTS + 19
 
 MINVAL = 1e-15  # MuJoCo's mjMINVAL
-
-# the MjData arrays the kernels use, with their columns; F_* index `fields`
-MJDATA = (("qpos", 1), ("qvel", 1), ("ctrl", 1), ("qfrc_bias", 1), ("qfrc_applied", 1), ("sensordata", 1),
-          ("xfrc_applied", 6), ("xpos", 3), ("xmat", 9), ("xipos", 3), ("site_xpos", 3), ("site_xmat", 9),
-          ("cdof", 6), ("subtree_com", 3), ("cvel", 6))
-(F_QPOS, F_QVEL, F_CTRL, F_QFRC_BIAS, F_QFRC_APPLIED, F_SENSORDATA, F_XFRC_APPLIED, F_XPOS, F_XMAT, F_XIPOS,
- F_SITE_XPOS, F_SITE_XMAT, F_CDOF, F_SUBTREE_COM, F_CVEL) = range(len(MJDATA))
-
-
-def bind_data(data):
-    """(buf, fields): one writeable float64 view over the part of MjData's buffer that holds the
-    arrays of `MJDATA` (MuJoCo allocates them in one buffer, which never moves; the view keeps
-    `data` alive through its base), and fields (len(MJDATA), 2): each array's offset in buf and its
-    rows."""
-    arrays = [getattr(data, name) for name, _ in MJDATA]
-    starts = [a.ctypes.data for a in arrays]
-    first = int(np.argmin(starts))
-    lo = starts[first]
-    hi = max(start + a.nbytes for start, a in zip(starts, arrays))
-    if hi - lo > data.nbuffer or any(a.dtype != np.float64 or not a.flags.c_contiguous or (start - lo) % 8
-                                     for start, a in zip(starts, arrays)):
-        raise RuntimeError("MjData: its arrays are not float64 arrays in one buffer (a MuJoCo this driver does not know)")
-    buf = np.lib.stride_tricks.as_strided(arrays[first].reshape(-1), shape=((hi - lo) // 8,), strides=(8,),
-                                          writeable=True)
-    fields = np.array([((start - lo) // 8, len(a)) for start, a in zip(starts, arrays)], dtype=np.int64)
-    return buf, fields
-
-
-@njit(cache=True)
-def vector(buf, fields, k):
-    """MjData's 1-D array `MJDATA[k]` as a view of buf."""
-    return buf[fields[k, 0]:fields[k, 0] + fields[k, 1]]
-
-
-@njit(cache=True)
-def matrix(buf, fields, k, cols):
-    """MjData's (rows, cols) array `MJDATA[k]` as a view of buf."""
-    return buf[fields[k, 0]:fields[k, 0] + fields[k, 1] * cols].reshape((fields[k, 1], cols))
 
 
 @njit(cache=True)
@@ -382,17 +342,12 @@ def pose_servo_twist(pose, idx, par, xpos, xmat, site_xpos, site_xmat, scratch, 
 
 
 @njit(cache=True)
-def physics_step(h, buf, fields, values, patient, idx, joints, par, jpar, jstate, jac, scratch):
+def physics_step(h, values, patient, idx, joints, par, jpar, jstate, jac, scratch, qpos, qvel, ctrl, qfrc_bias,
+                 qfrc_applied, xfrc_applied, xpos, xmat, xipos, site_xpos, site_xmat, cdof, subtree_com):
     """The controller's work before one `mj_step` of `h` s: the command's joint rates (none for hold
     or a joint position target) integrated into the clamped position targets (`ctrl`), the velocity
     loop with the rates fed forward plus the gravity model (`qfrc_applied`), the patient's wrench
     at the handle moved to its body's centre of mass (`xfrc_applied`), and the sample of q, dq."""
-    qpos, qvel, ctrl = vector(buf, fields, F_QPOS), vector(buf, fields, F_QVEL), vector(buf, fields, F_CTRL)
-    qfrc_bias, qfrc_applied = vector(buf, fields, F_QFRC_BIAS), vector(buf, fields, F_QFRC_APPLIED)
-    xfrc_applied, xipos = matrix(buf, fields, F_XFRC_APPLIED, 6), matrix(buf, fields, F_XIPOS, 3)
-    xpos, xmat = matrix(buf, fields, F_XPOS, 3), matrix(buf, fields, F_XMAT, 9)
-    site_xpos, site_xmat = matrix(buf, fields, F_SITE_XPOS, 3), matrix(buf, fields, F_SITE_XMAT, 9)
-    cdof, subtree_com = matrix(buf, fields, F_CDOF, 6), matrix(buf, fields, F_SUBTREE_COM, 3)
     n = joints.shape[1]
     mode = idx[I_MODE]
     target = jstate[JS_TARGET]
@@ -443,14 +398,10 @@ def physics_step(h, buf, fields, values, patient, idx, joints, par, jpar, jstate
 
 
 @njit(cache=True)
-def read_state(buf, fields, idx, joints, jstate, scratch, out):
+def read_state(idx, joints, jstate, scratch, xpos, xmat, site_xpos, site_xmat, cvel, subtree_com, sensordata, out):
     """The sample into out: q, dq (as sampled before the last step), the wrist load (the opposite of
     MuJoCo's force and torque sensors), and the flange's position, quaternion (`mju_mat2Quat`) and
     twist [linear, angular] (`mj_objectVelocity` in world axes) in base axes."""
-    sensordata = vector(buf, fields, F_SENSORDATA)
-    xpos, xmat = matrix(buf, fields, F_XPOS, 3), matrix(buf, fields, F_XMAT, 9)
-    site_xpos, site_xmat = matrix(buf, fields, F_SITE_XPOS, 3), matrix(buf, fields, F_SITE_XMAT, 9)
-    cvel, subtree_com = matrix(buf, fields, F_CVEL, 6), matrix(buf, fields, F_SUBTREE_COM, 3)
     n = joints.shape[1]
     for i in range(n):
         out[O_Q + i] = jstate[JS_Q, i]

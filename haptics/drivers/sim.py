@@ -48,8 +48,8 @@ class SimDriver:
     (default `{prefix}flange`). `dls_damping`: damping (m) of the least-squares Jacobian inverse.
 
     The controller's work between two `mj_step`s and the sample `read()` returns are one compiled
-    call each (`haptics.drivers._sim_kernels`) on MjData's arrays, bound here once as one view of
-    MjData's buffer (which does not move), and on the driver's state in preallocated arrays."""
+    call each (`haptics.drivers._sim_kernels`) on MjData's arrays, bound here once (MjData's
+    buffers do not move), and on the driver's state in preallocated arrays."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None = None, prefix: str = "robot/",
                  handle_site: str | None = None, gravity_compensation: bool = True, dls_damping: float = 0.01):
@@ -121,16 +121,20 @@ class SimDriver:
         kernels.read_state(*read)
 
     def _kernel_args(self, data: mujoco.MjData, copy: bool = False):
-        """The arguments of `physics_step` (after h) and of `read_state`: `data`'s arrays (as one
-        view of its buffer) and the state arrays (copies with `copy`)."""
-        buf, fields = self._kernels.bind_data(data)
+        """The arguments of `physics_step` (after h) and of `read_state`: the state arrays (copies
+        with `copy`) and `data`'s arrays."""
+        d = data
         state = (self._values, self._patient, self._idx, self._joints, self._par, self._jpar, self._jstate,
                  self._jac, self._scratch, self._out)
         if copy:
             state = tuple(a.copy() for a in state)
         values, patient, idx, joints, par, jpar, jstate, jac, scratch, out = state
-        return (buf, fields, values, patient, idx, joints, par, jpar, jstate, jac, scratch), \
-            (buf, fields, idx, joints, jstate, scratch, out)
+        step = (values, patient, idx, joints, par, jpar, jstate, jac, scratch, d.qpos, d.qvel, d.ctrl, d.qfrc_bias,
+                d.qfrc_applied, d.xfrc_applied, d.xpos, d.xmat, d.xipos, d.site_xpos, d.site_xmat, d.cdof,
+                d.subtree_com)
+        read = (idx, joints, jstate, scratch, d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.cvel, d.subtree_com,
+                d.sensordata, out)
+        return step, read
 
     # --- the controller's settings (read by the kernels from their arrays) -------------------------
     @property
