@@ -108,7 +108,30 @@ def _box_distance2(b, x0, x1, x2):
 def closest(x, tri, bounds, links):
     """(closest point (3,), stored index of its triangle, distance, angle-weighted pseudo-normal (3,)
     of the feature holding it (unnormalised)) for the point x (3,)."""
-    x0, x1, x2 = x[0], x[1], x[2]
+    q0, q1, q2, best_id, dist, m0, m1, m2 = _closest(x[0], x[1], x[2], tri, bounds, links)
+    normal = np.empty(3)
+    normal[0], normal[1], normal[2] = m0, m1, m2
+    return np.array([q0, q1, q2]), best_id, dist, normal
+
+
+@njit(cache=True, error_model="numpy")
+def closest_signed(x0, x1, x2, tri, bounds, links):
+    """(closest point (3 floats), outward unit normal (3 floats), signed distance, < 0 inside) of
+    the mesh to the point x: the sign from the pseudo-normal, the normal along x - q (off the
+    surface) or the normalised pseudo-normal (on it). `MeshSurface.closest`."""
+    q0, q1, q2, _, d, n0, n1, n2 = _closest(x0, x1, x2, tri, bounds, links)
+    e0, e1, e2 = x0 - q0, x1 - q1, x2 - q2
+    sign = 1.0 if e0 * n0 + e1 * n1 + e2 * n2 >= 0 else -1.0
+    if d > 1e-9:
+        scale = sign / d
+        return q0, q1, q2, e0 * scale, e1 * scale, e2 * scale, sign * d
+    length = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+    length = 1e-12 if 1e-12 > length else length  # max(length, EPS)
+    return q0, q1, q2, n0 / length, n1 / length, n2 / length, sign * d
+
+
+@njit(cache=True, error_model="numpy")
+def _closest(x0, x1, x2, tri, bounds, links):
     stack = np.empty(128, dtype=np.int64)
     best, best_id, q0, q1, q2 = np.inf, -1, 0.0, 0.0, 0.0
     top = 0
@@ -132,7 +155,7 @@ def closest(x, tri, bounds, links):
         top += 2
     dist = math.sqrt(best)
     reach = (dist + TIE_M) ** 2
-    normal = np.zeros(3)
+    m0, m1, m2 = 0.0, 0.0, 0.0
     top = 0
     stack[0] = 0
     while top >= 0:  # pass 2: every face whose closest point is the same feature point
@@ -150,10 +173,10 @@ def closest(x, tri, bounds, links):
             if (p0 - q0) ** 2 + (p1 - q1) ** 2 + (p2 - q2) ** 2 > TIE_M * TIE_M:
                 continue
             weight = t[12 + feature] if feature < 3 else (math.pi if feature < 6 else 2.0 * math.pi)
-            normal[0] += weight * t[9]
-            normal[1] += weight * t[10]
-            normal[2] += weight * t[11]
-    return np.array([q0, q1, q2]), best_id, dist, normal
+            m0 += weight * t[9]
+            m1 += weight * t[10]
+            m2 += weight * t[11]
+    return q0, q1, q2, best_id, dist, m0, m1, m2
 
 
 @njit(cache=True, error_model="numpy")

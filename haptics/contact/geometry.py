@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 EPS = 1e-12
+TOOL_LEN = 13  # the kernels' tool buffer: position, velocity, roller axis, has a roller, lever (see `_kernels`)
 
 
 def vec(value, n: int, field: str) -> np.ndarray:

@@ -10,8 +10,8 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..robot.rotations import axis_angle_matrix
-from .geometry import cross, positive, unit, vec
-from .proxy import ToolState
+from .geometry import TOOL_LEN, cross, positive, unit, vec
+from .proxy import ToolState, pack_tool
 
 
 @dataclass(frozen=True)
@@ -49,9 +49,18 @@ class OneDofParams:
 
 class OneDof:
     """Exact zero-order-hold stepping of the linear part (scipy.linalg.expm), Coulomb friction with
-    stiction, and end stops. State `s`, `v`."""
+    stiction, and end stops. State `s`, `v`.
+
+    The step is one compiled call (`_kernels.one_dof`) on the parameters (`_params`, bound here) and
+    the state [s, v], which lives in the slot `_state` rather than the instance dict (it is state,
+    not a parameter: see `studio.session.difficulty.carry`)."""
+
+    __slots__ = ("_state", "__dict__")
 
     def __init__(self, params: OneDofParams, dt: float, s0: float | None = None):
+        global _kernels
+        from . import _kernels
+
         self.params, self.dt = params, positive(dt, "dt")
         p = params
         a = np.array([[0.0, 1.0], [-p.stiffness / p.mass, -p.damping / p.mass]])
@@ -59,31 +68,20 @@ class OneDof:
         aug[:2, :2], aug[1, 2] = a, 1.0 / p.mass
         phi = expm(aug * self.dt)
         self._ad, self._bd = phi[:2, :2], phi[:2, 2]
-        self._ad_floats, self._bd_floats = self._ad.tolist(), self._bd.tolist()
-        self.s = float(p.rest if s0 is None else s0)
-        self.v = 0.0
+        self._params = np.array([p.stiffness, p.rest, p.bias, p.static_friction, p.kinetic_friction, p.lower, p.upper,
+                                 *self._ad.reshape(-1).tolist(), *self._bd.tolist()], dtype=float)
+        self._state = np.array([float(p.rest if s0 is None else s0), 0.0])
+        _kernels.one_dof(self._params, np.zeros(2), 0.0)  # compile (or load numba's disk cache) here, not on the first haptic tick
+
+    s = property(lambda self: float(self._state[0]), lambda self, value: self._state.__setitem__(0, value))
+    v = property(lambda self: float(self._state[1]), lambda self, value: self._state.__setitem__(1, value))
 
     def step(self, force: float) -> None:
         """Advance one dt with the external `force` held constant over the step."""
-        p = self.params
-        drive = force + p.bias - p.stiffness * (self.s - p.rest)
-        if abs(self.v) < 1e-9:
-            if abs(drive) <= p.static_friction:  # stuck
-                self.v = 0.0
-                return
-            friction = -math.copysign(p.kinetic_friction, drive)
-        else:
-            friction = -math.copysign(p.kinetic_friction, self.v)
-        x0, x1 = self.s - p.rest, self.v  # [s - rest, v]' = Ad [s - rest, v] + Bd u, in floats
-        (a00, a01), (a10, a11) = self._ad_floats
-        b0, b1 = self._bd_floats
-        u = force + p.bias + friction
-        s_new, v_new = (a00 * x0 + a01 * x1) + b0 * u + p.rest, (a10 * x0 + a11 * x1) + b1 * u
-        if self.v != 0.0 and v_new * self.v < 0 and p.kinetic_friction > 0:
-            v_new = 0.0  # friction stops the motion; it cannot reverse it within a step
-        if s_new < p.lower or s_new > p.upper:
-            s_new, v_new = min(max(s_new, p.lower), p.upper), 0.0
-        self.s, self.v = float(s_new), float(v_new)
+        _kernels.one_dof(self._params, self._state, float(force))
+
+
+_kernels = None  # the compiled kernels, imported by the first object built that needs them
 
 
 @dataclass(frozen=True)
@@ -129,6 +127,10 @@ class PrismaticObject(_GraspedObject):
                  name: str = "prismatic"):
         super().__init__(params, coupling, dt, name)
         self.origin, self.axis = vec(origin, 3, f"{name}.origin"), unit(axis, f"{name}.axis")
+        self._rail = np.array([*self.origin.tolist(), *self.axis.tolist(), coupling.stiffness_n_per_m,
+                               coupling.damping_n_s_per_m], dtype=float)
+        _kernels.prismatic(self._rail, self.dynamics._params, np.zeros(2), np.zeros(TOOL_LEN), np.zeros(3),
+                           np.zeros(6))  # compile (or load numba's disk cache) here, not on the first haptic tick
 
     @classmethod
     def drawer(cls, origin, pull_direction, mass_kg=2.0, spring_n_per_m=50.0, friction_n=2.0, travel_m=0.4,
@@ -148,17 +150,18 @@ class PrismaticObject(_GraspedObject):
         return self.origin + self.axis * self.dynamics.s
 
     def render(self, tool: ToolState) -> np.ndarray:
-        """`_GraspedObject.render` in float math (a straight rail: handle = origin + axis s)."""
-        (o0, o1, o2), (a0, a1, a2) = self.origin.tolist(), self.axis.tolist()
-        (x0, x1, x2), (v0, v1, v2) = np.asarray(tool.position, dtype=float).tolist(), np.asarray(tool.velocity, dtype=float).tolist()
-        s, sv = self.dynamics.s, self.dynamics.v
-        k, b = self.coupling.stiffness_n_per_m, self.coupling.damping_n_s_per_m
-        f0 = k * (x0 - (o0 + a0 * s)) + b * (v0 - a0 * sv)
-        f1 = k * (x1 - (o1 + a1 * s)) + b * (v1 - a1 * sv)
-        f2 = k * (x2 - (o2 + a2 * s)) + b * (v2 - a2 * sv)
-        self.dynamics.step(f0 * a0 + f1 * a1 + f2 * a2)
-        self.force = np.array([-f0, -f1, -f2])
-        return self.force
+        """`_GraspedObject.render` compiled (`_kernels.prismatic`; a straight rail: handle = origin + axis s)."""
+        force = np.empty(3)
+        _kernels.prismatic(self._rail, self.dynamics._params, self.dynamics._state, pack_tool(tool), force, np.zeros(6))
+        self.force = force
+        return force
+
+    def _render_into(self, tool: np.ndarray, wrench: np.ndarray) -> None:
+        """`render` from the renderer's tool buffer, the force also added to wrench[0:3]."""
+        force = np.empty(3)
+        dynamics = self.dynamics
+        _kernels.prismatic(self._rail, dynamics._params, dynamics._state, tool, force, wrench)
+        self.force = force
 
     def handle_velocity(self):
         return self.axis * self.dynamics.v

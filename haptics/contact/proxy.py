@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import cross3, dot3, norm3, positive, unit, vec
+from .geometry import TOOL_LEN, positive, unit, vec
 from .shapes import Surface
 
 
@@ -61,12 +61,37 @@ class ToolState:
 
 
 class SurfaceContact:
-    """One surface rendered through a proxy. State: `in_contact`, `proxy`, `normal`, `force`."""
+    """One surface rendered through a proxy. State: `in_contact`, `proxy`, `normal`, `force`.
+
+    The per-tick math is one compiled call (`_kernels.surface_contact`) on arrays bound here: the
+    surface's parameters, the material's, and the state (in contact, proxy, normal), which lives in
+    the slot `_state` rather than the instance dict (it is state, not a parameter: see
+    `studio.session.difficulty.carry`)."""
+
+    __slots__ = ("_state", "__dict__")
 
     def __init__(self, surface: Surface, material: ContactMaterial, tool_radius: float = 0.0):
+        global _kernels
+        from . import _kernels
+
         self.surface, self.material, self.tool_radius = surface, material, float(tool_radius)
-        self._closest_floats = getattr(surface, "closest_floats", None)  # a surface's float path, where it has one
+        kind = getattr(surface, "_kind", None)
+        if kind is None:
+            raise TypeError(f"{self.name}: a rendered surface must be a Plane, Box, Sphere, Capsule, Cylinder or "
+                            f"MeshSurface (got {type(surface).__name__})")
+        self._kind, self._params = kind, surface._params
+        self._tri, self._bounds, self._links = surface.kernel_arrays() if kind == _kernels.MESH else \
+            (_kernels.NO_TRI, _kernels.NO_BOUNDS, _kernels.NO_LINKS)
+        m = material
+        center = [0.0, 0.0, 0.0] if math.isinf(surface.bounding_radius + self.tool_radius) else \
+            np.asarray(surface.center, dtype=float).tolist()
+        self._material = np.array([m.stiffness_n_per_m, m.damping_n_s_per_m, m.static_friction, m.kinetic_friction,
+                                   m.rolling_resistance, self.tool_radius, surface.bounding_radius + self.tool_radius,
+                                   *center], dtype=float)
+        self._state = np.zeros(7)
         self.reset()
+        scratch = np.zeros(7)  # compile (or load numba's disk cache) here, not on the first haptic tick
+        self._step(scratch, np.zeros(TOOL_LEN), np.zeros(3), np.zeros(6))
 
     @property
     def name(self) -> str:
@@ -81,114 +106,49 @@ class SurfaceContact:
         return self.material.damping_n_s_per_m
 
     def reset(self) -> None:
-        self.in_contact = False
-        self._proxy = None  # lists of 3 floats while in contact
-        self._normal = None
+        self._state[:] = 0.0
         self.force = np.zeros(3)
+
+    @property
+    def in_contact(self) -> bool:
+        return bool(self._state[0])
 
     @property
     def proxy(self) -> np.ndarray | None:
         """The proxy (the tool sphere's centre held on the surface), base frame; None out of contact."""
-        return None if self._proxy is None else np.array(self._proxy)
+        return self._state[1:4].copy() if self._state[0] else None
 
     @property
     def normal(self) -> np.ndarray | None:
         """The outward surface normal at the proxy; None out of contact."""
-        return None if self._normal is None else np.array(self._normal)
+        return self._state[4:7].copy() if self._state[0] else None
 
     def render(self, tool: ToolState) -> np.ndarray:
         """Force (3,) on the tool from this surface."""
-        x = tool.position
-        if not self._may_touch(x):
-            return self._release()
-        x = np.asarray(x, dtype=float).tolist()
-        q, n, sd = self._closest(x)
-        if sd - self.tool_radius >= 0:
-            return self._release()
-        if not self.in_contact:
-            self.in_contact, self._normal = True, n
-            self._proxy = [qi + ni * self.tool_radius for qi, ni in zip(q, self._normal)]
-        else:
-            self._slide_proxy(x, tool.roller_axis)
-        (p0, p1, p2), (n0, n1, n2), (x0, x1, x2) = self._proxy, self._normal, x
-        s0, s1, s2 = p0 - x0, p1 - x1, p2 - x2  # spring from the tool to the proxy
-        depth = s0 * n0 + s1 * n1 + s2 * n2
-        if depth <= 0:
-            return self._release()
-        v0, v1, v2 = np.asarray(tool.velocity, dtype=float).tolist()
-        k, damping = self.material.stiffness_n_per_m, self.material.damping_n_s_per_m * (v0 * n0 + v1 * n1 + v2 * n2)
-        f0, f1, f2 = k * s0 - damping * n0, k * s1 - damping * n1, k * s2 - damping * n2
-        drag = self._rolling_drag(tool, depth)
-        if drag is not None:
-            f0, f1, f2 = f0 + drag[0], f1 + drag[1], f2 + drag[2]
-        fn = f0 * n0 + f1 * n1 + f2 * n2
-        if fn < 0:  # a surface pushes, never pulls
-            f0, f1, f2 = f0 - fn * n0, f1 - fn * n1, f2 - fn * n2
-        self.force = np.array([f0, f1, f2])
-        return self.force
+        force = np.empty(3)
+        self._step(self._state, pack_tool(tool), force, np.zeros(6))
+        self.force = force
+        return force
 
-    def _closest(self, x: list) -> tuple[list, list, float]:
-        """The surface's closest point, normal (lists of 3 floats) and signed distance to x (3 floats)."""
-        if self._closest_floats is not None:
-            q, n, sd = self._closest_floats(*x)
-            return list(q), list(n), sd
-        q, n, sd = self.surface.closest(np.array(x))
-        return np.asarray(q, dtype=float).tolist(), np.asarray(n, dtype=float).tolist(), sd
+    def _render_into(self, tool: np.ndarray, wrench: np.ndarray) -> None:
+        """`render` from the renderer's tool buffer, the force also added to wrench[0:3]."""
+        force = np.empty(3)
+        _kernels.surface_contact(self._kind, self._params, self._tri, self._bounds, self._links, self._material,
+                                 self._state, tool, force, wrench)
+        self.force = force
 
-    def _may_touch(self, x) -> bool:
-        reach = self.surface.bounding_radius + self.tool_radius
-        if math.isinf(reach):
-            return True
-        (x0, x1, x2), (c0, c1, c2) = np.asarray(x, dtype=float).tolist(), np.asarray(self.surface.center, dtype=float).tolist()
-        return math.sqrt((x0 - c0) ** 2 + (x1 - c1) ** 2 + (x2 - c2) ** 2) <= reach
+    def _step(self, state, tool, force, wrench) -> None:
+        _kernels.surface_contact(self._kind, self._params, self._tri, self._bounds, self._links, self._material,
+                                 state, tool, force, wrench)
 
-    def _release(self) -> np.ndarray:
-        self.in_contact, self._proxy, self._normal = False, None, None
-        self.force = np.zeros(3)
-        return self.force
 
-    def _slide_proxy(self, x: list, roller_axis) -> None:
-        (n0, n1, n2), (p0, p1, p2), (x0, x1, x2) = self._normal, self._proxy, x
-        depth = (p0 - x0) * n0 + (p1 - x1) * n1 + (p2 - x2) * n2
-        goal = [x0 + n0 * depth, x1 + n1 * depth, x2 + n2 * depth]  # the tool moved onto the proxy's tangent plane
-        slip = [goal[0] - p0, goal[1] - p1, goal[2] - p2]
-        proxy = [p0, p1, p2]
-        if roller_axis is not None:  # the roller rolls freely across its axis: only the axial part sticks
-            axis = np.asarray(roller_axis, dtype=float).tolist()
-            along_n = dot3(axis, self._normal)
-            axial = [ai - along_n * ni for ai, ni in zip(axis, self._normal)]
-            if norm3(axial) > 1e-6:
-                length = norm3(axial)
-                axial = [ai / length for ai in axial]
-                along = dot3(slip, axial)
-                proxy = [pi + (si - along * ai) for pi, si, ai in zip(proxy, slip, axial)]
-                slip = [along * ai for ai in axial]
-        k, fn = self.material.stiffness_n_per_m, self.material.stiffness_n_per_m * max(depth, 0.0)
-        slip_len = norm3(slip)
-        if k * slip_len > self.material.static_friction * fn:  # outside the cone: slide to its edge
-            keep = self.material.kinetic_friction * fn / k
-            proxy = [gi - si * (keep / slip_len) for gi, si in zip(goal, slip)]  # |goal - proxy| = keep
-        # Back onto the surface: from the proxy (the tool sphere's centre) while it is clearly
-        # outside, which gives an unambiguous normal at edges; else from its contact point (which,
-        # for a tool without radius, is the proxy itself: no second query).
-        r = self.tool_radius
-        q, n_new, sd = self._closest(proxy)
-        if r > 0 and not sd > 0.5 * r:
-            q, n_new, _ = self._closest([proxy[0] - r * n0, proxy[1] - r * n1, proxy[2] - r * n2])
-        (q0, q1, q2), (m0, m1, m2) = q, n_new
-        self._proxy, self._normal = [q0 + m0 * r, q1 + m1 * r, q2 + m2 * r], [m0, m1, m2]
+_kernels = None  # the compiled kernels, imported by the first object built that needs them
 
-    def _rolling_drag(self, tool: ToolState, depth: float) -> list | None:
-        """The roller's rolling resistance (3,), or None without one."""
-        c = self.material.rolling_resistance
-        if c == 0 or tool.roller_axis is None:
-            return None
-        roll_dir = cross3(self._normal, np.asarray(tool.roller_axis, dtype=float).tolist())
-        length = norm3(roll_dir)
-        if length < 1e-6:
-            return None
-        roll_dir = [r / length for r in roll_dir]
-        v_roll = dot3(np.asarray(tool.velocity, dtype=float).tolist(), roll_dir)
-        # Coulomb rolling resistance, regularised over +-1 mm/s so it does not chatter at rest.
-        scale = -c * self.stiffness * depth * min(max(v_roll / 1e-3, -1.0), 1.0)
-        return [scale * r for r in roll_dir]
+
+def pack_tool(tool: ToolState) -> np.ndarray:
+    """A `ToolState` as the kernels' tool buffer (position, velocity, roller axis, has a roller)."""
+    buf = np.zeros(TOOL_LEN)
+    buf[0:3], buf[3:6] = tool.position, tool.velocity
+    if tool.roller_axis is not None:
+        buf[6:9], buf[9] = tool.roller_axis, 1.0
+    return buf

@@ -7,9 +7,8 @@ from typing import Protocol, Sequence
 import numpy as np
 
 from ..passivity import require_passive
-from ..robot.rotations import rotation_rows
 from .from_model import surfaces_from_model
-from .geometry import matvec3, positive, unit
+from .geometry import TOOL_LEN, positive, unit
 from .proxy import ContactMaterial, SurfaceContact, Tool, ToolState
 from .shapes import Surface
 
@@ -38,10 +37,17 @@ class ContactRenderer:
         self.device_damping = positive(device_damping, "device_damping", allow_zero=True)
         for i, el in enumerate(self.elements):
             require_passive(el.stiffness, el.damping, self.dt, self.device_damping, where=f"contacts[{i}] ({el.name})")
+        global _kernels
+        from . import _kernels
+
         self._offset = np.asarray(tool.offset_m, dtype=float)
-        self._offset_floats = self._offset.tolist()
         self._roller = None if tool.roller_axis is None else unit(tool.roller_axis, "tool.roller_axis")
+        self._roller_arg = np.zeros(3) if self._roller is None else self._roller
         self.tool_state = ToolState(np.zeros(3), np.zeros(3))
+        buf = np.zeros(TOOL_LEN)  # compile (or load numba's disk cache) here, not on the first haptic tick
+        _kernels.tool_point(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(6), self._offset, self._roller_arg,
+                            self._roller is not None, buf)
+        _kernels.wrench_torque(buf, np.zeros(6))
 
     @classmethod
     def for_surfaces(cls, surfaces: Sequence[Surface], material: ContactMaterial, dt: float, device_damping: float,
@@ -61,28 +67,34 @@ class ContactRenderer:
             el.reset()
 
     def tool_point(self, flange_pos, flange_quat, flange_twist) -> ToolState:
-        rot = rotation_rows(flange_quat)
-        r0, r1, r2 = matvec3(rot, self._offset_floats)
-        p0, p1, p2 = np.asarray(flange_pos, dtype=float).tolist()
-        v0, v1, v2, w0, w1, w2 = np.asarray(flange_twist, dtype=float).tolist()
-        pos = np.array([p0 + r0, p1 + r1, p2 + r2])
-        vel = np.array([v0 + (w1 * r2 - w2 * r1), v1 + (w2 * r0 - w0 * r2), v2 + (w0 * r1 - w1 * r0)])
-        axis = None if self._roller is None else np.array(matvec3(rot, self._roller.tolist()))
-        return ToolState(pos, vel, axis)
+        return self._tool(np.empty(TOOL_LEN), flange_pos, flange_quat, flange_twist)
+
+    def _tool(self, buf, flange_pos, flange_quat, flange_twist) -> ToolState:
+        """The tool point into `buf` (the kernels' tool buffer) and as a `ToolState` of views of it."""
+        roller = self._roller
+        _kernels.tool_point(np.asarray(flange_pos, dtype=float), np.asarray(flange_quat, dtype=float),
+                            np.asarray(flange_twist, dtype=float), self._offset, self._roller_arg, roller is not None, buf)
+        return ToolState(buf[0:3], buf[3:6], None if roller is None else buf[6:9])
 
     def render(self, flange_pos, flange_quat, flange_twist) -> np.ndarray:
         """Wrench (6,) on the tool: force (N) and torque (N m) about the flange origin, base axes.
         flange_twist: (6,) linear (m/s) then angular (rad/s) velocity of the flange, base axes."""
-        tool = self.tool_point(flange_pos, flange_quat, flange_twist)
-        self.tool_state = tool
-        f0 = f1 = f2 = 0.0
+        buf = np.empty(TOOL_LEN)
+        tool = self.tool_state = self._tool(buf, flange_pos, flange_quat, flange_twist)
+        wrench = np.zeros(6)
         for el in self.elements:
-            e0, e1, e2 = el.render(tool).tolist()
-            f0, f1, f2 = f0 + e0, f1 + e1, f2 + e2
-        (t0, t1, t2), (p0, p1, p2) = tool.position.tolist(), np.asarray(flange_pos, dtype=float).tolist()
-        r0, r1, r2 = t0 - p0, t1 - p1, t2 - p2  # lever from the flange origin
-        return np.array([f0, f1, f2, r1 * f2 - r2 * f1, r2 * f0 - r0 * f2, r0 * f1 - r1 * f0])
+            fast = getattr(el, "_render_into", None)
+            if fast is not None:  # compiled: the force straight into the sum
+                fast(buf, wrench)
+            else:
+                e0, e1, e2 = el.render(tool).tolist()
+                wrench[0], wrench[1], wrench[2] = wrench[0] + e0, wrench[1] + e1, wrench[2] + e2
+        _kernels.wrench_torque(buf, wrench)
+        return wrench
 
     @property
     def in_contact(self) -> bool:
         return any(getattr(el, "in_contact", False) or np.any(el.force) for el in self.elements)
+
+
+_kernels = None  # the compiled kernels, imported by the first renderer built

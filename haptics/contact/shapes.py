@@ -9,7 +9,43 @@ from typing import Protocol
 import numpy as np
 
 from ..robot.rotations import quat_to_matrix
-from .geometry import EPS, positive, unit, vec
+from .geometry import positive, unit, vec
+
+_PLANE, _BOX, _SPHERE, _CAPSULE, _CYLINDER, _MESH = range(6)  # the kinds of `_kernels`
+_K = None  # `_kernels`, imported by the first shape built (importing haptics does not load numba)
+
+
+def _k():
+    global _K
+    if _K is None:
+        from . import _kernels
+
+        _K = _kernels
+    return _K
+
+
+def _bind(shape, kind: int, params: list) -> None:
+    """A shape's parameters as the float64 array its compiled closest-point query reads."""
+    object.__setattr__(shape, "_kind", kind)
+    object.__setattr__(shape, "_params", np.array(params, dtype=float))
+    _closest(shape, shape._params[:3])  # compile (or load numba's disk cache) here, not on the first haptic tick
+
+
+def _mesh_arrays(shape) -> tuple:
+    k = _k()
+    return shape.kernel_arrays() if shape._kind == _MESH else (k.NO_TRI, k.NO_BOUNDS, k.NO_LINKS)
+
+
+def _closest(shape, x) -> tuple:
+    """The compiled query: (q0, q1, q2, n0, n1, n2, signed distance) of the point x (3,)."""
+    x0, x1, x2 = np.asarray(x, dtype=float).tolist()
+    return _k().closest(shape._kind, shape._params, *_mesh_arrays(shape), x0, x1, x2)
+
+
+def _closest_arrays(shape, x):
+    """`Surface.closest` of a shape through its compiled query."""
+    q0, q1, q2, n0, n1, n2, d = _closest(shape, x)
+    return np.array([q0, q1, q2]), np.array([n0, n1, n2]), d
 
 
 class Surface(Protocol):
@@ -31,7 +67,7 @@ class Plane:
     def __post_init__(self):
         object.__setattr__(self, "point", vec(self.point, 3, f"{self.name}.point"))
         object.__setattr__(self, "normal", unit(self.normal, f"{self.name}.normal"))
-        object.__setattr__(self, "_floats", (*self.point.tolist(), *self.normal.tolist()))
+        _bind(self, _PLANE, [*self.point.tolist(), *self.normal.tolist()])
 
     @property
     def center(self) -> np.ndarray:
@@ -40,10 +76,8 @@ class Plane:
     bounding_radius = math.inf
 
     def closest(self, x):
-        x0, x1, x2 = np.asarray(x, dtype=float).tolist()
-        p0, p1, p2, n0, n1, n2 = self._floats
-        d = (x0 - p0) * n0 + (x1 - p1) * n1 + (x2 - p2) * n2
-        return np.array([x0 - d * n0, x1 - d * n1, x2 - d * n2]), self.normal, d
+        q0, q1, q2, _, _, _, d = _closest(self, x)
+        return np.array([q0, q1, q2]), self.normal, d
 
 
 @dataclass(frozen=True)
@@ -63,44 +97,21 @@ class Box:
         object.__setattr__(self, "half_extents", h)
         object.__setattr__(self, "quat", vec(self.quat, 4, f"{self.name}.quat"))
         object.__setattr__(self, "_rot", quat_to_matrix(self.quat))
-        # per-query constants as floats: on 3-vectors each numpy call costs more than its arithmetic
-        object.__setattr__(self, "_rows", tuple(tuple(r) for r in self._rot.tolist()))
-        object.__setattr__(self, "_floats", (tuple(self.center.tolist()), tuple(h.tolist())))
         object.__setattr__(self, "_bounding_radius", float(np.linalg.norm(h)))
+        _bind(self, _BOX, [*self.center.tolist(), *h.tolist(), *self._rot.reshape(-1).tolist()])
 
     @property
     def bounding_radius(self) -> float:
         return self._bounding_radius
 
     def closest(self, x):
-        q, n, d = self.closest_floats(*np.asarray(x, dtype=float).tolist())
-        return np.array(q), np.array(n), d
+        q0, q1, q2, n0, n1, n2, d = _closest(self, x)
+        return np.array([q0, q1, q2]), np.array([n0, n1, n2]), d
 
     def closest_floats(self, x0: float, x1: float, x2: float) -> tuple[tuple, tuple, float]:
         """`closest` of the point (x0, x1, x2) as floats: (point, normal, signed distance)."""
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = self._rows
-        (c0, c1, c2), (h0, h1, h2) = self._floats
-        d0, d1, d2 = x0 - c0, x1 - c1, x2 - c2
-        p = [r00 * d0 + r10 * d1 + r20 * d2, r01 * d0 + r11 * d1 + r21 * d2, r02 * d0 + r12 * d1 + r22 * d2]  # rot.T @ d
-        h = (h0, h1, h2)
-        if not (abs(p[0]) <= h0 and abs(p[1]) <= h1 and abs(p[2]) <= h2):  # outside (or NaN)
-            q0, q1, q2 = (min(max(pi, -hi), hi) for pi, hi in zip(p, h))
-            e0, e1, e2 = p[0] - q0, p[1] - q1, p[2] - q2
-            d = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-            e0, e1, e2 = e0 / d, e1 / d, e2 / d
-            return ((c0 + r00 * q0 + r01 * q1 + r02 * q2, c1 + r10 * q0 + r11 * q1 + r12 * q2,
-                     c2 + r20 * q0 + r21 * q1 + r22 * q2),
-                    (r00 * e0 + r01 * e1 + r02 * e2, r10 * e0 + r11 * e1 + r12 * e2, r20 * e0 + r21 * e1 + r22 * e2), d)
-        gaps = [h0 - abs(p[0]), h1 - abs(p[1]), h2 - abs(p[2])]
-        axis = gaps.index(min(gaps))  # the first of equal gaps, as argmin
-        sign = 1.0 if p[axis] >= 0 else -1.0
-        p[axis] = sign * h[axis]
-        q0, q1, q2 = p
-        return ((c0 + r00 * q0 + r01 * q1 + r02 * q2, c1 + r10 * q0 + r11 * q1 + r12 * q2,
-                 c2 + r20 * q0 + r21 * q1 + r22 * q2),
-                (sign * r00, sign * r10, sign * r20) if axis == 0 else
-                (sign * r01, sign * r11, sign * r21) if axis == 1 else (sign * r02, sign * r12, sign * r22),
-                -gaps[axis])
+        q0, q1, q2, n0, n1, n2, d = _closest(self, (x0, x1, x2))
+        return (q0, q1, q2), (n0, n1, n2), d
 
 
 @dataclass(frozen=True)
@@ -112,16 +123,13 @@ class Sphere:
     def __post_init__(self):
         object.__setattr__(self, "center", vec(self.center, 3, f"{self.name}.center"))
         object.__setattr__(self, "radius", positive(self.radius, f"{self.name}.radius"))
+        _bind(self, _SPHERE, [*self.center.tolist(), self.radius])
 
     @property
     def bounding_radius(self) -> float:
         return self.radius
 
-    def closest(self, x):
-        diff = x - self.center
-        r = float(np.linalg.norm(diff))
-        n = diff / r if r > EPS else np.array([0.0, 0.0, 1.0])
-        return self.center + n * self.radius, n, r - self.radius
+    closest = _closest_arrays
 
 
 @dataclass(frozen=True)
@@ -137,6 +145,7 @@ class Capsule:
         object.__setattr__(self, "p0", vec(self.p0, 3, f"{self.name}.p0"))
         object.__setattr__(self, "p1", vec(self.p1, 3, f"{self.name}.p1"))
         object.__setattr__(self, "radius", positive(self.radius, f"{self.name}.radius"))
+        _bind(self, _CAPSULE, [*self.p0.tolist(), *self.p1.tolist(), self.radius])
 
     @property
     def center(self) -> np.ndarray:
@@ -146,11 +155,7 @@ class Capsule:
     def bounding_radius(self) -> float:
         return float(np.linalg.norm(self.p1 - self.p0)) / 2 + self.radius
 
-    def closest(self, x):
-        seg = self.p1 - self.p0
-        t = np.clip(np.dot(x - self.p0, seg) / max(np.dot(seg, seg), EPS), 0.0, 1.0)
-        core = self.p0 + t * seg
-        return Sphere(core, self.radius).closest(x)
+    closest = _closest_arrays
 
 
 @dataclass(frozen=True)
@@ -168,28 +173,13 @@ class Cylinder:
         object.__setattr__(self, "radius", positive(self.radius, f"{self.name}.radius"))
         object.__setattr__(self, "half_length", positive(self.half_length, f"{self.name}.half_length"))
         object.__setattr__(self, "_rot", quat_to_matrix(vec(self.quat, 4, f"{self.name}.quat")))
+        _bind(self, _CYLINDER, [*self.center.tolist(), self.radius, self.half_length, *self._rot.reshape(-1).tolist()])
 
     @property
     def bounding_radius(self) -> float:
         return math.hypot(self.radius, self.half_length)
 
-    def closest(self, x):
-        p = self._rot.T @ (x - self.center)
-        rho = math.hypot(p[0], p[1])
-        radial = np.array([p[0], p[1], 0.0]) / rho if rho > EPS else np.array([1.0, 0.0, 0.0])
-        dr, dz = rho - self.radius, abs(p[2]) - self.half_length
-        sz = 1.0 if p[2] >= 0 else -1.0
-        if dr <= 0 and dz <= 0:  # inside: leave through the nearer of side wall and cap
-            if dr > dz:
-                q, n, d = np.array([*(radial[:2] * self.radius), p[2]]), radial, dr
-            else:
-                q, n, d = np.array([p[0], p[1], sz * self.half_length]), np.array([0, 0, sz]), dz
-        else:
-            q = np.array([*(radial[:2] * min(rho, self.radius)), np.clip(p[2], -self.half_length, self.half_length)])
-            diff = p - q
-            d = float(np.linalg.norm(diff))
-            n = diff / d
-        return self.center + self._rot @ q, self._rot @ n, float(d)
+    closest = _closest_arrays
 
 
 class MeshSurface:
@@ -220,6 +210,7 @@ class MeshSurface:
             np.asarray(mesh.triangles, float), np.asarray(mesh.face_normals, float), leaf)
         self.center = mesh.bounding_sphere.primitive.center.copy()
         self.bounding_radius = float(mesh.bounding_sphere.primitive.radius)
+        self._kind, self._params = _MESH, np.zeros(1)
         self.closest(self.center)  # compile (or load numba's disk cache) here, not on the first haptic tick
 
     @property
@@ -234,14 +225,8 @@ class MeshSurface:
         return np.sort(self._order[self._query.reachable(x, self._bounds, self._links, dist + 1e-9)])
 
     def closest(self, x):
-        x = np.asarray(x, dtype=float)
-        q, _, d, pseudo_normal = self._query.closest(x, self._tri, self._bounds, self._links)
-        p0, p1, p2 = x.tolist()
-        (q0, q1, q2), (n0, n1, n2) = q.tolist(), pseudo_normal.tolist()
-        diff = (p0 - q0, p1 - q1, p2 - q2)
-        sign = 1.0 if diff[0] * n0 + diff[1] * n1 + diff[2] * n2 >= 0 else -1.0
-        if d > 1e-9:
-            normal = np.array(diff) * (sign / d)
-        else:
-            normal = pseudo_normal / max(math.sqrt(n0 * n0 + n1 * n1 + n2 * n2), EPS)
-        return q, normal, sign * d
+        return _closest_arrays(self, x)
+
+    def kernel_arrays(self) -> tuple:
+        """The arrays of the compiled closest-point query: triangles, node bounds, node links."""
+        return self._tri, self._bounds, self._links
