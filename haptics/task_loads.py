@@ -14,7 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contact import Coupling
+from .contact import Coupling, ToolState
+from .contact.geometry import TOOL_LEN
+from .contact.proxy import pack_tool
 
 GRAVITY = 9.81
 
@@ -47,7 +49,17 @@ class CarriedLoad:
         self.start = np.asarray(handle_start, dtype=float).copy()
         self.mass, self.supports, self.offset = float(mass_kg), list(supports), float(bottom_offset_m)
         self.dt, self.coupling, self.mu, self.name = float(dt), coupling, float(friction), name
+        global _kernels
+        from . import _load_kernels as _kernels
+
+        self._params = np.array([coupling.stiffness_n_per_m, coupling.damping_n_s_per_m, self.mass, self.dt,
+                                 self.offset, self.mu], dtype=float)
+        self._supports = np.array([[s.height_m, *s.center_xy, *s.half_size_m, *s.axis_x] for s in self.supports],
+                                  dtype=float).reshape(-1, 7)
         self.reset()
+        z3 = np.zeros(3)  # compile (or load numba's disk cache) here, not on the first haptic tick
+        _kernels.carried_load(self._params, self._supports, z3, z3, np.zeros(TOOL_LEN), np.zeros(3), np.zeros(3),
+                              np.zeros(3), np.zeros(6))
 
     stiffness = property(lambda self: self.coupling.stiffness_n_per_m)
     damping = property(lambda self: self.coupling.damping_n_s_per_m)
@@ -70,29 +82,16 @@ class CarriedLoad:
         return max(tops) if tops else -math.inf
 
     def render(self, tool) -> np.ndarray:
-        # float math on the 3-vectors (each numpy call on them costs more than its arithmetic)
-        k, b = self.coupling.stiffness_n_per_m, self.coupling.damping_n_s_per_m
-        (x0, x1, x2), (u0, u1, u2) = np.asarray(tool.position, dtype=float).tolist(), np.asarray(tool.velocity, dtype=float).tolist()
-        (p0, p1, p2), (w0, w1, w2) = self.position.tolist(), self.velocity.tolist()
-        f0, f1, f2 = k * (x0 - p0) + b * (u0 - w0), k * (x1 - p1) + b * (u1 - w1), k * (x2 - p2) + b * (u2 - w2)  # on the load
-        m, dt = self.mass, self.dt
-        before = self.bottom_height
-        step = dt / m
-        velocity = [w0 + (f0 + 0.0) * step, w1 + (f1 + 0.0) * step, w2 + (f2 + -m * GRAVITY) * step]
-        position = [p0 + velocity[0] * dt, p1 + velocity[1] * dt, p2 + velocity[2] * dt]
-        floor = self._support_height(position[0], position[1], before)
-        self.resting = position[2] - self.offset <= floor
-        if self.resting:  # on the support: no falling through; friction against sliding
-            position[2], velocity[2] = floor + self.offset, max(velocity[2], 0.0)
-            normal = max(0.0, m * GRAVITY - f2)
-            speed = math.hypot(velocity[0], velocity[1])
-            slow = self.mu * normal * dt / m
-            scale = 0.0 if speed <= slow else 1.0 - slow / speed
-            velocity[0], velocity[1] = velocity[0] * scale, velocity[1] * scale
-            position[0], position[1] = p0 + velocity[0] * dt, p1 + velocity[1] * dt
-        self.position, self.velocity = np.array(position), np.array(velocity)
-        self.force = np.array([-f0, -f1, -f2])
+        """Force (3,) on the tool; the load steps (`_load_kernels.carried_load`)."""
+        self._render_into(pack_tool(tool), np.zeros(6))
         return self.force
+
+    def _render_into(self, tool: np.ndarray, wrench: np.ndarray) -> None:
+        """`render` from the renderer's tool buffer, the force also added to wrench[0:3]."""
+        position, velocity, force = np.empty(3), np.empty(3), np.empty(3)
+        self.resting = _kernels.carried_load(self._params, self._supports, self.position, self.velocity, tool, position,
+                                             velocity, force, wrench)
+        self.position, self.velocity, self.force = position, velocity, force
 
 
 class TiltingBar:
@@ -122,7 +121,15 @@ class TiltingBar:
             angle0_rad), name
         # the stops: -limit (patient's end up) and the rest (the patient's end on its support)
         self.stops = (-self.limit, self.limit if rest_angle_rad is None else min(self.limit, float(rest_angle_rad)))
+        global _kernels
+        from . import _load_kernels as _kernels
+
+        self._params = np.array([coupling.stiffness_n_per_m, coupling.damping_n_s_per_m, self.length, self.dt,
+                                 *self.direction.tolist(), self.bar_mass, self.slider_mass, self.spring, self.travel,
+                                 self.slider_damping, *self.stops], dtype=float)
         self.reset()
+        _kernels.tilting_bar(self._params, self.pivot, self.angle, self.rate, self.slider, self.slider_rate,
+                             np.zeros(TOOL_LEN), np.zeros(3), np.zeros(6))  # compile (or load numba's disk cache) here
 
     stiffness = property(lambda self: self.coupling.stiffness_n_per_m)
     damping = property(lambda self: self.coupling.damping_n_s_per_m)
@@ -148,36 +155,16 @@ class TiltingBar:
         return self.length * self.rate * (-self.direction * s - np.array([0.0, 0.0, c]))
 
     def render(self, tool) -> np.ndarray:
-        # float math on the 3-vectors (each numpy call on them costs more than its arithmetic)
-        k, b = self.coupling.stiffness_n_per_m, self.coupling.damping_n_s_per_m
-        L, dt, th = self.length, self.dt, self.angle
-        c, s = math.cos(th), math.sin(th)
-        (d0, d1, d2), (q0, q1, q2) = self.direction.tolist(), self.pivot.tolist()
-        (x0, x1, x2), (v0, v1, v2) = np.asarray(tool.position, dtype=float).tolist(), np.asarray(tool.velocity, dtype=float).tolist()
-        # d(grip)/d(theta) = L * (-dir sin - z cos): the tangent, and the grip's velocity along it
-        t0, t1, t2 = -d0 * s - 0.0, -d1 * s - 0.0, -d2 * s - c
-        lr = L * self.rate
-        g0, g1, g2 = q0 + L * (d0 * c - 0.0), q1 + L * (d1 * c - 0.0), q2 + L * (d2 * c - s)  # handle_position()
-        f0 = k * (x0 - g0) + b * (v0 - lr * t0)
-        f1 = k * (x1 - g1) + b * (v1 - lr * t1)
-        f2 = k * (x2 - g2) + b * (v2 - lr * t2)
-        r = L / 2 + self.slider  # the slider's distance from the pivot
-        torque = L * (f0 * t0 + f1 * t1 + f2 * t2)  # of the grip force about the pivot axis
-        torque += c * GRAVITY * (self.bar_mass * L / 2 + self.slider_mass * r)  # weight lowers the grip
-        inertia = self.bar_mass * L * L / 3 + self.slider_mass * r * r
-        self.rate += torque / inertia * dt
-        self.angle += self.rate * dt
-        lo, hi = self.stops
-        if not lo <= self.angle <= hi:
-            self.angle, self.rate = min(max(self.angle, lo), hi), 0.0
-        # the slider along the bar: gravity's component down the slope, springs, damping, end stops
-        pull = self.slider_mass * GRAVITY * math.sin(self.angle) - self.spring * self.slider - self.slider_damping * self.slider_rate
-        self.slider_rate += pull / self.slider_mass * dt
-        self.slider += self.slider_rate * dt
-        if abs(self.slider) > self.travel:
-            self.slider, self.slider_rate = math.copysign(self.travel, self.slider), 0.0
-        self.force = np.array([-f0, -f1, -f2])
+        """Force (3,) on the tool; the bar and its slider step (`_load_kernels.tilting_bar`)."""
+        self._render_into(pack_tool(tool), np.zeros(6))
         return self.force
+
+    def _render_into(self, tool: np.ndarray, wrench: np.ndarray) -> None:
+        """`render` from the renderer's tool buffer, the force also added to wrench[0:3]."""
+        force = np.empty(3)
+        self.angle, self.rate, self.slider, self.slider_rate = _kernels.tilting_bar(
+            self._params, self.pivot, self.angle, self.rate, self.slider, self.slider_rate, tool, force, wrench)
+        self.force = force
 
 
 class Latch:
@@ -199,10 +186,29 @@ class Latch:
         self.force = np.zeros(3)
 
     def render(self, tool) -> np.ndarray:
-        if not self.engaged:
-            (x0, x1, x2), (h0, h1, h2) = np.asarray(tool.position, dtype=float).tolist(), self.element.handle_position().tolist()
-            self.engaged = math.sqrt((x0 - h0) ** 2 + (x1 - h1) ** 2 + (x2 - h2) ** 2) < self.gap
-            if not self.engaged:
-                return self.force
+        if not self._reached(tool.position):
+            return self.force
         self.force = self.element.render(tool)
         return self.force
+
+    def _render_into(self, tool: np.ndarray, wrench: np.ndarray) -> None:
+        """`render` from the renderer's tool buffer, the force also added to wrench[0:3]."""
+        if self._reached(tool[0:3]):
+            inner = getattr(self.element, "_render_into", None)
+            if inner is not None:
+                inner(tool, wrench)
+                self.force = self.element.force
+                return
+            self.force = self.element.render(ToolState(tool[0:3], tool[3:6], tool[6:9] if tool[9] else None))
+        f0, f1, f2 = np.asarray(self.force, dtype=float).tolist()
+        wrench[0], wrench[1], wrench[2] = wrench[0] + f0, wrench[1] + f1, wrench[2] + f2
+
+    def _reached(self, x) -> bool:
+        """Engaged, or engages now: the tool at x within the gap of the element's handle."""
+        if not self.engaged:
+            (x0, x1, x2), (h0, h1, h2) = np.asarray(x, dtype=float).tolist(), self.element.handle_position().tolist()
+            self.engaged = math.sqrt((x0 - h0) ** 2 + (x1 - h1) ** 2 + (x2 - h2) ** 2) < self.gap
+        return self.engaged
+
+
+_kernels = None  # `_load_kernels`, imported by the first load built (importing haptics does not load numba)
