@@ -194,9 +194,9 @@ class Latch:
     def _render_into(self, tool: np.ndarray, wrench: np.ndarray) -> None:
         """`render` from the renderer's tool buffer, the force also added to wrench[0:3]."""
         if self._reached(tool[0:3]):
-            inner = getattr(self.element, "_render_into", None)
+            inner = type(self.element).__dict__.get("_render_into")  # the class's own, as the renderer's
             if inner is not None:
-                inner(tool, wrench)
+                inner(self.element, tool, wrench)
                 self.force = self.element.force
                 return
             self.force = self.element.render(ToolState(tool[0:3], tool[3:6], tool[6:9] if tool[9] else None))

@@ -83,9 +83,11 @@ class ContactRenderer:
         tool = self.tool_state = self._tool(buf, flange_pos, flange_quat, flange_twist)
         wrench = np.zeros(6)
         for el in self.elements:
-            fast = getattr(el, "_render_into", None)
+            # the class's own compiled path: not a wrapper's delegated attribute, nor a subclass's (whose
+            # `render` may differ)
+            fast = type(el).__dict__.get("_render_into")
             if fast is not None:  # compiled: the force straight into the sum
-                fast(buf, wrench)
+                fast(el, buf, wrench)
             else:
                 e0, e1, e2 = el.render(tool).tolist()
                 wrench[0], wrench[1], wrench[2] = wrench[0] + e0, wrench[1] + e1, wrench[2] + e2

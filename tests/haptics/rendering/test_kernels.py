@@ -71,6 +71,34 @@ def test_each_tick_gives_fresh_arrays():
     assert tool.position[2] == -0.001 and renderer.tool_state.position[2] == -0.002
 
 
+class Halved:
+    """A wrapper that delegates every other attribute to its element (as a crossfade does)."""
+
+    def __init__(self, element):
+        self.element, self.calls = element, 0
+
+    def __getattr__(self, name):
+        return getattr(self.__dict__["element"], name)
+
+    def render(self, tool):
+        self.calls += 1
+        self.force = 0.5 * self.element.render(tool)
+        return self.force
+
+
+class Doubled(SurfaceContact):
+    def render(self, tool):
+        return 2.0 * super().render(tool)
+
+
+def test_a_wrapper_or_a_subclass_is_rendered_through_its_own_render():
+    wall = SurfaceContact(Plane((0, 0, 0), (0, 0, 1)), ContactMaterial(K))
+    wrapped, doubled = Halved(wall), Doubled(Plane((0, 0, 0), (0, 0, 1)), ContactMaterial(K))
+    renderer = ContactRenderer([wrapped, doubled], 0.001, 30.0)
+    wrench = renderer.render(np.array([0, 0, -0.001]), np.array([1.0, 0, 0, 0]), np.zeros(6))
+    assert wrapped.calls == 1 and wrench[2] == pytest.approx((0.5 + 2.0) * K * 0.001)
+
+
 # --- penalty springs: a plane and a box face ------------------------------------------------------
 
 @SETTINGS
