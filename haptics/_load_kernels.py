@@ -4,7 +4,8 @@ Python they replace, in the same order (no fastmath), so the results are the sam
 
 Imported by the loads on construction, so importing `haptics` does not load numba. The tool comes
 as the contact kernels' tool buffer (`haptics.contact._kernels`: position, velocity, ...); each
-kernel writes the force on the tool into `force` (3,) and adds it to wrench[0:3].
+kernel writes the force on the tool into `force` (3,) and adds it to the wrench (`_add`: the force
+to wrench[0:3], and the torque of the sum).
 
 Layouts:
 - carried load parameters (6,): coupling stiffness, coupling damping, mass, dt, bottom offset, friction
@@ -17,6 +18,8 @@ from __future__ import annotations
 import math
 
 from numba import njit
+
+from .contact._kernels import _add
 
 GRAVITY = 9.81  # as task_loads.GRAVITY
 
@@ -75,7 +78,7 @@ def carried_load(p, supports, position, velocity, tool, new_position, new_veloci
     new_position[0], new_position[1], new_position[2] = q0, q1, q2
     new_velocity[0], new_velocity[1], new_velocity[2] = v0, v1, v2
     force[0], force[1], force[2] = -f0, -f1, -f2
-    wrench[0], wrench[1], wrench[2] = wrench[0] + -f0, wrench[1] + -f1, wrench[2] + -f2
+    _add(tool, wrench, -f0, -f1, -f2)
     return resting
 
 
@@ -111,5 +114,5 @@ def tilting_bar(p, pivot, angle, rate, slider, slider_rate, tool, force, wrench)
     if abs(slider) > travel:
         slider, slider_rate = math.copysign(travel, slider), 0.0
     force[0], force[1], force[2] = -f0, -f1, -f2
-    wrench[0], wrench[1], wrench[2] = wrench[0] + -f0, wrench[1] + -f1, wrench[2] + -f2
+    _add(tool, wrench, -f0, -f1, -f2)
     return angle, rate, slider, slider_rate

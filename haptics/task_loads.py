@@ -172,10 +172,14 @@ class Latch:
     it renders nothing and the element rests. `engaged` from the start with `engaged=True`."""
 
     def __init__(self, element, gap_m: float = 0.02, engaged: bool = False):
+        global _contact_kernels
+        from .contact import _kernels as _contact_kernels
+
         self.element, self.gap, self.initially = element, float(gap_m), bool(engaged)
         self.name = f"{element.name} (latched)"
         self.engaged = self.initially
         self.force = np.zeros(3)
+        _contact_kernels.add_force(np.zeros(TOOL_LEN), np.zeros(6), self.force)  # compile (or load the cache) here
 
     stiffness = property(lambda self: self.element.stiffness)
     damping = property(lambda self: self.element.damping)
@@ -200,8 +204,7 @@ class Latch:
                 self.force = self.element.force
                 return
             self.force = self.element.render(ToolState(tool[0:3], tool[3:6], tool[6:9] if tool[9] else None))
-        f0, f1, f2 = np.asarray(self.force, dtype=float).tolist()
-        wrench[0], wrench[1], wrench[2] = wrench[0] + f0, wrench[1] + f1, wrench[2] + f2
+        _contact_kernels.add_force(tool, wrench, np.asarray(self.force, dtype=float))
 
     def _reached(self, x) -> bool:
         """Engaged, or engages now: the tool at x within the gap of the element's handle."""
@@ -212,3 +215,4 @@ class Latch:
 
 
 _kernels = None  # `_load_kernels`, imported by the first load built (importing haptics does not load numba)
+_contact_kernels = None  # `contact._kernels`, imported by the first latch built

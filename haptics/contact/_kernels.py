@@ -93,6 +93,20 @@ def wrench_torque(tool, wrench):
     wrench[3], wrench[4], wrench[5] = r1 * f2 - r2 * f1, r2 * f0 - r0 * f2, r0 * f1 - r1 * f0
 
 
+@njit(cache=True)
+def _add(tool, wrench, f0, f1, f2):
+    """An element's force added to the sum wrench[0:3], and the torque of the sum so far (so the
+    wrench is whole after the last element, whichever it is)."""
+    wrench[0], wrench[1], wrench[2] = wrench[0] + f0, wrench[1] + f1, wrench[2] + f2
+    wrench_torque(tool, wrench)
+
+
+@njit(cache=True)
+def add_force(tool, wrench, force):
+    """`_add` of an element rendered in Python (its force (3,))."""
+    _add(tool, wrench, force[0], force[1], force[2])
+
+
 # --------------------------------------------------------------------------- closest points
 
 @njit(cache=True)
@@ -218,9 +232,10 @@ def closest(kind, s, tri, bounds, links, x0, x1, x2):
 # --------------------------------------------------------------------------- proxy contact
 
 @njit(cache=True)
-def _release(st, force):
+def _release(st, tool, force, wrench):
     st[0] = 0.0
     force[0] = force[1] = force[2] = 0.0
+    _add(tool, wrench, 0.0, 0.0, 0.0)
 
 
 @njit(cache=True)
@@ -260,16 +275,16 @@ def _slide_proxy(kind, s, tri, bounds, links, m, st, x0, x1, x2, tool):
 @njit(cache=True)
 def surface_contact(kind, s, tri, bounds, links, m, st, tool, force, wrench):
     """One tick of proxy contact on a surface: the state `st` steps, the force on the tool goes
-    into `force` (3,) and is added to wrench[0:3]."""
+    into `force` (3,) and is added to the wrench (`_add`)."""
     x0, x1, x2 = tool[0], tool[1], tool[2]
     reach = m[6]
     if not math.isinf(reach) and not math.sqrt((x0 - m[7]) ** 2 + (x1 - m[8]) ** 2 + (x2 - m[9]) ** 2) <= reach:
-        _release(st, force)
+        _release(st, tool, force, wrench)
         return
     q0, q1, q2, c0, c1, c2, sd = _closest(kind, s, tri, bounds, links, x0, x1, x2)
     r = m[5]
     if sd - r >= 0:
-        _release(st, force)
+        _release(st, tool, force, wrench)
         return
     if st[0] == 0.0:
         st[0] = 1.0
@@ -281,7 +296,7 @@ def surface_contact(kind, s, tri, bounds, links, m, st, tool, force, wrench):
     s0, s1, s2 = p0 - x0, p1 - x1, p2 - x2  # spring from the tool to the proxy
     depth = s0 * n0 + s1 * n1 + s2 * n2
     if depth <= 0:
-        _release(st, force)
+        _release(st, tool, force, wrench)
         return
     v0, v1, v2 = tool[3], tool[4], tool[5]
     k, damping = m[0], m[1] * (v0 * n0 + v1 * n1 + v2 * n2)
@@ -301,7 +316,7 @@ def surface_contact(kind, s, tri, bounds, links, m, st, tool, force, wrench):
     if fn < 0:  # a surface pushes, never pulls
         f0, f1, f2 = f0 - fn * n0, f1 - fn * n1, f2 - fn * n2
     force[0], force[1], force[2] = f0, f1, f2
-    wrench[0], wrench[1], wrench[2] = wrench[0] + f0, wrench[1] + f1, wrench[2] + f2
+    _add(tool, wrench, f0, f1, f2)
 
 
 # --------------------------------------------------------------------------- 1-DOF objects
@@ -337,7 +352,7 @@ def one_dof(p, st, force):
 @njit(cache=True)
 def prismatic(g, p, st, tool, force, wrench):
     """One tick of a handle on a straight rail (handle = origin + axis s) held by the coupling:
-    the force on the handle steps the 1-DOF state; its opposite, on the tool, into `force` and wrench[0:3]."""
+    the force on the handle steps the 1-DOF state; its opposite, on the tool, into `force` and the wrench (`_add`)."""
     o0, o1, o2, a0, a1, a2, k, b = g[0], g[1], g[2], g[3], g[4], g[5], g[6], g[7]
     x0, x1, x2, v0, v1, v2 = tool[0], tool[1], tool[2], tool[3], tool[4], tool[5]
     s, sv = st[0], st[1]
@@ -346,4 +361,4 @@ def prismatic(g, p, st, tool, force, wrench):
     f2 = k * (x2 - (o2 + a2 * s)) + b * (v2 - a2 * sv)
     _one_dof(p, st, f0 * a0 + f1 * a1 + f2 * a2)
     force[0], force[1], force[2] = -f0, -f1, -f2
-    wrench[0], wrench[1], wrench[2] = wrench[0] + -f0, wrench[1] + -f1, wrench[2] + -f2
+    _add(tool, wrench, -f0, -f1, -f2)

@@ -48,6 +48,7 @@ class ContactRenderer:
         _kernels.tool_point(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(6), self._offset, self._roller_arg,
                             self._roller is not None, buf)
         _kernels.wrench_torque(buf, np.zeros(6))
+        _kernels.add_force(buf, np.zeros(6), np.zeros(3))
 
     @classmethod
     def for_surfaces(cls, surfaces: Sequence[Surface], material: ContactMaterial, dt: float, device_damping: float,
@@ -89,9 +90,9 @@ class ContactRenderer:
             if fast is not None:  # compiled: the force straight into the sum
                 fast(el, buf, wrench)
             else:
-                e0, e1, e2 = el.render(tool).tolist()
-                wrench[0], wrench[1], wrench[2] = wrench[0] + e0, wrench[1] + e1, wrench[2] + e2
-        _kernels.wrench_torque(buf, wrench)
+                _kernels.add_force(buf, wrench, np.asarray(el.render(tool), dtype=float))
+        if not self.elements:  # else each element left the torque of the sum so far
+            _kernels.wrench_torque(buf, wrench)
         return wrench
 
     @property
