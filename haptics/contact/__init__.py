@@ -15,7 +15,8 @@ with the damping of the device it is coupled to (see `haptics.passivity`).
 
 Modules: `geometry` (checks, 3-vector math), `shapes` (the surfaces), `from_model` (surfaces from
 a MuJoCo model), `proxy` (materials, the tool, proxy contact), `objects` (1-DOF drawer, door,
-bar), `renderer` (the sum, wrench out).
+bar), `renderer` (the sum, wrench out), `_kernels` (their per-tick math compiled with numba, on
+float64 arrays bound at construction; imported when the first object is built, not with the package).
 """
 from .from_model import surfaces_from_model
 from .geometry import cross

@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from .. import _mesh_query
-from .geometry import EPS, TOOL_LEN
+from .geometry import EPS
 
 PLANE, BOX, SPHERE, CAPSULE, CYLINDER, MESH = 0, 1, 2, 3, 4, 5
 MAT_LEN = 10

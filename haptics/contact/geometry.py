@@ -1,5 +1,5 @@
-"""Small geometry for contact rendering: input checks that name the field, and float arithmetic
-on 3-vectors for the per-tick proxy updates (numpy calls on 3-vectors cost more than the work)."""
+"""Small geometry for contact rendering: input checks that name the field, a 3-vector cross product,
+and the layout size of the compiled kernels' tool buffer (the per-tick math is in `_kernels`)."""
 from __future__ import annotations
 
 import math
@@ -37,20 +37,3 @@ def cross(a, b) -> np.ndarray:
     a0, a1, a2 = a
     b0, b1, b2 = b
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
-
-def dot3(a, b) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def norm3(a) -> float:
-    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-
-
-def cross3(a, b) -> list:
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def matvec3(rows, v) -> list:
-    return [r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in rows]
