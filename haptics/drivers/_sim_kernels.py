@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 # command modes (idx[I_MODE]); MODE_CODES maps `Command.mode` to them

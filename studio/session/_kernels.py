@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit, types
 
 from .arm import EASY_REACH, FOREARM_M, POSTURE_TIME_S, SHRUG_M_PER_N, SWIVEL_PER_N, UPPER_ARM_M

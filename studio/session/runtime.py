@@ -26,7 +26,7 @@ from haptics.contact import ContactRenderer, Tool
 from haptics.drivers.base import Command
 from haptics.forces import ToolLoad, WrenchProcessing, WrenchProcessor
 from haptics.loop import HapticLoop
-from haptics.robot.rotations import quat_to_matrix, rotation_rows
+from haptics.robot.rotations import quat_to_matrix
 from haptics.safety import LimitSet, SafetyLimits, SafetyMonitor, exceeded
 
 from .world import SCENARIOS, Place
