@@ -19,21 +19,10 @@ import math
 
 from numba import njit
 
+from ._kernel_math import py_max, py_min
 from .contact._kernels import _add
 
 GRAVITY = 9.81  # as task_loads.GRAVITY
-
-
-@njit(cache=True)
-def _max(a, b):
-    """Python's max(a, b): a unless b > a."""
-    return b if b > a else a
-
-
-@njit(cache=True)
-def _min(a, b):
-    """Python's min(a, b): a unless b < a."""
-    return b if b < a else a
 
 
 @njit(cache=True)
@@ -68,8 +57,8 @@ def carried_load(p, supports, position, velocity, tool, new_position, new_veloci
     floor = _support_height(supports, q0, q1, before)
     resting = q2 - offset <= floor
     if resting:  # on the support: no falling through; friction against sliding
-        q2, v2 = floor + offset, _max(v2, 0.0)
-        normal = _max(0.0, m * GRAVITY - f2)
+        q2, v2 = floor + offset, py_max(v2, 0.0)
+        normal = py_max(0.0, m * GRAVITY - f2)
         speed = math.hypot(v0, v1)
         slow = mu * normal * dt / m
         scale = 0.0 if speed <= slow else 1.0 - slow / speed
@@ -106,7 +95,7 @@ def tilting_bar(p, pivot, angle, rate, slider, slider_rate, tool, force, wrench)
     rate += torque / inertia * dt
     angle += rate * dt
     if not lo <= angle <= hi:
-        angle, rate = _min(_max(angle, lo), hi), 0.0
+        angle, rate = py_min(py_max(angle, lo), hi), 0.0
     # the slider along the bar: gravity's component down the slope, springs, damping, end stops
     pull = slider_mass * GRAVITY * math.sin(angle) - spring * slider - slider_damping * slider_rate
     slider_rate += pull / slider_mass * dt

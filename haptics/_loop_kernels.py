@@ -10,6 +10,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ._kernel_math import all_finite
+
 
 @njit(cache=True)
 def rotation_into(quat, out):
@@ -25,15 +27,6 @@ def rotation_into(quat, out):
     out[0, 0], out[0, 1], out[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
     out[1, 0], out[1, 1], out[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
     out[2, 0], out[2, 1], out[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
-    return True
-
-
-@njit(cache=True)
-def all_finite(a):
-    """Whether every entry of the vector a is finite."""
-    for i in range(a.shape[0]):
-        if not math.isfinite(a[i]):
-            return False
     return True
 
 

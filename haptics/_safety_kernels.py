@@ -25,6 +25,8 @@ import math
 import numpy as np
 from numba import float64, int64, njit, types
 
+from ._kernel_math import all_finite, py_max, py_min
+
 # Rule codes (0: no rule fired). Python maps them to the rule names of `haptics.safety.RULES`.
 OK, NAN, BAD_INPUT, COMMAND_RATE, FORCE, TORQUE, TOOL_SPEED, WORKSPACE, JOINT_LIMIT = range(9)
 SHORT_TWIST = -1  # a cartesian_velocity command with fewer than 6 values (not a rule: a broken Command)
@@ -59,26 +61,6 @@ _SIGNATURE = types.Tuple((int64, float64))(_BUFFER, _VECTOR, _VECTOR, _VECTOR, _
 
 
 @njit(cache=True)
-def _py_max(a, b):
-    """Python's max(a, b): b only when b > a."""
-    return b if b > a else a
-
-
-@njit(cache=True)
-def _py_min(a, b):
-    """Python's min(a, b): b only when b < a."""
-    return b if b < a else a
-
-
-@njit(cache=True)
-def _finite(v) -> bool:
-    for x in v:
-        if not math.isfinite(x):
-            return False
-    return True
-
-
-@njit(cache=True)
 def _norm3(v, start):
     x, y, z = v[start], v[start + 1], v[start + 2]
     return math.sqrt(x * x + y * y + z * z)
@@ -90,8 +72,8 @@ def check(params, wrench, position, twist, q, dq, values, mode, t, last_command_
     command-rate rule then holds, as `t - NaN < gap` is false). When the code is OK and `mode` is a
     velocity mode, `out` (as long as `values`) receives the shaped command; enable_time is only used
     for the ramp (any number while the monitor is not enabled)."""
-    if not (_finite(wrench) and _finite(position) and _finite(twist) and _finite(q) and _finite(dq)
-            and _finite(values)):
+    if not (all_finite(wrench) and all_finite(position) and all_finite(twist) and all_finite(q) and all_finite(dq)
+            and all_finite(values)):
         return NAN, 0.0
     n_lo, n_hi = int(params[P_NLO]), int(params[P_NHI])
     joints = q.size if n_lo < 0 else n_lo
@@ -128,12 +110,12 @@ def check(params, wrench, position, twist, q, dq, values, mode, t, last_command_
                     return JOINT_LIMIT, 0.0
     # No rule fired: the ramp after enable and the shaped velocity command.
     ramp_time = params[P_RAMP]
-    ramp = 1.0 if ramp_time == 0 else _py_min(1.0, _py_max(0.0, (t - enable_time) / ramp_time))
+    ramp = 1.0 if ramp_time == 0 else py_min(1.0, py_max(0.0, (t - enable_time) / ramp_time))
     if mode == CARTESIAN_VELOCITY:
         if values.size < 6:
             return SHORT_TWIST, ramp
-        linear = _py_min(1.0, params[P_SPEED] / _py_max(_norm3(values, 0), 1e-12))
-        angular = _py_min(1.0, params[P_ANGULAR] / _py_max(_norm3(values, 3), 1e-12))
+        linear = py_min(1.0, params[P_SPEED] / py_max(_norm3(values, 0), 1e-12))
+        angular = py_min(1.0, params[P_ANGULAR] / py_max(_norm3(values, 3), 1e-12))
         for i in range(values.size):
             out[i] = ramp * (values[i] * (linear if i < 3 else angular))
     elif mode == JOINT_VELOCITY:

@@ -27,6 +27,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .._kernel_math import py_max, py_min
+
 from .. import _mesh_query
 from .geometry import EPS
 
@@ -36,18 +38,6 @@ ONE_DOF_LEN = 13
 
 # the mesh arrays passed for a surface without a mesh (one specialisation for every kind)
 NO_TRI, NO_BOUNDS, NO_LINKS = np.zeros((1, 15)), np.zeros((1, 6)), np.zeros((1, 4), dtype=np.int64)
-
-
-@njit(cache=True)
-def _max(a, b):
-    """Python's max(a, b): a unless b > a (so a NaN first stays)."""
-    return b if b > a else a
-
-
-@njit(cache=True)
-def _min(a, b):
-    """Python's min(a, b): a unless b < a."""
-    return b if b < a else a
 
 
 # --------------------------------------------------------------------------- the tool point
@@ -125,7 +115,7 @@ def _box(s, x0, x1, x2):
     p1 = r01 * d0 + r11 * d1 + r21 * d2
     p2 = r02 * d0 + r12 * d1 + r22 * d2
     if not (abs(p0) <= h0 and abs(p1) <= h1 and abs(p2) <= h2):  # outside (or NaN)
-        q0, q1, q2 = _min(_max(p0, -h0), h0), _min(_max(p1, -h1), h1), _min(_max(p2, -h2), h2)
+        q0, q1, q2 = py_min(py_max(p0, -h0), h0), py_min(py_max(p1, -h1), h1), py_min(py_max(p2, -h2), h2)
         e0, e1, e2 = p0 - q0, p1 - q1, p2 - q2
         d = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         e0, e1, e2 = e0 / d, e1 / d, e2 / d
@@ -170,8 +160,8 @@ def _ball(c0, c1, c2, radius, x0, x1, x2):
 def _capsule(s, x0, x1, x2):
     a0, a1, a2, b0, b1, b2, radius = s[0], s[1], s[2], s[3], s[4], s[5], s[6]
     g0, g1, g2 = b0 - a0, b1 - a1, b2 - a2
-    t = ((x0 - a0) * g0 + (x1 - a1) * g1 + (x2 - a2) * g2) / _max(g0 * g0 + g1 * g1 + g2 * g2, EPS)
-    t = _max(_min(t, 1.0), 0.0) if t == t else t  # np.clip keeps a NaN
+    t = ((x0 - a0) * g0 + (x1 - a1) * g1 + (x2 - a2) * g2) / py_max(g0 * g0 + g1 * g1 + g2 * g2, EPS)
+    t = py_max(py_min(t, 1.0), 0.0) if t == t else t  # np.clip keeps a NaN
     return _ball(a0 + t * g0, a1 + t * g1, a2 + t * g2, radius, x0, x1, x2)
 
 
@@ -196,9 +186,9 @@ def _cylinder(s, x0, x1, x2):
         else:
             q0, q1, q2, m0, m1, m2, d = p0, p1, sz * half, 0.0, 0.0, sz, dz
     else:
-        reach = _min(rho, radius)
+        reach = py_min(rho, radius)
         q0, q1 = u0 * reach, u1 * reach
-        q2 = _max(_min(p2, half), -half) if p2 == p2 else p2
+        q2 = py_max(py_min(p2, half), -half) if p2 == p2 else p2
         e0, e1, e2 = p0 - q0, p1 - q1, p2 - q2
         d = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         m0, m1, m2 = e0 / d, e1 / d, e2 / d
@@ -256,7 +246,7 @@ def _slide_proxy(kind, s, tri, bounds, links, m, st, x0, x1, x2, tool):
             p0, p1, p2 = p0 + (s0 - along * e0), p1 + (s1 - along * e1), p2 + (s2 - along * e2)
             s0, s1, s2 = along * e0, along * e1, along * e2
     k = m[0]
-    fn = k * _max(depth, 0.0)
+    fn = k * py_max(depth, 0.0)
     slip_len = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
     if k * slip_len > m[2] * fn:  # outside the cone: slide to its edge
         keep = m[3] * fn / k
@@ -310,7 +300,7 @@ def surface_contact(kind, s, tri, bounds, links, m, st, tool, force, wrench):
             d0, d1, d2 = d0 / length, d1 / length, d2 / length
             v_roll = v0 * d0 + v1 * d1 + v2 * d2
             # Coulomb rolling resistance, regularised over +-1 mm/s so it does not chatter at rest.
-            scale = -c * k * depth * _min(_max(v_roll / 1e-3, -1.0), 1.0)
+            scale = -c * k * depth * py_min(py_max(v_roll / 1e-3, -1.0), 1.0)
             f0, f1, f2 = f0 + scale * d0, f1 + scale * d1, f2 + scale * d2
     fn = f0 * n0 + f1 * n1 + f2 * n2
     if fn < 0:  # a surface pushes, never pulls
@@ -339,7 +329,7 @@ def _one_dof(p, st, force):
     if v != 0.0 and v_new * v < 0 and mu_k > 0:
         v_new = 0.0  # friction stops the motion; it cannot reverse it within a step
     if s_new < lower or s_new > upper:
-        s_new, v_new = _min(_max(s_new, lower), upper), 0.0
+        s_new, v_new = py_min(py_max(s_new, lower), upper), 0.0
     st[0], st[1] = s_new, v_new
 
 

@@ -22,6 +22,8 @@ import math
 
 from numba import njit, types
 
+from haptics._kernel_math import norm3, py_max, py_min
+
 from .arm import EASY_REACH, FOREARM_M, POSTURE_TIME_S, SHRUG_M_PER_N, SWIVEL_PER_N, UPPER_ARM_M
 from .humans import minimum_jerk as _minimum_jerk_py
 
@@ -39,23 +41,6 @@ _OUT = types.float64[::1]  # the one definition, `studio.session.humans.minimum_
 
 
 @njit(cache=True)
-def _pmin(a, b):
-    """Python's min(a, b) (a unless b < a, also with NaN)."""
-    return b if b < a else a
-
-
-@njit(cache=True)
-def _pmax(a, b):
-    """Python's max(a, b) (a unless b > a, also with NaN)."""
-    return b if b > a else a
-
-
-@njit(cache=True)
-def _norm3(a0, a1, a2):
-    return math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-
-
-@njit(cache=True)
 def _spring(p, e0, e1, e2, r0, r1, r2):
     """The hand's spring-damper force for a position error e and rate r (`Hand._spring`)."""
     k, b = p[K], p[B]
@@ -70,7 +55,7 @@ def _spring(p, e0, e1, e2, r0, r1, r2):
 
 @njit(cache=True)
 def _max_force(p, work_s):
-    return p[STRENGTH] * _pmax(0.2, 1.0 - p[FATIGUE] * work_s / 60.0)
+    return p[STRENGTH] * py_max(0.2, 1.0 - p[FATIGUE] * work_s / 60.0)
 
 
 @njit(types.void(types.float64, _IN, _IN, _IN, _IN, _IN, types.boolean, types.float64[:, ::1], types.int64, _IN,
@@ -92,7 +77,7 @@ def hand_step(dt, x, v, x_ref, v_ref, press, use_press, noise, row, extra, use_e
     if ki != 0.0:
         g0, g1, g2 = _spring(p, e0, e1, e2, 0.0, 0.0, 0.0)
         l0, l1, l2 = l0 + ki * g0 * dt, l1 + ki * g1 * dt, l2 + ki * g2 * dt
-        scale = _pmin(1.0, _max_force(p, s[WORK_S]) / _pmax(_norm3(l0, l1, l2), 1e-9))
+        scale = py_min(1.0, _max_force(p, s[WORK_S]) / py_max(norm3(l0, l1, l2), 1e-9))
         s[LEARNT], s[LEARNT + 1], s[LEARNT + 2] = l0 * scale, l1 * scale, l2 * scale
     sd = p[NOISE]
     if sd != 0.0:
@@ -102,13 +87,13 @@ def hand_step(dt, x, v, x_ref, v_ref, press, use_press, noise, row, extra, use_e
     if use_extra:
         f0, f1, f2 = f0 + extra[0], f1 + extra[1], f2 + extra[2]
     limit = _max_force(p, s[WORK_S])
-    norm = _norm3(f0, f1, f2)
+    norm = norm3(f0, f1, f2)
     if norm > limit:
         f0, f1, f2 = f0 * (limit / norm), f1 * (limit / norm), f2 * (limit / norm)
     if not active:
         f0, f1, f2 = 0.0, 0.0, 0.0
     s[WORK_S] += dt
-    s[EFFORT] += _norm3(f0, f1, f2) * dt
+    s[EFFORT] += norm3(f0, f1, f2) * dt
     out[0], out[1], out[2] = f0, f1, f2
 
 
@@ -158,28 +143,28 @@ def arm_markers(hand, force, dt, p, s, out):
     if hand.shape[0] != 3 or force.shape[0] != 3:
         raise ValueError("arm: the hand's position and force must have 3 values")
     h0, h1, h2 = hand[0], hand[1], hand[2]
-    magnitude = _norm3(force[0], force[1], force[2])
+    magnitude = norm3(force[0], force[1], force[2])
     if s[1] == 0.0:
         effort = magnitude
     else:
-        effort = s[0] + (magnitude - s[0]) * _pmin(1.0, dt / POSTURE_TIME_S)
+        effort = s[0] + (magnitude - s[0]) * py_min(1.0, dt / POSTURE_TIME_S)
     s[0], s[1] = effort, 1.0
     reach = UPPER_ARM_M + FOREARM_M
     u0, u1, u2 = p[3], p[4], p[5]
     c0, c1, c2 = p[0] + u0 * SHRUG_M_PER_N * effort, p[1] + u1 * SHRUG_M_PER_N * effort, \
         p[2] + u2 * SHRUG_M_PER_N * effort
     t0, t1, t2 = h0 - c0, h1 - c1, h2 - c2
-    d = _norm3(t0, t1, t2)
+    d = norm3(t0, t1, t2)
     x0, x1, x2 = t0 / d, t1 / d, t2 / d
     if d > EASY_REACH * reach:  # lean in: the shoulder follows the hand
         lean = d - EASY_REACH * reach
         c0, c1, c2 = c0 + x0 * lean, c1 + x1 * lean, c2 + x2 * lean
         d = EASY_REACH * reach
     cos_a = (UPPER_ARM_M ** 2 + d ** 2 - FOREARM_M ** 2) / (2 * UPPER_ARM_M * d)
-    a = math.acos(_pmin(1.0, _pmax(-1.0, cos_a)))
+    a = math.acos(py_min(1.0, py_max(-1.0, cos_a)))
     along = -(u0 * x0 + u1 * x1 + u2 * x2)
     w0, w1, w2 = -u0 - along * x0, -u1 - along * x1, -u2 - along * x2
-    length = _norm3(w0, w1, w2)
+    length = norm3(w0, w1, w2)
     w0, w1, w2 = w0 / length, w1 / length, w2 / length
     y0, y1, y2 = x1 * w2 - x2 * w1, x2 * w0 - x0 * w2, x0 * w1 - x1 * w0
     swivel = p[6] + SWIVEL_PER_N * effort
