@@ -24,20 +24,20 @@ from numba import njit, types
 
 from haptics._kernel_math import norm3, py_max, py_min
 
-from .arm import EASY_REACH, FOREARM_M, POSTURE_TIME_S, SHRUG_M_PER_N, SWIVEL_PER_N, UPPER_ARM_M
-from .humans import minimum_jerk as _minimum_jerk_py
+from .body import EASY_REACH, FOREARM_M, POSTURE_TIME_S, SHRUG_M_PER_N, SWIVEL_PER_N, UPPER_ARM_M
+from .body import minimum_jerk as _minimum_jerk_py
 
 HAND_PARAMS, HAND_STATE = 12, 5
 K, B, K_AXIAL, B_AXIAL, AXIS, HAS_AXIS, KI, STRENGTH, FATIGUE, NOISE = 0, 1, 2, 3, 4, 7, 8, 9, 10, 11
 LEARNT, WORK_S, EFFORT = 0, 3, 4
 
-minimum_jerk = njit(cache=True)(_minimum_jerk_py)
+minimum_jerk = njit(cache=True)(_minimum_jerk_py)  # the one definition, `studio.session.body.minimum_jerk`
 
 # The kernels behind public methods (`Hand.step`, `ArmModel.markers`) have explicit signatures: any
 # float64 vector (read-only or strided too) is taken as it is, anything else is a TypeError (the
 # caller converts and calls again), and a call never compiles a new specialisation on a tick.
 _IN = types.Array(types.float64, 1, "A", readonly=True)
-_OUT = types.float64[::1]  # the one definition, `studio.session.humans.minimum_jerk`
+_OUT = types.float64[::1]
 
 
 @njit(cache=True)

@@ -13,12 +13,7 @@ import numpy as np
 
 from studio.recording.exports.to_markers import MARKER_NAMES as MARKERS  # noqa: F401 (the stream's order)
 
-UPPER_ARM_M, FOREARM_M = 0.30, 0.28
-EASY_REACH = 0.9  # of the arm's length: beyond it the shoulder leans towards the hand
-SWIVEL_REST_RAD, SWIVEL_SD_RAD, SWIVEL_PER_N = 0.35, 0.05, 0.02  # elbow out from hanging down
-SHRUG_M_PER_N = 0.0008  # the shoulder rises with effort
-POSTURE_TIME_S = 0.5
-SHOULDER_SD_M = 0.01  # where a person stands differs a little from trial to trial
+from .body import FOREARM_M, SHOULDER_SD_M, SWIVEL_REST_RAD, SWIVEL_SD_RAD, UPPER_ARM_M
 
 
 class ArmModel:

@@ -17,13 +17,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-def minimum_jerk(tau: float) -> tuple[float, float]:
-    """Position and velocity (per unit duration) of the minimum-jerk profile at phase tau in [0, 1]."""
-    tau = min(max(tau, 0.0), 1.0)
-    t2 = tau * tau
-    return t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2), 30.0 * t2 * (1.0 - tau) ** 2
-
-
 @dataclass(frozen=True)
 class Abilities:
     """What a virtual person can do. max_force_n: strongest push; fatigue_per_min: fraction of that

@@ -20,7 +20,8 @@ from haptics.contact import ContactMaterial, Coupling, OneDofParams, PrismaticOb
 from haptics.task_loads import CarriedLoad, Latch, Support, TiltingBar
 from tasks import scoring
 
-from .humans import Abilities, Hand, Reach, Waypoint, minimum_jerk, swing_profile, timing_error
+from .body import minimum_jerk
+from .humans import Abilities, Hand, Reach, Waypoint, swing_profile, timing_error
 from .telerobot import SlavePort
 
 

@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from studio.session.arm import (EASY_REACH, FOREARM_M, MARKERS, SHRUG_M_PER_N, SWIVEL_PER_N, SWIVEL_REST_RAD,
-                                UPPER_ARM_M, ArmModel, session_geometry)
+from studio.session.arm import MARKERS, ArmModel, session_geometry
+from studio.session.body import EASY_REACH, FOREARM_M, SHRUG_M_PER_N, SWIVEL_PER_N, SWIVEL_REST_RAD, UPPER_ARM_M
 
 from .common import Chapter, Finding, StudyResult, child_seed, record_session, recordings
 

@@ -100,7 +100,7 @@ def test_the_hands_float_step_equals_the_numpy_form(axis):
 
 def numpy_arm_markers(arm, hand, force, dt, effort):
     """`ArmModel.markers` as it was written in numpy (the reference for its float form)."""
-    from studio.session.arm import EASY_REACH, FOREARM_M, SHRUG_M_PER_N, SWIVEL_PER_N, UPPER_ARM_M, POSTURE_TIME_S
+    from studio.session.body import EASY_REACH, FOREARM_M, SHRUG_M_PER_N, SWIVEL_PER_N, UPPER_ARM_M, POSTURE_TIME_S
 
     magnitude = float(np.linalg.norm(force))
     effort = magnitude if effort is None else effort + (magnitude - effort) * min(1.0, dt / POSTURE_TIME_S)
@@ -122,7 +122,8 @@ def numpy_arm_markers(arm, hand, force, dt, effort):
 
 
 def test_the_virtual_arms_float_markers_equal_the_numpy_form_and_keep_its_segment_lengths():
-    from studio.session.arm import FOREARM_M, UPPER_ARM_M, ArmModel
+    from studio.session.arm import ArmModel
+    from studio.session.body import FOREARM_M, UPPER_ARM_M
 
     rng = np.random.default_rng(3)
     for seed in range(100):

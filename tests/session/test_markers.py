@@ -40,7 +40,8 @@ def test_sim_markers_are_the_virtual_arm(sim_sessions):
     from tasks import templates
 
     import studio.session as api
-    from studio.session.arm import FOREARM_M, UPPER_ARM_M, ArmModel, session_geometry
+    from studio.session.arm import ArmModel, session_geometry
+    from studio.session.body import FOREARM_M, UPPER_ARM_M
 
     recorded = open_session(sim_sessions[0])
     assert recorded.metadata["markers"]["source"] == "virtual" and recorded.units["markers.position"] == "m"
