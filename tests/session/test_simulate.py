@@ -4,6 +4,7 @@ holding still, and simulated time costing linearly (issue 15 item 13): the goal 
 size and the work per simulated second does not grow with the time already simulated."""
 
 import sys
+import types
 
 import numpy as np
 import pytest
@@ -14,6 +15,9 @@ from tasks import goals
 from tasks.templates import make, names
 
 
+CODE = (types.ModuleType, types.FunctionType, types.BuiltinFunctionType, types.MethodType)
+
+
 def state_size(value, seen=None) -> int:
     """How many values an object holds: elements of its lists, tuples, dicts and arrays, and of
     the objects they hold, counted through instance attributes."""
@@ -21,6 +25,8 @@ def state_size(value, seen=None) -> int:
     if id(value) in seen or isinstance(value, (str, bytes, int, float, bool, type(None))):
         return 1
     seen.add(id(value))
+    if isinstance(value, CODE) or type(value).__module__.split(".")[0] == "numba":
+        return 1  # code, not state: a kernel module or compiled kernel an object keeps at hand
     if isinstance(value, np.ndarray):
         return value.size
     if isinstance(value, dict):
