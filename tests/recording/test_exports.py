@@ -206,6 +206,14 @@ def test_view_serves_rerun_web_viewer_on_loopback_only(session):
         assert len(addresses) >= 2 and all(a.ip == "127.0.0.1" for a in addresses)
     finally:
         proc.send_signal(signal.SIGINT)  # the command stops the viewer it started
-        proc.wait(30)
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:  # never leave a viewer burning a core for the tests after
+            import psutil
+
+            for child in psutil.Process(proc.pid).children(recursive=True):
+                child.kill()
+            proc.kill()
+            raise
     assert "127.0.0.1" in proc.stdout.read()
     assert not (session.folder / "exports").exists()  # viewing leaves the session as it was
