@@ -170,7 +170,7 @@ def test_recorded_rows_read_back_as_the_signals_they_were_packed_from(tmp_path):
     recorder.close("completed")
     session.close()
     back = open_session(tmp_path / "s")
-    at, columns = 0, []
+    columns = []
     for name, size, unit in record.SIGNALS:
         t, values = back.signal(name)
         assert back.units[name] == unit
