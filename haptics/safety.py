@@ -288,20 +288,8 @@ class SafetyMonitor:
         joint_limit. The kernel decides all but stale_sensor, which is counted here, between
         bad_input and command_rate: only on checks that get that far, as when each rule was a test
         in turn."""
-        ndarray, f64 = np.ndarray, _FLOAT64  # each vector as a 1-D float64 array, as given when it is one
-        wrench, position, twist, q, dq, values = s.wrench, s.tool_position, s.tool_twist, s.q, s.dq, command.values
-        if type(wrench) is not ndarray or wrench.dtype is not f64 or wrench.ndim != 1:
-            wrench = _vector(wrench)
-        if type(position) is not ndarray or position.dtype is not f64 or position.ndim != 1:
-            position = _vector(position)
-        if type(twist) is not ndarray or twist.dtype is not f64 or twist.ndim != 1:
-            twist = _vector(twist)
-        if type(q) is not ndarray or q.dtype is not f64 or q.ndim != 1:
-            q = _vector(q)
-        if type(dq) is not ndarray or dq.dtype is not f64 or dq.ndim != 1:
-            dq = _vector(dq)
-        if type(values) is not ndarray or values.dtype is not f64 or values.ndim != 1:
-            values = _vector(values)
+        wrench, position, twist, q, dq, values = (_vector(v) for v in (s.wrench, s.tool_position, s.tool_twist,
+                                                                        s.q, s.dq, command.values))
         if s.sensor_fault:
             return "nan", 0.0, None
         mode = _MODE_CODES.get(command.mode, -1)
