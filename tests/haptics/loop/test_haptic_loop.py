@@ -1,20 +1,17 @@
 """The haptic chain on the scheduler: command rate, safety last before the driver, position output,
 and a grasped drawer rendered through the arm."""
-import mujoco
 import numpy as np
 import pytest
 
 from haptics.admittance import Admittance
 from haptics.contact import ContactRenderer, Coupling, PrismaticObject, Tool
 from haptics.drivers.base import Command
-from haptics.drivers.sim import SimDriver
 from haptics.forces import ToolLoad, WrenchProcessing, WrenchProcessor
 from haptics.loop import HapticLoop
-from haptics.robot import SIA5, add_arm
+from haptics.robot import SIA5
 from haptics.safety import SafetyLimits, SafetyMonitor
 
-Q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
-HANDLE = (0.0, 0.0, 0.05)
+from .conftest import HANDLE, arm_with_handle
 
 
 class Recording:
@@ -29,18 +26,6 @@ class Recording:
     def send(self, command):
         self.sent.append((self.inner.time, command))
         self.inner.send(command)
-
-
-def arm_with_handle():
-    spec = mujoco.MjSpec()
-    spec.option.timestep = 0.001
-    flange = add_arm(spec, spec.worldbody)
-    handle = flange.add_body(name="handle", pos=list(HANDLE))
-    handle.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], mass=0.3, contype=0, conaffinity=0)
-    handle.add_site(name="handle")
-    driver = SimDriver(spec.compile(), handle_site="handle")
-    driver.set_joint_positions(Q0)
-    return driver
 
 
 def make_loop(driver, admittance, renderer=None, command_rate_hz=1000.0, on_nan="raise", **limits):

@@ -1,34 +1,19 @@
 """The haptic loop's glue between the parts: the sensor rotation from the flange quaternion, the
 finiteness checks, hand + contact, the velocity command's Command; against scipy / numpy spelled
 out here and against the checked paths."""
-import mujoco
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from haptics.admittance import Admittance
 from haptics.drivers.base import Command
-from haptics.drivers.sim import SimDriver
 from haptics.forces import ToolLoad, WrenchProcessing, WrenchProcessor
 from haptics.loop import HapticLoop
-from haptics.robot import SIA5, add_arm
+from haptics.robot import SIA5
 from haptics.robot.rotations import rotation_rows
 from haptics.safety import SafetyLimits, SafetyMonitor
 
-Q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
-HANDLE = (0.0, 0.0, 0.05)
-
-
-def arm_with_handle():
-    spec = mujoco.MjSpec()
-    spec.option.timestep = 0.001
-    flange = add_arm(spec, spec.worldbody)
-    handle = flange.add_body(name="handle", pos=list(HANDLE))
-    handle.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], mass=0.3, contype=0, conaffinity=0)
-    handle.add_site(name="handle")
-    driver = SimDriver(spec.compile(), handle_site="handle")
-    driver.set_joint_positions(Q0)
-    return driver
+from .conftest import HANDLE, arm_with_handle
 
 
 def make_loop(driver, admittance, renderer=None):
