@@ -227,7 +227,8 @@ class HapticLoop:
         if not faulted:  # a NaN would make the observed energy NaN for good
             self.hand_observer.update(hand[:3], state.flange_twist[:3])
         total = hand + contact
-        if not all(map(math.isfinite, total.tolist())):
+        if not (self._all_finite(total) if total.ndim == 1 and total.dtype is _FLOAT64 else
+                all(map(math.isfinite, total.tolist()))):
             # Never integrate a bad sample: the admittance would carry NaN forever. Stop the virtual
             # motion instead; the NaN hand wrench reaches safety, which trips and holds.
             self._rest_admittance()
@@ -251,8 +252,8 @@ class HapticLoop:
         state = self.state
         if self.stop_reason is not None or state is None:
             return
-        inputs = SafetyInput(self.hand_wrench, state.flange_pos, state.flange_twist, state.q, state.dq, state.stamp,
-                             self.sensor_fault)
+        inputs = SafetyInput._trusted(self.hand_wrench, state.flange_pos, state.flange_twist, state.q, state.dq,
+                                      state.stamp, self.sensor_fault)
         self.sensor_fault = False
         velocity = self.velocity_command
         if type(velocity) is np.ndarray and velocity.dtype is _FLOAT64 and velocity.shape == (6,):

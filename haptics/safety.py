@@ -180,6 +180,17 @@ class SafetyInput:
     stamp: int
     sensor_fault: bool = False
 
+    @classmethod
+    def _trusted(cls, wrench, tool_position, tool_twist, q, dq, stamp, sensor_fault) -> "SafetyInput":
+        """The same record without the frozen dataclass's per-field `object.__setattr__` (the loop's
+        command tick builds one each tick); SafetyInput checks nothing, so it equals
+        `SafetyInput(...)` of the same values."""
+        inputs = object.__new__(cls)
+        fields = inputs.__dict__
+        fields["wrench"], fields["tool_position"], fields["tool_twist"] = wrench, tool_position, tool_twist
+        fields["q"], fields["dq"], fields["stamp"], fields["sensor_fault"] = q, dq, stamp, sensor_fault
+        return inputs
+
 
 @dataclass
 class SafetyStatus:
@@ -277,9 +288,10 @@ class SafetyMonitor:
         if mode == "cartesian_velocity":
             if shaped is None:  # fewer than 6 values: fail as indexing them always did
                 raise IndexError("list index out of range")
-            return Command.cartesian_velocity(shaped)
+            # shaped: a new float64 array of the command's 6 values, so the checked path would keep it as it is
+            return Command._trusted(mode, shaped) if shaped.shape == (6,) else Command.cartesian_velocity(shaped)
         if mode == "joint_velocity":
-            return Command.joint_velocity(shaped)
+            return Command._trusted(mode, shaped) if shaped.shape == (7,) else Command.joint_velocity(shaped)
         return command  # a position target is checked against the joint margins, not scaled
 
     def _violation(self, t, command: Command, s: SafetyInput):
@@ -288,8 +300,8 @@ class SafetyMonitor:
         joint_limit. The kernel decides all but stale_sensor, which is counted here, between
         bad_input and command_rate: only on checks that get that far, as when each rule was a test
         in turn."""
-        wrench, position, twist, q, dq, values = (_vector(v) for v in (s.wrench, s.tool_position, s.tool_twist,
-                                                                        s.q, s.dq, command.values))
+        wrench, position, twist = _vector(s.wrench), _vector(s.tool_position), _vector(s.tool_twist)
+        q, dq, values = _vector(s.q), _vector(s.dq), _vector(command.values)
         if s.sensor_fault:
             return "nan", 0.0, None
         mode = _MODE_CODES.get(command.mode, -1)

@@ -86,6 +86,18 @@ class RobotState:
     stamp: int = 0
     status: int = 0
 
+    @classmethod
+    def _trusted(cls, time, q, dq, wrench_sensor, flange_pos, flange_quat, flange_twist, stamp, status=0) -> "RobotState":
+        """The same record, built without the frozen dataclass's per-field `object.__setattr__`
+        (a driver's read, 1 kHz: about 2 us less a tick). RobotState checks nothing: it is equal to
+        `RobotState(...)` of the same values."""
+        state = object.__new__(cls)
+        fields = state.__dict__
+        fields["time"], fields["q"], fields["dq"], fields["wrench_sensor"] = time, q, dq, wrench_sensor
+        fields["flange_pos"], fields["flange_quat"], fields["flange_twist"] = flange_pos, flange_quat, flange_twist
+        fields["stamp"], fields["status"] = stamp, status
+        return state
+
 
 class Driver(Protocol):
     def advance_to(self, t: float) -> None: ...

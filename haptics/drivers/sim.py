@@ -237,8 +237,8 @@ class SimDriver:
         consistent sample one physics step old, as a real sensor's is)."""
         self._kernels.read_state(*self._read_args)
         out, (q, dq, wrench, pos, quat, twist) = self._out.copy(), self._samples  # the state's own arrays: parts of a fresh copy
-        return RobotState(time=float(self.data.time), q=out[q], dq=out[dq], wrench_sensor=out[wrench],
-                          flange_pos=out[pos], flange_quat=out[quat], flange_twist=out[twist], stamp=self.stamp)
+        return RobotState._trusted(float(self.data.time), out[q], out[dq], out[wrench], out[pos], out[quat], out[twist],
+                                   self.stamp)
 
     def send(self, command: Command) -> None:
         """Obey `command` until the next one. A command with NaN/inf values is refused: the arm
