@@ -54,6 +54,7 @@ class _Task:
     start_tick: int
     runs: int = 0
     next_tick: int = 0
+    period_ticks: int = 0  # base ticks between runs where the rate divides the base rate (0: it does not)
 
 
 class Scheduler:
@@ -85,7 +86,11 @@ class Scheduler:
         if any(t.name == name for t in self._tasks):
             raise ValueError(f"tasks[{name}]: a task of that name is already scheduled")
         start = self.tick + offset_ticks
-        self._tasks.append(_Task(name, float(rate_hz), fn, start_tick=start, next_tick=start))
+        ratio = self.base_rate_hz / float(rate_hz)
+        # base = a whole number of periods exactly: runs * period is then the due tick exactly, as the
+        # ceil in `step` gives it (runs * base / rate is a whole number, computed without rounding)
+        period = int(ratio) if ratio == int(ratio) and int(ratio) * float(rate_hz) == self.base_rate_hz else 0
+        self._tasks.append(_Task(name, float(rate_hz), fn, start_tick=start, next_tick=start, period_ticks=period))
 
     def stop(self) -> None:
         """End `run` at the next tick boundary (a driver lost, a stop command)."""
@@ -96,14 +101,16 @@ class Scheduler:
 
     def step(self) -> float:
         """Run the tasks due on the current tick, then advance one tick. Returns the tick's time."""
-        t = self.time
+        tick = self.tick
+        t = tick / self.base_rate_hz
         for task in self._tasks:
-            if task.next_tick <= self.tick:
+            if task.next_tick <= tick:
                 task.fn(t)
-                task.runs += 1
+                runs = task.runs = task.runs + 1
                 # the k-th run is due at k / rate: the first base tick at or after it
-                task.next_tick = task.start_tick + math.ceil(task.runs * self.base_rate_hz / task.rate_hz - 1e-9)
-        self.tick += 1
+                task.next_tick = task.start_tick + (runs * task.period_ticks if task.period_ticks else
+                                                    math.ceil(runs * self.base_rate_hz / task.rate_hz - 1e-9))
+        self.tick = tick + 1
         return t
 
     def run(self, duration_s: float, realtime: bool = False) -> LatenessReport | None:

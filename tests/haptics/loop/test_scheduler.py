@@ -24,6 +24,21 @@ def test_rates_and_times_are_exact_on_simulated_time(command_rate):
     assert len(log["ar"]) == 120
 
 
+@pytest.mark.parametrize("base", [1000.0, 1024.0, 2000.0])
+def test_every_rate_runs_on_the_first_tick_at_or_after_each_k_over_rate(base):
+    # whole ratios (1 kHz, 125 Hz, 10 Hz, ...) take a shortcut, the others the ceil: both must give
+    # the exact rational schedule, computed here with Fractions of the floats given
+    rates = [base, base / 2, base / 8, 125.0, 100.0, 30.0, 7.0, 333.0, 1.0]
+    sched, ticks = Scheduler(base), [[] for _ in rates]
+    for i, rate in enumerate(rates):
+        sched.add(f"r{i}", rate, lambda t, i=i: ticks[i].append(sched.tick), offset_ticks=i)
+    sched.run(3.0)
+    n = int(round(3.0 * base))
+    for i, rate in enumerate(rates):
+        expected = [i + math.ceil(Fraction(base) * k / Fraction(rate)) for k in range(int(3.0 * rate) + 2)]
+        assert ticks[i] == [tick for tick in expected if tick < n], rate
+
+
 def test_same_tick_tasks_run_in_the_order_added_and_runs_are_deterministic():
     def trace():
         sched, order = Scheduler(1000.0), []
