@@ -22,12 +22,16 @@ Layouts (built by `SimDriver`):
 - jac (6, n): the flange Jacobian's arm columns (linear rows, then angular), overwritten per step
 - scratch (SCRATCH,): S_* below
 - out (OUT,): read's sample, O_* below
+
+`send` takes a command in one call too (`accept_command`).
 """
 from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import njit, types
+
+from .._kernel_math import all_finite
 
 # command modes (idx[I_MODE]); MODE_CODES maps `Command.mode` to them
 HOLD, JOINT_VELOCITY, JOINT_POSITION, CARTESIAN_VELOCITY, CARTESIAN_POSITION = range(5)
@@ -434,3 +438,23 @@ def read_state(idx, joints, jstate, scratch, xpos, xmat, site_xpos, site_xmat, c
     out[O_TWIST + 3] = r[0] * w0 + r[3] * w1 + r[6] * w2
     out[O_TWIST + 4] = r[1] * w0 + r[4] * w1 + r[7] * w2
     out[O_TWIST + 5] = r[2] * w0 + r[5] * w1 + r[8] * w2
+
+
+_VEC = types.Array(types.float64, 1, "A", readonly=True)
+
+
+@njit(types.boolean(_VEC, types.int64, types.Array(types.int64, 1, "A"), types.Array(types.int64, 2, "A"),
+                    types.Array(types.float64, 2, "A"), types.Array(types.float64, 1, "A"),
+                    types.Array(types.float64, 1, "A")), cache=True)
+def accept_command(command, mode, idx, joints, jstate, qpos, values):
+    """Take a command's values (a float64 vector of at most 7) and mode code: a change to hold holds
+    where the arm is (qpos); False, with nothing changed, when a value is NaN or infinite."""
+    if not all_finite(command):
+        return False
+    if mode == HOLD and idx[I_MODE] != HOLD:
+        for i in range(joints.shape[1]):
+            jstate[JS_TARGET, i] = qpos[joints[J_QPOS, i]]
+    for i in range(command.shape[0]):
+        values[i] = command[i]
+    idx[I_MODE] = mode
+    return True

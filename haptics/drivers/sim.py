@@ -114,6 +114,8 @@ class SimDriver:
         self._command = Command.hold()
         self._opt = model.opt
         self._step_args, self._read_args = self._kernel_args(self.data)
+        self._accept_command, self._mode_codes = kernels.accept_command, kernels.MODE_CODES
+        self._accept_args = (self._idx, self._joints, self._jstate, self.data.qpos, self._values)
         # compile (or load numba's disk cache) here, not on the first haptic tick: both kernels once,
         # on a scratch MjData and copies of the state
         step, read = self._kernel_args(mujoco.MjData(model), copy=True)
@@ -243,14 +245,12 @@ class SimDriver:
     def send(self, command: Command) -> None:
         """Obey `command` until the next one. A command with NaN/inf values is refused: the arm
         holds instead, and `rejected_commands` counts it."""
-        if not all(map(math.isfinite, command.values.tolist())):
+        accept, args = self._accept_command, self._accept_args  # (a change to hold holds where the arm is now)
+        if not accept(command.values, self._mode_codes[command.mode], *args):
             self.rejected_commands += 1
             command = Command.hold()
-        if command.mode == "hold" and self._command.mode != "hold":
-            self._target[:] = self.data.qpos[self._qadr]  # hold where the arm is now
+            accept(command.values, self._kernels.HOLD, *args)
         self._command = command
-        self._values[:len(command.values)] = command.values
-        self._idx[self._kernels.I_MODE] = self._kernels.MODE_CODES[command.mode]
 
     def set_joint_positions(self, q) -> None:
         """Place the arm at `q` at rest (for setting a scene up) and hold there."""

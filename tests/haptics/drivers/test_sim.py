@@ -122,3 +122,18 @@ def test_a_command_with_nan_is_refused_and_the_arm_holds(scene, bad):
     assert driver.rejected_commands == 1
     assert np.all(np.isfinite(state.q)) and np.all(np.isfinite(driver.data.qpos))
     assert np.linalg.norm(state.flange_twist[:3]) < 1e-3  # holding, not moving on the old command
+
+
+def test_a_command_of_a_strided_or_read_only_array_is_obeyed_as_a_copy_of_it(scene):
+    # the compiled send takes any float64 vector (a view into a bigger array, a frozen one)
+    twist = np.zeros(12)
+    twist[0] = 0.05
+    frozen = np.array([0.05, 0, 0, 0, 0, 0])
+    frozen.flags.writeable = False
+    for values in (twist[::2], frozen):
+        driver = make(scene)
+        start = driver.read().flange_pos
+        driver.send(Command.cartesian_velocity(values))
+        run(driver, 0.3)
+        assert driver.rejected_commands == 0
+        assert driver.read().flange_pos[0] - start[0] > 0.005  # moving along x, as told
