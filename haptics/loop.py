@@ -158,7 +158,8 @@ class HapticLoop:
     `WrenchProcessor()`, tared on the first sample. renderer: a `haptics.contact.ContactRenderer`
     or None. The safety monitor is applied on every command tick, last before `driver.send`.
     Passivity observers: `contact_observer` at the virtual environment's port (force the tool
-    exerts on it, tool velocity), `hand_observer` at the person's port (hand wrench force, velocity).
+    exerts on it, the reaction of the rendered one; tool velocity), `hand_observer` at the person's
+    port (hand wrench force, velocity).
 
     A faulty sensor sample (the processor raises a ValueError, or sets `faulted`, as
     `WrenchProcessor(on_nan="flag")` does) is never integrated: `hand_wrench` reads NaN, the
@@ -191,7 +192,7 @@ class HapticLoop:
 
         self._rotation_into, self._all_finite = _loop_kernels.rotation_into, _loop_kernels.all_finite
         _loop_kernels.warm()  # compile (or load numba's disk cache) here, not on the first tick
-        self.contact_observer = PassivityObserver(self.dt)
+        self.contact_observer = PassivityObserver(self.dt, reaction=True)  # given the rendered force
         self.hand_observer = PassivityObserver(self.dt)
         self.state: RobotState | None = None
         self.hand_wrench = np.zeros(6)
@@ -227,7 +228,7 @@ class HapticLoop:
             self.sensor_fault = True
         if self.renderer is not None:
             contact = self.renderer.render(state.flange_pos, state.flange_quat, state.flange_twist)
-            self.contact_observer.update(-contact[:3], self.renderer.tool_state.velocity)
+            self.contact_observer.update(contact[:3], self.renderer.tool_state.velocity)
         else:
             contact = np.zeros(6)
         self.contact_wrench = contact

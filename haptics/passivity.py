@@ -77,14 +77,18 @@ class PassivityObserver:
     the net energy that has flowed INTO the environment. A passive environment can give back no more
     than it received: E(n) >= 0 for all n. A negative E means the sampled environment generated
     energy. Works for any port dimension (1 for an axis, 3 for a force/velocity, 6 for a wrench/twist).
+
+    reaction=True: `update` is given the force rendered ON the tool, and the environment receives
+    its reaction (minus it): the same energies, bit for bit, without negating an array each tick.
     """
 
-    def __init__(self, dt: float):
+    def __init__(self, dt: float, reaction: bool = False):
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError("dt: must be a finite number > 0")
         from . import _loop_kernels  # the power, compiled (numba); loaded here, not on import
 
         self.dt = float(dt)
+        self._sign_dt = -self.dt if reaction else self.dt  # (-f).v == -(f.v) exactly: negation is exact
         self._dot = _loop_kernels.dot
         _loop_kernels.warm()  # compile (or load numba's disk cache) here, not on the first tick
         self.reset()
@@ -103,7 +107,7 @@ class PassivityObserver:
             power = self._dot(f, v)
         else:  # other types, or lengths that differ (np.dot raises)
             power = float(np.dot(f, v))
-        energy = self.energy = self.energy + power * self.dt
+        energy = self.energy = self.energy + power * self._sign_dt
         if energy < self.min_energy:
             self.min_energy = energy
         self.samples += 1

@@ -237,6 +237,16 @@ def test_passivity_observer_integrates_the_dot_product_spelled_out():
     assert np.isnan(obs.energy) and obs.min_energy == 0.0
 
 
+def test_a_reaction_observer_is_an_observer_given_minus_the_force_bit_for_bit():
+    rng = np.random.default_rng(4)
+    plain, reaction = PassivityObserver(0.001), PassivityObserver(0.001, reaction=True)
+    for _ in range(500):
+        f, v = rng.normal(size=3) * 30.0, rng.normal(size=3)
+        assert reaction.update(f, v) == plain.update(-f, v)
+    assert (reaction.energy, reaction.min_energy, reaction.samples) == (plain.energy, plain.min_energy, 500)
+    assert reaction.min_energy < 0.0  # random forces: the minimum was tracked, not left at zero
+
+
 def test_the_kernels_run_as_python_with_numba_disabled():
     script = (
         "import numpy as np\n"
