@@ -23,7 +23,8 @@ Layouts (built by `SimDriver`):
 - scratch (SCRATCH,): S_* below
 - out (OUT,): read's sample, O_* below
 
-`send` takes a command in one call too (`accept_command`).
+`send` takes a command in one call too (`accept_command`), and `set_patient_wrench` the virtual
+patient's push (`take_patient_wrench`).
 """
 from __future__ import annotations
 
@@ -457,4 +458,14 @@ def accept_command(command, mode, idx, joints, jstate, qpos, values):
     for i in range(command.shape[0]):
         values[i] = command[i]
     idx[I_MODE] = mode
+    return True
+
+
+@njit(types.boolean(_VEC, types.float64[::1]), cache=True)
+def take_patient_wrench(wrench, patient):
+    """patient (6,) = wrench, if it is 6 finite numbers; False (patient untouched) if not."""
+    if wrench.shape[0] != 6 or not all_finite(wrench):
+        return False
+    for i in range(6):
+        patient[i] = wrench[i]
     return True

@@ -11,7 +11,6 @@ handle through `xfrc_applied`. All reported poses and twists are in the arm's ba
 """
 from __future__ import annotations
 
-import math
 
 import mujoco
 import numpy as np
@@ -115,6 +114,7 @@ class SimDriver:
         self._opt = model.opt
         self._step_args, self._read_args = self._kernel_args(self.data)
         self._accept_command, self._mode_codes = kernels.accept_command, kernels.MODE_CODES
+        self._take_patient_wrench = kernels.take_patient_wrench
         self._accept_args = (self._idx, self._joints, self._jstate, self.data.qpos, self._values)
         # compile (or load numba's disk cache) here, not on the first haptic tick: both kernels once,
         # on a scratch MjData and copies of the state
@@ -218,10 +218,12 @@ class SimDriver:
     # --- patient -----------------------------------------------------------------------------------
     def set_patient_wrench(self, wrench_world) -> None:
         """The virtual patient's force (N) and torque (N m), world axes, applied at the handle site."""
-        w = np.asarray(wrench_world, dtype=float).reshape(-1)
-        if w.shape != (6,) or not all(map(math.isfinite, w.tolist())):
+        try:  # copied in, in one compiled call, if it is 6 finite numbers
+            taken = self._take_patient_wrench(wrench_world, self._patient)
+        except TypeError:  # not a float64 vector: as one
+            taken = self._take_patient_wrench(np.asarray(wrench_world, dtype=float).reshape(-1), self._patient)
+        if not taken:
             raise ValueError("patient_wrench: must be 6 finite numbers (force N, torque N m, world axes)")
-        self._patient[:] = w
 
     @property
     def patient_wrench_world(self) -> np.ndarray:

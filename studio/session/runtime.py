@@ -181,7 +181,7 @@ class Session:
             except TypeError:  # not float64 vectors: as arrays (the kernel's signature takes nothing else)
                 self._push_kernel(np.asarray(self.base_rot, dtype=float), np.asarray(force_base, dtype=float).reshape(-1),
                                   _ZERO3 if other is None else np.asarray(other, dtype=float).reshape(-1), out)
-            driver.set_patient_wrench(out.copy())  # a copy: the driver keeps the array it is given
+            driver.set_patient_wrench(out)  # (copied in: out is this session's buffer for the next tick too)
 
     def _goals_tick(self, t: float) -> None:
         import mujoco

@@ -137,3 +137,18 @@ def test_a_command_of_a_strided_or_read_only_array_is_obeyed_as_a_copy_of_it(sce
         run(driver, 0.3)
         assert driver.rejected_commands == 0
         assert driver.read().flange_pos[0] - start[0] > 0.005  # moving along x, as told
+
+
+def test_the_patient_wrench_is_six_finite_numbers_copied_in_or_refused_leaving_the_last_one(scene):
+    driver = make(scene)
+    given = np.array([1.0, -2.0, 3.0, 0.1, 0.0, -0.2])
+    driver.set_patient_wrench(given)
+    given[0] = 99.0  # the driver took a copy
+    np.testing.assert_array_equal(driver.patient_wrench_world, [1.0, -2.0, 3.0, 0.1, 0.0, -0.2])
+    driver.set_patient_wrench([0, 5, 0, 0, 0, 0])  # any six numbers, as floats
+    driver.set_patient_wrench(np.arange(6.0).reshape(6, 1))
+    np.testing.assert_array_equal(driver.patient_wrench_world, np.arange(6.0))
+    for bad in ([np.nan, 0, 0, 0, 0, 0], [0, 0, np.inf, 0, 0, 0], np.zeros(5), [1.0] * 7):
+        with pytest.raises(ValueError, match="patient_wrench: must be 6 finite numbers"):
+            driver.set_patient_wrench(bad)
+    np.testing.assert_array_equal(driver.patient_wrench_world, np.arange(6.0))
