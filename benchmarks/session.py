@@ -207,7 +207,8 @@ def machine_speed() -> str:
 
 
 TICK_PARTS = (("read", lambda s: s.loop.driver, "read"), ("world", lambda s: s.loop.driver, "advance_to"),
-              ("wrench", lambda s: s.loop.wrench_processor, "step"), ("contact", lambda s: s.loop.renderer, "render"),
+              ("wrench", lambda s: s.loop.wrench_processor, "step"), ("wrench", lambda s: s.loop, "_step_quat"),
+              ("contact", lambda s: s.loop.renderer, "render"),
               ("passivity", lambda s: s.loop.contact_observer, "update"),
               ("passivity", lambda s: s.loop.hand_observer, "update"),
               ("admittance", lambda s: s.loop.admittance, "step"), ("safety", lambda s: s.loop.safety, "check"),
@@ -232,7 +233,7 @@ def tick_parts(name: str, ticks: int = 3000) -> None:
 
     for label, owner, attr in TICK_PARTS:
         obj = owner(session)
-        if obj is not None:
+        if obj is not None and getattr(obj, attr, None) is not None:
             setattr(obj, attr, timed(getattr(obj, attr), label))
     for task in session.loop.scheduler._tasks:
         if task.name not in ("haptic", "command"):

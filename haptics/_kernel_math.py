@@ -1,4 +1,5 @@
-"""Small scalar helpers shared by the compiled kernels (numba, cached on disk).
+"""Small helpers shared by the compiled kernels (numba, cached on disk): Python's min/max, the
+finiteness test, norm3, and a quaternion's rotation as `rotation_rows` computes it.
 
 Python's `min`/`max` are spelled out so a NaN argument behaves in a kernel as it does in the
 Python the kernels replaced: `py_max(a, b)` is a unless b > a, so a NaN first stays and a NaN
@@ -35,3 +36,20 @@ def all_finite(a):
 def norm3(x, y, z):
     """The length of the 3-vector (x, y, z)."""
     return math.sqrt(x * x + y * y + z * z)
+
+
+@njit(cache=True)
+def rotation_into(quat, out):
+    """out (3, 3) = the rotation of the quaternion wxyz (normalised first), as
+    `haptics.robot.rotations.rotation_rows` computes it (unchecked: a NaN goes through). False (out
+    untouched) for a zero quaternion, whose normalisation divides by zero."""
+    w, x, y, z = quat[0], quat[1], quat[2], quat[3]
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if norm == 0.0:
+        return False
+    scale = 1.0 / norm
+    w, x, y, z = w * scale, x * scale, y * scale, z * scale
+    out[0, 0], out[0, 1], out[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    out[1, 0], out[1, 1], out[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    out[2, 0], out[2, 1], out[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return True

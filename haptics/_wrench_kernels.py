@@ -19,6 +19,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ._kernel_math import rotation_into
+
 P_BIAS, P_WEIGHT, P_COM, P_SAT, P_DEADBAND, P_SIZE = 0, 6, 9, 12, 14, 16
 F_KIND, F_PRIMED, F_CHANNELS, F_DATA = 0, 1, 2, 3
 KIND_NONE, KIND_FIRST_ORDER, KIND_BUTTERWORTH = 0, 1, 2
@@ -163,6 +165,16 @@ def wrench_step(raw, r, p, fs, out):
     return 1 if (clipped_force or clipped_torque) else 0
 
 
+@njit(cache=True)
+def wrench_step_quat(raw, quat, p, fs, rot, out):
+    """`wrench_step` with the sensor's rotation made from its quaternion wxyz into rot (3, 3), as
+    `rotation_rows` makes it; -2 (nothing touched) for a zero quaternion."""
+    if not rotation_into(quat, rot):
+        return -2
+    return wrench_step(raw, rot, p, fs, out)
+
+
 def warm(p: np.ndarray, fs: np.ndarray) -> None:
     """Compile (or load numba's disk cache) for the loop's argument types, on copies of the state."""
     wrench_step(np.zeros(6), np.eye(3), p.copy(), fs.copy(), np.empty(6))
+    wrench_step_quat(np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0]), p.copy(), fs.copy(), np.empty((3, 3)), np.empty(6))

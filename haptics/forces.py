@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from .robot.rotations import rotation_rows
+
 GRAVITY_BASE = (0.0, 0.0, -9.81)
 
 
@@ -179,7 +181,7 @@ class WrenchProcessor:
         self._filter = _make_filter(settings)
         self._filter_state = k.no_filter_state() if self._filter is None else self._filter._state
         self._set_tool_constants()
-        self._kernel = k.wrench_step
+        self._kernel, self._quat_kernel, self._rot = k.wrench_step, k.wrench_step_quat, np.empty((3, 3))
         k.warm(self._params, self._filter_state)  # compile (or load the disk cache) here, not on the first tick
         self.fault_count = 0
         self.faulted = False  # the last sample was unusable (NaN/inf); read it in "flag" mode
@@ -237,7 +239,27 @@ class WrenchProcessor:
         if rot.shape != (3, 3):
             return self._step_bad_rotation(raw_load, rot)
         out = np.empty(6)
-        code = self._kernel(raw, rot, self._params, self._filter_state, out)
+        return self._result(self._kernel(raw, rot, self._params, self._filter_state, out), out)
+
+    def step_quat(self, raw_load, sensor_quat) -> np.ndarray:
+        """`step` with the sensor's orientation in the base frame as its quaternion wxyz (normalised
+        first; the rotation as `haptics.robot.rotations.rotation_rows` makes it), in the same
+        compiled call. A zero quaternion raises as `rotation_rows` does; a NaN one is not checked
+        (it makes the wrench NaN)."""
+        q = np.asarray(sensor_quat, dtype=float)
+        if q.shape != (4,):
+            return self.step(raw_load, rotation_rows(q))  # (raises rotation_rows's error)
+        raw = np.asarray(raw_load, dtype=float)
+        if raw.shape != (6,):
+            raise ValueError("raw_load: must be 6 numbers (fx, fy, fz, tx, ty, tz)")
+        out = np.empty(6)
+        code = self._quat_kernel(raw, q, self._params, self._filter_state, self._rot, out)
+        if code == -2:
+            rotation_rows(q)  # raises its ZeroDivisionError, as the rotation of a zero quaternion does
+        return self._result(code, out)
+
+    def _result(self, code: int, out: np.ndarray) -> np.ndarray:
+        """The step's wrench from the kernel's code: a NaN sample counted and zeros, else out."""
         if code < 0:
             self._fault()
             return np.zeros(6)

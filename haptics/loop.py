@@ -184,6 +184,8 @@ class HapticLoop:
             wrench_processor = WrenchProcessor()
         self.wrench_processor = wrench_processor
         self._tare_pending = hasattr(wrench_processor, "tare")
+        # a processor that takes the sensor's quaternion (`WrenchProcessor.step_quat`) rotates in its own call
+        self._step_quat = getattr(wrench_processor, "step_quat", None)
         self.scheduler = Scheduler(haptic_rate_hz)
         self.dt = self.scheduler.dt
         self._position_output = getattr(admittance, "output", "velocity") == "position"
@@ -213,12 +215,17 @@ class HapticLoop:
         except (DriverLost, OSError) as err:
             return self._safe_stop(t, err)
         self.state = state
-        rotation = self._rotation(state.flange_quat)  # unchecked: a NaN reaches safety, not a raise
-        if self._tare_pending:
-            self.wrench_processor.tare(state.wrench_sensor, rotation)
-            self._tare_pending = False
+        processor, step_quat = self.wrench_processor, self._step_quat
+        if step_quat is None or self._tare_pending:
+            rotation = self._rotation(state.flange_quat)  # unchecked: a NaN reaches safety, not a raise
+            if self._tare_pending:
+                processor.tare(state.wrench_sensor, rotation)
+                self._tare_pending = False
+        else:
+            rotation = None  # made from the quaternion in the processor's own compiled call
         try:
-            hand = self.hand_wrench = np.asarray(self.wrench_processor.step(state.wrench_sensor, rotation), dtype=float)
+            hand = self.hand_wrench = np.asarray(processor.step(state.wrench_sensor, rotation) if rotation is not None
+                                                 else step_quat(state.wrench_sensor, state.flange_quat), dtype=float)
             faulted = getattr(self.wrench_processor, "faulted", False) or not (
                 self._all_finite(hand) if hand.ndim == 1 else all(map(math.isfinite, hand.tolist())))
         except ValueError:

@@ -22,6 +22,7 @@ from haptics import (
     WrenchProcessing,
     WrenchProcessor,
 )
+from haptics.robot.rotations import rotation_rows
 
 RTOL, ATOL = 1e-12, 1e-12
 
@@ -124,6 +125,34 @@ def test_wrench_processor_equals_numpy_gravity_compensation_then_sosfilt(filter_
     np.testing.assert_allclose(got, expected, rtol=RTOL, atol=ATOL)
     assert np.any(np.all(got[:, :3] == 0, axis=1)) and np.any(np.all(got[:, :3] != 0, axis=1))  # both sides of the band
     assert 0 < saturated < 300
+
+
+def test_a_step_from_the_sensor_quaternion_is_a_step_from_its_rotation_matrix_bit_for_bit():
+    # scipy's random rotations as quaternions wxyz, scaled off unit length: step_quat normalises them
+    rng = np.random.default_rng(21)
+    settings = WrenchProcessing(tool=ToolLoad(0.9, (0.03, 0.01, -0.07)), filter="butterworth", cutoff_hz=40.0,
+                                saturation_n=20.0, deadband_n=0.5, on_nan="flag")
+    by_matrix, by_quat = WrenchProcessor(settings), WrenchProcessor(settings)
+    xyzw = Rotation.random(400, random_state=8).as_quat()
+    quats = np.roll(xyzw, 1, axis=1) * rng.uniform(0.5, 2.0, size=(400, 1))
+    raws = rng.normal(size=(400, 6)) * 15.0
+    raws[123, 2] = np.nan  # a NaN sample: a fault on both, the filter left as it was
+    for raw, q in zip(raws, quats):
+        w, x, y, z = q / np.linalg.norm(q)
+        matrix = Rotation.from_quat([x, y, z, w]).as_matrix()
+        np.testing.assert_allclose(matrix @ matrix.T, np.eye(3), atol=1e-12)
+        expected = by_matrix.step(raw, np.array(rotation_rows(q)))
+        got = by_quat.step_quat(raw, q)
+        assert np.array_equal(got, expected) and (by_quat.faulted, by_quat.saturated) == (by_matrix.faulted,
+                                                                                          by_matrix.saturated)
+        np.testing.assert_allclose(by_quat._rot, matrix, atol=1e-12)  # the rotation it made is scipy's
+    assert by_quat.fault_count == by_matrix.fault_count == 1
+    with pytest.raises(ZeroDivisionError):  # as rotation_rows of a zero quaternion
+        by_quat.step_quat(np.zeros(6), np.zeros(4))
+    with pytest.raises(ValueError):
+        by_quat.step_quat(np.zeros(6), np.ones(3))
+    with pytest.raises(ValueError, match="raw_load: must be 6 numbers"):
+        by_quat.step_quat(np.zeros(5), np.array([1.0, 0.0, 0.0, 0.0]))
 
 
 def test_each_step_returns_a_new_array():
