@@ -28,6 +28,8 @@ from .safety import SafetyInput, SafetyMonitor
 
 
 _FLOAT64 = np.dtype(np.float64)
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -193,6 +195,7 @@ class HapticLoop:
         from . import _loop_kernels  # the glue's small compiled calls (numba); loaded here, not on import
 
         self._rotation_into, self._all_finite = _loop_kernels.rotation_into, _loop_kernels.all_finite
+        self._ports = _loop_kernels.ports
         _loop_kernels.warm()  # compile (or load numba's disk cache) here, not on the first tick
         self.contact_observer = PassivityObserver(self.dt, reaction=True)  # given the rendered force
         self.hand_observer = PassivityObserver(self.dt)
@@ -233,17 +236,25 @@ class HapticLoop:
         if faulted:  # whether it raised or was flagged: no hand wrench, and safety must hear of it
             hand = self.hand_wrench = np.full(6, np.nan)
             self.sensor_fault = True
-        if self.renderer is not None:
-            contact = self.renderer.render(state.flange_pos, state.flange_quat, state.flange_twist)
-            self.contact_observer.update(contact[:3], self.renderer.tool_state.velocity)
+        renderer = self.renderer
+        if renderer is not None:
+            contact = renderer.render(state.flange_pos, state.flange_quat, state.flange_twist)
+            tool_velocity = renderer.tool_state.velocity
         else:
-            contact = np.zeros(6)
+            contact, tool_velocity = np.zeros(6), _ZERO3
         self.contact_wrench = contact
+        total = np.empty(6)
+        try:  # total = hand + contact, and both ports' powers, in one compiled call
+            contact_power, hand_power, finite = self._ports(hand, contact, tool_velocity, state.flange_twist, total)
+        except TypeError:  # not float64 vectors: as such
+            contact_power, hand_power, finite = self._ports(
+                *(np.asarray(v, dtype=float).reshape(-1) for v in (hand, contact, tool_velocity, state.flange_twist)),
+                total)
+        if renderer is not None:
+            self.contact_observer.add_power(contact_power)
         if not faulted:  # a NaN would make the observed energy NaN for good
-            self.hand_observer.update(hand[:3], state.flange_twist[:3])
-        total = hand + contact
-        if not (self._all_finite(total) if total.ndim == 1 and total.dtype is _FLOAT64 else
-                all(map(math.isfinite, total.tolist()))):
+            self.hand_observer.add_power(hand_power)
+        if not finite:
             # Never integrate a bad sample: the admittance would carry NaN forever. Stop the virtual
             # motion instead; the NaN hand wrench reaches safety, which trips and holds.
             self._rest_admittance()

@@ -107,6 +107,11 @@ class PassivityObserver:
             power = self._dot(f, v)
         else:  # other types, or lengths that differ (np.dot raises)
             power = float(np.dot(f, v))
+        return self.add_power(power)
+
+    def add_power(self, power: float) -> float:
+        """Add one sample's power (W: f . v of the force as `update` takes it) times dt; return the
+        energy so far (J). For a caller that has the power already (the haptic loop's `ports`)."""
         energy = self.energy = self.energy + power * self._sign_dt
         if energy < self.min_energy:
             self.min_energy = energy

@@ -298,3 +298,24 @@ def test_the_kernels_run_as_python_with_numba_disabled():
         runs.append(np.array(eval(done.stdout)))
     np.testing.assert_allclose(runs[0], runs[1], rtol=1e-12, atol=1e-12)
     assert np.any(runs[0] != 0)
+
+
+def test_the_loops_ports_call_sums_the_wrenches_and_both_powers_as_numpy_and_the_observers_do():
+    from haptics import _loop_kernels
+
+    rng = np.random.default_rng(17)
+    for _ in range(200):
+        hand, contact, velocity, twist = rng.normal(size=6) * 20, rng.normal(size=6) * 50, rng.normal(size=3), \
+            rng.normal(size=6)
+        total = np.empty(6)
+        contact_power, hand_power, finite = _loop_kernels.ports(hand, contact, velocity, twist, total)
+        assert np.array_equal(total, hand + contact) and finite
+        reaction, plain = PassivityObserver(0.001, reaction=True), PassivityObserver(0.001)
+        assert reaction.add_power(contact_power) == PassivityObserver(0.001).update(-contact[:3], velocity)
+        assert plain.add_power(hand_power) == PassivityObserver(0.001).update(hand[:3], twist[:3])
+    hand[4] = np.nan
+    assert _loop_kernels.ports(hand, contact, velocity, twist, total)[2] is False
+    with pytest.raises(ValueError, match="must be 6 numbers"):
+        _loop_kernels.ports(np.zeros(5), contact, velocity, twist, total)
+    with pytest.raises(TypeError):  # not float64 vectors: the loop converts them and calls again
+        _loop_kernels.ports([0.0] * 6, contact, velocity, twist, total)
