@@ -300,15 +300,20 @@ class SafetyMonitor:
         joint_limit. The kernel decides all but stale_sensor, which is counted here, between
         bad_input and command_rate: only on checks that get that far, as when each rule was a test
         in turn."""
-        wrench, position, twist = _vector(s.wrench), _vector(s.tool_position), _vector(s.tool_twist)
-        q, dq, values = _vector(s.q), _vector(s.dq), _vector(command.values)
         if s.sensor_fault:
             return "nan", 0.0, None
         mode = _MODE_CODES.get(command.mode, -1)
-        shaped = np.empty(values.size) if mode == _CARTESIAN_VELOCITY or mode == _JOINT_VELOCITY else _NO_VALUES
+        velocity = mode == _CARTESIAN_VELOCITY or mode == _JOINT_VELOCITY
         last, enabled_at = self._last_command_time, self._enable_time
-        code, ramp = _kernels.check(self._params, wrench, position, twist, q, dq, values, mode, t,
-                                    _NAN_F if last is None else last, 0.0 if enabled_at is None else enabled_at, shaped)
+        timing = (mode, t, _NAN_F if last is None else last, 0.0 if enabled_at is None else enabled_at)
+        vectors = (s.wrench, s.tool_position, s.tool_twist, s.q, s.dq, command.values)
+        try:  # as they are: the kernel's signature takes any 1-D float64 array, and nothing else
+            shaped = np.empty(len(vectors[5])) if velocity else _NO_VALUES
+            code, ramp = _kernels.check(self._params, *vectors, *timing, shaped)
+        except TypeError:  # other sequences of numbers: as 1-D float64 arrays
+            vectors = tuple(_vector(v) for v in vectors)
+            shaped = np.empty(vectors[5].size) if velocity else _NO_VALUES
+            code, ramp = _kernels.check(self._params, *vectors, *timing, shaped)
         if code == _NAN or code == _BAD_INPUT:
             return _RULE_OF_CODE[code], 0.0, None
         stamp = s.stamp  # stale_sensor: the stamp unchanged for `watchdog_ticks` checks in a row
