@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from .._kernel_math import py_max, py_min
 
@@ -42,7 +42,10 @@ NO_TRI, NO_BOUNDS, NO_LINKS = np.zeros((1, 15)), np.zeros((1, 6)), np.zeros((1, 
 
 # --------------------------------------------------------------------------- the tool point
 
-@njit(cache=True)
+_IN = types.Array(types.float64, 1, "A", readonly=True)  # any 1-D float64 array; anything else is a TypeError
+
+
+@njit(types.void(_IN, _IN, _IN, _IN, _IN, types.boolean, types.float64[::1]), cache=True)
 def tool_point(pos, quat, twist, offset, roller, has_roller, out):
     """The tool point (position, velocity, roller axis, lever) of the flange pose into `out`
     (the tool buffer). `rotation_rows` of the quaternion, then p + R offset, v + w x (R offset)."""

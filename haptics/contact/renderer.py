@@ -73,8 +73,12 @@ class ContactRenderer:
     def _tool(self, buf, flange_pos, flange_quat, flange_twist) -> ToolState:
         """The tool point into `buf` (the kernels' tool buffer) and as a `ToolState` of views of it."""
         roller = self._roller
-        _kernels.tool_point(np.asarray(flange_pos, dtype=float), np.asarray(flange_quat, dtype=float),
-                            np.asarray(flange_twist, dtype=float), self._offset, self._roller_arg, roller is not None, buf)
+        try:  # as they are: the kernel's signature takes any 1-D float64 array, and nothing else
+            _kernels.tool_point(flange_pos, flange_quat, flange_twist, self._offset, self._roller_arg, roller is not None,
+                                buf)
+        except TypeError:  # other sequences of numbers: as float64 arrays
+            _kernels.tool_point(*(np.asarray(v, dtype=float).reshape(-1) for v in (flange_pos, flange_quat, flange_twist)),
+                                self._offset, self._roller_arg, roller is not None, buf)
         return ToolState(buf[0:3], buf[3:6], None if roller is None else buf[6:9])
 
     def render(self, flange_pos, flange_quat, flange_twist) -> np.ndarray:
