@@ -9,16 +9,23 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+
+from .admittance import NOT_FINITE, NOT_SIX, OK  # the step's codes, which Admittance.step reads
+
+_IN = types.Array(types.float64, 1, "A", readonly=True)  # the wrench: any 1-D float64 array, else a TypeError
 
 
-@njit(cache=True)
+@njit(types.int64(_IN, types.Array(types.float64, 1, "A"), types.Array(types.float64, 2, "A", readonly=True),
+                  _IN, types.float64[::1]), cache=True)
 def admittance_step(wrench, xw, step_matrix, mask, out):
-    """[x'; out] = step_matrix @ [x; mask * wrench], x' written back into xw. False (and nothing
-    touched) if the wrench has a NaN/inf on any axis."""
+    """[x'; out] = step_matrix @ [x; mask * wrench], x' written back into xw: OK, or (nothing
+    touched) NOT_SIX for a wrench of another length, NOT_FINITE for a NaN/inf on any axis."""
+    if wrench.shape[0] != 6:
+        return NOT_SIX
     for i in range(6):
         if not math.isfinite(wrench[i]):
-            return False
+            return NOT_FINITE
     size = xw.shape[0]
     n = size - 6
     for i in range(6):
@@ -38,7 +45,7 @@ def admittance_step(wrench, xw, step_matrix, mask, out):
             new[i] = acc
         for i in range(n):
             xw[i] = new[i]
-    return True
+    return OK
 
 
 def warm(xw: np.ndarray, step_matrix: np.ndarray, mask: np.ndarray) -> None:

@@ -19,6 +19,7 @@ from scipy.linalg import block_diag
 
 AXES = ("x", "y", "z", "rx", "ry", "rz")
 N_AXES = 6
+OK, NOT_FINITE, NOT_SIX = 0, -1, -2  # what the compiled step returns (`haptics._admittance_kernels`)
 
 
 @dataclass(frozen=True)
@@ -119,11 +120,15 @@ class Admittance:
         """The command (6,) for this sample's wrench (6,), which is held until the next step.
         A wrench of another shape, or with NaN/inf (on any axis, blocked or not), raises ValueError
         and leaves the state as it was. Returns a new array."""
-        w = np.asarray(wrench, dtype=float)
-        if w.shape != (N_AXES,):
-            raise ValueError(f"wrench: must be 6 numbers (fx, fy, fz, tx, ty, tz), got shape {np.shape(wrench)}")
         out = np.empty(N_AXES)
-        if not self._kernel(w, self._xw, self._step_matrix, self._mask, out):
+        try:  # as it is: the kernel's signature takes any 1-D float64 array, and nothing else
+            code = self._kernel(wrench, self._xw, self._step_matrix, self._mask, out)
+        except TypeError:  # other sequences of numbers: as a float64 array
+            w = np.asarray(wrench, dtype=float)
+            code = self._kernel(w, self._xw, self._step_matrix, self._mask, out) if w.ndim == 1 else NOT_SIX
+        if code == NOT_SIX:
+            raise ValueError(f"wrench: must be 6 numbers (fx, fy, fz, tx, ty, tz), got shape {np.shape(wrench)}")
+        if code == NOT_FINITE:
             raise ValueError("wrench: NaN or infinite value; the admittance keeps its state")
         return out
 
