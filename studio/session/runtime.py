@@ -454,7 +454,7 @@ class OrientationHold:
             _hold_kernel.MODE_FREE if isinstance(self.free, str) else _hold_kernel.MODE_FREE_AXIS
         self._params = np.array([w, x, y, z, 0.0, mode, *(self._free_floats or (0.0, 0.0, 0.0))])
         self.gain = 1.0 / time_constant_s
-        self._kernel = _hold_kernel.hold_step
+        self._kernel, self._held, self._not_four = _hold_kernel.hold_step, _hold_kernel.HELD, _hold_kernel.NOT_FOUR
         _hold_kernel.warm(self._params)  # compile (or load numba's disk cache) here, not on the first tick
 
     damping = property(lambda self: self.admittance.damping)
@@ -475,15 +475,20 @@ class OrientationHold:
         state = self.loop_state()
         if state is None:
             return out
-        quat = np.asarray(state.flange_quat, dtype=float)
-        if quat.shape != (4,):
-            cw, cx, cy, cz = quat.tolist()  # raises the ValueError of unpacking it
         if type(self.admittance) is not Admittance:
             out = np.array(out, dtype=float)  # a new array of 6 floats, whatever the admittance returned
             if out.shape != (6,):
                 raise ValueError(f"admittance: must return 6 numbers, got shape {out.shape}")
         # (Admittance.step returns a new float64 (6,) array: the angular part is written into it)
-        if not self._kernel(out, quat, self._params):  # the free axis needs a rotation: a bad quaternion
+        quat = state.flange_quat
+        try:  # as it is: the kernel's signature takes any 1-D float64 array, and nothing else
+            held = self._kernel(out, quat, self._params)
+        except TypeError:  # other sequences of numbers: as a float64 array
+            quat = np.asarray(quat, dtype=float).reshape(-1)
+            held = self._kernel(out, quat, self._params)
+        if held == self._not_four:
+            cw, cx, cy, cz = np.asarray(quat, dtype=float).tolist()  # raises the ValueError of unpacking it
+        if held != self._held:  # the free axis needs a rotation: a bad quaternion
             quat_to_matrix(quat)  # raises the checked rotation's ValueError
             raise ValueError("quat_wxyz: must be 4 finite numbers with a non-zero norm")
         return out
