@@ -183,18 +183,25 @@ def _put(row, at, values, n):
     return at + n
 
 
-@njit(types.void(types.float64[:, ::1], types.int64, types.float64, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN,
-                 _IN, types.float64, types.float64, types.float64, _IN, types.int64), cache=True)
+@njit(types.void(types.float64[:, ::1], types.int64, types.float64, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN,
+                 _IN, _IN, _IN, _IN, _IN, types.float64, types.boolean, types.float64, _IN, types.int64), cache=True)
 def pack_row(rows, i, t, tool_position, tool_velocity, q, sent, wrench, hand, contact, patient_force,
-             therapist_position, therapist_force, assist_force, progress, hold, lateness, markers, width):
+             therapist_at, therapist_along, therapist_s, therapist_force, assist_force, progress, hold, lateness,
+             markers, width):
     """The record row of one tick into rows[i]: t, then `studio.session.record.SIGNALS` in order
     (width values; the command, hand and contact wrenches give their first 3, the linear part;
-    the tool's position and velocity are also the patient's). A ValueError if they do not fill
-    `width` exactly, or the slot cannot hold them."""
-    if sent.shape[0] < 3 or hand.shape[0] < 3 or contact.shape[0] < 3:
-        raise ValueError("record: the command, hand and contact wrenches need their 3 linear values")
+    the tool's position and velocity are also the patient's; a command of fewer than 3 values (a
+    hold has none) gives zeros; hold gives 1.0 or 0.0). The therapist's position is therapist_at +
+    therapist_along * therapist_s[0] (a grasped handle on its rail: `PrismaticObject.handle_position`'s
+    arithmetic) where therapist_along has values, else therapist_at (`Scenario.therapist_parts`).
+    A ValueError if they do not fill `width` exactly, or the slot cannot hold them."""
+    if hand.shape[0] < 3 or contact.shape[0] < 3:
+        raise ValueError("record: the hand and contact wrenches need their 3 linear values")
+    along = therapist_along.shape[0] != 0
+    if along and (therapist_at.shape[0] != 3 or therapist_along.shape[0] != 3 or therapist_s.shape[0] < 1):
+        raise ValueError("record: the therapist's rail needs a point, an axis (3 values each) and its position")
     n = 2 * (tool_position.shape[0] + tool_velocity.shape[0]) + q.shape[0] + 9 + wrench.shape[0] \
-        + patient_force.shape[0] + therapist_position.shape[0] + therapist_force.shape[0] + assist_force.shape[0] \
+        + patient_force.shape[0] + therapist_at.shape[0] + therapist_force.shape[0] + assist_force.shape[0] \
         + 3 + markers.shape[0]
     if n != width or width + 1 > rows.shape[1] or i < 0 or i >= rows.shape[0]:
         raise ValueError("record: the tick's signals do not fill the row's width")
@@ -203,17 +210,27 @@ def pack_row(rows, i, t, tool_position, tool_velocity, q, sent, wrench, hand, co
     at = _put(row, 1, tool_position, tool_position.shape[0])
     at = _put(row, at, tool_velocity, tool_velocity.shape[0])
     at = _put(row, at, q, q.shape[0])
-    at = _put(row, at, sent, 3)
+    if sent.shape[0] < 3:
+        row[at], row[at + 1], row[at + 2] = 0.0, 0.0, 0.0
+        at += 3
+    else:
+        at = _put(row, at, sent, 3)
     at = _put(row, at, wrench, wrench.shape[0])
     at = _put(row, at, hand, 3)
     at = _put(row, at, contact, 3)
     at = _put(row, at, tool_position, tool_position.shape[0])
     at = _put(row, at, tool_velocity, tool_velocity.shape[0])
     at = _put(row, at, patient_force, patient_force.shape[0])
-    at = _put(row, at, therapist_position, therapist_position.shape[0])
+    if along:
+        s = therapist_s[0]
+        for k in range(3):
+            row[at + k] = therapist_at[k] + therapist_along[k] * s
+        at += 3
+    else:
+        at = _put(row, at, therapist_at, therapist_at.shape[0])
     at = _put(row, at, therapist_force, therapist_force.shape[0])
     at = _put(row, at, assist_force, assist_force.shape[0])
-    row[at], row[at + 1], row[at + 2] = progress, hold, lateness
+    row[at], row[at + 1], row[at + 2] = progress, 1.0 if hold else 0.0, lateness
     _put(row, at + 3, markers, markers.shape[0])
 
 

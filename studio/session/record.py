@@ -32,6 +32,8 @@ SIGNALS = (
     ("therapist.force", 3, "N"), ("assist.force", 3, "N"), ("goal.progress", 1, ""), ("safety.hold", 1, ""),
     ("loop.lateness", 1, "s"),
 ) + MARKER_SIGNALS
+_NONE = np.zeros(0)
+_NONE.flags.writeable = False
 PROGRESS_EVENT_STEP = 0.01  # a goal_progress event whenever a goal's progress moved this much
 SUPERVISE_RATE_HZ = 10.0  # how often the session checks that its recorder process lives
 SUPERVISE_OFFSET_TICKS = 7  # on ticks of its own (off the goals', markers' and progress' ticks)
@@ -55,11 +57,17 @@ class SessionRecorder:
             raise RuntimeError("recording: the ring's columns are not in SIGNALS' order")
         self._width = width = sum(n for _, n, _ in SIGNALS)  # SIGNALS; a telerobot's signals follow
         self._extra = session.telerobot.record_values if session.telerobot is not None else None
-        # the row is packed straight into the ring's slot, in one compiled call (`_kernels.pack_row`)
+        # the row is packed straight into the ring's slot, in one compiled call (`_kernels.pack_row`);
+        # what never changes is bound here: the ring's rows and its claim and publish, where the
+        # therapist's position comes from (`Scenario.therapist_parts`)
         self._pack = _kernels.pack_row
-        z = np.zeros(7)  # compile (or load numba's disk cache) here, not on the first tick
-        self._pack(np.zeros((1, width + 1)), 0, 0.0, z[:3], z[:3], z, z[:3], z[:6], z[:3], z[:3], z[:3], z[:3], z[:3],
-                   z[:3], 0.0, 0.0, 0.0, self._no_markers, width)
+        self._rows, self._claim, self._publish = self.writer.rows, self.writer.claim, self.writer.publish
+        primary = session.primary
+        self._therapist = primary.therapist_parts if primary is not None else self._no_therapist
+        z, none = np.zeros(7), np.zeros(0)  # compile (or load numba's disk cache) here, not on the first tick
+        for along in (none, z[:3]):
+            self._pack(np.zeros((1, width + 1)), 0, 0.0, z[:3], z[:3], z, z[:6], z[:6], z[:3], z[:3], z[:3], z[:3],
+                       along, z[:1], z[:3], z[:3], 0.0, False, 0.0, self._no_markers, width)
         self._last_progress: dict[str, float] = {}
         self._tripped = None
         self.writer.event(0.0, "mode", {"mode": session.mode})
@@ -71,32 +79,39 @@ class SessionRecorder:
             scheduler.add("recorder_watch", SUPERVISE_RATE_HZ, self.recording.supervise,
                           offset_ticks=SUPERVISE_OFFSET_TICKS)
 
+    def _no_therapist(self) -> tuple:
+        return self._zeros, _NONE, _NONE  # np.zeros(3)'s values (`Session.therapist_position`)
+
     def tick(self, t: float) -> None:
-        s, writer = self.session, self.writer
+        s = self.session
         loop = s.loop
-        i = writer.claim()  # the ring's next slot (-1: full, the row is dropped and counted)
+        i = self._claim()  # the ring's next slot (-1: full, the row is dropped and counted)
         if i >= 0:
             state, sample, sent, markers = loop.state, s.sample, loop.sent, s.markers
-            humans, values = s.humans, sent.values
-            pieces = (sample.tool_position, sample.tool_velocity, state.q, values if len(values) >= 3 else self._zeros,
-                      state.wrench_sensor, loop.hand_wrench, loop.contact_wrench,
-                      sample.patient_force if humans else self._nan, s.therapist_position,
-                      sample.therapist_force if humans else self._nan, sample.assist_force)
-            scalars = (s.mean_progress_cached, 1.0 if sent.mode == "hold" else 0.0, s.lateness)
+            at, along, rail = self._therapist()
+            humans = s.humans
+            patient, therapist = (sample.patient_force, sample.therapist_force) if humans else (self._nan, self._nan)
             row_markers = markers.row if markers is not None else self._no_markers
             try:
-                self._pack(writer.rows, i, t, *pieces, *scalars, row_markers, self._width)
+                self._pack(self._rows, i, t, sample.tool_position, sample.tool_velocity, state.q, sent.values,
+                           state.wrench_sensor, loop.hand_wrench, loop.contact_wrench, patient, at, along, rail,
+                           therapist, sample.assist_force, s.mean_progress_cached, sent.mode == "hold", s.lateness,
+                           row_markers, self._width)
             except TypeError:  # not float64 vectors and floats: as such (the kernel's signature takes nothing else)
-                self._pack(writer.rows, i, float(t), *(np.asarray(p, dtype=float).reshape(-1) for p in pieces),
-                           *(float(x) for x in scalars), np.asarray(row_markers, dtype=float).reshape(-1), self._width)
+                pieces = (sample.tool_position, sample.tool_velocity, state.q, sent.values, state.wrench_sensor,
+                          loop.hand_wrench, loop.contact_wrench, patient, at, along, rail, therapist,
+                          sample.assist_force)
+                self._pack(self._rows, i, float(t), *(np.asarray(p, dtype=float).reshape(-1) for p in pieces),
+                           float(s.mean_progress_cached), sent.mode == "hold", float(s.lateness),
+                           np.asarray(row_markers, dtype=float).reshape(-1), self._width)
             if self._extra is not None:
-                self._extra(writer.rows[i, 1 + self._width:])
-            writer.publish()
+                self._extra(self._rows[i, 1 + self._width:])
+            self._publish()
         tripped = loop.safety.tripped
         if tripped is not self._tripped:
             self._tripped = tripped
             if tripped is not None:
-                writer.event(t, "fault", {"reason": tripped})
+                self.writer.event(t, "fault", {"reason": tripped})
 
     def progress_events(self, t: float, scores: dict) -> None:
         for gid, score in scores.items():

@@ -88,6 +88,14 @@ class Scenario(abc.ABC):
     def therapist_position(self) -> np.ndarray:
         return np.zeros(3)
 
+    def therapist_parts(self) -> tuple:
+        """`therapist_position()` as arrays the scenario holds, for the recording's compiled row
+        (`_kernels.pack_row`) without a new array per tick: (at, along, s), the point being
+        at + along * s[0] (a handle on its rail) where along has 3 values, else at itself."""
+        if type(self).therapist_position is Scenario.therapist_position:
+            return _NO_FORCE, _NONE, _NONE  # np.zeros(3)'s values
+        return self.therapist_position(), _NONE, _NONE
+
     def slave_port(self):
         """The slave side of a telerobotic demonstration (`studio.session.telerobot.SlavePort`),
         or None where the task has none."""
@@ -109,6 +117,8 @@ class Scenario(abc.ABC):
 
 _NO_FORCE = np.zeros(3)
 _NO_FORCE.flags.writeable = False
+_NONE = np.zeros(0)
+_NONE.flags.writeable = False
 _STILL = _NO_FORCE  # a zero reference velocity (the hand's step takes read-only vectors as they are)
 
 
@@ -296,6 +306,10 @@ class DrawerScenario(Scenario):
     def therapist_position(self):
         return self.drawer.handle_position()
 
+    def therapist_parts(self):
+        drawer = self.drawer  # handle_position(): origin + axis * s
+        return drawer.origin, drawer.axis, drawer.dynamics._state
+
     def slave_port(self):
         return DrawerSlave(self)
 
@@ -465,6 +479,9 @@ class BarScenario(Scenario):
     def therapist_position(self):
         return self.bar.pivot.copy()
 
+    def therapist_parts(self):
+        return self.bar.pivot, _NONE, _NONE
+
     def slave_port(self):
         return BarSlave(self)
 
@@ -589,6 +606,10 @@ class GaitScenario(Scenario):
 
     def therapist_position(self):
         return self.harness.handle_position()
+
+    def therapist_parts(self):
+        harness = self.harness  # handle_position(): origin + axis * s
+        return harness.origin, harness.axis, harness.dynamics._state
 
     def toe_heights(self, t: float) -> tuple[float, float]:
         """(left, right) toe heights over the belt: the affected foot's swing (foot drop) lifted by

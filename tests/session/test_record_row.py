@@ -1,0 +1,77 @@
+"""The record task's row (`SessionRecorder.tick`, one compiled call into the ring's slot) read back
+from the session folder, against the session's own values spelled out here, for every template
+(where the therapist's position comes from differs: a drawer's handle or a harness on its rail, a
+bar's pivot, none), and the row kernel against numpy on made-up values."""
+import numpy as np
+import pytest
+
+from studio.session.markers import MARKER_WIDTH
+from tasks import templates
+
+
+def _expected(session):
+    s, loop = session, session.loop
+    sample, sent = s.sample, loop.sent
+    command = sent.values[:3] if len(sent.values) >= 3 else np.zeros(3)
+    nan = np.full(3, np.nan)
+    markers = s.markers.row if s.markers is not None else np.r_[np.full(MARKER_WIDTH - 1, np.nan), 0.0]
+    return np.concatenate([
+        sample.tool_position, sample.tool_velocity, loop.state.q, command, loop.state.wrench_sensor,
+        loop.hand_wrench[:3], loop.contact_wrench[:3], sample.tool_position, sample.tool_velocity,
+        sample.patient_force if s.humans else nan, s.therapist_position, sample.therapist_force if s.humans else nan,
+        sample.assist_force, [s.mean_progress_cached, 1.0 if sent.mode == "hold" else 0.0, s.lateness], markers])
+
+
+@pytest.mark.parametrize("name,mode", [(n, "practice") for n in templates.names()] + [("drawer", "demonstrate"),
+                                                                                     ("bar_lift", "demonstrate")])
+def test_every_recorded_row_is_the_ticks_values(tmp_path, name, mode):
+    import studio.session as session_api
+    from studio.recording import open_session
+    from studio.session import record
+
+    session = session_api.build(templates.make(name), mode=mode)
+    session.run(0.3)
+    recorder = record.start(tmp_path / "s", session, {"test": True})
+    expected, moved = [], set()
+    for _ in range(250):
+        session.step()
+        expected.append(_expected(session))
+        moved.add(session.therapist_position.tobytes())
+    recorder.close("completed")
+    session.close()
+    back = open_session(tmp_path / "s")
+    columns = []
+    for signal, size, _ in record.SIGNALS:
+        t, values = back.signal(signal)
+        columns.append(np.asarray(values, float).reshape(len(t), size))
+    rows = np.hstack(columns)
+    assert rows.shape == (250, sum(size for _, size, _ in record.SIGNALS))
+    np.testing.assert_array_equal(rows, np.array(expected))
+    if name in ("drawer", "treadmill_gait") or (name, mode) == ("bar_lift", "demonstrate"):
+        assert len(moved) > 1  # the therapist's end moved: each row has its own tick's position
+
+
+def test_the_row_kernel_packs_what_numpy_spells_out():
+    from studio.session import _kernels
+
+    rng = np.random.default_rng(3)
+    width = 2 * 6 + 7 + 9 + 6 + 3 * 4 + 3 + MARKER_WIDTH
+    v = lambda n: rng.normal(size=n) * 10.0 ** rng.integers(-3, 3)
+    for sent_n, rail in ((6, True), (0, False), (6, False), (7, True)):
+        rows = np.full((4, width + 3), -1.0)
+        tp, tv, q, sent, wrench, hand, contact = v(3), v(3), v(7), v(sent_n), v(6), v(6), v(6)
+        pf, at, along, s, tf, af, markers = v(3), v(3), v(3) if rail else np.zeros(0), v(2), v(3), v(3), v(MARKER_WIDTH)
+        _kernels.pack_row(rows, 2, 1.25, tp, tv, q, sent, wrench, hand, contact, pf, at, along, s, tf, af, 0.5, rail,
+                          -3e-4, markers, width)
+        therapist = at + along * float(s[0]) if rail else at
+        want = np.concatenate([[1.25], tp, tv, q, sent[:3] if sent_n >= 3 else np.zeros(3), wrench, hand[:3],
+                               contact[:3], tp, tv, pf, therapist, tf, af, [0.5, 1.0 if rail else 0.0, -3e-4], markers,
+                               [-1.0, -1.0]])
+        np.testing.assert_array_equal(rows[2], want)
+        assert np.all(rows[[0, 1, 3]] == -1.0)  # the other slots untouched
+    with pytest.raises(ValueError, match="fill the row"):
+        _kernels.pack_row(rows, 2, 0.0, tp, tv, q, sent, wrench, hand, contact, pf, at, along, s, tf, af, 0.0, False,
+                          0.0, markers, width + 1)
+    with pytest.raises(ValueError, match="rail"):
+        _kernels.pack_row(rows, 2, 0.0, tp, tv, q, sent, wrench, hand, contact, pf, at, v(3), np.zeros(0), tf, af,
+                          0.0, False, 0.0, markers, width)
