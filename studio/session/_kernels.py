@@ -234,11 +234,34 @@ def pack_row(rows, i, t, tool_position, tool_velocity, q, sent, wrench, hand, co
     _put(row, at + 3, markers, markers.shape[0])
 
 
-@njit(types.void(_IN, types.Array(types.float64, 2, "A", readonly=True), _IN, types.float64[:]), cache=True)
-def affine3(pos, rot, x, out):
-    """out (3,) = pos + rot @ x (a base-frame point in the world frame), row sums in order."""
+@njit(cache=True)
+def _affine3(pos, rot, x, out):
     if pos.shape[0] != 3 or x.shape[0] != 3 or out.shape[0] != 3 or rot.shape[0] != 3 or rot.shape[1] != 3:
         raise ValueError("frame: points must have 3 values and the rotation 3 x 3")
     x0, x1, x2 = x[0], x[1], x[2]
     for i in range(3):
         out[i] = pos[i] + (rot[i, 0] * x0 + rot[i, 1] * x1 + rot[i, 2] * x2)
+
+
+@njit(types.void(_IN, types.Array(types.float64, 2, "A", readonly=True), _IN, types.float64[:]), cache=True)
+def affine3(pos, rot, x, out):
+    """out (3,) = pos + rot @ x (a base-frame point in the world frame), row sums in order."""
+    _affine3(pos, rot, x, out)
+
+
+@njit(types.void(types.float64[:], types.Array(types.int64, 1, "A", readonly=True), _IN, _IN,
+                 types.Array(types.float64, 2, "A", readonly=True), _IN, types.float64[:]), cache=True)
+def goals_frame(qpos, arm_qpos, q, base_pos, base_rot, tool_position, tool_pos):
+    """The goals' view of the arm (`Session._goals_tick`): qpos[arm_qpos] = q (as numpy's indexed
+    assignment: an IndexError for an index out of range, a ValueError for another count of
+    values), then tool_pos (3,) = base_pos + base_rot @ tool_position (`affine3`)."""
+    n = arm_qpos.shape[0]
+    for k in range(n):
+        if arm_qpos[k] < -qpos.shape[0] or arm_qpos[k] >= qpos.shape[0]:
+            raise IndexError("goals: an arm joint's qpos address is out of range")
+    if q.shape[0] != n and q.shape[0] != 1:
+        raise ValueError("goals: the arm's joint angles do not match its qpos addresses")
+    for k in range(n):
+        j = arm_qpos[k]
+        qpos[j if j >= 0 else j + qpos.shape[0]] = q[k if q.shape[0] == n else 0]
+    _affine3(base_pos, base_rot, tool_position, tool_pos)

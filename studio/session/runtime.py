@@ -74,6 +74,10 @@ class Session:
 
         self.scene_data = scene.make_data()  # the scene as the goals see it: arm and mirrored objects
         self.goal_state = GoalState(scene.model, self.scene_data)
+        # MuJoCo's kinematics of that scene on every goals tick only where a tracker reads them (a
+        # carried crate's height); else when `scene_data` is next read (the same values: they
+        # follow from qpos, which only the goals tick writes)
+        self._kinematics_each_tick = any(_reads_kinematics(sc) for sc in scenarios.values())
         self.stopped: str | None = None
         self.recorder = None  # a studio.session.record.SessionRecorder once recording
         self.markers = None  # a studio.session.markers.MarkerChannel: arm markers, if any
@@ -86,6 +90,11 @@ class Session:
         self._push_kernel, self._wrench, self._affine = _kernels.push_wrench, np.zeros(6), _kernels.affine3
         self._push_kernel(np.eye(3), _ZERO3, _ZERO3, self._wrench)  # compile (or load the disk cache) here
         self._affine(_ZERO3, np.eye(3), _ZERO3, np.zeros(3))
+        self._goals_frame, self._arm_ids, self._arm_qpos = _kernels.goals_frame, None, None
+        self._goals_frame(np.zeros(7), np.arange(7), np.zeros(7), _ZERO3, np.eye(3), _ZERO3, np.zeros(3))
+        import mujoco
+
+        self._kinematics = mujoco.mj_kinematics
         sched = loop.scheduler
         sched.add("humans", HAPTIC_RATE_HZ, self._humans_tick)
         # the slower tasks on ticks of their own (offsets: goals 0, markers 3, progress 5, recorder watch 7)
@@ -183,21 +192,48 @@ class Session:
                                   _ZERO3 if other is None else np.asarray(other, dtype=float).reshape(-1), out)
             driver.set_patient_wrench(out)  # (copied in: out is this session's buffer for the next tick too)
 
-    def _goals_tick(self, t: float) -> None:
-        import mujoco
+    @property
+    def scene_data(self):
+        """The scene's `mujoco.MjData` as the goals see it (the arm's joints and the mirrored objects
+        of the last goals tick), its kinematics (`mj_kinematics`) up to date."""
+        if self._kinematics_stale:
+            self._kinematics(self.scene.model, self._scene_data)
+            self._kinematics_stale = False
+        return self._scene_data
 
-        data, state = self.scene_data, self.goal_state
-        if self.loop.state is not None and self.scene.ids is not None and len(self.scene.ids.arm_qpos):
-            data.qpos[self.scene.ids.arm_qpos] = self.loop.state.q
+    @scene_data.setter
+    def scene_data(self, data) -> None:
+        self._scene_data, self._kinematics_stale = data, False
+
+    def _goals_tick(self, t: float) -> None:
+        data, state, scene, robot = self._scene_data, self.goal_state, self.scene, self.loop.state
+        ids = scene.ids
+        if robot is not None and ids is not None and len(ids.arm_qpos):
+            # qpos[arm] = q, state.tool_pos = base_pos + base_rot @ tool_position (one compiled call)
+            if ids.arm_qpos is not self._arm_ids:
+                self._arm_ids, self._arm_qpos = ids.arm_qpos, np.asarray(ids.arm_qpos).astype(np.int64)
+            try:
+                self._goals_frame(data.qpos, self._arm_qpos, robot.q, self.base_pos, self.base_rot,
+                                  self.sample.tool_position, state.tool_pos)
+            except TypeError:  # not float64 arrays
+                data.qpos[ids.arm_qpos] = robot.q
+                self._tool_pos(state)
+        else:
+            self._tool_pos(state)
         for scenario in self.scenarios.values():
             scenario.mirror(data, state)
-        mujoco.mj_kinematics(self.scene.model, data)
+        if self._kinematics_each_tick:
+            self._kinematics(scene.model, data)
+        else:
+            self._kinematics_stale = True
+        for scenario in self.scenarios.values():
+            scenario.update(t, state)
+
+    def _tool_pos(self, state) -> None:
         try:  # state.tool_pos = base_pos + base_rot @ tool_position (one compiled call)
             self._affine(self.base_pos, self.base_rot, self.sample.tool_position, state.tool_pos)
         except TypeError:  # not float64 arrays
             state.tool_pos[:] = self.base_pos + self.base_rot @ self.sample.tool_position
-        for scenario in self.scenarios.values():
-            scenario.update(t, state)
 
     def _progress_tick(self, t: float) -> None:
         """The goals' scores for the progress bar and the recording (scoring costs more than a tick)."""
@@ -255,6 +291,12 @@ class Session:
 
 _ZERO3 = np.zeros(3)
 _ZERO3.flags.writeable = False
+
+
+def _reads_kinematics(scenario) -> bool:
+    """Whether a scenario's goal reads MuJoCo's kinematics of the scene (body poses, not only qpos):
+    its tracker's, or the scenario's own where it scores itself; yes unless it says not."""
+    return bool(getattr(scenario.tracker if scenario.tracker is not None else scenario, "reads_kinematics", True))
 
 
 def _mean(values: list) -> float:

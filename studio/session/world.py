@@ -142,6 +142,7 @@ class PaintScenario(Scenario):
     registry's paint tracker reads MuJoCo contacts, and here the wall is rendered, not simulated."""
 
     scores_itself = True
+    reads_kinematics = False  # its rendered contacts (`update`), not the scene's kinematics
     free_rotation_flange = (1.0, 0.0, 0.0)  # the roller's spin axis: turning about it changes nothing
 
     def __init__(self, goal, place: Place, tool_radius: float, roller_width: float, friction: float):

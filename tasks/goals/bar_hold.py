@@ -32,6 +32,7 @@ def hinge_joint(scene, goal) -> int:
 
 
 class BarTracker(Tracker):
+    reads_kinematics = False  # the hinge's qpos
     def __init__(self, goal: BarHold, scene):
         super().__init__(goal)
         self.qadr = int(scene.model.jnt_qposadr[hinge_joint(scene, goal)])

@@ -100,6 +100,9 @@ class Tracker(abc.ABC):
     size, so a tick costs the same at the first second and the thousandth."""
 
     contact_every_tick: ClassVar[bool] = False  # contact-driven: sample every tick (others may be decimated)
+    # whether `update` reads MuJoCo's kinematics of `data` (body or site poses, contacts), not only
+    # `qpos` and the state's arrays: a runtime that mirrors qpos may then skip `mj_kinematics` for it
+    reads_kinematics: ClassVar[bool] = True
 
     def __init__(self, goal: GoalSpec):
         self.goal = goal

@@ -18,6 +18,7 @@ class DrawerOpen(GoalSpec):
 
 
 class DrawerTracker(Tracker):
+    reads_kinematics = False  # the slide's qpos
     def __init__(self, goal: DrawerOpen, scene):
         super().__init__(goal)
         self.qadr = int(scene.goals[goal.id].joint_qpos[0])

@@ -22,6 +22,7 @@ class GaitSteps(GoalSpec):
 
 
 class GaitTracker(Tracker):
+    reads_kinematics = False  # the state's toe heights
     def __init__(self, goal: GaitSteps, scene):
         super().__init__(goal)
         side = scene.spec.patient.affected_side

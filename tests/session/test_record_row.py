@@ -75,3 +75,58 @@ def test_the_row_kernel_packs_what_numpy_spells_out():
     with pytest.raises(ValueError, match="rail"):
         _kernels.pack_row(rows, 2, 0.0, tp, tv, q, sent, wrench, hand, contact, pf, at, v(3), np.zeros(0), tf, af,
                           0.0, False, 0.0, markers, width)
+
+
+@pytest.mark.parametrize("name", templates.names())
+def test_goals_see_the_same_with_kinematics_only_where_read(name):
+    """The goals tick runs MuJoCo's kinematics only where a tracker reads them (`_reads_kinematics`),
+    else when `scene_data` is read: the goal progress, every tick's, and the scene's data equal
+    those of the same session (same seed) with the kinematics run on every goals tick."""
+    import mujoco
+
+    import studio.session as session_api
+
+    runs = []
+    for every_tick in (True, False):
+        session = session_api.build(templates.make(name), seed=4)
+        if every_tick:
+            session._kinematics_each_tick = True
+        progress = []
+        for _ in range(60):
+            session.run(0.05)
+            progress.append({gid: sc.score().to_json() for gid, sc in session.scenarios.items()})
+        runs.append((progress, session))
+    (want, reference), (got, lazy) = runs
+    assert got == want
+    assert lazy._kinematics_each_tick == (name == "crate_lift")  # only the crate's height is a body pose
+    data = lazy.scene_data
+    np.testing.assert_array_equal(data.qpos, reference.scene_data.qpos)
+    for field in ("xpos", "xquat", "xmat", "geom_xpos", "site_xpos"):
+        np.testing.assert_array_equal(getattr(data, field), getattr(reference.scene_data, field))
+    fresh = mujoco.MjData(lazy.scene.model)
+    fresh.qpos[:] = data.qpos
+    mujoco.mj_kinematics(lazy.scene.model, fresh)
+    np.testing.assert_array_equal(fresh.xpos, data.xpos)
+    for s in (reference, lazy):
+        s.close()
+
+
+def test_the_goals_frame_kernel_sets_the_arms_qpos_and_the_tool_point():
+    from studio.session import _kernels
+
+    rng = np.random.default_rng(5)
+    qpos, q = rng.normal(size=12), rng.normal(size=7)
+    pos, rot, x = rng.normal(size=3), rng.normal(size=(3, 3)), rng.normal(size=3)
+    idx = np.array([3, 4, 5, 6, 7, 8, 9])
+    want = qpos.copy()
+    want[idx] = q
+    out, ref = np.zeros(3), np.zeros(3)
+    _kernels.goals_frame(qpos, idx, q, pos, rot, x, out)
+    np.testing.assert_array_equal(qpos, want)
+    _kernels.affine3(pos, rot, x, ref)
+    np.testing.assert_array_equal(out, ref)
+    np.testing.assert_allclose(out, pos + rot @ x, rtol=1e-13, atol=1e-12)
+    with pytest.raises(IndexError):
+        _kernels.goals_frame(qpos, np.array([0, 12]), q[:2], pos, rot, x, out)
+    with pytest.raises(ValueError):
+        _kernels.goals_frame(qpos, idx, q[:3], pos, rot, x, out)
