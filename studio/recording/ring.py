@@ -202,6 +202,7 @@ class RingWriter:
         self._head = int(self._counters[SIG_HEAD])
         self._tail = int(self._counters[SIG_TAIL])
         self._events = EventWriter(self._views, self._views.loop_events, LOOP_EV_HEAD)
+        self._deferred: list = []  # events of `defer`, not yet written
 
     def __getstate__(self):
         return {"layout": self.layout, "columns": self.columns}
@@ -244,8 +245,22 @@ class RingWriter:
         self._counters[SIG_HEAD] = head
 
     def event(self, t: float, kind: str, payload: dict | None = None) -> bool:
-        """Record an event (mode change, goal progress, fault, command) at time t; never blocks."""
+        """Record an event (mode change, goal progress, fault, command) at time t; never blocks.
+        Events deferred before it are written first (they keep their order)."""
+        if self._deferred:
+            self.flush()
         return self._events.put(t, kind, payload)
+
+    def defer(self, t: float, kind: str, payload: dict | None = None) -> None:
+        """`event`, encoded and written at the next `flush` or before the next `event` (for a tick
+        with more to do than a later one): the same events, in the same order, at the same times."""
+        self._deferred.append((t, kind, payload))
+
+    def flush(self) -> None:
+        """Write the deferred events (as `event` would have)."""
+        deferred, self._deferred = self._deferred, []
+        for t, kind, payload in deferred:
+            self._events.put(t, kind, payload)
 
     @property
     def dropped(self) -> int:
@@ -258,6 +273,8 @@ class RingWriter:
     def close(self) -> None:
         """Detach from the segment (the recording goes on; the owner ends it)."""
         if getattr(self, "_views", None) is not None:
+            if self._deferred:
+                self.flush()
             self._rows = self.rows = self._counters = None
             self._events = None
             self._views.release()

@@ -37,6 +37,7 @@ _NONE.flags.writeable = False
 PROGRESS_EVENT_STEP = 0.01  # a goal_progress event whenever a goal's progress moved this much
 SUPERVISE_RATE_HZ = 10.0  # how often the session checks that its recorder process lives
 SUPERVISE_OFFSET_TICKS = 7  # on ticks of its own (off the goals', markers' and progress' ticks)
+PROGRESS_EVENTS_OFFSET_TICKS = 6  # the goal_progress events of a progress tick (5) are written on the next
 
 
 class SessionRecorder:
@@ -73,11 +74,19 @@ class SessionRecorder:
         self.writer.event(0.0, "mode", {"mode": session.mode})
 
     def attach(self) -> None:
+        from .runtime import PROGRESS_RATE_HZ
+
         scheduler = self.session.loop.scheduler
         scheduler.add("record", scheduler.base_rate_hz, self.tick)
+        # the progress tick's goal_progress events are encoded and written on the tick after it
+        scheduler.add("record_events", PROGRESS_RATE_HZ, self._write_events,
+                      offset_ticks=_offset(scheduler, PROGRESS_RATE_HZ, PROGRESS_EVENTS_OFFSET_TICKS))
         if hasattr(self.recording, "supervise"):  # the owner's side (not a worker's ring writer)
             scheduler.add("recorder_watch", SUPERVISE_RATE_HZ, self.recording.supervise,
-                          offset_ticks=SUPERVISE_OFFSET_TICKS)
+                          offset_ticks=_offset(scheduler, SUPERVISE_RATE_HZ, SUPERVISE_OFFSET_TICKS))
+
+    def _write_events(self, t: float) -> None:
+        self.writer.flush()
 
     def _no_therapist(self) -> tuple:
         return self._zeros, _NONE, _NONE  # np.zeros(3)'s values (`Session.therapist_position`)
@@ -113,22 +122,34 @@ class SessionRecorder:
             if tripped is not None:
                 self.writer.event(t, "fault", {"reason": tripped})
 
-    def progress_events(self, t: float, scores: dict) -> None:
+    def progress_events(self, t: float, scores: dict, defer: bool = False) -> None:
+        """A goal_progress event for each goal whose progress moved `PROGRESS_EVENT_STEP` (or that is
+        newly done) since its last event; with `defer`, written by the next "record_events" run
+        (`RingWriter.defer`: the same events, order and times)."""
+        put = self.writer.defer if defer else self.writer.event
         for gid, score in scores.items():
             last = self._last_progress.get(gid)
             if last is None or abs(score.progress - last) >= PROGRESS_EVENT_STEP or (score.done and last < 1.0):
                 self._last_progress[gid] = score.progress
-                self.writer.event(t, "goal_progress", {"goal": gid, "progress": round(score.progress, 4),
-                                                       "done": bool(score.done)})
+                put(t, "goal_progress", {"goal": gid, "progress": round(score.progress, 4), "done": bool(score.done)})
 
     def close(self, status: str):
         s = self.session
+        self.writer.flush()  # a last progress tick's events
         self.progress_events(s.time, s.progress())
         if s.markers is not None:
             self.recording.event(s.time, "markers", s.markers.summary())
         self.recording.event(s.time, "end", {"status": status, "progress": {k: v.to_json() for k, v in
                                                                              s.progress().items()}})
         return self.recording.close(status)
+
+
+def _offset(scheduler, rate_hz: float, phase: int) -> int:
+    """The offset that puts a task of `rate_hz` added now on the ticks `phase` past its period's
+    start counted from tick 0, as the session's own tasks are (added at tick 0), however late
+    the recording starts."""
+    period = int(round(scheduler.base_rate_hz / rate_hz))
+    return (phase - scheduler.tick) % period
 
 
 def signals(session) -> tuple:

@@ -240,7 +240,7 @@ class Session:
         scores = self.progress()
         self.mean_progress_cached = _mean([sc.progress for sc in scores.values()])
         if self.recorder is not None:
-            self.recorder.progress_events(t, scores)
+            self.recorder.progress_events(t, scores, defer=True)  # written on the next tick
 
     # --- results -----------------------------------------------------------------------------
     def progress(self) -> dict:

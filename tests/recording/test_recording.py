@@ -282,3 +282,25 @@ def test_other_writers_chunk_layouts_read_message_by_message(tmp_path):
     times, values = read_mcap(path)
     np.testing.assert_array_equal(values["patient.position"], rows[:, 15:18])
     np.testing.assert_allclose(times["loop.lateness"], t, atol=1e-12)
+
+
+def test_deferred_events_are_written_in_order_at_flush_before_an_event_or_at_close(tmp_path):
+    """`RingWriter.defer` queues an event; `flush`, the next `event`, or the writer's `close` writes
+    the queue first, in order, with the times they were given; ids follow the order of `defer`s and
+    `event`s as the producer made them."""
+    rec = start_recording(tmp_path / "s", SPECS, {})
+    writer = rec.writer()
+    writer.defer(0.1, "goal_progress", {"goal": "a", "progress": 0.5})
+    writer.defer(0.1, "goal_progress", {"goal": "b", "progress": 0.25})
+    assert writer._events._head == 0  # nothing in the ring yet
+    writer.event(0.1, "fault", {"reason": "test"})  # after both, at the same time
+    assert writer._events._head == 3
+    writer.defer(0.2, "goal_progress", {"goal": "a", "progress": 0.75})
+    writer.flush()
+    assert writer._events._head == 4
+    writer.defer(0.3, "goal_progress", {"goal": "a", "progress": 1.0})
+    writer.close()
+    rec.close("completed")
+    events = [(e.t, e.kind, e.payload.get("goal", e.payload.get("reason"))) for e in open_session(tmp_path / "s").events()]
+    assert events[:5] == [(0.1, "goal_progress", "a"), (0.1, "goal_progress", "b"), (0.1, "fault", "test"),
+                          (0.2, "goal_progress", "a"), (0.3, "goal_progress", "a")]

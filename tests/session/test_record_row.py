@@ -130,3 +130,36 @@ def test_the_goals_frame_kernel_sets_the_arms_qpos_and_the_tool_point():
         _kernels.goals_frame(qpos, np.array([0, 12]), q[:2], pos, rot, x, out)
     with pytest.raises(ValueError):
         _kernels.goals_frame(qpos, idx, q[:3], pos, rot, x, out)
+
+
+@pytest.mark.parametrize("name", ["bar_lift", "drawer"])
+def test_progress_events_written_a_tick_later_are_the_same_events(tmp_path, name):
+    """The progress tick's goal_progress events are written on the tick after it (`RingWriter.defer`,
+    flushed by the "record_events" task, or by an event written before it): the recording's events
+    (times, kinds, payloads, order; faults written in between) equal those of the same session
+    writing them at once."""
+    import studio.session as session_api
+    from studio.recording import open_session
+    from studio.session import record
+
+    got = []
+    for at_once in (True, False):
+        session = session_api.build(templates.make(name), seed=2)
+        session.run(0.5)
+        recorder = record.start(tmp_path / f"s{at_once}", session, {"test": True})
+        if at_once:
+            recorder.writer.defer = recorder.writer.event
+        deferred = 0
+        for k in range(3000):
+            session.step()
+            deferred = max(deferred, len(recorder.writer._deferred))
+            if session.loop.scheduler.tick % 700 == 6:  # between a progress tick (5) and its events' (6)
+                session.fault("test", {"k": k})
+        recorder.close("completed")
+        session.close()
+        events = [(e.t, e.kind, e.payload) for e in open_session(tmp_path / f"s{at_once}").events()]
+        got.append((events, deferred))
+    (once, none), (later, some) = got
+    assert none == 0 and some >= 1  # the second did defer
+    assert sum(kind == "goal_progress" for _, kind, _ in once) >= 3
+    assert later == once
