@@ -185,6 +185,27 @@ def encode_event(kind: str, payload: dict | None, limit: int) -> bytes:
     return data
 
 
+def claim_slot(ring, counters):
+    """`RingWriter.claim` on the writer's own state `ring` (int64: rows written, the consumer's tail
+    as last read, capacity) and the segment's `counters`: the slot's index, or -1 (counted as
+    dropped) when the ring is full. Plain array code, the one definition: the session recorder's
+    compiled row (`studio.session._kernels.record_row`) runs it compiled."""
+    head = ring[0]
+    if head - ring[1] >= ring[2]:  # looks full: see how far the recorder has got
+        ring[1] = counters[SIG_TAIL]
+        if head - ring[1] >= ring[2]:
+            counters[SIG_DROPPED] = counters[SIG_DROPPED] + np.uint64(1)
+            return -1
+    return head % ring[2]
+
+
+def publish_slot(ring, counters) -> None:
+    """`RingWriter.publish`: one store of the new head hands the claimed slot to the recorder."""
+    head = ring[0] + 1
+    ring[0] = head
+    counters[SIG_HEAD] = head
+
+
 class RingWriter:
     """The loop's end of a recording: `write(t, row)` each tick, `event(t, kind, payload)`.
 
@@ -197,10 +218,10 @@ class RingWriter:
         self.columns = dict(columns or {})
         self._views = _Views(attach_segment(layout.name), layout)
         self._rows = self.rows = self._views.rows  # (capacity, 1 + width): time, then the row
-        self._counters = self._views.counters
-        self._capacity = layout.capacity
-        self._head = int(self._counters[SIG_HEAD])
-        self._tail = int(self._counters[SIG_TAIL])
+        self._counters = self.counters = self._views.counters  # the segment's header counters
+        # the producer's own state: rows written (head), the consumer's tail as last read, capacity
+        self.slot_state = np.array([int(self._counters[SIG_HEAD]), int(self._counters[SIG_TAIL]), layout.capacity],
+                                   dtype=np.int64)
         self._events = EventWriter(self._views, self._views.loop_events, LOOP_EV_HEAD)
         self._deferred: list = []  # events of `defer`, not yet written
 
@@ -231,18 +252,11 @@ class RingWriter:
         """For a producer that fills the next row in place: the index in `rows` of its slot (time,
         then the row), to fill and then `publish`; -1, and the row counted as dropped, if the
         recorder is behind and the ring full (as `write`)."""
-        head = self._head
-        if head - self._tail >= self._capacity:  # looks full: see how far the recorder has got
-            self._tail = int(self._counters[SIG_TAIL])
-            if head - self._tail >= self._capacity:
-                self._counters[SIG_DROPPED] += 1
-                return -1
-        return head % self._capacity
+        return int(claim_slot(self.slot_state, self._counters))
 
     def publish(self) -> None:
         """Hand the slot `claim` gave, now filled, to the recorder (one store of the new head)."""
-        self._head = head = self._head + 1
-        self._counters[SIG_HEAD] = head
+        publish_slot(self.slot_state, self._counters)
 
     def event(self, t: float, kind: str, payload: dict | None = None) -> bool:
         """Record an event (mode change, goal progress, fault, command) at time t; never blocks.
@@ -268,14 +282,14 @@ class RingWriter:
 
     @property
     def written(self) -> int:
-        return self._head
+        return int(self.slot_state[0])
 
     def close(self) -> None:
         """Detach from the segment (the recording goes on; the owner ends it)."""
         if getattr(self, "_views", None) is not None:
             if self._deferred:
                 self.flush()
-            self._rows = self.rows = self._counters = None
+            self._rows = self.rows = self._counters = self.counters = None
             self._events = None
             self._views.release()
             self._views = None

@@ -25,6 +25,8 @@ from numba import njit, types
 from haptics._kernel_math import norm3, py_max, py_min
 
 from .body import EASY_REACH, FOREARM_M, POSTURE_TIME_S, SHRUG_M_PER_N, SWIVEL_PER_N, UPPER_ARM_M
+from studio.recording.ring import claim_slot as _claim_slot_py, publish_slot as _publish_slot_py
+
 from .body import minimum_jerk as _minimum_jerk_py
 
 HAND_PARAMS, HAND_STATE = 12, 5
@@ -32,6 +34,8 @@ K, B, K_AXIAL, B_AXIAL, AXIS, HAS_AXIS, KI, STRENGTH, FATIGUE, NOISE = 0, 1, 2, 
 LEARNT, WORK_S, EFFORT = 0, 3, 4
 
 minimum_jerk = njit(cache=True)(_minimum_jerk_py)  # the one definition, `studio.session.body.minimum_jerk`
+# the ring's claim and publish, the one definition `studio.recording.ring` (`RingWriter.claim`, `.publish`)
+claim_slot, publish_slot = njit(cache=True)(_claim_slot_py), njit(cache=True)(_publish_slot_py)
 
 # The kernels behind public methods (`Hand.step`, `ArmModel.markers`) have explicit signatures: any
 # float64 vector (read-only or strided too) is taken as it is, anything else is a TypeError (the
@@ -232,6 +236,27 @@ def pack_row(rows, i, t, tool_position, tool_velocity, q, sent, wrench, hand, co
     at = _put(row, at, assist_force, assist_force.shape[0])
     row[at], row[at + 1], row[at + 2] = progress, 1.0 if hold else 0.0, lateness
     _put(row, at + 3, markers, markers.shape[0])
+
+
+@njit(types.int64(types.int64[::1], types.Array(types.uint64, 1, "A"), types.boolean, types.float64[:, ::1],
+                  types.float64, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, types.float64,
+                  types.boolean, types.float64, _IN, types.int64), cache=True)
+def record_row(ring, counters, publish, rows, t, tool_position, tool_velocity, q, sent, wrench, hand, contact,
+               patient_force, therapist_at, therapist_along, therapist_s, therapist_force, assist_force, progress,
+               hold, lateness, markers, width):
+    """One tick's record row into the ring (`SessionRecorder.tick`): the next slot claimed as
+    `RingWriter.claim` does (ring: the writer's `slot_state`; counters: the segment's), the row
+    packed there (`pack_row`, the arguments after rows), and with `publish` handed to the recorder
+    as `RingWriter.publish` does. Returns the slot's index, or -1 (the ring full: the row dropped
+    and counted)."""
+    i = claim_slot(ring, counters)
+    if i < 0:
+        return -1
+    pack_row(rows, i, t, tool_position, tool_velocity, q, sent, wrench, hand, contact, patient_force, therapist_at,
+             therapist_along, therapist_s, therapist_force, assist_force, progress, hold, lateness, markers, width)
+    if publish:
+        publish_slot(ring, counters)
+    return i
 
 
 @njit(cache=True)

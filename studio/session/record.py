@@ -58,17 +58,20 @@ class SessionRecorder:
             raise RuntimeError("recording: the ring's columns are not in SIGNALS' order")
         self._width = width = sum(n for _, n, _ in SIGNALS)  # SIGNALS; a telerobot's signals follow
         self._extra = session.telerobot.record_values if session.telerobot is not None else None
-        # the row is packed straight into the ring's slot, in one compiled call (`_kernels.pack_row`);
-        # what never changes is bound here: the ring's rows and its claim and publish, where the
-        # therapist's position comes from (`Scenario.therapist_parts`)
-        self._pack = _kernels.pack_row
-        self._rows, self._claim, self._publish = self.writer.rows, self.writer.claim, self.writer.publish
+        # the slot claimed, the row packed straight into it and published, in one compiled call
+        # (`_kernels.record_row`); what never changes is bound here: the ring's rows, its writer's
+        # state and counters, where the therapist's position comes from (`Scenario.therapist_parts`)
+        self._record = _kernels.record_row
+        writer = self.writer
+        self._slot, self._counters, self._rows = writer.slot_state, writer.counters, writer.rows
+        self._publish = self._extra is None  # a telerobot's values go into the slot before it is published
         primary = session.primary
         self._therapist = primary.therapist_parts if primary is not None else self._no_therapist
         z, none = np.zeros(7), np.zeros(0)  # compile (or load numba's disk cache) here, not on the first tick
         for along in (none, z[:3]):
-            self._pack(np.zeros((1, width + 1)), 0, 0.0, z[:3], z[:3], z, z[:6], z[:6], z[:3], z[:3], z[:3], z[:3],
-                       along, z[:1], z[:3], z[:3], 0.0, False, 0.0, self._no_markers, width)
+            self._record(np.array([0, 0, 2]), np.zeros(8 * 16, np.uint64)[::8], True, np.zeros((2, width + 1)), 0.0,
+                         z[:3], z[:3], z, z[:6], z[:6], z[:3], z[:3], z[:3], z[:3], along, z[:1], z[:3], z[:3], 0.0,
+                         False, 0.0, self._no_markers, width)
         self._last_progress: dict[str, float] = {}
         self._tripped = None
         self.writer.event(0.0, "mode", {"mode": session.mode})
@@ -93,29 +96,26 @@ class SessionRecorder:
 
     def tick(self, t: float) -> None:
         s = self.session
-        loop = s.loop
-        i = self._claim()  # the ring's next slot (-1: full, the row is dropped and counted)
-        if i >= 0:
-            state, sample, sent, markers = loop.state, s.sample, loop.sent, s.markers
-            at, along, rail = self._therapist()
-            humans = s.humans
-            patient, therapist = (sample.patient_force, sample.therapist_force) if humans else (self._nan, self._nan)
-            row_markers = markers.row if markers is not None else self._no_markers
-            try:
-                self._pack(self._rows, i, t, sample.tool_position, sample.tool_velocity, state.q, sent.values,
-                           state.wrench_sensor, loop.hand_wrench, loop.contact_wrench, patient, at, along, rail,
-                           therapist, sample.assist_force, s.mean_progress_cached, sent.mode == "hold", s.lateness,
-                           row_markers, self._width)
-            except TypeError:  # not float64 vectors and floats: as such (the kernel's signature takes nothing else)
-                pieces = (sample.tool_position, sample.tool_velocity, state.q, sent.values, state.wrench_sensor,
-                          loop.hand_wrench, loop.contact_wrench, patient, at, along, rail, therapist,
-                          sample.assist_force)
-                self._pack(self._rows, i, float(t), *(np.asarray(p, dtype=float).reshape(-1) for p in pieces),
-                           float(s.mean_progress_cached), sent.mode == "hold", float(s.lateness),
-                           np.asarray(row_markers, dtype=float).reshape(-1), self._width)
-            if self._extra is not None:
-                self._extra(self._rows[i, 1 + self._width:])
-            self._publish()
+        loop, sample, markers = s.loop, s.sample, s.markers
+        state, sent = loop.state, loop.sent
+        at, along, rail = self._therapist()
+        patient, therapist = (sample.patient_force, sample.therapist_force) if s.humans else (self._nan, self._nan)
+        row_markers = markers.row if markers is not None else self._no_markers
+        try:  # the ring's next slot (-1: full, the row is dropped and counted), filled and published
+            i = self._record(self._slot, self._counters, self._publish, self._rows, t, sample.tool_position,
+                             sample.tool_velocity, state.q, sent.values, state.wrench_sensor, loop.hand_wrench,
+                             loop.contact_wrench, patient, at, along, rail, therapist, sample.assist_force,
+                             s.mean_progress_cached, sent.mode == "hold", s.lateness, row_markers, self._width)
+        except TypeError:  # not float64 vectors and floats: as such (the kernel's signature takes nothing else)
+            pieces = (sample.tool_position, sample.tool_velocity, state.q, sent.values, state.wrench_sensor,
+                      loop.hand_wrench, loop.contact_wrench, patient, at, along, rail, therapist, sample.assist_force)
+            i = self._record(self._slot, self._counters, self._publish, self._rows, float(t),
+                             *(np.asarray(p, dtype=float).reshape(-1) for p in pieces), float(s.mean_progress_cached),
+                             sent.mode == "hold", float(s.lateness), np.asarray(row_markers, dtype=float).reshape(-1),
+                             self._width)
+        if i >= 0 and not self._publish:
+            self._extra(self._rows[i, 1 + self._width:])
+            self.writer.publish()
         tripped = loop.safety.tripped
         if tripped is not self._tripped:
             self._tripped = tripped
