@@ -32,8 +32,7 @@ SIGNALS = (
     ("therapist.force", 3, "N"), ("assist.force", 3, "N"), ("goal.progress", 1, ""), ("safety.hold", 1, ""),
     ("loop.lateness", 1, "s"),
 ) + MARKER_SIGNALS
-_NONE = np.zeros(0)
-_NONE.flags.writeable = False
+_NONE = np.zeros(0)  # no values (left writeable: nothing can be written, and numba takes it faster)
 PROGRESS_EVENT_STEP = 0.01  # a goal_progress event whenever a goal's progress moved this much
 SUPERVISE_RATE_HZ = 10.0  # how often the session checks that its recorder process lives
 SUPERVISE_OFFSET_TICKS = 7  # on ticks of its own (off the goals', markers' and progress' ticks)
@@ -47,6 +46,7 @@ class SessionRecorder:
 
     def __init__(self, recording, session):
         from . import _kernels
+        from .world import Scenario
 
         self.recording, self.session = recording, session
         self.writer = recording.writer()
@@ -67,6 +67,13 @@ class SessionRecorder:
         self._publish = self._extra is None  # a telerobot's values go into the slot before it is published
         primary = session.primary
         self._therapist = primary.therapist_parts if primary is not None else self._no_therapist
+        # the same arrays every tick where the scenario has no therapist's end (the base's zeros)
+        self._therapist_fixed = self._therapist() if primary is None or (
+            type(primary).therapist_parts is Scenario.therapist_parts
+            and type(primary).therapist_position is Scenario.therapist_position) else None
+        # and what a session fixes when it is built: its loop, tick sample, humans, markers channel
+        self._loop, self._sample, self._humans = session.loop, session.sample, session.humans
+        self._markers_row = session.markers.row if session.markers is not None else self._no_markers
         z, none = np.zeros(7), np.zeros(0)  # compile (or load numba's disk cache) here, not on the first tick
         for along in (none, z[:3]):
             self._record(np.array([0, 0, 2]), np.zeros(8 * 16, np.uint64)[::8], True, np.zeros((2, width + 1)), 0.0,
@@ -95,12 +102,14 @@ class SessionRecorder:
         return self._zeros, _NONE, _NONE  # np.zeros(3)'s values (`Session.therapist_position`)
 
     def tick(self, t: float) -> None:
-        s = self.session
-        loop, sample, markers = s.loop, s.sample, s.markers
+        s, loop, sample = self.session, self._loop, self._sample
         state, sent = loop.state, loop.sent
-        at, along, rail = self._therapist()
-        patient, therapist = (sample.patient_force, sample.therapist_force) if s.humans else (self._nan, self._nan)
-        row_markers = markers.row if markers is not None else self._no_markers
+        at, along, rail = self._therapist_fixed or self._therapist()
+        if self._humans:
+            patient, therapist = sample.patient_force, sample.therapist_force
+        else:
+            patient = therapist = self._nan
+        row_markers = self._markers_row
         try:  # the ring's next slot (-1: full, the row is dropped and counted), filled and published
             i = self._record(self._slot, self._counters, self._publish, self._rows, t, sample.tool_position,
                              sample.tool_velocity, state.q, sent.values, state.wrench_sensor, loop.hand_wrench,

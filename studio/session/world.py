@@ -117,8 +117,7 @@ class Scenario(abc.ABC):
 
 _NO_FORCE = np.zeros(3)
 _NO_FORCE.flags.writeable = False
-_NONE = np.zeros(0)
-_NONE.flags.writeable = False
+_NONE = np.zeros(0)  # no values (left writeable: nothing can be written, and numba takes it faster)
 _STILL = _NO_FORCE  # a zero reference velocity (the hand's step takes read-only vectors as they are)
 
 
