@@ -295,7 +295,13 @@ _ZERO3.flags.writeable = False
 
 def _reads_kinematics(scenario) -> bool:
     """Whether a scenario's goal reads MuJoCo's kinematics of the scene (body poses, not only qpos):
-    its tracker's, or the scenario's own where it scores itself; yes unless it says not."""
+    its tracker's, or the scenario's own where it scores itself; yes unless it says not, or its
+    tracker reads only body positions (`Tracker.reads_body_positions`) that the scenario's `mirror`
+    writes as `mj_kinematics` would (`mirrored_body_positions`)."""
+    tracker = scenario.tracker
+    read = getattr(tracker, "reads_body_positions", ()) if tracker is not None else ()
+    if read and set(read) <= set(getattr(scenario, "mirrored_body_positions", ())):
+        return False
     return bool(getattr(scenario.tracker if scenario.tracker is not None else scenario, "reads_kinematics", True))
 
 

@@ -374,9 +374,17 @@ class CrateScenario(Scenario):
         again = [Waypoint(over, 0.2), Waypoint(swing, 0.1), Waypoint(lift, 0.1), Waypoint(back, 1.0)]
         self.plan = Reach(place.tool_start, [Waypoint(handle, 0.6)] + there + again,
                           _abilities(place).speed, start_time=0.3, repeat=True, loop_from=1)
-        body = scene.model.body(goal["object"]).id
-        self.free_qpos = int(scene.model.jnt_qposadr[scene.model.body_jntadr[body]])
+        model = scene.model
+        body = model.body(goal["object"]).id
+        self.free_qpos = int(model.jnt_qposadr[model.body_jntadr[body]])
         self.body_from_handle = place.data.xpos[body] - place.data.site_xpos[targets.held_site_id]
+        # A body whose one joint is free has its position copied from its qpos by `mj_kinematics`
+        # (and nothing else in it moves in the goals' scene): `mirror` writes that copy too, so the
+        # tracker, which reads only this body's position, needs no kinematics of the whole scene.
+        self.body = body
+        free = model.body_jntnum[body] == 1 and model.jnt_type[model.body_jntadr[body]] == mujoco_free_joint()
+        self.mirrored_body_positions = (int(body),) if free else ()
+        self._mirror_data = self._qpos = self._xpos = None
 
     @staticmethod
     def _swing_point(a, b, height: float, reach_out_m: float = 0.55) -> np.ndarray:
@@ -391,8 +399,21 @@ class CrateScenario(Scenario):
         return self.hand.step(self.dt, x, v, ref, ref_v)
 
     def mirror(self, data, state):
-        handle_world = self.place.base_pos + self.place.base_rot @ self.load.position
-        data.qpos[self.free_qpos:self.free_qpos + 3] = handle_world + self.body_from_handle
+        if data is not self._mirror_data:  # the views of this data's crate position (qpos; xpos)
+            a = self.free_qpos
+            self._mirror_data, self._qpos, self._xpos = data, data.qpos[a:a + 3], data.xpos[self.body]
+        place = self.place
+        handle_world = place.base_rot @ self.load.position
+        np.add(place.base_pos, handle_world, out=handle_world)  # base_pos + base_rot @ position
+        np.add(handle_world, self.body_from_handle, out=self._qpos)
+        if self.mirrored_body_positions:
+            self._xpos[:] = self._qpos  # what mj_kinematics copies there
+
+
+def mujoco_free_joint() -> int:
+    import mujoco
+
+    return int(mujoco.mjtJoint.mjJNT_FREE)
 
 
 def _support_size(scene, level: str) -> tuple[float, float]:

@@ -103,6 +103,8 @@ class Tracker(abc.ABC):
     # whether `update` reads MuJoCo's kinematics of `data` (body or site poses, contacts), not only
     # `qpos` and the state's arrays: a runtime that mirrors qpos may then skip `mj_kinematics` for it
     reads_kinematics: ClassVar[bool] = True
+    # where the kinematics it reads are only some bodies' positions (`data.xpos`): their ids
+    reads_body_positions: tuple[int, ...] = ()
 
     def __init__(self, goal: GoalSpec):
         self.goal = goal

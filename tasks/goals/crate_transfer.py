@@ -25,6 +25,7 @@ class CrateTracker(Tracker):
         super().__init__(goal)
         rt = scene.resolved
         self.body = scene.ids.bodies[goal.object]
+        self.reads_body_positions = (int(self.body),)  # its height, `update`'s one read of the kinematics
         self.visits = scoring.LevelVisits({"from": rt.level_height(goal.from_level),
                                            "to": rt.level_height(goal.to_level)})
         self.repetitions = int(goal.repetitions)

@@ -94,11 +94,13 @@ def test_goals_see_the_same_with_kinematics_only_where_read(name):
         progress = []
         for _ in range(60):
             session.run(0.05)
-            progress.append({gid: sc.score().to_json() for gid, sc in session.scenarios.items()})
+            progress.append({gid: (sc.score().to_json(), getattr(sc.tracker, "count", None),
+                                   getattr(getattr(sc.tracker, "visits", None), "last", None))
+                             for gid, sc in session.scenarios.items()})
         runs.append((progress, session))
     (want, reference), (got, lazy) = runs
     assert got == want
-    assert lazy._kinematics_each_tick == (name == "crate_lift")  # only the crate's height is a body pose
+    assert not lazy._kinematics_each_tick  # a crate's height: its position, mirrored as mj_kinematics copies it
     data = lazy.scene_data
     np.testing.assert_array_equal(data.qpos, reference.scene_data.qpos)
     for field in ("xpos", "xquat", "xmat", "geom_xpos", "site_xpos"):
@@ -163,3 +165,27 @@ def test_progress_events_written_a_tick_later_are_the_same_events(tmp_path, name
     assert none == 0 and some >= 1  # the second did defer
     assert sum(kind == "goal_progress" for _, kind, _ in once) >= 3
     assert later == once
+
+
+
+def test_a_mirrored_crate_position_is_what_mj_kinematics_computes():
+    """The crate's scenario writes its body's position as `mj_kinematics` copies it from qpos (a
+    body whose one joint is free), so its tracker reads what a full kinematics pass would give."""
+    import mujoco
+
+    import studio.session as session_api
+
+    session = session_api.build(templates.make("crate_lift"))
+    scenario = session.primary
+    assert scenario.mirrored_body_positions == (scenario.body,) == scenario.tracker.reads_body_positions
+    fresh = mujoco.MjData(session.scene.model)
+    heights = set()
+    for _ in range(40):
+        session.run(0.1)
+        data = session._scene_data  # as the tracker saw it (not the lazily completed `scene_data`)
+        fresh.qpos[:] = data.qpos
+        mujoco.mj_kinematics(session.scene.model, fresh)
+        np.testing.assert_array_equal(data.xpos[scenario.body], fresh.xpos[scenario.body])
+        heights.add(float(data.xpos[scenario.body, 2]))
+    assert len(heights) > 10  # it was carried
+    session.close()
