@@ -238,23 +238,24 @@ def pack_row(rows, i, t, tool_position, tool_velocity, q, sent, wrench, hand, co
     _put(row, at + 3, markers, markers.shape[0])
 
 
-@njit(types.int64(types.int64[::1], types.Array(types.uint64, 1, "A"), types.boolean, types.float64[:, ::1],
+@njit(types.int64(types.int64[::1], types.Array(types.uint64, 1, "A"), types.float64[:, ::1],
                   types.float64, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, _IN, types.float64,
                   types.boolean, types.float64, _IN, types.int64), cache=True)
-def record_row(ring, counters, publish, rows, t, tool_position, tool_velocity, q, sent, wrench, hand, contact,
+def record_row(ring, counters, rows, t, tool_position, tool_velocity, q, sent, wrench, hand, contact,
                patient_force, therapist_at, therapist_along, therapist_s, therapist_force, assist_force, progress,
                hold, lateness, markers, width):
     """One tick's record row into the ring (`SessionRecorder.tick`): the next slot claimed as
     `RingWriter.claim` does (ring: the writer's `slot_state`; counters: the segment's), the row
-    packed there (`pack_row`, the arguments after rows), and with `publish` handed to the recorder
-    as `RingWriter.publish` does. Returns the slot's index, or -1 (the ring full: the row dropped
-    and counted)."""
+    packed there (`pack_row`, the arguments after ring and counters) and, where the row is those
+    signals alone, handed to the recorder as `RingWriter.publish` does (a row with more columns,
+    a telerobot's, is published by the caller once it has filled them). Returns the slot's
+    index, or -1 (the ring full: the row dropped and counted)."""
     i = claim_slot(ring, counters)
     if i < 0:
         return -1
     pack_row(rows, i, t, tool_position, tool_velocity, q, sent, wrench, hand, contact, patient_force, therapist_at,
              therapist_along, therapist_s, therapist_force, assist_force, progress, hold, lateness, markers, width)
-    if publish:
+    if rows.shape[1] == width + 1:
         publish_slot(ring, counters)
     return i
 

@@ -64,7 +64,9 @@ class SessionRecorder:
         self._record = _kernels.record_row
         writer = self.writer
         self._slot, self._counters, self._rows = writer.slot_state, writer.counters, writer.rows
-        self._publish = self._extra is None  # a telerobot's values go into the slot before it is published
+        if (self._extra is None) != (self._rows.shape[1] == width + 1):  # the kernel publishes rows of SIGNALS alone
+            raise RuntimeError("recording: the ring's rows hold more than SIGNALS but no telerobot fills them")
+        self._safety = session.loop.safety
         primary = session.primary
         self._therapist = primary.therapist_parts if primary is not None else self._no_therapist
         # the same arrays every tick where the scenario has no therapist's end (the base's zeros)
@@ -76,7 +78,7 @@ class SessionRecorder:
         self._markers_row = session.markers.row if session.markers is not None else self._no_markers
         z, none = np.zeros(7), np.zeros(0)  # compile (or load numba's disk cache) here, not on the first tick
         for along in (none, z[:3]):
-            self._record(np.array([0, 0, 2]), np.zeros(8 * 16, np.uint64)[::8], True, np.zeros((2, width + 1)), 0.0,
+            self._record(np.array([0, 0, 2]), np.zeros(8 * 16, np.uint64)[::8], np.zeros((2, width + 1)), 0.0,
                          z[:3], z[:3], z, z[:6], z[:6], z[:3], z[:3], z[:3], z[:3], along, z[:1], z[:3], z[:3], 0.0,
                          False, 0.0, self._no_markers, width)
         self._last_progress: dict[str, float] = {}
@@ -111,21 +113,21 @@ class SessionRecorder:
             patient = therapist = self._nan
         row_markers = self._markers_row
         try:  # the ring's next slot (-1: full, the row is dropped and counted), filled and published
-            i = self._record(self._slot, self._counters, self._publish, self._rows, t, sample.tool_position,
+            i = self._record(self._slot, self._counters, self._rows, t, sample.tool_position,
                              sample.tool_velocity, state.q, sent.values, state.wrench_sensor, loop.hand_wrench,
                              loop.contact_wrench, patient, at, along, rail, therapist, sample.assist_force,
                              s.mean_progress_cached, sent.mode == "hold", s.lateness, row_markers, self._width)
         except TypeError:  # not float64 vectors and floats: as such (the kernel's signature takes nothing else)
             pieces = (sample.tool_position, sample.tool_velocity, state.q, sent.values, state.wrench_sensor,
                       loop.hand_wrench, loop.contact_wrench, patient, at, along, rail, therapist, sample.assist_force)
-            i = self._record(self._slot, self._counters, self._publish, self._rows, float(t),
+            i = self._record(self._slot, self._counters, self._rows, float(t),
                              *(np.asarray(p, dtype=float).reshape(-1) for p in pieces), float(s.mean_progress_cached),
                              sent.mode == "hold", float(s.lateness), np.asarray(row_markers, dtype=float).reshape(-1),
                              self._width)
-        if i >= 0 and not self._publish:
+        if i >= 0 and self._extra is not None:  # a telerobot's columns, then the row published
             self._extra(self._rows[i, 1 + self._width:])
             self.writer.publish()
-        tripped = loop.safety.tripped
+        tripped = self._safety.tripped
         if tripped is not self._tripped:
             self._tripped = tripped
             if tripped is not None:
