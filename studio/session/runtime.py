@@ -91,6 +91,7 @@ class Session:
         self._push_kernel(np.eye(3), _ZERO3, _ZERO3, self._wrench)  # compile (or load the disk cache) here
         self._affine(_ZERO3, np.eye(3), _ZERO3, np.zeros(3))
         self._goals_frame, self._arm_ids, self._arm_qpos = _kernels.goals_frame, None, None
+        self._qpos_data = self._qpos = None
         self._goals_frame(np.zeros(7), np.arange(7), np.zeros(7), _ZERO3, np.eye(3), _ZERO3, np.zeros(3))
         import mujoco
 
@@ -212,8 +213,10 @@ class Session:
             # qpos[arm] = q, state.tool_pos = base_pos + base_rot @ tool_position (one compiled call)
             if ids.arm_qpos is not self._arm_ids:
                 self._arm_ids, self._arm_qpos = ids.arm_qpos, np.asarray(ids.arm_qpos).astype(np.int64)
+            if data is not self._qpos_data:  # data.qpos (MjData makes a new view at every read)
+                self._qpos_data, self._qpos = data, data.qpos
             try:
-                self._goals_frame(data.qpos, self._arm_qpos, robot.q, self.base_pos, self.base_rot,
+                self._goals_frame(self._qpos, self._arm_qpos, robot.q, self.base_pos, self.base_rot,
                                   self.sample.tool_position, state.tool_pos)
             except TypeError:  # not float64 arrays
                 data.qpos[ids.arm_qpos] = robot.q

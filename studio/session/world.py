@@ -107,6 +107,14 @@ class Scenario(abc.ABC):
     def mirror(self, data, state) -> None:
         """Write the virtual objects' state into the scene's `data` (and `state`) for the tracker."""
 
+    _mirror_data = _mirror_qpos = None
+
+    def _qpos_of(self, data):
+        """data.qpos, its view kept per data (MjData makes a new one at every read)."""
+        if data is not self._mirror_data:
+            self._mirror_data, self._mirror_qpos = data, data.qpos
+        return self._mirror_qpos
+
     def update(self, t: float, state=None) -> None:
         if self.tracker is not None and state is not None:
             self.tracker.update(state, t)
@@ -314,7 +322,7 @@ class DrawerScenario(Scenario):
         return DrawerSlave(self)
 
     def mirror(self, data, state):
-        data.qpos[self.slide_qpos] = self.opening()
+        self._qpos_of(data)[self.slide_qpos] = self.opening()
 
 
 # ------------------------------------------------------------------------ crate (PILE-like)
@@ -384,7 +392,7 @@ class CrateScenario(Scenario):
         self.body = body
         free = model.body_jntnum[body] == 1 and model.jnt_type[model.body_jntadr[body]] == mujoco_free_joint()
         self.mirrored_body_positions = (int(body),) if free else ()
-        self._mirror_data = self._qpos = self._xpos = None
+        self._crate_data = self._qpos = self._xpos = None
 
     @staticmethod
     def _swing_point(a, b, height: float, reach_out_m: float = 0.55) -> np.ndarray:
@@ -399,9 +407,9 @@ class CrateScenario(Scenario):
         return self.hand.step(self.dt, x, v, ref, ref_v)
 
     def mirror(self, data, state):
-        if data is not self._mirror_data:  # the views of this data's crate position (qpos; xpos)
+        if data is not self._crate_data:  # the views of this data's crate position (qpos; xpos)
             a = self.free_qpos
-            self._mirror_data, self._qpos, self._xpos = data, data.qpos[a:a + 3], data.xpos[self.body]
+            self._crate_data, self._qpos, self._xpos = data, data.qpos[a:a + 3], data.xpos[self.body]
         place = self.place
         handle_world = place.base_rot @ self.load.position
         np.add(place.base_pos, handle_world, out=handle_world)  # base_pos + base_rot @ position
@@ -507,8 +515,9 @@ class BarScenario(Scenario):
         return BarSlave(self)
 
     def mirror(self, data, state):
-        data.qpos[self.tilt_qpos] = self.bar.angle
-        data.qpos[self.slide_qpos] = -self.bar.slider  # the asset's slide runs towards the robot's end
+        qpos = self._qpos_of(data)
+        qpos[self.tilt_qpos] = self.bar.angle
+        qpos[self.slide_qpos] = -self.bar.slider  # the asset's slide runs towards the robot's end
 
 
 # ------------------------------------------------------------------------ telerobotic slaves (ch. 3, 6)
@@ -671,7 +680,7 @@ class GaitScenario(Scenario):
 
     def mirror(self, data, state):
         if self.hoist_qpos is not None:
-            data.qpos[self.hoist_qpos] = self.harness.dynamics.s
+            self._qpos_of(data)[self.hoist_qpos] = self.harness.dynamics.s
 
     def update(self, t, state=None):
         if state is not None:
