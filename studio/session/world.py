@@ -393,6 +393,10 @@ class CrateScenario(Scenario):
         free = model.body_jntnum[body] == 1 and model.jnt_type[model.body_jntadr[body]] == mujoco_free_joint()
         self.mirrored_body_positions = (int(body),) if free else ()
         self._crate_data = self._qpos = self._xpos = None
+        from . import _kernels
+
+        self._offset = _kernels.offset_point
+        self._offset(_NO_FORCE, _NO_FORCE, _NO_FORCE, np.zeros(3), True, np.zeros(3))  # compile here
 
     @staticmethod
     def _swing_point(a, b, height: float, reach_out_m: float = 0.55) -> np.ndarray:
@@ -411,11 +415,15 @@ class CrateScenario(Scenario):
             a = self.free_qpos
             self._crate_data, self._qpos, self._xpos = data, data.qpos[a:a + 3], data.xpos[self.body]
         place = self.place
-        handle_world = place.base_rot @ self.load.position
-        np.add(place.base_pos, handle_world, out=handle_world)  # base_pos + base_rot @ position
-        np.add(handle_world, self.body_from_handle, out=self._qpos)
-        if self.mirrored_body_positions:
-            self._xpos[:] = self._qpos  # what mj_kinematics copies there
+        # qpos = (base_pos + base_rot @ position) + body_from_handle, numpy's matmul and adds, and
+        # where the body is free, xpos the same (what mj_kinematics copies there)
+        try:
+            self._offset(place.base_pos, place.base_rot @ self.load.position, self.body_from_handle, self._qpos,
+                         bool(self.mirrored_body_positions), self._xpos)
+        except TypeError:  # not float64 vectors
+            self._qpos[:] = place.base_pos + place.base_rot @ self.load.position + self.body_from_handle
+            if self.mirrored_body_positions:
+                self._xpos[:] = self._qpos
 
 
 def mujoco_free_joint() -> int:

@@ -182,10 +182,15 @@ def test_a_mirrored_crate_position_is_what_mj_kinematics_computes():
     heights = set()
     for _ in range(40):
         session.run(0.1)
+        while session.loop.scheduler.tick % 10 != 1:  # just after a goals tick (every 10th, from tick 0)
+            session.step()
         data = session._scene_data  # as the tracker saw it (not the lazily completed `scene_data`)
         fresh.qpos[:] = data.qpos
         mujoco.mj_kinematics(session.scene.model, fresh)
         np.testing.assert_array_equal(data.xpos[scenario.body], fresh.xpos[scenario.body])
+        place, a = scenario.place, scenario.free_qpos  # the mirror's qpos, spelled out in numpy
+        np.testing.assert_array_equal(data.qpos[a:a + 3], place.base_pos + place.base_rot @ scenario.load.position
+                                      + scenario.body_from_handle)
         heights.add(float(data.xpos[scenario.body, 2]))
     assert len(heights) > 10  # it was carried
     session.close()
