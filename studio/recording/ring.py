@@ -150,18 +150,22 @@ class EventWriter:
         self._views, self._slots, self._line = views, slots, head
         self._n = views.layout.event_slots
         self._slot_bytes = views.layout.event_slot_bytes
+        self._limit = views.layout.max_event_bytes
         self._head = int(views.counters[head])
+        self._tail = int(views.counters[head + 1])  # the consumer's, as last read
 
     def put(self, t: float, kind: str, payload: dict | None = None) -> bool:
         """Queue one event; False (and counted) if the ring is full. Never blocks.
 
         Raises ValueError for an event that is not JSON or does not fit a slot (a programming
         error, caught by the tests rather than lost at run time)."""
-        data = encode_event(kind, payload, self._views.layout.max_event_bytes)
+        data = encode_event(kind, payload, self._limit)
         counters = self._views.counters
-        if self._head - int(counters[self._line + 1]) >= self._n:
-            counters[self._line + 2] += 1
-            return False
+        if self._head - self._tail >= self._n:  # looks full: see how far the consumer has got
+            self._tail = int(counters[self._line + 1])
+            if self._head - self._tail >= self._n:
+                counters[self._line + 2] += 1
+                return False
         offset = (self._head % self._n) * self._slot_bytes
         EVENT_PREFIX.pack_into(self._slots, offset, float(t), len(data))
         start = offset + EVENT_PREFIX.size

@@ -304,3 +304,27 @@ def test_deferred_events_are_written_in_order_at_flush_before_an_event_or_at_clo
     events = [(e.t, e.kind, e.payload.get("goal", e.payload.get("reason"))) for e in open_session(tmp_path / "s").events()]
     assert events[:5] == [(0.1, "goal_progress", "a"), (0.1, "goal_progress", "b"), (0.1, "fault", "test"),
                           (0.2, "goal_progress", "a"), (0.3, "goal_progress", "a")]
+
+
+def test_a_full_event_ring_drops_and_counts_then_takes_events_once_the_reader_commits():
+    """The loop's event ring (4 slots here): a fifth event before the reader has committed any is
+    dropped and counted; once the reader commits, the writer sees the room and writes again, and the
+    reader gets every written event in order (the writer keeps the reader's tail as last read)."""
+    from studio.recording.ring import RingReader, RingWriter
+
+    shm, layout = create_segment(3, 4, event_slots=4)
+    try:
+        writer, reader = RingWriter(layout), RingReader(layout)
+        assert all(writer.event(0.1 * k, "mode", {"k": k}) for k in range(4))
+        assert not writer.event(0.5, "mode", {"k": 4}) and reader.events_dropped == 1
+        got = reader.take_events()
+        assert not writer.event(0.6, "mode", {"k": 5})  # taken, not committed: the slots are still the reader's
+        reader.commit_events()
+        assert writer.event(0.7, "mode", {"k": 6}) and writer.event(0.8, "mode", {"k": 7})
+        got += reader.take_events()
+        assert [p["k"] for _, _, p in got] == [0, 1, 2, 3, 6, 7] and reader.events_dropped == 2
+        writer.close()
+        reader.close()
+    finally:
+        shm.close()
+        shm.unlink()
