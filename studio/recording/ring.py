@@ -192,8 +192,9 @@ def encode_event(kind: str, payload: dict | None, limit: int) -> bytes:
 def claim_slot(ring, counters):
     """`RingWriter.claim` on the writer's own state `ring` (int64: rows written, the consumer's tail
     as last read, capacity) and the segment's `counters`: the slot's index, or -1 (counted as
-    dropped) when the ring is full. Plain array code, the one definition: the session recorder's
-    compiled row (`studio.session._kernels.record_row`) runs it compiled."""
+    dropped) when the ring is full. Plain array code, the one definition: `RingWriter` runs it on
+    memoryviews of those arrays, the session recorder's row kernel
+    (`studio.session._kernels.record_row`) compiled on the arrays."""
     head = ring[0]
     if head - ring[1] >= ring[2]:  # looks full: see how far the recorder has got
         ring[1] = counters[SIG_TAIL]
@@ -226,6 +227,9 @@ class RingWriter:
         # the producer's own state: rows written (head), the consumer's tail as last read, capacity
         self.slot_state = np.array([int(self._counters[SIG_HEAD]), int(self._counters[SIG_TAIL]), layout.capacity],
                                    dtype=np.int64)
+        # the same memory as memoryviews, for claim and publish run as Python: their items are Python
+        # ints (numpy's scalars would make a Python claim and publish twice as slow)
+        self._slot_view, self._counters_view = memoryview(self.slot_state), memoryview(self._counters)
         self._events = EventWriter(self._views, self._views.loop_events, LOOP_EV_HEAD)
         self._deferred: list = []  # events of `defer`, not yet written
 
@@ -256,11 +260,11 @@ class RingWriter:
         """For a producer that fills the next row in place: the index in `rows` of its slot (time,
         then the row), to fill and then `publish`; -1, and the row counted as dropped, if the
         recorder is behind and the ring full (as `write`)."""
-        return int(claim_slot(self.slot_state, self._counters))
+        return int(claim_slot(self._slot_view, self._counters_view))
 
     def publish(self) -> None:
         """Hand the slot `claim` gave, now filled, to the recorder (one store of the new head)."""
-        publish_slot(self.slot_state, self._counters)
+        publish_slot(self._slot_view, self._counters_view)
 
     def event(self, t: float, kind: str, payload: dict | None = None) -> bool:
         """Record an event (mode change, goal progress, fault, command) at time t; never blocks.
@@ -293,6 +297,8 @@ class RingWriter:
         if getattr(self, "_views", None) is not None:
             if self._deferred:
                 self.flush()
+            self._slot_view.release()
+            self._counters_view.release()  # (a view pins the segment's mmap)
             self._rows = self.rows = self._counters = self.counters = None
             self._events = None
             self._views.release()
