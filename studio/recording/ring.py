@@ -247,13 +247,14 @@ class RingWriter:
         """Record one tick: time t (s) and `row` (width,) float64 in the signals' order.
 
         Returns False, and counts the row as dropped, if the recorder is behind and the ring full."""
-        i = self.claim()
+        state, counters = self._slot_view, self._counters_view
+        i = claim_slot(state, counters)  # `claim`
         if i < 0:
             return False
         slot = self._rows[i]
         slot[0] = t
         slot[1:] = row
-        self.publish()
+        publish_slot(state, counters)  # `publish`
         return True
 
     def claim(self) -> int:
