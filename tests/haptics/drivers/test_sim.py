@@ -1,6 +1,5 @@
 """The MuJoCo sim driver: base-frame state, wrist sensor, patient force, commands, determinism."""
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from haptics.robot.rotations import quat_to_matrix
