@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import njit, types
 
-from .admittance import NOT_FINITE, NOT_SIX, OK  # the step's codes, which Admittance.step reads
+OK, NOT_FINITE, NOT_SIX = 0, -1, -2  # what the step returns (`Admittance.step` binds them)
 
 _IN = types.Array(types.float64, 1, "A", readonly=True)  # the wrench: any 1-D float64 array, else a TypeError
 

@@ -19,7 +19,6 @@ from scipy.linalg import block_diag
 
 AXES = ("x", "y", "z", "rx", "ry", "rz")
 N_AXES = 6
-OK, NOT_FINITE, NOT_SIX = 0, -1, -2  # what the compiled step returns (`haptics._admittance_kernels`)
 
 
 @dataclass(frozen=True)
@@ -86,6 +85,7 @@ class Admittance:
         from . import _admittance_kernels  # the step, compiled (numba); loaded here, not on import
 
         self._kernel = _admittance_kernels.admittance_step
+        self._not_finite, self._not_six = _admittance_kernels.NOT_FINITE, _admittance_kernels.NOT_SIX
         _admittance_kernels.warm(self._xw, self._step_matrix, self._mask)  # compile here, not on the first tick
 
     @classmethod
@@ -125,10 +125,10 @@ class Admittance:
             code = self._kernel(wrench, self._xw, self._step_matrix, self._mask, out)
         except TypeError:  # other sequences of numbers: as a float64 array
             w = np.asarray(wrench, dtype=float)
-            code = self._kernel(w, self._xw, self._step_matrix, self._mask, out) if w.ndim == 1 else NOT_SIX
-        if code == NOT_SIX:
+            code = self._kernel(w, self._xw, self._step_matrix, self._mask, out) if w.ndim == 1 else self._not_six
+        if code == self._not_six:
             raise ValueError(f"wrench: must be 6 numbers (fx, fy, fz, tx, ty, tz), got shape {np.shape(wrench)}")
-        if code == NOT_FINITE:
+        if code == self._not_finite:
             raise ValueError("wrench: NaN or infinite value; the admittance keeps its state")
         return out
 

@@ -101,6 +101,10 @@ class Scheduler:
     def runs(self, name: str) -> int:
         return next(t.runs for t in self._tasks if t.name == name)
 
+    def rate(self, name: str) -> float:
+        """The rate (Hz) of the task `name`."""
+        return next(t.rate_hz for t in self._tasks if t.name == name)
+
     def step(self) -> float:
         """Run the tasks due on the current tick, then advance one tick. Returns the tick's time."""
         tick = self.tick

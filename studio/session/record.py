@@ -86,13 +86,12 @@ class SessionRecorder:
         self.writer.event(0.0, "mode", {"mode": session.mode})
 
     def attach(self) -> None:
-        from .runtime import PROGRESS_RATE_HZ
-
         scheduler = self.session.loop.scheduler
         scheduler.add("record", scheduler.base_rate_hz, self.tick)
         # the progress tick's goal_progress events are encoded and written on the tick after it
-        scheduler.add("record_events", PROGRESS_RATE_HZ, self._write_events,
-                      offset_ticks=_offset(scheduler, PROGRESS_RATE_HZ, PROGRESS_EVENTS_OFFSET_TICKS))
+        progress_hz = scheduler.rate("progress")
+        scheduler.add("record_events", progress_hz, self._write_events,
+                      offset_ticks=_offset(scheduler, progress_hz, PROGRESS_EVENTS_OFFSET_TICKS))
         if hasattr(self.recording, "supervise"):  # the owner's side (not a worker's ring writer)
             scheduler.add("recorder_watch", SUPERVISE_RATE_HZ, self.recording.supervise,
                           offset_ticks=_offset(scheduler, SUPERVISE_RATE_HZ, SUPERVISE_OFFSET_TICKS))
