@@ -11,6 +11,8 @@ import pytest
 
 from studio.session.humans import NOISE_BLOCK, Abilities, Hand, Reach, Waypoint
 
+from .conftest import recorded_rows
+
 
 def closed_form_reference(t, plan):
     """Position and velocity of a minimum-jerk plan at t, from the closed form
@@ -151,7 +153,6 @@ def test_recorded_rows_read_back_as_the_signals_they_were_packed_from(tmp_path):
     from tasks import templates
 
     import studio.session as session_api
-    from studio.recording import open_session
     from studio.session import record
 
     session = session_api.build(templates.make("drawer"))
@@ -169,13 +170,8 @@ def test_recorded_rows_read_back_as_the_signals_they_were_packed_from(tmp_path):
             [s.mean_progress_cached, 1.0 if loop.sent.mode == "hold" else 0.0, s.lateness], s.markers.row]))
     recorder.close("completed")
     session.close()
-    back = open_session(tmp_path / "s")
-    columns = []
-    for name, size, unit in record.SIGNALS:
-        t, values = back.signal(name)
-        assert back.units[name] == unit
-        columns.append(np.asarray(values, float).reshape(len(t), size))
-    rows = np.hstack(columns)
+    back, rows = recorded_rows(tmp_path / "s")
+    assert all(back.units[name] == unit for name, _, unit in record.SIGNALS)
     assert rows.shape[1] == sum(size for _, size, _ in record.SIGNALS)
     t, _ = back.signal("robot.q")
     assert len(t) == len(expected) and np.allclose(np.diff(t), session.loop.dt)

@@ -8,6 +8,8 @@ import pytest
 from studio.session.markers import MARKER_WIDTH
 from tasks import templates
 
+from .conftest import recorded_rows
+
 
 def _expected(session):
     s, loop = session, session.loop
@@ -26,7 +28,6 @@ def _expected(session):
                                                                                      ("bar_lift", "demonstrate")])
 def test_every_recorded_row_is_the_ticks_values(tmp_path, name, mode):
     import studio.session as session_api
-    from studio.recording import open_session
     from studio.session import record
 
     session = session_api.build(templates.make(name), mode=mode)
@@ -39,12 +40,7 @@ def test_every_recorded_row_is_the_ticks_values(tmp_path, name, mode):
         moved.add(session.therapist_position.tobytes())
     recorder.close("completed")
     session.close()
-    back = open_session(tmp_path / "s")
-    columns = []
-    for signal, size, _ in record.SIGNALS:
-        t, values = back.signal(signal)
-        columns.append(np.asarray(values, float).reshape(len(t), size))
-    rows = np.hstack(columns)
+    back, rows = recorded_rows(tmp_path / "s")
     assert rows.shape == (250, sum(size for _, size, _ in record.SIGNALS))
     np.testing.assert_array_equal(rows, np.array(expected))
     if name in ("drawer", "treadmill_gait") or (name, mode) == ("bar_lift", "demonstrate"):
