@@ -1,10 +1,18 @@
 import os
+import signal
 from pathlib import Path
 
 import pytest
 
 # MuJoCo's offscreen renderer on a machine without a screen or GPU.
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# A test run started in the background by a non-interactive shell (`... &` in a script) inherits
+# SIGINT ignored, and so would every command a test starts (Python leaves an ignored SIGINT ignored):
+# the tests that stop a command with Ctrl+C would then wait for it in vain. A handler here is reset
+# to the default in each child, so their Ctrl+C is live again.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 # Debian's Chromium, driven by Playwright (no browser download): one per test worker, shared by the
 # editor's and the dashboard's browser tests (they run in one xdist group).

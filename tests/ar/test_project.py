@@ -130,7 +130,12 @@ def test_serve_streams_the_projected_view_to_a_page_on_localhost(small_task):
         assert frame.shape == (SMALL[1], SMALL[0], 3)
     finally:
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0
+        try:
+            assert proc.wait(timeout=20) == 0
+        except subprocess.TimeoutExpired:  # not left rendering for the tests after
+            proc.kill()
+            proc.wait()
+            raise
 
 
 def test_the_tracker_source_follows_the_glasses_marker_in_a_camera_stream(small_task, tmp_path):
