@@ -209,8 +209,8 @@ def machine_speed() -> str:
 TICK_PARTS = (("read", lambda s: s.loop.driver, "read"), ("world", lambda s: s.loop.driver, "advance_to"),
               ("wrench", lambda s: s.loop.wrench_processor, "step"), ("wrench", lambda s: s.loop, "_step_quat"),
               ("contact", lambda s: s.loop.renderer, "render"),
-              ("passivity", lambda s: s.loop.contact_observer, "update"),
-              ("passivity", lambda s: s.loop.hand_observer, "update"),
+              ("passivity", lambda s: s.loop.contact_observer, "add_power"),
+              ("passivity", lambda s: s.loop.hand_observer, "add_power"),
               ("admittance", lambda s: s.loop.admittance, "step"), ("safety", lambda s: s.loop.safety, "check"),
               ("send", lambda s: s.loop.driver, "send"))
 
