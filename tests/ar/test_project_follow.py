@@ -19,7 +19,8 @@ from studio.ar.setup import ArSetup
 from studio.cli import main
 from studio.recording import open_session
 
-pytestmark = pytest.mark.slow  # real-time sessions in subprocesses
+# real-time sessions in subprocesses, one at a time with the other such tests (each pins a CPU at SCHED_FIFO)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("realtime")]
 
 def _start(task_path, folder, seconds):
     return subprocess.Popen([sys.executable, "-m", "studio", "run", str(task_path), "--realtime", "--seconds",

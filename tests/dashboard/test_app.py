@@ -183,6 +183,7 @@ def test_reports_open_for_the_patients_own_sessions_only_and_bad_fce_input_is_na
     assert pat.get(f"/patients/{p2}/progress").status_code == 403
 
 
+@pytest.mark.xdist_group("realtime")  # one real-time session at a time: each pins a CPU at SCHED_FIFO
 @pytest.mark.slow
 def test_a_udp_session_runs_against_the_loopback_controller_and_its_estop_holds(dashboard, clinic, login, tmp_path):
     import subprocess

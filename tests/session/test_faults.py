@@ -99,6 +99,7 @@ def test_a_heavy_crate_raises_the_force_limit_above_the_default_but_not_past_the
     assert limits.max_force_n <= session_api.runtime.HARD_FORCE_LIMIT_N
 
 
+@pytest.mark.xdist_group("realtime")  # one real-time session at a time: each pins a CPU at SCHED_FIFO
 @pytest.mark.slow
 def test_ctrl_c_stops_a_realtime_run_cleanly(tmp_path):
     folder = tmp_path / "s"

@@ -95,7 +95,9 @@ def _check(trial: dict) -> float:
     assert recorded.status == "interrupted" and recorded.closed_cleanly, trial
     t, q = recorded.signal("robot.q")
     _, lateness = recorded.signal("loop.lateness")
-    assert trial["written"] - trial["before"] <= 1  # the kill landed while we looked
+    # the kill landed while we looked: within the 20 ms the recording must hold (this process may wait
+    # for a CPU between reading the head and the kill while the session, at SCHED_FIFO, runs on)
+    assert 0 <= trial["written"] - trial["before"] <= 20
     assert len(t) == trial["written"] > 0, f"trial {trial['k']}: {len(t)} ticks recorded of {trial['written']} written"
     np.testing.assert_allclose(t, np.arange(len(t)) * 1e-3, atol=1e-9)  # every tick from 0, in order
     assert np.all(np.isfinite(q)) and recorded.summary["dropped"] == 0
@@ -104,6 +106,7 @@ def _check(trial: dict) -> float:
     return trial["killed_at"] - last_start
 
 
+@pytest.mark.xdist_group("realtime")  # one real-time session at a time: each pins a CPU at SCHED_FIFO
 @pytest.mark.slow
 def test_kill_9_of_a_realtime_session_keeps_every_tick_written_before_it(tmp_path):
     started = time.perf_counter()

@@ -98,6 +98,7 @@ def test_compare_arm_refuses_a_session_without_markers(tmp_path, sim_sessions):
     assert proc.returncode == 2 and "0 usable frame" in proc.stderr, proc.stderr
 
 
+@pytest.mark.xdist_group("realtime")  # one real-time session at a time: each pins a CPU at SCHED_FIFO
 @pytest.mark.slow  # a real-time session in a subprocess
 def test_a_udp_stream_is_recorded_as_sent(tmp_path):
     rng = np.random.default_rng(3)
