@@ -31,7 +31,7 @@ from haptics import (Admittance, Command, ContactMaterial, ContactRenderer, Hapt
 from haptics.robot.rotations import rotation_rows
 from haptics.drivers.sim import SimDriver
 from haptics.drivers.udp import UdpDriver
-from haptics.robot import SIA5, add_arm
+from haptics.robot import SIA5, add_arm, add_handle
 
 GOAL_P99_US = 100.0
 STAGES = ("rotation", "wrench", "contact", "admittance", "safety")
@@ -45,9 +45,7 @@ def wall_session():
     spec = mujoco.MjSpec()
     spec.option.timestep = 0.001
     flange = add_arm(spec, spec.worldbody)
-    handle = flange.add_body(name="handle", pos=list(HANDLE))
-    handle.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], mass=0.3, contype=0, conaffinity=0)
-    handle.add_site(name="handle")
+    add_handle(flange, HANDLE, 0.3)
     probe = SimDriver(spec.compile(), handle_site="handle")
     probe.set_joint_positions(Q0)
     x = probe.read().flange_pos[0] + 0.01

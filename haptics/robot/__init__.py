@@ -6,6 +6,7 @@ from .description import SIA5, ArmDescription, JointDescription, LinkInertia
 
 _LAZY = {
     "add_arm": "mujoco_model",
+    "add_handle": "mujoco_model",
     "build_pinocchio": "kinematics",
     "flange_pose": "kinematics",
     "flange_jacobian": "kinematics",

@@ -58,6 +58,17 @@ def add_arm(
     return flange
 
 
+def add_handle(flange: mujoco.MjsBody, offset_m, mass_kg: float, name: str = "handle",
+               radius_m: float = 0.02) -> mujoco.MjsBody:
+    """A handle on the flange: a body `name` at `offset_m` (flange frame) with a sphere of `mass_kg`
+    that touches nothing (contype 0) and a site `name` where a patient's wrench is applied."""
+    handle = flange.add_body(name=name, pos=[float(c) for c in offset_m])
+    handle.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[radius_m, 0, 0], mass=float(mass_kg), contype=0,
+                    conaffinity=0)
+    handle.add_site(name=name)
+    return handle
+
+
 def _add_link(spec, parent, joint: JointDescription, prefix, gains, lower, upper, angle_scale, face=None):
     body = parent.add_body(name=f"{prefix}{joint.name}_link", pos=list(joint.origin_m))
     body.explicitinertial = True

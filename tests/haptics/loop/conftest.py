@@ -3,7 +3,7 @@ import mujoco
 import numpy as np
 
 from haptics.drivers.sim import SimDriver
-from haptics.robot import add_arm
+from haptics.robot import add_arm, add_handle
 
 Q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
 HANDLE = (0.0, 0.0, 0.05)
@@ -13,9 +13,7 @@ def arm_with_handle():
     spec = mujoco.MjSpec()
     spec.option.timestep = 0.001
     flange = add_arm(spec, spec.worldbody)
-    handle = flange.add_body(name="handle", pos=list(HANDLE))
-    handle.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], mass=0.3, contype=0, conaffinity=0)
-    handle.add_site(name="handle")
+    add_handle(flange, HANDLE, 0.3)
     driver = SimDriver(spec.compile(), handle_site="handle")
     driver.set_joint_positions(Q0)
     return driver

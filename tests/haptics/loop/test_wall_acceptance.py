@@ -18,7 +18,7 @@ from haptics.drivers.sim import SimDriver
 from haptics.forces import ToolLoad, WrenchProcessing, WrenchProcessor
 from haptics.loop import HapticLoop
 from haptics.passivity import passivity_margin
-from haptics.robot import SIA5, add_arm
+from haptics.robot import SIA5, add_arm, add_handle
 from haptics.safety import SafetyLimits, SafetyMonitor
 
 Q0 = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
@@ -35,9 +35,7 @@ def wall_scene(wall_x: float):
     spec = mujoco.MjSpec()
     spec.option.timestep = 0.001
     flange = add_arm(spec, spec.worldbody)
-    handle = flange.add_body(name="handle", pos=list(HANDLE_OFFSET))
-    handle.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0], mass=HANDLE_MASS, contype=0, conaffinity=0)
-    handle.add_site(name="handle")
+    add_handle(flange, HANDLE_OFFSET, HANDLE_MASS)
     # The wall's face at x = wall_x, solid beyond it: a plane whose +z (outward) points to -x.
     spec.worldbody.add_geom(name="task/wall", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.5, 0.5, 0.01],
                             pos=[wall_x, 0, 0.4], quat=[np.cos(-np.pi / 4), 0, np.sin(-np.pi / 4), 0],
