@@ -159,7 +159,7 @@ def chain_compute(seconds: float, repeats: int) -> None:
             times[i] = time.perf_counter_ns() - start
             sched.tick += 1
         runs.append(times)
-    print(f"chain on the sim driver (read + compute + passivity observers + command), physics excluded:")
+    print("chain on the sim driver (read + compute + passivity observers + command), physics excluded:")
     print(f"  wall time  {summary(runs)}")
 
 
