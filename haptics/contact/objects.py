@@ -149,6 +149,11 @@ class PrismaticObject(_GraspedObject):
     def handle_position(self):
         return self.origin + self.axis * self.dynamics.s
 
+    def handle_parts(self) -> tuple:
+        """(origin, axis, state): the arrays `handle_position` is made of, kept live (state[0] is s), so
+        a compiled caller can form origin + axis * s itself each tick without a new array."""
+        return self.origin, self.axis, self.dynamics._state
+
     def render(self, tool: ToolState) -> np.ndarray:
         """`_GraspedObject.render` compiled (`_kernels.prismatic`; a straight rail: handle = origin + axis s)."""
         force = np.empty(3)

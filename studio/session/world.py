@@ -315,8 +315,7 @@ class DrawerScenario(Scenario):
         return self.drawer.handle_position()
 
     def therapist_parts(self):
-        drawer = self.drawer  # handle_position(): origin + axis * s
-        return drawer.origin, drawer.axis, drawer.dynamics._state
+        return self.drawer.handle_parts()
 
     def slave_port(self):
         return DrawerSlave(self)
@@ -646,8 +645,7 @@ class GaitScenario(Scenario):
         return self.harness.handle_position()
 
     def therapist_parts(self):
-        harness = self.harness  # handle_position(): origin + axis * s
-        return harness.origin, harness.axis, harness.dynamics._state
+        return self.harness.handle_parts()
 
     def toe_heights(self, t: float) -> tuple[float, float]:
         """(left, right) toe heights over the belt: the affected foot's swing (foot drop) lifted by
