@@ -5,7 +5,6 @@ import pytest
 
 from haptics.admittance import Admittance
 from haptics.contact import ContactRenderer, Coupling, PrismaticObject, Tool
-from haptics.drivers.base import Command
 from haptics.forces import ToolLoad, WrenchProcessing, WrenchProcessor
 from haptics.loop import HapticLoop
 from haptics.robot import SIA5
