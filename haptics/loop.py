@@ -24,7 +24,7 @@ import numpy as np
 from .drivers.base import Command, Driver, DriverLost, RobotState
 from .passivity import PassivityObserver
 from .robot.rotations import rotation_rows
-from .safety import SafetyInput, SafetyMonitor
+from .safety import SafetyMonitor
 
 
 _FLOAT64 = np.dtype(np.float64)
@@ -282,15 +282,13 @@ class HapticLoop:
         state = self.state
         if self.stop_reason is not None or state is None:
             return
-        inputs = SafetyInput._trusted(self.hand_wrench, state.flange_pos, state.flange_twist, state.q, state.dq,
-                                      state.stamp, self.sensor_fault)
-        self.sensor_fault = False
+        fault, self.sensor_fault = self.sensor_fault, False
         velocity = self.velocity_command
-        if type(velocity) is np.ndarray and velocity.dtype is _FLOAT64 and velocity.shape == (6,):
-            command = Command._trusted("cartesian_velocity", velocity)  # what the checked path would make
-        else:
-            command = Command.cartesian_velocity(velocity)
-        self.sent = self.safety.check(t, command, inputs)
+        if type(velocity) is not np.ndarray or velocity.dtype is not _FLOAT64 or velocity.shape != (6,):
+            velocity = Command.cartesian_velocity(velocity).values  # checked as the command's constructor does
+        # what `safety.check` of Command("cartesian_velocity", velocity) and the state's SafetyInput returns
+        self.sent = self.safety.check_values(t, "cartesian_velocity", velocity, self.hand_wrench, state.flange_pos,
+                                             state.flange_twist, state.q, state.dq, state.stamp, fault)
         if self.sent.mode == "hold":
             # The arm holds (tripped or not enabled): the admittance holds with it, so motion after
             # an enable starts from rest rather than from what it integrated meanwhile.

@@ -273,13 +273,21 @@ class SafetyMonitor:
 
     # --- the check -----------------------------------------------------------------------------
     def check(self, t: float, command: Command, inputs: SafetyInput) -> Command:
+        return self.check_values(t, command.mode, command.values, inputs.wrench, inputs.tool_position,
+                                 inputs.tool_twist, inputs.q, inputs.dq, inputs.stamp, inputs.sensor_fault, command)
+
+    def check_values(self, t: float, mode: str, values, wrench, tool_position, tool_twist, q, dq, stamp,
+                     sensor_fault: bool = False, command: Command | None = None) -> Command:
+        """`check` of `Command._trusted(mode, values)` and `SafetyInput(wrench, ..., stamp,
+        sensor_fault)` given as their parts (the haptic loop's command tick builds neither record).
+        `command`, if given, is that command: a position target passes as it is."""
         status = self.status
         if status.tripped is None:
-            reason, ramp, shaped = self._violation(t, command, inputs)
+            reason, ramp, shaped = self._violation(t, mode, values, wrench, tool_position, tool_twist, q, dq, stamp,
+                                                   sensor_fault)
             if reason is not None:
                 self._trip(reason, t)
         self._last_command_time = t
-        mode = command.mode
         if status.tripped is not None or not status.enabled or mode == "hold":
             status.ramp = 0.0
             return Command.hold()
@@ -292,31 +300,32 @@ class SafetyMonitor:
             return Command._trusted(mode, shaped) if shaped.shape == (6,) else Command.cartesian_velocity(shaped)
         if mode == "joint_velocity":
             return Command._trusted(mode, shaped) if shaped.shape == (7,) else Command.joint_velocity(shaped)
-        return command  # a position target is checked against the joint margins, not scaled
+        return command if command is not None else Command(mode, values)  # a position target: checked, not scaled
 
-    def _violation(self, t, command: Command, s: SafetyInput):
+    def _violation(self, t, mode_name: str, values, wrench, tool_position, tool_twist, q, dq, stamp, sensor_fault):
         """(the rule that fires or None, the ramp, the shaped velocity command or None). The order of
         precedence: nan, bad_input, stale_sensor, command_rate, force, torque, tool_speed, workspace,
         joint_limit. The kernel decides all but stale_sensor, which is counted here, between
         bad_input and command_rate: only on checks that get that far, as when each rule was a test
         in turn."""
-        if s.sensor_fault:
+        if sensor_fault:
             return "nan", 0.0, None
-        mode = _MODE_CODES.get(command.mode, -1)
+        mode = _MODE_CODES.get(mode_name, -1)
         velocity = mode == _CARTESIAN_VELOCITY or mode == _JOINT_VELOCITY
         last, enabled_at = self._last_command_time, self._enable_time
-        timing = (mode, t, _NAN_F if last is None else last, 0.0 if enabled_at is None else enabled_at)
-        vectors = (s.wrench, s.tool_position, s.tool_twist, s.q, s.dq, command.values)
+        last = _NAN_F if last is None else last
+        enabled_at = 0.0 if enabled_at is None else enabled_at
         try:  # as they are: the kernel's signature takes any 1-D float64 array, and nothing else
-            shaped = np.empty(len(vectors[5])) if velocity else _NO_VALUES
-            code, ramp = _kernels.check(self._params, *vectors, *timing, shaped)
+            shaped = np.empty(len(values)) if velocity else _NO_VALUES
+            code, ramp = _kernels.check(self._params, wrench, tool_position, tool_twist, q, dq, values, mode, t, last,
+                                        enabled_at, shaped)
         except TypeError:  # other sequences of numbers: as 1-D float64 arrays
-            vectors = tuple(_vector(v) for v in vectors)
+            vectors = tuple(_vector(v) for v in (wrench, tool_position, tool_twist, q, dq, values))
             shaped = np.empty(vectors[5].size) if velocity else _NO_VALUES
-            code, ramp = _kernels.check(self._params, *vectors, *timing, shaped)
+            code, ramp = _kernels.check(self._params, *vectors, mode, t, last, enabled_at, shaped)
         if code == _NAN or code == _BAD_INPUT:
             return _RULE_OF_CODE[code], 0.0, None
-        stamp = s.stamp  # stale_sensor: the stamp unchanged for `watchdog_ticks` checks in a row
+        # stale_sensor: the stamp unchanged for `watchdog_ticks` checks in a row
         if self._last_stamp is not None and stamp == self._last_stamp:
             self._missed += 1
         else:
