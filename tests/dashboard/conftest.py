@@ -91,3 +91,37 @@ def login():
     yield make
     for client in clients:
         client.close()
+
+
+BROWSER_TIMEOUT_MS = 90_000
+
+
+@pytest.fixture
+def logged_in_page(chromium, dashboard):
+    """logged_in_page(user) -> a page of the dashboard logged in as `user`, in a browser context of its own.
+    Every context is closed after the test, before the dashboard stops: a page left open goes on
+    streaming (it would hold the server's shutdown for a minute) and animating for the rest of the
+    browser's life, which is the test worker's."""
+    contexts = []
+
+    def page_of_(user):
+        context = chromium.new_context(viewport={"width": 1400, "height": 900})
+        contexts.append(context)
+        return _log_in(context, dashboard, user)
+
+    yield page_of_
+    for context in contexts:
+        context.close()
+
+
+def _log_in(context, served, user):
+    context.set_default_timeout(BROWSER_TIMEOUT_MS)
+    page = context.new_page()
+    page.goto(served.url + "/")  # no login yet: sent to the login page
+    page.wait_for_url("**/login")
+    page.fill("#username", user)
+    page.fill("#password", PASSWORD)
+    page.click("#login-button")
+    page.wait_for_url(served.url + "/")
+    page.wait_for_selector("#patients li")
+    return page

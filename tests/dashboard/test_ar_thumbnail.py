@@ -5,7 +5,7 @@ the session moves (what it shows, and a task without an AR set-up: test_thumbnai
 import pytest
 
 from .conftest import wait_for
-from .test_browser import _log_in, _start
+from .test_browser import _start
 
 pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("browser"), pytest.mark.slow]
 
@@ -17,8 +17,8 @@ PIXELS = """img => { if (!img.complete || !img.naturalWidth || img.hidden) retur
     return {w: c.width, h: c.height, sum, spread, src: img.src}; }"""
 
 
-def test_the_thumbnail_loads_and_follows_the_session(dashboard, clinic, chromium):
-    page = _log_in(chromium, dashboard, "ann")
+def test_the_thumbnail_loads_and_follows_the_session(dashboard, clinic, logged_in_page):
+    page = logged_in_page("ann")
     page.click(f"#patients li[data-patient-id='{clinic['patients'][0]}']")
     _start(page, "painting_wall", 20)
     card = page.wait_for_selector(".card")

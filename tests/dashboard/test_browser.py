@@ -5,30 +5,9 @@ login sees only their own sessions. Sessions run on simulated time (fast), a few
 
 import pytest
 
-from .conftest import PASSWORD, wait_for
+from .conftest import wait_for
 
 pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("browser"), pytest.mark.slow]
-
-TIMEOUT_MS = 90_000
-
-
-@pytest.fixture
-def browser(chromium):
-    return chromium
-
-
-def _log_in(browser, served, user):
-    context = browser.new_context(viewport={"width": 1400, "height": 900})
-    context.set_default_timeout(TIMEOUT_MS)
-    page = context.new_page()
-    page.goto(served.url + "/")  # no login yet: sent to the login page
-    page.wait_for_url("**/login")
-    page.fill("#username", user)
-    page.fill("#password", PASSWORD)
-    page.click("#login-button")
-    page.wait_for_url(served.url + "/")
-    page.wait_for_selector("#patients li")
-    return page
 
 
 def _cards(page):
@@ -54,9 +33,9 @@ def _start(page, task, seconds, mode="practice", model=""):
     page.click("#start-button")
 
 
-def test_a_therapist_runs_four_sessions_estops_one_learns_and_assists(dashboard, clinic, browser):
+def test_a_therapist_runs_four_sessions_estops_one_learns_and_assists(dashboard, clinic, logged_in_page):
     p1, p2 = clinic["patients"]
-    page = _log_in(browser, dashboard, "ann")
+    page = logged_in_page("ann")
     page.wait_for_selector("#task option", state="attached")
     # a wrong task name never reaches the page's list; the form's own refusals show in the page
     page.fill("#seconds", "-3")
@@ -120,7 +99,7 @@ def test_a_therapist_runs_four_sessions_estops_one_learns_and_assists(dashboard,
     assert page.text_content("h1").startswith("Session report") and page.query_selector("img") is not None
 
     # the patient's own login: only their sessions and their live sessions, no controls
-    own = _log_in(browser, dashboard, "pat")
+    own = logged_in_page("pat")
     own.wait_for_selector("#sessions tbody tr")
     listed = own.eval_on_selector_all("#sessions tbody tr", "rows => rows.map(r => +r.dataset.sessionId)")
     mine = {s["id"] for s in _sessions_of(clinic, p1)}
@@ -131,8 +110,6 @@ def test_a_therapist_runs_four_sessions_estops_one_learns_and_assists(dashboard,
     with own.expect_navigation():
         own.click("#progress-report")  # their progress across their sessions
     assert "progress" in own.text_content("h1").lower()
-    for open_page in (page, own):  # a live stream left open holds the server's shutdown for a minute
-        open_page.context.close()
 
 
 def _sessions_of(clinic, patient_id):
@@ -141,8 +118,8 @@ def _sessions_of(clinic, patient_id):
     return records.list_sessions(clinic["store"], clinic["ann"], patient_id)
 
 
-def test_a_therapist_changes_a_running_sessions_difficulty_and_a_bad_level_is_named(dashboard, clinic, browser):
-    page = _log_in(browser, dashboard, "ann")
+def test_a_therapist_changes_a_running_sessions_difficulty_and_a_bad_level_is_named(dashboard, clinic, logged_in_page):
+    page = logged_in_page("ann")
     page.wait_for_selector("#task option", state="attached")
     _start(page, "drawer", 60)
     cards = _until(page, lambda cs: len(cs) == 1 and cs[0]["status"] == "running", "the session to run")
@@ -160,4 +137,3 @@ def test_a_therapist_changes_a_running_sessions_difficulty_and_a_bad_level_is_na
     assert page.text_content(f"{card} .difficulty") == "heavy"
     page.click(f"{card} button[data-command='stop']")
     _until(page, lambda cs: cs[0]["status"] == "stopped", "the stop")
-    page.context.close()  # its live stream open would hold the server's shutdown
