@@ -12,6 +12,7 @@ validation error) or `OSError` for unreadable files; the message names the field
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
 import json
 import os
@@ -61,9 +62,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@functools.lru_cache(maxsize=1)
+def _parser() -> argparse.ArgumentParser:
+    """`build_parser()`, once per process: building every command's arguments takes about 0.1 s
+    (argparse looks up a translation for each help text), and the tests call `main` in-process
+    thousands of times. Parsing leaves a parser as it was."""
+    return build_parser()
+
+
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
-    parser = build_parser()
+    parser = _parser()
     _OneLineParser.json_errors = "--json" in (sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     if not getattr(args, "run", None):
