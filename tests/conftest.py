@@ -30,3 +30,20 @@ def chromium():
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         yield browser
         browser.close()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests sharing a module-scoped fixture run on one xdist worker (`--dist loadgroup`): split
+    between workers, each worker would build the fixture again (a study's run, a recorded session:
+    up to minutes). A test already in a group stays in it."""
+    for item in items:
+        if next(item.iter_markers("xdist_group"), None) is not None:
+            continue
+        info = getattr(item, "_fixtureinfo", None)
+        params = getattr(getattr(item, "callspec", None), "params", {})
+        # a parametrized fixture is one instance per parameter: each its own group
+        shared = sorted(f"{name}[{params[name]}]" if name in params else name
+                        for name, defs in (info.name2fixturedefs.items() if info else ())
+                        if defs and defs[-1].scope == "module")
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(f"{item.path.name}:{'+'.join(shared)}"))
