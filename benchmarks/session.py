@@ -4,22 +4,26 @@
     python benchmarks/session.py --lateness     60 s real time, idle and with the machine loaded
     python benchmarks/session.py --parts        per template, the mean cost of each part of a tick
 
-Prints, per template, the session tick with recording on as wall and CPU (this thread's) time
-p50/p99 (measured as the real-time loop runs: gc frozen and off, pinned, SCHED_FIFO where
-allowed), twice: (a) the whole tick, and (b) the controller's tick, the whole tick minus the
-simulated world measured inside the same tick. In `sim` a tick also steps the world that on a
+Prints, per template, the session tick with recording on (measured as the real-time loop runs:
+gc frozen and off, pinned, SCHED_FIFO where allowed), twice: (a) the whole tick, as wall and CPU
+(this thread's) time p50/p99, and (b) the controller's tick, the whole tick's wall time minus the
+simulated world's, measured inside the same tick. In `sim` a tick also steps the world that on a
 real robot runs elsewhere: the driver's `advance_to` (MuJoCo physics of the arm and the robot
 controller's joint servo, `SimDriver`), the virtual humans' task (`Session._humans_tick`) and the
-virtual patient's arm that stands in for a marker tracker's stream. They are wrapped with
-timers; (b) is what is left: driver read, wrench processing, contact, admittance, learnt model,
-goals, safety, record. (The inner timers' own cost, about 1 us, stays in (b).)
+virtual patient's arm that stands in for a marker tracker's stream. They are wrapped with wall
+clock timers; (b) is what is left: driver read, wrench processing, contact, admittance, learnt
+model, goals, safety, record. (b) is wall time because the thread's CPU clock is a system call
+(the first line gives its cost, 1-2 us here): timing the world with it put several of them, and
+their tails, into every tick measured. Pinned at SCHED_FIFO nothing else runs on the loop's CPU,
+so wall time is its compute time plus interrupts. (The inner timers' own cost, under 1 us, stays
+in (b).)
 Then what recording adds per tick; fast-mode speed (simulated / wall seconds, the world
 included) at 10 s and 60 s; disk rate. Then real-time lateness p50/p99/max with the loop set up
 for real time (gc frozen, pinned, SCHED_FIFO if allowed): a short run, or with `--lateness` 60 s
 idle and 60 s with a busy-loop process on every CPU.
-Goal: controller tick p99 <= 150 us; fast mode >= 5x real time. On a machine other jobs load the
-wall figures grow; the CPU figures much less. The first line gives the machine's speed at a Python
-call and a small numpy add: machines differ by 3x or more, so compare runs by these too.
+Goal: controller tick p99 <= 150 us; fast mode >= 5x real time. On a machine other jobs load, the
+wall figures grow, the CPU figures much less. The first line gives the machine's speed at a Python
+call, a small numpy add and the clocks: machines differ by 3x or more, so compare runs by these too.
 """
 from __future__ import annotations
 
@@ -43,12 +47,12 @@ perf, cpu_clock = time.perf_counter_ns, time.thread_time_ns
 
 
 class WorldTimer:
-    """Accumulates, within each tick, the wall and CPU time (ns) of the simulated world: the
-    driver's `advance_to`, the scheduler's "humans" task and, where the arm markers come from the
-    virtual patient's arm rather than a tracker's stream, that arm (each wrapped on this session)."""
+    """Accumulates, within each tick, the wall time (ns) of the simulated world: the driver's
+    `advance_to`, the scheduler's "humans" task and, where the arm markers come from the virtual
+    patient's arm rather than a tracker's stream, that arm (each wrapped on this session)."""
 
     def __init__(self, session):
-        self.wall = self.cpu = 0
+        self.wall = 0
         driver = session.loop.driver
         driver.advance_to = self._timed(driver.advance_to)
         task = next(t for t in session.loop.scheduler._tasks if t.name == "humans")
@@ -59,30 +63,31 @@ class WorldTimer:
 
     def _timed(self, fn):
         def timed(t):
-            w0, c0 = perf(), cpu_clock()
+            w0 = perf()
             out = fn(t)
-            self.cpu += cpu_clock() - c0
             self.wall += perf() - w0
             return out
         return timed
 
 
 def tick_costs(session, n: int, world: WorldTimer | None = None) -> dict:
-    """Per tick (us): whole wall and CPU, and with `world` the world's share and the controller's."""
-    wall, cpu, world_wall, world_cpu = (np.zeros(n) for _ in range(4))
+    """Per tick (us): whole wall and CPU, and with `world` the world's wall time and the
+    controller's (the tick's wall time minus the world's)."""
+    wall, cpu, world_wall = (np.zeros(n) for _ in range(3))
     step = session.step
     for i in range(n):
         if world is not None:
-            world.wall = world.cpu = 0
-        w0, c0 = perf(), cpu_clock()
+            world.wall = 0
+        c0 = cpu_clock()
+        w0 = perf()  # inside the CPU clock's calls: the wall interval holds none of them
         step()
-        cpu[i], wall[i] = cpu_clock() - c0, perf() - w0
+        wall[i] = perf() - w0
+        cpu[i] = cpu_clock() - c0
         if world is not None:
-            world_wall[i], world_cpu[i] = world.wall, world.cpu
+            world_wall[i] = world.wall
     out = {"wall": wall / 1e3, "cpu": cpu / 1e3}
     if world is not None:
-        out.update(world_wall=world_wall / 1e3, world_cpu=world_cpu / 1e3,
-                   ctrl_wall=(wall - world_wall) / 1e3, ctrl_cpu=(cpu - world_cpu) / 1e3)
+        out.update(world_wall=world_wall / 1e3, ctrl_wall=(wall - world_wall) / 1e3)
     return out
 
 
@@ -141,8 +146,8 @@ def per_template(name: str, ticks: int, folder: Path) -> dict:
         print(f"  (ticks measured without: {'; '.join(setup.notes)})")
     print(f"{name}:")
     print(f"  (a) whole tick, recording on:   wall {fmt(rec['wall'])};  CPU {fmt(rec['cpu'])}")
-    print(f"  (b) controller tick (a - world): wall {fmt(rec['ctrl_wall'])};  CPU {fmt(rec['ctrl_cpu'])}")
-    print(f"      the world in the same ticks: wall {fmt(rec['world_wall'])};  CPU {fmt(rec['world_cpu'])}")
+    print(f"  (b) controller tick (a - world): wall {fmt(rec['ctrl_wall'])}")
+    print(f"      the world in the same ticks: wall {fmt(rec['world_wall'])}")
     print(f"  whole tick, recording off:      wall {fmt(bare['wall'])};  CPU {fmt(bare['cpu'])}")
     own = np.asarray(own) / 1e3
     print(f"  the record task itself (row + ring write): mean {own.mean():.1f} us, p99 {np.percentile(own, 99):.1f} us; "
@@ -157,7 +162,7 @@ def per_template(name: str, ticks: int, folder: Path) -> dict:
         wall, cpu = time.perf_counter() - w0, time.process_time() - c0
         speeds[span] = span / wall
         print(f"  fast mode {span:4.0f} s: {span / wall:5.1f}x real time (wall), {span / cpu:5.1f}x per CPU second")
-    return {"ctrl_cpu_p99": float(np.percentile(rec["ctrl_cpu"], 99)), "fast_60": speeds[60.0]}
+    return {"ctrl_p99": float(np.percentile(rec["ctrl_wall"], 99)), "fast_60": speeds[60.0]}
 
 
 def _ordinary_job() -> None:
@@ -203,7 +208,9 @@ def machine_speed() -> str:
     part, a, b = Part(), np.zeros(6), np.ones(6)
     call = min(timeit.repeat(lambda: part.step(1.0), number=100_000, repeat=5)) / 100_000
     add = min(timeit.repeat(lambda: a + b, number=100_000, repeat=5)) / 100_000
-    return f"machine: a Python call with float math {call * 1e9:.0f} ns, numpy add of 6-vectors {add * 1e9:.0f} ns"
+    clocks = [min(timeit.repeat(clock, number=20_000, repeat=5)) / 20_000 for clock in (perf, cpu_clock)]
+    return (f"machine: a Python call with float math {call * 1e9:.0f} ns, numpy add of 6-vectors {add * 1e9:.0f} ns; "
+            f"reading the wall clock {clocks[0] * 1e9:.0f} ns, this thread's CPU clock {clocks[1] * 1e9:.0f} ns")
 
 
 TICK_PARTS = (("read", lambda s: s.loop.driver, "read"), ("world", lambda s: s.loop.driver, "advance_to"),
@@ -263,9 +270,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for name in templates.names():
             results[name] = per_template(name, ticks, Path(tmp))
-    worst_tick = max(results.items(), key=lambda kv: kv[1]["ctrl_cpu_p99"])
+    worst_tick = max(results.items(), key=lambda kv: kv[1]["ctrl_p99"])
     slowest = min(results.items(), key=lambda kv: kv[1]["fast_60"])
-    print(f"worst controller tick CPU p99: {worst_tick[1]['ctrl_cpu_p99']:.1f} us ({worst_tick[0]}; goal <= 150 us); "
+    print(f"worst controller tick p99: {worst_tick[1]['ctrl_p99']:.1f} us ({worst_tick[0]}; goal <= 150 us); "
           f"slowest fast mode 60 s: {slowest[1]['fast_60']:.1f}x ({slowest[0]}; goal >= 5x)")
     lateness(3.0 if quick else 10.0)
 
