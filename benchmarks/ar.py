@@ -127,7 +127,6 @@ def _live_session(folder, seconds: float):
 
 def live() -> None:
     import tempfile
-    from dataclasses import replace
     from pathlib import Path
 
     from tasks.compile import compile_task

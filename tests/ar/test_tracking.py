@@ -55,7 +55,7 @@ def test_aruco_head_pose_bias_and_jitter_on_synthetic_renders(pos, euler):
     T = camera_from_marker(pos, euler)
     rng = np.random.default_rng(2)
     tracker = MarkerTracker(K, None, MARKER_M)
-    estimates, sides = [], []
+    estimates = []
     for _ in range(15):
         image = render_marker_view(K, SIZE, 0, MARKER_M, T, noise=2.0, rng=rng)
         estimates.append(tracker.detect(image)[0])

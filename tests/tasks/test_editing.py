@@ -4,7 +4,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import tasks
 from tasks.editing import EditError, TaskEditor
 from tasks.templates import make
 

@@ -193,7 +193,7 @@ def test_surfaces_from_a_compiled_model_agree_with_mujocos_geom_distance():
     wb.add_geom(name="task/floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.1], pos=[0, 0, 0.05])
     shelf = wb.add_body(name="task/shelf", pos=[0.5, 0.1, 0.4], quat=[0.96, 0.0, 0.0, 0.28])
     shelf.add_geom(name="task/shelf_board", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.2, 0.1, 0.02])
-    tet = spec.add_mesh(name="tet", uservert=[0, 0, 0, 0.2, 0, 0, 0, 0.2, 0, 0, 0, 0.2])
+    spec.add_mesh(name="tet", uservert=[0, 0, 0, 0.2, 0, 0, 0, 0.2, 0, 0, 0, 0.2])
     wb.add_geom(name="task/wedge", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="tet", pos=[-0.4, 0, 0.3])
     wb.add_geom(name="scenery/lamp", type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=[0.1, 0.1, 0.2], pos=[2, 2, 2])
     probe = wb.add_body(name="probe", mocap=True)

@@ -115,6 +115,6 @@ def test_the_tree_and_the_brute_force_leaf_give_the_same_answers():
     flat._tri, flat._bounds, flat._links, flat._order = flat._query.build(
         np.asarray(mesh.triangles, float), np.asarray(mesh.face_normals, float), len(mesh.faces))
     for p in query_points(mesh, np.random.default_rng(8)):
-        (qa, na, da), (qb, nb, db) = tree.closest(p), flat.closest(p)
+        (_, _, da), (_, _, db) = tree.closest(p), flat.closest(p)
         assert da == pytest.approx(db, abs=1e-15)
         assert len(tree.candidates(p)) < len(mesh.faces) / 4

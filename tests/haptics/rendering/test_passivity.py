@@ -1,5 +1,4 @@
 """Colgate's bound and the Hannaford-Ryu passivity observer."""
-import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 

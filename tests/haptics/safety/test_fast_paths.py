@@ -1,7 +1,6 @@
 """The float-math safety monitor decides exactly as a plain numpy statement of its rules, on random
 inputs that trip every rule (and none)."""
 import numpy as np
-import pytest
 
 from haptics.drivers.base import Command
 from haptics.safety import SafetyInput, SafetyLimits, SafetyMonitor
