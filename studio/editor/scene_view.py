@@ -194,8 +194,14 @@ class EditScene:
         self.nodes: dict[str, ObjectNode] = {}
         self.problem_ids: set[str] = set()
         self.dragging = False
-        # Shadows cost several render passes; software WebGL (no GPU) becomes sluggish with them.
+        # Shadows cost several render passes; software WebGL (no GPU) becomes sluggish with them. So
+        # does viser's default image-based lighting (an HDRI environment map): an idle drawer scene
+        # cost Chromium's software GL 46-54 s of CPU in 30 s with it, 16-20 s with a hemisphere light
+        # giving the shaded sides their ambient instead (and looks nearly the same).
         self.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        self.scene.configure_environment_map(hdri=None)
+        self.scene.add_light_hemisphere("/ambient_light", sky_color=(255, 255, 255), ground_color=(120, 110, 100),
+                                        intensity=1.5)
         add_room(self.scene)
         server.initial_camera.position = (-1.4, -2.4, 2.0)
         server.initial_camera.look_at = (0.5, 0.0, 0.6)
