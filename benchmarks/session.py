@@ -13,9 +13,9 @@ controller's joint servo, `SimDriver`), the virtual humans' task (`Session._huma
 virtual patient's arm that stands in for a marker tracker's stream. They are wrapped with wall
 clock timers; (b) is what is left: driver read, wrench processing, contact, admittance, learnt
 model, goals, safety, record. (b) is wall time because the thread's CPU clock is a system call
-(the first line gives its cost, 1-2 us here): timing the world with it put several of them, and
-their tails, into every tick measured. Pinned at SCHED_FIFO nothing else runs on the loop's CPU,
-so wall time is its compute time plus interrupts. (The inner timers' own cost, under 1 us, stays
+(the first line gives its cost, 0.5-1.3 us here): timing the world with it put several of them,
+and their tails, into every tick measured. Pinned at SCHED_FIFO no ordinary job preempts the
+loop, so wall time is its compute time plus interrupts (and whatever the host takes from a VM). (The inner timers' own cost, under 1 us, stays
 in (b).)
 Then what recording adds per tick; fast-mode speed (simulated / wall seconds, the world
 included) at 10 s and 60 s; disk rate. Then real-time lateness p50/p99/max with the loop set up
@@ -218,7 +218,7 @@ TICK_PARTS = (("read", lambda s: s.loop.driver, "read"), ("world", lambda s: s.l
               ("contact", lambda s: s.loop.renderer, "render"),
               ("passivity", lambda s: s.loop.contact_observer, "add_power"),
               ("passivity", lambda s: s.loop.hand_observer, "add_power"),
-              ("admittance", lambda s: s.loop.admittance, "step"), ("safety", lambda s: s.loop.safety, "check"),
+              ("admittance", lambda s: s.loop.admittance, "step"), ("safety", lambda s: s.loop.safety, "check_values"),
               ("send", lambda s: s.loop.driver, "send"))
 
 
