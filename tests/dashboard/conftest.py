@@ -104,12 +104,12 @@ def logged_in_page(chromium, dashboard):
     browser's life, which is the test worker's."""
     contexts = []
 
-    def page_of_(user):
+    def open_as(user):
         context = chromium.new_context(viewport={"width": 1400, "height": 900})
         contexts.append(context)
         return _log_in(context, dashboard, user)
 
-    yield page_of_
+    yield open_as
     for context in contexts:
         context.close()
 
