@@ -298,6 +298,17 @@ class HapticLoop:
         except (DriverLost, OSError) as err:
             self._safe_stop(t, err)
 
+    def resume(self) -> None:
+        """Before ticks are paced again (the start, after a pause): a driver that can (`UdpDriver`)
+        asks for a fresh state, so that a silence of ours is not judged a lost link, nor the
+        catch-up ticks after it a stale sensor. A link that does not answer is a safe stop."""
+        resume = getattr(self.driver, "resume", None)
+        if resume is not None and self.stop_reason is None:
+            try:
+                resume()
+            except (DriverLost, OSError) as err:
+                self._safe_stop(self.scheduler.time, err)
+
     def _safe_stop(self, t: float, err: Exception) -> None:
         """The driver is gone: trip safety, send a last hold if the link takes it, end the run."""
         detail = f"{type(err).__name__}: {err}"

@@ -7,7 +7,10 @@ rejected and counted in `counts`); `read()` returns the newest
 accepted state, whose `stamp` is its sequence number, so a silent or garbled link shows up to the
 safety monitor's watchdog as a repeated stamp. `send()` sends one command packet. A link that
 fails (a socket error) or brings no valid state for `lost_after_s` raises `DriverLost`: the loop
-then makes a safe stop.
+then makes a safe stop. A host that has not listened for that long (a session being built, a
+pause) has not lost the link: `resume()` (called by `advance_to` after such a silence, or by the
+host before it starts pacing ticks) drops the backlog, stale and on a long silence overflowing the
+socket's buffer (the kernel then drops the fresh states), and waits for a fresh state.
 """
 from __future__ import annotations
 
@@ -42,6 +45,8 @@ class UdpDriver:
         self._t0 = clock()
         self.lost_after_s = float(lost_after_s)
         self._last_accepted = None  # receiver clock when the newest state was accepted
+        self._last_polled = clock()  # receiver clock when the socket was last read
+        self.backlog_dropped = 0  # datagrams left unread over a silence of ours, dropped unchecked
 
     @property
     def address(self) -> tuple[str, int]:
@@ -58,6 +63,7 @@ class UdpDriver:
     def poll(self) -> int:
         """Take in every datagram waiting on the socket; return how many were accepted."""
         accepted = 0
+        self._last_polled = self.clock()
         while True:
             try:
                 raw = self.sock.recv(2048)
@@ -74,7 +80,10 @@ class UdpDriver:
 
     def advance_to(self, t: float) -> None:
         """Real hardware keeps its own time: take in what has arrived. Raises `DriverLost` when no
-        valid state has come for `lost_after_s` since the last one."""
+        valid state has come for `lost_after_s` since the last one (after a silence of ours that
+        long, since a fresh one was asked for: `resume`)."""
+        if self.clock() - self._last_polled > self.lost_after_s:
+            self.resume()
         self.poll()
         if self._last_accepted is not None and self.clock() - self._last_accepted > self.lost_after_s:
             raise DriverLost(f"udp: no valid state from {self.controller} for "
@@ -90,6 +99,27 @@ class UdpDriver:
             time.sleep(0.002)
             self.poll()
         return self._state
+
+    def resume(self) -> None:
+        """After a silence of ours: drop what queued meanwhile unchecked (stale but for its last
+        50 ms, or all of it where the buffer filled), then ask for states with holds until a fresh
+        one is accepted, within `lost_after_s`, or `DriverLost`."""
+        silence = self.clock() - self._last_polled
+        while True:
+            try:
+                self.sock.recv(2048)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as err:
+                raise DriverLost(f"udp: link to {self.controller} failed: {err}") from err
+            self.backlog_dropped += 1
+        deadline = time.monotonic() + self.lost_after_s
+        while not self.poll():
+            if time.monotonic() > deadline:
+                raise DriverLost(f"udp: no valid state from {self.controller} within {self.lost_after_s:g} s "
+                                 f"of resuming after {silence:.3f} s without listening")
+            self.send(Command.hold())
+            time.sleep(0.001)
 
     def read(self) -> RobotState:
         if self._state is None:

@@ -265,7 +265,8 @@ class _Worker:
             except queue.Empty:
                 pass
             if self.status == "running":
-                if self.realtime and self.clock is None:
+                if self.realtime and self.clock is None:  # the start, or going on after a pause
+                    s.loop.resume()  # a real robot's link asked afresh before ticks are paced again
                     self.clock = SharedCoreClock(s.loop.dt) if self.spec["robot"] == "sim" else realtime_clock(s.loop.dt)
                 for k in range(CHUNK_TICKS):
                     if self.clock is not None:

@@ -119,6 +119,8 @@ class Session:
         sched = self.loop.scheduler
         chunk = max(1, int(round(every_s * sched.base_rate_hz)))
         total = int(round(seconds * sched.base_rate_hz))
+        if realtime:
+            self.loop.resume()  # a real robot's link asked afresh: the build or a pause left it unread
         clock = realtime_clock(sched.dt) if realtime else None
         if clock is not None and self.recorder is not None:  # aligns this clock with other recordings
             import time as _time

@@ -201,6 +201,14 @@ def test_a_udp_session_runs_against_the_loopback_controller_and_its_estop_holds(
         sid = _start(ann, p1, robot="udp", controller=f"127.0.0.1:{port}", key_file=str(key))
         live = wait_for(lambda: (s := _live(ann, sid))["state"].get("t", 0) > 0.5 and s, 90, "the udp session to run")
         assert live["realtime"] and live["status"] == "running"  # a real robot is paced by the wall clock
+        ann.post(f"/api/live/{sid}/pause", json={})  # a pause: no tick reads the link meanwhile
+        paused_at = wait_for(lambda: (s := _live(ann, sid))["status"] == "paused" and s["state"]["t"], message="the pause")
+        time.sleep(1.0)  # (the link's loss limit is 0.25 s)
+        ann.post(f"/api/live/{sid}/start", json={})  # the link is asked afresh (`UdpDriver.resume`), not judged lost
+        going = wait_for(lambda: (s := _live(ann, sid))["state"]["t"] > paused_at + 0.2 and s, 60, "the session to go on")
+        # (a loopback starved of CPU by the machine's other work may trip the stale-sensor watchdog:
+        # a hold, and safe; on its own hardware a controller is not starved)
+        assert going["status"] == "running" and going["state"]["safety"] != "driver_lost", going
         ann.post(f"/api/live/{sid}/estop", json={})
         held = wait_for(lambda: _live(ann, sid)["held"], message="the hold")
         assert held["hold"] and _live(ann, sid)["status"] == "e-stopped"

@@ -1,5 +1,6 @@
 """The udp packet format, the receive filter (each kind of bad packet sent as raw bytes), and the
 loopback controller process."""
+import signal
 import socket
 import struct
 import subprocess
@@ -9,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from haptics.drivers.base import Command, RobotState
+from haptics.drivers.base import Command, DriverLost, RobotState
 from haptics.drivers.protocol import (
     HEADER, STATUS_COMMAND_STALE, TAG_SIZE, TYPE_COMMAND, TYPE_STATE, LinkKey, ProtocolError, command_fields,
     command_from, decode, encode, new_key_file, state_fields, state_from,
@@ -129,6 +130,16 @@ def test_sequence_numbers_may_wrap(driver_and_controller):
     assert fake.deliver(state_packet(0xFFFFFFFF, 100.0)) == 0 and driver.counts["duplicate"] == 1
 
 
+class Still:  # an admittance that always asks for the same motion
+    def step(self, wrench):
+        return np.array([0.05, 0, 0, 0, 0, 0])
+
+
+class Identity:  # a wrench processor that reads no load
+    def step(self, raw, rotation):
+        return np.zeros(6)
+
+
 def test_ten_thousand_malformed_packets_no_crash_all_counted_then_safety_stops_on_stale_data(driver_and_controller):
     driver, fake, now = driver_and_controller
     rng = np.random.default_rng(0)
@@ -151,14 +162,6 @@ def test_ten_thousand_malformed_packets_no_crash_all_counted_then_safety_stops_o
     # The link now carries nothing valid: the haptic loop's watchdog stops and holds the robot.
     sent = []
     driver.send = sent.append
-
-    class Still:
-        def step(self, wrench):
-            return np.array([0.05, 0, 0, 0, 0, 0])
-
-    class Identity:
-        def step(self, raw, rotation):
-            return np.zeros(6)
 
     safety = SafetyMonitor(SafetyLimits(ramp_time_s=0.0))
     loop = HapticLoop(driver, Still(), safety, wrench_processor=Identity())
@@ -192,17 +195,54 @@ def key_file(tmp_path):
 
 
 @pytest.fixture
-def loopback(key_file):
+def loopback_process(key_file):
     proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key_file), "--port", "0",
                              "--command-timeout", "0.05"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
         assert line.startswith("loopback: listening on 127.0.0.1:"), line
-        yield int(line.rsplit(":", 1)[1])
+        yield proc, int(line.rsplit(":", 1)[1])
     finally:
         proc.terminate()  # SIGTERM: the controller finishes its tick, closes its socket and exits 0
         _, err = proc.communicate(timeout=10)
         assert proc.returncode == 0 and "Traceback" not in err, err
+
+
+@pytest.fixture
+def loopback(loopback_process):
+    return loopback_process[1]
+
+
+def test_a_silence_of_the_host_longer_than_the_loss_limit_is_not_a_lost_link(loopback_process, key_file):
+    """A session being built, or paused, reads nothing for a while: the controller's states queue,
+    go stale and fill the socket's buffer, after which the kernel drops the fresh ones. The first
+    read after it asks again; a controller that stopped answering meanwhile is still a lost link."""
+    proc, port = loopback_process
+    driver = UdpDriver(("127.0.0.1", port), key_file)
+    try:
+        driver.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # full within ms: the overflow, quickly
+        before = driver.wait_for_state(timeout_s=20.0)
+        time.sleep(2 * driver.lost_after_s)
+        driver.advance_to(0.0)
+        assert driver.read().stamp > before.stamp and driver.backlog_dropped > 0
+        assert driver.clock() - driver._last_accepted < driver.lost_after_s
+        proc.send_signal(signal.SIGSTOP)  # frozen: no state comes, whatever the host asks
+        try:
+            time.sleep(2 * driver.lost_after_s)
+            asked = time.monotonic()
+            with pytest.raises(DriverLost, match="within 0.25 s of resuming after 0.5"):
+                driver.advance_to(0.0)
+            assert time.monotonic() - asked >= driver.lost_after_s
+            # the loop's resume before paced ticks: the same refusal is a safe stop
+            safety = SafetyMonitor(SafetyLimits())
+            loop = HapticLoop(driver, Still(), safety, wrench_processor=Identity())
+            loop.resume()
+            assert loop.stop_reason.startswith("driver lost: DriverLost") and safety.tripped == "driver_lost"
+            assert loop.sent.mode == "hold"
+        finally:
+            proc.send_signal(signal.SIGCONT)
+    finally:
+        driver.close()
 
 
 def test_loopback_arm_follows_commands_and_holds_when_they_stop(loopback, key_file):
