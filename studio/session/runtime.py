@@ -415,6 +415,8 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
             start = driver.read()
             place.tool_start = probe.tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
             scenario = _scenario(goal, place, scene, tool)
+        if robot != "sim" and scenario.held_site and scenario.coupled_from_start:
+            _check_held_at_start(driver, place, scenario)
         scenarios[goal["id"]] = scenario
     from tasks.goals import make_trackers
 
@@ -462,6 +464,22 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     if demonstration == "telerobotic":
         session.telerobot = _telerobot(session, telerobot, seed)
     return session
+
+
+HELD_START_TOLERANCE_M = 0.02  # as close as the crate's latch needs the tool to its handle
+
+
+def _check_held_at_start(driver, place: Place, scenario) -> None:
+    """A real arm starts where it is: an object coupled to the tool from the first tick (its
+    virtual coupling is stiff: 3 kN/m) with the tool away from its held site would pull the arm
+    there at once. Refused (the driver closed), naming the distance."""
+    held, _ = place.site(scenario.held_site)
+    distance = float(np.linalg.norm(place.tool_start - held))
+    if distance > HELD_START_TOLERANCE_M:
+        driver.close()
+        raise SessionError(f"robot: the tool is {distance:.3f} m from the held site {scenario.held_site!r} of goal "
+                           f"{scenario.goal['id']!r}; bring the arm there (within {HELD_START_TOLERANCE_M:g} m) "
+                           "before the session starts")
 
 
 def _check_demonstration(demonstration: str, mode: str, robot: str, human) -> None:

@@ -62,6 +62,9 @@ class Scenario(abc.ABC):
     `held_site` (a site the tool should hold from the start, or None) and implement the goal."""
 
     held_site: str | None = None
+    # whether the object at `held_site` is coupled to the tool from the first tick (a drawer's
+    # handle, a harness rope), rather than latched once the tool gets there (a crate's handle)
+    coupled_from_start = True
     assist_kind = "force"  # what a learnt model drives: "force" at the handle, or "pivot" (bar)
 
     def __init__(self, goal: dict, place: Place):
@@ -332,6 +335,7 @@ class CrateScenario(Scenario):
     destination level, sets it down, and brings it back, again and again."""
 
     LIFT_CLEARANCE_M = 0.05
+    coupled_from_start = False  # latched when the tool reaches the handle
     free_rotation_flange = "all"  # a crate hangs from its handle the same however the hand turns
 
     def __init__(self, goal, place: Place):

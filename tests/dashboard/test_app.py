@@ -198,7 +198,8 @@ def test_a_udp_session_runs_against_the_loopback_controller_and_its_estop_holds(
     try:
         port = int(controller.stdout.readline().strip().rsplit(":", 1)[1])
         ann = login(dashboard, "ann")
-        sid = _start(ann, p1, robot="udp", controller=f"127.0.0.1:{port}", key_file=str(key))
+        # (painting: a drawer is refused while the arm is away from its handle, and this one is)
+        sid = _start(ann, p1, task="painting_wall", robot="udp", controller=f"127.0.0.1:{port}", key_file=str(key))
         live = wait_for(lambda: (s := _live(ann, sid))["state"].get("t", 0) > 0.5 and s, 90, "the udp session to run")
         assert live["realtime"] and live["status"] == "running"  # a real robot is paced by the wall clock
         ann.post(f"/api/live/{sid}/pause", json={})  # a pause: no tick reads the link meanwhile

@@ -106,3 +106,24 @@ def test_the_controller_killed_mid_session_stops_it_safe_and_the_recording_close
     assert [e.payload["reason"] for e in recorded.events("fault")] == ["driver_lost", "driver_lost"]
     t, _ = recorded.signal("robot.q")
     assert t[-1] >= killed[0] - 0.001  # every tick up to the loss is there
+
+
+def test_a_drawer_on_the_real_robot_is_refused_while_the_tool_is_away_from_its_handle(link):
+    """A real arm starts where it is (no IK places it, as in sim): the drawer's stiff virtual coupling
+    would pull it to the handle at once, so the session is refused, naming the distance."""
+    _, address, key = link
+    from haptics.drivers.udp import UdpDriver
+
+    probe = UdpDriver(address, key)  # where the loopback's arm is
+    flange = probe.wait_for_state(timeout_s=20.0).flange_pos
+    probe.close()
+    task = templates.make("drawer")
+    with pytest.raises(session_api.SessionError,
+                       match=r"robot: the tool is \d\.\d{3} m from the held site '[^']+' of goal 'open'; bring the arm "
+                             r"there \(within 0.02 m\)") as refused:
+        session_api.build(task, robot="udp", controller=address, key_file=key, human=None, lockstep=True)
+    distance = float(str(refused.value).split("the tool is ")[1].split(" m")[0])
+    assert 0.02 < distance < 2.0 and np.all(np.isfinite(flange))
+    # the crate latches once the tool reaches its handle: the same arm may start away from it
+    session_api.build(templates.make("crate_lift"), robot="udp", controller=address, key_file=key, human=None,
+                      lockstep=True).close()
