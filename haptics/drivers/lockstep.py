@@ -38,6 +38,10 @@ class LockstepUdpDriver(UdpDriver):
         super().send(command)
         self._awaiting = self._sequence
 
+    def resume(self) -> None:
+        """Nothing to ask afresh: on simulated time a silence of the host's is none of the link's
+        (and a hold sent now would step the controller's physics out of step)."""
+
     def advance_to(self, t: float) -> None:
         """Take the simulated clock to `t`, then wait for the controller's answer to the last command."""
         self._sim_time = float(t)

@@ -121,6 +121,8 @@ class Session:
         total = int(round(seconds * sched.base_rate_hz))
         if realtime:
             self.loop.resume()  # a real robot's link asked afresh: the build or a pause left it unread
+            if self.loop.stop_reason is not None:  # it did not answer: stopped safe, no tick runs
+                self.stopped = self.loop.stop_reason
         clock = realtime_clock(sched.dt) if realtime else None
         if clock is not None and self.recorder is not None:  # aligns this clock with other recordings
             import time as _time

@@ -127,3 +127,28 @@ def test_a_drawer_on_the_real_robot_is_refused_while_the_tool_is_away_from_its_h
     # the crate latches once the tool reaches its handle: the same arm may start away from it
     session_api.build(templates.make("crate_lift"), robot="udp", controller=address, key_file=key, human=None,
                       lockstep=True).close()
+
+
+@pytest.mark.slow
+def test_a_controller_frozen_before_a_realtime_run_is_a_safe_stop_before_any_tick(tmp_path):
+    """The link is asked afresh before ticks are paced (`HapticLoop.resume`): a controller that no
+    longer answers then stops the session safe, and the recording closes interrupted, empty."""
+    key = new_key_file(tmp_path / "robot.key")
+    controller = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        address = ("127.0.0.1", int(controller.stdout.readline().rsplit(":", 1)[1]))
+        session = session_api.build(templates.make("painting_wall"), robot="udp", controller=address, key_file=key,
+                                    human=None)
+        controller.send_signal(signal.SIGSTOP)
+        status, summary = run_recorded(session, tmp_path / "s", 2.0, {"robot": "udp"}, realtime=True)
+        session.close()
+        assert status == "interrupted" and summary.closed_cleanly and summary.ticks == 0
+        assert session.loop.safety.tripped == "driver_lost" and session.loop.sent.mode == "hold"
+        assert "of resuming after" in session.stopped
+        faults = open_session(tmp_path / "s").events("fault")
+        assert [e.payload["reason"] for e in faults] == ["driver_lost"] and "resuming" in faults[0].payload["detail"]
+    finally:
+        controller.send_signal(signal.SIGCONT)
+        controller.terminate()
+        controller.wait(timeout=30)
