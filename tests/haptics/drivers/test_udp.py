@@ -230,7 +230,7 @@ def test_a_silence_of_the_host_longer_than_the_loss_limit_is_not_a_lost_link(loo
         try:
             time.sleep(2 * driver.lost_after_s)
             asked = time.monotonic()
-            with pytest.raises(DriverLost, match="within 0.25 s of resuming after 0.5"):
+            with pytest.raises(DriverLost, match=r"within 0.25 s of resuming after \d+\.\d{3} s without listening"):
                 driver.advance_to(0.0)
             assert time.monotonic() - asked >= driver.lost_after_s
             # the loop's resume before paced ticks: the same refusal is a safe stop
