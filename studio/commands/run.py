@@ -35,7 +35,8 @@ def register(subparsers) -> None:
     parser.add_argument("--model", help="assist: a model file from `rehab-studio learn`")
     parser.add_argument("--seconds", type=float, default=60.0, help="session length in seconds (default 60)")
     parser.add_argument("--realtime", action="store_true",
-                        help="pace the loop against the wall clock (default: simulated time, as fast as it goes)")
+                        help="pace the loop against the wall clock (default: simulated time, as fast as it goes; a udp "
+                             "robot is always paced)")
     parser.add_argument("-o", "--output", help="session folder to write (default sessions/TASK-DATE-TIME)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the virtual humans (default 0)")
     parser.add_argument("--markers", default="auto", metavar="SOURCE",
@@ -62,28 +63,31 @@ def run(args) -> int:
     if args.via != "kinesthetic" and args.mode != "demonstrate":
         raise ValueError(f"--via: {args.via} is a way to demonstrate; use it with --mode demonstrate")
     controller = _address(args.controller) if args.robot == "udp" else None
+    realtime = args.realtime or args.robot == "udp"  # a real robot keeps its own time: ticks are paced to it
     session = build(task, robot=args.robot, mode=args.mode, model=model,
                     human="virtual" if args.robot == "sim" else None, seed=args.seed, controller=controller,
                     key_file=args.key, markers=args.markers, demonstration=VIAS[args.via])
     if session.markers is not None and session.markers.feed.source.startswith("udp://"):
         print(f"note: arm markers from {session.markers.feed.source}", file=sys.stderr, flush=True)
-        if not args.realtime:
+        if not realtime:
             print("note: a live marker stream runs on the wall clock; without --realtime the session's time runs "
                   "faster and the markers' times are compressed", file=sys.stderr, flush=True)
     folder = Path(args.output or f"sessions/{_slug(task.name)}-{time.strftime('%Y%m%d-%H%M%S')}")
-    parameters = {"mode": args.mode, "robot": args.robot, "seconds": args.seconds, "realtime": args.realtime,
+    parameters = {"mode": args.mode, "robot": args.robot, "seconds": args.seconds, "realtime": realtime,
                   "seed": args.seed, "model": str(args.model) if args.model else None,
                   "demonstration": VIAS[args.via] if args.mode == "demonstrate" else None}
-    notes = rt.prepare() if args.realtime else []
+    if realtime and not args.realtime:
+        print("note: a udp robot runs on the wall clock: the session runs in real time", file=sys.stderr)
+    notes = rt.prepare() if realtime else []
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     bar = _ProgressBar(args.seconds, enabled=not args.json)
     started = time.perf_counter()
     try:
-        status, summary = run_recorded(session, folder, args.seconds, parameters, realtime=args.realtime,
+        status, summary = run_recorded(session, folder, args.seconds, parameters, realtime=realtime,
                                        callback=bar.show)
     finally:
-        if args.realtime:
+        if realtime:
             rt.restore()
         bar.done()
     wall = time.perf_counter() - started

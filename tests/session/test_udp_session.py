@@ -152,3 +152,27 @@ def test_a_controller_frozen_before_a_realtime_run_is_a_safe_stop_before_any_tic
         controller.send_signal(signal.SIGCONT)
         controller.terminate()
         controller.wait(timeout=30)
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("realtime")  # one real-time session at a time: each pins a CPU at SCHED_FIFO
+def test_run_on_the_udp_robot_is_paced_even_without_realtime(tmp_path):
+    """A real robot keeps its own time: `rehab-studio run --robot udp` paces its ticks to the wall
+    clock (as the dashboard does), saying so, rather than running them as fast as it goes."""
+    key = new_key_file(tmp_path / "robot.key")
+    controller = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        port = int(controller.stdout.readline().rsplit(":", 1)[1])
+        done = subprocess.run([sys.executable, "-m", "studio", "run", "painting_wall", "--robot", "udp", "--controller",
+                               f"127.0.0.1:{port}", "--key", str(key), "--seconds", "0.5", "-o", str(tmp_path / "s")],
+                              capture_output=True, text=True, timeout=120)
+    finally:
+        controller.terminate()
+        controller.wait(timeout=30)
+    assert done.returncode == 0, done.stderr
+    assert "a udp robot runs on the wall clock" in done.stderr
+    recorded = open_session(tmp_path / "s")
+    assert recorded.metadata["parameters"]["realtime"] is True
+    lateness = recorded.events("lateness")  # kept only for paced runs
+    assert lateness and lateness[0].payload["ticks"] == 500
