@@ -64,19 +64,34 @@ class UdpDriver:
         """Take in every datagram waiting on the socket; return how many were accepted."""
         accepted = 0
         self._last_polled = self.clock()
-        while True:
-            try:
-                raw = self.sock.recv(2048)
-            except (BlockingIOError, InterruptedError):
-                return accepted
-            except OSError as err:  # e.g. the controller's port closed (ICMP port unreachable)
-                raise DriverLost(f"udp: link to {self.controller} failed: {err}") from err
+        while (raw := self._recv()) is not None:
             now = self.clock()
             packet = self.filter.admit(raw, now, TYPE_STATE)
             if packet is not None:
                 self._state, self._last_accepted = state_from(packet), now
                 self.controller_rejected, self.controller_ack = packet.fields[34], packet.fields[35]
                 accepted += 1
+        return accepted
+
+    def _recv(self) -> bytes | None:
+        """One datagram waiting on the socket, or None; a socket error is a lost link."""
+        try:
+            return self.sock.recv(2048)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError as err:  # e.g. the controller's port closed (ICMP port unreachable)
+            raise DriverLost(f"udp: link to {self.controller} failed: {err}") from err
+
+    def _ask_for_state(self, timeout_s: float) -> bool:
+        """Send holds (hellos until the controller knows us) until a valid state is accepted;
+        False if none is within `timeout_s`."""
+        deadline = time.monotonic() + timeout_s
+        while not self.poll():
+            if time.monotonic() > deadline:
+                return False
+            self.send(Command.hold())
+            time.sleep(0.001)
+        return True
 
     def advance_to(self, t: float) -> None:
         """Real hardware keeps its own time: take in what has arrived. Raises `DriverLost` when no
@@ -91,35 +106,20 @@ class UdpDriver:
 
     def wait_for_state(self, timeout_s: float = 5.0) -> RobotState:
         """Block until a first valid state arrives (sending hold commands so the controller knows us)."""
-        deadline = time.monotonic() + timeout_s
-        while self._state is None:
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"udp: no valid state from {self.controller} within {timeout_s:g} s")
-            self.send(Command.hold())
-            time.sleep(0.002)
-            self.poll()
+        if self._state is None and not self._ask_for_state(timeout_s):
+            raise TimeoutError(f"udp: no valid state from {self.controller} within {timeout_s:g} s")
         return self._state
 
     def resume(self) -> None:
         """After a silence of ours: drop what queued meanwhile unchecked (stale but for its last
-        50 ms, or all of it where the buffer filled), then ask for states with holds until a fresh
-        one is accepted, within `lost_after_s`, or `DriverLost`."""
+        50 ms, or all of it where the buffer filled), then ask for a fresh state within
+        `lost_after_s`, or `DriverLost`."""
         silence = self.clock() - self._last_polled
-        while True:
-            try:
-                self.sock.recv(2048)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError as err:
-                raise DriverLost(f"udp: link to {self.controller} failed: {err}") from err
+        while self._recv() is not None:
             self.backlog_dropped += 1
-        deadline = time.monotonic() + self.lost_after_s
-        while not self.poll():
-            if time.monotonic() > deadline:
-                raise DriverLost(f"udp: no valid state from {self.controller} within {self.lost_after_s:g} s "
-                                 f"of resuming after {silence:.3f} s without listening")
-            self.send(Command.hold())
-            time.sleep(0.001)
+        if not self._ask_for_state(self.lost_after_s):
+            raise DriverLost(f"udp: no valid state from {self.controller} within {self.lost_after_s:g} s "
+                             f"of resuming after {silence:.3f} s without listening")
 
     def read(self) -> RobotState:
         if self._state is None:
