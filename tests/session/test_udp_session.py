@@ -11,6 +11,7 @@ test_faults and tests/haptics/safety). A hand in the loopback (`--hand-reach`) h
 flange and lifts it, as the patient lifts the bar's end: the force reaches the session only through
 the wrist F/T sensor of the state packets.
 """
+import contextlib
 import signal
 import subprocess
 import sys
@@ -29,20 +30,36 @@ from studio.session.runtime import run_recorded
 LIFT_M = 0.14  # the bar's end rises 0.8 m * sin(0.15 rad) ~ 0.12 m to level; the hand's spring yields a little
 
 
-@pytest.fixture
-def link(tmp_path):
-    key = new_key_file(tmp_path / "robot.key")
+@contextlib.contextmanager
+def _loopback(key, *options):
+    """The loopback controller process on a free port: (process, address)."""
     controller = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0",
-                                   "--lockstep", "--hand-reach", f"0,0,{LIFT_M}", "--hand-seconds", "1.5"],
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                   *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = controller.stdout.readline()
         assert line.startswith("loopback: listening on 127.0.0.1:"), line + controller.stderr.read()
-        yield controller, ("127.0.0.1", int(line.rsplit(":", 1)[1])), key
+        yield controller, ("127.0.0.1", int(line.rsplit(":", 1)[1]))
     finally:
         if controller.poll() is None:
+            controller.send_signal(signal.SIGCONT)  # (a test may have frozen it)
             controller.terminate()
         controller.wait(timeout=30)
+
+
+@pytest.fixture
+def link(tmp_path):
+    """A lockstep loopback whose hand lifts the flange: (process, address, key file)."""
+    key = new_key_file(tmp_path / "robot.key")
+    with _loopback(key, "--lockstep", "--hand-reach", f"0,0,{LIFT_M}", "--hand-seconds", "1.5") as (controller, address):
+        yield controller, address, key
+
+
+@pytest.fixture
+def realtime_link(tmp_path):
+    """A loopback on the wall clock, as a real controller runs: (process, address, key file)."""
+    key = new_key_file(tmp_path / "robot.key")
+    with _loopback(key) as (controller, address):
+        yield controller, address, key
 
 
 def _session(link):
@@ -130,46 +147,31 @@ def test_a_drawer_on_the_real_robot_is_refused_while_the_tool_is_away_from_its_h
 
 
 @pytest.mark.slow
-def test_a_controller_frozen_before_a_realtime_run_is_a_safe_stop_before_any_tick(tmp_path):
+def test_a_controller_frozen_before_a_realtime_run_is_a_safe_stop_before_any_tick(realtime_link, tmp_path):
     """The link is asked afresh before ticks are paced (`HapticLoop.resume`): a controller that no
     longer answers then stops the session safe, and the recording closes interrupted, empty."""
-    key = new_key_file(tmp_path / "robot.key")
-    controller = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0"],
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        address = ("127.0.0.1", int(controller.stdout.readline().rsplit(":", 1)[1]))
-        session = session_api.build(templates.make("painting_wall"), robot="udp", controller=address, key_file=key,
-                                    human=None)
-        controller.send_signal(signal.SIGSTOP)
-        status, summary = run_recorded(session, tmp_path / "s", 2.0, {"robot": "udp"}, realtime=True)
-        session.close()
-        assert status == "interrupted" and summary.closed_cleanly and summary.ticks == 0
-        assert session.loop.safety.tripped == "driver_lost" and session.loop.sent.mode == "hold"
-        assert "of resuming after" in session.stopped
-        faults = open_session(tmp_path / "s").events("fault")
-        assert [e.payload["reason"] for e in faults] == ["driver_lost"] and "resuming" in faults[0].payload["detail"]
-    finally:
-        controller.send_signal(signal.SIGCONT)
-        controller.terminate()
-        controller.wait(timeout=30)
+    controller, address, key = realtime_link
+    session = session_api.build(templates.make("painting_wall"), robot="udp", controller=address, key_file=key,
+                                human=None)
+    controller.send_signal(signal.SIGSTOP)
+    status, summary = run_recorded(session, tmp_path / "s", 2.0, {"robot": "udp"}, realtime=True)
+    session.close()
+    assert status == "interrupted" and summary.closed_cleanly and summary.ticks == 0
+    assert session.loop.safety.tripped == "driver_lost" and session.loop.sent.mode == "hold"
+    assert "of resuming after" in session.stopped
+    faults = open_session(tmp_path / "s").events("fault")
+    assert [e.payload["reason"] for e in faults] == ["driver_lost"] and "resuming" in faults[0].payload["detail"]
 
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("realtime")  # one real-time session at a time: each pins a CPU at SCHED_FIFO
-def test_run_on_the_udp_robot_is_paced_even_without_realtime(tmp_path):
+def test_run_on_the_udp_robot_is_paced_even_without_realtime(realtime_link, tmp_path):
     """A real robot keeps its own time: `rehab-studio run --robot udp` paces its ticks to the wall
     clock (as the dashboard does), saying so, rather than running them as fast as it goes."""
-    key = new_key_file(tmp_path / "robot.key")
-    controller = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0"],
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        port = int(controller.stdout.readline().rsplit(":", 1)[1])
-        done = subprocess.run([sys.executable, "-m", "studio", "run", "painting_wall", "--robot", "udp", "--controller",
-                               f"127.0.0.1:{port}", "--key", str(key), "--seconds", "0.5", "-o", str(tmp_path / "s")],
-                              capture_output=True, text=True, timeout=120)
-    finally:
-        controller.terminate()
-        controller.wait(timeout=30)
+    _, (host, port), key = realtime_link
+    done = subprocess.run([sys.executable, "-m", "studio", "run", "painting_wall", "--robot", "udp", "--controller",
+                           f"{host}:{port}", "--key", str(key), "--seconds", "0.5", "-o", str(tmp_path / "s")],
+                          capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert "a udp robot runs on the wall clock" in done.stderr
     recorded = open_session(tmp_path / "s")
