@@ -269,6 +269,8 @@ class _Worker:
                     s.loop.resume()  # a real robot's link asked afresh before ticks are paced again
                     self.clock = SharedCoreClock(s.loop.dt) if self.spec["robot"] == "sim" else realtime_clock(s.loop.dt)
                 for k in range(CHUNK_TICKS):
+                    if s.loop.stop_reason is not None:  # the link lost (or not answering a resume): no more ticks
+                        break
                     if self.clock is not None:
                         s.lateness = self.clock.wait(k == 0) if isinstance(self.clock, SharedCoreClock) else \
                             self.clock.wait()
