@@ -15,8 +15,8 @@ clock timers; (b) is what is left: driver read, wrench processing, contact, admi
 model, goals, safety, record. (b) is wall time because the thread's CPU clock is a system call
 (the first line gives its cost, 0.5-1.3 us here): timing the world with it put several of them,
 and their tails, into every tick measured. Pinned at SCHED_FIFO no ordinary job preempts the
-loop, so wall time is its compute time plus interrupts (and whatever the host takes from a VM). (The inner timers' own cost, under 1 us, stays
-in (b).)
+loop, so wall time is its compute time plus interrupts (and whatever the host takes from a VM).
+(The inner timers' own cost, under 1 us, stays in (b).)
 Then what recording adds per tick; fast-mode speed (simulated / wall seconds, the world
 included) at 10 s and 60 s; disk rate. Then real-time lateness p50/p99/max with the loop set up
 for real time (gc frozen, pinned, SCHED_FIFO if allowed): a short run, or with `--lateness` 60 s
