@@ -25,7 +25,7 @@ from .udp import UdpDriver
 class LockstepUdpDriver(UdpDriver):
     def __init__(self, controller: tuple[str, int], key: LinkKey | str | Path, bind: tuple[str, int] = ("127.0.0.1", 0),
                  lost_after_s: float = 2.0):
-        self._sim_time = 0.0
+        self._sim_time = self._epoch = 0.0
         super().__init__(controller, key, bind, clock=lambda: self._sim_time, lost_after_s=lost_after_s)
         self._awaiting: int | None = None  # sequence number of the command whose answer is due
 
@@ -42,9 +42,16 @@ class LockstepUdpDriver(UdpDriver):
         """Nothing to ask afresh: on simulated time a silence of the host's is none of the link's
         (and a hold sent now would step the controller's physics out of step)."""
 
+    def restart_clock(self) -> None:
+        """Times given from now on count from the simulated time reached (a session after the
+        approach that brought its arm to the start, each on a clock from 0): the controller's
+        clock runs on, so freshness is judged on one timeline."""
+        self._epoch = self._sim_time
+
     def advance_to(self, t: float) -> None:
-        """Take the simulated clock to `t`, then wait for the controller's answer to the last command."""
-        self._sim_time = float(t)
+        """Take the simulated clock to `t` (from the epoch), then wait for the controller's answer
+        to the last command."""
+        self._sim_time = self._epoch + float(t)
         deadline = time.monotonic() + self.lost_after_s
         self.poll()
         while self._awaiting is not None and self.controller_ack < self._awaiting:

@@ -28,6 +28,10 @@ def register(subparsers) -> None:
     parser.add_argument("--robot", choices=("sim", "udp"), default="sim", help="sim (default) or udp")
     parser.add_argument("--controller", help="udp: the controller's HOST:PORT")
     parser.add_argument("--key", help="udp: the HMAC key file (readable by you only)")
+    parser.add_argument("--approach", action="store_true",
+                        help="udp: first move the arm by itself, slowly (tool <= 0.1 m/s, stopped by a 20 N touch), "
+                             "to a start held from the first tick (the drawer's handle, the harness); hands off it "
+                             "meanwhile. Without it such a task is refused while the tool is away")
     parser.add_argument("--mode", choices=MODES, default="practice", help="session mode (default practice)")
     parser.add_argument("--via", choices=VIAS, default="kinesthetic",
                         help="demonstrate: the therapist's hand on the robot (kinesthetic, default) or on a haptic "
@@ -63,10 +67,15 @@ def run(args) -> int:
     if args.via != "kinesthetic" and args.mode != "demonstrate":
         raise ValueError(f"--via: {args.via} is a way to demonstrate; use it with --mode demonstrate")
     controller = _address(args.controller) if args.robot == "udp" else None
+    if args.approach and args.robot != "udp":
+        raise ValueError("--approach: moves a real arm to its start; in sim the arm starts there (use --robot udp)")
+    if args.approach:
+        print("note: the arm moves by itself to the task's start: keep hands off it until the session starts",
+              file=sys.stderr, flush=True)
     realtime = args.realtime or args.robot == "udp"  # a real robot keeps its own time: ticks are paced to it
     session = build(task, robot=args.robot, mode=args.mode, model=model,
                     human="virtual" if args.robot == "sim" else None, seed=args.seed, controller=controller,
-                    key_file=args.key, markers=args.markers, demonstration=VIAS[args.via])
+                    key_file=args.key, markers=args.markers, demonstration=VIAS[args.via], approach=args.approach)
     if session.markers is not None and session.markers.feed.source.startswith("udp://"):
         print(f"note: arm markers from {session.markers.feed.source}", file=sys.stderr, flush=True)
         if not realtime:

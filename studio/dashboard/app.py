@@ -235,13 +235,16 @@ def _spec(body: dict, dash: Dashboard, principal: Principal) -> SessionSpec:
     difficulty = body.get("difficulty") or None
     if difficulty is not None:
         require_level(document, difficulty)
-    controller, key_file = None, None
+    controller, key_file, approach = None, None, False
     if robot == "udp":
         text = str(body.get("controller") or "")
         host, _, port = text.rpartition(":")
         if not host or not port.isdigit() or not 0 < int(port) < 65536:
             raise ClinicError("controller: give the robot controller's address as HOST:PORT")
         controller, key_file = (host, int(port)), body.get("key_file")
+        approach = body.get("approach", False)
+        if not isinstance(approach, bool):
+            raise ClinicError("approach: must be true or false")
         if not key_file or not Path(key_file).is_file():
             raise ClinicError(f"key_file: the udp link's HMAC key file {key_file!r} does not exist")
     model_id, model_path = body.get("model_id"), None
@@ -254,7 +257,8 @@ def _spec(body: dict, dash: Dashboard, principal: Principal) -> SessionSpec:
     return SessionSpec(task=document, task_name=body["task"], patient_id=patient_id, robot=robot, mode=mode,
                        seconds=float(seconds), realtime=realtime,
                        seed=_int(body.get("seed", 0), "seed"), model_id=model_id, model_path=model_path,
-                       controller=controller, key_file=key_file, difficulty=difficulty, patient_limits=limits)
+                       controller=controller, key_file=key_file, approach=approach, difficulty=difficulty,
+                       patient_limits=limits)
 
 
 def _patient_limits(value) -> dict | None:

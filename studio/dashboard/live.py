@@ -60,6 +60,7 @@ class SessionSpec:
     model_path: str | None = None
     controller: tuple[str, int] | None = None
     key_file: str | None = None
+    approach: bool = False  # udp: the arm brought to a held start first (`studio.session.approach`)
     difficulty: str | None = None
     patient_limits: dict | None = None  # the therapist's limits for the patient (haptics.safety.LimitSet fields)
     autostart: bool = True

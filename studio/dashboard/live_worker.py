@@ -8,7 +8,7 @@ this process only writes rows and events through the recording's picklable ring 
 killed worker loses at most the rows not yet drained and the server closes the folder as faulted.
 
 Real time: a simulated session is paced by `SharedCoreClock` (sleeps, never spins: several
-sessions share the cores); a udp robot's by the spinning `runtime.realtime_clock`. A session the
+sessions share the cores); a udp robot's by the spinning `realtime.realtime_clock`. A session the
 manager admitted (`spec["realtime_priority"]`) runs at SCHED_FIFO on every core but the spare one,
 and gives the priority back if it still falls `OVERLOAD_S` behind. A difficulty change is built
 and swapped in between two ticks, the session's clock standing still meanwhile.
@@ -80,7 +80,7 @@ def build_live(spec: dict):
     limits = spec.get("patient_limits")
     session = session_api.build(task, robot=spec["robot"], mode=build_mode, model=model,
                                 human="virtual" if spec["robot"] == "sim" else None, seed=spec.get("seed", 0),
-                                controller=controller, key_file=spec.get("key_file"),
+                                controller=controller, key_file=spec.get("key_file"), approach=spec.get("approach", False),
                                 patient_limits=LimitSet(**limits, source="patient") if limits else None)
     session.mode = spec["mode"]
     if session.assist is not None:
@@ -93,7 +93,7 @@ class SharedCoreClock:
     it sleeps (never spins) to the slot of the first tick of each chunk, then runs the chunk's
     ticks back to back. `wait(first)` before each tick returns how late it started (s, >= 0).
 
-    `runtime.realtime_clock` spins the last 0.2 ms before every tick: right for one loop on its
+    `realtime.realtime_clock` spins the last 0.2 ms before every tick: right for one loop on its
     own core, but N sessions on 2 cores would burn up to N x 0.2 ms of CPU per millisecond
     spinning, more than their ticks cost. A simulated robot is not hurt by a tick computed up to
     a chunk early; a real (udp) robot keeps the spinning clock, a tick per slot."""
@@ -251,7 +251,7 @@ class _Worker:
 
     # --- the loop ------------------------------------------------------------------------------
     def run(self, inbox) -> None:
-        from studio.session.runtime import realtime_clock
+        from studio.session.realtime import realtime_clock
 
         s, last_state, last_status = self.session, 0.0, None
         period = 1.0 / STATE_RATE_HZ
@@ -372,8 +372,13 @@ def _alive(pid) -> bool:
 
 
 def _message(exc: BaseException, spec: dict) -> str:
+    """What the start's failure tells the therapist: a udp link that did not answer (or failed) is
+    the controller unreachable; anything else (a task refused as it is, a bad key file, a model)
+    says what it says."""
+    from haptics.drivers.base import DriverLost
+
     text = str(exc).strip() or type(exc).__name__
-    if spec.get("robot") == "udp" and not isinstance(exc, KeyError) and not text.startswith(("model", "mode")):
+    if spec.get("robot") == "udp" and isinstance(exc, (TimeoutError, OSError, DriverLost)):
         host, port = (spec.get("controller") or ("?", "?"))
         return f"robot: the udp controller at {host}:{port} is unreachable ({text}); nothing was started"
     return text

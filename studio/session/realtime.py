@@ -1,6 +1,7 @@
 """Setting the loop's process up for real time: the garbage collector frozen and off (a collection
 in the 1 kHz loop costs milliseconds), the process pinned to one CPU, and SCHED_FIFO where the
-system allows it (root or CAP_SYS_NICE); where it does not, one note says so."""
+system allows it (root or CAP_SYS_NICE); where it does not, one note says so. `realtime_clock`
+paces ticks against the wall clock."""
 from __future__ import annotations
 
 import gc
@@ -34,3 +35,22 @@ def prepare() -> list[str]:
 def restore() -> None:
     gc.enable()
     gc.unfreeze()
+
+
+class realtime_clock:
+    """Paces ticks of period `dt` against `time.perf_counter` (`haptics.loop.wait_until`): `wait()`
+    sleeps to the next tick and returns how late it woke (s)."""
+
+    def __init__(self, dt: float):
+        import time
+
+        self.dt, self.start, self.i = dt, time.perf_counter(), 0
+        self._now = time.perf_counter
+
+    def wait(self) -> float:
+        from haptics.loop import wait_until
+
+        target = self.start + self.i * self.dt
+        self.i += 1
+        wait_until(target)
+        return self._now() - target

@@ -29,6 +29,8 @@ from haptics.loop import HapticLoop
 from haptics.robot.rotations import quat_to_matrix
 from haptics.safety import LimitSet, SafetyLimits, SafetyMonitor, exceeded
 
+from .approach import DOWN_QUAT, ApproachError, approach, held_start_q
+from .realtime import realtime_clock
 from .world import SCENARIOS, Place
 
 MODES = ("practice", "demonstrate", "assist", "unassisted")
@@ -318,25 +320,6 @@ def _mean(values: list) -> float:
     return sum(values) / len(values) if 0 < len(values) < 8 else float(np.mean(values))
 
 
-class realtime_clock:
-    """Paces ticks of period `dt` against `time.perf_counter` (`haptics.loop.wait_until`): `wait()`
-    sleeps to the next tick and returns how late it woke (s)."""
-
-    def __init__(self, dt: float):
-        import time
-
-        self.dt, self.start, self.i = dt, time.perf_counter(), 0
-        self._now = time.perf_counter
-
-    def wait(self) -> float:
-        from haptics.loop import wait_until
-
-        target = self.start + self.i * self.dt
-        self.i += 1
-        wait_until(target)
-        return self._now() - target
-
-
 def run_recorded(session: Session, folder, seconds: float, parameters: dict, realtime: bool = False,
                  callback=None):
     """Run `session` for `seconds` into the session folder `folder` and close the recording:
@@ -366,7 +349,7 @@ def run_recorded(session: Session, folder, seconds: float, parameters: dict, rea
 def build(task, robot: str = "sim", mode: str = "practice", model=None, human: str | None = "virtual",
           seed: int = 0, controller: tuple[str, int] | None = None, key_file=None, patient_limits: LimitSet | None = None,
           remove: tuple[str, ...] = (), markers="auto", lockstep: bool = False, demonstration: str = "kinesthetic",
-          telerobot=None) -> Session:
+          telerobot=None, approach: bool = False) -> Session:
     """A session of `task` (a `tasks.Task`). robot: "sim" (MuJoCo) or "udp" (the controller at
     `controller`, HMAC key in `key_file`). mode: one of MODES. model: a learnt model
     (`lfd.LearntModel`, for `assist`). human: "virtual" for the simulated patient (and therapist in
@@ -377,7 +360,10 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
     lockstep: udp only, a simulated controller stepped one tick per command on the session's
     simulated clock (`loopback --lockstep`; run the session without realtime).
     demonstration: "kinesthetic" (the therapist's hand on the robot) or "telerobotic" (on a haptic
-    master; `studio.session.telerobot`, set up by `telerobot`, a `TelerobotSettings`)."""
+    master; `studio.session.telerobot`, set up by `telerobot`, a `TelerobotSettings`).
+    approach: udp only, move the tool to a held site coupled from the first tick (a drawer's
+    handle, a harness rope) before the session starts (`studio.session.approach`), where
+    without it such a task is refused while the tool is away (in sim IK puts it there)."""
     from tasks.compile import compile_task
 
     if robot not in ROBOTS:
@@ -418,6 +404,10 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
             place.tool_start = probe.tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
             scenario = _scenario(goal, place, scene, tool)
         if robot != "sim" and scenario.held_site and scenario.coupled_from_start:
+            if approach and not scenarios:
+                start = _approach_held_site(driver, place, scenario, probe, limits, realtime=not lockstep)
+                place.tool_start = probe.tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
+                scenario = _scenario(goal, place, scene, tool)
             _check_held_at_start(driver, place, scenario)
         scenarios[goal["id"]] = scenario
     from tasks.goals import make_trackers
@@ -481,7 +471,29 @@ def _check_held_at_start(driver, place: Place, scenario) -> None:
         driver.close()
         raise SessionError(f"robot: the tool is {distance:.3f} m from the held site {scenario.held_site!r} of goal "
                            f"{scenario.goal['id']!r}; bring the arm there (within {HELD_START_TOLERANCE_M:g} m) "
-                           "before the session starts")
+                           "before the session starts, or start it with the approach (--approach), which moves it there")
+
+
+def _approach_held_site(driver, place: Place, scenario, probe: ContactRenderer, limits: SafetyLimits, realtime: bool):
+    """The arm's tool moved to the scenario's held site (`studio.session.approach`); the state
+    there. A refused or stopped approach closes the driver (the arm holding) and raises."""
+    held, _ = place.site(scenario.held_site)
+    processor = WrenchProcessor(WrenchProcessing(tool=_tool_load(driver), on_nan="flag"))
+    quats = (_home_flange_quat(place.scene), np.asarray(DOWN_QUAT))  # after the flange's own
+    try:
+        approach(driver, held, probe.tool.offset_m, quats, limits, processor, scenario.held_site, realtime=realtime)
+    except ApproachError as err:
+        driver.close()
+        raise SessionError(str(err)) from err
+    return driver.read()
+
+
+def _home_flange_quat(scene) -> np.ndarray:
+    """The flange's orientation (wxyz, base frame) at the task's home pose: the one it was authored for."""
+    from haptics.robot import SIA5, build_pinocchio, flange_pose
+
+    model = build_pinocchio(SIA5)
+    return flange_pose(model, model.createData(), np.asarray(scene.home.q, float))[1]
 
 
 def _check_demonstration(demonstration: str, mode: str, robot: str, human) -> None:
@@ -671,53 +683,14 @@ def _udp_driver(controller, key_file, lockstep: bool = False):
 UDP_FIRST_STATE_S = 10.0
 
 
-DOWN_QUAT = (0.0, 1.0, 0.0, 0.0)  # flange z (the approach) pointing down
-
-
 def _hold_from_start(driver, state, tool: Tool, held_base: np.ndarray) -> None:
     """Start with the tool at the held site (a drawer handle, a crate's handle, a harness rope):
     IK for the flange with its start orientation or pointing down, whichever leaves the joints the
     most room; the start pose stays if the arm cannot get there."""
-    best = _held_start_q(np.asarray(state.q, float), np.asarray(state.flange_quat, float),
+    best = held_start_q(np.asarray(state.q, float), (np.asarray(state.flange_quat, float), np.asarray(DOWN_QUAT)),
                          np.asarray(tool.offset_m, float), np.asarray(held_base, float))
     if best is not None:
         driver.set_joint_positions(best)
-
-
-_HELD_START: dict = {}  # (start q, start quat, tool offset, held point) bytes -> joint angles or None
-
-
-def _held_start_q(q, flange_quat, tool_offset, held_base):
-    """The IK of `_hold_from_start`, kept per input: every session of a study builds from the
-    same start, and the search (restarts, margins) costs more than the rest of a build."""
-    key = b"".join(a.tobytes() for a in (q, flange_quat, tool_offset, held_base))
-    if key not in _HELD_START:
-        if len(_HELD_START) >= 64:
-            _HELD_START.clear()
-        _HELD_START[key] = _search_held_start_q(q, flange_quat, tool_offset, held_base)
-    found = _HELD_START[key]
-    return None if found is None else found.copy()
-
-
-def _search_held_start_q(q, flange_quat, tool_offset, held_base):
-    from haptics.robot.rotations import quat_to_matrix as rotation_matrix
-    from haptics.robot import SIA5, build_pinocchio, inverse_kinematics
-
-    model = build_pinocchio(SIA5)
-    lower, upper = np.asarray(SIA5.lower), np.asarray(SIA5.upper)
-    best, room = None, -np.inf
-    for quat in (flange_quat, np.asarray(DOWN_QUAT)):
-        target = held_base - rotation_matrix(quat) @ tool_offset
-        for margin in (0.3, 0.15, 0.0):  # rad: as far inside the joint ranges as the arm allows
-            lo, hi = lower + margin, upper - margin
-            fit = inverse_kinematics(model, target, quat, q0=np.clip(q, lo, hi), restarts=8,
-                                     lower=lo, upper=hi, posture=(lo + hi) / 2)
-            if fit.success:
-                free = float(np.min(np.minimum(fit.q - lower, upper - fit.q)))
-                if free > room:
-                    best, room = fit.q, free
-                break
-    return None if best is None else np.array(best, float)
 
 
 def _tool_load(driver) -> ToolLoad:

@@ -178,3 +178,103 @@ def test_run_on_the_udp_robot_is_paced_even_without_realtime(realtime_link, tmp_
     assert recorded.metadata["parameters"]["realtime"] is True
     lateness = recorded.events("lateness")  # kept only for paced runs
     assert lateness and lateness[0].payload["ticks"] == 500
+
+
+@pytest.fixture
+def still_link(tmp_path):
+    """A lockstep loopback with nobody at its arm: (process, address, key file)."""
+    key = new_key_file(tmp_path / "robot.key")
+    with _loopback(key, "--lockstep") as (controller, address):
+        yield controller, address, key
+
+
+def _held_site_in_base(task, site: str) -> np.ndarray:
+    """The site's position in the robot's base frame, from the compiled scene's own kinematics."""
+    import mujoco
+
+    from haptics.robot.rotations import quat_to_matrix
+    from tasks.compile import compile_task
+
+    scene = compile_task(task)
+    data = scene.make_data()
+    mujoco.mj_kinematics(scene.model, data)
+    base = task.spec.robot.base
+    return quat_to_matrix(base.quat).T @ (data.site(site).xpos - np.asarray(base.pos, float))
+
+
+@pytest.mark.slow
+def test_the_approach_brings_the_real_arm_to_the_drawer_handle_slowly_and_the_session_then_starts_there(
+        still_link, monkeypatch):
+    """`build(..., approach=True)`: the arm streams to the start the simulation would use, the tool's
+    speed within the approach's limit on the way, and the drawer's coupling then starts at rest
+    (without it, the 3 kN/m coupling would pull the tool the whole way at once)."""
+    from haptics.drivers.lockstep import LockstepUdpDriver
+    from haptics.robot.rotations import quat_to_matrix
+    from studio.session.approach import APPROACH_SPEED_M_S, ARRIVED_M
+
+    _, address, key = still_link
+    tools = []
+    read = LockstepUdpDriver.read
+
+    def recorded_read(self):
+        state = read(self)
+        tools.append(np.asarray(state.flange_pos) + quat_to_matrix(state.flange_quat) @ np.array([0.0, 0.0, 0.08]))
+        return state
+    monkeypatch.setattr(LockstepUdpDriver, "read", recorded_read)
+    task = templates.make("drawer")
+    handle = _held_site_in_base(task, "drawer/grasp/handle")
+    session = session_api.build(task, robot="udp", controller=address, key_file=key, human=None, lockstep=True,
+                                approach=True)
+    try:
+        path = np.array(tools)
+        assert np.linalg.norm(path[0] - handle) > 0.3  # it started far from the handle
+        assert np.linalg.norm(path[-1] - handle) < ARRIVED_M + 1e-3
+        speeds = np.linalg.norm(np.diff(path, axis=0), axis=1) / 1e-3  # one state per 1 ms period
+        assert 0.5 * APPROACH_SPEED_M_S < np.max(speeds) < 1.1 * APPROACH_SPEED_M_S
+        session.run(0.5)
+        assert session.loop.safety.tripped is None and session.stopped is None
+        assert np.max(np.abs(session.loop.contact_wrench[:3])) < 20.0  # the coupling at rest, not ~900 N
+        assert session.time == pytest.approx(0.5)  # the session's clock starts after the approach's
+    finally:
+        session.close()
+
+
+@pytest.mark.slow
+def test_a_hand_on_the_arm_stops_the_approach_which_names_the_force_and_the_distance_left(tmp_path):
+    """A hand holds the loopback's flange where it is (a spring, up to 40 N): as the arm moves off,
+    the force reaches the approach's 20 N limit, safety trips and the arm holds; the build fails."""
+    key = new_key_file(tmp_path / "robot.key")
+    with _loopback(key, "--lockstep", "--hand-reach", "0,0,0") as (_, address):
+        with pytest.raises(session_api.SessionError,
+                           match=r"robot: the approach stopped: safety tripped 'force' \(a force of (\d+\.\d) N at the "
+                                 r"tool; the approach stops at 20 N\), with the tool (\d\.\d{3}) m from the held site "
+                                 r"'drawer/grasp/handle'; the arm holds") as stopped:
+            session_api.build(templates.make("drawer"), robot="udp", controller=address, key_file=key, human=None,
+                              lockstep=True, approach=True)
+    text = str(stopped.value)
+    force = float(text.split("a force of ")[1].split(" N")[0])
+    left = float(text.split("with the tool ")[1].split(" m")[0])
+    assert 20.0 <= force < 25.0  # caught as it passed the limit (the hand's spring: 500 N/m)
+    assert 0.3 < left  # stopped within a few cm of where it started
+
+
+def test_an_approach_longer_than_its_limit_is_refused_before_anything_moves(still_link):
+    from haptics.drivers.lockstep import LockstepUdpDriver
+    from haptics.safety import SafetyLimits
+    from haptics.forces import WrenchProcessor
+    from haptics.robot.rotations import quat_to_matrix
+    from studio.session.approach import APPROACH_MAX_M, ApproachError, approach
+
+    _, address, key = still_link
+    driver = LockstepUdpDriver(address, key)
+    try:
+        state = driver.wait_for_state(timeout_s=20.0)
+        offset = np.array([0.0, 0.0, 0.08])
+        tool = np.asarray(state.flange_pos) + quat_to_matrix(state.flange_quat) @ offset
+        far = tool + np.array([APPROACH_MAX_M + 0.05, 0.0, 0.0])
+        with pytest.raises(ApproachError, match=r"the tool is 0\.850 m from the held site 'x'; the "
+                                                           r"approach moves it at most 0\.8 m: jog the arm nearer"):
+            approach(driver, far, offset, (), SafetyLimits(), WrenchProcessor(), "x", realtime=False)
+        assert driver.read().stamp == state.stamp  # no command sent: the lockstep arm did not step
+    finally:
+        driver.close()

@@ -107,7 +107,9 @@ async function startSession(event) {
   const body = {patient_id: state.patient, task: $("#task").value, robot: $("#robot").value, mode: $("#mode").value,
                 seconds: +$("#seconds").value, realtime: $("#realtime").checked,
                 model_id: model ? +model : null, difficulty: $("#difficulty").value || null};
-  if (body.robot === "udp") { body.controller = $("#controller").value; body.key_file = $("#key-file").value; }
+  if (body.robot === "udp") {
+    body.controller = $("#controller").value; body.key_file = $("#key-file").value; body.approach = $("#approach").checked;
+  }
   try { await call("POST", "/api/live", body); say(""); } catch (e) { say(e.message); }
 }
 
