@@ -27,6 +27,7 @@ from haptics.drivers.base import Command, DriverLost
 from haptics.robot.rotations import quat_to_matrix
 from haptics.safety import SafetyLimits, SafetyMonitor
 
+from .body import minimum_jerk
 from .realtime import realtime_clock
 
 APPROACH_SPEED_M_S = 0.1  # the tool's top speed: a slow, visible move (ISO 10218-1's reduced speed is 0.25 m/s)
@@ -35,7 +36,7 @@ APPROACH_FORCE_N = 20.0  # a touch on the arm, not a push: the approach stops (I
 APPROACH_MAX_M = 0.8  # further than this a person jogs the arm nearer first: a long move alone is not ours to make
 ARRIVED_M = 0.005
 SETTLE_S = 2.0  # after the path's end, for the servo to close the last millimetres
-MIN_JERK_PEAK = 1.875  # a minimum-jerk move's top speed over its mean speed
+MIN_JERK_PEAK = minimum_jerk(0.5)[1]  # a minimum-jerk move's top speed over its mean speed (1.875)
 _PATH_SAMPLES = 64
 DOWN_QUAT = (0.0, 1.0, 0.0, 0.0)  # flange z (the approach) pointing down
 
@@ -104,11 +105,14 @@ def _stream(driver, q0, q1, seconds, offset, held, safety, processor, realtime, 
                 safety.note_lateness(t, clock.wait())
             driver.advance_to(t)
             state = driver.read()
-            hand = processor.step_quat(state.wrench_sensor, state.flange_quat)
-            fault = bool(getattr(processor, "faulted", False)) or not np.all(np.isfinite(hand))
+            try:  # a sample the processor refuses or flags is a sensor fault: safety trips "nan"
+                hand = np.asarray(processor.step_quat(state.wrench_sensor, state.flange_quat), dtype=float)
+                fault = bool(getattr(processor, "faulted", False)) or not np.all(np.isfinite(hand))
+            except ValueError:
+                hand, fault = np.full(6, np.nan), True
             force = float(np.linalg.norm(hand[:3])) if not fault else math.nan
             s = min(1.0, t / seconds)
-            target = q0 + (q1 - q0) * (s ** 3 * (10.0 - 15.0 * s + 6.0 * s * s))
+            target = q0 + (q1 - q0) * minimum_jerk(s)[0]
             driver.send(safety.check_values(t, "joint_position", target, hand, state.flange_pos, state.flange_twist,
                                             state.q, state.dq, state.stamp, fault))
             left = _distance(state, offset, held)

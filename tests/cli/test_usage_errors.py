@@ -10,6 +10,7 @@ import pytest
     (["bogus"], "bogus"),
     (["simulate", "--seconds", "abc"], "--seconds"),
     (["compile"], "file"),
+    (["run", "drawer", "--approach"], "--approach: moves a real arm"),  # in sim the arm starts at the handle
 ])
 def test_usage_errors_are_one_line_naming_the_problem(argv, named):
     run = subprocess.run([sys.executable, "-m", "studio", *argv], capture_output=True, text=True, timeout=60)

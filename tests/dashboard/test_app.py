@@ -56,7 +56,7 @@ def test_a_patient_sees_only_their_own_record_and_cannot_control(dashboard, clin
     assert reply.status_code == 403
 
 
-def test_an_unknown_task_and_bad_fields_are_refused_naming_the_field(dashboard, clinic, login):
+def test_an_unknown_task_and_bad_fields_are_refused_naming_the_field(dashboard, clinic, login, tmp_path):
     p1, _ = clinic["patients"]
     ann = login(dashboard, "ann")
     reply = ann.post("/api/live", json={"patient_id": p1, "task": "juggling"})
@@ -66,6 +66,11 @@ def test_an_unknown_task_and_bad_fields_are_refused_naming_the_field(dashboard, 
     assert "patient_id: no patient 999" in ann.post("/api/live", json={"patient_id": 999, "task": "drawer"}).json()["error"]
     reply = ann.post("/api/live", json={"patient_id": p1, "task": "drawer", "mode": "assist"})
     assert "model_id: the assist mode needs a learnt model" in reply.json()["error"]
+    key = tmp_path / "link.key"
+    key.write_text(os.urandom(32).hex())
+    reply = ann.post("/api/live", json={"patient_id": p1, "task": "drawer", "robot": "udp", "controller": "127.0.0.1:9",
+                                        "key_file": str(key), "approach": "yes"})
+    assert reply.status_code == 400 and reply.json()["error"] == "approach: must be true or false"
     assert dashboard.dash.live.sessions == {}  # nothing was started
 
 

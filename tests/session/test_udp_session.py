@@ -278,3 +278,16 @@ def test_an_approach_longer_than_its_limit_is_refused_before_anything_moves(stil
         assert driver.read().stamp == state.stamp  # no command sent: the lockstep arm did not step
     finally:
         driver.close()
+
+
+@pytest.mark.slow
+def test_a_controller_lost_during_the_approach_stops_it_and_the_build_fails_naming_the_link(still_link):
+    """The controller killed a second into the approach: no answer within the driver's loss limit,
+    so the approach stops (a hold sent if the link takes it) and the build fails, saying so."""
+    controller, address, key = still_link
+    threading.Timer(1.0, controller.kill).start()
+    with pytest.raises(session_api.SessionError,
+                       match=r"robot: the approach to the held site 'drawer/grasp/handle' stopped: the link was lost "
+                             r"\(udp: no answer from"):
+        session_api.build(templates.make("drawer"), robot="udp", controller=address, key_file=key, human=None,
+                          lockstep=True, approach=True)
