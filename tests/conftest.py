@@ -47,3 +47,38 @@ def pytest_collection_modifyitems(config, items):
                         if defs and defs[-1].scope == "module")
         if shared:
             item.add_marker(pytest.mark.xdist_group(f"{item.path.name}:{'+'.join(shared)}"))
+
+
+@pytest.fixture
+def start_loopback():
+    """`start_loopback(key_file, *options, tool_of=None)` starts the loopback controller (`python -m
+    haptics.drivers.loopback`) on a free port of 127.0.0.1 and returns (process, (host, port)); every
+    one still running when the test ends is thawed (a test may have frozen it) and stopped.
+    tool_of: a template's name, whose task's tool (its mass and centre of mass as the task models
+    them) the loopback's arm carries, as a real arm carries its tool."""
+    import subprocess
+    import sys
+
+    started = []
+
+    def start(key_file, *options, tool_of=None):
+        if tool_of is not None:
+            from studio.session.runtime import _tool_load
+            from tasks import templates
+
+            load = _tool_load(None, templates.make(tool_of))
+            # (--tool-com=...: a value starting "-0.0" is not taken for an option)
+            options += (f"--tool-mass={load.mass_kg!r}", f"--tool-com={','.join(map(repr, load.com_sensor_m))}")
+        process = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key_file),
+                                    "--port", "0", *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        started.append(process)
+        line = process.stdout.readline()
+        assert line.startswith("loopback: listening on 127.0.0.1:"), line + process.stderr.read()
+        return process, ("127.0.0.1", int(line.rsplit(":", 1)[1]))
+
+    yield start
+    for process in started:
+        if process.poll() is None:
+            process.send_signal(signal.SIGCONT)
+            process.terminate()
+        process.communicate(timeout=30)

@@ -2,6 +2,7 @@
 
     python -m haptics.drivers.loopback --key FILE --port N [--rate 1000] [--command-timeout 0.02]
                                        [--lockstep] [--hand-reach DX,DY,DZ [--hand-seconds 2]]
+                                       [--tool-mass KG [--tool-com X,Y,Z]]
 
 Binds 127.0.0.1:N (N = 0 picks a free port) and prints `loopback: listening on 127.0.0.1:PORT`.
 Runs in real time at `--rate`: takes in command packets authenticated with the key in FILE
@@ -18,11 +19,13 @@ session down instead of making its samples stale.
 
 `--hand-reach DX,DY,DZ`: a person's hand holds the flange (`Hand`) and reaches from where it
 starts by (DX, DY, DZ) m, base axes, over `--hand-seconds` along a minimum-jerk path; its force is
-what the wrist F/T sensor measures.
+what the wrist F/T sensor measures. `--tool-mass KG` mounts a tool of that mass on the flange, its
+centre of mass at `--tool-com` (m, flange frame): the sensor weighs it as it turns.
 """
 from __future__ import annotations
 
 import argparse
+import math
 import select
 import signal
 import socket
@@ -37,6 +40,7 @@ from .protocol import (STATUS_COMMAND_STALE, TYPE_COMMAND, TYPE_STATE, KeyFileEr
                        encode, new_session_id, state_fields)
 
 HOME = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
+MAX_TOOL_MASS_KG = 5.0  # an SIA5's payload
 
 
 class Hand:
@@ -58,24 +62,30 @@ class Hand:
         return f * (self.max_force_n / norm) if norm > self.max_force_n else f
 
 
-def arm_alone():
-    """The arm on the floor, nothing else: what a controller knows of itself."""
+def arm_alone(tool_mass_kg: float = 0.0, tool_com_m=(0.0, 0.0, 0.0)):
+    """The arm on the floor, nothing else (what a controller knows of itself), with a tool of
+    `tool_mass_kg` mounted on its flange, its centre of mass at `tool_com_m` (flange frame, m): the
+    wrist sensor weighs it as a real arm's weighs its tool."""
     import mujoco
 
     from ..robot import add_arm
+    from ..robot.mujoco_model import add_handle
 
     spec = mujoco.MjSpec()
     spec.option.timestep = 0.001
-    add_arm(spec, spec.worldbody)
+    flange = add_arm(spec, spec.worldbody)
+    if tool_mass_kg > 0:
+        add_handle(flange, tool_com_m, tool_mass_kg, name="tool")
     return spec.compile()
 
 
 class LoopbackController:
     def __init__(self, key: LinkKey, port: int = 0, rate_hz: float = 1000.0, command_timeout_s: float = 0.02,
-                 hand_reach=None, hand_seconds: float = 2.0):
+                 hand_reach=None, hand_seconds: float = 2.0, tool_mass_kg: float = 0.0, tool_com_m=(0.0, 0.0, 0.0)):
         from .sim import SimDriver
 
-        self.sim = SimDriver(arm_alone())  # the arm's base is the world's origin: base axes = world axes
+        # the arm's base is the world's origin: base axes = world axes
+        self.sim = SimDriver(arm_alone(tool_mass_kg, tool_com_m))
         self.sim.set_joint_positions(HOME)
         self.hand = None if hand_reach is None else Hand(self.sim.read().flange_pos, hand_reach, hand_seconds)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -177,14 +187,22 @@ def main(argv=None) -> int:
                         help="step one period per command, on simulated time (tests, simulation)")
     parser.add_argument("--hand-reach", help="DX,DY,DZ: a hand on the flange reaches this far (m, base axes)")
     parser.add_argument("--hand-seconds", type=float, default=2.0, help="how long the hand's reach takes (s)")
+    parser.add_argument("--tool-mass", type=float, default=0.0, help="a tool of this mass (kg) on the flange")
+    parser.add_argument("--tool-com", default="0,0,0",
+                        help="X,Y,Z: the tool's centre of mass (m, flange frame; --tool-com=-0.01,0,0.05 for a negative X)")
     args = parser.parse_args(argv)
     try:
         key = LinkKey.from_file(args.key)
-        reach = None if args.hand_reach is None else _vector(args.hand_reach)
+        reach = None if args.hand_reach is None else _vector(args.hand_reach, "--hand-reach")
+        com = _vector(args.tool_com, "--tool-com")
+        if not (math.isfinite(args.tool_mass) and 0.0 <= args.tool_mass <= MAX_TOOL_MASS_KG):
+            raise ValueError(f"--tool-mass: must be a mass between 0 and {MAX_TOOL_MASS_KG:g} kg (the arm's payload), "
+                             f"got {args.tool_mass!r}")
     except (KeyFileError, ValueError) as err:
         print(f"loopback: {err}", file=sys.stderr)
         return 2
-    controller = LoopbackController(key, args.port, args.rate, args.command_timeout, reach, args.hand_seconds)
+    controller = LoopbackController(key, args.port, args.rate, args.command_timeout, reach, args.hand_seconds,
+                                    args.tool_mass, com)
 
     def stop(signum, frame):
         controller.running = False
@@ -197,13 +215,13 @@ def main(argv=None) -> int:
     return 0
 
 
-def _vector(text: str) -> np.ndarray:
+def _vector(text: str, option: str) -> np.ndarray:
     try:
         values = np.array([float(v) for v in text.split(",")])
     except ValueError:
         values = np.zeros(0)
     if values.shape != (3,) or not np.all(np.isfinite(values)):
-        raise ValueError(f"--hand-reach: must be three finite numbers DX,DY,DZ (m), got {text!r}")
+        raise ValueError(f"{option}: must be three finite numbers X,Y,Z (m), got {text!r}")
     return values
 
 

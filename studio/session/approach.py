@@ -11,10 +11,11 @@ limits, the force limit lowered to `APPROACH_FORCE_N`: a hand on the arm, or any
 stops it. The person's hand should be off the handle meanwhile: the arm moves by itself.
 
 It ends with the tool within `ARRIVED_M` of the site and the arm holding, or it stops, holding,
-with an `ApproachError` (the session's `SessionError`) that says why and how far the tool still was. The hand force is the sensor's
-load tared where the approach starts: where the tool's own weight is not known (a real arm's),
-turning the flange shifts the reading by up to twice that weight, which a heavy tool may take for
-a touch (a safe stop, its force named).
+with an `ApproachError` (the session's `SessionError`) that says why and how far the tool still was.
+The hand force is the sensor's load tared where the approach starts, less the tool's weight as the
+task models the tool (`runtime._tool_load`): as the flange turns, the weight's share on each sensor
+axis changes (by up to twice the weight), and a tool heavier than its model says is felt by that
+much (a safe stop, its force named, where the difference reaches the approach's force limit).
 """
 from __future__ import annotations
 

@@ -190,39 +190,31 @@ def test_reports_open_for_the_patients_own_sessions_only_and_bad_fce_input_is_na
 
 @pytest.mark.xdist_group("realtime")  # one real-time session at a time: each pins a CPU at SCHED_FIFO
 @pytest.mark.slow
-def test_a_udp_session_runs_against_the_loopback_controller_and_its_estop_holds(dashboard, clinic, login, tmp_path):
-    import subprocess
-    import sys
-
+def test_a_udp_session_runs_against_the_loopback_controller_and_its_estop_holds(dashboard, clinic, login, tmp_path,
+                                                                                 start_loopback):
     p1, _ = clinic["patients"]
     key = tmp_path / "link.key"
     key.write_text(os.urandom(32).hex())
     key.chmod(0o600)
-    controller = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0"],
-                                  stdout=subprocess.PIPE, text=True)
-    try:
-        port = int(controller.stdout.readline().strip().rsplit(":", 1)[1])
-        ann = login(dashboard, "ann")
-        # (painting: a drawer is refused while the arm is away from its handle, and this one is)
-        sid = _start(ann, p1, task="painting_wall", robot="udp", controller=f"127.0.0.1:{port}", key_file=str(key))
-        live = wait_for(lambda: (s := _live(ann, sid))["state"].get("t", 0) > 0.5 and s, 90, "the udp session to run")
-        assert live["realtime"] and live["status"] == "running"  # a real robot is paced by the wall clock
-        ann.post(f"/api/live/{sid}/pause", json={})  # a pause: no tick reads the link meanwhile
-        paused_at = wait_for(lambda: (s := _live(ann, sid))["status"] == "paused" and s["state"]["t"], message="the pause")
-        time.sleep(1.0)  # (the link's loss limit is 0.25 s)
-        ann.post(f"/api/live/{sid}/start", json={})  # the link is asked afresh (`UdpDriver.resume`), not judged lost
-        going = wait_for(lambda: (s := _live(ann, sid))["state"]["t"] > paused_at + 0.2 and s, 60, "the session to go on")
-        # (a loopback starved of CPU by the machine's other work may trip the stale-sensor watchdog:
-        # a hold, and safe; on its own hardware a controller is not starved)
-        assert going["status"] == "running" and going["state"]["safety"] != "driver_lost", going
-        ann.post(f"/api/live/{sid}/estop", json={})
-        held = wait_for(lambda: _live(ann, sid)["held"], message="the hold")
-        assert held["hold"] and _live(ann, sid)["status"] == "e-stopped"
-        ann.post(f"/api/live/{sid}/stop", json={})
-        wait_for(lambda: _live(ann, sid)["ended"], message="the end")
-    finally:
-        controller.terminate()
-        controller.wait(timeout=30)
+    _, (_, port) = start_loopback(key, tool_of="painting_wall")
+    ann = login(dashboard, "ann")
+    # (painting: a drawer is refused while the arm is away from its handle, and this one is)
+    sid = _start(ann, p1, task="painting_wall", robot="udp", controller=f"127.0.0.1:{port}", key_file=str(key))
+    live = wait_for(lambda: (s := _live(ann, sid))["state"].get("t", 0) > 0.5 and s, 90, "the udp session to run")
+    assert live["realtime"] and live["status"] == "running"  # a real robot is paced by the wall clock
+    ann.post(f"/api/live/{sid}/pause", json={})  # a pause: no tick reads the link meanwhile
+    paused_at = wait_for(lambda: (s := _live(ann, sid))["status"] == "paused" and s["state"]["t"], message="the pause")
+    time.sleep(1.0)  # (the link's loss limit is 0.25 s)
+    ann.post(f"/api/live/{sid}/start", json={})  # the link is asked afresh (`UdpDriver.resume`), not judged lost
+    going = wait_for(lambda: (s := _live(ann, sid))["state"]["t"] > paused_at + 0.2 and s, 60, "the session to go on")
+    # (a loopback starved of CPU by the machine's other work may trip the stale-sensor watchdog:
+    # a hold, and safe; on its own hardware a controller is not starved)
+    assert going["status"] == "running" and going["state"]["safety"] != "driver_lost", going
+    ann.post(f"/api/live/{sid}/estop", json={})
+    held = wait_for(lambda: _live(ann, sid)["held"], message="the hold")
+    assert held["hold"] and _live(ann, sid)["status"] == "e-stopped"
+    ann.post(f"/api/live/{sid}/stop", json={})
+    wait_for(lambda: _live(ann, sid)["ended"], message="the end")
 
 
 def test_the_live_stream_needs_a_token_and_ends_when_it_is_revoked(dashboard, clinic, login, monkeypatch):

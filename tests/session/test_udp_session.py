@@ -11,7 +11,6 @@ test_faults and tests/haptics/safety). A hand in the loopback (`--hand-reach`) h
 flange and lifts it, as the patient lifts the bar's end: the force reaches the session only through
 the wrist F/T sensor of the state packets.
 """
-import contextlib
 import signal
 import subprocess
 import sys
@@ -30,36 +29,19 @@ from studio.session.runtime import run_recorded
 LIFT_M = 0.14  # the bar's end rises 0.8 m * sin(0.15 rad) ~ 0.12 m to level; the hand's spring yields a little
 
 
-@contextlib.contextmanager
-def _loopback(key, *options):
-    """The loopback controller process on a free port: (process, address)."""
-    controller = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key), "--port", "0",
-                                   *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = controller.stdout.readline()
-        assert line.startswith("loopback: listening on 127.0.0.1:"), line + controller.stderr.read()
-        yield controller, ("127.0.0.1", int(line.rsplit(":", 1)[1]))
-    finally:
-        if controller.poll() is None:
-            controller.send_signal(signal.SIGCONT)  # (a test may have frozen it)
-            controller.terminate()
-        controller.wait(timeout=30)
-
-
 @pytest.fixture
-def link(tmp_path):
+def link(tmp_path, start_loopback):
     """A lockstep loopback whose hand lifts the flange: (process, address, key file)."""
     key = new_key_file(tmp_path / "robot.key")
-    with _loopback(key, "--lockstep", "--hand-reach", f"0,0,{LIFT_M}", "--hand-seconds", "1.5") as (controller, address):
-        yield controller, address, key
+    return (*start_loopback(key, "--lockstep", "--hand-reach", f"0,0,{LIFT_M}", "--hand-seconds", "1.5",
+                            tool_of="bar_lift"), key)
 
 
 @pytest.fixture
-def realtime_link(tmp_path):
+def realtime_link(tmp_path, start_loopback):
     """A loopback on the wall clock, as a real controller runs: (process, address, key file)."""
     key = new_key_file(tmp_path / "robot.key")
-    with _loopback(key) as (controller, address):
-        yield controller, address, key
+    return (*start_loopback(key, tool_of="bar_lift"), key)
 
 
 def _session(link):
@@ -181,11 +163,10 @@ def test_run_on_the_udp_robot_is_paced_even_without_realtime(realtime_link, tmp_
 
 
 @pytest.fixture
-def still_link(tmp_path):
-    """A lockstep loopback with nobody at its arm: (process, address, key file)."""
+def still_link(tmp_path, start_loopback):
+    """A lockstep loopback with nobody at its arm, the drawer's tool on it: (process, address, key file)."""
     key = new_key_file(tmp_path / "robot.key")
-    with _loopback(key, "--lockstep") as (controller, address):
-        yield controller, address, key
+    return (*start_loopback(key, "--lockstep", tool_of="drawer"), key)
 
 
 def _held_site_in_base(task, site: str) -> np.ndarray:
@@ -209,23 +190,37 @@ def test_the_approach_brings_the_real_arm_to_the_drawer_handle_slowly_and_the_se
     speed within the approach's limit on the way, and the drawer's coupling then starts at rest
     (without it, the 3 kN/m coupling would pull the tool the whole way at once)."""
     from haptics.drivers.lockstep import LockstepUdpDriver
+    from haptics.forces import WrenchProcessor
     from haptics.robot.rotations import quat_to_matrix
     from studio.session.approach import APPROACH_SPEED_M_S, ARRIVED_M
 
     _, address, key = still_link
-    tools = []
-    read = LockstepUdpDriver.read
+    tools, raw_forces, hand_forces = [], [], []
+    read, step_quat = LockstepUdpDriver.read, WrenchProcessor.step_quat
 
     def recorded_read(self):
         state = read(self)
         tools.append(np.asarray(state.flange_pos) + quat_to_matrix(state.flange_quat) @ np.array([0.0, 0.0, 0.08]))
+        raw_forces.append(np.asarray(state.wrench_sensor[:3], float))
         return state
+
+    def recorded_step(self, raw, quat):
+        hand = step_quat(self, raw, quat)
+        hand_forces.append(float(np.linalg.norm(hand[:3])))
+        return hand
     monkeypatch.setattr(LockstepUdpDriver, "read", recorded_read)
+    monkeypatch.setattr(WrenchProcessor, "step_quat", recorded_step)
     task = templates.make("drawer")
     handle = _held_site_in_base(task, "drawer/grasp/handle")
     session = session_api.build(task, robot="udp", controller=address, key_file=key, human=None, lockstep=True,
                                 approach=True)
     try:
+        # the flange turned: the loopback's tool (0.3 kg, the task's) weighs differently in the sensor
+        # frame, yet the approach felt no hand: its processor takes the task's model of the tool
+        # (only tared, it would have felt the whole change)
+        turned = float(np.linalg.norm(raw_forces[-1] - raw_forces[0]))
+        assert turned > 1.5
+        assert max(hand_forces) < 0.3 * turned
         path = np.array(tools)
         assert np.linalg.norm(path[0] - handle) > 0.3  # it started far from the handle
         assert np.linalg.norm(path[-1] - handle) < ARRIVED_M + 1e-3
@@ -240,17 +235,17 @@ def test_the_approach_brings_the_real_arm_to_the_drawer_handle_slowly_and_the_se
 
 
 @pytest.mark.slow
-def test_a_hand_on_the_arm_stops_the_approach_which_names_the_force_and_the_distance_left(tmp_path):
+def test_a_hand_on_the_arm_stops_the_approach_which_names_the_force_and_the_distance_left(tmp_path, start_loopback):
     """A hand holds the loopback's flange where it is (a spring, up to 40 N): as the arm moves off,
     the force reaches the approach's 20 N limit, safety trips and the arm holds; the build fails."""
     key = new_key_file(tmp_path / "robot.key")
-    with _loopback(key, "--lockstep", "--hand-reach", "0,0,0") as (_, address):
-        with pytest.raises(session_api.SessionError,
-                           match=r"robot: the approach stopped: safety tripped 'force' \(a force of (\d+\.\d) N at the "
-                                 r"tool; the approach stops at 20 N\), with the tool (\d\.\d{3}) m from the held site "
-                                 r"'drawer/grasp/handle'; the arm holds") as stopped:
-            session_api.build(templates.make("drawer"), robot="udp", controller=address, key_file=key, human=None,
-                              lockstep=True, approach=True)
+    _, address = start_loopback(key, "--lockstep", "--hand-reach", "0,0,0", tool_of="drawer")
+    with pytest.raises(session_api.SessionError,
+                       match=r"robot: the approach stopped: safety tripped 'force' \(a force of (\d+\.\d) N at the "
+                             r"tool; the approach stops at 20 N\), with the tool (\d\.\d{3}) m from the held site "
+                             r"'drawer/grasp/handle'; the arm holds") as stopped:
+        session_api.build(templates.make("drawer"), robot="udp", controller=address, key_file=key, human=None,
+                          lockstep=True, approach=True)
     text = str(stopped.value)
     force = float(text.split("a force of ")[1].split(" N")[0])
     left = float(text.split("with the tool ")[1].split(" m")[0])
@@ -291,3 +286,20 @@ def test_a_controller_lost_during_the_approach_stops_it_and_the_build_fails_nami
                              r"\(udp: no answer from"):
         session_api.build(templates.make("drawer"), robot="udp", controller=address, key_file=key, human=None,
                           lockstep=True, approach=True)
+
+
+@pytest.mark.parametrize("name", templates.names())
+def test_a_real_arm_s_tool_weighs_what_the_simulated_arm_s_tool_weighs(name):
+    """On udp the controller reports no masses: the wrench processor takes the tool from the task's
+    model of the arm, the same mass and centre of mass the simulated arm's sensor carries."""
+    from studio.session.runtime import _tool_load
+
+    task = templates.make(name)
+    session = session_api.build(task)
+    try:
+        simulated = session.loop.wrench_processor.settings.tool
+    finally:
+        session.close()
+    real = _tool_load(None, task)
+    assert real.mass_kg == pytest.approx(simulated.mass_kg) and real.mass_kg > 0.1
+    np.testing.assert_allclose(real.com_sensor_m, simulated.com_sensor_m, atol=1e-9)

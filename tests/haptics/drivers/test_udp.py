@@ -1,10 +1,9 @@
 """The udp packet format, the receive filter (each kind of bad packet sent as raw bytes), and the
 loopback controller process."""
+import re
 import signal
 import socket
 import struct
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -195,17 +194,12 @@ def key_file(tmp_path):
 
 
 @pytest.fixture
-def loopback_process(key_file):
-    proc = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key_file), "--port", "0",
-                             "--command-timeout", "0.05"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        line = proc.stdout.readline()
-        assert line.startswith("loopback: listening on 127.0.0.1:"), line
-        yield proc, int(line.rsplit(":", 1)[1])
-    finally:
-        proc.terminate()  # SIGTERM: the controller finishes its tick, closes its socket and exits 0
-        _, err = proc.communicate(timeout=10)
-        assert proc.returncode == 0 and "Traceback" not in err, err
+def loopback_process(key_file, start_loopback):
+    proc, (_, port) = start_loopback(key_file, "--command-timeout", "0.05")
+    yield proc, port
+    proc.terminate()  # SIGTERM: the controller finishes its tick, closes its socket and exits 0
+    _, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0 and "Traceback" not in err, err
 
 
 @pytest.fixture
@@ -329,8 +323,6 @@ def _a_real_state_datagram():
 
 
 def test_protocol_document_layout_decodes_a_real_packet():
-    import re
-
     from haptics.drivers.protocol import COMMAND, MODE_CODES, STATE, VERSION
 
     doc = _protocol_doc()
@@ -364,3 +356,34 @@ def test_protocol_document_layout_decodes_a_real_packet():
         np.testing.assert_array_equal(payload[lo:hi + 1], getattr(sample, name))
     status, rejected, ack = payload[33:]
     assert (status, rejected, ack) == (0, 0, 41)  # a fresh command, none rejected, command 41 acknowledged
+
+
+def test_the_loopback_arm_s_wrist_sensor_weighs_the_tool_mounted_on_its_flange():
+    """`--tool-mass 1.2 --tool-com 0,0.02,0.05`: held at rest, the sensor reads the tool's weight
+    m g in the sensor frame (the ATI convention: along gravity) and its moment com x (m g)."""
+    from haptics.drivers.loopback import HOME, arm_alone
+    from haptics.drivers.sim import SimDriver
+    from haptics.robot.rotations import quat_to_matrix
+
+    com = np.array([0.0, 0.02, 0.05])
+    sim = SimDriver(arm_alone(1.2, com))
+    sim.set_joint_positions(HOME)
+    state = sim.read()
+    weight = quat_to_matrix(state.flange_quat).T @ np.array([0.0, 0.0, -1.2 * 9.81])  # base axes = world's
+    np.testing.assert_allclose(state.wrench_sensor[:3], weight, atol=1e-6)
+    np.testing.assert_allclose(state.wrench_sensor[3:], np.cross(com, weight), atol=1e-6)
+    bare = SimDriver(arm_alone())
+    bare.set_joint_positions(HOME)
+    np.testing.assert_allclose(bare.read().wrench_sensor, np.zeros(6), atol=1e-9)
+
+
+@pytest.mark.parametrize("option, message", [
+    (("--tool-mass", "-1"), r"--tool-mass: must be a mass between 0 and 5 kg \(the arm's payload\), got -1\.0"),
+    (("--tool-mass", "nan"), r"--tool-mass: must be a mass between 0 and 5 kg"),
+    (("--tool-com", "0,0"), r"--tool-com: must be three finite numbers X,Y,Z \(m\), got '0,0'"),
+])
+def test_the_loopback_refuses_a_bad_tool_naming_the_option(key_file, capsys, option, message):
+    from haptics.drivers.loopback import main
+
+    assert main(["--key", str(key_file), *option]) == 2
+    assert re.search(r"^loopback: " + message, capsys.readouterr().err)
