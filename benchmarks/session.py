@@ -24,6 +24,8 @@ idle and 60 s with a busy-loop process on every CPU.
 Goal: controller tick p99 <= 150 us; fast mode >= 5x real time. On a machine other jobs load, the
 wall figures grow, the CPU figures much less. The first line gives the machine's speed at a Python
 call, a small numpy add and the clocks: machines differ by 3x or more, so compare runs by these too.
+The second line (and the last but one) gives the machine's own tail: a fixed workload's p50 and p99
+set up as the loop runs, which no code of ours spreads; a tick's p99 over its p50 is partly that.
 """
 from __future__ import annotations
 
@@ -213,6 +215,24 @@ def machine_speed() -> str:
             f"reading the wall clock {clocks[0] * 1e9:.0f} ns, this thread's CPU clock {clocks[1] * 1e9:.0f} ns")
 
 
+def machine_jitter(n: int = 5000) -> str:
+    """How much this machine alone spreads a tick's time: a fixed workload (60 numpy adds of
+    6-vectors, as much work every time) timed `n` times set up as the loop runs (pinned, SCHED_FIFO
+    where allowed, gc off). Its p99 over its p50 is the tail no code of ours makes; on a shared VM
+    it changes from minute to minute (1.6x to 4.5x on one machine within the same hour)."""
+    a, b = np.zeros(6), np.ones(6)
+    spent = np.zeros(n)
+    with as_the_loop_runs():
+        for i in range(n):
+            t0 = perf()
+            x = a
+            for _ in range(60):
+                x = x + b
+            spent[i] = perf() - t0
+    p50, p99 = np.percentile(spent, 50) / 1e3, np.percentile(spent, 99) / 1e3
+    return f"a fixed workload: p50 {p50:.1f} us, p99 {p99:.1f} us ({p99 / p50:.1f}x the p50)"
+
+
 TICK_PARTS = (("read", lambda s: s.loop.driver, "read"), ("world", lambda s: s.loop.driver, "advance_to"),
               ("wrench", lambda s: s.loop.wrench_processor, "step"), ("wrench", lambda s: s.loop, "_step_quat"),
               ("contact", lambda s: s.loop.renderer, "render"),
@@ -256,6 +276,7 @@ def tick_parts(name: str, ticks: int = 3000) -> None:
 
 def main() -> None:
     print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} CPUs; {machine_speed()}")
+    print(f"machine's own tail, set up as the loop runs: {machine_jitter()}")
     if "--lateness" in sys.argv:
         lateness(60.0)
         lateness(60.0, loaders=os.cpu_count() or 1)
@@ -274,6 +295,7 @@ def main() -> None:
     slowest = min(results.items(), key=lambda kv: kv[1]["fast_60"])
     print(f"worst controller tick p99: {worst_tick[1]['ctrl_p99']:.1f} us ({worst_tick[0]}; goal <= 150 us); "
           f"slowest fast mode 60 s: {slowest[1]['fast_60']:.1f}x ({slowest[0]}; goal >= 5x)")
+    print(f"machine's own tail now: {machine_jitter()}")
     lateness(3.0 if quick else 10.0)
 
 
