@@ -67,8 +67,7 @@ def start_loopback():
             from tasks import templates
 
             load = _tool_load(None, templates.make(tool_of))
-            # (--tool-com=...: a value starting "-0.0" is not taken for an option)
-            options += (f"--tool-mass={load.mass_kg!r}", f"--tool-com={','.join(map(repr, load.com_sensor_m))}")
+            options += ("--tool-mass", repr(load.mass_kg), "--tool-com", ",".join(map(repr, load.com_sensor_m)))
         process = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key_file),
                                     "--port", "0", *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         started.append(process)

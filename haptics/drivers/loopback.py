@@ -188,9 +188,8 @@ def main(argv=None) -> int:
     parser.add_argument("--hand-reach", help="DX,DY,DZ: a hand on the flange reaches this far (m, base axes)")
     parser.add_argument("--hand-seconds", type=float, default=2.0, help="how long the hand's reach takes (s)")
     parser.add_argument("--tool-mass", type=float, default=0.0, help="a tool of this mass (kg) on the flange")
-    parser.add_argument("--tool-com", default="0,0,0",
-                        help="X,Y,Z: the tool's centre of mass (m, flange frame; --tool-com=-0.01,0,0.05 for a negative X)")
-    args = parser.parse_args(argv)
+    parser.add_argument("--tool-com", default="0,0,0", help="X,Y,Z: the tool's centre of mass (m, flange frame)")
+    args = parser.parse_args(_vectors_joined(sys.argv[1:] if argv is None else list(argv)))
     try:
         key = LinkKey.from_file(args.key)
         reach = None if args.hand_reach is None else _vector(args.hand_reach, "--hand-reach")
@@ -213,6 +212,23 @@ def main(argv=None) -> int:
     controller.serve_lockstep() if args.lockstep else controller.serve()
     controller.sock.close()
     return 0
+
+
+_VECTOR_OPTIONS = ("--hand-reach", "--tool-com")
+
+
+def _vectors_joined(argv: list) -> list:
+    """`--hand-reach -0.1,0,0` as `--hand-reach=-0.1,0,0`: argparse takes a value that starts with
+    "-" and is not a plain number for an option of its own."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in _VECTOR_OPTIONS and i + 1 < len(argv):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
 
 
 def _vector(text: str, option: str) -> np.ndarray:

@@ -387,3 +387,13 @@ def test_the_loopback_refuses_a_bad_tool_naming_the_option(key_file, capsys, opt
 
     assert main(["--key", str(key_file), *option]) == 2
     assert re.search(r"^loopback: " + message, capsys.readouterr().err)
+
+
+def test_the_loopback_takes_a_negative_vector_as_the_option_s_value(key_file, capsys):
+    """`--tool-com -0.01,0,0.05` (argparse alone reads "-0.01,0,0.05" as an unknown option): parsed,
+    it is the tool's too large mass that stops the start, before any socket is bound."""
+    from haptics.drivers.loopback import main
+
+    assert main(["--key", str(key_file), "--tool-com", "-0.01,0,0.05", "--hand-reach", "-1e-3,0,0",
+                 "--tool-mass", "9"]) == 2
+    assert re.search(r"^loopback: --tool-mass: must be a mass between 0 and 5 kg", capsys.readouterr().err)
