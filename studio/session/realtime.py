@@ -44,13 +44,13 @@ class realtime_clock:
     def __init__(self, dt: float):
         import time
 
-        self.dt, self.start, self.i = dt, time.perf_counter(), 0
-        self._now = time.perf_counter
-
-    def wait(self) -> float:
         from haptics.loop import wait_until
 
+        self.dt, self.start, self.i = dt, time.perf_counter(), 0
+        self._now, self._wait_until = time.perf_counter, wait_until  # bound here, not looked up every tick
+
+    def wait(self) -> float:
         target = self.start + self.i * self.dt
         self.i += 1
-        wait_until(target)
+        self._wait_until(target)
         return self._now() - target
