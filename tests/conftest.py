@@ -63,10 +63,10 @@ def start_loopback():
 
     def start(key_file, *options, tool_of=None):
         if tool_of is not None:
-            from studio.session.runtime import _tool_load
+            from studio.session.runtime import tool_load
             from tasks import templates
 
-            load = _tool_load(None, templates.make(tool_of))
+            load = tool_load(templates.make(tool_of))
             options += ("--tool-mass", repr(load.mass_kg), "--tool-com", ",".join(map(repr, load.com_sensor_m)))
         process = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key_file),
                                     "--port", "0", *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

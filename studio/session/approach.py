@@ -13,7 +13,7 @@ stops it. The person's hand should be off the handle meanwhile: the arm moves by
 It ends with the tool within `ARRIVED_M` of the site and the arm holding, or it stops, holding,
 with an `ApproachError` (the session's `SessionError`) that says why and how far the tool still was.
 The hand force is the sensor's load tared where the approach starts, less the tool's weight as the
-task models the tool (`runtime._tool_load`): as the flange turns, the weight's share on each sensor
+task models the tool (`runtime.tool_load`): as the flange turns, the weight's share on each sensor
 axis changes (by up to twice the weight), and a tool heavier than its model says is felt by that
 much (a safe stop, its force named, where the difference reaches the approach's force limit).
 """

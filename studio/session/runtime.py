@@ -392,7 +392,7 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
         driver = _udp_driver(controller, key_file, lockstep)
     place = Place(scene, data0, base_pos, base_rot, np.zeros(3), dt, seed)
     start = driver.read()
-    tool_load = _tool_load(driver, task)
+    load = tool_load(task, driver)
     probe = ContactRenderer([], dt, 0.0, tool)
     place.tool_start = probe.tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
     scenarios = {}
@@ -406,7 +406,7 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
             scenario = _scenario(goal, place, scene, tool)
         if robot != "sim" and scenario.held_site and scenario.coupled_from_start:
             if approach and not scenarios:
-                start = _approach_held_site(driver, place, scenario, probe, tool_load, limits, realtime=not lockstep)
+                start = _approach_held_site(driver, place, scenario, probe, load, limits, realtime=not lockstep)
                 place.tool_start = probe.tool_point(start.flange_pos, start.flange_quat, np.zeros(6)).position
                 scenario = _scenario(goal, place, scene, tool)
             _check_held_at_start(driver, place, scenario)
@@ -437,7 +437,7 @@ def build(task, robot: str = "sim", mode: str = "practice", model=None, human: s
         free = None
     admittance = OrientationHold(admittance, lambda: holder["loop"].state, start.flange_quat, free_axis_flange=free)
     renderer = ContactRenderer(elements, dt, device_damping, tool)
-    processor = WrenchProcessor(WrenchProcessing(tool=tool_load, on_nan="flag"))
+    processor = _wrench_processor(load)
     safety = SafetyMonitor(limits)
     loop = HapticLoop(driver, admittance, safety, renderer, processor, haptic_rate_hz=HAPTIC_RATE_HZ,
                       command_rate_hz=HAPTIC_RATE_HZ)
@@ -475,12 +475,12 @@ def _check_held_at_start(driver, place: Place, scenario) -> None:
                            "before the session starts, or start it with the approach (--approach), which moves it there")
 
 
-def _approach_held_site(driver, place: Place, scenario, probe: ContactRenderer, tool_load: ToolLoad,
+def _approach_held_site(driver, place: Place, scenario, probe: ContactRenderer, load: ToolLoad,
                         limits: SafetyLimits, realtime: bool):
     """The arm's tool moved to the scenario's held site (`studio.session.approach`); the state
     there. A refused or stopped approach closes the driver (the arm holding) and raises."""
     held, _ = place.site(scenario.held_site)
-    processor = WrenchProcessor(WrenchProcessing(tool=tool_load, on_nan="flag"))
+    processor = _wrench_processor(load)  # its own: tared where the approach starts
     quats = (_home_flange_quat(place.scene), np.asarray(DOWN_QUAT))  # after the flange's own
     try:
         approach(driver, held, probe.tool.offset_m, quats, limits, processor, scenario.held_site, realtime=realtime)
@@ -695,11 +695,17 @@ def _hold_from_start(driver, state, tool: Tool, held_base: np.ndarray) -> None:
         driver.set_joint_positions(best)
 
 
-def _tool_load(driver, task) -> ToolLoad:
+def _wrench_processor(load: ToolLoad) -> WrenchProcessor:
+    """The hand wrench from the raw sensor load, the tool's weight `load` taken out; a NaN sample
+    flagged (a safety trip), not raised."""
+    return WrenchProcessor(WrenchProcessing(tool=load, on_nan="flag"))
+
+
+def tool_load(task, driver=None) -> ToolLoad:
     """The mass and centre of mass below the wrist F/T sensor (sensor frame): from the simulated
-    arm's model, or on a real arm (whose link reports no masses) from the task's own model of that
-    arm and tool, so the tool's weight is not felt as a hand's force when the flange turns (the
-    approach turns it)."""
+    arm's model (`driver`'s, where it has one), else from the task's own model of the arm and tool,
+    as on a real arm (whose link reports no masses), so the tool's weight is not felt as a hand's
+    force when the flange turns (the approach turns it)."""
     import mujoco
 
     model, data = getattr(driver, "model", None), getattr(driver, "data", None)

@@ -292,7 +292,7 @@ def test_a_controller_lost_during_the_approach_stops_it_and_the_build_fails_nami
 def test_a_real_arm_s_tool_weighs_what_the_simulated_arm_s_tool_weighs(name):
     """On udp the controller reports no masses: the wrench processor takes the tool from the task's
     model of the arm, the same mass and centre of mass the simulated arm's sensor carries."""
-    from studio.session.runtime import _tool_load
+    from studio.session.runtime import tool_load
 
     task = templates.make(name)
     session = session_api.build(task)
@@ -300,6 +300,6 @@ def test_a_real_arm_s_tool_weighs_what_the_simulated_arm_s_tool_weighs(name):
         simulated = session.loop.wrench_processor.settings.tool
     finally:
         session.close()
-    real = _tool_load(None, task)
+    real = tool_load(task)
     assert real.mass_kg == pytest.approx(simulated.mass_kg) and real.mass_kg > 0.1
     np.testing.assert_allclose(real.com_sensor_m, simulated.com_sensor_m, atol=1e-9)
