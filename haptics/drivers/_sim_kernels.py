@@ -32,6 +32,7 @@ import math
 
 from numba import njit, types
 
+from .._kernel_calls import f8_1, f8_2, i8_1, i8_2
 from .._kernel_math import all_finite
 
 # command modes (idx[I_MODE]); MODE_CODES maps `Command.mode` to them
@@ -439,6 +440,28 @@ def read_state(idx, joints, jstate, scratch, xpos, xmat, site_xpos, site_xmat, c
     out[O_TWIST + 3] = r[0] * w0 + r[3] * w1 + r[6] * w2
     out[O_TWIST + 4] = r[1] * w0 + r[4] * w1 + r[7] * w2
     out[O_TWIST + 5] = r[2] * w0 + r[5] * w1 + r[8] * w2
+
+
+# the same two calls on tables of their arrays (`haptics._kernel_calls.ArrayTable`), in the orders of
+# `STEP_ARRAYS` and `READ_ARRAYS`: the driver's state arrays, then MjData's
+STEP_ARRAYS = ("values", "patient", "idx", "joints", "par", "jpar", "jstate", "jac", "scratch", "qpos", "qvel", "ctrl",
+               "qfrc_bias", "qfrc_applied", "xfrc_applied", "xpos", "xmat", "xipos", "site_xpos", "site_xmat", "cdof",
+               "subtree_com")
+READ_ARRAYS = ("idx", "joints", "jstate", "scratch", "xpos", "xmat", "site_xpos", "site_xmat", "cvel", "subtree_com",
+               "sensordata", "out")
+
+
+@njit(cache=True)
+def physics_step_table(h, t):
+    physics_step(h, f8_1(t, 0), f8_1(t, 1), i8_1(t, 2), i8_2(t, 3), f8_1(t, 4), f8_2(t, 5), f8_2(t, 6), f8_2(t, 7),
+                 f8_1(t, 8), f8_1(t, 9), f8_1(t, 10), f8_1(t, 11), f8_1(t, 12), f8_1(t, 13), f8_2(t, 14), f8_2(t, 15),
+                 f8_2(t, 16), f8_2(t, 17), f8_2(t, 18), f8_2(t, 19), f8_2(t, 20), f8_2(t, 21))
+
+
+@njit(cache=True)
+def read_state_table(t):
+    read_state(i8_1(t, 0), i8_2(t, 1), f8_2(t, 2), f8_1(t, 3), f8_2(t, 4), f8_2(t, 5), f8_2(t, 6), f8_2(t, 7),
+               f8_2(t, 8), f8_2(t, 9), f8_1(t, 10), f8_1(t, 11))
 
 
 _VEC = types.Array(types.float64, 1, "A", readonly=True)

@@ -52,6 +52,7 @@ class SimDriver:
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None = None, prefix: str = "robot/",
                  handle_site: str | None = None, gravity_compensation: bool = True, dls_damping: float = 0.01):
+        from .._kernel_calls import entry
         from . import _sim_kernels as kernels
 
         self._kernels = kernels
@@ -112,31 +113,35 @@ class SimDriver:
         self.data.ctrl[self._act] = self._target
         self._command = Command.hold()
         self._opt = model.opt
-        self._step_args, self._read_args = self._kernel_args(self.data)
-        self._accept_command, self._mode_codes = kernels.accept_command, kernels.MODE_CODES
+        # the step and the read take their arrays as one table each (they never move: MjData's buffers
+        # and the state above), the command one call past numba's dispatcher (its types are fixed here)
+        self._step_table, self._read_table = self._kernel_tables(self.data)
+        self._step, self._read = kernels.physics_step_table, kernels.read_state_table
+        self._mode_codes = kernels.MODE_CODES
         self._take_patient_wrench = kernels.take_patient_wrench
         self._accept_args = (self._idx, self._joints, self._jstate, self.data.qpos, self._values)
+        self._accept_command = entry(kernels.accept_command, self._values, kernels.HOLD, *(
+            a.copy() for a in self._accept_args))
         # compile (or load numba's disk cache) here, not on the first haptic tick: both kernels once,
         # on a scratch MjData and copies of the state
-        step, read = self._kernel_args(mujoco.MjData(model), copy=True)
-        kernels.physics_step(model.opt.timestep, *step)
-        kernels.read_state(*read)
+        step, read = self._kernel_tables(mujoco.MjData(model), copy=True)
+        kernels.physics_step_table(model.opt.timestep, step.addresses)
+        kernels.read_state_table(read.addresses)
 
-    def _kernel_args(self, data: mujoco.MjData, copy: bool = False):
-        """The arguments of `physics_step` (after h) and of `read_state`: the state arrays (copies
-        with `copy`) and `data`'s arrays."""
-        d = data
-        state = (self._values, self._patient, self._idx, self._joints, self._par, self._jpar, self._jstate,
-                 self._jac, self._scratch, self._out)
+    def _kernel_tables(self, data: mujoco.MjData, copy: bool = False):
+        """The array tables of `physics_step_table` and `read_state_table`: the state arrays
+        (copies with `copy`) and `data`'s arrays, named as in `_sim_kernels.STEP_ARRAYS` and
+        `READ_ARRAYS`."""
+        from .._kernel_calls import ArrayTable
+
+        k = self._kernels
+        state = {"values": self._values, "patient": self._patient, "idx": self._idx, "joints": self._joints,
+                 "par": self._par, "jpar": self._jpar, "jstate": self._jstate, "jac": self._jac,
+                 "scratch": self._scratch, "out": self._out}
         if copy:
-            state = tuple(a.copy() for a in state)
-        values, patient, idx, joints, par, jpar, jstate, jac, scratch, out = state
-        step = (values, patient, idx, joints, par, jpar, jstate, jac, scratch, d.qpos, d.qvel, d.ctrl, d.qfrc_bias,
-                d.qfrc_applied, d.xfrc_applied, d.xpos, d.xmat, d.xipos, d.site_xpos, d.site_xmat, d.cdof,
-                d.subtree_com)
-        read = (idx, joints, jstate, scratch, d.xpos, d.xmat, d.site_xpos, d.site_xmat, d.cvel, d.subtree_com,
-                d.sensordata, out)
-        return step, read
+            state = {name: a.copy() for name, a in state.items()}
+        arrays = lambda names: ArrayTable((state[n] if n in state else getattr(data, n) for n in names), data)  # noqa: E731
+        return arrays(k.STEP_ARRAYS), arrays(k.READ_ARRAYS)
 
     # --- the controller's settings (read by the kernels from their arrays) -------------------------
     @property
@@ -180,11 +185,11 @@ class SimDriver:
 
     def advance_to(self, t: float) -> None:
         """Integrate physics until simulated time reaches `t` (in whole timesteps)."""
-        m, d, step, args = self.model, self.data, self._kernels.physics_step, self._step_args
+        m, d, step, table = self.model, self.data, self._step, self._step_table.addresses
         h = self._opt.timestep
         stepped = False
         while d.time < t - 0.5 * h:
-            step(h, *args)  # the controller's servo and the patient's push, then the physics
+            step(h, table)  # the controller's servo and the patient's push, then the physics
             mujoco.mj_step(m, d)
             stepped = True
         if stepped:
@@ -239,7 +244,7 @@ class SimDriver:
         """The newest sample. MuJoCo's poses, velocities and sensors after `mj_step` belong to the
         state at the start of that step, so the joint values reported are that state's too (a
         consistent sample one physics step old, as a real sensor's is)."""
-        self._kernels.read_state(*self._read_args)
+        self._read(self._read_table.addresses)
         out, (q, dq, wrench, pos, quat, twist) = self._out.copy(), self._samples  # the state's own arrays: parts of a fresh copy
         return RobotState._trusted(float(self.data.time), out[q], out[dq], out[wrench], out[pos], out[quat], out[twist],
                                    self.stamp)

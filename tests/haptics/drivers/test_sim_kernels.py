@@ -438,7 +438,7 @@ def test_a_10_s_run_is_the_spelled_out_controllers_joint_trajectory(scene, cls, 
 @pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="no compiled kernels")
 def test_the_kernels_are_compiled_at_construction_not_on_the_first_tick(scene):
     driver = LimitAvoidingSimDriver(scene, handle_site="handle")
-    compiled = {k: len(getattr(kernels, k).signatures) for k in ("physics_step", "read_state", "accept_command",
+    compiled = {k: len(getattr(kernels, k).signatures) for k in ("physics_step_table", "read_state_table", "accept_command",
                                                                  "take_patient_wrench")}
     assert all(compiled.values())
     for command in (Command.joint_velocity(np.arange(14.0)[::2] * 0.01), Command.joint_position(Q0),
