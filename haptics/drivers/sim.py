@@ -47,8 +47,9 @@ class SimDriver:
     (default `{prefix}flange`). `dls_damping`: damping (m) of the least-squares Jacobian inverse.
 
     The controller's work between two `mj_step`s and the sample `read()` returns are one compiled
-    call each (`haptics.drivers._sim_kernels`) on MjData's arrays, bound here once (MjData's
-    buffers do not move), and on the driver's state in preallocated arrays."""
+    call each (`haptics.drivers._sim_kernels`) on MjData's arrays and the driver's state in
+    preallocated arrays. Neither moves, so each call takes them as one table of addresses, bound
+    here (`haptics._kernel_calls.ArrayTable`): 34 arrays numba would otherwise unbox every tick."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None = None, prefix: str = "robot/",
                  handle_site: str | None = None, gravity_compensation: bool = True, dls_damping: float = 0.01):
