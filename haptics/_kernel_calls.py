@@ -68,22 +68,16 @@ def _accepts(formal, actual) -> bool:
 
 
 if config.DISABLE_JIT:
-    def _view(t, i, ctype, two_d):
-        rows, columns = int(t[i, ROWS]), int(t[i, COLUMNS])
-        flat = np.ctypeslib.as_array((ctype * (rows * columns)).from_address(int(t[i, ADDRESS])))
-        return flat.reshape(rows, columns) if two_d else flat
+    def _python_view(ctype, two_d: bool):
+        def view(t, i):
+            rows, columns = int(t[i, ROWS]), int(t[i, COLUMNS])
+            flat = np.ctypeslib.as_array((ctype * (rows * columns)).from_address(int(t[i, ADDRESS])))
+            return flat.reshape(rows, columns) if two_d else flat
 
-    def f8_1(t, i):
-        return _view(t, i, ctypes.c_double, False)
+        return view
 
-    def f8_2(t, i):
-        return _view(t, i, ctypes.c_double, True)
-
-    def i8_1(t, i):
-        return _view(t, i, ctypes.c_int64, False)
-
-    def i8_2(t, i):
-        return _view(t, i, ctypes.c_int64, True)
+    f8_1, f8_2 = _python_view(ctypes.c_double, False), _python_view(ctypes.c_double, True)
+    i8_1, i8_2 = _python_view(ctypes.c_int64, False), _python_view(ctypes.c_int64, True)
 else:
     import numba
     from numba.core import cgutils

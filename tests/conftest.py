@@ -81,3 +81,25 @@ def start_loopback():
             process.send_signal(signal.SIGCONT)
             process.terminate()
         process.communicate(timeout=30)
+
+
+@pytest.fixture
+def compiled_and_python():
+    """`compiled_and_python(script)` runs the Python `script` twice, with numba's kernels compiled
+    and as plain Python (NUMBA_DISABLE_JIT=1), each in a fresh interpreter in the repository, and
+    returns what each printed as a JSON list or Python literal, as numpy arrays (compiled first)."""
+    import ast
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    def run(script: str) -> list:
+        runs = []
+        for disable in ("0", "1"):
+            done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True,
+                                  env={**os.environ, "NUMBA_DISABLE_JIT": disable}, cwd=Path(__file__).parents[1])
+            runs.append(np.array(ast.literal_eval(done.stdout.strip())))
+        return runs
+
+    return run

@@ -2,10 +2,6 @@
 against independent references spelled out here: scipy.signal.sosfilt / lfilter for the filters,
 numpy for the tool's gravity compensation, scipy.signal.cont2discrete for the admittance; and their
 NaN and shape errors."""
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -276,7 +272,7 @@ def test_a_reaction_observer_is_an_observer_given_minus_the_force_bit_for_bit():
     assert reaction.min_energy < 0.0  # random forces: the minimum was tracked, not left at zero
 
 
-def test_the_kernels_run_as_python_with_numba_disabled():
+def test_the_kernels_run_as_python_with_numba_disabled(compiled_and_python):
     script = (
         "import numpy as np\n"
         "from haptics import Admittance, WrenchProcessing, WrenchProcessor, PassivityObserver\n"
@@ -290,12 +286,7 @@ def test_the_kernels_run_as_python_with_numba_disabled():
         "    rows.append(np.concatenate([w, a.step(w), [o.update(w[:3], w[3:])]]))\n"
         "print(repr(np.array(rows).tolist()))\n"
     )
-    runs = []
-    for disable in ("0", "1"):
-        env = dict(os.environ, NUMBA_DISABLE_JIT=disable)
-        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env,
-                              check=True, cwd=Path(__file__).resolve().parents[3])
-        runs.append(np.array(eval(done.stdout)))
+    runs = compiled_and_python(script)
     np.testing.assert_allclose(runs[0], runs[1], rtol=1e-12, atol=1e-12)
     assert np.any(runs[0] != 0)
 

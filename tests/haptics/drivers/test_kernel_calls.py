@@ -3,11 +3,6 @@
 The reference is the same kernel called through numba's dispatcher with the arrays themselves:
 the sim driver's physics step and sample on tables must give those numbers bit for bit, and
 write into the same arrays. With numba disabled the tables are numpy views of the same memory."""
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import mujoco
 import numpy as np
 import pytest
@@ -17,9 +12,6 @@ from haptics._kernel_calls import ArrayTable, entry, f8_1, f8_2, i8_1, i8_2
 from haptics.drivers import _sim_kernels as kernels
 from haptics.drivers.base import Command
 from haptics.drivers.sim_limits import LimitAvoidingSimDriver
-
-ROOT = Path(__file__).resolve().parents[3]
-
 
 @njit
 def _scale_all(t, factor):
@@ -129,7 +121,7 @@ def test_an_entry_point_of_an_explicit_signature_takes_the_arrays_it_was_declare
         entry(kernels.take_patient_wrench, np.zeros(6), np.zeros(12)[::2])  # declared for a contiguous patient
 
 
-def test_the_sim_driver_runs_the_same_with_numba_disabled():
+def test_the_sim_driver_runs_the_same_with_numba_disabled(compiled_and_python):
     script = (
         "import numpy as np, mujoco\n"
         "from haptics.drivers.base import Command\n"
@@ -147,11 +139,6 @@ def test_the_sim_driver_runs_the_same_with_numba_disabled():
         "    rows.append(np.concatenate([s.q, s.dq, s.wrench_sensor, s.flange_pos, s.flange_quat, s.flange_twist]))\n"
         "print(repr(np.array(rows).tolist()))\n"
     )
-    runs = []
-    for disable in ("0", "1"):
-        env = dict(os.environ, NUMBA_DISABLE_JIT=disable)
-        done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, check=True,
-                              cwd=ROOT)
-        runs.append(np.array(eval(done.stdout)))
+    runs = compiled_and_python(script)
     np.testing.assert_allclose(runs[0], runs[1], rtol=1e-12, atol=1e-12)
     assert np.abs(runs[0][-1, 14:] - runs[0][0, 14:]).max() > 1e-4  # it moved

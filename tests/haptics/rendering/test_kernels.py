@@ -3,11 +3,7 @@ spelled out here: penalty springs along the normal for a plane and a box face, t
 constraint and friction cone, trimesh's closest points on meshes, scipy's rotations for the tool
 point, scipy's matrix exponential for the 1-DOF step, and numpy forms of the task loads."""
 import copy
-import json
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -403,12 +399,7 @@ print(json.dumps(out))
 """
 
 
-def test_the_kernels_run_without_the_jit_and_agree():
-    runs = []
-    for disable in ("0", "1"):
-        env = {**os.environ, "NUMBA_DISABLE_JIT": disable}
-        done = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, check=True,
-                              cwd=os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(__file__)))))
-        runs.append(np.array(json.loads(done.stdout)))
+def test_the_kernels_run_without_the_jit_and_agree(compiled_and_python):
+    runs = compiled_and_python(SCRIPT)
     assert np.count_nonzero(np.any(runs[0][:, :3] != 0, axis=1)) > 100
     np.testing.assert_allclose(runs[0], runs[1], rtol=1e-12, atol=1e-12)
