@@ -92,18 +92,26 @@ def _stream(driver, q0, q1, seconds, offset, held, safety, processor, realtime, 
     restart_clock = getattr(driver, "restart_clock", None)  # a driver on simulated time (lockstep):
     if restart_clock is not None:  # the approach's ticks count from now, and the session's after them
         restart_clock()
-    clock = realtime_clock(dt) if realtime else None
     if realtime and hasattr(driver, "resume"):
         driver.resume()  # the build's silence before it: the link asked afresh
     state = driver.read()
     processor.tare(state.wrench_sensor, quat_to_matrix(state.flange_quat))
     safety.enable(0.0)
-    left, force, t = _distance(state, offset, held), 0.0, 0.0
+    # the clock starts now: started before the resume's wait for a fresh state, its first ticks
+    # would catch up back to back on that one state, and three checks of one stamp trip stale_sensor
+    # (and after a stall the path goes on from where the wall clock is: its set-points back to back
+    # on one state would be no use to the arm and trip stale_sensor too)
+    clock = realtime_clock(dt, skip_missed=True) if realtime else None
+    left, force, t, i = _distance(state, offset, held), 0.0, 0.0, 0
     try:
-        for i in range(1, int(math.ceil((seconds + SETTLE_S) * rate_hz)) + 1):
-            t = i * dt
+        while i < int(math.ceil((seconds + SETTLE_S) * rate_hz)):
             if clock is not None:
-                safety.note_lateness(t, clock.wait())
+                late = clock.wait()
+                i = clock.i
+                safety.note_lateness(i * dt, late)
+            else:
+                i += 1
+            t = i * dt
             driver.advance_to(t)
             state = driver.read()
             try:  # a sample the processor refuses or flags is a sensor fault: safety trips "nan"

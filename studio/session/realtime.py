@@ -39,18 +39,28 @@ def restore() -> None:
 
 class realtime_clock:
     """Paces ticks of period `dt` against `time.perf_counter` (`haptics.loop.wait_until`): `wait()`
-    sleeps to the next tick and returns how late it woke (s)."""
+    sleeps to the next tick and returns how late it woke (s). Behind the clock, the ticks it owes
+    run back to back (a session's time counts its ticks), or with `skip_missed` the periods a stall
+    took are let go (`skipped` counts them) and the next tick waits for its time: for a path set in
+    real time on a controller that samples at its own rate, where ticks back to back would only
+    resend the one state's answer. After `wait()`, `i * dt` is the time of the tick it woke for
+    (with `skip_missed`, of the last period the stall took)."""
 
-    def __init__(self, dt: float):
+    def __init__(self, dt: float, skip_missed: bool = False):
         import time
 
         from haptics.loop import wait_until
 
-        self.dt, self.start, self.i = dt, time.perf_counter(), 0
+        self.dt, self.start, self.i, self.skip_missed, self.skipped = dt, time.perf_counter(), 0, skip_missed, 0
         self._now, self._wait_until = time.perf_counter, wait_until  # bound here, not looked up every tick
 
     def wait(self) -> float:
         target = self.start + self.i * self.dt
         self.i += 1
         self._wait_until(target)
-        return self._now() - target
+        late = self._now() - target
+        if self.skip_missed and late >= self.dt:
+            missed = int(late / self.dt)
+            self.i += missed
+            self.skipped += missed
+        return late

@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -230,6 +231,53 @@ def test_the_approach_brings_the_real_arm_to_the_drawer_handle_slowly_and_the_se
         assert session.loop.safety.tripped is None and session.stopped is None
         assert np.max(np.abs(session.loop.contact_wrench[:3])) < 20.0  # the coupling at rest, not ~900 N
         assert session.time == pytest.approx(0.5)  # the session's clock starts after the approach's
+    finally:
+        session.close()
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("realtime")  # paced at 1 kHz: one real-time run at a time
+def test_on_the_wall_clock_the_approach_streams_to_a_controller_on_its_own_clock_and_arrives(
+        tmp_path, start_loopback, monkeypatch):
+    """As against a real arm: the loopback runs free at 1 kHz (not lockstep) and the approach paces
+    its set-points to the wall clock, through a stall of ours. It arrives at the drawer's handle with
+    the tool's speed, by the controller's own sample times, within the approach's limit, and the
+    session starts there."""
+    from haptics.drivers.udp import UdpDriver
+    from haptics.robot.rotations import quat_to_matrix
+    from studio.session.approach import APPROACH_SPEED_M_S, ARRIVED_M
+
+    key = new_key_file(tmp_path / "robot.key")
+    _, address = start_loopback(key, tool_of="drawer")
+    samples = {}  # the controller's timestamp -> the tool point then (a repeated state is one sample)
+    read, reads = UdpDriver.read, [0]
+
+    def recorded_read(self):
+        reads[0] += 1
+        if reads[0] == 1500:  # a 6 ms stall of ours mid-way: the path goes on, no set-points back to back
+            time.sleep(0.006)
+        state = read(self)
+        samples[state.time] = np.asarray(state.flange_pos) + quat_to_matrix(state.flange_quat) @ np.array(
+            [0.0, 0.0, 0.08])
+        return state
+    monkeypatch.setattr(UdpDriver, "read", recorded_read)
+    task = templates.make("drawer")
+    handle = _held_site_in_base(task, "drawer/grasp/handle")
+    session = session_api.build(task, robot="udp", controller=address, key_file=key, human=None, approach=True)
+    try:
+        times = np.array(sorted(samples))
+        path = np.array([samples[t] for t in times])
+        assert np.linalg.norm(path[0] - handle) > 0.3  # it started far from the handle
+        assert np.linalg.norm(path[-1] - handle) < ARRIVED_M + 1e-3
+        # the speed over 20 ms of the controller's clock (a free-running link may skip a state or repeat one)
+        window = np.searchsorted(times, times + 0.02)
+        ok = window < len(times)
+        speeds = np.linalg.norm(path[window[ok]] - path[ok], axis=1) / (times[window[ok]] - times[ok])
+        assert 0.5 * APPROACH_SPEED_M_S < speeds.max() < 1.1 * APPROACH_SPEED_M_S
+        assert times[-1] - times[0] > np.linalg.norm(path[0] - handle) / APPROACH_SPEED_M_S  # no faster on average
+        session.run(0.3, realtime=True)
+        assert session.loop.safety.tripped is None and session.stopped is None
+        assert np.max(np.abs(session.loop.contact_wrench[:3])) < 20.0  # the coupling at rest
     finally:
         session.close()
 
