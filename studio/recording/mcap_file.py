@@ -52,23 +52,6 @@ class ChunkOfMessages:
     per_channel: int
 
 
-def pack_messages(channel_ids: list[int], payloads: list[np.ndarray], times_ns: np.ndarray,
-                  first_sequence: int) -> ChunkOfMessages:
-    """Message records for n ticks; payloads[j] is (n,) structured (the message data of channel j)."""
-    n = len(times_ns)
-    records = np.empty(n, dtype=_tick_dtype(tuple(p.dtype for p in payloads)))
-    sequence = np.arange(first_sequence, first_sequence + n, dtype=np.uint32)
-    for j, (cid, payload) in enumerate(zip(channel_ids, payloads)):
-        records[f"op{j}"] = int(Opcode.MESSAGE)
-        records[f"len{j}"] = MESSAGE_FIXED + payload.dtype.itemsize
-        records[f"channel{j}"] = cid
-        records[f"sequence{j}"] = sequence
-        records[f"log_time{j}"] = times_ns
-        records[f"publish_time{j}"] = times_ns
-        records[f"data{j}"] = payload
-    return ChunkOfMessages(records.tobytes(), n * len(payloads), int(times_ns[0]), int(times_ns[-1]), n)
-
-
 @functools.lru_cache(maxsize=16)
 def _tick_dtype(payload_dtypes: tuple) -> np.dtype:
     """One tick's records: for each channel, the message head then its data (packed, no padding)."""
@@ -242,6 +225,7 @@ class PackedLayout:
             offset = self.dtype.fields[f"op{j}"][1]
             heads.append(np.arange(offset, offset + 11))  # op (1), length (8), channel id (2)
         self._heads = np.concatenate(heads)
+        self._template = expected
         self._expected = np.frombuffer(expected.tobytes(), np.uint8)[self._heads]
 
     def matches(self, data: bytes) -> bool:
@@ -253,6 +237,51 @@ class PackedLayout:
 
     def unpack(self, data: bytes) -> np.ndarray:
         return np.frombuffer(data, dtype=self.dtype)
+
+
+class TickPacker(PackedLayout):
+    """A chunk's message records for n ticks of fixed-layout channels, packed from the ring's rows
+    in a few numpy calls, planned here once: each record byte is taken from a source row that holds
+    the time (8 bytes), the sequence number (4), the values as <f8, then as <f4, then one tick's
+    template (the heads, and each payload's constant bytes such as its CDR header): one gather.
+
+    payloads[j]: channel j's (message dtype, its constant bytes, its value places: (byte offset in
+    the message data, column of the values row, storage dtype '<f8' or '<f4')), as
+    `signals.Channel` gives them."""
+
+    def __init__(self, channel_ids: list[int], payloads: list[tuple[np.dtype, bytes, list]], width: int):
+        super().__init__(channel_ids, [dtype for dtype, _, _ in payloads])
+        self.width = width
+        template = np.frombuffer(self._template.tobytes(), np.uint8).copy()
+        f8, f4, constant_at = 12, 12 + 8 * width, 12 + 12 * width
+        take = constant_at + np.arange(len(template))  # by default a byte is the template's
+        fields = self.dtype.fields
+        for j, (_, constant, places) in enumerate(payloads):
+            data = fields[f"data{j}"][1]
+            template[data:data + len(constant)] = np.frombuffer(constant, np.uint8)
+            for name, at, size in (("log_time", 0, 8), ("publish_time", 0, 8), ("sequence", 8, 4)):
+                start = fields[f"{name}{j}"][1]
+                take[start:start + size] = np.arange(at, at + size)
+            for offset, column, kind in places:
+                size, base = (8, f8) if kind == "<f8" else (4, f4)
+                take[data + offset:data + offset + size] = np.arange(base + column * size, base + (column + 1) * size)
+        self._constant, self._take = template, take
+        self._single = all(kind == "<f8" for _, _, places in payloads for _, _, kind in places)
+
+    def pack(self, values: np.ndarray, times_ns: np.ndarray, first_sequence: int) -> ChunkOfMessages:
+        """Message records for n ticks: values (n, width) float64, times_ns (n,) uint64."""
+        n, w = len(times_ns), self.width
+        source = np.empty((n, 12 + 12 * w + len(self._constant)), np.uint8)
+        source[:, 0:8] = times_ns.astype("<u8").view(np.uint8).reshape(n, 8)
+        source[:, 8:12] = np.arange(first_sequence, first_sequence + n, dtype=np.uint32).astype(
+            "<u4").view(np.uint8).reshape(n, 4)
+        f8 = np.ascontiguousarray(values, dtype="<f8")
+        source[:, 12:12 + 8 * w] = f8.view(np.uint8).reshape(n, -1)
+        if not self._single:
+            source[:, 12 + 8 * w:12 + 12 * w] = f8.astype("<f4").view(np.uint8).reshape(n, -1)
+        source[:, 12 + 12 * w:] = self._constant
+        records = np.take(source, self._take, axis=1)
+        return ChunkOfMessages(records.tobytes(), n * len(self.channel_ids), int(times_ns[0]), int(times_ns[-1]), n)
 
 
 def chunk_records(data: bytes):

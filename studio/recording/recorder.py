@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from studio.recording import folder as files
-from studio.recording.mcap_file import McapFile, pack_messages
+from studio.recording.mcap_file import McapFile, TickPacker
 from studio.recording.ring import RecorderState, RingLayout, RingReader
-from studio.recording.signals import MESSAGE_ENCODING, SCHEMA_ENCODING, SignalSpec, channels
+from studio.recording.signals import CDR_LE_HEADER, MESSAGE_ENCODING, SCHEMA_ENCODING, SignalSpec, channels
 
 POLL_S = 0.002  # each wake-up costs ~30 us of CPU (timer, switches); 2 ms keeps a chunk on disk within ~12 ms
 FSYNC_EVERY_S = float(os.environ.get("REHAB_FSYNC_S", "1.0"))
@@ -50,6 +50,9 @@ class McapSink:
         for c in channels(specs):
             schema = self.mcap.add_schema(c.schema_name, SCHEMA_ENCODING, c.schema_text().encode())
             self.channels.append((self.mcap.add_channel(c.topic, MESSAGE_ENCODING, schema, c.metadata()), c))
+        self._packer = TickPacker([cid for cid, _ in self.channels],
+                                  [(c.message_dtype, CDR_LE_HEADER, c.value_places()) for _, c in self.channels],
+                                  sum(spec.size for spec in specs))
         self.chunk_ns = int(round(chunk_seconds * 1e9))
         self.chunk_seconds = chunk_seconds
         self.pending: list[np.ndarray] = []  # rows of the chunk being built
@@ -104,9 +107,8 @@ class McapSink:
         return self.next_row - self.first_row
 
     def _write(self, rows: np.ndarray, times: np.ndarray) -> None:
-        ids = [cid for cid, _ in self.channels]
-        messages = pack_messages(ids, [c.encode(rows[:, 1:]) for _, c in self.channels], times, self.next_row)
-        self.mcap.add_chunk(messages, ids)
+        messages = self._packer.pack(rows[:, 1:], times, self.next_row)
+        self.mcap.add_chunk(messages, self._packer.channel_ids)
         self.next_row += len(rows)
 
     def finish(self) -> None:

@@ -140,6 +140,18 @@ class Channel:
             record["fields"][f] = values[:, self.index[f]].reshape(len(values), s.size)
         return record
 
+    def value_places(self) -> list[tuple[int, int, str]]:
+        """Where `encode` puts each stored value: (its byte offset in the message data, its column
+        of the ring row without the time, its storage dtype), for packing many messages at once
+        (`mcap_file.TickPacker`)."""
+        message, fields = self.message_dtype, self.message_dtype["fields"]
+        places = []
+        for s, f in zip(self.signals, self.fields):
+            kind = DTYPES[s.dtype]
+            start, size = message.fields["fields"][1] + fields.fields[f][1], np.dtype(kind).itemsize
+            places += [(start + k * size, int(column), kind) for k, column in enumerate(self.index[f])]
+        return places
+
     def metadata(self) -> dict[str, str]:
         return {"signals": json.dumps([{**s.to_json(), "field": f} for s, f in zip(self.signals, self.fields)])}
 

@@ -328,3 +328,34 @@ def test_a_full_event_ring_drops_and_counts_then_takes_events_once_the_reader_co
     finally:
         shm.close()
         shm.unlink()
+
+
+def test_a_packed_chunk_is_each_tick_s_message_records_one_after_another_byte_for_byte():
+    """`TickPacker` against MCAP's Message record spelled out with struct (opcode, length, channel
+    id, sequence, log and publish time), each message's data from `Channel.encode`: float64 and
+    float32 signals in one channel, NaN kept, sequence numbers from a start near 2**32."""
+    import struct
+
+    from studio.recording.mcap_file import TickPacker
+    from studio.recording.signals import CDR_LE_HEADER
+
+    specs = [SignalSpec("a.x", 3, "m"), SignalSpec("a.f", 2, "N", "float32"), SignalSpec("b", 1, ""),
+             SignalSpec("c.q", 4, "rad", "float32"), SignalSpec("a.z", 2, "m")]
+    chans = channels(specs)
+    ids = [5 + k for k in range(len(chans))]
+    packer = TickPacker(ids, [(c.message_dtype, CDR_LE_HEADER, c.value_places()) for c in chans], 12)
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=(9, 12)) * 100
+    values[2, 4] = np.nan
+    times = np.sort(rng.integers(0, 10**12, size=9)).astype(np.uint64)
+    first = 2**32 - 4
+    packed = packer.pack(values, times, first)
+    expected = b""
+    for i in range(9):
+        for cid, c in zip(ids, chans):
+            data = c.encode(values[i:i + 1])[0].tobytes()
+            expected += struct.pack("<BQHIQQ", 0x05, 2 + 4 + 8 + 8 + len(data), cid, (first + i) % 2**32,
+                                    int(times[i]), int(times[i])) + data
+    assert packed.data == expected
+    assert (packed.count, packed.per_channel, packed.start_ns, packed.end_ns) == (27, 9, times[0], times[-1])
+    assert packer.matches(packed.data)  # the reader's quick test of the layout
