@@ -293,14 +293,15 @@ def goals_frame(qpos, arm_qpos, q, base_pos, base_rot, tool_position, tool_pos):
     _affine3(base_pos, base_rot, tool_position, tool_pos)
 
 
-@njit(types.void(_IN, _IN, _IN, types.float64[:], types.boolean, types.float64[:]), cache=True)
-def offset_point(base_pos, rotated, offset, out, copy, copy_out):
-    """out (3,) = (base_pos + rotated) + offset, numpy's element-wise adds in that order; with
+@njit(types.void(_IN, types.Array(types.float64, 2, "A", readonly=True), _IN, _IN, types.float64[:], types.boolean,
+                 types.float64[:]), cache=True)
+def offset_point(base_pos, base_rot, position, offset, out, copy, copy_out):
+    """out (3,) = (base_pos + base_rot @ position) + offset (`affine3`, then the offset added); with
     `copy` the result into copy_out (3,) too (`CrateScenario.mirror`)."""
-    if base_pos.shape[0] != 3 or rotated.shape[0] != 3 or offset.shape[0] != 3 or out.shape[0] != 3 \
-            or (copy and copy_out.shape[0] != 3):
+    if offset.shape[0] != 3 or (copy and copy_out.shape[0] != 3):
         raise ValueError("offset: points must have 3 values")
+    _affine3(base_pos, base_rot, position, out)
     for k in range(3):
-        out[k] = (base_pos[k] + rotated[k]) + offset[k]
+        out[k] += offset[k]
         if copy:
             copy_out[k] = out[k]

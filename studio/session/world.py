@@ -399,7 +399,7 @@ class CrateScenario(Scenario):
         from . import _kernels
 
         self._offset = _kernels.offset_point
-        self._offset(_NO_FORCE, _NO_FORCE, _NO_FORCE, np.zeros(3), True, np.zeros(3))  # compile here
+        self._offset(_NO_FORCE, np.eye(3), _NO_FORCE, _NO_FORCE, np.zeros(3), True, np.zeros(3))  # compile here
 
     @staticmethod
     def _swing_point(a, b, height: float, reach_out_m: float = 0.55) -> np.ndarray:
@@ -418,15 +418,15 @@ class CrateScenario(Scenario):
             a = self.free_qpos
             self._crate_data, self._qpos, self._xpos = data, data.qpos[a:a + 3], data.xpos[self.body]
         place = self.place
-        # qpos = (base_pos + base_rot @ position) + body_from_handle, numpy's matmul and adds, and
+        # qpos = (base_pos + base_rot @ position) + body_from_handle (the rotation's row sums in order,
+        # one compiled call: numpy's matmul, cold on the goals' 100 Hz ticks, took 14 us of the 18), and
         # where the body is free, xpos the same (what mj_kinematics copies there)
+        parts = (place.base_pos, place.base_rot, self.load.position, self.body_from_handle)
         try:
-            self._offset(place.base_pos, place.base_rot @ self.load.position, self.body_from_handle, self._qpos,
-                         bool(self.mirrored_body_positions), self._xpos)
-        except TypeError:  # not float64 vectors
-            self._qpos[:] = place.base_pos + place.base_rot @ self.load.position + self.body_from_handle
-            if self.mirrored_body_positions:
-                self._xpos[:] = self._qpos
+            self._offset(*parts, self._qpos, bool(self.mirrored_body_positions), self._xpos)
+        except TypeError:  # not float64 arrays: as such
+            self._offset(*(np.asarray(p, dtype=float) for p in parts), self._qpos, bool(self.mirrored_body_positions),
+                         self._xpos)
 
 
 def mujoco_free_joint() -> int:

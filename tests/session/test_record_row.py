@@ -184,9 +184,13 @@ def test_a_mirrored_crate_position_is_what_mj_kinematics_computes():
         fresh.qpos[:] = data.qpos
         mujoco.mj_kinematics(session.scene.model, fresh)
         np.testing.assert_array_equal(data.xpos[scenario.body], fresh.xpos[scenario.body])
-        place, a = scenario.place, scenario.free_qpos  # the mirror's qpos, spelled out in numpy
-        np.testing.assert_array_equal(data.qpos[a:a + 3], place.base_pos + place.base_rot @ scenario.load.position
-                                      + scenario.body_from_handle)
+        place, a = scenario.place, scenario.free_qpos  # the mirror's qpos, spelled out: the rotation's rows summed in order
+        r, p, pos, off = (np.asarray(x).tolist() for x in (place.base_rot, scenario.load.position, place.base_pos,
+                                                              scenario.body_from_handle))
+        expected = [(pos[i] + (r[i][0] * p[0] + r[i][1] * p[1] + r[i][2] * p[2])) + off[i] for i in range(3)]
+        np.testing.assert_array_equal(data.qpos[a:a + 3], expected)
+        np.testing.assert_allclose(data.qpos[a:a + 3], place.base_pos + place.base_rot @ scenario.load.position
+                                   + scenario.body_from_handle, rtol=0, atol=1e-15)  # numpy's matmul, to its last bits
         heights.add(float(data.xpos[scenario.body, 2]))
     assert len(heights) > 10  # it was carried
     session.close()
