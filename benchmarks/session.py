@@ -111,27 +111,9 @@ def _timed_record_task(session) -> list:
     return costs
 
 
-class as_the_loop_runs:
-    """The tick measurements set up as the session's real-time loop is (`realtime.prepare`: gc
-    frozen and off, pinned to one CPU, SCHED_FIFO where allowed), and put back afterwards (the
-    scheduling policy and affinity too), so the fast-mode runs after them are not favoured."""
-
-    def __enter__(self):
-        self.policy = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else None
-        self.param = os.sched_getparam(0) if self.policy is not None else None
-        self.cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
-        self.notes = realtime.prepare()
-        return self
-
-    def __exit__(self, *exc):
-        realtime.restore()
-        if self.policy is not None:
-            try:
-                os.sched_setscheduler(0, self.policy, self.param)
-            except OSError:
-                pass
-        if self.cpus is not None:
-            os.sched_setaffinity(0, self.cpus)
+# the tick measurements set up as the session's real-time loop is (gc frozen and off, pinned to one
+# CPU, SCHED_FIFO where allowed), and put back afterwards, so the fast-mode runs after them are not favoured
+as_the_loop_runs = realtime.for_the_loop
 
 
 def per_template(name: str, ticks: int, folder: Path) -> dict:

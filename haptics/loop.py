@@ -144,6 +144,32 @@ class Scheduler:
                               float(lateness.max()), int(np.sum(lateness > dt)))
 
 
+FIFO_PRIORITY = 50
+
+
+def realtime_scheduling(cpu_index: int = -1) -> list[str]:
+    """Pin this process to one CPU (`cpu_index` into the ones it may use: the session's loop takes
+    the last, a stand-in controller the first) and run it at SCHED_FIFO where the system allows it
+    (root or CAP_SYS_NICE). Returns notes on what could not be done."""
+    import os
+
+    notes = []
+    if hasattr(os, "sched_setaffinity"):
+        cpus = sorted(os.sched_getaffinity(0))
+        try:
+            os.sched_setaffinity(0, {cpus[cpu_index]})
+        except OSError as exc:
+            notes.append(f"cpu affinity not set ({exc.strerror})")
+    if hasattr(os, "sched_setscheduler"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+        except (PermissionError, OSError) as exc:
+            notes.append(f"SCHED_FIFO not allowed here ({getattr(exc, 'strerror', exc)}); running at normal priority")
+    else:
+        notes.append("SCHED_FIFO not available on this system; running at normal priority")
+    return notes
+
+
 def wait_until(target: float, clock=time.perf_counter) -> None:
     """Sleep most of the way to `clock() == target` (the OS wakes us late by tens of
     microseconds), then spin."""

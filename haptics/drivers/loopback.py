@@ -167,6 +167,12 @@ class LoopbackController:
             self.send_state(n * dt)
 
     def serve(self) -> None:
+        """On the wall clock, as a robot's controller runs: at SCHED_FIFO on the first CPU where
+        allowed (a session's loop takes the last), so that a busy machine does not starve it into
+        stale states; elsewhere at normal priority, as it was."""
+        from ..loop import realtime_scheduling
+
+        realtime_scheduling(0)
         dt = 1.0 / self.rate_hz
         start = time.monotonic()
         n = 0

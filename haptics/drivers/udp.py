@@ -26,6 +26,10 @@ from .protocol import (TYPE_COMMAND, TYPE_STATE, LinkKey, ReceiveFilter, command
 
 
 class UdpDriver:
+    # a real controller samples on its own clock: after a stall of ours, the ticks owed are let go
+    # (`studio.session.realtime.realtime_clock(skip_missed=True)`), not run back to back on one state
+    samples_on_its_own_clock = True
+
     def __init__(self, controller: tuple[str, int], key: LinkKey | str | Path, bind: tuple[str, int] = ("127.0.0.1", 0),
                  max_age_s: float = 0.05, clock: Callable[[], float] = time.monotonic, lost_after_s: float = 0.25):
         self.controller = (controller[0], int(controller[1]))

@@ -251,8 +251,6 @@ class _Worker:
 
     # --- the loop ------------------------------------------------------------------------------
     def run(self, inbox) -> None:
-        from studio.session.realtime import realtime_clock
-
         s, last_state, last_status = self.session, 0.0, None
         period = 1.0 / STATE_RATE_HZ
         while True:
@@ -267,15 +265,14 @@ class _Worker:
             if self.status == "running":
                 if self.realtime and self.clock is None:  # the start, or going on after a pause
                     s.loop.resume()  # a real robot's link asked afresh before ticks are paced again
-                    self.clock = SharedCoreClock(s.loop.dt) if self.spec["robot"] == "sim" else realtime_clock(s.loop.dt)
+                    self.clock = SharedCoreClock(s.loop.dt) if self.spec["robot"] == "sim" else s.pacing_clock()
                 for k in range(CHUNK_TICKS):
                     if s.loop.stop_reason is not None:  # the link lost (or not answering a resume): no more ticks
                         break
                     if self.clock is not None:
-                        s.lateness = self.clock.wait(k == 0) if isinstance(self.clock, SharedCoreClock) else \
-                            self.clock.wait()
-                        s.lateness_log.append(s.lateness)
-                        s.loop.safety.note_lateness(s.time, s.lateness)
+                        shared = isinstance(self.clock, SharedCoreClock)
+                        s.note_lateness(self.clock.wait(k == 0) if shared else self.clock.wait(),
+                                        0 if shared else self.clock.missed)
                     s.step()
                 if s.loop.stop_reason is not None:
                     self.status = "faulted"

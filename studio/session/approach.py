@@ -19,6 +19,7 @@ much (a safe stop, its force named, where the difference reaches the approach's 
 """
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import replace
 
@@ -29,7 +30,7 @@ from haptics.robot.rotations import quat_to_matrix
 from haptics.safety import SafetyLimits, SafetyMonitor
 
 from .body import minimum_jerk
-from .realtime import realtime_clock
+from .realtime import for_the_loop, realtime_clock
 
 APPROACH_SPEED_M_S = 0.1  # the tool's top speed: a slow, visible move (ISO 10218-1's reduced speed is 0.25 m/s)
 APPROACH_JOINT_SPEED_RAD_S = 0.5  # and the joints'
@@ -103,6 +104,10 @@ def _stream(driver, q0, q1, seconds, offset, held, safety, processor, realtime, 
     # on one state would be no use to the arm and trip stale_sensor too)
     clock = realtime_clock(dt, skip_missed=True) if realtime else None
     left, force, t, i = _distance(state, offset, held), 0.0, 0.0, 0
+    # on the wall clock, paced as a session's loop is (gc off, pinned, SCHED_FIFO where allowed) and
+    # put back after: a collection or a busy machine would otherwise hold a tick up by milliseconds
+    setup = for_the_loop() if realtime else contextlib.nullcontext()
+    setup.__enter__()  # (left in the finally below, after the last hold)
     try:
         while i < int(math.ceil((seconds + SETTLE_S) * rate_hz)):
             if clock is not None:
@@ -133,6 +138,7 @@ def _stream(driver, q0, q1, seconds, offset, held, safety, processor, realtime, 
             driver.advance_to(t + dt)  # (a lockstep controller steps on it)
         except (DriverLost, OSError):
             pass  # a lost controller holds by itself
+        setup.__exit__(None, None, None)
         if restart_clock is not None:
             restart_clock()
     return left, force

@@ -125,7 +125,7 @@ class Session:
             self.loop.resume()  # a real robot's link asked afresh: the build or a pause left it unread
             if self.loop.stop_reason is not None:  # it did not answer: stopped safe, no tick runs
                 self.stopped = self.loop.stop_reason
-        clock = realtime_clock(sched.dt) if realtime else None
+        clock = self.pacing_clock() if realtime else None
         if clock is not None and self.recorder is not None:  # aligns this clock with other recordings
             import time as _time
 
@@ -134,9 +134,7 @@ class Session:
         while done < total and self.stopped is None:
             for _ in range(min(chunk, total - done)):
                 if clock is not None:
-                    self.lateness = clock.wait()
-                    self.lateness_log.append(self.lateness)
-                    self.loop.safety.note_lateness(self.time, self.lateness)  # a run of late ticks holds
+                    self.note_lateness(clock.wait(), clock.missed)
                 sched.step()
                 done += 1
                 if self.loop.stop_reason is not None:  # the driver was lost: the loop stopped safe
@@ -145,6 +143,23 @@ class Session:
                     break
             if callback is not None:
                 callback(self)
+
+    def pacing_clock(self) -> realtime_clock:
+        """The wall clock this session's ticks are paced by: on a robot that samples on its own clock
+        (udp), the ticks a stall owes are let go rather than run back to back on one state."""
+        return realtime_clock(self.loop.dt, skip_missed=getattr(self.loop.driver, "samples_on_its_own_clock", False))
+
+    def note_lateness(self, lateness: float, missed: int = 0) -> None:
+        """How late the tick about to run started (s): kept in `lateness_log` and told to safety, where
+        a run of late ticks holds. `missed` periods let go before it count as the late ticks they
+        would have been, one period less late each, so a long stall holds as ticks run back to back
+        would."""
+        self.lateness = lateness
+        self.lateness_log.append(lateness)
+        note, t, dt = self.loop.safety.note_lateness, self.time, self.loop.dt
+        note(t, lateness)
+        for k in range(1, missed + 1):
+            note(t, lateness - k * dt)
 
     def fault(self, reason: str, payload: dict | None = None) -> None:
         """Record a fault of the session itself (the safety monitor's trips are recorded as they latch)."""

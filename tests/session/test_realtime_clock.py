@@ -62,3 +62,37 @@ def test_with_skip_missed_a_stall_lets_its_periods_go_and_the_next_tick_waits_fo
     assert clock.wait() == 0.0 and fake.now == pytest.approx(100.006)  # slept to the next period
     assert fake.now > woke
     assert clock.wait() == 0.0 and fake.now == pytest.approx(100.007)
+
+
+def test_the_periods_let_go_are_told_at_the_wait_that_let_them_go():
+    fake = FakeTime()
+    clock = clock_on(fake, skip_missed=True)
+    clock.wait()
+    assert clock.missed == 0
+    fake.stall(0.0075)
+    clock.wait()
+    assert clock.missed == 6 and clock.skipped == 6
+    clock.wait()
+    assert clock.missed == 0 and clock.skipped == 6
+
+
+def test_a_stall_let_go_counts_as_the_late_ticks_it_would_have_run():
+    """`Session.note_lateness(late, missed)`: a long stall trips late_ticks as its ticks back to back
+    would (each one period less late), a short one does not; the log holds the tick that ran."""
+    import studio.session as session_api
+    from tasks import templates
+
+    for stall_ms, trips in ((6.0, False), (30.0, True)):
+        session = session_api.build(templates.make("bar_lift"))
+        safety = session.loop.safety
+        late = stall_ms * 1e-3 - DT
+        session.note_lateness(late, int(late / DT))
+        assert (safety.tripped == "late_ticks") is trips
+        assert session.lateness_log == [late]
+        if not trips:  # caught up by its last period (under 1 ms late): the run starts afresh after it
+            for _ in range(safety.limits.max_late_ticks - 1):
+                session.note_lateness(0.002)
+            assert safety.tripped is None
+            session.note_lateness(0.002)
+            assert safety.tripped == "late_ticks"
+        session.close()

@@ -25,6 +25,7 @@ from tasks import templates
 
 import studio.session as session_api
 from studio.recording import open_session
+from studio.session.realtime import for_the_loop
 from studio.session.runtime import run_recorded
 
 LIFT_M = 0.14  # the bar's end rises 0.8 m * sin(0.15 rad) ~ 0.12 m to level; the hand's spring yields a little
@@ -161,6 +162,38 @@ def test_run_on_the_udp_robot_is_paced_even_without_realtime(realtime_link, tmp_
     assert recorded.metadata["parameters"]["realtime"] is True
     lateness = recorded.events("lateness")  # kept only for paced runs
     assert lateness and lateness[0].payload["ticks"] == 500
+
+
+@pytest.mark.xdist_group("realtime")  # one real-time session at a time: each pins a CPU at SCHED_FIFO
+@pytest.mark.parametrize("stall_s, holds", [(0.006, None), (0.04, "late_ticks")])
+def test_a_stall_of_the_loop_on_a_real_robot_lets_its_ticks_go_and_a_long_one_holds(realtime_link, stall_s, holds):
+    """On a controller sampling on its own clock, a 6 ms stall of ours costs its ticks, not the
+    session: ticks back to back after it would read one state three times (stale_sensor). A 40 ms
+    one is a run of late ticks and holds (late_ticks), as it did when the owed ticks ran."""
+    session = _session_on_the_wall_clock(realtime_link)
+    stalled = []
+
+    def stall_once(s):
+        if not stalled and s.time >= 0.3:
+            stalled.append(s.time)
+            time.sleep(stall_s)
+    session.listeners.append(stall_once)
+    try:
+        with for_the_loop():  # as `rehab-studio run` sets the loop up
+            session.run(0.8, realtime=True)
+        assert stalled and session.loop.safety.tripped == holds, (session.loop.safety.status.trip_time, stalled)
+        if holds is None:
+            assert session.stopped is None and session.time == pytest.approx(0.8)
+            late = np.asarray(session.lateness_log)
+            assert late.max() > stall_s - 0.002  # the tick after the stall woke that late, once
+            assert np.sum(late > 0.001) <= 3  # and the next ones on time (none owed back to back)
+    finally:
+        session.close()
+
+
+def _session_on_the_wall_clock(link):
+    _, address, key = link
+    return session_api.build(templates.make("bar_lift"), robot="udp", controller=address, key_file=key, human=None)
 
 
 @pytest.fixture
