@@ -111,19 +111,14 @@ def _timed_record_task(session) -> list:
     return costs
 
 
-# the tick measurements set up as the session's real-time loop is (gc frozen and off, pinned to one
-# CPU, SCHED_FIFO where allowed), and put back afterwards, so the fast-mode runs after them are not favoured
-as_the_loop_runs = realtime.for_the_loop
-
-
 def per_template(name: str, ticks: int, folder: Path) -> dict:
     session = session_api.build(templates.make(name))
     session.run(1.0)  # past the start (tare, ramp)
-    with as_the_loop_runs() as setup:
+    with realtime.for_the_loop() as setup:
         bare = tick_costs(session, ticks)
     recorder = record.start(folder / f"{name}-bench", session, {"benchmark": True})
     own = _timed_record_task(session)
-    with as_the_loop_runs():
+    with realtime.for_the_loop():
         rec = tick_costs(session, ticks, WorldTimer(session))
     summary = recorder.close("completed")
     if setup.notes:
@@ -164,7 +159,7 @@ def lateness(seconds: float, loaders: int = 0) -> None:
     started = time.perf_counter()
     try:
         session = session_api.build(templates.make("bar_lift"))
-        with as_the_loop_runs() as setup:
+        with realtime.for_the_loop() as setup:
             session.run(seconds, realtime=True)
         notes = setup.notes
     finally:
@@ -204,7 +199,7 @@ def machine_jitter(n: int = 5000) -> str:
     it changes from minute to minute (1.6x to 4.5x on one machine within the same hour)."""
     a, b = np.zeros(6), np.ones(6)
     spent = np.zeros(n)
-    with as_the_loop_runs():
+    with realtime.for_the_loop():
         for i in range(n):
             t0 = perf()
             x = a
@@ -247,7 +242,7 @@ def tick_parts(name: str, ticks: int = 3000) -> None:
     for task in session.loop.scheduler._tasks:
         if task.name not in ("haptic", "command"):
             task.fn = timed(task.fn, task.name)
-    with as_the_loop_runs():
+    with realtime.for_the_loop():
         t0 = perf()
         for _ in range(ticks):
             session.step()

@@ -15,6 +15,7 @@ the haptic part at 1 kHz and the command stream at the controller's rate (125 Hz
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -151,8 +152,6 @@ def realtime_scheduling(cpu_index: int = -1) -> list[str]:
     """Pin this process to one CPU (`cpu_index` into the ones it may use: the session's loop takes
     the last, a stand-in controller the first) and run it at SCHED_FIFO where the system allows it
     (root or CAP_SYS_NICE). Returns notes on what could not be done."""
-    import os
-
     notes = []
     if hasattr(os, "sched_setaffinity"):
         cpus = sorted(os.sched_getaffinity(0))

@@ -141,8 +141,8 @@ class SimDriver:
                  "scratch": self._scratch, "out": self._out}
         if copy:
             state = {name: a.copy() for name, a in state.items()}
-        arrays = lambda names: ArrayTable((state[n] if n in state else getattr(data, n) for n in names), data)  # noqa: E731
-        return arrays(k.STEP_ARRAYS), arrays(k.READ_ARRAYS)
+        return tuple(ArrayTable((state[n] if n in state else getattr(data, n) for n in names), data)
+                     for names in (k.STEP_ARRAYS, k.READ_ARRAYS))
 
     # --- the controller's settings (read by the kernels from their arrays) -------------------------
     @property

@@ -266,13 +266,12 @@ class _Worker:
                 if self.realtime and self.clock is None:  # the start, or going on after a pause
                     s.loop.resume()  # a real robot's link asked afresh before ticks are paced again
                     self.clock = SharedCoreClock(s.loop.dt) if self.spec["robot"] == "sim" else s.pacing_clock()
+                clock, shared = self.clock, isinstance(self.clock, SharedCoreClock)
                 for k in range(CHUNK_TICKS):
                     if s.loop.stop_reason is not None:  # the link lost (or not answering a resume): no more ticks
                         break
-                    if self.clock is not None:
-                        shared = isinstance(self.clock, SharedCoreClock)
-                        s.note_lateness(self.clock.wait(k == 0) if shared else self.clock.wait(),
-                                        0 if shared else self.clock.missed)
+                    if clock is not None:
+                        s.note_lateness(clock.wait(k == 0) if shared else clock.wait(), 0 if shared else clock.missed)
                     s.step()
                 if s.loop.stop_reason is not None:
                     self.status = "faulted"

@@ -5,6 +5,7 @@ paces ticks against the wall clock."""
 from __future__ import annotations
 
 import gc
+import os
 
 def prepare() -> list[str]:
     """Make this process fit for the 1 kHz loop. Returns notes on what could not be done."""
@@ -27,8 +28,6 @@ class for_the_loop:
     and the CPU affinity (the approach before a session, a benchmark's measured ticks)."""
 
     def __enter__(self):
-        import os
-
         self.policy = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else None
         self.param = os.sched_getparam(0) if self.policy is not None else None
         self.cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
@@ -36,8 +35,6 @@ class for_the_loop:
         return self
 
     def __exit__(self, *exc):
-        import os
-
         restore()
         if self.policy is not None:
             try:
@@ -54,8 +51,9 @@ class realtime_clock:
     run back to back (a session's time counts its ticks), or with `skip_missed` the periods a stall
     took are let go (`missed` at the last wait, `skipped` in all) and the next tick waits for its
     time: for a controller that samples on its own clock (a real arm), where ticks back to back
-    would only resend the one state's answer (and three checks of one state trip stale_sensor). After `wait()`, `i * dt` is the time of the tick it woke for
-    (with `skip_missed`, of the last period the stall took)."""
+    would only resend the one state's answer (and three checks of one state trip stale_sensor).
+    After `wait()`, `i * dt` is the time of the tick it woke for (with `skip_missed`, of the last
+    period the stall took)."""
 
     def __init__(self, dt: float, skip_missed: bool = False):
         import time
