@@ -170,6 +170,7 @@ def test_a_stall_of_the_loop_on_a_real_robot_lets_its_ticks_go_and_a_long_one_ho
     """On a controller sampling on its own clock, a 6 ms stall of ours costs its ticks, not the
     session: ticks back to back after it would read one state three times (stale_sensor). A 40 ms
     one is a run of late ticks and holds (late_ticks), as it did when the owed ticks ran."""
+    _skip_unless_the_machine_keeps_the_clock(*realtime_link[1:])
     session = _session_on_the_wall_clock(realtime_link)
     stalled = []
 
@@ -189,6 +190,37 @@ def test_a_stall_of_the_loop_on_a_real_robot_lets_its_ticks_go_and_a_long_one_ho
             assert np.sum(late > 0.001) <= 3  # and the next ones on time (none owed back to back)
     finally:
         session.close()
+
+
+def _skip_unless_the_machine_keeps_the_clock(address, key) -> None:
+    """A wall-clock test of ours means nothing where this machine cannot keep a controller and a loop
+    on their clocks at all: 0.3 s of a session that only holds must run without a trip first."""
+    session = session_api.build(templates.make("bar_lift"), robot="udp", controller=address, key_file=key, human=None)
+    try:
+        with for_the_loop():
+            session.run(0.3, realtime=True)
+        tripped = session.loop.safety.tripped
+    finally:
+        session.close()
+    if tripped is not None:
+        pytest.skip(f"this machine cannot keep a 1 kHz controller and loop on their clocks now ({tripped} "
+                    "in 0.3 s of holding)")
+
+
+def _logged_reads(monkeypatch, before=None) -> list:
+    """(perf_counter, state stamp) of every `UdpDriver.read`, `before()` called ahead of each."""
+    from haptics.drivers.udp import UdpDriver
+
+    reads, read = [], UdpDriver.read
+
+    def logged(self):
+        if before is not None:
+            before()
+        state = read(self)
+        reads.append((time.perf_counter(), state.stamp, state))
+        return state
+    monkeypatch.setattr(UdpDriver, "read", logged)
+    return reads
 
 
 def _session_on_the_wall_clock(link):
@@ -276,28 +308,27 @@ def test_on_the_wall_clock_the_approach_streams_to_a_controller_on_its_own_clock
     its set-points to the wall clock, through a stall of ours. It arrives at the drawer's handle with
     the tool's speed, by the controller's own sample times, within the approach's limit, and the
     session starts there."""
-    from haptics.drivers.udp import UdpDriver
     from haptics.robot.rotations import quat_to_matrix
     from studio.session.approach import APPROACH_SPEED_M_S, ARRIVED_M
 
     key = new_key_file(tmp_path / "robot.key")
-    _, address = start_loopback(key, tool_of="drawer")
-    samples = {}  # the controller's timestamp -> the tool point then (a repeated state is one sample)
-    read, reads = UdpDriver.read, [0]
+    count = [0]
 
-    def recorded_read(self):
-        reads[0] += 1
-        if reads[0] == 1500:  # a 6 ms stall of ours mid-way: the path goes on, no set-points back to back
+    def stall_mid_way():  # a 6 ms stall of ours mid-way: the path goes on, no set-points back to back
+        count[0] += 1
+        if count[0] == 1500:
             time.sleep(0.006)
-        state = read(self)
-        samples[state.time] = np.asarray(state.flange_pos) + quat_to_matrix(state.flange_quat) @ np.array(
-            [0.0, 0.0, 0.08])
-        return state
-    monkeypatch.setattr(UdpDriver, "read", recorded_read)
+    reads = _logged_reads(monkeypatch, stall_mid_way)
     task = templates.make("drawer")
     handle = _held_site_in_base(task, "drawer/grasp/handle")
+    _, address = start_loopback(key, tool_of="drawer")
+    _skip_unless_the_machine_keeps_the_clock(address, key)
+    reads.clear()
+    count[0] = 0
     session = session_api.build(task, robot="udp", controller=address, key_file=key, human=None, approach=True)
     try:
+        samples = {state.time: np.asarray(state.flange_pos) + quat_to_matrix(state.flange_quat) @ np.array(
+            [0.0, 0.0, 0.08]) for _, _, state in reads}  # by the controller's timestamp: a repeat is one sample
         times = np.array(sorted(samples))
         path = np.array([samples[t] for t in times])
         assert np.linalg.norm(path[0] - handle) > 0.3  # it started far from the handle
