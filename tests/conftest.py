@@ -50,12 +50,13 @@ def pytest_collection_modifyitems(config, items):
 
 
 @pytest.fixture
-def start_loopback():
+def start_loopback(tmp_path_factory):
     """`start_loopback(key_file, *options, tool_of=None)` starts the loopback controller (`python -m
     haptics.drivers.loopback`) on a free port of 127.0.0.1 and returns (process, (host, port)); every
     one still running when the test ends is thawed (a test may have frozen it) and stopped.
     tool_of: a template's name, whose task's tool (its mass and centre of mass as the task models
-    them) the loopback's arm carries, as a real arm carries its tool."""
+    them) the loopback's arm carries, as a real arm carries its tool. The process's `missed_log`
+    is where the loopback logs the cycles it misses on the wall clock (`loopback.missed_cycles`)."""
     import subprocess
     import sys
 
@@ -68,8 +69,11 @@ def start_loopback():
 
             load = tool_load(templates.make(tool_of))
             options += ("--tool-mass", repr(load.mass_kg), "--tool-com", ",".join(map(repr, load.com_sensor_m)))
+        missed_log = tmp_path_factory.mktemp("loopback") / "missed.log"
         process = subprocess.Popen([sys.executable, "-m", "haptics.drivers.loopback", "--key", str(key_file),
-                                    "--port", "0", *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                    "--port", "0", "--missed-log", str(missed_log), *options],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        process.missed_log = missed_log
         started.append(process)
         line = process.stdout.readline()
         assert line.startswith("loopback: listening on 127.0.0.1:"), line + process.stderr.read()

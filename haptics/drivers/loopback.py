@@ -2,7 +2,7 @@
 
     python -m haptics.drivers.loopback --key FILE --port N [--rate 1000] [--command-timeout 0.02]
                                        [--lockstep] [--hand-reach DX,DY,DZ [--hand-seconds 2]]
-                                       [--tool-mass KG [--tool-com X,Y,Z]]
+                                       [--tool-mass KG [--tool-com X,Y,Z]] [--missed-log FILE]
 
 Binds 127.0.0.1:N (N = 0 picks a free port) and prints `loopback: listening on 127.0.0.1:PORT`.
 Runs in real time at `--rate`: takes in command packets authenticated with the key in FILE
@@ -21,6 +21,11 @@ session down instead of making its samples stale.
 starts by (DX, DY, DZ) m, base axes, over `--hand-seconds` along a minimum-jerk path; its force is
 what the wrist F/T sensor measures. `--tool-mass KG` mounts a tool of that mass on the flange, its
 centre of mass at `--tool-com` (m, flange frame): the sensor weighs it as it turns.
+
+`--missed-log FILE`: on the wall clock, every cycle this controller misses (it woke more than one
+period late, as it does on a machine that is not its own hardware) is appended to FILE as a line
+`WOKE_S LATE_S` (`time.monotonic()`, which every process here shares; `missed_cycles` reads it).
+A session's watchdog sees such a silence as a stale sensor, and rightly: this tells whose it was.
 """
 from __future__ import annotations
 
@@ -31,6 +36,7 @@ import signal
 import socket
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -166,21 +172,40 @@ class LoopbackController:
                 self.step_to(n * dt)
             self.send_state(n * dt)
 
-    def serve(self) -> None:
+    def serve(self, missed_log: Path | None = None) -> None:
         """On the wall clock, as a robot's controller runs: at SCHED_FIFO on the first CPU where
         allowed (a session's loop takes the last), so that a busy machine does not starve it into
-        stale states; elsewhere at normal priority, as it was."""
+        stale states; elsewhere at normal priority, as it was. Each cycle missed is appended to
+        `missed_log` (see the module's docstring)."""
         from ..loop import realtime_scheduling
 
         realtime_scheduling(0)
         dt = 1.0 / self.rate_hz
-        start = time.monotonic()
-        n = 0
-        while self.running:
-            n += 1
-            wait_until(start + n * dt, time.monotonic)
-            now = time.monotonic()
-            self.tick(now, n * dt)
+        log = open(missed_log, "a", buffering=1) if missed_log is not None else None  # a line each, as it happens
+        try:
+            start = time.monotonic()
+            n = 0
+            while self.running:
+                n += 1
+                wait_until(start + n * dt, time.monotonic)
+                now = time.monotonic()
+                if log is not None and now - (start + n * dt) > dt:
+                    log.write(f"{now:.6f} {now - (start + n * dt):.6f}\n")
+                self.tick(now, n * dt)
+        finally:
+            if log is not None:
+                log.close()
+
+
+def missed_cycles(missed_log: Path, since: float = -math.inf) -> list[tuple[float, float]]:
+    """The cycles a loopback missed (`--missed-log`) from `since` (`time.monotonic()`) on: (when it
+    woke, how late) in s; none if it has not written the file."""
+    try:
+        lines = Path(missed_log).read_text().splitlines()
+    except FileNotFoundError:
+        return []
+    missed = [tuple(map(float, line.split())) for line in lines if line.count(" ") == 1]
+    return [(woke, late) for woke, late in missed if woke >= since]
 
 
 def main(argv=None) -> int:
@@ -195,6 +220,7 @@ def main(argv=None) -> int:
     parser.add_argument("--hand-seconds", type=float, default=2.0, help="how long the hand's reach takes (s)")
     parser.add_argument("--tool-mass", type=float, default=0.0, help="a tool of this mass (kg) on the flange")
     parser.add_argument("--tool-com", default="0,0,0", help="X,Y,Z: the tool's centre of mass (m, flange frame)")
+    parser.add_argument("--missed-log", type=Path, help="append each cycle missed on the wall clock to this file")
     args = parser.parse_args(_vectors_joined(sys.argv[1:] if argv is None else list(argv)))
     try:
         key = LinkKey.from_file(args.key)
@@ -215,7 +241,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     print(f"loopback: listening on 127.0.0.1:{controller.port}", flush=True)
-    controller.serve_lockstep() if args.lockstep else controller.serve()
+    controller.serve_lockstep() if args.lockstep else controller.serve(args.missed_log)
     controller.sock.close()
     return 0
 

@@ -7,9 +7,10 @@ sends no state for three of the session's ticks, and the safety monitor's watchd
 `stale_sensor` (a packet held up 50 ms is refused as `stale` too): safe, but a flaky test. In
 lockstep a starved process only slows the session down (the test stops the controller for 0.3 s
 with SIGSTOP: not one packet is refused); the watchdog is unchanged (its trip is driven in
-test_faults and tests/haptics/safety). A hand in the loopback (`--hand-reach`) holds the
-flange and lifts it, as the patient lifts the bar's end: the force reaches the session only through
-the wrist F/T sensor of the state packets.
+test_faults and tests/haptics/safety). The few tests on the wall clock (a real arm's pacing) are
+tried again when the watchdog trips while the loopback logged a cycle it missed. A hand in the
+loopback (`--hand-reach`) holds the flange and lifts it, as the patient lifts the bar's end: the
+force reaches the session only through the wrist F/T sensor of the state packets.
 """
 import signal
 import subprocess
@@ -20,13 +21,14 @@ import time
 import numpy as np
 import pytest
 
+from haptics.drivers.loopback import missed_cycles
 from haptics.drivers.protocol import new_key_file
 from tasks import templates
 
 import studio.session as session_api
 from studio.recording import open_session
 from studio.session.realtime import for_the_loop
-from studio.session.runtime import run_recorded
+from studio.session.runtime import SessionError, run_recorded
 
 LIFT_M = 0.14  # the bar's end rises 0.8 m * sin(0.15 rad) ~ 0.12 m to level; the hand's spring yields a little
 
@@ -170,41 +172,53 @@ def test_a_stall_of_the_loop_on_a_real_robot_lets_its_ticks_go_and_a_long_one_ho
     """On a controller sampling on its own clock, a 6 ms stall of ours costs its ticks, not the
     session: ticks back to back after it would read one state three times (stale_sensor). A 40 ms
     one is a run of late ticks and holds (late_ticks), as it did when the owed ticks ran."""
-    _skip_unless_the_machine_keeps_the_clock(*realtime_link[1:])
-    session = _session_on_the_wall_clock(realtime_link)
-    stalled = []
+    _, _, key = realtime_link
 
-    def stall_once(s):
-        if not stalled and s.time >= 0.3:
-            stalled.append(s.time)
-            time.sleep(stall_s)
-    session.listeners.append(stall_once)
-    try:
-        with for_the_loop():  # as `rehab-studio run` sets the loop up
-            session.run(0.8, realtime=True)
-        assert stalled and session.loop.safety.tripped == holds, (session.loop.safety.status.trip_time, stalled)
-        if holds is None:
-            assert session.stopped is None and session.time == pytest.approx(0.8)
-            late = np.asarray(session.lateness_log)
-            assert late.max() > stall_s - 0.002  # the tick after the stall woke that late, once
-            assert np.sum(late > 0.001) <= 3  # and the next ones on time (none owed back to back)
-    finally:
-        session.close()
+    def attempt(address):
+        session = session_api.build(templates.make("bar_lift"), robot="udp", controller=address, key_file=key,
+                                    human=None)
+        stalled = []
+
+        def stall_once(s):
+            if not stalled and s.time >= 0.3:
+                stalled.append(s.time)
+                time.sleep(stall_s)
+        session.listeners.append(stall_once)
+        try:
+            with for_the_loop():  # as `rehab-studio run` sets the loop up
+                session.run(0.8, realtime=True)
+            status = session.loop.safety.status
+            assert stalled and status.tripped == holds, (status.tripped, status.trip_time, stalled)
+            if holds is None:
+                assert session.stopped is None and session.time == pytest.approx(0.8)
+                late = np.asarray(session.lateness_log)
+                assert late.max() > stall_s - 0.002  # the tick after the stall woke that late, once
+                assert np.sum(late > 0.001) <= 3  # and the next ones on time (none owed back to back)
+        finally:
+            session.close()
+    _unless_the_controller_missed_its_clock(lambda: realtime_link[:2], attempt)
 
 
-def _skip_unless_the_machine_keeps_the_clock(address, key) -> None:
-    """A wall-clock test of ours means nothing where this machine cannot keep a controller and a loop
-    on their clocks at all: 0.3 s of a session that only holds must run without a trip first."""
-    session = session_api.build(templates.make("bar_lift"), robot="udp", controller=address, key_file=key, human=None)
-    try:
-        with for_the_loop():
-            session.run(0.3, realtime=True)
-        tripped = session.loop.safety.tripped
-    finally:
-        session.close()
-    if tripped is not None:
-        pytest.skip(f"this machine cannot keep a 1 kHz controller and loop on their clocks now ({tripped} "
-                    "in 0.3 s of holding)")
+def _unless_the_controller_missed_its_clock(start, attempt, tries: int = 3):
+    """`attempt(address)`'s result, on the loopback `start()` gives: (process, address). A
+    stale_sensor trip it fails on is ours unless the loopback missed a cycle of its clock meanwhile
+    (`missed_cycles`): a silence of the controller, which the watchdog rightly trips on, and which a
+    machine that is not the controller's own hardware makes now and then (this VM: a bare 1 kHz loop
+    at SCHED_FIFO, alone, wakes up to 10 ms late in its bad spells). Then it is tried again,
+    `tries` times in all, and skipped if every try was spoiled so."""
+    spoiled = []
+    for _ in range(tries):
+        loopback, address = start()
+        since = time.monotonic()
+        try:
+            return attempt(address)
+        except (AssertionError, SessionError) as failure:
+            missed = missed_cycles(loopback.missed_log, since)
+            if "stale_sensor" not in str(failure) or not missed:
+                raise
+            spoiled.append(f"{len(missed)} missed, up to {1e3 * max(late for _, late in missed):.1f} ms late")
+    pytest.skip(f"the loopback missed cycles of its clock on this machine in all {tries} tries, and the watchdog "
+                f"tripped: {'; '.join(spoiled)}")
 
 
 def _logged_reads(monkeypatch, before=None) -> list:
@@ -221,11 +235,6 @@ def _logged_reads(monkeypatch, before=None) -> list:
         return state
     monkeypatch.setattr(UdpDriver, "read", logged)
     return reads
-
-
-def _session_on_the_wall_clock(link):
-    _, address, key = link
-    return session_api.build(templates.make("bar_lift"), robot="udp", controller=address, key_file=key, human=None)
 
 
 @pytest.fixture
@@ -321,29 +330,30 @@ def test_on_the_wall_clock_the_approach_streams_to_a_controller_on_its_own_clock
     reads = _logged_reads(monkeypatch, stall_mid_way)
     task = templates.make("drawer")
     handle = _held_site_in_base(task, "drawer/grasp/handle")
-    _, address = start_loopback(key, tool_of="drawer")
-    _skip_unless_the_machine_keeps_the_clock(address, key)
-    reads.clear()
-    count[0] = 0
-    session = session_api.build(task, robot="udp", controller=address, key_file=key, human=None, approach=True)
-    try:
-        samples = {state.time: np.asarray(state.flange_pos) + quat_to_matrix(state.flange_quat) @ np.array(
-            [0.0, 0.0, 0.08]) for _, _, state in reads}  # by the controller's timestamp: a repeat is one sample
-        times = np.array(sorted(samples))
-        path = np.array([samples[t] for t in times])
-        assert np.linalg.norm(path[0] - handle) > 0.3  # it started far from the handle
-        assert np.linalg.norm(path[-1] - handle) < ARRIVED_M + 1e-3
-        # the speed over 20 ms of the controller's clock (a free-running link may skip a state or repeat one)
-        window = np.searchsorted(times, times + 0.02)
-        ok = window < len(times)
-        speeds = np.linalg.norm(path[window[ok]] - path[ok], axis=1) / (times[window[ok]] - times[ok])
-        assert 0.5 * APPROACH_SPEED_M_S < speeds.max() < 1.1 * APPROACH_SPEED_M_S
-        assert times[-1] - times[0] > np.linalg.norm(path[0] - handle) / APPROACH_SPEED_M_S  # no faster on average
-        session.run(0.3, realtime=True)
-        assert session.loop.safety.tripped is None and session.stopped is None
-        assert np.max(np.abs(session.loop.contact_wrench[:3])) < 20.0  # the coupling at rest
-    finally:
-        session.close()
+
+    def attempt(address):  # (each on a loopback of its own: its arm at home)
+        reads.clear()
+        count[0] = 0
+        session = session_api.build(task, robot="udp", controller=address, key_file=key, human=None, approach=True)
+        try:
+            samples = {state.time: np.asarray(state.flange_pos) + quat_to_matrix(state.flange_quat) @ np.array(
+                [0.0, 0.0, 0.08]) for _, _, state in reads}  # by the controller's timestamp: a repeat is one sample
+            times = np.array(sorted(samples))
+            path = np.array([samples[t] for t in times])
+            assert np.linalg.norm(path[0] - handle) > 0.3  # it started far from the handle
+            assert np.linalg.norm(path[-1] - handle) < ARRIVED_M + 1e-3
+            # the speed over 20 ms of the controller's clock (a free-running link may skip a state or repeat one)
+            window = np.searchsorted(times, times + 0.02)
+            ok = window < len(times)
+            speeds = np.linalg.norm(path[window[ok]] - path[ok], axis=1) / (times[window[ok]] - times[ok])
+            assert 0.5 * APPROACH_SPEED_M_S < speeds.max() < 1.1 * APPROACH_SPEED_M_S
+            assert times[-1] - times[0] > np.linalg.norm(path[0] - handle) / APPROACH_SPEED_M_S  # no faster on average
+            session.run(0.3, realtime=True)
+            assert session.loop.safety.tripped is None and session.stopped is None, session.loop.safety.tripped
+            assert np.max(np.abs(session.loop.contact_wrench[:3])) < 20.0  # the coupling at rest
+        finally:
+            session.close()
+    _unless_the_controller_missed_its_clock(lambda: start_loopback(key, tool_of="drawer"), attempt)
 
 
 @pytest.mark.slow

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from haptics.drivers.base import Command, DriverLost, RobotState
+from haptics.drivers.loopback import missed_cycles
 from haptics.drivers.protocol import (
     HEADER, STATUS_COMMAND_STALE, TAG_SIZE, TYPE_COMMAND, TYPE_STATE, LinkKey, ProtocolError, command_fields,
     command_from, decode, encode, new_key_file, state_fields, state_from,
@@ -210,7 +211,8 @@ def loopback(loopback_process):
 def test_a_silence_of_the_host_longer_than_the_loss_limit_is_not_a_lost_link(loopback_process, key_file):
     """A session being built, or paused, reads nothing for a while: the controller's states queue,
     go stale and fill the socket's buffer, after which the kernel drops the fresh ones. The first
-    read after it asks again; a controller that stopped answering meanwhile is still a lost link."""
+    read after it asks again; a controller that stopped answering meanwhile is still a lost link,
+    and the controller, thawed, has logged the cycles it missed."""
     proc, port = loopback_process
     driver = UdpDriver(("127.0.0.1", port), key_file)
     try:
@@ -220,6 +222,7 @@ def test_a_silence_of_the_host_longer_than_the_loss_limit_is_not_a_lost_link(loo
         driver.advance_to(0.0)
         assert driver.read().stamp > before.stamp and driver.backlog_dropped > 0
         assert driver.clock() - driver._last_accepted < driver.lost_after_s
+        frozen = time.monotonic()
         proc.send_signal(signal.SIGSTOP)  # frozen: no state comes, whatever the host asks
         try:
             time.sleep(2 * driver.lost_after_s)
@@ -235,6 +238,11 @@ def test_a_silence_of_the_host_longer_than_the_loss_limit_is_not_a_lost_link(loo
             assert loop.sent.mode == "hold"
         finally:
             proc.send_signal(signal.SIGCONT)
+            thawed = time.monotonic()
+        # the loopback logs the cycles it missed (`--missed-log`): it woke about as late as it was frozen
+        time.sleep(0.1)
+        late = [late for _, late in missed_cycles(proc.missed_log, frozen)]
+        assert late and thawed - frozen - 0.005 < max(late) < thawed - frozen + 0.1, (late, thawed - frozen)
     finally:
         driver.close()
 
