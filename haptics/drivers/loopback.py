@@ -22,9 +22,10 @@ starts by (DX, DY, DZ) m, base axes, over `--hand-seconds` along a minimum-jerk 
 what the wrist F/T sensor measures. `--tool-mass KG` mounts a tool of that mass on the flange, its
 centre of mass at `--tool-com` (m, flange frame): the sensor weighs it as it turns.
 
-`--missed-log FILE`: on the wall clock, every cycle this controller misses (it woke more than one
-period late, as it does on a machine that is not its own hardware) is appended to FILE as a line
-`WOKE_S LATE_S` (`time.monotonic()`, which every process here shares; `missed_cycles` reads it).
+`--missed-log FILE`: on the wall clock, every cycle this controller misses (its state went out
+more than one period late, as it does on a machine that is not its own hardware) is appended to
+FILE as a line `SENT_S LATE_S` (`time.monotonic()`, which every process here shares;
+`missed_cycles` reads it).
 A session's watchdog sees such a silence as a stale sensor, and rightly: this tells whose it was.
 """
 from __future__ import annotations
@@ -188,24 +189,24 @@ class LoopbackController:
             while self.running:
                 n += 1
                 wait_until(start + n * dt, time.monotonic)
-                now = time.monotonic()
-                if log is not None and now - (start + n * dt) > dt:
-                    log.write(f"{now:.6f} {now - (start + n * dt):.6f}\n")
-                self.tick(now, n * dt)
+                self.tick(time.monotonic(), n * dt)
+                sent = time.monotonic()
+                if log is not None and sent - (start + n * dt) > dt:
+                    log.write(f"{sent:.6f} {sent - (start + n * dt):.6f}\n")
         finally:
             if log is not None:
                 log.close()
 
 
 def missed_cycles(missed_log: Path, since: float = -math.inf) -> list[tuple[float, float]]:
-    """The cycles a loopback missed (`--missed-log`) from `since` (`time.monotonic()`) on: (when it
-    woke, how late) in s; none if it has not written the file."""
+    """The cycles a loopback missed (`--missed-log`) from `since` (`time.monotonic()`) on: (when its
+    state went out, how late) in s; none if it has not written the file."""
     try:
         lines = Path(missed_log).read_text().splitlines()
     except FileNotFoundError:
         return []
     missed = [tuple(map(float, line.split())) for line in lines if line.count(" ") == 1]
-    return [(woke, late) for woke, late in missed if woke >= since]
+    return [(sent, late) for sent, late in missed if sent >= since]
 
 
 def main(argv=None) -> int:

@@ -93,54 +93,54 @@ def _stream(driver, q0, q1, seconds, offset, held, safety, processor, realtime, 
     restart_clock = getattr(driver, "restart_clock", None)  # a driver on simulated time (lockstep):
     if restart_clock is not None:  # the approach's ticks count from now, and the session's after them
         restart_clock()
-    if realtime and hasattr(driver, "resume"):
-        driver.resume()  # the build's silence before it: the link asked afresh
-    state = driver.read()
-    processor.tare(state.wrench_sensor, quat_to_matrix(state.flange_quat))
-    safety.enable(0.0)
-    # the clock starts now: started before the resume's wait for a fresh state, its first ticks
-    # would catch up back to back on that one state, and three checks of one stamp trip stale_sensor
-    # (and after a stall the path goes on from where the wall clock is: its set-points back to back
-    # on one state would be no use to the arm and trip stale_sensor too)
-    clock = realtime_clock(dt, skip_missed=True) if realtime else None
-    left, force, t, i = _distance(state, offset, held), 0.0, 0.0, 0
     # on the wall clock, paced as a session's loop is (gc off, pinned, SCHED_FIFO where allowed) and
-    # put back after: a collection or a busy machine would otherwise hold a tick up by milliseconds
-    setup = for_the_loop() if realtime else contextlib.nullcontext()
-    setup.__enter__()  # (left in the finally below, after the last hold)
-    try:
-        while i < int(math.ceil((seconds + SETTLE_S) * rate_hz)):
-            if clock is not None:
-                late = clock.wait()
-                i = clock.i
-                safety.note_lateness(i * dt, late)
-            else:
-                i += 1
-            t = i * dt
-            driver.advance_to(t)
-            state = driver.read()
-            try:  # a sample the processor refuses or flags is a sensor fault: safety trips "nan"
-                hand = np.asarray(processor.step_quat(state.wrench_sensor, state.flange_quat), dtype=float)
-                fault = bool(getattr(processor, "faulted", False)) or not np.all(np.isfinite(hand))
-            except ValueError:
-                hand, fault = np.full(6, np.nan), True
-            force = float(np.linalg.norm(hand[:3])) if not fault else math.nan
-            s = min(1.0, t / seconds)
-            target = q0 + (q1 - q0) * minimum_jerk(s)[0]
-            driver.send(safety.check_values(t, "joint_position", target, hand, state.flange_pos, state.flange_twist,
-                                            state.q, state.dq, state.stamp, fault))
-            left = _distance(state, offset, held)
-            if safety.tripped is not None or (s >= 1.0 and left <= ARRIVED_M):
-                break
-    finally:
+    # put back after: a collection or a busy machine would otherwise hold a tick up by milliseconds.
+    # Set up first: its full collection takes 0.1-0.25 s, a silence the link is then asked afresh after
+    t = 0.0
+    with for_the_loop() if realtime else contextlib.nullcontext():
         try:
-            driver.send(Command.hold())
-            driver.advance_to(t + dt)  # (a lockstep controller steps on it)
-        except (DriverLost, OSError):
-            pass  # a lost controller holds by itself
-        setup.__exit__(None, None, None)
-        if restart_clock is not None:
-            restart_clock()
+            if realtime and hasattr(driver, "resume"):
+                driver.resume()  # the build's silence before it: the link asked afresh
+            state = driver.read()
+            processor.tare(state.wrench_sensor, quat_to_matrix(state.flange_quat))
+            safety.enable(0.0)
+            # the clock starts now: started before the resume's wait for a fresh state (or before the
+            # set-up's collection), its first ticks would catch up back to back on that one state, and
+            # three checks of one stamp trip stale_sensor (and after a stall the path goes on from
+            # where the wall clock is: set-points back to back on one state would trip it too)
+            clock = realtime_clock(dt, skip_missed=True) if realtime else None
+            left, force, i = _distance(state, offset, held), 0.0, 0
+            while i < int(math.ceil((seconds + SETTLE_S) * rate_hz)):
+                if clock is not None:
+                    late = clock.wait()
+                    i = clock.i
+                    safety.note_lateness(i * dt, late)
+                else:
+                    i += 1
+                t = i * dt
+                driver.advance_to(t)
+                state = driver.read()
+                try:  # a sample the processor refuses or flags is a sensor fault: safety trips "nan"
+                    hand = np.asarray(processor.step_quat(state.wrench_sensor, state.flange_quat), dtype=float)
+                    fault = bool(getattr(processor, "faulted", False)) or not np.all(np.isfinite(hand))
+                except ValueError:
+                    hand, fault = np.full(6, np.nan), True
+                force = float(np.linalg.norm(hand[:3])) if not fault else math.nan
+                s = min(1.0, t / seconds)
+                target = q0 + (q1 - q0) * minimum_jerk(s)[0]
+                driver.send(safety.check_values(t, "joint_position", target, hand, state.flange_pos,
+                                                state.flange_twist, state.q, state.dq, state.stamp, fault))
+                left = _distance(state, offset, held)
+                if safety.tripped is not None or (s >= 1.0 and left <= ARRIVED_M):
+                    break
+        finally:  # (a hold, then the set-up put back)
+            try:
+                driver.send(Command.hold())
+                driver.advance_to(t + dt)  # (a lockstep controller steps on it)
+            except (DriverLost, OSError):
+                pass  # a lost controller holds by itself
+            if restart_clock is not None:
+                restart_clock()
     return left, force
 
 

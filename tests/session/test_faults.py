@@ -120,6 +120,20 @@ def test_ctrl_c_stops_a_realtime_run_cleanly(tmp_path):
     assert recorded.events("lateness")
 
 
+def _wait_until_dead(pid: int, timeout_s: float = 30.0) -> None:
+    """Until the killed child `pid` is a zombie (dead, not yet reaped by its parent) or gone."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as stat:
+                if stat.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    return
+        except FileNotFoundError:
+            return
+        time.sleep(0.001)
+    raise AssertionError(f"the killed process {pid} is still alive after {timeout_s:g} s")
+
+
 def test_a_recorder_killed_three_times_mid_session_is_replaced_and_the_recording_stays_whole(tmp_path):
     from studio.recording.ring import RECORDER_STATE, RecorderState
     from studio.session.record import SUPERVISE_OFFSET_TICKS, SUPERVISE_RATE_HZ
@@ -135,6 +149,7 @@ def test_a_recorder_killed_three_times_mid_session_is_replaced_and_the_recording
                 assert time.monotonic() < deadline, "the replacement recorder did not start"
                 time.sleep(0.005)
             os.kill(recording.recorder_pid, signal.SIGKILL)
+            _wait_until_dead(recording.recorder_pid)  # (torn down in ms of the wall clock: many of the session's)
             kills.append(s.time)
     status, summary = run_recorded(session, tmp_path / "s", 2.5, {"mode": "practice"}, callback=kill_the_recorder)
     assert status == "completed" and summary.closed_cleanly and len(kills) == 3

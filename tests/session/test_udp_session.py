@@ -168,7 +168,8 @@ def test_run_on_the_udp_robot_is_paced_even_without_realtime(realtime_link, tmp_
 
 @pytest.mark.xdist_group("realtime")  # one real-time session at a time: each pins a CPU at SCHED_FIFO
 @pytest.mark.parametrize("stall_s, holds", [(0.006, None), (0.04, "late_ticks")])
-def test_a_stall_of_the_loop_on_a_real_robot_lets_its_ticks_go_and_a_long_one_holds(realtime_link, stall_s, holds):
+def test_a_stall_of_the_loop_on_a_real_robot_lets_its_ticks_go_and_a_long_one_holds(realtime_link, stall_s, holds,
+                                                                                    monkeypatch):
     """On a controller sampling on its own clock, a 6 ms stall of ours costs its ticks, not the
     session: ticks back to back after it would read one state three times (stale_sensor). A 40 ms
     one is a run of late ticks and holds (late_ticks), as it did when the owed ticks ran."""
@@ -196,29 +197,41 @@ def test_a_stall_of_the_loop_on_a_real_robot_lets_its_ticks_go_and_a_long_one_ho
                 assert np.sum(late > 0.001) <= 3  # and the next ones on time (none owed back to back)
         finally:
             session.close()
-    _unless_the_controller_missed_its_clock(lambda: realtime_link[:2], attempt)
+    _unless_the_controller_missed_its_clock(lambda: realtime_link[:2], attempt, monkeypatch)
 
 
-def _unless_the_controller_missed_its_clock(start, attempt, tries: int = 3):
+def _unless_the_controller_missed_its_clock(start, attempt, monkeypatch, tries: int = 3):
     """`attempt(address)`'s result, on the loopback `start()` gives: (process, address). A
-    stale_sensor trip it fails on is ours unless the loopback missed a cycle of its clock meanwhile
-    (`missed_cycles`): a silence of the controller, which the watchdog rightly trips on, and which a
-    machine that is not the controller's own hardware makes now and then (this VM: a bare 1 kHz loop
-    at SCHED_FIFO, alone, wakes up to 10 ms late in its bad spells). Then it is tried again,
-    `tries` times in all, and skipped if every try was spoiled so."""
+    stale_sensor trip it fails on is ours unless the loopback was silent then: a state of its went
+    out more than a period late (`missed_cycles`) and the trip fell in the silence before it. The
+    watchdog rightly trips on that, and a machine that is not the controller's own hardware makes
+    such silences now and then (this VM: a bare 1 kHz loop at SCHED_FIFO, alone, wakes up to 10 ms
+    late in its bad spells). Then it is tried again, `tries` times in all, and skipped if every try
+    was spoiled so."""
+    from haptics.safety import SafetyMonitor
+
+    trips, trip = [], SafetyMonitor._trip
+
+    def timed_trip(self, reason, t, detail=""):
+        trips.append((time.monotonic(), reason))
+        trip(self, reason, t, detail)
+    monkeypatch.setattr(SafetyMonitor, "_trip", timed_trip)
     spoiled = []
     for _ in range(tries):
         loopback, address = start()
-        since = time.monotonic()
+        trips.clear()
         try:
             return attempt(address)
         except (AssertionError, SessionError) as failure:
-            missed = missed_cycles(loopback.missed_log, since)
-            if "stale_sensor" not in str(failure) or not missed:
+            stale = [when for when, reason in trips if reason == "stale_sensor"]
+            time.sleep(0.1)  # a silence over the trip has ended, its late state gone out and logged
+            silences = [(sent - late, sent) for sent, late in missed_cycles(loopback.missed_log)]
+            over = [ended - began for began, ended in silences if stale and began - 1e-3 <= stale[0] <= ended + 1e-3]
+            if "stale_sensor" not in str(failure) or not over:
                 raise
-            spoiled.append(f"{len(missed)} missed, up to {1e3 * max(late for _, late in missed):.1f} ms late")
-    pytest.skip(f"the loopback missed cycles of its clock on this machine in all {tries} tries, and the watchdog "
-                f"tripped: {'; '.join(spoiled)}")
+            spoiled.append(f"the loopback silent {1e3 * max(over):.1f} ms over the trip")
+    pytest.skip(f"the watchdog tripped in a silence of the loopback in all {tries} tries on this machine: "
+                f"{'; '.join(spoiled)}")
 
 
 def _logged_reads(monkeypatch, before=None) -> list:
@@ -353,7 +366,7 @@ def test_on_the_wall_clock_the_approach_streams_to_a_controller_on_its_own_clock
             assert np.max(np.abs(session.loop.contact_wrench[:3])) < 20.0  # the coupling at rest
         finally:
             session.close()
-    _unless_the_controller_missed_its_clock(lambda: start_loopback(key, tool_of="drawer"), attempt)
+    _unless_the_controller_missed_its_clock(lambda: start_loopback(key, tool_of="drawer"), attempt, monkeypatch)
 
 
 @pytest.mark.slow
