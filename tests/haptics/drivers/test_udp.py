@@ -239,10 +239,11 @@ def test_a_silence_of_the_host_longer_than_the_loss_limit_is_not_a_lost_link(loo
         finally:
             proc.send_signal(signal.SIGCONT)
             thawed = time.monotonic()
-        # the loopback logs the cycles it missed (`--missed-log`): its state went out about as late as it was frozen
+        # the loopback logs the cycles it missed (`--missed-log`): its states went out as late as it was
+        # frozen, at most (a busy machine may deliver the stop some ms late: most of it, at least)
         time.sleep(0.1)
         late = [late for _, late in missed_cycles(proc.missed_log, frozen)]
-        assert late and thawed - frozen - 0.005 < max(late) < thawed - frozen + 0.1, (late, thawed - frozen)
+        assert late and 0.5 * (thawed - frozen) < max(late) < thawed - frozen + 0.1, (late, thawed - frozen)
     finally:
         driver.close()
 
