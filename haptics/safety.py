@@ -246,15 +246,19 @@ class SafetyMonitor:
     def estop(self, t: float | None = None) -> None:
         self._trip("estop", t)
 
-    def note_lateness(self, t: float, lateness_s: float) -> None:
-        """How late the tick at t started (s). A run of `max_late_ticks` late ticks trips `late_ticks`."""
-        if lateness_s > self.limits.late_tick_s:
-            self._late_run += 1
-            if self._late_run == self.limits.max_late_ticks:
-                self._trip("late_ticks", t, f"{self._late_run} ticks in a row more than "
-                                            f"{self.limits.late_tick_s * 1e3:g} ms late")
-        else:
-            self._late_run = 0
+    def note_lateness(self, t: float, lateness_s: float, missed: int = 0, period_s: float = 0.0) -> None:
+        """How late the tick at t started (s). A run of `max_late_ticks` late ticks trips `late_ticks`.
+        `missed` periods (of `period_s`) a clock let go after the one it was late for, rather than run
+        them back to back (a robot sampling on its own clock), count as the late ticks they would
+        have been, each a period less late: a long stall holds either way."""
+        for k in range(missed + 1):
+            if lateness_s - k * period_s > self.limits.late_tick_s:
+                self._late_run += 1
+                if self._late_run == self.limits.max_late_ticks:
+                    self._trip("late_ticks", t, f"{self._late_run} ticks in a row more than "
+                                                f"{self.limits.late_tick_s * 1e3:g} ms late")
+            else:
+                self._late_run = 0
 
     def driver_lost(self, t: float, detail: str = "") -> None:
         """The driver stopped answering: trip `driver_lost` (the loop then stops)."""

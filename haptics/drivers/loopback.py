@@ -188,11 +188,12 @@ class LoopbackController:
             n = 0
             while self.running:
                 n += 1
-                wait_until(start + n * dt, time.monotonic)
+                due = start + n * dt
+                wait_until(due, time.monotonic)
                 self.tick(time.monotonic(), n * dt)
                 sent = time.monotonic()
-                if log is not None and sent - (start + n * dt) > dt:
-                    log.write(f"{sent:.6f} {sent - (start + n * dt):.6f}\n")
+                if log is not None and sent - due > dt:
+                    log.write(f"{sent:.6f} {sent - due:.6f}\n")
         finally:
             if log is not None:
                 log.close()
@@ -205,7 +206,8 @@ def missed_cycles(missed_log: Path, since: float = -math.inf) -> list[tuple[floa
         lines = Path(missed_log).read_text().splitlines()
     except FileNotFoundError:
         return []
-    missed = [tuple(map(float, line.split())) for line in lines if line.count(" ") == 1]
+    # (a last line half written has one field, or none: left out)
+    missed = [tuple(map(float, fields)) for fields in map(str.split, lines) if len(fields) == 2]
     return [(sent, late) for sent, late in missed if sent >= since]
 
 

@@ -114,7 +114,7 @@ def _stream(driver, q0, q1, seconds, offset, held, safety, processor, realtime, 
                 if clock is not None:
                     late = clock.wait()
                     i = clock.i
-                    safety.note_lateness(i * dt, late)
+                    safety.note_lateness(i * dt, late, clock.missed, dt)  # a long stall holds
                 else:
                     i += 1
                 t = i * dt

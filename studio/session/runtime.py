@@ -151,15 +151,11 @@ class Session:
 
     def note_lateness(self, lateness: float, missed: int = 0) -> None:
         """How late the tick about to run started (s): kept in `lateness_log` and told to safety, where
-        a run of late ticks holds. `missed` periods let go before it count as the late ticks they
-        would have been, one period less late each, so a long stall holds as ticks run back to back
-        would."""
+        a run of late ticks holds, the `missed` periods let go before it counted as late ticks too
+        (`SafetyMonitor.note_lateness`)."""
         self.lateness = lateness
         self.lateness_log.append(lateness)
-        note, t, dt = self.loop.safety.note_lateness, self.time, self.loop.dt
-        note(t, lateness)
-        for k in range(1, missed + 1):
-            note(t, lateness - k * dt)
+        self.loop.safety.note_lateness(self.time, lateness, missed, self.loop.dt)
 
     def fault(self, reason: str, payload: dict | None = None) -> None:
         """Record a fault of the session itself (the safety monitor's trips are recorded as they latch)."""

@@ -121,6 +121,19 @@ def test_a_run_of_late_ticks_puts_the_robot_in_a_safe_hold():
         safety.enable(1.0)
 
 
+def test_periods_let_go_after_a_stall_count_as_the_late_ticks_they_would_have_been():
+    """A clock that skips the periods a stall took (a robot on its own clock) tells safety how many:
+    each counts as a tick a period less late than the one before, so a 30 ms stall makes 28 ticks
+    over 2 ms late in a row (20 trip), a 6 ms one 4 (no trip), as ticks run back to back would."""
+    for stall_s, trips in ((0.030, True), (0.006, False)):
+        safety = SafetyMonitor(SafetyLimits(max_late_ticks=20, late_tick_s=0.002))
+        safety.note_lateness(0.1, stall_s, missed=int(stall_s / 0.001), period_s=0.001)
+        assert (safety.tripped == "late_ticks") is trips, stall_s
+    safety = SafetyMonitor(SafetyLimits(max_late_ticks=20, late_tick_s=0.002))
+    safety.note_lateness(0.1, 0.030)  # the same lateness, nothing let go: one late tick
+    assert safety.tripped is None
+
+
 def test_real_time_runs_feed_every_ticks_lateness_to_safety(monkeypatch):
     import haptics.loop as loop_module
 
