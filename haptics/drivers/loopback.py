@@ -38,6 +38,7 @@ import socket
 import sys
 import time
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -173,30 +174,25 @@ class LoopbackController:
                 self.step_to(n * dt)
             self.send_state(n * dt)
 
-    def serve(self, missed_log: Path | None = None) -> None:
+    def serve(self, missed_log: TextIO | None = None) -> None:
         """On the wall clock, as a robot's controller runs: at SCHED_FIFO on the first CPU where
         allowed (a session's loop takes the last), so that a busy machine does not starve it into
-        stale states; elsewhere at normal priority, as it was. Each cycle missed is appended to
-        `missed_log` (see the module's docstring)."""
+        stale states; elsewhere at normal priority, as it was. Each cycle missed is written to
+        `missed_log`, an open text file (see the module's docstring)."""
         from ..loop import realtime_scheduling
 
         realtime_scheduling(0)
         dt = 1.0 / self.rate_hz
-        log = open(missed_log, "a", buffering=1) if missed_log is not None else None  # a line each, as it happens
-        try:
-            start = time.monotonic()
-            n = 0
-            while self.running:
-                n += 1
-                due = start + n * dt
-                wait_until(due, time.monotonic)
-                self.tick(time.monotonic(), n * dt)
-                sent = time.monotonic()
-                if log is not None and sent - due > dt:
-                    log.write(f"{sent:.6f} {sent - due:.6f}\n")
-        finally:
-            if log is not None:
-                log.close()
+        start = time.monotonic()
+        n = 0
+        while self.running:
+            n += 1
+            due = start + n * dt
+            wait_until(due, time.monotonic)
+            self.tick(time.monotonic(), n * dt)
+            sent = time.monotonic()
+            if missed_log is not None and sent - due > dt:
+                missed_log.write(f"{sent:.6f} {sent - due:.6f}\n")
 
 
 def missed_cycles(missed_log: Path, since: float = -math.inf) -> list[tuple[float, float]]:
@@ -235,6 +231,11 @@ def main(argv=None) -> int:
     except (KeyFileError, ValueError) as err:
         print(f"loopback: {err}", file=sys.stderr)
         return 2
+    try:  # a line each, as it happens
+        missed_log = None if args.missed_log is None else open(args.missed_log, "a", buffering=1)
+    except OSError as err:
+        print(f"loopback: --missed-log: cannot write {args.missed_log}: {err.strerror}", file=sys.stderr)
+        return 2
     controller = LoopbackController(key, args.port, args.rate, args.command_timeout, reach, args.hand_seconds,
                                     args.tool_mass, com)
 
@@ -244,8 +245,12 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, stop)
     signal.signal(signal.SIGINT, stop)
     print(f"loopback: listening on 127.0.0.1:{controller.port}", flush=True)
-    controller.serve_lockstep() if args.lockstep else controller.serve(args.missed_log)
-    controller.sock.close()
+    try:
+        controller.serve_lockstep() if args.lockstep else controller.serve(missed_log)
+    finally:
+        controller.sock.close()
+        if missed_log is not None:
+            missed_log.close()
     return 0
 
 

@@ -398,6 +398,15 @@ def test_the_loopback_refuses_a_bad_tool_naming_the_option(key_file, capsys, opt
     assert re.search(r"^loopback: " + message, capsys.readouterr().err)
 
 
+def test_the_loopback_refuses_a_missed_log_it_cannot_write_naming_it(key_file, tmp_path, capsys):
+    from haptics.drivers.loopback import main
+
+    where = tmp_path / "no such folder" / "missed.log"
+    assert main(["--key", str(key_file), "--missed-log", str(where)]) == 2
+    assert re.search(r"^loopback: --missed-log: cannot write .*no such folder/missed\.log: No such file",
+                     capsys.readouterr().err)
+
+
 def test_the_loopback_takes_a_negative_vector_as_the_option_s_value(key_file, capsys):
     """`--tool-com -0.01,0,0.05` (argparse alone reads "-0.01,0,0.05" as an unknown option): parsed,
     it is the tool's too large mass that stops the start, before any socket is bound."""
