@@ -239,12 +239,15 @@ class _Worker:
             pass
 
     def _hold_ticks(self) -> None:
-        """Tick until the safety monitor's hold has gone to the robot (one command tick)."""
+        """Tick until the safety monitor's hold has gone to the robot (one command tick); then the
+        state it holds in goes out before the hold's confirmation, which the server shows at once
+        (with the state before these ticks, it would show a time that then moved on)."""
         loop = self.session.loop
         for _ in range(5):
             self.session.step()
             if loop.sent.mode == "hold":
                 break
+        self.send(state_of(self.session, self.status, self.assistance))
         clicked, received = self.estop_at
         self.send({"kind": "held", "estop_wall": clicked, "received_wall": received, "held_wall": time.time(),
                    "hold": loop.sent.mode == "hold", "t": self.session.time})
