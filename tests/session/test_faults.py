@@ -162,5 +162,5 @@ def test_a_recorder_killed_three_times_mid_session_is_replaced_and_the_recording
     assert len(lost) == 3 and [e.payload["segment"] for e in lost] == [0, 1, 2]
     check = 1.0 / SUPERVISE_RATE_HZ + SUPERVISE_OFFSET_TICKS * 1e-3  # the 10 Hz check, on its own ticks
     # noticed by the second check after the kill at the latest (the first may find it not yet dead)
-    assert all(k <= e.t <= k + check + 1e-9 for k, e in zip(kills, lost))
+    assert all(k <= e.t <= k + check + 1e-9 for k, e in zip(kills, lost)), (kills, [e.t for e in lost], check)
     assert len(recorded.events("recording.resumed")) == 3
