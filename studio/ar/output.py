@@ -103,6 +103,13 @@ class Projection:
         draw_feedback(image, frame.progress, frame.lost_for_s, self.screen_region)
         return self.warp.warp(image, view, slot=eye)
 
+    def warm_up(self, frame: ArFrame) -> None:
+        """Render `frame` once, uncounted: the first draw compiles the renderer's shaders (0.75 s
+        here, seconds on a busy machine), which would make the first frame of a live session that late."""
+        self.render(frame)
+        self.frames = self.failed = self.held = 0
+        self.last_error = ""
+
     def render(self, frame: ArFrame) -> np.ndarray:
         """The projector image of this frame (H, W, 3); never raises."""
         import mujoco
@@ -239,6 +246,7 @@ def _goal_kinds(scene) -> dict:
 FOLLOW_WAIT_S = 30.0  # for a session folder that is not there yet
 FOLLOW_STALE_S = 5.0  # a session whose recording stopped growing this long, without closing, has died
 EVENTS_EVERY_S = 0.1  # goal progress is recorded every 0.1 s at most: no need to open the database more often
+EVENTS_LOCK_WAIT_S = 0.02  # a live view never waits long on the recorder's lock: it reads the events next time
 
 
 class LiveSessionSource:
@@ -300,7 +308,7 @@ class LiveSessionSource:
         if closed or time.monotonic() - self._events_read >= EVENTS_EVERY_S:
             self._events_read = time.monotonic()
             try:
-                events = self.session.events(after_id=self._event_id)
+                events = self.session.events(after_id=self._event_id, timeout_s=EVENTS_LOCK_WAIT_S)
             except SessionError as exc:  # the recorder is creating the database this very moment: next time
                 self.last_error = str(exc)
         for event in events:

@@ -87,6 +87,7 @@ def run(args) -> int:
         source = output.recording_source(scene, args.session, source)
     projection = output.Projection(scene.model, setup, args.stereo, scene.make_data())
     if args.follow:  # after the set-up's seconds: following starts with the latest state
+        projection.warm_up(source(0.0))
         source = output.LiveSessionSource(scene, args.session, source)
     frames = args.frames
     if args.output:

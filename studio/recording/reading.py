@@ -104,11 +104,13 @@ class Session:
         """A follower of the signals as the recorder writes them (a live session)."""
         return SignalTail(self.folder)
 
-    def events(self, kind: str | None = None, after_id: int = 0) -> list[Event]:
+    def events(self, kind: str | None = None, after_id: int = 0, timeout_s: float = 5.0) -> list[Event]:
+        """`timeout_s`: how long to wait for the recorder's lock (it holds one while it creates the
+        database); then SessionError."""
         path = self.folder / files.EVENTS
         if not path.is_file():
             return []
-        db = sqlite3.connect(path)
+        db = sqlite3.connect(path, timeout=timeout_s)
         try:
             query = "SELECT t, kind, payload, id FROM events WHERE id > ?"
             rows = db.execute(query + " AND kind = ? ORDER BY t, id" if kind else query + " ORDER BY t, id",

@@ -53,6 +53,22 @@ def test_an_eye_behind_the_screen_holds_the_last_view_and_is_counted(projection)
     assert nan.shape == good.shape and p.held == held_before + 2
 
 
+def test_a_warm_up_render_counts_nothing_and_changes_no_frame(small_task):
+    task = tasks.load(small_task)
+    scene = compile_task(task)
+    setup = ArSetup.from_task(task, small_task)
+    warmed, cold = (Projection(scene.model, setup, "sequential", scene.make_data()) for _ in range(2))
+    try:
+        warmed.warm_up(ArFrame(0.0, np.array([np.nan, 0, 1])))  # a failing one too: nothing is kept of it
+        assert (warmed.frames, warmed.failed, warmed.held, warmed.last_error) == (0, 0, 0, "")
+        for t in (0.0, 0.1):  # the sequential stereo's eyes still start with the left
+            frame = ArFrame(t, setup.default_eye)
+            assert np.array_equal(warmed.render(frame), cold.render(frame))
+    finally:
+        warmed.close()
+        cold.close()
+
+
 def test_replayed_eyes_go_through_the_head_estimator(tmp_path, projection):
     _, setup = projection
     t = np.arange(0, 1, 1 / 30)

@@ -76,7 +76,7 @@ def test_project_follow_writes_frames_until_the_session_ends(small_task, tmp_pat
     assert code == 0
     result = json.loads(capsys.readouterr().out)
     assert result["followed"]["status"] == "completed" and result["followed"]["last_t"] == pytest.approx(2.999)
-    assert result["frames"] == len(list((tmp_path / "frames").glob("*.png"))) > 3
+    assert result["frames"] == len(list((tmp_path / "frames").glob("*.png"))) > 3, result
 
 
 def _children(pid):
@@ -145,3 +145,39 @@ def test_a_paused_session_is_waited_for_and_a_silent_running_one_stalls(small_ta
         assert source.status == "stalled"
     finally:
         recording.close("interrupted")
+
+
+def test_a_locked_events_database_is_read_next_frame_not_waited_for(small_task, tmp_path):
+    """A frame never waits on the events database: while another connection holds it locked (as the
+    recorder does while it creates it), the frame goes on without the new events, which the next reads."""
+    import sqlite3
+    import threading
+
+    from studio.recording import start_recording
+    from studio.recording.folder import EVENTS
+    from studio.session.record import SIGNALS
+
+    task = tasks.load(small_task)
+    recording = start_recording(tmp_path / "s", list(SIGNALS), {"task": task.to_json()})
+    writer = recording.writer()
+    writer.write(0.0, np.zeros(recording.width))
+    gid = task.goals[0]["id"]
+    writer.event(0.0, "goal_progress", {"goal": gid, "progress": 0.5})
+    while not open_session(tmp_path / "s").events("goal_progress"):
+        time.sleep(0.01)
+    os.kill(recording.recorder_pid, signal.SIGKILL)  # its connection gone: the lock below can be taken
+    while recording.recorder_alive:
+        time.sleep(0.01)
+    lock = sqlite3.connect(tmp_path / "s" / EVENTS, isolation_level=None, check_same_thread=False)
+    lock.execute("PRAGMA locking_mode=EXCLUSIVE")
+    lock.execute("BEGIN EXCLUSIVE")
+    threading.Timer(1.0, lock.close).start()  # a frame that waited (sqlite's default: 5 s) would then read
+    _, source = _source(small_task, tmp_path / "s", stale_s=None)
+    source(0.0)
+    assert "locked" in source.last_error and source.progress[gid][1] == 0.0 and not source.ended
+    time.sleep(1.2)
+    source._events_read = -np.inf  # (the events are read every EVENTS_EVERY_S)
+    source(0.0)
+    assert source.progress[gid][1] == 0.5
+    source.close()
+    recording.close("interrupted")
