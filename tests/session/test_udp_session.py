@@ -202,36 +202,76 @@ def test_a_stall_of_the_loop_on_a_real_robot_lets_its_ticks_go_and_a_long_one_ho
 
 def _unless_the_controller_missed_its_clock(start, attempt, monkeypatch, tries: int = 3):
     """`attempt(address)`'s result, on the loopback `start()` gives: (process, address). A
-    stale_sensor trip it fails on is ours unless the loopback was silent then: a state of its went
-    out more than a period late (`missed_cycles`) and the trip fell in the silence before it. The
-    watchdog rightly trips on that, and a machine that is not the controller's own hardware makes
-    such silences now and then (this VM: a bare 1 kHz loop at SCHED_FIFO, alone, wakes up to 10 ms
-    late in its bad spells). Then it is tried again, `tries` times in all, and skipped if every try
-    was spoiled so."""
+    stale_sensor trip it fails on is ours unless the controller was silent then: the reads that
+    tripped (the watchdog's three of one stamp) span more than SILENT_PERIODS periods, so nothing new
+    came for that long, which a controller keeping 1 kHz never does. Reads bunched closer than that
+    (a loop of ours catching up on one state) fail the test. The watchdog rightly trips on a silence,
+    and a machine that is not the controller's own hardware makes them now and then (this VM: a bare
+    1 kHz loop at SCHED_FIFO, alone, wakes up to 10 ms late in its bad spells; the loopback's own tick
+    costs up to ~1 ms). Then it is tried again, `tries` times in all, and skipped if every try was
+    spoiled so; the skip names each silence and what the loopback logged of it (`missed_cycles`)."""
+    from haptics.drivers.udp import UdpDriver
     from haptics.safety import SafetyMonitor
 
     trips, trip = [], SafetyMonitor._trip
+    reads, read = [], UdpDriver.read
 
     def timed_trip(self, reason, t, detail=""):
         trips.append((time.monotonic(), reason))
         trip(self, reason, t, detail)
+
+    def timed_read(self):
+        state = read(self)
+        reads.append((time.monotonic(), state.stamp))
+        return state
     monkeypatch.setattr(SafetyMonitor, "_trip", timed_trip)
+    monkeypatch.setattr(UdpDriver, "read", timed_read)
     spoiled = []
     for _ in range(tries):
         loopback, address = start()
         trips.clear()
+        reads.clear()
         try:
             return attempt(address)
         except (AssertionError, SessionError) as failure:
             stale = [when for when, reason in trips if reason == "stale_sensor"]
-            time.sleep(0.1)  # a silence over the trip has ended, its late state gone out and logged
-            silences = [(sent - late, sent) for sent, late in missed_cycles(loopback.missed_log)]
-            over = [ended - began for began, ended in silences if stale and began - 1e-3 <= stale[0] <= ended + 1e-3]
-            if "stale_sensor" not in str(failure) or not over:
+            silent = _silence_before(reads, stale[0]) if stale else 0.0
+            if "stale_sensor" not in str(failure) or silent <= SILENT_PERIODS * 1e-3:
                 raise
-            spoiled.append(f"the loopback silent {1e3 * max(over):.1f} ms over the trip")
-    pytest.skip(f"the watchdog tripped in a silence of the loopback in all {tries} tries on this machine: "
+            time.sleep(0.1)  # the loopback's late state gone out and logged
+            logged = [late for sent, late in missed_cycles(loopback.missed_log) if stale[0] - 0.01 <= sent <= stale[0] + 0.01]
+            spoiled.append(f"nothing new for {1e3 * silent:.1f} ms over the trip (the loopback logged states "
+                           f"{', '.join(f'{1e3 * late:.1f}' for late in logged) or 'none'} ms late)")
+    pytest.skip(f"the watchdog tripped on a silence of the loopback in all {tries} tries on this machine: "
                 f"{'; '.join(spoiled)}")
+
+
+SILENT_PERIODS = 1.1  # a controller keeping its 1 kHz sends a new state in every window longer than a period (+ delivery)
+
+
+def _silence_before(reads: list, tripped: float) -> float:
+    """How long (s) the reads before `tripped` (monotonic) saw the stamp they ended on: from its
+    first read to the last read before the trip."""
+    before = [(when, stamp) for when, stamp in reads if when <= tripped]
+    if not before:
+        return 0.0
+    last, stamp = before[-1]
+    first = last
+    for when, seen in reversed(before):
+        if seen != stamp:
+            break
+        first = when
+    return last - first
+
+
+def test_only_a_silence_of_the_controller_is_blamed_on_the_machine():
+    """The rule above: three reads of one stamp bunched within a period are ours (a loop catching
+    up); spread over more, the controller sent nothing new for that long."""
+    bunched = [(0.000, 7), (0.001, 8), (0.0019, 9), (0.00195, 9), (0.0020, 9)]
+    spread = [(0.000, 7), (0.001, 8), (0.0020, 9), (0.0030, 9), (0.0040, 9), (0.0041, 10)]
+    assert _silence_before(bunched, 0.00201) == pytest.approx(0.0001) and 0.0001 < SILENT_PERIODS * 1e-3
+    assert _silence_before(spread, 0.00401) == pytest.approx(0.002) and 0.002 > SILENT_PERIODS * 1e-3
+    assert _silence_before(spread, -1.0) == 0.0  # no read before the trip
 
 
 def _logged_reads(monkeypatch, before=None) -> list:
