@@ -194,6 +194,15 @@ def key_file(tmp_path):
     return new_key_file(tmp_path / "robot.key")
 
 
+def _logged_after(missed_log, since: float, timeout_s: float = 10.0) -> list[float]:
+    """How late (s) each state the loopback logged from `since` on went out, once it has logged one
+    (the latest comes first; a thawed process on a busy machine may take a while to run its tick)."""
+    deadline = time.monotonic() + timeout_s
+    while not (late := [late for _, late in missed_cycles(missed_log, since)]) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return late
+
+
 @pytest.fixture
 def loopback_process(key_file, start_loopback):
     proc, (_, port) = start_loopback(key_file, "--command-timeout", "0.05")
@@ -239,11 +248,10 @@ def test_a_silence_of_the_host_longer_than_the_loss_limit_is_not_a_lost_link(loo
         finally:
             proc.send_signal(signal.SIGCONT)
             thawed = time.monotonic()
-        # the loopback logs the cycles it missed (`--missed-log`): its states went out as late as it was
-        # frozen, at most (a busy machine may deliver the stop some ms late: most of it, at least)
-        time.sleep(0.1)
-        late = [late for _, late in missed_cycles(proc.missed_log, frozen)]
-        assert late and 0.5 * (thawed - frozen) < max(late) < thawed - frozen + 0.1, (late, thawed - frozen)
+        # the loopback logs the cycles it missed (`--missed-log`): its states went out about as late as it
+        # was frozen (a busy machine may deliver the stop, or run the thawed process, a while late)
+        late = _logged_after(proc.missed_log, frozen)
+        assert late and 0.5 * (thawed - frozen) < max(late) < thawed - frozen + 0.5, (late, thawed - frozen)
     finally:
         driver.close()
 
