@@ -66,7 +66,7 @@ def test_the_followed_arm_is_the_recorded_one_until_the_end(small_task, tmp_path
 
 def test_project_follow_writes_frames_until_the_session_ends(small_task, tmp_path, capsys):
     folder = tmp_path / "live"
-    run = _start(small_task, folder, 3.0)
+    run = _start(small_task, folder, 6.0)  # (long enough to be followed for seconds after a slow set-up)
     try:
         code = main(["project", str(small_task), "--session", str(folder), "--follow", "--output",
                      str(tmp_path / "frames"), "--rate", "10", "--json"])
@@ -75,7 +75,7 @@ def test_project_follow_writes_frames_until_the_session_ends(small_task, tmp_pat
         run.kill()
     assert code == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["followed"]["status"] == "completed" and result["followed"]["last_t"] == pytest.approx(2.999)
+    assert result["followed"]["status"] == "completed" and result["followed"]["last_t"] == pytest.approx(5.999)
     assert result["frames"] == len(list((tmp_path / "frames").glob("*.png"))) > 3, result
 
 
