@@ -168,11 +168,11 @@ def test_a_locked_events_database_is_read_next_frame_not_waited_for(small_task, 
     os.kill(recording.recorder_pid, signal.SIGKILL)  # its connection gone: the lock below can be taken
     while recording.recorder_alive:
         time.sleep(0.01)
+    _, source = _source(small_task, tmp_path / "s", stale_s=None)
     lock = sqlite3.connect(tmp_path / "s" / EVENTS, isolation_level=None, check_same_thread=False)
     lock.execute("PRAGMA locking_mode=EXCLUSIVE")
     lock.execute("BEGIN EXCLUSIVE")
     threading.Timer(1.0, lock.close).start()  # a frame that waited (sqlite's default: 5 s) would then read
-    _, source = _source(small_task, tmp_path / "s", stale_s=None)
     source(0.0)
     assert "locked" in source.last_error and source.progress[gid][1] == 0.0 and not source.ended
     time.sleep(1.2)
