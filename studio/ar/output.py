@@ -105,7 +105,7 @@ class Projection:
 
     def warm_up(self, frame: ArFrame) -> None:
         """Render `frame` once, uncounted: the first draw compiles the renderer's shaders (0.75 s
-        here, seconds on a busy machine), which would make the first frame of a live session that late."""
+        here, more on a busy machine), which would make the first frame of a live session that late."""
         self.render(frame)
         self.frames = self.failed = self.held = 0
         self.last_error = ""
@@ -309,7 +309,7 @@ class LiveSessionSource:
             self._events_read = time.monotonic()
             try:
                 events = self.session.events(after_id=self._event_id, timeout_s=EVENTS_LOCK_WAIT_S)
-            except SessionError as exc:  # the recorder is creating the database this very moment: next time
+            except SessionError as exc:  # being created this very moment, or locked: next time
                 self.last_error = str(exc)
         for event in events:
             self._event_id = max(self._event_id, event.id)

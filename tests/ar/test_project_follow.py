@@ -175,8 +175,7 @@ def test_a_locked_events_database_is_read_next_frame_not_waited_for(small_task, 
     threading.Timer(1.0, lock.close).start()  # a frame that waited (sqlite's default: 5 s) would then read
     source(0.0)
     assert "locked" in source.last_error and source.progress[gid][1] == 0.0 and not source.ended
-    time.sleep(1.2)
-    source._events_read = -np.inf  # (the events are read every EVENTS_EVERY_S)
+    time.sleep(1.2)  # (past the lock, and past EVENTS_EVERY_S: this frame reads the events)
     source(0.0)
     assert source.progress[gid][1] == 0.5
     source.close()

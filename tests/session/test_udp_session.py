@@ -200,6 +200,9 @@ def test_a_stall_of_the_loop_on_a_real_robot_lets_its_ticks_go_and_a_long_one_ho
     _unless_the_controller_missed_its_clock(lambda: realtime_link[:2], attempt, monkeypatch)
 
 
+SILENT_PERIODS = 1.1  # a controller keeping its 1 kHz sends a new state in every window longer than a period (+ delivery)
+
+
 def _unless_the_controller_missed_its_clock(start, attempt, monkeypatch, tries: int = 3):
     """`attempt(address)`'s result, on the loopback `start()` gives: (process, address). A
     stale_sensor trip it fails on is ours unless the controller was silent then: the reads that
@@ -210,22 +213,15 @@ def _unless_the_controller_missed_its_clock(start, attempt, monkeypatch, tries: 
     1 kHz loop at SCHED_FIFO, alone, wakes up to 10 ms late in its bad spells; the loopback's own tick
     costs up to ~1 ms). Then it is tried again, `tries` times in all, and skipped if every try was
     spoiled so; the skip names each silence and what the loopback logged of it (`missed_cycles`)."""
-    from haptics.drivers.udp import UdpDriver
     from haptics.safety import SafetyMonitor
 
     trips, trip = [], SafetyMonitor._trip
-    reads, read = [], UdpDriver.read
 
     def timed_trip(self, reason, t, detail=""):
         trips.append((time.monotonic(), reason))
         trip(self, reason, t, detail)
-
-    def timed_read(self):
-        state = read(self)
-        reads.append((time.monotonic(), state.stamp))
-        return state
     monkeypatch.setattr(SafetyMonitor, "_trip", timed_trip)
-    monkeypatch.setattr(UdpDriver, "read", timed_read)
+    reads = _logged_reads(monkeypatch)
     spoiled = []
     for _ in range(tries):
         loopback, address = start()
@@ -246,13 +242,10 @@ def _unless_the_controller_missed_its_clock(start, attempt, monkeypatch, tries: 
                 f"{'; '.join(spoiled)}")
 
 
-SILENT_PERIODS = 1.1  # a controller keeping its 1 kHz sends a new state in every window longer than a period (+ delivery)
-
-
 def _silence_before(reads: list, tripped: float) -> float:
     """How long (s) the reads before `tripped` (monotonic) saw the stamp they ended on: from its
-    first read to the last read before the trip."""
-    before = [(when, stamp) for when, stamp in reads if when <= tripped]
+    first read to the last read before the trip. reads: (monotonic, stamp, ...) as `_logged_reads`."""
+    before = [(when, stamp) for when, stamp, *_ in reads if when <= tripped]
     if not before:
         return 0.0
     last, stamp = before[-1]
@@ -275,7 +268,8 @@ def test_only_a_silence_of_the_controller_is_blamed_on_the_machine():
 
 
 def _logged_reads(monkeypatch, before=None) -> list:
-    """(perf_counter, state stamp) of every `UdpDriver.read`, `before()` called ahead of each."""
+    """(time.monotonic, state stamp, state) of every `UdpDriver.read`, `before()` called ahead of
+    each (the clock of the trips' times and the loopback's log)."""
     from haptics.drivers.udp import UdpDriver
 
     reads, read = [], UdpDriver.read
@@ -284,7 +278,7 @@ def _logged_reads(monkeypatch, before=None) -> list:
         if before is not None:
             before()
         state = read(self)
-        reads.append((time.perf_counter(), state.stamp, state))
+        reads.append((time.monotonic(), state.stamp, state))
         return state
     monkeypatch.setattr(UdpDriver, "read", logged)
     return reads
