@@ -151,6 +151,7 @@ def test_spm_permutation_threshold_agrees_with_spm1d_parametric(components):
     assert rft.inference == "random field theory" and perm.inference.startswith("max-statistic")
     assert perm.critical == pytest.approx(rft.critical, rel=0.1)
     if components is None:
+        np.random.seed(0)  # spm1d permutes with numpy's global generator: unseeded, its critical value moved with test order
         np_t = spm1d.stats.nonparam.ttest2(a, b).inference(0.05, two_tailed=True, iterations=2000)
         assert perm.critical == pytest.approx(np_t.zstar, rel=0.05)
 
