@@ -121,14 +121,12 @@ def test_ctrl_c_stops_a_realtime_run_cleanly(tmp_path):
 
 
 def _wait_until_dead(pid: int, timeout_s: float = 30.0) -> None:
-    """Until the killed child `pid` is a zombie (dead, not yet reaped by its parent) or gone."""
+    """Until the killed child `pid` can be waited for, left unreaped for the session's own poll.
+    (Its /proc state shows a zombie as soon as its main thread is one; a wait finds it only once
+    every thread has gone, which on one machine took over 100 ms of the session's time.)"""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        try:
-            with open(f"/proc/{pid}/stat") as stat:
-                if stat.read().rsplit(")", 1)[1].split()[0] == "Z":
-                    return
-        except FileNotFoundError:
+        if os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None:
             return
         time.sleep(0.001)
     raise AssertionError(f"the killed process {pid} is still alive after {timeout_s:g} s")
