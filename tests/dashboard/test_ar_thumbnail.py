@@ -20,6 +20,7 @@ PIXELS = """img => { if (!img.complete || !img.naturalWidth || img.hidden) retur
 def test_the_thumbnail_loads_and_follows_the_session(dashboard, clinic, logged_in_page):
     page = logged_in_page("ann")
     page.click(f"#patients li[data-patient-id='{clinic['patients'][0]}']")
+    page.check("#realtime")  # 20 s on the wall clock to follow (fast, a quick machine ends it in 2)
     _start(page, "painting_wall", 20)
     card = page.wait_for_selector(".card")
     thumb = card.query_selector(".ar-thumb")
