@@ -19,8 +19,9 @@ loop, so wall time is its compute time plus interrupts (and whatever the host ta
 (The inner timers' own cost, under 1 us, stays in (b).)
 Then what recording adds per tick; fast-mode speed (simulated / wall seconds, the world
 included) at 10 s and 60 s; disk rate. Then real-time lateness p50/p99/max with the loop set up
-for real time (gc frozen, pinned, SCHED_FIFO if allowed): a short run, or with `--lateness` 60 s
-idle and 60 s with a busy-loop process on every CPU.
+for real time (gc frozen, pinned, SCHED_FIFO and idle CPUs kept quick to wake, if allowed): a
+short run, or with `--lateness` 60 s idle and 60 s with a busy-loop process on every CPU; with the
+CPU time the host took from this VM meanwhile (steal), which no priority in the VM gets back.
 Goal: controller tick p99 <= 150 us; fast mode >= 5x real time. On a machine other jobs load, the
 wall figures grow, the CPU figures much less. The first line gives the machine's speed at a Python
 call, a small numpy add and the clocks: machines differ by 3x or more, so compare runs by these too.
@@ -151,9 +152,20 @@ def _ordinary_job() -> None:
         os.sched_setaffinity(0, range(os.cpu_count() or 1))
 
 
+def stolen_s() -> float | None:
+    """The CPU time (s, all CPUs) the host has taken from this VM since it booted (/proc/stat's
+    steal): a VM's vCPU it takes cannot run the loop, whatever the loop's priority."""
+    try:
+        with open("/proc/stat") as stat:
+            return int(stat.readline().split()[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def lateness(seconds: float, loaders: int = 0) -> None:
     """A real-time run of bar_lift; with `loaders` busy-loop processes (ordinary jobs) competing
     for the CPUs."""
+    stolen_before = stolen_s()
     procs = [subprocess.Popen([sys.executable, "-c", "while 1: pass"], preexec_fn=_ordinary_job)
              for _ in range(loaders)]
     started = time.perf_counter()
@@ -167,10 +179,13 @@ def lateness(seconds: float, loaders: int = 0) -> None:
             p.kill()
             p.wait()
     late = session.lateness_report()
+    stolen = stolen_s()
+    stolen = f"; the host took {(stolen - stolen_before) * 1e3:.0f} ms of CPU from this VM meanwhile (steal)" \
+        if stolen is not None and stolen_before is not None else ""
     load = f"with {loaders} busy-loop process{'es' if loaders > 1 else ''} loading the machine" if loaders else "no extra load"
     print(f"real time, {seconds:g} s of bar_lift, {load}: lateness p50 {late['p50_s'] * 1e6:.0f} us, p99 "
           f"{late['p99_s'] * 1e6:.0f} us, max {late['max_s'] * 1e6:.0f} us, {late['late_ticks']} ticks > 1 ms late; "
-          f"safety {session.loop.safety.tripped or 'ok'}; {time.perf_counter() - started:.0f} s wall"
+          f"safety {session.loop.safety.tripped or 'ok'}; {time.perf_counter() - started:.0f} s wall{stolen}"
           + (f"  ({'; '.join(notes)})" if notes else ""))
 
 

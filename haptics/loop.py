@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -146,13 +147,43 @@ class Scheduler:
 
 
 FIFO_PRIORITY = 50
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+_cpu_latency_request: int | None = None  # the open device: the kernel keeps the request while it is
+
+
+def hold_cpus_awake() -> str | None:
+    """Ask the kernel to keep idle CPUs out of the sleep states they wake from slowly (a PM QoS
+    request of 0 us, held while this process keeps the device open: until `let_cpus_sleep` or its
+    exit, kill -9 too). An idle CPU then polls and gives way to any work at once. On a VM whose
+    idle vCPU halts, the loop's sleep otherwise ends up to milliseconds late (measured on 2 vCPUs at
+    rest: lateness p99 2 ms, 4 % of ticks over 1 ms; held, p99 4 us). Returns a note if not allowed."""
+    global _cpu_latency_request
+    if _cpu_latency_request is not None:
+        return None
+    try:
+        fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY)
+        os.write(fd, struct.pack("=i", 0))
+    except OSError as exc:
+        return (f"idle CPUs may sleep deeply ({CPU_LATENCY_DEVICE}: {exc.strerror}); "
+                "on a VM some ticks may start milliseconds late")
+    _cpu_latency_request = fd
+    return None
+
+
+def let_cpus_sleep() -> None:
+    """Withdraw `hold_cpus_awake`'s request."""
+    global _cpu_latency_request
+    if _cpu_latency_request is not None:
+        os.close(_cpu_latency_request)
+        _cpu_latency_request = None
 
 
 def realtime_scheduling(cpu_index: int = -1) -> list[str]:
     """Pin this process to one CPU (`cpu_index` into the ones it may use: the session's loop takes
-    the last, a stand-in controller the first) and run it at SCHED_FIFO where the system allows it
-    (root or CAP_SYS_NICE). Returns notes on what could not be done."""
-    notes = []
+    the last, a stand-in controller the first), run it at SCHED_FIFO where the system allows it
+    (root or CAP_SYS_NICE) and keep idle CPUs quick to wake (`hold_cpus_awake`). Returns notes on
+    what could not be done."""
+    notes = [note for note in [hold_cpus_awake()] if note]
     if hasattr(os, "sched_setaffinity"):
         cpus = sorted(os.sched_getaffinity(0))
         try:

@@ -1,6 +1,7 @@
 """Setting the loop's process up for real time: the garbage collector frozen and off (a collection
-in the 1 kHz loop costs milliseconds), the process pinned to one CPU, and SCHED_FIFO where the
-system allows it (root or CAP_SYS_NICE); where it does not, one note says so. `realtime_clock`
+in the 1 kHz loop costs milliseconds), the process pinned to one CPU, SCHED_FIFO and idle CPUs
+kept quick to wake (`haptics.loop.hold_cpus_awake`) where the system allows them (root or
+CAP_SYS_NICE); where it does not, one note each says so. `realtime_clock`
 paces ticks against the wall clock."""
 from __future__ import annotations
 
@@ -18,14 +19,17 @@ def prepare() -> list[str]:
 
 
 def restore() -> None:
+    from haptics.loop import let_cpus_sleep
+
     gc.enable()
     gc.unfreeze()
+    let_cpus_sleep()
 
 
 class for_the_loop:
     """`with for_the_loop() as setup:` this process set up for the 1 kHz loop (`prepare`; its notes
-    in `setup.notes`) for a while, and put back afterwards: the collector, the scheduling policy
-    and the CPU affinity (the approach before a session, a benchmark's measured ticks)."""
+    in `setup.notes`) for a while, and put back afterwards: the collector, the scheduling policy,
+    the CPU affinity and the CPUs' sleep (the approach before a session, a benchmark's measured ticks)."""
 
     def __enter__(self):
         self.policy = os.sched_getscheduler(0) if hasattr(os, "sched_getscheduler") else None

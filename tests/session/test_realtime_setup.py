@@ -1,0 +1,62 @@
+"""`studio.session.realtime.for_the_loop`: the loop's process set up for real time (collector off,
+one CPU, SCHED_FIFO, idle CPUs quick to wake) and everything put back afterwards; what it cannot
+do is said in a note that names why. The CPUs' sleep is read back from the kernel's own figure."""
+import gc
+import os
+import struct
+
+import pytest
+
+from haptics import loop
+from studio.session.realtime import for_the_loop
+
+pytestmark = pytest.mark.xdist_group("realtime")  # (a held request keeps the other tests' CPUs awake too)
+
+
+def _kernels_cpu_latency_us() -> int:
+    with open(loop.CPU_LATENCY_DEVICE, "rb") as device:
+        return struct.unpack("=i", device.read(4))[0]
+
+
+def _may_request_cpu_latency() -> bool:
+    return os.path.exists(loop.CPU_LATENCY_DEVICE) and os.access(loop.CPU_LATENCY_DEVICE, os.R_OK | os.W_OK)
+
+
+def test_the_loop_is_set_up_for_real_time_and_put_back_after():
+    policy, cpus = os.sched_getscheduler(0), os.sched_getaffinity(0)
+    with for_the_loop() as setup:
+        assert not gc.isenabled() and len(os.sched_getaffinity(0)) == 1
+        if os.sched_getscheduler(0) != os.SCHED_FIFO:
+            assert any("SCHED_FIFO not allowed" in note for note in setup.notes)
+        if _may_request_cpu_latency():
+            assert _kernels_cpu_latency_us() == 0  # every CPU now idles in a state it wakes from at once
+            request = loop._cpu_latency_request
+            assert not any(loop.CPU_LATENCY_DEVICE in note for note in setup.notes)
+        else:
+            request = None
+            assert any(loop.CPU_LATENCY_DEVICE in note for note in setup.notes)
+    assert gc.isenabled() and os.sched_getscheduler(0) == policy and os.sched_getaffinity(0) == cpus
+    assert loop._cpu_latency_request is None
+    if request is not None:
+        with pytest.raises(OSError):  # withdrawn: the device this process held is closed
+            os.fstat(request)
+
+
+def test_idle_cpus_not_held_awake_says_which_device_and_why(monkeypatch, tmp_path):
+    missing = tmp_path / "cpu_dma_latency"
+    monkeypatch.setattr(loop, "CPU_LATENCY_DEVICE", str(missing))
+    note = loop.hold_cpus_awake()
+    assert str(missing) in note and "No such file" in note and loop._cpu_latency_request is None
+    loop.let_cpus_sleep()  # nothing held: nothing to do, no error
+
+
+def test_holding_twice_keeps_one_request():
+    if not _may_request_cpu_latency():
+        pytest.skip(f"{loop.CPU_LATENCY_DEVICE} is not this user's to open")
+    try:
+        assert loop.hold_cpus_awake() is None
+        first = loop._cpu_latency_request
+        assert loop.hold_cpus_awake() is None and loop._cpu_latency_request == first
+    finally:
+        loop.let_cpus_sleep()
+    assert loop._cpu_latency_request is None
