@@ -24,7 +24,12 @@ def _live(client, sid):
     return next(s for s in client.get("/api/live").json() if s["id"] == sid)
 
 
-def _start(client, patient, task="drawer", seconds=30.0, **extra):
+# Long: each test stops its own session, and a quick machine runs a fast one at 30x real time or more
+# (a 30 s session ended in 1 s, before the test's next look at it).
+SECONDS = 600.0
+
+
+def _start(client, patient, task="drawer", seconds=SECONDS, **extra):
     reply = client.post("/api/live", json={"patient_id": patient, "task": task, "seconds": seconds, **extra})
     assert reply.status_code == 200, reply.text
     return reply.json()["id"]

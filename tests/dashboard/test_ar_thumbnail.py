@@ -5,7 +5,7 @@ the session moves (what it shows, and a task without an AR set-up: test_thumbnai
 import pytest
 
 from .conftest import wait_for
-from .test_browser import _start
+from .test_browser import LONG_S, _start
 
 pytestmark = [pytest.mark.browser, pytest.mark.xdist_group("browser"), pytest.mark.slow]
 
@@ -20,19 +20,28 @@ PIXELS = """img => { if (!img.complete || !img.naturalWidth || img.hidden) retur
 def test_the_thumbnail_loads_and_follows_the_session(dashboard, clinic, logged_in_page):
     page = logged_in_page("ann")
     page.click(f"#patients li[data-patient-id='{clinic['patients'][0]}']")
-    page.check("#realtime")  # 20 s on the wall clock to follow (fast, a quick machine ends it in 2)
-    _start(page, "painting_wall", 20)
+    # fast, and long enough for a quick machine (on the wall clock, a realtime test of another
+    # worker at SCHED_FIFO on the same core made it late enough to hold safe: nothing then moved)
+    _start(page, "painting_wall", LONG_S)
     card = page.wait_for_selector(".card")
     thumb = card.query_selector(".ar-thumb")
-    seen = {}
+    seen, renderer = {}, {}
 
     def new_image():
+        thumbnails = getattr(dashboard.app.state, "thumbnails", None)  # the server's side, for a failure
+        for drawn in (thumbnails.thumbs.values() if thumbnails else ()):
+            renderer.update(frames=drawn.frames, error=drawn.error, done=drawn.done,
+                            t=getattr(drawn.source, "t", None), progress=getattr(drawn.source, "progress", None))
         shot = thumb.evaluate(PIXELS)
         if shot and shot["spread"] > 0:  # drawn (the placeholder is a flat dark grey)
             seen.setdefault(shot["sum"], shot)
         return len(seen) >= 3
 
-    wait_for(new_image, 90, "three different thumbnails while the session runs", every=0.4)
+    try:
+        wait_for(new_image, 90, "three different thumbnails while the session runs", every=0.4)
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}: {len(seen)} seen, session {card.get_attribute('data-status')}, "
+                             f"renderer {renderer}") from None
     shot = next(iter(seen.values()))
     assert (shot["w"], shot["h"]) == (320, 200) and "/ar.jpg" in shot["src"]
-    assert card.get_attribute("data-status") in ("running", "completed")
+    assert card.get_attribute("data-status") == "running"

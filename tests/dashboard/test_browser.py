@@ -1,7 +1,7 @@
 """The dashboard in headless Chromium, as a therapist and a patient use it: log in, start four
 sessions with virtual patients, watch them progress, e-stop one while the others go on, mark
 demonstrations, learn a model and start it in assist mode, open a session's page; a patient's
-login sees only their own sessions. Sessions run on simulated time (fast), a few seconds each."""
+login sees only their own sessions. Sessions run on simulated time (fast)."""
 
 import pytest
 
@@ -25,6 +25,9 @@ def _until(page, predicate, message, timeout=90):
     return wait_for(check, timeout, message, every=0.25)
 
 
+LONG_S = 600.0  # a session the test stops itself (fast, a quick machine ran 40 s of one in under 2 s)
+
+
 def _start(page, task, seconds, mode="practice", model=""):
     page.select_option("#task", task)
     page.select_option("#mode", mode)
@@ -43,9 +46,9 @@ def test_a_therapist_runs_four_sessions_estops_one_learns_and_assists(dashboard,
     page.wait_for_selector("#message.error:has-text('seconds: must be')")
 
     for _ in range(3):
-        _start(page, "drawer", 40)
+        _start(page, "drawer", LONG_S)
     page.click(f"#patients li[data-patient-id='{p2}']")
-    _start(page, "drawer", 40)
+    _start(page, "drawer", LONG_S)
     cards = _until(page, lambda cs: len(cs) == 4 and all(c["status"] == "running" and c["time"] > 0.2 for c in cs),
                    "four sessions running")
     first = {c["id"]: c["progress"] for c in cards}
@@ -121,7 +124,7 @@ def _sessions_of(clinic, patient_id):
 def test_a_therapist_changes_a_running_sessions_difficulty_and_a_bad_level_is_named(dashboard, clinic, logged_in_page):
     page = logged_in_page("ann")
     page.wait_for_selector("#task option", state="attached")
-    _start(page, "drawer", 60)
+    _start(page, "drawer", LONG_S)
     cards = _until(page, lambda cs: len(cs) == 1 and cs[0]["status"] == "running", "the session to run")
     card = f".card[data-live-id='{cards[0]['id']}']"
     page.wait_for_selector(f"{card} .difficulty:text-is('light')")

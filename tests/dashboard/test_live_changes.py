@@ -10,24 +10,15 @@ from studio.clinic.models import AuditEvent
 from studio.recording import open_session
 
 from .conftest import wait_for
+from .test_app import _live, _start
 
 pytestmark = pytest.mark.slow
-
-
-def _live(client, sid):
-    return next(s for s in client.get("/api/live").json() if s["id"] == sid)
-
-
-def _start(client, patient, **fields):
-    reply = client.post("/api/live", json={"patient_id": patient, "task": "drawer", **fields})
-    assert reply.status_code == 200, reply.text
-    return reply.json()["id"]
 
 
 def test_two_therapists_change_the_difficulty_last_wins_refusals_are_named(dashboard, clinic, login):
     p1, _ = clinic["patients"]
     ann, bob = login(dashboard, "ann"), login(dashboard, "bob")
-    sid = _start(ann, p1, seconds=60, patient_limits={"max_force_n": 50})
+    sid = _start(ann, p1, patient_limits={"max_force_n": 50})
     wait_for(lambda: _live(ann, sid)["status"] == "running", 90, "the session to run")
     assert _live(bob, sid)["levels"] == ["heavy", "light", "loaded"]
     reply = ann.post(f"/api/live/{sid}/difficulty", json={"value": "brutal"})
