@@ -192,7 +192,8 @@ def realtime_scheduling(cpu_index: int = -1) -> list[str]:
             notes.append(f"cpu affinity not set ({exc.strerror})")
     if hasattr(os, "sched_setscheduler"):
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(FIFO_PRIORITY))
+            # children (the recorder, any tool it runs) start at normal priority, not at the loop's
+            os.sched_setscheduler(0, os.SCHED_FIFO | getattr(os, "SCHED_RESET_ON_FORK", 0), os.sched_param(FIFO_PRIORITY))
         except (PermissionError, OSError) as exc:
             notes.append(f"SCHED_FIFO not allowed here ({getattr(exc, 'strerror', exc)}); running at normal priority")
     else:

@@ -165,6 +165,7 @@ class EventSink:
 def main(config: dict) -> str:
     """Entry point of the recorder process (`config` from `studio.recording.start_recording`)."""
     os.umask(0o077)
+    _out_of_the_loops_way(int(config.get("owner", os.getppid())))
     _raise_priority()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     stop = {"status": None}
@@ -181,6 +182,24 @@ def main(config: dict) -> str:
     finally:
         reader.close()
     return status
+
+
+def _out_of_the_loops_way(owner: int) -> None:
+    """At normal priority and off the CPUs the loop that started it is pinned to, if any others
+    are left: it inherits the loop's pinning (and from a loop at SCHED_FIFO without
+    SCHED_RESET_ON_FORK, its policy), and there a chunk's work at the loop's priority would hold
+    the loop's ticks until it finished."""
+    if hasattr(os, "sched_setscheduler") and os.sched_getscheduler(0) & ~getattr(os, "SCHED_RESET_ON_FORK", 0) \
+            not in (os.SCHED_OTHER, getattr(os, "SCHED_BATCH", os.SCHED_OTHER)):
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # lowering one's own policy needs no privilege
+    if not hasattr(os, "sched_setaffinity"):
+        return
+    try:
+        others = set(range(os.cpu_count() or 1)) - os.sched_getaffinity(owner)
+        if others:
+            os.sched_setaffinity(0, others)
+    except OSError:  # the owner gone, or those CPUs not ours to use: stay where it is
+        pass
 
 
 def _raise_priority() -> bool:

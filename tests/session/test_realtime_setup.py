@@ -26,7 +26,7 @@ def test_the_loop_is_set_up_for_real_time_and_put_back_after():
     policy, cpus = os.sched_getscheduler(0), os.sched_getaffinity(0)
     with for_the_loop() as setup:
         assert not gc.isenabled() and len(os.sched_getaffinity(0)) == 1
-        if os.sched_getscheduler(0) != os.SCHED_FIFO:
+        if os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK != os.SCHED_FIFO:
             assert any("SCHED_FIFO not allowed" in note for note in setup.notes)
         if _may_request_cpu_latency():
             assert _kernels_cpu_latency_us() == 0  # every CPU now idles in a state it wakes from at once
@@ -60,3 +60,25 @@ def test_holding_twice_keeps_one_request():
     finally:
         loop.let_cpus_sleep()
     assert loop._cpu_latency_request is None
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="one CPU: the recorder can only share the loop's")
+def test_the_recorder_a_real_time_loop_starts_runs_beside_it_at_normal_priority(tmp_path):
+    """It inherits the loop's pinning (and priority): on the loop's CPU at SCHED_FIFO, each chunk's
+    work would hold the loop's ticks until done. Read back from the kernel for the live process."""
+    from tasks import templates
+
+    import studio.session as session_api
+    from studio.session import record
+
+    session = session_api.build(templates.make("drawer"))
+    with for_the_loop() as setup:
+        recorder = record.start(tmp_path / "s", session, {"mode": "practice"})  # returns once it is ready
+        try:
+            pid = recorder.recording.recorder_pid
+            assert os.sched_getaffinity(pid).isdisjoint(os.sched_getaffinity(0))
+            assert os.sched_getscheduler(pid) == os.SCHED_OTHER
+            if not any("SCHED_FIFO" in note for note in setup.notes):
+                assert os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
+        finally:
+            recorder.close("completed")
