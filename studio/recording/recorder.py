@@ -185,16 +185,15 @@ def main(config: dict) -> str:
 
 
 def _out_of_the_loops_way(owner: int) -> None:
-    """At normal priority and off the CPUs the loop that started it is pinned to, if any others
-    are left: it inherits the loop's pinning (and from a loop at SCHED_FIFO without
-    SCHED_RESET_ON_FORK, its policy), and there a chunk's work at the loop's priority would hold
-    the loop's ticks until it finished."""
-    if hasattr(os, "sched_setscheduler") and os.sched_getscheduler(0) & ~getattr(os, "SCHED_RESET_ON_FORK", 0) \
-            not in (os.SCHED_OTHER, getattr(os, "SCHED_BATCH", os.SCHED_OTHER)):
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # lowering one's own policy needs no privilege
+    """Off the CPUs of a real-time loop that started it, if any others are left: it inherits the
+    loop's pinning (not its SCHED_FIFO, which resets on fork: `haptics.loop.realtime_scheduling`),
+    and on the loop's CPU each chunk's work would delay the loop's ticks. An owner at normal
+    priority keeps its recorder where it put it (a job the user pinned stays on its CPUs)."""
     if not hasattr(os, "sched_setaffinity"):
         return
     try:
+        if os.sched_getscheduler(owner) & ~getattr(os, "SCHED_RESET_ON_FORK", 0) not in (os.SCHED_FIFO, os.SCHED_RR):
+            return
         others = set(range(os.cpu_count() or 1)) - os.sched_getaffinity(owner)
         if others:
             os.sched_setaffinity(0, others)

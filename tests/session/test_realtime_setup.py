@@ -82,3 +82,23 @@ def test_the_recorder_a_real_time_loop_starts_runs_beside_it_at_normal_priority(
                 assert os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
         finally:
             recorder.close("completed")
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="one CPU: nowhere else to go")
+def test_the_recorder_of_a_loop_at_normal_priority_stays_on_the_cpus_its_user_chose(tmp_path):
+    from tasks import templates
+
+    import studio.session as session_api
+    from studio.session import record
+
+    session = session_api.build(templates.make("drawer"))
+    cpus = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {min(cpus)})  # as `taskset -c` would, with no real-time set-up
+    try:
+        recorder = record.start(tmp_path / "s", session, {"mode": "practice"})
+        try:
+            assert os.sched_getaffinity(recorder.recording.recorder_pid) == {min(cpus)}
+        finally:
+            recorder.close("completed")
+    finally:
+        os.sched_setaffinity(0, cpus)
