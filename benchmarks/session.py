@@ -179,9 +179,9 @@ def lateness(seconds: float, loaders: int = 0) -> None:
             p.kill()
             p.wait()
     late = session.lateness_report()
-    stolen = stolen_s()
-    stolen = f"; the host took {(stolen - stolen_before) * 1e3:.0f} ms of CPU from this VM meanwhile (steal)" \
-        if stolen is not None and stolen_before is not None else ""
+    stolen_after = stolen_s()
+    stolen = "" if stolen_before is None or stolen_after is None else \
+        f"; the host took {(stolen_after - stolen_before) * 1e3:.0f} ms of CPU from this VM meanwhile (steal)"
     load = f"with {loaders} busy-loop process{'es' if loaders > 1 else ''} loading the machine" if loaders else "no extra load"
     print(f"real time, {seconds:g} s of bar_lift, {load}: lateness p50 {late['p50_s'] * 1e6:.0f} us, p99 "
           f"{late['p99_s'] * 1e6:.0f} us, max {late['max_s'] * 1e6:.0f} us, {late['late_ticks']} ticks > 1 ms late; "

@@ -156,14 +156,17 @@ def hold_cpus_awake() -> str | None:
     request of 0 us, held while this process keeps the device open: until `let_cpus_sleep` or its
     exit, kill -9 too). An idle CPU then polls and gives way to any work at once. On a VM whose
     idle vCPU halts, the loop's sleep otherwise ends up to milliseconds late (measured on 2 vCPUs at
-    rest: lateness p99 2 ms, 4 % of ticks over 1 ms; held, p99 4 us). Returns a note if not allowed."""
+    rest: lateness p99 2 ms, 4 % of ticks over 1 ms; held, p99 4-13 us). Returns a note if not allowed."""
     global _cpu_latency_request
     if _cpu_latency_request is not None:
         return None
+    fd = None
     try:
         fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY)
         os.write(fd, struct.pack("=i", 0))
     except OSError as exc:
+        if fd is not None:
+            os.close(fd)
         return (f"idle CPUs may sleep deeply ({CPU_LATENCY_DEVICE}: {exc.strerror}); "
                 "on a VM some ticks may start milliseconds late")
     _cpu_latency_request = fd
@@ -183,7 +186,8 @@ def realtime_scheduling(cpu_index: int = -1) -> list[str]:
     the last, a stand-in controller the first), run it at SCHED_FIFO where the system allows it
     (root or CAP_SYS_NICE) and keep idle CPUs quick to wake (`hold_cpus_awake`). Returns notes on
     what could not be done."""
-    notes = [note for note in [hold_cpus_awake()] if note]
+    awake_note = hold_cpus_awake()
+    notes = [awake_note] if awake_note else []
     if hasattr(os, "sched_setaffinity"):
         cpus = sorted(os.sched_getaffinity(0))
         try:
